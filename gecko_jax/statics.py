@@ -1,0 +1,152 @@
+"""Statics of a clinging robot: equilibrium matrix, gravity load and contact rows.
+
+Every contact force is expressed in the body frame, so the equilibrium matrix
+depends on the contact positions alone; foot angles enter only the constraint
+rows (model.md, solver notes).
+
+Unknowns ``C`` are stacked per foot, then the tail. With lateral internal
+forces each foot carries (f_x, f_y, f_z); with fore-aft-only actuation the
+body-frame f_x of every foot is fixed to 0 and eliminated, so each foot
+carries (f_y, f_z).
+
+NOTE: in fore-aft-only mode the X force balance is identically 0 = 0
+(gravity has no X component and no contact carries f_x), so its row is
+dropped from ``W``. The paper does not spell this out; keeping the row would
+make ``W`` rank deficient (model.md, solver notes).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = [
+    "GRAVITY",
+    "foot_rotation",
+    "gravity_body",
+    "force_basis",
+    "equilibrium_matrix",
+    "equilibrium_rhs",
+    "foot_rows_body",
+    "dense_rows",
+    "unpack_forces",
+    "n_unknowns",
+]
+
+#: Standard gravity, m/s^2 (model.md).
+GRAVITY = 9.81
+
+
+def foot_rotation(phi_rad):
+    """Rotation from the foot frame to the body frame, columns (L, T, N).
+
+    ``phi_rad``: ``(...)`` angles about Z. Returns ``(..., 3, 3)``.
+    """
+    c, s = jnp.cos(phi_rad), jnp.sin(phi_rad)
+    z, o = jnp.zeros_like(c), jnp.ones_like(c)
+    return jnp.stack(
+        [jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2
+    )
+
+
+def gravity_body(mass, incline_rad):
+    """Gravity force on the COM in the body frame, N: m g (0, -sin theta, -cos theta)."""
+    w = mass * GRAVITY
+    return jnp.stack(
+        [jnp.zeros_like(w * incline_rad), -w * jnp.sin(incline_rad), -w * jnp.cos(incline_rad)], -1
+    )
+
+
+def force_basis(lateral_internal: bool) -> np.ndarray:
+    """``(3, q)`` map from a foot's unknowns to its body-frame force."""
+    if lateral_internal:
+        return np.eye(3)
+    return np.eye(3)[:, 1:]
+
+
+def n_unknowns(n_feet: int, has_tail: bool, lateral_internal: bool) -> int:
+    return n_feet * (3 if lateral_internal else 2) + int(has_tail)
+
+
+def _skew(r):
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    zero = jnp.zeros_like(x)
+    return jnp.stack(
+        [jnp.stack([zero, -z, y], -1), jnp.stack([z, zero, -x], -1), jnp.stack([-y, x, zero], -1)],
+        -2,
+    )
+
+
+def equilibrium_matrix(foot_positions, tail_position, lateral_internal: bool):
+    """Equilibrium matrix ``W`` with ``W C = b`` (force and moment balance about the COM).
+
+    ``foot_positions``: ``(n, 3)`` m; ``tail_position``: ``(3,)`` or None.
+    Returns ``(6, nC)``, or ``(5, nC)`` without the X force row in fore-aft mode.
+    """
+    E = jnp.asarray(force_basis(lateral_internal), dtype=foot_positions.dtype)
+    eye = jnp.eye(3, dtype=foot_positions.dtype)
+    cols = []
+    for n in range(foot_positions.shape[0]):
+        block = jnp.concatenate([eye, _skew(foot_positions[n])], 0) @ E
+        cols.append(block)
+    if tail_position is not None:
+        ez = jnp.asarray([0.0, 0.0, 1.0], dtype=foot_positions.dtype)
+        cols.append(jnp.concatenate([ez, jnp.cross(tail_position, ez)])[:, None])
+    W = jnp.concatenate(cols, 1)
+    return W if lateral_internal else W[1:]
+
+
+def equilibrium_rhs(mass, incline_rad, lateral_internal: bool):
+    """Right-hand side ``b = -F_gravity`` (forces, then moments about the COM, which vanish)."""
+    g = gravity_body(mass, incline_rad)
+    b = jnp.concatenate([-g, jnp.zeros_like(g)], -1)
+    return b if lateral_internal else b[..., 1:]
+
+
+def foot_rows_body(A_foot, phi_rad):
+    """Constraint rows of every foot in the body frame.
+
+    ``A_foot``: ``(k, 3)`` rows in the foot frame; ``phi_rad``: ``(n,)``.
+    Returns ``(n, k, 3)``: row ``a`` becomes ``R(phi) a`` so that
+    ``a . f_foot = (R a) . f_body``.
+    """
+    R = foot_rotation(phi_rad)
+    return jnp.einsum("nij,kj->nki", R, A_foot)
+
+
+def dense_rows(A_foot, p_foot, phi_rad, has_tail: bool, lateral_internal: bool):
+    """Normalized constraint rows over the stacked unknowns ``C``.
+
+    Returns ``(A_hat, p_hat)`` of shapes ``(m, nC)`` and ``(m,)`` with
+    ``(A_hat C - p_hat)`` the distance (N) of each contact force to each plane
+    of its limit surface. Rows are ordered foot by foot, the tail's
+    ``F_N >= 0`` last. Used by the KKT residual (implicit gradient); the
+    forward solve uses the block structure instead.
+    """
+    n = phi_rad.shape[0]
+    k = A_foot.shape[0]
+    E = jnp.asarray(force_basis(lateral_internal), dtype=A_foot.dtype)
+    q = E.shape[1]
+    norms = jnp.linalg.norm(A_foot, axis=-1)
+    a_q = foot_rows_body(A_foot, phi_rad) @ E / norms[:, None]  # (n, k, q)
+    nC = n * q + int(has_tail)
+    eye_n = jnp.eye(n, dtype=A_foot.dtype)
+    # Block-diagonal placement: row (n, k) touches only foot n's unknowns.
+    blocks = jnp.einsum("nkq,nm->nkmq", a_q, eye_n).reshape(n * k, n * q)
+    p_hat = jnp.tile(p_foot / norms, n)
+    if has_tail:
+        blocks = jnp.concatenate([blocks, jnp.zeros((n * k, 1), A_foot.dtype)], 1)
+        tail_row = jnp.zeros((1, nC), A_foot.dtype).at[0, -1].set(1.0)
+        blocks = jnp.concatenate([blocks, tail_row], 0)
+        p_hat = jnp.concatenate([p_hat, jnp.zeros((1,), A_foot.dtype)])
+    return blocks, p_hat
+
+
+def unpack_forces(C, n_feet: int, has_tail: bool, lateral_internal: bool):
+    """Split ``C`` into body-frame foot forces ``(..., n, 3)`` and the tail's normal force ``(...)``."""
+    E = jnp.asarray(force_basis(lateral_internal), dtype=C.dtype)
+    q = E.shape[1]
+    u = C[..., : n_feet * q].reshape(C.shape[:-1] + (n_feet, q))
+    feet = u @ E.T
+    tail = C[..., -1] if has_tail else jnp.zeros(C.shape[:-1], C.dtype)
+    return feet, tail
