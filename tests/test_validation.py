@@ -1,0 +1,71 @@
+"""Every bad input raises a ValueError naming the field and its accepted range, before any solve."""
+
+import numpy as np
+import pytest
+
+import gecko_jax as gj
+from problems import TABLE_I_25
+
+ANG = np.zeros(4)
+
+
+@pytest.mark.parametrize("solve", [gj.margin, gj.lp_margin, gj.solve_margin])
+@pytest.mark.parametrize(
+    "robot, adhesion, incline, angles, match",
+    [
+        (gj.stickybot(mass=0.0), TABLE_I_25, 90.0, ANG, r"mass must be > 0 kg"),
+        (gj.stickybot(mass=-1.0), TABLE_I_25, 90.0, ANG, r"mass must be > 0 kg"),
+        (gj.stickybot(), gj.DirectionalAdhesion(0.0, 25.0, 3.0), 90.0, ANG, r"mu must be > 0"),
+        (gj.stickybot(), gj.DirectionalAdhesion(-0.5, 25.0, 3.0), 90.0, ANG, r"mu must be > 0"),
+        (gj.stickybot(), gj.DirectionalAdhesion(1.0, 95.0, 3.0), 90.0, ANG, r"alpha_deg .* \(0, 90\)"),
+        (gj.stickybot(), gj.DirectionalAdhesion(1.0, 0.0, 3.0), 90.0, ANG, r"alpha_deg .* \(0, 90\)"),
+        (gj.stickybot(), gj.DirectionalAdhesion(1.0, 25.0, 0.0), 90.0, ANG, r"f_max must be > 0 N"),
+        (gj.stickybot(foot_positions=np.zeros((2, 3)) + [[0.1, 0, 0], [0, 0.1, 0]]), TABLE_I_25, 90.0, np.zeros(2),
+         r"at least 3 feet"),
+        (gj.stickybot(foot_positions=[[0.0, 0.1, -0.02], [0.0, 0.0, -0.02], [0.0, -0.1, -0.02], [0.0, -0.2, -0.02]],
+                      tail_position=None), TABLE_I_25, 90.0, ANG, r"singular contact layout"),
+        (gj.stickybot(mass=float("nan")), TABLE_I_25, 90.0, ANG, r"mass must be finite"),
+        (gj.stickybot(), gj.DirectionalAdhesion(1.0, 25.0, float("inf")), 90.0, ANG, r"f_max must be finite"),
+        (gj.stickybot(), TABLE_I_25, float("nan"), ANG, r"incline_deg must be finite"),
+        (gj.stickybot(), TABLE_I_25, 90.0, np.array([0.0, np.nan, 0, 0]), r"foot_angles_deg must be finite"),
+        (gj.stickybot(), TABLE_I_25, 90.0, np.zeros(3), r"foot_angles_deg must have shape \(\.\.\., n_feet\)"),
+        (gj.stickybot(foot_positions=np.zeros((4, 2))), TABLE_I_25, 90.0, ANG, r"foot_positions must have shape"),
+        (gj.stickybot(tail_position=[0.0, -0.4]), TABLE_I_25, 90.0, ANG, r"tail_position must have shape \(3,\)"),
+        (gj.stickybot(), TABLE_I_25, np.zeros(3), np.zeros((2, 4)), r"does not broadcast"),
+    ],
+)
+def test_bad_input_raises_named_error(solve, robot, adhesion, incline, angles, match):
+    with pytest.raises(ValueError, match=match):
+        solve(robot, adhesion, incline, angles)
+
+
+def test_polyhedral_limit_rows_are_checked():
+    bad = gj.PolyhedralLimit(np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0, 0, 1.0]]), np.zeros(3))
+    with pytest.raises(ValueError, match="no zero row"):
+        gj.margin(gj.stickybot(), bad, 90.0, ANG)
+    with pytest.raises(ValueError, match=r"shapes \(k, 3\) and \(k,\)"):
+        gj.margin(gj.stickybot(), gj.PolyhedralLimit(np.eye(3), np.zeros(2)), 90.0, ANG)
+
+
+def test_fore_aft_layout_singularity_is_mode_specific():
+    # Feet on the body's centre line with an off-line tail: lateral foot forces
+    # balance a yaw moment, but with f_x fixed to 0 the yaw moment sum x f_y is
+    # identically zero, so fore-aft-only actuation is singular.
+    rb = gj.Robot([[0.0, 0.14, -0.02], [0.0, 0.0, -0.02], [0.0, -0.14, -0.02]], 0.45, [0.05, -0.4, -0.02])
+    assert np.isfinite(gj.lp_margin(rb, TABLE_I_25, 90.0, np.zeros(3)))
+    with pytest.raises(ValueError, match=r"singular contact layout.*fore-aft-only"):
+        gj.margin(rb, TABLE_I_25, 90.0, np.zeros(3), lateral_internal=False)
+
+
+def test_settings_are_validated():
+    with pytest.raises(ValueError, match="t0 <= t_final"):
+        gj.BarrierSettings(t0=10.0, t_final=1.0)
+    with pytest.raises(ValueError, match="newton_steps must be >= 1"):
+        gj.BarrierSettings(newton_steps=0)
+
+
+def test_wrong_types_are_named():
+    with pytest.raises(TypeError, match="gecko_jax.Robot"):
+        gj.margin("robot", TABLE_I_25, 90.0, ANG)
+    with pytest.raises(TypeError, match="rows\\(\\) method"):
+        gj.margin(gj.stickybot(), (1.0, 25.0, 3.0), 90.0, ANG)
