@@ -351,8 +351,8 @@ def _resolve_dtype(dtype, *arrays):
     return jnp.dtype(dt)
 
 
-@functools.partial(jax.jit, static_argnames=("lateral_internal", "settings", "dtype"))
-def _solve_batch(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype):
+def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype):
+    """The batch solve behind :func:`solve_margin`, without input checks (callers validate)."""
     cast = lambda x: None if x is None else jnp.asarray(x, dtype)
     fp, tp, mass = cast(robot.foot_positions), cast(robot.tail_position), cast(robot.mass)
     A, p = cast(A), cast(p)
@@ -394,6 +394,9 @@ def _solve_batch(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, se
         iterations=settings.iterations,
         converged=rs(converged),
     )
+
+
+_solve_batch = jax.jit(solve_batch_unchecked, static_argnames=("lateral_internal", "settings", "dtype"))
 
 
 def solve_margin(

@@ -1,0 +1,4 @@
+defaults:
+  - stickybot
+  - _self_
+tail_position: null

@@ -1,0 +1,84 @@
+"""Figures: the paper's Figs. 8-10 from sweep results, and a multirun comparison.
+
+The only module that imports matplotlib (with the non-interactive Agg backend).
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["plot_orientation_map", "plot_fig10", "plot_comparison"]
+
+
+def plot_orientation_map(result, path, *, title, paper_value=None, band=2e-3):
+    """Heat map of margin (N) over front x rear foot angles, optimal band outlined.
+
+    ``result``: dict with ``front_deg (F,)``, ``rear_deg (R,)``, ``margin (F, R)``.
+    ``band``: points within this many N of the maximum are outlined as the
+    optimal plateau/band.
+    """
+    f, r, m = result["front_deg"], result["rear_deg"], result["margin"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    vmax = float(np.max(m))
+    lo = min(float(np.min(m)), -vmax)
+    norm = matplotlib.colors.TwoSlopeNorm(vmin=lo, vcenter=0.0, vmax=vmax)
+    mesh = ax.pcolormesh(r, f, m, shading="nearest", cmap="RdYlGn", norm=norm)
+    cb = fig.colorbar(mesh, ax=ax)
+    cb.set_label("stability margin (N)")
+    ax.contour(r, f, m, levels=[0.0], colors="k", linewidths=0.8, linestyles="--")
+    ax.contour(r, f, m, levels=[vmax - band], colors="navy", linewidths=1.6)
+    i = np.unravel_index(np.argmax(m), m.shape)
+    ax.plot(r[i[1]], f[i[0]], marker="*", color="navy", ms=12, ls="none",
+            label=f"max {vmax:.3f} N at front {f[i[0]]:.0f}, rear {r[i[1]]:.0f} deg")
+    ax.plot([], [], color="navy", lw=1.6, label=f"optimal band (within {band * 1e3:.0f} mN)")
+    ax.plot([], [], color="k", lw=0.8, ls="--", label="zero margin")
+    if paper_value is not None:
+        ax.plot([], [], ls="none", label=f"paper: ~{paper_value} N")
+    ax.set_xlabel(r"rear foot angle $\phi_3 = -\phi_4$ (deg)")
+    ax.set_ylabel(r"front foot angle $\phi_2 = -\phi_1$ (deg)")
+    ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_fig10(cols, path, *, title="Fig. 10: margin vs incline (fore-aft internal forces only)"):
+    """Margin (N) vs incline for aligned/reversed rear feet, with and without the tail."""
+    inc = cols["incline_deg"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    ax.plot(inc, cols["aligned"], color="C0", label="rear aligned (tail)")
+    ax.plot(inc, cols["reversed"], color="C3", label="rear reversed (tail)")
+    ax.plot(inc, cols["aligned_no_tail"], color="C0", ls="--", label="rear aligned (no tail)")
+    ax.plot(inc, cols["reversed_no_tail"], color="C3", ls="--", label="rear reversed (no tail)")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.axvline(90.0, color="0.6", lw=0.8, ls=":")
+    ax.axvline(110.0, color="0.6", lw=0.8, ls=":")
+    ax.annotate("paper: clings at 110 deg\nwith rear reversed", xy=(110, 0), xytext=(115, 0.45),
+                fontsize=8, arrowprops=dict(arrowstyle="->", lw=0.8))
+    ax.set_xlabel(r"incline $\theta$ (deg): 0 floor, 90 wall, 180 ceiling")
+    ax.set_ylabel("stability margin (N)")
+    ax.set_xlim(inc[0], inc[-1])
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_comparison(runs, path, *, column="aligned", title=None):
+    """Overlay one Fig. 10 column from several runs. ``runs``: list of (label, cols)."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    for label, cols in runs:
+        ax.plot(cols["incline_deg"], cols[column], label=label)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel(r"incline $\theta$ (deg)")
+    ax.set_ylabel("stability margin (N)")
+    ax.set_title(title or f"multirun comparison: {column}")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

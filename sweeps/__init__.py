@@ -1,0 +1,1 @@
+"""Hydra entry points for gecko_jax sweeps (``gecko-sweep``, ``gecko-reproduce``, ``gecko-compare``)."""

@@ -1,0 +1,180 @@
+"""Structured configs: the schema every composed config is merged into and validated against.
+
+A wrong type fails in OmegaConf's merge (its message names the full key); an
+out-of-range value fails in ``__post_init__`` with a message naming the key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+
+class ConfigError(ValueError):
+    pass
+
+
+@dataclass
+class RobotConfig:
+    foot_positions: List[List[float]] = field(default_factory=lambda: [
+        [0.08, 0.14, -0.02], [-0.08, 0.14, -0.02], [-0.08, -0.14, -0.02], [0.08, -0.14, -0.02]])
+    mass: float = 0.45
+    tail_position: Optional[List[float]] = field(default_factory=lambda: [0.0, -0.47, -0.02])
+
+    def __post_init__(self):
+        fp = np.asarray(self.foot_positions, dtype=float)
+        if fp.ndim != 2 or fp.shape[1] != 3 or fp.shape[0] < 3:
+            raise ConfigError(f"robot.foot_positions must be a list of >= 3 [x, y, z] in m; got shape {fp.shape}")
+        if not np.isfinite(self.mass) or self.mass <= 0:
+            raise ConfigError(f"robot.mass must be > 0 kg; got {self.mass}")
+        if self.tail_position is not None and len(self.tail_position) != 3:
+            raise ConfigError(f"robot.tail_position must be [x, y, z] in m or null; got {self.tail_position}")
+
+
+@dataclass
+class AdhesionConfig:
+    mu: float = 1.0
+    alpha_deg: float = 25.0
+    f_max: float = 3.0
+
+    def __post_init__(self):
+        if not self.mu > 0:
+            raise ConfigError(f"adhesion.mu must be > 0; got {self.mu}")
+        if not 0 < self.alpha_deg < 90:
+            raise ConfigError(f"adhesion.alpha_deg must lie in (0, 90) degrees; got {self.alpha_deg}")
+        if not self.f_max > 0:
+            raise ConfigError(f"adhesion.f_max must be > 0 N; got {self.f_max}")
+
+
+@dataclass
+class SolverConfig:
+    dtype: str = "float64"
+    t0: float = 3.0
+    t_final: Optional[float] = None  # None: the dtype's default (2e4 float64, 5e3 float32)
+    stages: int = 5
+    newton_steps: int = 6
+    polish_steps: int = 3
+    chunk_size: int = 4096
+    devices: Optional[int] = None  # None: all jax.devices()
+    progress: bool = True
+
+    def __post_init__(self):
+        if self.dtype not in ("float64", "float32"):
+            raise ConfigError(f"solver.dtype must be 'float64' or 'float32'; got {self.dtype!r}")
+        if self.chunk_size < 1:
+            raise ConfigError(f"solver.chunk_size must be >= 1; got {self.chunk_size}")
+        if self.t_final is not None and not self.t_final >= self.t0 > 0:
+            raise ConfigError(f"solver.t_final must be >= solver.t0 > 0; got t0={self.t0}, t_final={self.t_final}")
+        for k in ("stages", "newton_steps"):
+            if getattr(self, k) < 1:
+                raise ConfigError(f"solver.{k} must be >= 1; got {getattr(self, k)}")
+
+
+@dataclass
+class GridConfig:
+    start: float = 0.0
+    stop: float = 90.0
+    step: float = 1.0
+
+    def check(self, key: str):
+        if not self.step > 0:
+            raise ConfigError(f"{key}.step must be > 0 deg; got {self.step}")
+        if not self.stop >= self.start:
+            raise ConfigError(f"{key} is an empty grid: stop {self.stop} < start {self.start}")
+
+    def astuple(self):
+        return (self.start, self.stop, self.step)
+
+
+@dataclass
+class DesignConfig:
+    """Design-study settings (gecko_jax.design); used by experiments of kind 'design'."""
+
+    inclines_deg: List[float] = field(default_factory=lambda: [90.0, 110.0, 135.0, 180.0])
+    lateral_internal: bool = True
+    mirror_symmetric: bool = True
+    optimize_tail: bool = True
+    tail_range: List[float] = field(default_factory=lambda: [-0.50, -0.20])
+    alpha_range: List[float] = field(default_factory=lambda: [15.0, 25.0])
+    envelope: List[float] = field(default_factory=lambda: [0.10, 0.16])  # |x| <= ex, |y| <= ey, m
+    min_spacing: float = 0.05
+    temperature: float = 0.02
+    steps: int = 300
+    learning_rate: float = 0.01
+    starts: int = 4
+    angle_starts: int = 6
+
+    def check(self, key: str):
+        if len(self.inclines_deg) == 0:
+            raise ConfigError(f"{key}.inclines_deg must list at least one task incline")
+        lo, hi = self.alpha_range
+        if not 0 < lo <= hi < 90:
+            raise ConfigError(f"{key}.alpha_range must satisfy 0 < lo <= hi < 90 degrees; got {self.alpha_range}")
+        ex, ey = self.envelope
+        if not (ex > 0 and ey > 0):
+            raise ConfigError(f"{key}.envelope must be positive half-widths [x, y] in m; got {self.envelope}")
+        if self.min_spacing < 0:
+            raise ConfigError(f"{key}.min_spacing must be >= 0 m; got {self.min_spacing}")
+        if not self.temperature > 0:
+            raise ConfigError(f"{key}.temperature must be > 0 N; got {self.temperature}")
+        if not self.tail_range[0] <= self.tail_range[1]:
+            raise ConfigError(f"{key}.tail_range must be [lo, hi] with lo <= hi; got {self.tail_range}")
+        for k in ("steps", "starts", "angle_starts"):
+            if getattr(self, k) < 1:
+                raise ConfigError(f"{key}.{k} must be >= 1; got {getattr(self, k)}")
+
+
+@dataclass
+class ExperimentConfig:
+    name: str = "fig8"
+    kind: str = "orientation_map"  # orientation_map | incline_curves | design
+    incline_deg: float = 90.0
+    front: GridConfig = field(default_factory=GridConfig)
+    rear: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 1.0))
+    inclines: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 1.0))
+    front_deg: float = 0.0
+    lateral_internal: bool = True
+    check_points: int = 200
+    paper_value: Optional[float] = None
+    design: DesignConfig = field(default_factory=DesignConfig)
+
+    def __post_init__(self):
+        kinds = ("orientation_map", "incline_curves", "design")
+        if self.kind not in kinds:
+            raise ConfigError(f"experiment.kind must be one of {kinds}; got {self.kind!r}")
+        for k in ("front", "rear", "inclines"):
+            getattr(self, k).check(f"experiment.{k}")
+        if self.check_points < 0:
+            raise ConfigError(f"experiment.check_points must be >= 0; got {self.check_points}")
+        self.design.check("experiment.design")
+
+
+@dataclass
+class Config:
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    adhesion: AdhesionConfig = field(default_factory=AdhesionConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
+    out_dir: Optional[str] = None
+    seed: int = 0
+
+
+def validate(cfg: DictConfig) -> Config:
+    """Merge a composed config into the schema and run every range check."""
+    user = OmegaConf.to_container(cfg, resolve=True)
+    user.pop("hydra", None)
+    merged = OmegaConf.merge(OmegaConf.structured(Config), user)
+    return OmegaConf.to_object(merged)
+
+
+def register() -> None:
+    """Store the schema as ``base_config``; ``configs/config.yaml`` lists it first in its defaults."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="base_config", node=Config)
+
+
+register()

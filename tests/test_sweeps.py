@@ -1,0 +1,135 @@
+"""Sweeps: configs compose and validate, outputs have documented names/shapes, paper claims, sharding."""
+
+import csv
+import glob
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+import gecko_jax as gj
+from gecko_jax import sweeps
+from problems import TABLE_I_25
+from sweeps.run import FIG10_COLUMNS, run_experiment
+from sweeps.schema import validate
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIGS = os.path.join(ROOT, "configs")
+EXPERIMENTS = sorted(os.path.basename(p)[:-5] for p in glob.glob(os.path.join(CONFIGS, "experiment", "*.yaml")))
+SMALL = ["solver.progress=false", "experiment.check_points=8"]
+
+
+def _cfg(overrides):
+    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
+        return validate(compose(config_name="config", overrides=overrides))
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_experiment_composes_and_validates(name):
+    cfg = _cfg([f"experiment={name}"])
+    assert cfg.experiment.name == name
+
+
+@pytest.mark.parametrize("group, option", [("adhesion", "table1_a15"), ("robot", "stickybot_no_tail"),
+                                           ("solver", "fast"), ("solver", "float32")])
+def test_every_group_option_composes(group, option):
+    cfg = _cfg([f"{group}={option}"])
+    assert cfg is not None
+
+
+@pytest.mark.parametrize(
+    "override, match",
+    [
+        ("robot.mass=-1", r"robot\.mass must be > 0"),
+        ("adhesion.alpha_deg=95", r"adhesion\.alpha_deg must lie in \(0, 90\)"),
+        ("adhesion.mu=0", r"adhesion\.mu must be > 0"),
+        ("experiment.front.stop=-5", r"experiment\.front is an empty grid"),
+        ("experiment.rear.step=0", r"experiment\.rear\.step must be > 0"),
+        ("solver.dtype=float16", r"solver\.dtype must be"),
+        ("robot.mass=heavy", r"robot\.mass"),
+    ],
+)
+def test_bad_override_names_the_key(override, match):
+    with pytest.raises(Exception, match=match):
+        _cfg(["experiment=fig8", override])
+
+
+def test_fig8_outputs_and_paper_value(tmp_path):
+    cfg = _cfg(["experiment=fig8", "experiment.front.step=10", "experiment.rear.step=10", *SMALL])
+    s = run_experiment(cfg, str(tmp_path))
+    z = np.load(tmp_path / "fig8.npz")
+    assert z["front_deg"].shape == (10,) and z["rear_deg"].shape == (19,)
+    assert z["margin"].shape == (10, 19)
+    assert (tmp_path / "fig8.png").stat().st_size > 10_000
+    # Paper: plateau ~0.51 N. Exact max on this grid (it holds front 0 / rear 90): 0.511 N.
+    assert round(s["ours_exact_at_argmax_N"], 3) == 0.511
+    assert 0 <= s["ours_exact_at_argmax_N"] - s["ours_smoothed_max_N"] <= s["gap_bound_N"]
+    assert s["max_abs_smoothed_minus_exact_N"] <= s["gap_bound_N"]
+    assert json.load(open(tmp_path / "summary.json"))["figure"] == "fig8"
+
+
+def test_fig9_paper_value(tmp_path):
+    cfg = _cfg(["experiment=fig9", "experiment.front.step=20", "experiment.rear.step=20", *SMALL])
+    s = run_experiment(cfg, str(tmp_path))
+    # Paper: ~0.1 N along the opposition band. Exact max on a 20-degree grid: 0.097 N.
+    assert round(s["ours_exact_at_argmax_N"], 3) == 0.097
+    assert np.load(tmp_path / "fig9.npz")["margin"].shape == (19, 19)
+
+
+def test_fig10_outputs_and_claims(tmp_path):
+    cfg = _cfg(["experiment=fig10", "experiment.inclines.step=5", *SMALL])
+    s = run_experiment(cfg, str(tmp_path))
+    with open(tmp_path / "fig10.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == FIG10_COLUMNS and len(rows) == 1 + 37
+    data = np.array(rows[1:], float)
+    at = lambda deg, col: data[np.argmin(np.abs(data[:, 0] - deg)), FIG10_COLUMNS.index(col)]
+    assert at(0, "reversed") > at(0, "aligned")      # level ground: reversed wins
+    assert at(90, "aligned") > at(90, "reversed")    # wall: aligned wins
+    assert at(135, "aligned") < 0                    # overhang: aligned fails
+    assert at(110, "reversed") > 0                   # 20 deg overhang: reversed clings
+    assert all(s["claims"].values())
+    assert s["max_abs_smoothed_minus_exact_N"] <= 17 / 2e4
+
+
+def test_evaluate_validates_devices():
+    with pytest.raises(ValueError, match="devices must be in"):
+        sweeps.evaluate(gj.stickybot(), TABLE_I_25, 90.0, np.zeros(4), devices=99, progress=False)
+
+
+SHARD_SCRIPT = """
+import jax, numpy as np
+jax.config.update("jax_enable_x64", True)
+import gecko_jax as gj
+from gecko_jax import sweeps
+assert len(jax.devices()) == 2, jax.devices()
+rb = gj.stickybot(); ad = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
+rng = np.random.default_rng(0)
+inc = rng.uniform(0, 180, 301); ang = rng.uniform(-180, 180, (301, 4))
+one = sweeps.evaluate(rb, ad, inc, ang, devices=1, chunk_size=64, progress=False)
+two = sweeps.evaluate(rb, ad, inc, ang, devices=2, chunk_size=64, progress=False)
+print(float(np.max(np.abs(one.margin - two.margin))), bool(np.all(one.converged == two.converged)))
+"""
+
+
+def test_two_device_sharded_sweep_equals_one_device():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    out = subprocess.run([sys.executable, "-c", SHARD_SCRIPT], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    diff, same = out.stdout.split()
+    assert float(diff) <= 1e-12 and same == "True"
+
+
+def test_gecko_sweep_cli_end_to_end(tmp_path):
+    cmd = [sys.executable, "-m", "sweeps.sweep", "experiment=fig10", "experiment.inclines.step=30",
+           f"hydra.run.dir={tmp_path}", *SMALL]
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert (tmp_path / "fig10.csv").exists() and (tmp_path / "summary.json").exists()
+    bad = subprocess.run([sys.executable, "-m", "sweeps.sweep", "robot.mass=-2", f"hydra.run.dir={tmp_path}"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert bad.returncode != 0 and "robot.mass must be > 0" in bad.stderr
