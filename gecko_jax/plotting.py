@@ -82,3 +82,41 @@ def plot_comparison(runs, path, *, column="aligned", title=None):
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=150)
     plt.close(fig)
+
+
+def plot_design(result, base_feet, base_tail, base_angles, path):
+    """Top view of the optimized and StickyBot layouts (feet, foot T directions, tail) and margin per task."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.8), constrained_layout=True,
+                                 gridspec_kw=dict(width_ratios=[1.0, 1.4]))
+    feet = np.asarray(result["foot_positions"])
+    angles = np.asarray(result["foot_angles_deg"])
+    for label, fp, tp, ang, color in (("optimized", feet, result["tail_position"], angles, "C3"),
+                                      ("StickyBot", base_feet, base_tail, base_angles, "C0")):
+        ax.scatter(fp[:, 0], fp[:, 1], color=color, s=40, label=f"{label} feet", zorder=3)
+        phi = np.deg2rad(ang[-1])  # arrows for the last (hardest) task
+        ax.quiver(fp[:, 0], fp[:, 1], -0.05 * np.sin(phi), 0.05 * np.cos(phi), color=color, angles="xy",
+                  scale_units="xy", scale=1.0, width=0.008, alpha=0.85)
+        if tp is not None:
+            tp = np.asarray(tp)
+            ax.scatter([tp[0]], [tp[1]], color=color, marker="s", s=40, label=f"{label} tail")
+    ex, ey = result["constraints"]["envelope"]
+    ax.add_patch(matplotlib.patches.Rectangle((-ex, -ey), 2 * ex, 2 * ey, fill=False, ls="--", color="0.5"))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x, lateral (m)")
+    ax.set_ylabel("y, fore-aft (m)")
+    ax.set_title(f"top view; arrows: direction T at {result['inclines_deg'][-1]:.0f} deg", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    inc = np.asarray(result["inclines_deg"])
+    bx.plot(inc, result["margin_lp"], "o-", color="C3", label=f"optimized (worst {result['worst_margin_lp']:.3f} N)")
+    bx.plot(inc, result["baseline_margin_lp"], "s-", color="C0",
+            label=f"StickyBot, best angles (worst {result['baseline_worst_margin_lp']:.3f} N)")
+    bx.plot(inc, result["random_search_margin_lp"], "^:", color="0.4",
+            label=f"random search (worst {result['random_search_worst_margin_lp']:.3f} N)")
+    bx.axhline(0, color="k", lw=0.8)
+    bx.set_xlabel("task incline (deg)")
+    bx.set_ylabel("exact margin, HiGHS (N)")
+    bx.set_title("margin per task")
+    bx.legend(fontsize=7)
+    bx.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

@@ -102,10 +102,11 @@ class DesignConfig:
     envelope: List[float] = field(default_factory=lambda: [0.10, 0.16])  # |x| <= ex, |y| <= ey, m
     min_spacing: float = 0.05
     temperature: float = 0.02
-    steps: int = 300
-    learning_rate: float = 0.01
-    starts: int = 4
+    steps: int = 100
+    learning_rate: float = 0.02
+    starts: int = 3
     angle_starts: int = 6
+    log_every: int = 5
 
     def check(self, key: str):
         if len(self.inclines_deg) == 0:
@@ -122,7 +123,7 @@ class DesignConfig:
             raise ConfigError(f"{key}.temperature must be > 0 N; got {self.temperature}")
         if not self.tail_range[0] <= self.tail_range[1]:
             raise ConfigError(f"{key}.tail_range must be [lo, hi] with lo <= hi; got {self.tail_range}")
-        for k in ("steps", "starts", "angle_starts"):
+        for k in ("steps", "starts", "angle_starts", "log_every"):
             if getattr(self, k) < 1:
                 raise ConfigError(f"{key}.{k} must be >= 1; got {getattr(self, k)}")
 

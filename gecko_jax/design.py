@@ -1,0 +1,345 @@
+"""Gradient-based design: foot positions, foot angles per task, alpha* and tail position.
+
+The objective is a smooth worst case over tasks (inclines) of the smoothed
+margin, ``softmin_T(d) = -T log sum_k exp(-d_k / T)`` (N; ``T`` the
+temperature, N), maximized with optax Adam and a projection onto the feasible
+set after every step: feet inside the body envelope, pairwise spacing at least
+``min_spacing``, alpha* and the tail's fore-aft position inside their ranges.
+
+With ``mirror=True`` the layout is left-right symmetric: the free variables
+are the right-side feet (x > 0); foot pairs are ordered as StickyBot's,
+``(right_0, mirror(right_0), mirror(right_1), right_1, ...)``, and mirrored
+feet take the negated angle (phi -> -phi), as StickyBot's pairs do.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Optional, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .contact import DirectionalAdhesion
+from .reference import lp_margin
+from .robot import Robot
+from .solver import BarrierSettings, margin
+
+__all__ = ["DesignSpace", "Design", "build", "objective", "optimize", "random_search",
+           "best_angles", "constraint_violation", "softmin"]
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignSpace:
+    """Static description of what may change and within which bounds (m, deg, N)."""
+
+    inclines_deg: tuple
+    n_feet: int = 4
+    mirror: bool = True
+    envelope: tuple = (0.10, 0.16)  # |x| <= ex, |y| <= ey
+    min_spacing: float = 0.05
+    alpha_range: tuple = (15.0, 25.0)
+    tail_range: Optional[tuple] = (-0.50, -0.20)  # None: tail fixed at tail_fixed
+    tail_fixed: Optional[tuple] = (0.0, -0.47, -0.02)
+    body_height: float = 0.02
+    mass: float = 0.45
+    mu: float = 1.0
+    f_max: float = 3.0
+    lateral_internal: bool = True
+    temperature: float = 0.02
+
+    def __post_init__(self):
+        if len(self.inclines_deg) == 0:
+            raise ValueError("inclines_deg must list at least one task incline")
+        lo, hi = self.alpha_range
+        if not 0 < lo <= hi < 90:
+            raise ValueError(f"alpha_range must satisfy 0 < lo <= hi < 90 degrees; got {self.alpha_range}")
+        if self.mirror and self.n_feet % 2:
+            raise ValueError(f"mirror=True needs an even n_feet; got {self.n_feet}")
+        if self.n_feet < 3:
+            raise ValueError(f"n_feet must be >= 3; got {self.n_feet}")
+        if not (self.envelope[0] > 0 and self.envelope[1] > 0):
+            raise ValueError(f"envelope must be positive half-widths (x, y) in m; got {self.envelope}")
+        if not self.temperature > 0:
+            raise ValueError(f"temperature must be > 0 N; got {self.temperature}")
+        if self.tail_range is not None and not self.tail_range[0] <= self.tail_range[1]:
+            raise ValueError(f"tail_range must be (lo, hi) with lo <= hi; got {self.tail_range}")
+        if _greedy_layout(self) is None:
+            raise ValueError(
+                f"envelope {self.envelope} m excludes every layout of {self.n_feet} feet with "
+                f"min_spacing {self.min_spacing} m{' (mirror symmetric)' if self.mirror else ''}"
+            )
+
+    @property
+    def n_free(self) -> int:
+        return self.n_feet // 2 if self.mirror else self.n_feet
+
+    @property
+    def n_tasks(self) -> int:
+        return len(self.inclines_deg)
+
+
+@dataclasses.dataclass(frozen=True)
+class Design:
+    """Free decision variables. ``xy (n_free, 2)`` m, ``angles (tasks, n_free)`` deg, ``alpha`` deg, ``tail_y`` m."""
+
+    xy: jax.Array
+    angles: jax.Array
+    alpha: jax.Array
+    tail_y: jax.Array
+
+
+jax.tree_util.register_dataclass(Design, data_fields=["xy", "angles", "alpha", "tail_y"], meta_fields=[])
+
+
+def _greedy_layout(space: DesignSpace):
+    """Some feasible free layout, or None: greedy placement on a fine grid."""
+    ex, ey = space.envelope
+    xmin = space.min_spacing / 2 if space.mirror else -ex
+    if xmin > ex:
+        return None
+    xs = np.linspace(ex, xmin, 41)
+    ys = np.linspace(ey, -ey, 81)
+    pts = []
+    for y in ys:
+        for x in xs:
+            p = np.array([x, y])
+            if all(np.linalg.norm(p - q) >= space.min_spacing for q in pts):
+                pts.append(p)
+                if len(pts) == space.n_free:
+                    return np.array(pts)
+    return None
+
+
+def full_feet(space: DesignSpace, xy):
+    """``(n_feet, 3)`` foot positions in the body frame from the free ``xy``."""
+    z = -space.body_height
+    if space.mirror:
+        rows = []
+        for i in range(space.n_free):
+            r = xy[i]
+            m = r * jnp.array([-1.0, 1.0])
+            rows.extend([r, m] if i % 2 == 0 else [m, r])
+        xy_all = jnp.stack(rows)
+    else:
+        xy_all = xy
+    return jnp.concatenate([xy_all, jnp.full((space.n_feet, 1), z, xy_all.dtype)], 1)
+
+
+def full_angles(space: DesignSpace, angles):
+    """``(tasks, n_feet)`` foot angles (deg) from the free angles."""
+    if not space.mirror:
+        return angles
+    cols = []
+    for i in range(space.n_free):
+        a = angles[:, i]
+        cols.extend([a, -a] if i % 2 == 0 else [-a, a])
+    return jnp.stack(cols, 1)
+
+
+def build(space: DesignSpace, design: Design):
+    """``(robot, adhesion, foot_angles_deg (tasks, n_feet))`` of a design."""
+    feet = full_feet(space, design.xy)
+    if space.tail_range is None:
+        tail = None if space.tail_fixed is None else jnp.asarray(space.tail_fixed, feet.dtype)
+    else:
+        tail = jnp.stack([jnp.zeros_like(design.tail_y), design.tail_y, jnp.asarray(-space.body_height, feet.dtype)])
+    robot = Robot(feet, jnp.asarray(space.mass, feet.dtype), tail)
+    adh = DirectionalAdhesion(jnp.asarray(space.mu, feet.dtype), design.alpha, jnp.asarray(space.f_max, feet.dtype))
+    return robot, adh, full_angles(space, design.angles)
+
+
+def softmin(values, temperature):
+    """Smooth minimum ``-T log sum exp(-v / T)`` (<= min v; within T log(k) of it)."""
+    return -temperature * jax.nn.logsumexp(-values / temperature)
+
+
+def task_margins(space: DesignSpace, design: Design, settings: Optional[BarrierSettings] = None):
+    robot, adh, ang = build(space, design)
+    inc = jnp.asarray(space.inclines_deg, ang.dtype)
+    return margin(robot, adh, inc, ang, lateral_internal=space.lateral_internal, settings=settings)
+
+
+def objective(space: DesignSpace, design: Design, settings: Optional[BarrierSettings] = None):
+    """Smooth worst-case smoothed margin over the tasks, N."""
+    return softmin(task_margins(space, design, settings), space.temperature)
+
+
+def exact_margins(space: DesignSpace, design: Design) -> np.ndarray:
+    """Exact HiGHS margins per task, N."""
+    robot, adh, ang = build(space, design)
+    robot = Robot(np.asarray(robot.foot_positions), float(robot.mass),
+                  None if robot.tail_position is None else np.asarray(robot.tail_position))
+    adh = DirectionalAdhesion(float(adh.mu), float(adh.alpha_deg), float(adh.f_max))
+    return lp_margin(robot, adh, np.asarray(space.inclines_deg), np.asarray(ang), lateral_internal=space.lateral_internal)
+
+
+def project(space: DesignSpace, design: Design, sweeps: int = 20) -> Design:
+    """Map a design onto the feasible set (box, spacing, ranges); pure and jittable.
+
+    Spacing is restored by pushing violating pairs apart symmetrically along
+    their joining line, alternated with the box projection; the result is
+    checked by :func:`constraint_violation`.
+    """
+    ex, ey = space.envelope
+    lo_x = space.min_spacing / 2 if space.mirror else -ex
+    box = lambda p: jnp.stack([jnp.clip(p[:, 0], lo_x, ex), jnp.clip(p[:, 1], -ey, ey)], 1)
+    xy = box(design.xy)
+    n = xy.shape[0]
+    s = space.min_spacing
+    for _ in range(sweeps):
+        for i in range(n):
+            for j in range(i + 1, n):
+                d = xy[i] - xy[j]
+                dist = jnp.sqrt(jnp.sum(d * d) + 1e-18)
+                push = jnp.maximum(s * 1.0001 - dist, 0.0) / 2
+                # Coincident feet have no joining line: separate them fore-aft.
+                u = jnp.where(dist > 1e-8, d / dist, jnp.array([0.0, 1.0], d.dtype))
+                xy = xy.at[i].add(push * u).at[j].add(-push * u)
+        xy = box(xy)
+    alpha = jnp.clip(design.alpha, *space.alpha_range)
+    tail_y = design.tail_y if space.tail_range is None else jnp.clip(design.tail_y, *space.tail_range)
+    return Design(xy, design.angles, alpha, tail_y)
+
+
+def constraint_violation(space: DesignSpace, design: Design) -> float:
+    """Largest violation (m or deg) of any design constraint; <= 0 means feasible."""
+    feet = np.asarray(full_feet(space, jnp.asarray(design.xy)))
+    ex, ey = space.envelope
+    v = [np.max(np.abs(feet[:, 0])) - ex, np.max(np.abs(feet[:, 1])) - ey]
+    for i in range(len(feet)):
+        for j in range(i + 1, len(feet)):
+            v.append(space.min_spacing - np.linalg.norm(feet[i, :2] - feet[j, :2]) - 1e-9)
+    a = float(design.alpha)
+    v += [space.alpha_range[0] - a, a - space.alpha_range[1]]
+    if space.tail_range is not None:
+        t = float(design.tail_y)
+        v += [space.tail_range[0] - t, t - space.tail_range[1]]
+    return float(max(v))
+
+
+def random_design(space: DesignSpace, rng) -> Design:
+    ex, ey = space.envelope
+    lo_x = space.min_spacing / 2 if space.mirror else -ex
+    for _ in range(10_000):
+        xy = np.stack([rng.uniform(lo_x, ex, space.n_free), rng.uniform(-ey, ey, space.n_free)], 1)
+        d = np.linalg.norm(xy[:, None] - xy[None], axis=-1) + np.eye(space.n_free) * 1e9
+        if d.min() >= space.min_spacing:
+            break
+    else:  # pragma: no cover - the greedy check in DesignSpace found a layout
+        xy = _greedy_layout(space)
+    angles = rng.uniform(-180.0, 180.0, (space.n_tasks, space.n_free))
+    alpha = rng.uniform(*space.alpha_range)
+    tail = 0.0 if space.tail_range is None else rng.uniform(*space.tail_range)
+    return Design(jnp.asarray(xy), jnp.asarray(angles), jnp.asarray(alpha), jnp.asarray(tail))
+
+
+def optimize(space: DesignSpace, start: Design, *, steps=300, learning_rate=0.01, log_every=1,
+             settings: Optional[BarrierSettings] = None, fixed_geometry=False):
+    """Adam ascent of :func:`objective` with projection after each step.
+
+    Angles are scaled by 100 inside the optimizer so that one learning rate
+    moves positions (m) and angles (deg) comparably. ``fixed_geometry``
+    optimizes the angles only (the baseline's best angles per task).
+
+    Returns ``(best_design, log)``; ``log`` has per logged step the
+    objective (N), the exact worst-case margin (N) and the margin evaluations so far.
+    """
+    import optax
+
+    scale = Design(jnp.ones_like(start.xy), jnp.full_like(start.angles, 100.0), jnp.asarray(100.0), jnp.asarray(1.0))
+    to_z = lambda d: jax.tree_util.tree_map(lambda a, s: a / s, d, scale)
+    from_z = lambda z: jax.tree_util.tree_map(lambda a, s: a * s, z, scale)
+    opt = optax.adam(learning_rate)
+    mask = Design(0.0 if fixed_geometry else 1.0, 1.0, 0.0 if fixed_geometry else 1.0,
+                  0.0 if fixed_geometry else 1.0)
+
+    @jax.jit
+    def step(z, state):
+        val, g = jax.value_and_grad(lambda zz: -objective(space, from_z(zz), settings))(z)
+        g = jax.tree_util.tree_map(lambda a, m: a * m, g, mask)
+        upd, state = opt.update(g, state, z)
+        z = optax.apply_updates(z, upd)
+        z = to_z(project(space, from_z(z)))
+        return z, state, -val
+
+    z = to_z(project(space, start))
+    state = opt.init(z)
+    log = []
+    best, best_exact = from_z(z), -np.inf
+    for k in range(steps + 1):
+        if k % log_every == 0 or k == steps:
+            d = from_z(z)
+            exact = exact_margins(space, d)
+            obj = float(objective(space, d, settings))
+            log.append(dict(step=k, objective=obj, exact_worst=float(np.min(exact)), evaluations=k * space.n_tasks))
+            if np.min(exact) > best_exact:
+                best, best_exact = d, float(np.min(exact))
+        if k < steps:
+            z, state, _ = step(z, state)
+    return best, log
+
+
+def grid_angles(space: DesignSpace, design: Design, grid_step=15.0):
+    """Best mirrored (front, rear) angle pair per task on a grid, for a fixed geometry.
+
+    Needs ``space.mirror`` with 4 feet. Returns ``(angles (tasks, 2), margins (tasks,), evaluations)``.
+    """
+    if not (space.mirror and space.n_feet == 4):
+        raise ValueError("grid_angles needs a mirror-symmetric 4-foot design space")
+    robot, adh, _ = build(space, design)
+    grid = np.arange(-180.0, 180.0, grid_step)
+    F, R = np.meshgrid(grid, grid, indexing="ij")
+    pair = np.stack([F.ravel(), R.ravel()], 1)
+    full = np.asarray(full_angles(space, jnp.asarray(pair)))
+    inc = np.repeat(np.asarray(space.inclines_deg, float), len(pair))
+    m = np.asarray(margin(robot, adh, inc, np.tile(full, (space.n_tasks, 1)),
+                          lateral_internal=space.lateral_internal)).reshape(space.n_tasks, len(pair))
+    k = np.argmax(m, axis=1)
+    return pair[k], m[np.arange(space.n_tasks), k], m.size
+
+
+def best_angles(space: DesignSpace, design: Design, *, starts=6, steps=150, learning_rate=0.02, grid_step=5.0, seed=0):
+    """Best angles per task for a fixed geometry: gradient from several starts, checked on a grid.
+
+    Returns ``(design with best angles, info)``; ``info`` holds per task the
+    gradient optimum and the ``grid_step`` grid optimum (smoothed margins, N).
+    """
+    rng = np.random.default_rng(seed)
+    robot, adh, _ = build(space, design)
+    grads = []
+    for _ in range(starts):
+        d0 = dataclasses.replace(design, angles=jnp.asarray(rng.uniform(-180, 180, design.angles.shape)))
+        d, _ = optimize(space, d0, steps=steps, learning_rate=learning_rate, log_every=steps, fixed_geometry=True)
+        grads.append(np.asarray(task_margins(space, d)))
+        grads[-1] = (np.asarray(d.angles), grads[-1])
+    g_ang = np.stack([a for a, _ in grads])  # (starts, tasks, 2)
+    g_m = np.stack([m for _, m in grads])    # (starts, tasks)
+    grid_ang, grid_m, _ = grid_angles(space, design, grid_step)
+    best = np.zeros(design.angles.shape)
+    info = []
+    for t, inc in enumerate(space.inclines_deg):
+        s = int(np.argmax(g_m[:, t]))
+        use_grad = g_m[s, t] >= grid_m[t]
+        best[t] = g_ang[s, t] if use_grad else grid_ang[t]
+        info.append(dict(incline_deg=float(inc), gradient_best=float(g_m[s, t]), grid_best=float(grid_m[t]),
+                         grid_step_deg=grid_step, chosen="gradient" if use_grad else "grid"))
+    return dataclasses.replace(design, angles=jnp.asarray(best)), info
+
+
+def random_search(space: DesignSpace, evaluations: int, *, seed=0, batch=256,
+                  settings: Optional[BarrierSettings] = None):
+    """Best of random feasible designs using ``evaluations`` margin evaluations (one per task per design)."""
+    rng = np.random.default_rng(seed)
+    n_designs = max(1, evaluations // space.n_tasks)
+    designs = [random_design(space, rng) for _ in range(n_designs)]
+    stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *designs)
+    f = jax.jit(jax.vmap(lambda d: objective(space, d, settings)))
+    vals = []
+    for i in range(0, n_designs, batch):
+        chunk = jax.tree_util.tree_map(lambda a: a[i : i + batch], stacked)
+        vals.append(np.asarray(f(chunk)))
+    vals = np.concatenate(vals)
+    best = designs[int(np.argmax(vals))]
+    return best, dict(designs=n_designs, evaluations=n_designs * space.n_tasks, best_objective=float(vals.max()))

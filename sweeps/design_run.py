@@ -1,0 +1,92 @@
+"""Design studies (experiment kind 'design'): optimized layout vs StickyBot vs random search."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+
+import jax.numpy as jnp
+import numpy as np
+
+from .schema import Config
+
+
+def space_from(cfg: Config):
+    from gecko_jax import design as D
+
+    dc = cfg.experiment.design
+    return D.DesignSpace(
+        inclines_deg=tuple(float(x) for x in dc.inclines_deg), n_feet=len(cfg.robot.foot_positions),
+        mirror=dc.mirror_symmetric, envelope=tuple(dc.envelope), min_spacing=dc.min_spacing,
+        alpha_range=tuple(dc.alpha_range), tail_range=tuple(dc.tail_range) if dc.optimize_tail else None,
+        tail_fixed=None if cfg.robot.tail_position is None else tuple(cfg.robot.tail_position),
+        body_height=-float(cfg.robot.foot_positions[0][2]), mass=cfg.robot.mass, mu=cfg.adhesion.mu,
+        f_max=cfg.adhesion.f_max, lateral_internal=dc.lateral_internal, temperature=dc.temperature,
+    )
+
+
+def run_design(cfg: Config, out_dirs):
+    from gecko_jax import design as D
+    from gecko_jax import plotting
+
+    dc = cfg.experiment.design
+    space = space_from(cfg)
+    rng = np.random.default_rng(cfg.seed)
+    # Gradient optimizer: several random feasible starts, angles initialized on a 15 deg grid.
+    evaluations, runs = 0, []
+    for s in range(dc.starts):
+        start = D.random_design(space, rng)
+        ang, _, n_init = D.grid_angles(space, start, 15.0)
+        start = dataclasses.replace(start, angles=jnp.asarray(ang))
+        best, log = D.optimize(space, start, steps=dc.steps, learning_rate=dc.learning_rate, log_every=dc.log_every)
+        evaluations += n_init + dc.steps * space.n_tasks
+        runs.append((float(np.min(D.exact_margins(space, best))), best, log, s))
+    runs.sort(key=lambda r: -r[0])
+    exact_best, best, log, start_id = runs[0]
+    robot, adh, angles = D.build(space, best)
+    opt_lp = D.exact_margins(space, best)
+    opt_smooth = np.asarray(D.task_margins(space, best))
+    # Baseline 1: StickyBot's Table I geometry with its best angles per task.
+    fp = np.asarray(cfg.robot.foot_positions)
+    sb = D.Design(jnp.asarray(fp[[0, 3], :2]), jnp.zeros((space.n_tasks, 2)),
+                  jnp.asarray(float(cfg.adhesion.alpha_deg)), jnp.asarray(float(cfg.robot.tail_position[1])))
+    sb_space = dataclasses.replace(space, alpha_range=(cfg.adhesion.alpha_deg,) * 2)
+    sb_best, sb_info = D.best_angles(sb_space, sb, starts=dc.angle_starts, steps=dc.steps // 2,
+                                     learning_rate=dc.learning_rate, seed=cfg.seed)
+    sb_lp = D.exact_margins(sb_space, sb_best)
+    # Baseline 2: random search with the same number of margin evaluations.
+    rs_best, rs_info = D.random_search(space, evaluations, seed=cfg.seed + 1)
+    rs_lp = D.exact_margins(space, rs_best)
+    result = dict(
+        name=cfg.experiment.name,
+        foot_positions=np.asarray(robot.foot_positions).tolist(),
+        tail_position=None if robot.tail_position is None else np.asarray(robot.tail_position).tolist(),
+        mass=float(robot.mass), mu=float(adh.mu), alpha_deg=float(adh.alpha_deg), f_max=float(adh.f_max),
+        inclines_deg=list(space.inclines_deg), lateral_internal=space.lateral_internal,
+        foot_angles_deg=np.asarray(angles).tolist(),
+        margin_smoothed=opt_smooth.tolist(), margin_lp=opt_lp.tolist(),
+        worst_margin_lp=float(opt_lp.min()),
+        baseline_margin_lp=sb_lp.tolist(), baseline_worst_margin_lp=float(sb_lp.min()),
+        baseline_foot_angles_deg=np.asarray(D.full_angles(sb_space, sb_best.angles)).tolist(),
+        baseline_angle_search=sb_info,
+        random_search_margin_lp=rs_lp.tolist(), random_search_worst_margin_lp=float(rs_lp.min()),
+        random_search=rs_info, gradient_evaluations=evaluations,
+        ratio_vs_stickybot=float(opt_lp.min() / sb_lp.min()) if sb_lp.min() > 0 else None,
+        constraint_violation=D.constraint_violation(space, best),
+        starts=[dict(start=s, exact_worst=e) for e, _, _, s in runs], best_start=start_id, log=log,
+        constraints=dict(envelope=list(space.envelope), min_spacing=space.min_spacing,
+                         alpha_range=list(space.alpha_range), tail_range=space.tail_range, mirror=space.mirror),
+    )
+    sb_robot, _, _ = D.build(sb_space, sb_best)
+    for d in out_dirs:
+        with open(os.path.join(d, f"design_{cfg.experiment.name.removeprefix('design_')}.json"), "w") as fh:
+            json.dump(result, fh, indent=2)
+        plotting.plot_design(result, np.asarray(sb_robot.foot_positions),
+                             np.asarray(sb_robot.tail_position), np.asarray(result["baseline_foot_angles_deg"]),
+                             os.path.join(d, f"design_{cfg.experiment.name.removeprefix('design_')}.png"))
+    return dict(figure=cfg.experiment.name, worst_margin_lp=result["worst_margin_lp"],
+                baseline_worst_margin_lp=result["baseline_worst_margin_lp"],
+                random_search_worst_margin_lp=result["random_search_worst_margin_lp"],
+                ratio_vs_stickybot=result["ratio_vs_stickybot"], gradient_evaluations=evaluations,
+                constraint_violation=result["constraint_violation"])

@@ -1,0 +1,131 @@
+"""Design studies: objective gradient vs finite differences, feasibility, improvement, config errors."""
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from gecko_jax import design as D
+
+SPACE = D.DesignSpace(inclines_deg=(90.0, 150.0))
+
+
+def test_objective_gradient_matches_central_differences():
+    d = D.Design(jnp.array([[0.07, 0.12], [0.09, -0.13]]), jnp.array([[10.0, 170.0], [-20.0, 160.0]]),
+                 jnp.asarray(20.0), jnp.asarray(-0.4))
+    g = jax.grad(lambda x: D.objective(SPACE, x))(d)
+    f = lambda x: float(D.objective(SPACE, x))
+    # Central differences, steps 1e-6 m / 1e-5 deg: the barrier optimum is solved
+    # to a Newton decrement ~1e-11, so truncation O(h^2) dominates; 1e-5 relative suffices.
+    for name, h in (("xy", 1e-6), ("angles", 1e-5), ("alpha", 1e-5), ("tail_y", 1e-6)):
+        x = np.asarray(getattr(d, name), float)
+        fd = np.zeros_like(x)
+        for idx in np.ndindex(x.shape):
+            e = np.zeros_like(x)
+            e[idx] = h
+            fd[idx] = (f(dataclasses.replace(d, **{name: jnp.asarray(x + e)}))
+                       - f(dataclasses.replace(d, **{name: jnp.asarray(x - e)}))) / (2 * h)
+        np.testing.assert_allclose(np.asarray(getattr(g, name)), fd, rtol=1e-5, atol=1e-7, err_msg=name)
+        assert np.abs(fd).max() > 1e-5, name
+
+
+def test_softmin_bounds():
+    v = jnp.array([0.3, 0.1, 0.5])
+    s = float(D.softmin(v, 0.02))
+    assert 0.1 - 0.02 * np.log(3) <= s <= 0.1
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-0.3, 0.3), min_size=4, max_size=4), st.floats(0.0, 60.0), st.floats(-1.0, 0.0))
+def test_projection_is_feasible(xy, alpha, tail):
+    d = D.Design(jnp.asarray(np.reshape(xy, (2, 2))), jnp.zeros((2, 2)), jnp.asarray(alpha), jnp.asarray(tail))
+    assert D.constraint_violation(SPACE, D.project(SPACE, d)) <= 0
+
+
+def test_small_study_end_to_end_improves_exact_worst_case():
+    rng = np.random.default_rng(4)
+    start = D.random_design(SPACE, rng)
+    best, log = D.optimize(SPACE, start, steps=15, learning_rate=0.02, log_every=5)
+    assert D.constraint_violation(SPACE, best) <= 0
+    assert log[0]["step"] == 0 and log[-1]["step"] == 15
+    exact_start = np.min(D.exact_margins(SPACE, D.project(SPACE, start)))
+    exact_best = np.min(D.exact_margins(SPACE, best))
+    assert exact_best > exact_start + 1e-3, (exact_start, exact_best)
+    # The log's exact values are the HiGHS margins of the logged designs.
+    assert log[0]["exact_worst"] == pytest.approx(exact_start, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(inclines_deg=()), "at least one task"),
+        (dict(inclines_deg=(90.0,), envelope=(0.02, 0.02), min_spacing=0.05), "excludes every layout"),
+        (dict(inclines_deg=(90.0,), alpha_range=(10.0, 95.0)), r"alpha_range must satisfy 0 < lo <= hi < 90"),
+        (dict(inclines_deg=(90.0,), alpha_range=(0.0, 20.0)), r"alpha_range must satisfy"),
+        (dict(inclines_deg=(90.0,), temperature=0.0), "temperature must be > 0"),
+    ],
+)
+def test_bad_design_space_raises(kw, match):
+    with pytest.raises(ValueError, match=match):
+        D.DesignSpace(**kw)
+
+
+def test_design_experiment_writes_documented_outputs(tmp_path):
+    from hydra import compose, initialize_config_dir
+
+    from sweeps.run import run_experiment
+    from sweeps.schema import validate
+    from test_sweeps import CONFIGS
+
+    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
+        cfg = validate(compose(config_name="config", overrides=[
+            "experiment=design_overhang", "experiment.design.inclines_deg=[90.0,180.0]",
+            "experiment.design.steps=6", "experiment.design.starts=1", "experiment.design.angle_starts=1",
+            "experiment.design.log_every=3", "solver.progress=false"]))
+    s = run_experiment(cfg, str(tmp_path))
+    r = json.load(open(tmp_path / "design_overhang.json"))
+    assert np.asarray(r["foot_positions"]).shape == (4, 3)
+    assert np.asarray(r["foot_angles_deg"]).shape == (2, 4)
+    for k in ("tail_position", "mass", "mu", "alpha_deg", "f_max", "inclines_deg", "margin_smoothed",
+              "margin_lp", "baseline_margin_lp"):
+        assert k in r
+    assert r["constraint_violation"] <= 0
+    # Every smoothed margin reported is re-checked by HiGHS and lies within m/t below it.
+    assert np.all(np.asarray(r["margin_lp"]) - np.asarray(r["margin_smoothed"]) >= -1e-9)
+    assert np.all(np.asarray(r["margin_lp"]) - np.asarray(r["margin_smoothed"]) <= 17 / 2e4)
+    assert (tmp_path / "design_overhang.png").exists()
+    assert s["gradient_evaluations"] > 0
+
+
+@pytest.mark.parametrize("override, match", [
+    ("experiment.design.inclines_deg=[]", r"experiment\.design\.inclines_deg must list"),
+    ("experiment.design.alpha_range=[10.0,95.0]", r"experiment\.design\.alpha_range"),
+    ("experiment.design.envelope=[0.0,0.1]", r"experiment\.design\.envelope"),
+])
+def test_bad_design_config_names_the_key(override, match):
+    from hydra import compose, initialize_config_dir
+
+    from sweeps.schema import validate
+    from test_sweeps import CONFIGS
+
+    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
+        with pytest.raises(Exception, match=match):
+            validate(compose(config_name="config", overrides=["experiment=design_overhang", override]))
+
+
+def test_envelope_excluding_layouts_fails_at_start():
+    from hydra import compose, initialize_config_dir
+
+    from sweeps.design_run import space_from
+    from sweeps.schema import validate
+    from test_sweeps import CONFIGS
+
+    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
+        cfg = validate(compose(config_name="config", overrides=[
+            "experiment=design_overhang", "experiment.design.envelope=[0.02,0.02]"]))
+    with pytest.raises(ValueError, match="excludes every layout"):
+        space_from(cfg)
