@@ -6,6 +6,7 @@ Hydra's run directory.
 """
 
 import json
+import os
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -15,7 +16,11 @@ from .run import run_experiment
 from .schema import validate
 
 
-@hydra.main(version_base="1.3", config_path="../configs", config_name="config")
+# An absolute path: as a console script, Hydra would read a relative path as a Python package.
+CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="config")
 def main(cfg: DictConfig) -> None:
     conf = validate(cfg)
     summary = run_experiment(conf, HydraConfig.get().runtime.output_dir)

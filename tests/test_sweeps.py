@@ -125,11 +125,12 @@ def test_two_device_sharded_sweep_equals_one_device():
 
 
 def test_gecko_sweep_cli_end_to_end(tmp_path):
-    cmd = [sys.executable, "-m", "sweeps.sweep", "experiment=fig10", "experiment.inclines.step=30",
+    exe = os.path.join(os.path.dirname(sys.executable), "gecko-sweep")  # the installed console script
+    cmd = [exe, "experiment=fig10", "experiment.inclines.step=30",
            f"hydra.run.dir={tmp_path}", *SMALL]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (tmp_path / "fig10.csv").exists() and (tmp_path / "summary.json").exists()
-    bad = subprocess.run([sys.executable, "-m", "sweeps.sweep", "robot.mass=-2", f"hydra.run.dir={tmp_path}"],
+    bad = subprocess.run([exe, "robot.mass=-2", f"hydra.run.dir={tmp_path}"],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert bad.returncode != 0 and "robot.mass must be > 0" in bad.stderr
