@@ -27,7 +27,7 @@ from .contact import DirectionalAdhesion, PolyhedralLimit
 __all__ = [
     "from_eq1", "from_points", "rotate", "vertices", "minkowski_sum", "support",
     "signed_distance", "fit_eq1", "Eq1Fit", "PatchModel", "synthetic_experiment",
-    "load_failure_csv", "boundary_points", "eq1_rows",
+    "load_failure_csv", "boundary_points", "eq1_rows", "cross_section", "interior_point", "sphere_directions",
 ]
 
 
@@ -307,7 +307,7 @@ def synthetic_experiment(model: PatchModel = PatchModel(), *, paths=300, repeats
         raise ValueError("PatchModel: the loading point is not inside the surface")
     k = paths
     while True:
-        pts, _ = boundary_points(model.slack, center, _sphere(k))
+        pts, _ = boundary_points(model.slack, center, sphere_directions(k))
         if len(pts) >= paths:
             break
         k = int(k * 1.3) + 1
@@ -347,3 +347,40 @@ def load_failure_csv(path):
     if len(pts) < 4:
         raise ValueError(f"{path}: {len(pts)} points; fitting Eq. 1 needs at least 4")
     return pts, (np.asarray(trial) if trial else None), (np.asarray(pid) if pid else None)
+
+
+def cross_section(limit: PolyhedralLimit, axis: str, value: float = 0.0, cap: float = 30.0):
+    """Polygon of the surface's slice at ``F_axis = value`` (axis 'L' or 'T'), compression capped at ``cap`` N.
+
+    Returns ``(k, 2)`` vertices in order: (F_T, F_N) for axis 'L', (F_L, F_N) for axis 'T'.
+    Empty ``(0, 2)`` if the slice is empty.
+    """
+    A, p = (np.asarray(x, float) for x in limit.rows())
+    k = {"L": 0, "T": 1}[axis]
+    keep = [i for i in range(3) if i != k]
+    A2 = np.vstack([A[:, keep], [0.0, -1.0]])
+    p2 = np.r_[p - A[:, k] * value, -cap]
+    norms = np.linalg.norm(A2, axis=1)
+    ok = norms > 1e-12
+    A2, p2, norms = A2[ok], p2[ok], norms[ok]
+    res = linprog(np.r_[0, 0, -1.0], A_ub=np.c_[-A2, norms], b_ub=-p2, bounds=[(None, None)] * 2 + [(0, 1e3)],
+                  method="highs")
+    if res.status != 0 or res.x[2] <= 1e-9:
+        return np.zeros((0, 2))
+    hs = HalfspaceIntersection(np.c_[-A2, p2], res.x[:2])
+    v = hs.intersections
+    c = v.mean(0)
+    return v[np.argsort(np.arctan2(v[:, 1] - c[1], v[:, 0] - c[0]))]
+
+
+def interior_point(limit: PolyhedralLimit, cap: Optional[float] = None):
+    """A point deep inside the surface (Chebyshev centre, compression capped at ``cap``)."""
+    A, p = (np.asarray(x, float) for x in limit.rows())
+    if cap is not None:
+        A, p = np.vstack([A, [0.0, 0.0, -1.0]]), np.r_[p, -cap]
+    return _interior_point(A, p)
+
+
+def sphere_directions(k: int) -> np.ndarray:
+    """``(k, 3)`` nearly uniform unit vectors (Fibonacci sphere)."""
+    return _sphere(k)

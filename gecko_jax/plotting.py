@@ -120,3 +120,56 @@ def plot_design(result, base_feet, base_tail, base_angles, path):
     bx.grid(alpha=0.3)
     fig.savefig(path, dpi=150)
     plt.close(fig)
+
+
+def _poly(ax, xy, **kw):
+    if len(xy):
+        ax.fill(xy[:, 0], xy[:, 1], alpha=0.15, **kw)
+        ax.plot(np.r_[xy[:, 0], xy[:1, 0]], np.r_[xy[:, 1], xy[:1, 1]], **kw)
+        ax.text(xy[:, 0].mean(), xy[:, 1].max(), "capped for display", fontsize=6, ha="center", va="bottom",
+                color=kw.get("color", "k"))
+
+
+def plot_limit_sections(data, sections, path, *, axis, title):
+    """A cross-section (paper Fig. 4: tangential-normal; Fig. 5: lateral-normal) of data and surfaces.
+
+    ``data``: ``(n, 2)`` failure forces near the slice, N; ``sections``: list of
+    ``(label, polygon (k, 2), style dict)``.
+    """
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    if len(data):
+        ax.scatter(data[:, 0], data[:, 1], s=6, color="0.3", alpha=0.6, label="failure forces (synthetic)")
+    for label, poly, style in sections:
+        _poly(ax, poly, **style)
+        ax.plot([], [], label=label, **style)
+    ax.axhline(0, color="k", lw=0.6)
+    ax.axvline(0, color="k", lw=0.6)
+    ax.set_xlabel("tangential force $F_T$ (N)" if axis == "L" else "lateral force $F_L$ (N)")
+    ax.set_ylabel("normal force $F_N$ (N); < 0 is adhesion")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_limit_3d(points, verts, path, *, title):
+    """Half of the 3-D failure surface (F_L >= 0, as the paper's Fig. 6) over the fitted toe polytope."""
+    from scipy.spatial import ConvexHull
+
+    fig = plt.figure(figsize=(6.4, 5.2), constrained_layout=True)
+    ax = fig.add_subplot(projection="3d")
+    half = points[points[:, 0] >= 0]
+    ax.scatter(half[:, 0], half[:, 1], half[:, 2], s=4, c=half[:, 2], cmap="viridis", label="failure forces")
+    hull = ConvexHull(verts)
+    tri = [t for t in hull.simplices if np.all(verts[t, 0] >= -1e-9)]
+    if tri:
+        ax.plot_trisurf(verts[:, 0], verts[:, 1], verts[:, 2], triangles=np.array(tri), alpha=0.25, color="C3")
+    xx, yy = np.meshgrid(np.linspace(0, max(1e-3, half[:, 0].max()), 2), np.linspace(half[:, 1].min(), half[:, 1].max(), 2))
+    ax.plot_surface(xx, yy, 0 * xx, alpha=0.1, color="k")
+    ax.set_xlabel("$F_L$ (N)")
+    ax.set_ylabel("$F_T$ (N)")
+    ax.set_zlabel("$F_N$ (N)")
+    ax.set_title(title, fontsize=10)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

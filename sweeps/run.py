@@ -132,10 +132,14 @@ def run_experiment(cfg: Config, run_dir: str):
         summary = _orientation_map(cfg, out_dirs)
     elif kind == "incline_curves":
         summary = _incline_curves(cfg, out_dirs)
-    else:
+    elif kind == "design":
         from .design_run import run_design
 
         summary = run_design(cfg, out_dirs)
+    else:
+        from .limit_run import run_limit_surface
+
+        summary = run_limit_surface(cfg, out_dirs)
     summary["seconds"] = round(time.perf_counter() - t, 2)
     with open(os.path.join(run_dir, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=2)

@@ -129,9 +129,39 @@ class DesignConfig:
 
 
 @dataclass
+class LimitSurfaceConfig:
+    """Limit-surface experiment (gecko_jax.limit_surface); used by experiments of kind 'limit_surface'."""
+
+    csv: Optional[str] = None  # measured F_L,F_T,F_N (N) [,trial,path]; null: the synthetic patch
+    patch_mu: float = 0.75
+    patch_alpha_deg: float = 25.0
+    patch_f_max: float = 7.0
+    paths: int = 300
+    repeats: int = 3
+    noise: float = 0.04
+    bootstrap: int = 100
+    toe_angles_deg: List[float] = field(default_factory=lambda: [-45.0, -15.0, 15.0, 45.0])
+    cap: float = 100.0
+    slice_halfwidth: float = 0.6
+    ln_tangential: float = 2.0
+
+    def check(self, key: str):
+        if not (self.patch_mu > 0 and 0 < self.patch_alpha_deg < 90 and self.patch_f_max > 0):
+            raise ConfigError(f"{key}: need patch_mu > 0, patch_alpha_deg in (0, 90), patch_f_max > 0")
+        if self.paths < 4 or self.repeats < 1:
+            raise ConfigError(f"{key}.paths must be >= 4 and {key}.repeats >= 1")
+        if self.noise < 0:
+            raise ConfigError(f"{key}.noise must be >= 0 N; got {self.noise}")
+        if len(self.toe_angles_deg) < 1:
+            raise ConfigError(f"{key}.toe_angles_deg must list at least one toe")
+        if not self.cap > 0:
+            raise ConfigError(f"{key}.cap must be > 0 N; got {self.cap}")
+
+
+@dataclass
 class ExperimentConfig:
     name: str = "fig8"
-    kind: str = "orientation_map"  # orientation_map | incline_curves | design
+    kind: str = "orientation_map"  # orientation_map | incline_curves | design | limit_surface
     incline_deg: float = 90.0
     front: GridConfig = field(default_factory=GridConfig)
     rear: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 1.0))
@@ -141,9 +171,10 @@ class ExperimentConfig:
     check_points: int = 200
     paper_value: Optional[float] = None
     design: DesignConfig = field(default_factory=DesignConfig)
+    limit_surface: LimitSurfaceConfig = field(default_factory=LimitSurfaceConfig)
 
     def __post_init__(self):
-        kinds = ("orientation_map", "incline_curves", "design")
+        kinds = ("orientation_map", "incline_curves", "design", "limit_surface")
         if self.kind not in kinds:
             raise ConfigError(f"experiment.kind must be one of {kinds}; got {self.kind!r}")
         for k in ("front", "rear", "inclines"):
@@ -151,6 +182,7 @@ class ExperimentConfig:
         if self.check_points < 0:
             raise ConfigError(f"experiment.check_points must be >= 0; got {self.check_points}")
         self.design.check("experiment.design")
+        self.limit_surface.check("experiment.limit_surface")
 
 
 @dataclass
