@@ -63,16 +63,19 @@ def best_time(fn, repeats):
     return min(times)
 
 
+def _lp_setup():
+    """StickyBot's constant LP data: positions, Eq. 1 rows and sizes (unknowns: 12 forces, tail, d)."""
+    A_f, p_f = (np.asarray(x) for x in ADH.rows())
+    n, k = 4, A_f.shape[0]
+    return (np.asarray(ROBOT.foot_positions), np.asarray(ROBOT.tail_position), A_f, p_f,
+            np.linalg.norm(A_f, axis=1), n, k, 3 * n + 2)
+
+
 def scipy_loop(inc, ang):
     """The leanest fair scipy anchor: constant matrices built once, rows vectorized per problem."""
     from scipy.optimize import linprog
 
-    feet = np.asarray(ROBOT.foot_positions)
-    tail = np.asarray(ROBOT.tail_position)
-    A_f, p_f = (np.asarray(x) for x in ADH.rows())
-    norms = np.linalg.norm(A_f, axis=1)
-    n, k = 4, A_f.shape[0]
-    nv = 3 * n + 2
+    feet, tail, A_f, p_f, norms, n, k, nv = _lp_setup()
     A_eq = np.zeros((6, nv))
     A_eq[:, :-1] = np.asarray(statics.equilibrium_matrix(jnp.asarray(feet), jnp.asarray(tail), True))
     c = np.zeros(nv)
@@ -105,12 +108,7 @@ def highspy_loop(inc, ang):
 
     h = highspy.Highs()
     h.setOptionValue("output_flag", False)
-    feet = np.asarray(ROBOT.foot_positions)
-    tail = np.asarray(ROBOT.tail_position)
-    A_f, p_f = (np.asarray(x) for x in ADH.rows())
-    norms = np.linalg.norm(A_f, axis=1)
-    n, k = 4, A_f.shape[0]
-    nv = 3 * n + 2
+    feet, tail, A_f, p_f, norms, n, k, nv = _lp_setup()
     inf = highspy.kHighsInf
     h.addVars(nv, np.full(nv, -inf), np.full(nv, inf))
     cost = np.zeros(nv)

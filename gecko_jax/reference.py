@@ -13,11 +13,10 @@ import dataclasses
 import numpy as np
 from scipy.optimize import linprog
 
-from .validation import check_limit, check_problem, check_robot
+from .statics import GRAVITY as _G
+from .validation import check_limit, check_problem, check_robot, flatten_problem
 
 __all__ = ["LPSolution", "lp_solve", "lp_margin"]
-
-_G = 9.81
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,12 +139,7 @@ def lp_margin(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
-    inc = np.asarray(incline_deg, dtype=float)
-    ang = np.asarray(foot_angles_deg, dtype=float)
-    n = ang.shape[-1]
-    batch = np.broadcast_shapes(inc.shape, ang.shape[:-1])
-    inc = np.broadcast_to(inc, batch).reshape(-1)
-    ang = np.broadcast_to(ang, batch + (n,)).reshape(-1, n)
+    inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
     out = np.array([
         lp_solve(robot, adhesion, inc[i], ang[i], lateral_internal=lateral_internal, validate=False).margin
         for i in range(inc.shape[0])

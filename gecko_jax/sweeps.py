@@ -17,7 +17,7 @@ import numpy as np
 from .reference import lp_margin
 from .robot import stickybot_angles
 from .solver import BarrierSettings, solve_batch_unchecked
-from .validation import check_limit, check_problem, check_robot
+from .validation import check_limit, check_problem, check_robot, flatten_problem
 
 __all__ = ["SweepResult", "evaluate", "fig8", "fig9", "fig10", "check_against_lp", "PAPER"]
 
@@ -86,12 +86,8 @@ def evaluate(
     if not 1 <= n_dev <= len(jax.devices()):
         raise ValueError(f"devices must be in [1, {len(jax.devices())}]; got {devices}")
     chunk = -(-chunk // n_dev) * n_dev
-    inc = np.asarray(incline_deg, dtype=float)
-    ang = np.asarray(foot_angles_deg, dtype=float)
+    inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
     n = ang.shape[-1]
-    batch = np.broadcast_shapes(inc.shape, ang.shape[:-1])
-    inc = np.broadcast_to(inc, batch).reshape(-1)
-    ang = np.broadcast_to(ang, batch + (n,)).reshape(-1, n)
     total = inc.shape[0]
     fn = _compiled(bool(lateral_internal), settings, dtype, n_dev, robot.has_tail, n)
     A, p = adhesion.rows()

@@ -8,13 +8,14 @@ are the safeguard there.
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .contact import DirectionalAdhesion
 from .robot import Robot
 from .statics import equilibrium_matrix
 
-__all__ = ["is_concrete", "check_robot", "check_limit", "check_problem"]
+__all__ = ["is_concrete", "check_robot", "check_limit", "check_problem", "flatten_problem"]
 
 
 def is_concrete(*trees) -> bool:
@@ -51,8 +52,6 @@ def check_robot(robot: Robot, lateral_internal: bool = True) -> None:
         if tp.shape != (3,):
             raise ValueError(f"tail_position must have shape (3,) in m or be None; got shape {tp.shape}")
         _finite("tail_position", tp)
-    import jax.numpy as jnp
-
     # Concrete evaluation even when called while an outer jit is tracing.
     with jax.ensure_compile_time_eval():
         W = np.asarray(
@@ -124,3 +123,12 @@ def check_problem(incline_deg, foot_angles_deg, n_feet: int) -> None:
             f"incline_deg shape {inc.shape} does not broadcast with the batch shape "
             f"{ang.shape[:-1]} of foot_angles_deg"
         ) from None
+
+
+def flatten_problem(incline_deg, foot_angles_deg):
+    """Broadcast ``(...)`` inclines with ``(..., n)`` angles; return ``(inc (B,), ang (B, n), batch shape)`` in numpy."""
+    inc = np.asarray(incline_deg, dtype=float)
+    ang = np.asarray(foot_angles_deg, dtype=float)
+    n = ang.shape[-1]
+    batch = np.broadcast_shapes(inc.shape, ang.shape[:-1])
+    return np.broadcast_to(inc, batch).reshape(-1), np.broadcast_to(ang, batch + (n,)).reshape(-1, n), batch
