@@ -307,15 +307,13 @@ def best_angles(space: DesignSpace, design: Design, *, starts=6, steps=150, lear
     gradient optimum and the ``grid_step`` grid optimum (smoothed margins, N).
     """
     rng = np.random.default_rng(seed)
-    robot, adh, _ = build(space, design)
-    grads = []
+    g_ang, g_m = [], []
     for _ in range(starts):
         d0 = dataclasses.replace(design, angles=jnp.asarray(rng.uniform(-180, 180, design.angles.shape)))
         d, _ = optimize(space, d0, steps=steps, learning_rate=learning_rate, log_every=steps, fixed_geometry=True)
-        grads.append(np.asarray(task_margins(space, d)))
-        grads[-1] = (np.asarray(d.angles), grads[-1])
-    g_ang = np.stack([a for a, _ in grads])  # (starts, tasks, 2)
-    g_m = np.stack([m for _, m in grads])    # (starts, tasks)
+        g_ang.append(np.asarray(d.angles))
+        g_m.append(np.asarray(task_margins(space, d)))
+    g_ang, g_m = np.stack(g_ang), np.stack(g_m)  # (starts, tasks, 2), (starts, tasks)
     grid_ang, grid_m, _ = grid_angles(space, design, grid_step)
     best = np.zeros(design.angles.shape)
     info = []

@@ -130,8 +130,7 @@ def fig8(robot, adhesion, front=(0.0, 90.0, 1.0), rear=(0.0, 180.0, 1.0), inclin
 
 def fig9(robot, adhesion, front=(-180.0, 180.0, 2.0), rear=(-180.0, 180.0, 2.0), incline_deg=180.0, **kw):
     """Fig. 9: the same grid on an inverted surface."""
-    out = fig8(robot, adhesion, front, rear, incline_deg, **kw)
-    return out
+    return fig8(robot, adhesion, front, rear, incline_deg, **kw)
 
 
 def fig10(robot, adhesion, inclines=(0.0, 180.0, 1.0), front_deg=0.0, **kw):

@@ -1,8 +1,8 @@
 """``gecko-compare MULTIRUN_DIR``: overlay the runs of one Hydra multirun in one plot.
 
-Reads every ``<run>/fig10.csv`` (incline curves) or ``<run>/summary.json``
-(orientation maps: max margin per run) below MULTIRUN_DIR, labels each run by
-its Hydra overrides, and writes ``MULTIRUN_DIR/comparison.png``.
+Reads every ``<run>/fig10.csv`` (incline curves) below MULTIRUN_DIR, labels
+each run by the Hydra overrides that differ between runs, and writes
+``MULTIRUN_DIR/comparison.png``.
 """
 
 from __future__ import annotations
@@ -16,14 +16,22 @@ import os
 import numpy as np
 
 
-def _label(run):
+def _overrides(run):
     path = os.path.join(run, ".hydra", "overrides.yaml")
-    if os.path.exists(path):
-        import yaml
+    if not os.path.exists(path):
+        return []
+    import yaml
 
-        ov = [o for o in yaml.safe_load(open(path)) if not o.startswith("experiment=")]
-        return ", ".join(ov) or os.path.basename(run)
-    return os.path.basename(run)
+    with open(path) as fh:
+        return [o for o in yaml.safe_load(fh) if not o.startswith("experiment=")]
+
+
+def _labels(runs):
+    """Each run's label: the overrides that differ between the runs (all of them if none differ)."""
+    ovs = [_overrides(r) for r in runs]
+    common = set.intersection(*map(set, ovs)) if ovs else set()
+    return [", ".join(o for o in ov if o not in common) or ", ".join(ov) or os.path.basename(r)
+            for r, ov in zip(runs, ovs)]
 
 
 def main(argv=None):
@@ -34,14 +42,12 @@ def main(argv=None):
     from gecko_jax import plotting
 
     runs = sorted(d for d in glob.glob(os.path.join(args.multirun_dir, "*")) if os.path.isdir(d))
+    runs = [r for r in runs if glob.glob(os.path.join(r, "*.csv"))]
     curves = []
-    for run in runs:
-        files = glob.glob(os.path.join(run, "*.csv"))
-        if files:
-            with open(files[0]) as fh:
-                rows = list(csv.DictReader(fh))
-            cols = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
-            curves.append((_label(run), cols))
+    for run, label in zip(runs, _labels(runs)):
+        with open(glob.glob(os.path.join(run, "*.csv"))[0]) as fh:
+            rows = list(csv.DictReader(fh))
+        curves.append((label, {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}))
     if not curves:
         raise SystemExit(f"no run with a fig10-style CSV under {args.multirun_dir}")
     out = os.path.join(args.multirun_dir, "comparison.png")

@@ -134,3 +134,20 @@ def test_gecko_sweep_cli_end_to_end(tmp_path):
     bad = subprocess.run([exe, "robot.mass=-2", f"hydra.run.dir={tmp_path}"],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert bad.returncode != 0 and "robot.mass must be > 0" in bad.stderr
+
+
+def test_multirun_and_comparison_plot(tmp_path):
+    bindir = os.path.dirname(sys.executable)
+    cmd = [os.path.join(bindir, "gecko-sweep"), "-m", "experiment=fig10", "experiment.inclines.step=45",
+           "experiment.check_points=4", "solver.progress=false", "adhesion.alpha_deg=15,25",
+           f"hydra.sweep.dir={tmp_path}"]
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    a15 = np.loadtxt(tmp_path / "0" / "fig10.csv", delimiter=",", skiprows=1)
+    a25 = np.loadtxt(tmp_path / "1" / "fig10.csv", delimiter=",", skiprows=1)
+    assert np.all(a25[:, 1] >= a15[:, 1] - 1e-9)  # a larger alpha* never lowers the margin here
+    from sweeps import compare
+
+    compare.main([str(tmp_path)])
+    assert (tmp_path / "comparison.png").stat().st_size > 10_000
+    assert compare._labels([str(tmp_path / "0"), str(tmp_path / "1")]) == ["adhesion.alpha_deg=15", "adhesion.alpha_deg=25"]
