@@ -25,13 +25,16 @@ class RobotConfig:
     tail_position: Optional[List[float]] = field(default_factory=lambda: [0.0, -0.47, -0.02])
 
     def __post_init__(self):
+        import gecko_jax as gj
+        from gecko_jax.validation import check_robot
+
         fp = np.asarray(self.foot_positions, dtype=float)
-        if fp.ndim != 2 or fp.shape[1] != 3 or fp.shape[0] < 3:
-            raise ConfigError(f"robot.foot_positions must be a list of >= 3 [x, y, z] in m; got shape {fp.shape}")
-        if not np.isfinite(self.mass) or self.mass <= 0:
-            raise ConfigError(f"robot.mass must be > 0 kg; got {self.mass}")
-        if self.tail_position is not None and len(self.tail_position) != 3:
-            raise ConfigError(f"robot.tail_position must be [x, y, z] in m or null; got {self.tail_position}")
+        tp = None if self.tail_position is None else np.asarray(self.tail_position, dtype=float)
+        # The library's messages start with the field name; the key prefix makes them config keys.
+        try:
+            check_robot(gj.Robot(fp, float(self.mass), tp))
+        except ValueError as e:
+            raise ConfigError(f"robot.{e}") from None
 
 
 @dataclass
@@ -41,12 +44,13 @@ class AdhesionConfig:
     f_max: float = 3.0
 
     def __post_init__(self):
-        if not self.mu > 0:
-            raise ConfigError(f"adhesion.mu must be > 0; got {self.mu}")
-        if not 0 < self.alpha_deg < 90:
-            raise ConfigError(f"adhesion.alpha_deg must lie in (0, 90) degrees; got {self.alpha_deg}")
-        if not self.f_max > 0:
-            raise ConfigError(f"adhesion.f_max must be > 0 N; got {self.f_max}")
+        import gecko_jax as gj
+        from gecko_jax.validation import check_limit
+
+        try:
+            check_limit(gj.DirectionalAdhesion(float(self.mu), float(self.alpha_deg), float(self.f_max)))
+        except ValueError as e:
+            raise ConfigError(f"adhesion.{e}") from None
 
 
 @dataclass

@@ -45,7 +45,8 @@ def test_every_group_option_composes(group, option):
     "override, match",
     [
         ("robot.mass=-1", r"robot\.mass must be > 0"),
-        ("adhesion.alpha_deg=95", r"adhesion\.alpha_deg must lie in \(0, 90\)"),
+        ("adhesion.alpha_deg=95", r"adhesion\.alpha_deg .*\(0, 90\)"),
+        ("robot.foot_positions=[[0.0,0.1,-0.02],[0.0,0.0,-0.02],[0.0,-0.1,-0.02]]", r"robot\.foot_positions .*singular"),
         ("adhesion.mu=0", r"adhesion\.mu must be > 0"),
         ("experiment.front.stop=-5", r"experiment\.front is an empty grid"),
         ("experiment.rear.step=0", r"experiment\.rear\.step must be > 0"),
@@ -54,8 +55,9 @@ def test_every_group_option_composes(group, option):
     ],
 )
 def test_bad_override_names_the_key(override, match):
+    extra = ["robot.tail_position=null"] if override.startswith("robot.foot_positions") else []
     with pytest.raises(Exception, match=match):
-        _cfg(["experiment=fig8", override])
+        _cfg(["experiment=fig8", override, *extra])
 
 
 def test_fig8_outputs_and_paper_value(tmp_path):
