@@ -14,11 +14,12 @@ reported as ``gap_bound``.
 
 Forward solve: equilibrium is held exactly by writing ``C = C_p + N lam``
 (``N`` an orthonormal nullspace basis of ``W``, ``C_p`` its pseudo-inverse
-solution), computed once per robot by a rank-revealing SVD. Damped Newton
-steps (step ``1/(1+delta)``, ``delta`` the Newton decrement, which keeps
-every iterate strictly feasible for this self-concordant barrier) follow a
-fixed schedule of barrier parameters: no data-dependent Python control flow,
-so it jits and vmaps.
+solution), computed once per robot by a rank-revealing SVD. Newton steps follow a
+fixed schedule of barrier parameters (no data-dependent Python control flow,
+so it jits and vmaps); each step is the longer of the damped step
+``1/(1+delta)`` (``delta`` the Newton decrement; always strictly feasible for
+this self-concordant barrier) and a full step cut to 90% of the way to the
+boundary.
 
 Gradient: implicit differentiation of the KKT residual of the barrier problem
 in the full space ``(C, d, nu)`` (:func:`kkt_residual`), which is basis-free:

@@ -30,7 +30,6 @@ __all__ = [
     "foot_rows_body",
     "dense_rows",
     "unpack_forces",
-    "n_unknowns",
 ]
 
 #: Standard gravity, m/s^2 (model.md).
@@ -62,10 +61,6 @@ def force_basis(lateral_internal: bool) -> np.ndarray:
     if lateral_internal:
         return np.eye(3)
     return np.eye(3)[:, 1:]
-
-
-def n_unknowns(n_feet: int, has_tail: bool, lateral_internal: bool) -> int:
-    return n_feet * (3 if lateral_internal else 2) + int(has_tail)
 
 
 def _skew(r):
