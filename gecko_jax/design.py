@@ -61,6 +61,8 @@ class DesignSpace:
             raise ValueError(f"n_feet must be >= 3; got {self.n_feet}")
         if not (self.envelope[0] > 0 and self.envelope[1] > 0):
             raise ValueError(f"envelope must be positive half-widths (x, y) in m; got {self.envelope}")
+        if self.min_spacing < 0:
+            raise ValueError(f"min_spacing must be >= 0 m; got {self.min_spacing}")
         if not self.temperature > 0:
             raise ValueError(f"temperature must be > 0 N; got {self.temperature}")
         if self.tail_range is not None and not self.tail_range[0] <= self.tail_range[1]:

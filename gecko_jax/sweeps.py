@@ -40,10 +40,11 @@ class SweepResult:
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(lateral_internal, settings, dtype, n_devices, has_tail, n_feet):
+def _compiled(lateral_internal, settings, dtype, n_devices):
+    # jax.jit retraces by itself for a new robot structure (tail or not, feet count).
     def local(robot, A, p, inc, ang):
         sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
-        return sol.margin, sol.converged
+        return sol.margin, sol.converged, sol.gap_bound
 
     if n_devices > 1:
         from jax.sharding import Mesh, PartitionSpec as P
@@ -51,7 +52,7 @@ def _compiled(lateral_internal, settings, dtype, n_devices, has_tail, n_feet):
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
         local = jax.shard_map(
             local, mesh=mesh,
-            in_specs=(P(), P(), P(), P("batch"), P("batch")), out_specs=(P("batch"), P("batch")),
+            in_specs=(P(), P(), P(), P("batch"), P("batch")), out_specs=(P("batch"),) * 3,
         )
     return jax.jit(local)
 
@@ -87,9 +88,8 @@ def evaluate(
         raise ValueError(f"devices must be in [1, {len(jax.devices())}]; got {devices}")
     chunk = -(-chunk // n_dev) * n_dev
     inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
-    n = ang.shape[-1]
     total = inc.shape[0]
-    fn = _compiled(bool(lateral_internal), settings, dtype, n_dev, robot.has_tail, n)
+    fn = _compiled(bool(lateral_internal), settings, dtype, n_dev)
     A, p = adhesion.rows()
     out_m = np.empty(total)
     out_c = np.empty(total, dtype=bool)
@@ -103,15 +103,14 @@ def evaluate(
         pad = chunk - (stop - start)
         ci = np.concatenate([inc[start:stop], np.repeat(inc[stop - 1 : stop], pad)])
         ca = np.concatenate([ang[start:stop], np.repeat(ang[stop - 1 : stop], pad, 0)])
-        m, c = fn(robot, A, p, jnp.asarray(ci, dtype), jnp.asarray(ca, dtype))
+        m, c, gap = fn(robot, A, p, jnp.asarray(ci, dtype), jnp.asarray(ca, dtype))
         out_m[start:stop] = np.asarray(m)[: stop - start]
         out_c[start:stop] = np.asarray(c)[: stop - start]
         if bar is not None:
             bar.update(stop - start)
     if bar is not None:
         bar.close()
-    m = robot.n_feet * np.shape(A)[0] + int(robot.has_tail)
-    return SweepResult(out_m.reshape(batch), out_c.reshape(batch), m / settings.t_final)
+    return SweepResult(out_m.reshape(batch), out_c.reshape(batch), float(np.asarray(gap)[0]))
 
 
 def _grid(start, stop, step):

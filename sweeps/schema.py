@@ -6,11 +6,19 @@ out-of-range value fails in ``__post_init__`` with a message naming the key.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import List, Optional
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
+
+from gecko_jax.design import DesignSpace
+from gecko_jax.limit_surface import PatchModel
+
+# Defaults live in the library; the schema reads them rather than copying them.
+_SPACE = {f.name: f.default for f in dataclasses.fields(DesignSpace)}
+_PATCH = PatchModel()
 
 
 class ConfigError(ValueError):
@@ -98,14 +106,14 @@ class DesignConfig:
     """Design-study settings (gecko_jax.design); used by experiments of kind 'design'."""
 
     inclines_deg: List[float] = field(default_factory=lambda: [90.0, 110.0, 135.0, 180.0])
-    lateral_internal: bool = True
-    mirror_symmetric: bool = True
+    lateral_internal: bool = _SPACE["lateral_internal"]
+    mirror_symmetric: bool = _SPACE["mirror"]
     optimize_tail: bool = True
-    tail_range: List[float] = field(default_factory=lambda: [-0.50, -0.20])
-    alpha_range: List[float] = field(default_factory=lambda: [15.0, 25.0])
-    envelope: List[float] = field(default_factory=lambda: [0.10, 0.16])  # |x| <= ex, |y| <= ey, m
-    min_spacing: float = 0.05
-    temperature: float = 0.02
+    tail_range: List[float] = field(default_factory=lambda: list(_SPACE["tail_range"]))
+    alpha_range: List[float] = field(default_factory=lambda: list(_SPACE["alpha_range"]))
+    envelope: List[float] = field(default_factory=lambda: list(_SPACE["envelope"]))  # |x| <= ex, |y| <= ey, m
+    min_spacing: float = _SPACE["min_spacing"]
+    temperature: float = _SPACE["temperature"]
     steps: int = 100
     learning_rate: float = 0.02
     starts: int = 3
@@ -113,23 +121,12 @@ class DesignConfig:
     log_every: int = 5
 
     def check(self, key: str):
-        if len(self.inclines_deg) == 0:
-            raise ConfigError(f"{key}.inclines_deg must list at least one task incline")
-        lo, hi = self.alpha_range
-        if not 0 < lo <= hi < 90:
-            raise ConfigError(f"{key}.alpha_range must satisfy 0 < lo <= hi < 90 degrees; got {self.alpha_range}")
-        ex, ey = self.envelope
-        if not (ex > 0 and ey > 0):
-            raise ConfigError(f"{key}.envelope must be positive half-widths [x, y] in m; got {self.envelope}")
-        if self.min_spacing < 0:
-            raise ConfigError(f"{key}.min_spacing must be >= 0 m; got {self.min_spacing}")
-        if not self.temperature > 0:
-            raise ConfigError(f"{key}.temperature must be > 0 N; got {self.temperature}")
-        if not self.tail_range[0] <= self.tail_range[1]:
-            raise ConfigError(f"{key}.tail_range must be [lo, hi] with lo <= hi; got {self.tail_range}")
+        # Ranges of the design space are checked by gecko_jax.design.DesignSpace (Config.__post_init__).
         for k in ("steps", "starts", "angle_starts", "log_every"):
             if getattr(self, k) < 1:
                 raise ConfigError(f"{key}.{k} must be >= 1; got {getattr(self, k)}")
+        if not self.learning_rate > 0:
+            raise ConfigError(f"{key}.learning_rate must be > 0; got {self.learning_rate}")
 
 
 @dataclass
@@ -137,9 +134,9 @@ class LimitSurfaceConfig:
     """Limit-surface experiment (gecko_jax.limit_surface); used by experiments of kind 'limit_surface'."""
 
     csv: Optional[str] = None  # measured F_L,F_T,F_N (N) [,trial,path]; null: the synthetic patch
-    patch_mu: float = 0.75
-    patch_alpha_deg: float = 25.0
-    patch_f_max: float = 7.0
+    patch_mu: float = _PATCH.mu
+    patch_alpha_deg: float = _PATCH.alpha_deg
+    patch_f_max: float = _PATCH.f_max
     paths: int = 300
     repeats: int = 3
     noise: float = 0.04
@@ -197,6 +194,17 @@ class Config:
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     out_dir: Optional[str] = None
     seed: int = 0
+
+    def __post_init__(self):
+        if self.experiment.kind == "design":
+            from .design_run import space_from
+
+            # DesignSpace checks every range (and that the envelope admits a
+            # layout for this robot's feet); its messages start with the field name.
+            try:
+                space_from(self)
+            except ValueError as e:
+                raise ConfigError(f"experiment.design.{e}") from None
 
 
 def validate(cfg: DictConfig) -> Config:

@@ -67,6 +67,7 @@ def test_small_study_end_to_end_improves_exact_worst_case():
         (dict(inclines_deg=(90.0,), alpha_range=(10.0, 95.0)), r"alpha_range must satisfy 0 < lo <= hi < 90"),
         (dict(inclines_deg=(90.0,), alpha_range=(0.0, 20.0)), r"alpha_range must satisfy"),
         (dict(inclines_deg=(90.0,), temperature=0.0), "temperature must be > 0"),
+        (dict(inclines_deg=(90.0,), min_spacing=-0.01), "min_spacing must be >= 0"),
     ],
 )
 def test_bad_design_space_raises(kw, match):
@@ -120,12 +121,10 @@ def test_bad_design_config_names_the_key(override, match):
 def test_envelope_excluding_layouts_fails_at_start():
     from hydra import compose, initialize_config_dir
 
-    from sweeps.design_run import space_from
     from sweeps.schema import validate
     from test_sweeps import CONFIGS
 
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        cfg = validate(compose(config_name="config", overrides=[
-            "experiment=design_overhang", "experiment.design.envelope=[0.02,0.02]"]))
-    with pytest.raises(ValueError, match="excludes every layout"):
-        space_from(cfg)
+        with pytest.raises(Exception, match=r"experiment\.design\.envelope .* excludes every layout"):
+            validate(compose(config_name="config", overrides=[
+                "experiment=design_overhang", "experiment.design.envelope=[0.02,0.02]"]))

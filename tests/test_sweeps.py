@@ -145,9 +145,12 @@ def test_multirun_and_comparison_plot(tmp_path):
            f"hydra.sweep.dir={tmp_path}"]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
-    a15 = np.loadtxt(tmp_path / "0" / "fig10.csv", delimiter=",", skiprows=1)
-    a25 = np.loadtxt(tmp_path / "1" / "fig10.csv", delimiter=",", skiprows=1)
-    assert np.all(a25[:, 1] >= a15[:, 1] - 1e-9)  # a larger alpha* never lowers the margin here
+    # Each run computed what the library gives for its override (CSV rounding: 1e-6 N).
+    for run, alpha in (("0", 15.0), ("1", 25.0)):
+        got = np.loadtxt(tmp_path / run / "fig10.csv", delimiter=",", skiprows=1)
+        direct = sweeps.fig10(gj.stickybot(), gj.DirectionalAdhesion(1.0, alpha, 3.0), (0.0, 180.0, 45.0),
+                              progress=False)
+        np.testing.assert_allclose(got[:, 1:], np.stack([direct[c] for c in FIG10_COLUMNS[1:]], 1), atol=1e-6)
     from sweeps import compare
 
     compare.main([str(tmp_path)])
