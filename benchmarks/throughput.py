@@ -1,40 +1,57 @@
-"""Throughput of the margin solvers, measured in one run on one machine.
+"""Throughput of the margin solvers, measured in one process on one machine.
 
-    python benchmarks/throughput.py [--batch 100000] [--lp 500] [--devices 2] [--million]
+    python benchmarks/throughput.py [--batch 100000] [--lp 1000] [--devices N] [--million] [--no-peers]
 
-Prints margins per second for: a scipy ``linprog(method="highs")`` loop;
-HiGHS through ``highspy`` with the model built once and only coefficients and
-bounds changed between solves; ``jit(margin)`` on random StickyBot
-configurations in float64 and float32 (after compilation); ``jit(grad)`` of
-the batch sum. Ratios are against the scipy loop timed in the same run.
-``--devices N`` splits the batch over N host CPU devices (XLA's
-``--xla_force_host_platform_device_count``), one per core. ``--million``
-also evaluates a 10^6 batch in chunks and reports the peak resident memory.
+Every timed row -- the scipy baseline included -- gets a warm-up pass and
+then the best of ``--repeats`` timed passes over the same problems, so no
+ratio is taken against a cold baseline. Rows:
+
+* scipy ``linprog(method="highs")`` loop (the baseline of every ratio);
+* HiGHS through ``highspy`` with the model built once and only coefficients
+  and bounds changed between solves;
+* ``jit(margin)`` and ``jit(grad of sum margin)`` in float64 and float32, the
+  smoothed margin (default settings) and the exact LP mode, on one host
+  device and split over all host devices (one per core);
+* published peers, where installed (``pip install -e ".[bench]"``): qpax
+  (batched differentiable JAX interior point, the LP as a QP with ``Q = 0``)
+  and cvxpylayers (exact LP gradients through diffcp: the differentiable anchor).
+
+Problems: random StickyBot configurations (Table I, alpha* = 25 deg, lateral
+internal forces): incline in [0, 180], four independent foot angles in
+[-180, 180]. Errors are max |margin - HiGHS| over the first ``--check``
+problems. ``--devices`` (default: every core) sets the number of host
+devices before JAX starts.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import platform
 import resource
-import sys
 import time
 
 
 def _args():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--batch", type=int, default=100_000)
-    ap.add_argument("--lp", type=int, default=500, help="problems for the scipy loop")
-    ap.add_argument("--highspy", type=int, default=2000, help="problems for the highspy loop")
-    ap.add_argument("--devices", type=int, default=1)
-    ap.add_argument("--million", action="store_true")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--batch", type=int, default=100_000, help="problems for each JAX row")
+    ap.add_argument("--lp", type=int, default=1000, help="problems for the scipy loop")
+    ap.add_argument("--highspy", type=int, default=3000, help="problems for the highspy loop")
+    ap.add_argument("--peers", type=int, default=2000, help="problems for qpax (cvxpylayers: a tenth)")
+    ap.add_argument("--no-peers", action="store_true", help="skip qpax and cvxpylayers")
+    ap.add_argument("--check", type=int, default=500, help="problems checked against HiGHS")
+    ap.add_argument("--devices", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--million", action="store_true", help="also a 10^6 batch: time and peak memory")
+    ap.add_argument("--repeats", type=int, default=5)
     return ap.parse_args()
 
 
 ARGS = _args() if __name__ == "__main__" else None
-if ARGS is not None and ARGS.devices > 1:
-    os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={ARGS.devices}"
+if ARGS is not None:
+    # Must precede the first JAX import: XLA reads it once.
+    from gecko_jax.devices import use_host_devices
+
+    use_host_devices(ARGS.devices)
 
 import jax  # noqa: E402
 
@@ -55,6 +72,8 @@ def problems(count, seed=0):
 
 
 def best_time(fn, repeats):
+    """Warm-up pass, then the best of ``repeats`` timed passes."""
+    fn()
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
@@ -63,90 +82,96 @@ def best_time(fn, repeats):
     return min(times)
 
 
-def _lp_setup():
-    """StickyBot's constant LP data: positions, Eq. 1 rows and sizes (unknowns: 12 forces, tail, d)."""
-    A_f, p_f = (np.asarray(x) for x in ADH.rows())
-    n, k = 4, A_f.shape[0]
-    return (np.asarray(ROBOT.foot_positions), np.asarray(ROBOT.tail_position), A_f, p_f,
-            np.linalg.norm(A_f, axis=1), n, k, 3 * n + 2)
+class DenseLP:
+    """StickyBot's margin LP over ``x = (C (13), d)`` as dense arrays, for the peers.
+
+    ``max d`` s.t. ``W C = b_eq(incline)`` and ``G(angles) x <= h``, with the
+    rows ``d - (a_i . C - p_i)/|a_i| <= 0`` (feet, then the tail's F_N >= d).
+    """
+
+    def __init__(self):
+        A_f, p_f = (np.asarray(x) for x in ADH.rows())
+        self.norms = np.linalg.norm(A_f, axis=1)
+        self.A_f, self.p_f = A_f / self.norms[:, None], p_f / self.norms
+        self.n, self.k = 4, A_f.shape[0]
+        self.nv = 3 * self.n + 2
+        W = np.asarray(statics.equilibrium_matrix(jnp.asarray(ROBOT.foot_positions), jnp.asarray(ROBOT.tail_position), True))
+        self.A_eq = np.zeros((6, self.nv))
+        self.A_eq[:, :-1] = W
+        self.weight = float(ROBOT.mass) * statics.GRAVITY
+        self.h = np.concatenate([np.tile(-self.p_f, self.n), [0.0]])
+
+    def b_eq(self, inc):
+        th = np.deg2rad(inc)
+        z = np.zeros_like(th)
+        return np.stack([z, self.weight * np.sin(th), self.weight * np.cos(th), z, z, z], -1)
+
+    def G(self, ang):
+        """``(..., m, nv)`` inequality matrices for angles ``(..., 4)`` in degrees."""
+        phi = np.deg2rad(ang)
+        c, s = np.cos(phi), np.sin(phi)
+        R = np.zeros(phi.shape + (3, 3))
+        R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
+        rows = np.einsum("...nij,kj->...nki", R, self.A_f)  # (..., n, k, 3)
+        G = np.zeros(phi.shape[:-1] + (self.n * self.k + 1, self.nv))
+        for i in range(self.n):
+            G[..., i * self.k : (i + 1) * self.k, 3 * i : 3 * i + 3] = -rows[..., i, :, :]
+        G[..., -1, 3 * self.n] = -1.0
+        G[..., :, -1] = 1.0
+        return G
 
 
-def scipy_loop(inc, ang):
-    """The leanest fair scipy anchor: constant matrices built once, rows vectorized per problem."""
+def scipy_loop(lp, inc, ang):
+    """The leanest fair scipy anchor: constant matrices built once, rows vectorized."""
     from scipy.optimize import linprog
 
-    feet, tail, A_f, p_f, norms, n, k, nv = _lp_setup()
-    A_eq = np.zeros((6, nv))
-    A_eq[:, :-1] = np.asarray(statics.equilibrium_matrix(jnp.asarray(feet), jnp.asarray(tail), True))
-    c = np.zeros(nv)
+    c = np.zeros(lp.nv)
     c[-1] = -1.0
-    A_ub = np.zeros((n * k + 1, nv))
-    A_ub[:, -1] = 1.0
-    A_ub[-1, 3 * n] = -1.0
-    b_ub = np.concatenate([np.tile(-p_f / norms, n), [0.0]])
-    bounds = [(None, None)] * nv
-    w = float(ROBOT.mass) * 9.81
-    out = []
-    for b in range(len(inc)):
-        th = np.deg2rad(inc[b])
-        b_eq = np.array([0.0, w * np.sin(th), w * np.cos(th), 0.0, 0.0, 0.0])
-        phi = np.deg2rad(ang[b])
-        cs, sn = np.cos(phi), np.sin(phi)
-        R = np.zeros((n, 3, 3))
-        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = cs, -sn, sn, cs, 1.0
-        rows = np.einsum("nij,kj->nki", R, A_f / norms[:, None])
-        for i in range(n):
-            A_ub[i * k : (i + 1) * k, 3 * i : 3 * i + 3] = -rows[i]
-        res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
-        out.append(-res.fun)
-    return out
+    G, b = lp.G(ang), lp.b_eq(inc)
+    bounds = [(None, None)] * lp.nv
+    return np.array([
+        -linprog(c, A_ub=G[i], b_ub=lp.h, A_eq=lp.A_eq, b_eq=b[i], bounds=bounds, method="highs").fun
+        for i in range(len(inc))
+    ])
 
 
-def highspy_loop(inc, ang):
+def highspy_loop(lp, inc, ang):
     """HiGHS' C++ API with the LP built once; per problem only coefficients and bounds change."""
     import highspy
 
     h = highspy.Highs()
     h.setOptionValue("output_flag", False)
-    feet, tail, A_f, p_f, norms, n, k, nv = _lp_setup()
     inf = highspy.kHighsInf
+    nv = lp.nv
     h.addVars(nv, np.full(nv, -inf), np.full(nv, inf))
     cost = np.zeros(nv)
     cost[-1] = -1.0
     h.changeColsCost(nv, np.arange(nv, dtype=np.int32), cost)
-    W = np.asarray(statics.equilibrium_matrix(jnp.asarray(feet), jnp.asarray(tail), True))
     for r in range(6):
-        idx = np.nonzero(W[r])[0].astype(np.int32)
-        h.addRow(0.0, 0.0, len(idx), idx, W[r, idx])
-    for i in range(n):
-        for j in range(k):
-            idx = np.array([3 * i, 3 * i + 1, 3 * i + 2, nv - 1], dtype=np.int32)
-            h.addRow(-inf, 0.0, 4, idx, np.array([1.0, 1.0, 1.0, 1.0]))
-    h.addRow(-inf, 0.0, 2, np.array([3 * n, nv - 1], dtype=np.int32), np.array([-1.0, 1.0]))
-    out = []
-    for b in range(len(inc)):
-        th = np.deg2rad(inc[b])
-        w = float(ROBOT.mass) * 9.81
-        h.changeRowBounds(1, w * np.sin(th), w * np.sin(th))
-        h.changeRowBounds(2, w * np.cos(th), w * np.cos(th))
-        for i in range(n):
-            c, s = np.cos(np.deg2rad(ang[b, i])), np.sin(np.deg2rad(ang[b, i]))
-            R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            for j in range(k):
-                a = R @ A_f[j] / norms[j]
-                row = 6 + i * k + j
-                for q in range(3):
-                    h.changeCoeff(row, 3 * i + q, -a[q])
-                h.changeRowBounds(row, -inf, -p_f[j] / norms[j])
+        idx = np.nonzero(lp.A_eq[r])[0].astype(np.int32)
+        h.addRow(0.0, 0.0, len(idx), idx, lp.A_eq[r, idx])
+    G0 = lp.G(np.zeros(4))
+    for r in range(G0.shape[0]):
+        cols = [3 * lp.n] if r == lp.n * lp.k else [3 * (r // lp.k) + q for q in range(3)]
+        idx = np.array(cols + [nv - 1], dtype=np.int32)
+        h.addRow(-inf, lp.h[r], len(idx), idx, G0[r, idx])
+    G, b = lp.G(ang), lp.b_eq(inc)
+    out = np.empty(len(inc))
+    for i in range(len(inc)):
+        h.changeRowBounds(1, b[i, 1], b[i, 1])
+        h.changeRowBounds(2, b[i, 2], b[i, 2])
+        for r in range(lp.n * lp.k):
+            foot = r // lp.k
+            for q in range(3):
+                h.changeCoeff(6 + r, 3 * foot + q, G[i, r, 3 * foot + q])
         h.run()
-        out.append(h.getInfo().objective_function_value * -1.0)
+        out[i] = -h.getInfo().objective_function_value
     return out
 
 
-def jax_fn(dtype, devices):
-    settings = gj.BarrierSettings.for_dtype(dtype)
+def jax_fns(dtype, settings, devices):
     f = lambda i, a: gj.margin(ROBOT, ADH, i, a, settings=settings, dtype=dtype)
-    g = jax.grad(lambda i, a: gj.margin(ROBOT, ADH, i, a, settings=settings, dtype=dtype).sum(), argnums=(0, 1))
+    g = jax.grad(lambda i, a: jnp.nansum(gj.margin(ROBOT, ADH, i, a, settings=settings, dtype=dtype)), argnums=(0, 1))
     if devices > 1:
         from jax.sharding import Mesh, PartitionSpec as P
 
@@ -156,54 +181,125 @@ def jax_fn(dtype, devices):
     return jax.jit(f), jax.jit(g)
 
 
+def qpax_fns(lp, dtype):
+    import qpax
+
+    Q = jnp.zeros((lp.nv, lp.nv), dtype)
+    q = jnp.zeros(lp.nv, dtype).at[-1].set(-1.0)
+    A, h = jnp.asarray(lp.A_eq, dtype), jnp.asarray(lp.h, dtype)
+
+    def one(G, b):
+        return qpax.solve_qp_primal(Q, q, A, b, G, h)[-1]
+
+    f = jax.jit(jax.vmap(one))
+    g = jax.jit(jax.grad(lambda G, b: jnp.sum(jax.vmap(one)(G, b)), argnums=(0, 1)))
+    return f, g
+
+
+def cvxpylayers_fn(lp):
+    import cvxpy as cp
+    from cvxpylayers.jax import CvxpyLayer
+
+    x = cp.Variable(lp.nv)
+    Gp = cp.Parameter((lp.n * lp.k + 1, lp.nv))
+    bp = cp.Parameter(6)
+    prob = cp.Problem(cp.Maximize(x[-1]), [Gp @ x <= lp.h, lp.A_eq @ x == bp])
+    layer = CvxpyLayer(prob, parameters=[Gp, bp], variables=[x])
+    val = lambda G, b: layer(G, b)[0][..., -1]
+    return val, jax.grad(lambda G, b: jnp.sum(val(G, b)), argnums=(0, 1))
+
+
 def main():
     args = ARGS
-    print(f"machine: {os.cpu_count()} CPU cores, jax {jax.__version__} on {jax.devices()[0].platform} x{len(jax.devices())} device(s) used: {args.devices}")
-    inc, ang = problems(max(args.lp, args.highspy))
-    t_scipy = best_time(lambda: scipy_loop(inc[: args.lp], ang[: args.lp]), 1)
-    rate_scipy = args.lp / t_scipy
-    rows = [("scipy linprog loop", rate_scipy)]
+    n_dev = len(jax.devices())
+    print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores; jax {jax.__version__} on "
+          f"{jax.devices()[0].platform}, {n_dev} host device(s); repeats: warm-up + best of {args.repeats}")
+    lp = DenseLP()
+    inc, ang = problems(max(args.lp, args.highspy, args.check))
+    ref = np.array([gj.lp_solve(ROBOT, ADH, inc[i], ang[i]).margin for i in range(args.check)])
+    assert np.allclose(ref, scipy_loop(lp, inc[: args.check], ang[: args.check]), atol=1e-7), "scipy loop != lp_solve"
+
+    rows = []  # (name, unit, rate, max error N, note)
+    t = best_time(lambda: scipy_loop(lp, inc[: args.lp], ang[: args.lp]), args.repeats)
+    base = args.lp / t
+    rows.append(("scipy linprog(highs) loop", "margins/s", base, 0.0, f"{args.lp} LPs"))
     try:
-        ref = np.array([gj.lp_solve(ROBOT, ADH, inc[i], ang[i]).margin for i in range(50)])
-        assert np.allclose(ref, scipy_loop(inc[:50], ang[:50]), atol=1e-7), "lean scipy loop disagrees with lp_solve"
-        hs = np.array(highspy_loop(inc[:50], ang[:50]))
-        assert np.allclose(ref, hs, atol=1e-7), "highspy loop disagrees with scipy"
-        t_h = best_time(lambda: highspy_loop(inc[: args.highspy], ang[: args.highspy]), 1)
-        rows.append(("highspy, model built once", args.highspy / t_h))
+        hs = highspy_loop(lp, inc[: args.check], ang[: args.check])
+        err = float(np.max(np.abs(hs - ref)))
+        t = best_time(lambda: highspy_loop(lp, inc[: args.highspy], ang[: args.highspy]), args.repeats)
+        rows.append(("highspy, model built once", "margins/s", args.highspy / t, err, f"{args.highspy} LPs"))
     except ImportError:
-        print("highspy not installed (pip install -e '.[bench]'): skipped")
+        print("highspy not installed (pip install -e '.[bench]'): row skipped")
 
     binc, bang = problems(args.batch, seed=1)
-    check = gj.lp_margin(ROBOT, ADH, binc[:200], bang[:200])
+    binc[: args.check], bang[: args.check] = inc[: args.check], ang[: args.check]
+    modes = [("smoothed", None), ("exact LP", gj.BarrierSettings.exact())]
+    device_counts = sorted({1, n_dev})
     for dtype in (jnp.float64, jnp.float32):
-        i, a = jnp.asarray(binc, dtype), jnp.asarray(bang, dtype)
-        f, g = jax_fn(dtype, args.devices)
-        out = f(i, a).block_until_ready()
-        err = np.max(np.abs(np.asarray(out[:200], float) - check))
-        tf = best_time(lambda: f(i, a).block_until_ready(), args.repeats)
-        jax.block_until_ready(g(i, a))
-        tg = best_time(lambda: jax.block_until_ready(g(i, a)), args.repeats)
         name = jnp.dtype(dtype).name
-        rows.append((f"jax jit(margin) {name}, batch {args.batch}", args.batch / tf))
-        rows.append((f"jax jit(grad of sum) {name}", args.batch / tg))
-        print(f"{name}: max |margin - lp| on 200 checked = {err:.2e} N; grad/forward time = {tg / tf:.2f}")
+        i, a = jnp.asarray(binc, dtype), jnp.asarray(bang, dtype)
+        for mode, settings in modes:
+            if settings is not None and settings.is_exact and dtype != jnp.float64:
+                continue  # the exact mode is float64 only
+            st = gj.BarrierSettings.for_dtype(dtype) if settings is None else settings
+            for dev in device_counts:
+                f, g = jax_fns(dtype, st, dev)
+                out = np.asarray(f(i, a), float)
+                err = float(np.nanmax(np.abs(out[: args.check] - ref)))
+                flagged = float(np.mean(np.isnan(out)))
+                tf = best_time(lambda: f(i, a).block_until_ready(), args.repeats)
+                tg = best_time(lambda: jax.block_until_ready(g(i, a)), args.repeats)
+                where = f"{dev} device" + ("s" if dev > 1 else "")
+                note = f"batch {args.batch}, {where}, flagged {flagged:.3%}, grad/fwd {tg / tf:.2f}"
+                rows.append((f"gecko_jax margin {name} {mode}, {where}", "margins/s", args.batch / tf, err, note))
+                rows.append((f"gecko_jax grad {name} {mode}, {where}", "grads/s", args.batch / tg, err, ""))
+
+    if not args.no_peers:
+        n_peer = min(args.peers, args.check)
+        Gs, bs = lp.G(ang[:n_peer]), lp.b_eq(inc[:n_peer])
+        try:
+            for dtype in (jnp.float64, jnp.float32):
+                f, g = qpax_fns(lp, dtype)
+                G_, b_ = jnp.asarray(Gs, dtype), jnp.asarray(bs, dtype)
+                out = np.asarray(f(G_, b_), float)
+                nan = float(np.mean(~np.isfinite(out)))
+                err = float(np.nanmax(np.abs(out - ref[:n_peer])))
+                tf = best_time(lambda: f(G_, b_).block_until_ready(), args.repeats)
+                tg = best_time(lambda: jax.block_until_ready(g(G_, b_)), args.repeats)
+                name = jnp.dtype(dtype).name
+                rows.append((f"qpax solve_qp_primal {name} (vmap, jit)", "margins/s", n_peer / tf, err, f"{n_peer} LPs, NaN {nan:.2%}"))
+                rows.append((f"qpax grad {name}", "grads/s", n_peer / tg, err, ""))
+        except ImportError:
+            print("qpax not installed (pip install -e '.[bench]'): rows skipped")
+        try:
+            n_cv = max(n_peer // 10, 20)
+            val, grad = cvxpylayers_fn(lp)
+            G_, b_ = jnp.asarray(Gs[:n_cv]), jnp.asarray(bs[:n_cv])
+            out = np.asarray(val(G_, b_), float)
+            err = float(np.max(np.abs(out - ref[:n_cv])))
+            tf = best_time(lambda: jax.block_until_ready(val(G_, b_)), max(2, args.repeats // 2))
+            tg = best_time(lambda: jax.block_until_ready(grad(G_, b_)), max(2, args.repeats // 2))
+            rows.append(("cvxpylayers (diffcp) float64", "margins/s", n_cv / tf, err, f"{n_cv} LPs, batched call"))
+            rows.append(("cvxpylayers grad float64", "grads/s", n_cv / tg, err, "exact LP gradient"))
+        except ImportError:
+            print("cvxpylayers not installed (pip install -e '.[bench]'): rows skipped")
 
     print()
-    print(f"| solver | margins/s | vs scipy loop |")
-    print(f"|---|---:|---:|")
-    for name, rate in rows:
-        print(f"| {name} | {rate:,.0f} | {rate / rate_scipy:.1f}x |")
+    print("| solver | rate | vs warm scipy loop | max error vs HiGHS (N) | notes |")
+    print("|---|---:|---:|---:|---|")
+    for name, unit, rate, err, note in rows:
+        print(f"| {name} | {rate:,.0f} {unit} | {rate / base:.1f}x | {err:.1e} | {note} |")
 
     if args.million:
         n = 1_000_000
         i, a = problems(n, seed=2)
-        f, _ = jax_fn(jnp.float64, args.devices)
+        f, _ = jax_fns(jnp.float64, gj.BarrierSettings(), n_dev)
         t = time.perf_counter()
         out = np.asarray(f(jnp.asarray(i), jnp.asarray(a)))
         el = time.perf_counter() - t
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(f"\n10^6 batch (float64, chunks of {gj.BarrierSettings().chunk_size}): {el:.1f} s incl. compile, "
-              f"finite {np.isfinite(out).mean():.3%}, peak RSS of this process {peak:.0f} MiB")
+        print(f"\n10^6 batch (float64, {n_dev} device(s), chunks of {gj.BarrierSettings().chunk_size}): "
+              f"{el:.1f} s incl. compile, flagged {np.mean(np.isnan(out)):.3%}, peak RSS of this process {peak:.0f} MiB")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ degrees at the interface. Frames and signs: ``shared/model.md``.
 """
 
 from .contact import DirectionalAdhesion, PolyhedralLimit
+from .devices import use_host_devices
 from .reference import LPSolution, lp_margin, lp_solve
 from .robot import Robot, stickybot, stickybot_angles
 from .solver import BarrierSettings, MarginSolution, margin, solve_margin
@@ -23,4 +24,5 @@ __all__ = [
     "LPSolution",
     "lp_margin",
     "lp_solve",
+    "use_host_devices",
 ]

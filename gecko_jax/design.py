@@ -24,7 +24,7 @@ import numpy as np
 from .contact import DirectionalAdhesion
 from .reference import lp_margin
 from .robot import Robot
-from .solver import BarrierSettings, margin
+from .solver import BarrierSettings, margin, solve_margin
 
 __all__ = ["DesignSpace", "Design", "build", "objective", "optimize", "random_search",
            "best_angles", "constraint_violation", "softmin"]
@@ -157,10 +157,19 @@ def softmin(values, temperature):
     return -temperature * jax.nn.logsumexp(-values / temperature)
 
 
-def task_margins(space: DesignSpace, design: Design, settings: Optional[BarrierSettings] = None):
+def task_solutions(space: DesignSpace, design: Design, settings: Optional[BarrierSettings] = None):
+    """:class:`MarginSolution` of every task, shape ``(tasks,)``."""
     robot, adh, ang = build(space, design)
     inc = jnp.asarray(space.inclines_deg, ang.dtype)
-    return margin(robot, adh, inc, ang, lateral_internal=space.lateral_internal, settings=settings)
+    return solve_margin(robot, adh, inc, ang, lateral_internal=space.lateral_internal, settings=settings)
+
+
+def task_margins(space: DesignSpace, design: Design, settings: Optional[BarrierSettings] = None):
+    """Smoothed margin per task, N. A task whose solve is flagged counts with
+    its certified lower bound (and no gradient), so one hard point can
+    neither poison the optimizer with NaN nor flatter the design."""
+    sol = task_solutions(space, design, settings)
+    return jnp.where(sol.converged, sol.margin, jax.lax.stop_gradient(sol.lower))
 
 
 def objective(space: DesignSpace, design: Design, settings: Optional[BarrierSettings] = None):
@@ -169,12 +178,18 @@ def objective(space: DesignSpace, design: Design, settings: Optional[BarrierSett
 
 
 def exact_margins(space: DesignSpace, design: Design) -> np.ndarray:
-    """Exact HiGHS margins per task, N."""
-    robot, adh, ang = build(space, design)
-    robot = Robot(np.asarray(robot.foot_positions), float(robot.mass),
-                  None if robot.tail_position is None else np.asarray(robot.tail_position))
-    adh = DirectionalAdhesion(float(adh.mu), float(adh.alpha_deg), float(adh.f_max))
-    return lp_margin(robot, adh, np.asarray(space.inclines_deg), np.asarray(ang), lateral_internal=space.lateral_internal)
+    """Exact LP margins per task, N: the JAX solver's exact mode (certified to
+    1e-7 N), with HiGHS for any task it flags."""
+    out = np.asarray(task_solutions(space, design, BarrierSettings.exact()).margin, float)
+    bad = ~np.isfinite(out)
+    if bad.any():
+        robot, adh, ang = build(space, design)
+        robot = Robot(np.asarray(robot.foot_positions), float(robot.mass),
+                      None if robot.tail_position is None else np.asarray(robot.tail_position))
+        adh = DirectionalAdhesion(float(adh.mu), float(adh.alpha_deg), float(adh.f_max))
+        out[bad] = lp_margin(robot, adh, np.asarray(space.inclines_deg)[bad], np.asarray(ang)[bad],
+                             lateral_internal=space.lateral_internal)
+    return out
 
 
 def project(space: DesignSpace, design: Design, sweeps: int = 20) -> Design:
@@ -275,7 +290,9 @@ def optimize(space: DesignSpace, start: Design, *, steps=300, learning_rate=0.01
             d = from_z(z)
             exact = exact_margins(space, d)
             obj = float(objective(space, d, settings))
-            log.append(dict(step=k, objective=obj, exact_worst=float(np.min(exact)), evaluations=k * space.n_tasks))
+            flagged = int(np.sum(~np.asarray(task_solutions(space, d, settings).converged)))
+            log.append(dict(step=k, objective=obj, exact_worst=float(np.min(exact)), evaluations=k * space.n_tasks,
+                            flagged_tasks=flagged))
             if np.min(exact) > best_exact:
                 best, best_exact = d, float(np.min(exact))
         if k < steps:
@@ -298,6 +315,7 @@ def grid_angles(space: DesignSpace, design: Design, grid_step=15.0):
     inc = np.repeat(np.asarray(space.inclines_deg, float), len(pair))
     m = np.asarray(margin(robot, adh, inc, np.tile(full, (space.n_tasks, 1)),
                           lateral_internal=space.lateral_internal)).reshape(space.n_tasks, len(pair))
+    m = np.where(np.isnan(m), -np.inf, m)  # a flagged grid point never wins
     k = np.argmax(m, axis=1)
     return pair[k], m[np.arange(space.n_tasks), k], m.size
 

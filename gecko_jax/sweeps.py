@@ -16,7 +16,7 @@ import numpy as np
 
 from .reference import lp_margin
 from .robot import stickybot_angles
-from .solver import BarrierSettings, solve_batch_unchecked
+from .solver import BarrierSettings, check_settings, solve_batch_unchecked
 from .validation import check_limit, check_problem, check_robot, flatten_problem
 
 __all__ = ["SweepResult", "evaluate", "fig8", "fig9", "fig10", "check_against_lp", "PAPER"]
@@ -32,11 +32,22 @@ PAPER = {
 
 @dataclasses.dataclass(frozen=True)
 class SweepResult:
-    """Margins over a grid. ``margin`` and ``converged`` have the grid's shape."""
+    """Margins over a grid; every array has the grid's shape.
+
+    ``margin`` is ``nan`` where ``converged`` is False; ``lower``/``upper``
+    are the certified bracket on the exact margin at every point.
+    """
 
     margin: np.ndarray
     converged: np.ndarray
     gap_bound: float
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def n_flagged(self) -> int:
+        """Points whose solve did not converge (their margin is ``nan``)."""
+        return int(np.sum(~self.converged))
 
 
 @functools.lru_cache(maxsize=None)
@@ -44,7 +55,7 @@ def _compiled(lateral_internal, settings, dtype, n_devices):
     # jax.jit retraces by itself for a new robot structure (tail or not, feet count).
     def local(robot, A, p, inc, ang):
         sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
-        return sol.margin, sol.converged, sol.gap_bound
+        return sol.margin, sol.converged, sol.gap_bound, sol.lower, sol.upper
 
     if n_devices > 1:
         from jax.sharding import Mesh, PartitionSpec as P
@@ -52,7 +63,7 @@ def _compiled(lateral_internal, settings, dtype, n_devices):
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
         local = jax.shard_map(
             local, mesh=mesh,
-            in_specs=(P(), P(), P(), P("batch"), P("batch")), out_specs=(P("batch"),) * 3,
+            in_specs=(P(), P(), P(), P("batch"), P("batch")), out_specs=(P("batch"),) * 5,
         )
     return jax.jit(local)
 
@@ -82,6 +93,7 @@ def evaluate(
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
     dtype = jnp.dtype(dtype)
     settings = BarrierSettings.for_dtype(dtype) if settings is None else settings
+    check_settings(settings, dtype)
     chunk = int(chunk_size or settings.chunk_size)
     n_dev = len(jax.devices()) if devices is None else int(devices)
     if not 1 <= n_dev <= len(jax.devices()):
@@ -91,7 +103,7 @@ def evaluate(
     total = inc.shape[0]
     fn = _compiled(bool(lateral_internal), settings, dtype, n_dev)
     A, p = adhesion.rows()
-    out_m = np.empty(total)
+    out_m, out_lo, out_up = np.empty(total), np.empty(total), np.empty(total)
     out_c = np.empty(total, dtype=bool)
     try:
         from tqdm.auto import tqdm
@@ -103,14 +115,17 @@ def evaluate(
         pad = chunk - (stop - start)
         ci = np.concatenate([inc[start:stop], np.repeat(inc[stop - 1 : stop], pad)])
         ca = np.concatenate([ang[start:stop], np.repeat(ang[stop - 1 : stop], pad, 0)])
-        m, c, gap = fn(robot, A, p, jnp.asarray(ci, dtype), jnp.asarray(ca, dtype))
-        out_m[start:stop] = np.asarray(m)[: stop - start]
-        out_c[start:stop] = np.asarray(c)[: stop - start]
+        m, c, gap, lo, up = fn(robot, A, p, jnp.asarray(ci, dtype), jnp.asarray(ca, dtype))
+        k = stop - start
+        out_m[start:stop], out_c[start:stop] = np.asarray(m)[:k], np.asarray(c)[:k]
+        out_lo[start:stop], out_up[start:stop] = np.asarray(lo)[:k], np.asarray(up)[:k]
         if bar is not None:
-            bar.update(stop - start)
+            bar.update(k)
+            bar.set_postfix(flagged=int(np.sum(~out_c[:stop])), refresh=False)
     if bar is not None:
         bar.close()
-    return SweepResult(out_m.reshape(batch), out_c.reshape(batch), float(np.asarray(gap)[0]))
+    return SweepResult(out_m.reshape(batch), out_c.reshape(batch), float(np.asarray(gap)[0]),
+                       out_lo.reshape(batch), out_up.reshape(batch))
 
 
 def _grid(start, stop, step):
@@ -124,7 +139,7 @@ def fig8(robot, adhesion, front=(0.0, 90.0, 1.0), rear=(0.0, 180.0, 1.0), inclin
     F, R = np.meshgrid(f, r, indexing="ij")
     res = evaluate(robot, adhesion, incline_deg, np.asarray(stickybot_angles(F, R)), desc="fig8", **kw)
     return dict(front_deg=f, rear_deg=r, margin=res.margin, converged=res.converged,
-                gap_bound=res.gap_bound, incline_deg=incline_deg)
+                gap_bound=res.gap_bound, incline_deg=incline_deg, n_flagged=res.n_flagged)
 
 
 def fig9(robot, adhesion, front=(-180.0, 180.0, 2.0), rear=(-180.0, 180.0, 2.0), incline_deg=180.0, **kw):
@@ -146,10 +161,28 @@ def fig10(robot, adhesion, inclines=(0.0, 180.0, 1.0), front_deg=0.0, **kw):
             cols[mode + name] = res.margin
             conv.append(res.converged)
     cols["converged"] = np.all(conv, axis=0)
+    cols["n_flagged"] = int(np.sum(~np.stack(conv)))
     return cols
 
 
-def check_against_lp(robot, adhesion, incline_deg, angles_deg, smoothed, *, lateral_internal=True):
-    """Exact margins at given points and the max |smoothed - exact| there."""
-    exact = lp_margin(robot, adhesion, incline_deg, angles_deg, lateral_internal=lateral_internal)
-    return exact, float(np.max(np.abs(np.asarray(smoothed) - exact)))
+def check_against_lp(robot, adhesion, incline_deg, angles_deg, smoothed, *, lateral_internal=True, method="jax"):
+    """Exact margins at given points and the max |smoothed - exact| there (over finite points).
+
+    ``method="jax"``: the solver's exact LP mode (certified to 1e-7 N), with
+    HiGHS for any point it flags; ``"highs"``: scipy's HiGHS at every point.
+    """
+    if method == "highs":
+        exact = lp_margin(robot, adhesion, incline_deg, angles_deg, lateral_internal=lateral_internal)
+    elif method == "jax":
+        exact = np.asarray(evaluate(robot, adhesion, incline_deg, angles_deg, lateral_internal=lateral_internal,
+                                    settings=BarrierSettings.exact(), progress=False).margin)
+        bad = ~np.isfinite(exact)
+        if bad.any():
+            inc, ang, _ = flatten_problem(incline_deg, angles_deg)
+            flat = exact.reshape(-1)
+            flat[bad.reshape(-1)] = lp_margin(robot, adhesion, inc[bad.reshape(-1)], ang[bad.reshape(-1)],
+                                              lateral_internal=lateral_internal)
+            exact = flat.reshape(exact.shape)
+    else:
+        raise ValueError(f"method must be 'jax' or 'highs'; got {method!r}")
+    return exact, float(np.nanmax(np.abs(np.asarray(smoothed) - exact)))

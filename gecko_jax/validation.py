@@ -97,12 +97,22 @@ def check_limit(limit) -> None:
     with jax.ensure_compile_time_eval():
         A, p = limit.rows()
         A, p = np.asarray(A, dtype=float), np.asarray(p, dtype=float)
+    name = type(limit).__name__
     if A.ndim != 2 or A.shape[1] != 3 or p.shape != (A.shape[0],):
-        raise ValueError(f"limit rows A, p must have shapes (k, 3) and (k,); got {A.shape} and {p.shape}")
-    _finite("limit rows A", A)
-    _finite("limit rows p", p)
-    if np.any(np.linalg.norm(A, axis=1) < 1e-12):
-        raise ValueError("limit rows A must have no zero row (a zero row has no distance to normalize)")
+        raise ValueError(f"{name} rows A, p must have shapes (k, 3) and (k,) with k >= 1; got {A.shape} and {p.shape}")
+    if A.shape[0] == 0:
+        raise ValueError(
+            f"{name}.A must have at least one row (shape (k >= 1, 3)); got shape {A.shape}: a surface with "
+            f"no rows sets no limit, and the margin is then unbounded"
+        )
+    _finite(f"{name}.A", A)
+    _finite(f"{name}.p", p)
+    zero = np.nonzero(np.linalg.norm(A, axis=1) < 1e-12)[0]
+    if zero.size:
+        raise ValueError(
+            f"{name}.A must have no zero row (each row needs a norm > 0 to measure a distance in N); "
+            f"rows {zero.tolist()} are zero"
+        )
 
 
 def check_problem(incline_deg, foot_angles_deg, n_feet: int) -> None:
@@ -112,6 +122,12 @@ def check_problem(incline_deg, foot_angles_deg, n_feet: int) -> None:
     ang = np.asarray(foot_angles_deg, dtype=float)
     _finite("incline_deg", inc)
     _finite("foot_angles_deg", ang)
+    if inc.size and (inc.min() < -180.0 or inc.max() > 180.0):
+        bad = inc[(inc < -180.0) | (inc > 180.0)].ravel()[0]
+        raise ValueError(
+            f"incline_deg must lie in [-180, 180] degrees (0 floor, 90 wall, 180 ceiling; negative: "
+            f"head-down); got {float(bad)}"
+        )
     if ang.ndim < 1 or ang.shape[-1] != n_feet:
         raise ValueError(
             f"foot_angles_deg must have shape (..., n_feet) = (..., {n_feet}) in degrees; got shape {ang.shape}"

@@ -12,8 +12,14 @@ import time
 
 from hydra import compose, initialize_config_dir
 
-from .run import run_experiment
-from .schema import validate
+from gecko_jax.devices import use_host_devices
+
+# One host device per core, before anything starts JAX (the config schema's
+# range checks do, on import); solver.devices picks how many a sweep uses.
+use_host_devices(strict=False)
+
+from .run import run_experiment  # noqa: E402
+from .schema import validate  # noqa: E402
 
 CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
 EXPERIMENTS = ("fig8", "fig9", "fig10")

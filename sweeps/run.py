@@ -28,13 +28,8 @@ def build(cfg: Config):
     robot = gj.Robot(np.asarray(cfg.robot.foot_positions, float), float(cfg.robot.mass),
                      None if cfg.robot.tail_position is None else np.asarray(cfg.robot.tail_position, float))
     adhesion = gj.DirectionalAdhesion(float(cfg.adhesion.mu), float(cfg.adhesion.alpha_deg), float(cfg.adhesion.f_max))
-    s = cfg.solver
-    base = gj.BarrierSettings.for_dtype(s.dtype)
-    settings = gj.BarrierSettings(
-        t0=s.t0, t_final=base.t_final if s.t_final is None else s.t_final, stages=s.stages,
-        newton_steps=s.newton_steps, polish_steps=s.polish_steps, chunk_size=s.chunk_size,
-    )
-    kw = dict(settings=settings, dtype=s.dtype, progress=s.progress, devices=s.devices)
+    kw = dict(settings=cfg.solver.settings(), dtype=cfg.solver.dtype, progress=cfg.solver.progress,
+              devices=cfg.solver.devices)
     return robot, adhesion, kw
 
 
@@ -47,24 +42,29 @@ def _orientation_map(cfg: Config, out_dirs):
     res = sweeps.fig8(robot, adh, e.front.astuple(), e.rear.astuple(), e.incline_deg,
                       lateral_internal=e.lateral_internal, **kw)
     f, r, m = res["front_deg"], res["rear_deg"], res["margin"]
+    F, R = np.meshgrid(f, r, indexing="ij")
+    grid_angles = np.asarray(gj.stickybot_angles(F, R))
+    # The exact LP over the whole grid (the solver's exact mode), and HiGHS
+    # at the optimum plus random points as the independent check of both.
+    exact, err = sweeps.check_against_lp(robot, adh, e.incline_deg, grid_angles, m, lateral_internal=e.lateral_internal)
     rng = np.random.default_rng(cfg.seed)
-    i_max = np.unravel_index(np.argmax(m), m.shape)
+    i_max = np.unravel_index(np.nanargmax(m), m.shape)
     idx = [i_max] + [(rng.integers(len(f)), rng.integers(len(r))) for _ in range(e.check_points)]
-    F = np.array([f[a] for a, _ in idx])
-    R = np.array([r[b] for _, b in idx])
-    smooth = np.array([m[a, b] for a, b in idx])
-    exact, err = sweeps.check_against_lp(robot, adh, e.incline_deg, np.asarray(gj.stickybot_angles(F, R)), smooth,
-                                         lateral_internal=e.lateral_internal)
-    band = m >= m.max() - 2e-3
+    pick = lambda a: np.array([a[i, j] for i, j in idx])
+    highs, err_highs = sweeps.check_against_lp(robot, adh, e.incline_deg, np.stack([grid_angles[i, j] for i, j in idx]),
+                                               pick(exact), lateral_internal=e.lateral_internal, method="highs")
+    band = m >= np.nanmax(m) - 2e-3
     summary = dict(
         figure=e.name, paper_value_N=e.paper_value, paper_text=sweeps.PAPER.get(e.name, {}).get("text"),
-        ours_smoothed_max_N=float(m.max()), ours_exact_at_argmax_N=float(exact[0]),
+        ours_smoothed_max_N=float(np.nanmax(m)), ours_exact_at_argmax_N=float(highs[0]),
+        exact_max_N=float(np.max(exact)),
         argmax_front_deg=float(f[i_max[0]]), argmax_rear_deg=float(r[i_max[1]]),
         band_points_within_2mN=int(band.sum()), grid_points=int(m.size),
         band_front_range_deg=[float(f[band.any(1)].min()), float(f[band.any(1)].max())],
-        max_abs_smoothed_minus_exact_N=err, checked_points=len(idx), gap_bound_N=res["gap_bound"],
-        all_converged=bool(res["converged"].all()), incline_deg=e.incline_deg, alpha_deg=cfg.adhesion.alpha_deg,
-        f_max_N=cfg.adhesion.f_max,
+        max_abs_smoothed_minus_exact_N=err, exact_over="every grid point (exact LP mode)",
+        max_abs_exact_minus_highs_N=err_highs, checked_points=len(idx), gap_bound_N=res["gap_bound"],
+        all_converged=bool(res["converged"].all()), flagged_points=res["n_flagged"], incline_deg=e.incline_deg,
+        alpha_deg=cfg.adhesion.alpha_deg, f_max_N=cfg.adhesion.f_max,
     )
     for d in out_dirs:
         np.savez(os.path.join(d, f"{e.name}.npz"), front_deg=f, rear_deg=r, margin=m, converged=res["converged"])
@@ -83,15 +83,18 @@ def _incline_curves(cfg: Config, out_dirs):
     inc = cols["incline_deg"]
     rng = np.random.default_rng(cfg.seed)
     at = lambda name, deg: float(np.interp(deg, inc, cols[name]))
-    # Exact check: 200 random (incline, curve) points plus each curve's maximum.
-    errs = []
+    # Exact LP at every incline (exact mode); HiGHS at each curve's maximum
+    # and random inclines as the independent check.
+    errs, errs_highs = [], []
     for name, rear, rb in (("aligned", 0.0, robot), ("reversed", 180.0, robot),
                            ("aligned_no_tail", 0.0, robot.replace(tail_position=None)),
                            ("reversed_no_tail", 180.0, robot.replace(tail_position=None))):
-        k = np.concatenate([[np.argmax(cols[name])], rng.integers(0, len(inc), e.check_points // 4)])
-        ang = np.asarray(gj.stickybot_angles(np.full(len(k), e.front_deg), np.full(len(k), rear)))
-        _, err = sweeps.check_against_lp(rb, adh, inc[k], ang, cols[name][k], lateral_internal=False)
+        ang = np.asarray(gj.stickybot_angles(np.full(len(inc), e.front_deg), np.full(len(inc), rear)))
+        exact, err = sweeps.check_against_lp(rb, adh, inc, ang, cols[name], lateral_internal=False)
+        k = np.concatenate([[np.nanargmax(cols[name])], rng.integers(0, len(inc), e.check_points // 4)])
+        _, err_h = sweeps.check_against_lp(rb, adh, inc[k], ang[k], exact[k], lateral_internal=False, method="highs")
         errs.append(err)
+        errs_highs.append(err_h)
     rev_pos = inc[cols["reversed"] > 0]
     al_pos = inc[cols["aligned"] > 0]
     summary = dict(
@@ -106,8 +109,10 @@ def _incline_curves(cfg: Config, out_dirs):
         aligned_clings_up_to_deg=float(al_pos.max()) if len(al_pos) else None,
         reversed_clings_up_to_deg=float(rev_pos[rev_pos <= 180].max()) if len(rev_pos) else None,
         tail_helps_anywhere=bool(np.any(cols["aligned"] > cols["aligned_no_tail"]) or np.any(cols["reversed"] > cols["reversed_no_tail"])),
-        max_abs_smoothed_minus_exact_N=float(max(errs)), checked_points=4 * (1 + e.check_points // 4),
-        all_converged=bool(cols["converged"].all()), alpha_deg=cfg.adhesion.alpha_deg, f_max_N=cfg.adhesion.f_max,
+        max_abs_smoothed_minus_exact_N=float(max(errs)), exact_over="every incline of the four curves (exact LP mode)",
+        max_abs_exact_minus_highs_N=float(max(errs_highs)), checked_points=4 * (1 + e.check_points // 4),
+        all_converged=bool(cols["converged"].all()), flagged_points=cols["n_flagged"],
+        alpha_deg=cfg.adhesion.alpha_deg, f_max_N=cfg.adhesion.f_max,
     )
     for d in out_dirs:
         with open(os.path.join(d, f"{e.name}.csv"), "w", newline="") as fh:
@@ -141,6 +146,9 @@ def run_experiment(cfg: Config, run_dir: str):
 
         summary = run_limit_surface(cfg, out_dirs)
     summary["seconds"] = round(time.perf_counter() - t, 2)
+    import jax
+
+    summary["host_devices"] = len(jax.devices())
     with open(os.path.join(run_dir, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=2)
     return summary

@@ -63,26 +63,36 @@ class AdhesionConfig:
 
 @dataclass
 class SolverConfig:
+    """gecko_jax.BarrierSettings plus where and how to run (dtype, devices, progress)."""
+
     dtype: str = "float64"
-    t0: float = 3.0
-    t_final: Optional[float] = None  # None: the dtype's default (2e4 float64, 5e3 float32)
-    stages: int = 5
-    newton_steps: int = 6
-    polish_steps: int = 3
-    chunk_size: int = 4096
-    devices: Optional[int] = None  # None: all jax.devices()
+    t_final: Optional[float] = None  # None: the dtype's default (2e4 float64, 5e3 float32); .inf: exact LP
+    max_iter: int = 40
+    chunk_size: int = 2048
+    devices: Optional[int] = None  # None: all jax.devices() (one host device per core)
     progress: bool = True
 
     def __post_init__(self):
         if self.dtype not in ("float64", "float32"):
             raise ConfigError(f"solver.dtype must be 'float64' or 'float32'; got {self.dtype!r}")
-        if self.chunk_size < 1:
-            raise ConfigError(f"solver.chunk_size must be >= 1; got {self.chunk_size}")
-        if self.t_final is not None and not self.t_final >= self.t0 > 0:
-            raise ConfigError(f"solver.t_final must be >= solver.t0 > 0; got t0={self.t0}, t_final={self.t_final}")
-        for k in ("stages", "newton_steps"):
-            if getattr(self, k) < 1:
-                raise ConfigError(f"solver.{k} must be >= 1; got {getattr(self, k)}")
+        if self.devices is not None and self.devices < 1:
+            raise ConfigError(f"solver.devices must be >= 1 or null (all); got {self.devices}")
+        try:
+            self.settings()
+        except ValueError as e:
+            raise ConfigError("solver." + str(e).replace("BarrierSettings.", "")) from None
+
+    def settings(self):
+        import gecko_jax as gj
+        from gecko_jax.solver import check_settings
+
+        base = gj.BarrierSettings.for_dtype(self.dtype)
+        settings = gj.BarrierSettings(
+            t_final=base.t_final if self.t_final is None else float(self.t_final),
+            max_iter=int(self.max_iter), chunk_size=int(self.chunk_size),
+        )
+        check_settings(settings, self.dtype)
+        return settings
 
 
 @dataclass

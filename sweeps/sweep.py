@@ -12,8 +12,14 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from .run import run_experiment
-from .schema import validate
+from gecko_jax.devices import use_host_devices
+
+# One host device per core, before anything starts JAX (the config schema's
+# range checks do, on import); solver.devices picks how many a sweep uses.
+use_host_devices(strict=False)
+
+from .run import run_experiment  # noqa: E402
+from .schema import validate  # noqa: E402
 
 
 # An absolute path: as a console script, Hydra would read a relative path as a Python package.

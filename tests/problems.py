@@ -10,6 +10,7 @@ import dataclasses
 import numpy as np
 
 import gecko_jax as gj
+from gecko_jax.validation import check_robot
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,3 +62,44 @@ def random_cases(seed, count, **kw):
 
 
 TABLE_I_25 = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
+
+
+def fuzz_case(rng) -> Case:
+    """A hard case as a new user might pose it: 3-8 feet, with or without a tail,
+    masses 0.05-20 kg, mu 0.1-2, alpha* 3-80 deg, F_max 0.5-200 N, either
+    actuation mode, any incline in [0, 180] and any foot angles."""
+    while True:
+        robot = random_robot(rng, n_feet=int(rng.integers(3, 9)))
+        robot = robot.replace(mass=float(np.exp(rng.uniform(np.log(0.05), np.log(20.0)))))
+        lat = bool(rng.integers(0, 2))
+        try:
+            check_robot(robot, lat)
+        except ValueError:  # a layout singular in this actuation mode: draw again
+            continue
+        adhesion = gj.DirectionalAdhesion(
+            float(np.exp(rng.uniform(np.log(0.1), np.log(2.0)))),
+            float(rng.uniform(3.0, 80.0)),
+            float(np.exp(rng.uniform(np.log(0.5), np.log(200.0)))),
+        )
+        return Case(robot, adhesion, float(rng.uniform(0.0, 180.0)), rng.uniform(-180.0, 180.0, robot.n_feet), lat)
+
+
+def fuzz_cases(seed, count):
+    rng = np.random.default_rng(seed)
+    return [fuzz_case(rng) for _ in range(count)]
+
+
+def structure(case: Case):
+    """Cases of one structure share one compiled solve (and can be vmapped over)."""
+    return (case.robot.n_feet, case.robot.has_tail, case.lateral_internal)
+
+
+def stack_cases(cases):
+    """Stack cases of one structure into batched ``Robot``, ``DirectionalAdhesion``, inclines and angles."""
+    rb = gj.Robot(
+        np.stack([c.robot.foot_positions for c in cases]),
+        np.array([float(c.robot.mass) for c in cases]),
+        None if not cases[0].robot.has_tail else np.stack([c.robot.tail_position for c in cases]),
+    )
+    ad = gj.DirectionalAdhesion(*(np.array([float(getattr(c.adhesion, k)) for c in cases]) for k in ("mu", "alpha_deg", "f_max")))
+    return rb, ad, np.array([c.incline_deg for c in cases]), np.stack([c.angles_deg for c in cases])

@@ -44,8 +44,8 @@ def _central_fd(fun, params, name, h):
 
 
 # Steps: central differences err O(h^2 f'''); the barrier optimum is solved to
-# a Newton decrement ~1e-11, so the value noise (~1e-14 N) over h stays below
-# 1e-8. The 1e-5 relative + 1e-6 absolute tolerance covers the h^2 term at the
+# a Newton decrement below ~1e-9 (a full step from a decrement <= 1e-5), so
+# the value noise (~1e-14 N) over h stays below 1e-8. The 1e-5 relative + 1e-6 absolute tolerance covers the h^2 term at the
 # curvature seen here (margins vary on scales of ~1e-2 m and ~1 degree).
 STEPS = dict(foot_positions=1e-6, mass=1e-6, tail_position=1e-6, mu=1e-6, alpha_deg=1e-5,
              f_max=1e-6, incline_deg=1e-5, foot_angles_deg=1e-5)
@@ -79,6 +79,9 @@ def test_grad_matches_central_differences_random_geometry():
 
 
 def test_grad_matches_jaxopt_adjoint():
+    # jaxopt's custom_root differentiates the same KKT residual with its own
+    # adjoint (a dense LU solve of the full KKT matrix); ours solves it in
+    # the nullspace with the reduced barrier Hessian.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         import jaxopt
@@ -86,15 +89,23 @@ def test_grad_matches_jaxopt_adjoint():
     static = S._Static(4, True, True, settings)
     t = settings.t_final
 
+    def split(th):
+        shared = {k: th[k] for k in ("foot_positions", "tail_position", "mass", "A", "p")}
+        return shared, dict(incline=th["incline"][None], phi=th["phi"][None])
+
+    def basis(th):
+        return S._basis(statics.equilibrium_matrix(th["foot_positions"], th["tail_position"], True))
+
     def residual(x, theta):
         return S.kkt_residual(x, theta, t, static)
 
     @jaxopt.implicit_diff.custom_root(residual, solve=jaxopt.linear_solve.solve_lu)
     def barrier_point(_init, theta):
-        W = statics.equilibrium_matrix(theta["foot_positions"], theta["tail_position"], True)
-        basis = S._basis(W)
-        C, d, _, _ = S._forward(theta, basis, static)
-        nu = S._multiplier(C, d, theta, basis, static)
+        shared, batched = split(theta)
+        out, _ = S._chunk_forward(shared, batched, basis(theta), static)
+        d, C = out[0][0], out[1][0]
+        A_hat, p_hat = S._theta_rows(theta, static)
+        nu = S._multiplier(A_hat, 1.0 / (A_hat @ C - p_hat - d), basis(theta)[1])
         return jnp.concatenate([C, d[None], nu])
 
     rb = gj.stickybot()
@@ -105,7 +116,8 @@ def test_grad_matches_jaxopt_adjoint():
     g_jaxopt = jax.grad(lambda th: barrier_point(None, th)[nC])(theta)
 
     def ours(th):
-        return S._solve_point(th, S._basis(statics.equilibrium_matrix(th["foot_positions"], th["tail_position"], True)), static)[1]
+        shared, batched = split(th)
+        return S._solve_chunk(shared, batched, basis(th), static)[0][0]
 
     g_ours = jax.grad(ours)(theta)
     for k in theta:
@@ -132,7 +144,7 @@ def test_grad_converges_to_lp_dual_sensitivity():
     params = _params(rb, TABLE_I_25, INCLINE, ANGLES)
     errs = {}
     for t_final in (2e3, 2e4, 2e5):
-        settings = gj.BarrierSettings(t_final=t_final, stages=6, newton_steps=8)
+        settings = gj.BarrierSettings(t_final=t_final)
 
         def fun(p):
             robot = gj.Robot(p["foot_positions"], p["mass"], p["tail_position"])
@@ -170,3 +182,36 @@ def test_grad_of_batch_sum_equals_sum_of_grads():
     g_batch = jax.grad(lambda r: gj.margin(r, TABLE_I_25, inc, ang).sum())(rb)
     g_loop = sum(np.asarray(jax.grad(lambda r: gj.margin(r, TABLE_I_25, inc[k], ang[k]))(rb).mass) for k in range(3))
     np.testing.assert_allclose(np.asarray(g_batch.mass), g_loop, rtol=1e-10)
+
+
+def test_exact_mode_gradient_is_the_lp_dual_sensitivity():
+    # Envelope theorem: at a non-degenerate LP vertex d d*/d theta is the
+    # Lagrangian's partial derivative at the optimal duals, which HiGHS reports.
+    rb = gj.stickybot()
+    lp = _lp_sensitivities(rb, TABLE_I_25, INCLINE, ANGLES)
+    params = _params(rb, TABLE_I_25, INCLINE, ANGLES)
+    exact = gj.BarrierSettings.exact()
+
+    def fun(p):
+        robot = gj.Robot(p["foot_positions"], p["mass"], p["tail_position"])
+        adh = gj.DirectionalAdhesion(p["mu"], p["alpha_deg"], p["f_max"])
+        return gj.margin(robot, adh, p["incline_deg"], p["foot_angles_deg"], settings=exact)
+
+    g = jax.grad(fun)(params)
+    for k in lp:
+        assert float(g[k]) == pytest.approx(lp[k], rel=1e-5, abs=1e-7), k
+    # ... and it agrees with central differences of d* itself (d* is piecewise
+    # linear; the step stays within one piece here).
+    for name in ("mass", "f_max", "incline_deg", "foot_positions"):
+        fd = _central_fd(fun, params, name, 1e-6)
+        np.testing.assert_allclose(np.asarray(g[name]), fd, rtol=1e-4, atol=1e-5, err_msg=name)
+
+
+def test_gradient_of_flagged_point_is_zero_not_nan():
+    # A point that did not converge returns NaN; its gradient must not poison a batch sum.
+    rb = gj.stickybot()
+    crude = gj.BarrierSettings(max_iter=2)
+    inc = jnp.array([90.0, 45.0])
+    ang = gj.stickybot_angles(jnp.array([0.0, 10.0]), jnp.array([90.0, 170.0]))
+    g = jax.grad(lambda r: jnp.nansum(gj.margin(r, TABLE_I_25, inc, ang, settings=crude)))(rb)
+    assert np.all(np.isfinite(np.asarray(g.foot_positions))) and np.isfinite(float(g.mass))

@@ -1,10 +1,18 @@
-"""The JAX barrier solver against the exact HiGHS reference.
+"""The JAX solver against the exact HiGHS reference (scipy ``linprog``), on one shared problem definition.
 
-Tolerance: at the barrier optimum d* - m/t <= d_t <= d* (the barrier's
-duality-gap bound, reported as ``gap_bound``); the solver stops at a Newton
-decrement ~1e-11 in float64, so centering error is negligible against it.
+Tolerances, from the solver's own guarantees:
+
+* the bracket ``lower <= d* <= upper`` holds by weak duality for every point
+  (float64: converged or not; float32: converged), up to rounding of the
+  problem data: the test allows ``256 eps (1 + m g + F_max) cond(W)`` N (see
+  :func:`allowance`);
+* a smoothed point flagged converged certifies ``d* - bracket_tol <= margin <= d*``
+  with ``bracket_tol = 1.125 m / t_final`` + the allowance (at the exact barrier
+  optimum the gap is ``m / t_final``, the classic duality-gap bound);
+* an exact-mode point flagged converged has ``upper - lower <= 1e-7`` N + the allowance.
 """
 
+import collections
 import dataclasses
 
 import jax
@@ -13,60 +21,167 @@ import numpy as np
 import pytest
 
 import gecko_jax as gj
-from problems import TABLE_I_25, random_cases
+from gecko_jax import statics
+from problems import TABLE_I_25, fuzz_cases, random_cases, stack_cases, structure
 
-CASES = random_cases(seed=20261213, count=300)
+FUZZ = fuzz_cases(seed=20261213, count=2000)
 
 
-@pytest.fixture(scope="module")
-def reference():
+def _reference(cases):
     return np.array([
         gj.lp_margin(c.robot, c.adhesion, c.incline_deg, c.angles_deg, lateral_internal=c.lateral_internal)
-        for c in CASES
+        for c in cases
     ])
 
 
-def _solve_all(dtype):
-    return [
-        gj.solve_margin(c.robot, c.adhesion, c.incline_deg, c.angles_deg,
-                        lateral_internal=c.lateral_internal, dtype=dtype)
-        for c in CASES
-    ]
+@pytest.fixture(scope="module")
+def fuzz_reference():
+    return _reference(FUZZ)
 
 
-def test_random_cases_cover_the_space(reference):
-    assert np.all(np.isfinite(reference))
-    assert 0.2 < np.mean(reference < 0) < 0.8  # negative margins well represented
-    assert {c.robot.n_feet for c in CASES} == {4, 5, 6}
-    assert {c.robot.has_tail for c in CASES} == {True, False}
-    assert {c.lateral_internal for c in CASES} == {True, False}
+def solve_cases(cases, dtype, settings=None):
+    """Solve cases grouped by structure, each group one ``vmap`` over robots; fields as numpy arrays."""
+    groups = collections.defaultdict(list)
+    for i, c in enumerate(cases):
+        groups[structure(c)].append(i)
+    out = {}
+    for (_, _, lat), idx in groups.items():
+        rb, ad, inc, ang = stack_cases([cases[i] for i in idx])
+        solve = jax.vmap(lambda r, a, i, g: gj.solve_margin(r, a, i, g, lateral_internal=lat, dtype=dtype, settings=settings))
+        sol = solve(rb, ad, jnp.asarray(inc, dtype), jnp.asarray(ang, dtype))
+        for k in ("margin", "lower", "upper", "gap_bound", "converged", "iterations"):
+            out.setdefault(k, np.zeros(len(cases), bool if k == "converged" else float))[idx] = np.asarray(getattr(sol, k))
+    return out
 
 
-def test_float64_matches_lp_within_gap_bound(reference):
-    sols = _solve_all(jnp.float64)
-    got = np.array([float(s.margin) for s in sols])
-    gap = np.array([float(s.gap_bound) for s in sols])
-    assert all(bool(s.converged) for s in sols)
-    err = got - reference
-    # d_t <= d*: the barrier point is strictly feasible for the LP.
-    assert err.max() <= 1e-9
-    assert np.all(-err <= gap + 1e-9), np.max(-err - gap)
-    assert np.abs(err).max() <= 2e-3  # the issue's accuracy target, N
-    print(f"float64: max |margin - lp| = {np.abs(err).max():.2e} N over {len(CASES)} cases")
+def allowance(cases, dtype):
+    """256 ulps of the force scale, times cond(W): the problem data (rows and
+    loads in the nullspace basis) come from an SVD of W in the working
+    precision, accurate to eps cond(W) relative (backward stability)."""
+    scale = np.array([1.0 + float(c.robot.mass) * 9.81 + float(c.adhesion.f_max) for c in cases])
+    cond = np.array([np.linalg.cond(np.asarray(statics.equilibrium_matrix(
+        jnp.asarray(c.robot.foot_positions), None if c.robot.tail_position is None else jnp.asarray(c.robot.tail_position),
+        c.lateral_internal))) for c in cases])
+    return 256 * float(jnp.finfo(dtype).eps) * scale * cond
 
 
-def test_float32_error_measured_and_bounded(reference):
-    sols = _solve_all(jnp.float32)
-    got = np.array([float(s.margin) for s in sols])
-    conv = np.array([bool(s.converged) for s in sols])
-    gap = float(sols[0].gap_bound)
-    assert not np.any(np.isnan(got)), "float32 must never return NaN"
-    err = np.abs(got - reference)
-    # Float32 default stops at t = 5e3: gap bound m/t <= 25/5e3 = 5e-3 N for 6 feet
-    # with a tail; 5e-4 N more covers float32 rounding of forces of ~10 N.
-    assert err[conv].max() <= 25 / 5e3 + 5e-4
-    assert conv.mean() >= 0.98, f"float32 converged on {conv.mean():.1%} only"
-    print(f"float32: max err {err[conv].max():.2e} N, {np.sum(~conv)} flagged of {len(CASES)}; gap {gap:.1e}")
+def check_fuzz(cases, ref, dtype, settings=None, max_flagged=0.01):
+    sol = solve_cases(cases, dtype, settings)
+    allow = allowance(cases, dtype)
+    conv = sol["converged"]
+    outside = (sol["lower"] > ref + allow) | (sol["upper"] < ref - allow)
+    if dtype == jnp.float64:
+        assert not np.any(outside), f"{outside.sum()} points outside their certified bracket (any flag)"
+    # float32: the bracket is certified for the problem as rounded to float32;
+    # far from convergence that can differ from d* by more than the allowance.
+    assert not np.any(outside & conv), f"{np.sum(outside & conv)} converged points outside their bracket"
+    print(f"outside the bracket by more than the allowance: {outside.sum()} (flagged points only)")
+    if settings is not None and settings.is_exact:
+        tol = 1e-7 + allow
+    else:
+        tol = 1.125 * sol["gap_bound"] + allow
+    err = sol["margin"] - ref
+    wrong = conv & ((err > allow) | (-err > tol))
+    assert not np.any(wrong), f"{wrong.sum()} converged points off by more than their tolerance"
+    assert not np.any(np.isfinite(sol["margin"][~conv])), "a flagged point must return NaN"
+    flagged = 1 - conv.mean()
+    mode = "exact" if settings is not None and settings.is_exact else "smoothed"
+    print(f"{jnp.dtype(dtype).name} {mode}: {len(cases)} fuzz cases, flagged {flagged:.2%}, max |margin - lp| "
+          f"(converged) {np.abs(err[conv]).max():.2e} N, iterations mean {sol['iterations'].mean():.1f} "
+          f"max {sol['iterations'].max():.0f}")
+    assert flagged <= max_flagged, f"flagged {flagged:.2%} > {max_flagged:.2%}"
+    return sol
+
+
+def test_fuzz_cases_cover_the_distribution(fuzz_reference):
+    assert np.all(np.isfinite(fuzz_reference))
+    assert 0.2 < np.mean(fuzz_reference < 0) < 0.8
+    assert {c.robot.n_feet for c in FUZZ} == set(range(3, 9))
+    assert {c.robot.has_tail for c in FUZZ} == {True, False}
+    assert {c.lateral_internal for c in FUZZ} == {True, False}
+    masses = [float(c.robot.mass) for c in FUZZ]
+    assert min(masses) < 0.1 and max(masses) > 15
+
+
+def test_fuzz_float64_smoothed(fuzz_reference):
+    # Target: zero wrong-and-unflagged; flagged well under 1% (measured 0.05%).
+    check_fuzz(FUZZ, fuzz_reference, jnp.float64, max_flagged=0.005)
+
+
+def test_fuzz_float32_smoothed(fuzz_reference):
+    # Measured 0.8% flagged (heavy robots: forces ~200 N against slacks
+    # ~1e-3 N leave float32 a few ulps).
+    check_fuzz(FUZZ, fuzz_reference, jnp.float32, max_flagged=0.01)
+
+
+@pytest.mark.slow
+def test_fuzz_float64_exact(fuzz_reference):
+    sol = check_fuzz(FUZZ[:500], fuzz_reference[:500], jnp.float64, gj.BarrierSettings.exact(), max_flagged=0.01)
+    assert np.nanmax(np.abs(sol["margin"] - fuzz_reference[:500])) <= 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+def test_fuzz_ten_thousand(dtype):
+    cases = fuzz_cases(seed=7, count=10_000)
+    check_fuzz(cases, _reference(cases), dtype, max_flagged=0.005 if dtype == jnp.float64 else 0.01)
+
+
+def test_bracket_holds_before_convergence():
+    # Weak duality does not need convergence: every iterate's bracket holds.
+    rb = gj.stickybot()
+    rng = np.random.default_rng(4)
+    inc, ang = rng.uniform(0, 180, 40), rng.uniform(-180, 180, (40, 4))
+    ref = gj.lp_margin(rb, TABLE_I_25, inc, ang)
+    for it in (2, 4, 6):
+        sol = gj.solve_margin(rb, TABLE_I_25, inc, ang, settings=gj.BarrierSettings(max_iter=it))
+        lo, up, conv = np.asarray(sol.lower), np.asarray(sol.upper), np.asarray(sol.converged)
+        assert np.all(lo <= ref + 1e-12) and np.all(up >= ref - 1e-12)
+        assert np.all(np.isnan(np.asarray(sol.margin)[~conv]))
+        if it == 2:
+            assert not conv.any()
+
+
+def test_too_few_iterations_is_flagged_not_returned_silently():
+    rb = gj.stickybot()
+    ang = gj.stickybot_angles(0.0, 90.0)
+    crude = gj.solve_margin(rb, TABLE_I_25, 90.0, ang, settings=gj.BarrierSettings(max_iter=2))
+    assert not bool(crude.converged) and np.isnan(float(crude.margin))
+    assert np.isfinite(float(crude.lower))  # diagnostics stay for inspection
+    good = gj.solve_margin(rb, TABLE_I_25, 90.0, ang)
+    assert bool(good.converged) and 5 <= int(good.iterations) <= 15
+
+
+def test_exact_mode_matches_highs():
+    rb = gj.stickybot()
+    rng = np.random.default_rng(5)
+    inc, ang = rng.uniform(0, 180, 200), rng.uniform(-180, 180, (200, 4))
+    ref = gj.lp_margin(rb, TABLE_I_25, inc, ang)
+    for lat in (True, False):
+        ref = gj.lp_margin(rb, TABLE_I_25, inc, ang, lateral_internal=lat)
+        sol = gj.solve_margin(rb, TABLE_I_25, inc, ang, lateral_internal=lat, settings=gj.BarrierSettings.exact())
+        assert np.all(np.asarray(sol.converged))
+        np.testing.assert_allclose(np.asarray(sol.margin), ref, atol=1e-7)
+        assert np.all(np.asarray(sol.upper) - np.asarray(sol.lower) <= 1e-7 + 1e-12)
+
+
+def test_free_force_directions_solve_to_highs():
+    # Only F_N >= 0 per foot: tangential and lateral forces are free. The
+    # Newton systems are singular there; the solve must still reach HiGHS'
+    # value (or flag), never a silent wrong number.
+    rb = gj.stickybot()
+    free = gj.PolyhedralLimit(np.array([[0.0, 0.0, 1.0]]), np.zeros(1))
+    rng = np.random.default_rng(6)
+    inc, ang = rng.uniform(0, 180, 30), rng.uniform(-180, 180, (30, 4))
+    for lat in (True, False):
+        ref = gj.lp_margin(rb, free, inc, ang, lateral_internal=lat)
+        for settings in (None, gj.BarrierSettings.exact()):
+            sol = gj.solve_margin(rb, free, inc, ang, lateral_internal=lat, settings=settings)
+            conv = np.asarray(sol.converged)
+            assert conv.mean() >= 0.9, (lat, settings, conv.mean())
+            tol = 1e-7 if settings is not None else float(sol.gap_bound.max()) * 1.125
+            assert np.all(np.abs(np.asarray(sol.margin)[conv] - ref[conv]) <= tol + 1e-9)
+            assert np.all(np.asarray(sol.lower) <= ref + 1e-9) and np.all(np.asarray(sol.upper) >= ref - 1e-9)
 
 
 def test_paper_numbers_from_barrier():
@@ -76,6 +191,21 @@ def test_paper_numbers_from_barrier():
     np.testing.assert_allclose(np.asarray(d8), 0.5112, atol=1e-3)
     d9 = gj.margin(rb, TABLE_I_25, 180.0, gj.stickybot_angles(0.0, 180.0))
     assert round(float(d9), 3) == 0.097  # paper ~0.1 N
+    exact = gj.margin(rb, TABLE_I_25, 90.0, gj.stickybot_angles(0.0, 90.0), settings=gj.BarrierSettings.exact())
+    assert float(exact) == pytest.approx(0.5112434569536828, abs=1e-7)  # HiGHS
+
+
+def test_per_point_convergence_freezes_finished_points():
+    rb = gj.stickybot()
+    rng = np.random.default_rng(7)
+    inc, ang = rng.uniform(0, 180, 64), rng.uniform(-180, 180, (64, 4))
+    sol = gj.solve_margin(rb, TABLE_I_25, inc, ang)
+    its = np.asarray(sol.iterations)
+    assert its.min() < its.max()  # points stop on their own test
+    easy = int(np.argmin(its))
+    alone = gj.solve_margin(rb, TABLE_I_25, inc[easy], ang[easy])
+    assert int(alone.iterations) == its[easy]
+    assert float(alone.margin) == pytest.approx(float(sol.margin[easy]), abs=1e-14)
 
 
 def test_vmap_and_jit_equal_loop():
@@ -88,6 +218,14 @@ def test_vmap_and_jit_equal_loop():
     vm = np.asarray(jax.vmap(lambda i, a: gj.margin(rb, TABLE_I_25, i, a))(inc, ang))
     np.testing.assert_allclose(batched, looped, rtol=0, atol=1e-12)
     np.testing.assert_allclose(vm, looped, rtol=0, atol=1e-12)
+
+
+def test_vmap_over_robots_equals_loop():
+    cases = [c for c in random_cases(seed=8, count=60) if structure(c) == (5, True, True)][:6]
+    rb, ad, inc, ang = stack_cases(cases)
+    vm = np.asarray(jax.vmap(lambda r, a, i, g: gj.margin(r, a, i, g))(rb, ad, inc, ang))
+    looped = np.array([float(gj.margin(c.robot, c.adhesion, c.incline_deg, c.angles_deg)) for c in cases])
+    np.testing.assert_allclose(vm, looped, rtol=0, atol=1e-10)
 
 
 def test_chunked_equals_unchunked():
@@ -103,7 +241,7 @@ def test_chunked_equals_unchunked():
 def test_broadcasting_and_solution_shapes():
     rb = gj.stickybot()
     sol = gj.solve_margin(rb, TABLE_I_25, jnp.array([[0.0], [90.0], [180.0]]), gj.stickybot_angles(jnp.zeros(5), 0.0))
-    assert sol.margin.shape == (3, 5)
+    assert sol.margin.shape == sol.lower.shape == sol.upper.shape == sol.iterations.shape == (3, 5)
     assert sol.forces_body.shape == (3, 5, 4, 3)
     assert sol.forces_foot.shape == (3, 5, 4, 3)
     assert sol.tail_force.shape == (3, 5)
@@ -120,23 +258,19 @@ def test_forces_are_equilibrated_and_frame_consistent():
     A, p = (np.asarray(x) for x in TABLE_I_25.rows())
     dist = (np.asarray(sol.forces_foot) @ A.T - p) / np.linalg.norm(A, axis=1)
     assert dist.min() > float(sol.margin)  # strictly inside: barrier slacks are positive
+    # lower is these forces' margin: the smallest distance over every row, the tail's F_N >= 0 included.
+    assert min(dist.min(), float(sol.tail_force)) == pytest.approx(float(sol.lower), abs=1e-12)
     assert dist.min() == pytest.approx(lp.margin, abs=float(sol.gap_bound))
 
 
-def test_too_few_iterations_is_flagged_not_returned_silently():
+def test_fast_settings_trade_accuracy_for_iterations():
     rb = gj.stickybot()
-    crude = gj.BarrierSettings(t0=1.0, t_final=2e4, stages=2, newton_steps=1, polish_steps=0)
-    sol = gj.solve_margin(rb, TABLE_I_25, 90.0, gj.stickybot_angles(0.0, 90.0), settings=crude)
-    assert not bool(sol.converged)
-    good = gj.solve_margin(rb, TABLE_I_25, 90.0, gj.stickybot_angles(0.0, 90.0))
-    assert bool(good.converged)
-
-
-def test_fast_settings_trade_accuracy_for_steps():
-    rb = gj.stickybot()
-    ang = gj.stickybot_angles(45.0, 45.0)
-    exact = float(gj.lp_margin(rb, TABLE_I_25, 90.0, np.asarray(ang)))
-    fast = gj.solve_margin(rb, TABLE_I_25, 90.0, ang, settings=gj.BarrierSettings.fast())
-    assert fast.iterations < gj.BarrierSettings().iterations
-    assert bool(fast.converged)
-    assert 0 <= exact - float(fast.margin) <= float(fast.gap_bound)
+    rng = np.random.default_rng(9)
+    inc, ang = rng.uniform(0, 180, 200), rng.uniform(-180, 180, (200, 4))
+    exact = gj.lp_margin(rb, TABLE_I_25, inc, ang)
+    fast = gj.solve_margin(rb, TABLE_I_25, inc, ang, settings=gj.BarrierSettings.fast())
+    default = gj.solve_margin(rb, TABLE_I_25, inc, ang)
+    assert np.asarray(fast.iterations).mean() < np.asarray(default.iterations).mean()
+    assert np.all(np.asarray(fast.converged))
+    err = exact - np.asarray(fast.margin)
+    assert np.all(err >= -1e-12) and np.all(err <= 1.125 * np.asarray(fast.gap_bound) + 1e-9)

@@ -35,7 +35,7 @@ def test_every_experiment_composes_and_validates(name):
 
 
 @pytest.mark.parametrize("group, option", [("adhesion", "table1_a15"), ("robot", "stickybot_no_tail"),
-                                           ("solver", "fast"), ("solver", "float32")])
+                                           ("solver", "fast"), ("solver", "float32"), ("solver", "exact")])
 def test_every_group_option_composes(group, option):
     cfg = _cfg([f"{group}={option}"])
     assert cfg is not None
@@ -52,12 +52,15 @@ def test_every_group_option_composes(group, option):
         ("experiment.rear.step=0", r"experiment\.rear\.step must be > 0"),
         ("solver.dtype=float16", r"solver\.dtype must be"),
         ("robot.mass=heavy", r"robot\.mass"),
+        ("solver.max_iter=0", r"solver\.max_iter must be >= 1"),
+        ("solver.t_final=-5", r"solver\.t_final must be > 0"),
+        ("solver=exact solver.dtype=float32", r"exact LP mode.*float64"),
     ],
 )
 def test_bad_override_names_the_key(override, match):
     extra = ["robot.tail_position=null"] if override.startswith("robot.foot_positions") else []
     with pytest.raises(Exception, match=match):
-        _cfg(["experiment=fig8", override, *extra])
+        _cfg(["experiment=fig8", *override.split(), *extra])
 
 
 def test_fig8_outputs_and_paper_value(tmp_path):
@@ -70,7 +73,9 @@ def test_fig8_outputs_and_paper_value(tmp_path):
     # Paper: plateau ~0.51 N. Exact max on this grid (it holds front 0 / rear 90): 0.511 N.
     assert round(s["ours_exact_at_argmax_N"], 3) == 0.511
     assert 0 <= s["ours_exact_at_argmax_N"] - s["ours_smoothed_max_N"] <= s["gap_bound_N"]
-    assert s["max_abs_smoothed_minus_exact_N"] <= s["gap_bound_N"]
+    assert s["max_abs_smoothed_minus_exact_N"] <= s["gap_bound_N"]  # over every grid point
+    assert s["max_abs_exact_minus_highs_N"] <= 1e-6  # exact mode vs HiGHS at the checked points
+    assert s["flagged_points"] == 0
     assert json.load(open(tmp_path / "summary.json"))["figure"] == "fig8"
 
 
@@ -133,6 +138,8 @@ def test_gecko_sweep_cli_end_to_end(tmp_path):
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (tmp_path / "fig10.csv").exists() and (tmp_path / "summary.json").exists()
+    # The entry point starts one host device per core before JAX does.
+    assert json.load(open(tmp_path / "summary.json"))["host_devices"] == os.cpu_count()
     bad = subprocess.run([exe, "robot.mass=-2", f"hydra.run.dir={tmp_path}"],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert bad.returncode != 0 and "robot.mass must be > 0" in bad.stderr
@@ -156,3 +163,22 @@ def test_multirun_and_comparison_plot(tmp_path):
     compare.main([str(tmp_path)])
     assert (tmp_path / "comparison.png").stat().st_size > 10_000
     assert compare._labels([str(tmp_path / "0"), str(tmp_path / "1")]) == ["adhesion.alpha_deg=15", "adhesion.alpha_deg=25"]
+
+
+DEVICES_SCRIPT = """
+import os, pytest
+os.environ.pop("XLA_FLAGS", None)
+import gecko_jax as gj
+assert gj.use_host_devices(3) == 3
+import jax
+assert len(jax.devices()) == 3, jax.devices()
+with pytest.raises(RuntimeError, match="already started with 3"):
+    gj.use_host_devices(5)
+assert gj.use_host_devices(5, strict=False) == 3
+print("ok")
+"""
+
+
+def test_use_host_devices_before_and_after_jax_starts():
+    out = subprocess.run([sys.executable, "-c", DEVICES_SCRIPT], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]

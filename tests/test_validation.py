@@ -32,6 +32,10 @@ ANG = np.zeros(4)
         (gj.stickybot(foot_positions=np.zeros((4, 2))), TABLE_I_25, 90.0, ANG, r"foot_positions must have shape"),
         (gj.stickybot(tail_position=[0.0, -0.4]), TABLE_I_25, 90.0, ANG, r"tail_position must have shape \(3,\)"),
         (gj.stickybot(), TABLE_I_25, np.zeros(3), np.zeros((2, 4)), r"does not broadcast"),
+        (gj.stickybot(), TABLE_I_25, 400.0, ANG, r"incline_deg must lie in \[-180, 180\] degrees.*got 400"),
+        (gj.stickybot(), TABLE_I_25, np.array([0.0, -180.5]), np.zeros((2, 4)), r"incline_deg must lie in \[-180, 180\]"),
+        (gj.stickybot(), gj.PolyhedralLimit(np.zeros((0, 3)), np.zeros(0)), 90.0, ANG,
+         r"PolyhedralLimit.A must have at least one row"),
     ],
 )
 def test_bad_input_raises_named_error(solve, robot, adhesion, incline, angles, match):
@@ -41,7 +45,7 @@ def test_bad_input_raises_named_error(solve, robot, adhesion, incline, angles, m
 
 def test_polyhedral_limit_rows_are_checked():
     bad = gj.PolyhedralLimit(np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0, 0, 1.0]]), np.zeros(3))
-    with pytest.raises(ValueError, match="no zero row"):
+    with pytest.raises(ValueError, match=r"PolyhedralLimit.A must have no zero row.*rows \[0\]"):
         gj.margin(gj.stickybot(), bad, 90.0, ANG)
     with pytest.raises(ValueError, match=r"shapes \(k, 3\) and \(k,\)"):
         gj.margin(gj.stickybot(), gj.PolyhedralLimit(np.eye(3), np.zeros(2)), 90.0, ANG)
@@ -58,10 +62,24 @@ def test_fore_aft_layout_singularity_is_mode_specific():
 
 
 def test_settings_are_validated():
-    with pytest.raises(ValueError, match="t0 <= t_final"):
-        gj.BarrierSettings(t0=10.0, t_final=1.0)
-    with pytest.raises(ValueError, match="newton_steps must be >= 1"):
-        gj.BarrierSettings(newton_steps=0)
+    with pytest.raises(ValueError, match=r"t_final must be > 0"):
+        gj.BarrierSettings(t_final=-1.0)
+    with pytest.raises(ValueError, match="max_iter must be >= 1"):
+        gj.BarrierSettings(max_iter=0)
+    with pytest.raises(ValueError, match="bracket_tol must be > 0"):
+        gj.BarrierSettings(bracket_tol=0.0)
+
+
+def test_negative_inclines_are_valid_head_down():
+    # Head-down on a wall (-90): gravity points towards the head (+Y).
+    rb = gj.stickybot()
+    d = float(gj.margin(rb, TABLE_I_25, -90.0, gj.stickybot_angles(180.0, 0.0)))
+    assert d == pytest.approx(float(gj.lp_margin(rb, TABLE_I_25, -90.0, np.asarray(gj.stickybot_angles(180.0, 0.0)))), abs=2e-3)
+
+
+def test_exact_mode_needs_float64():
+    with pytest.raises(ValueError, match=r"exact LP mode.*needs dtype float64"):
+        gj.margin(gj.stickybot(), TABLE_I_25, 90.0, ANG, settings=gj.BarrierSettings.exact(), dtype="float32")
 
 
 def test_wrong_types_are_named():

@@ -1,10 +1,7 @@
-# Barrier schedule (gecko_jax.BarrierSettings). t_final null: 2e4 (float64) / 5e3 (float32).
+# Interior-point solve (gecko_jax.BarrierSettings). t_final null: 2e4 (float64) / 5e3 (float32); .inf: exact LP.
 dtype: float64
-t0: 3.0
 t_final: null
-stages: 5
-newton_steps: 6
-polish_steps: 3
-chunk_size: 4096
-devices: null   # null: all jax.devices()
+max_iter: 40
+chunk_size: 2048
+devices: null   # null: all jax.devices() (the entry points start one host device per core)
 progress: true
