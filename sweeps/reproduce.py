@@ -28,28 +28,28 @@ EXPERIMENTS = ("fig8", "fig9", "fig10")
 def table(summaries) -> str:
     s8, s9, s10 = (summaries[k] for k in EXPERIMENTS)
     lines = [
-        "| figure | paper | ours, smoothed (barrier) | ours, exact (HiGHS) | where | max abs(smoothed - exact) |",
-        "|---|---|---|---|---|---|",
+        "| figure | paper | ours, smoothed (barrier) | ours, exact (HiGHS) | where | max abs(smoothed - exact), every point | max abs(exact mode - HiGHS) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for s in (s8, s9):
         lines.append(
             f"| {s['figure']} | ~{s['paper_value_N']} N | {s['ours_smoothed_max_N']:.4f} N | "
             f"{s['ours_exact_at_argmax_N']:.4f} N | front {s['argmax_front_deg']:.0f}, rear {s['argmax_rear_deg']:.0f} deg "
             f"({s['band_points_within_2mN']} grid points within 2 mN) | {s['max_abs_smoothed_minus_exact_N']:.1e} N "
-            f"({s['checked_points']} pts) |"
+            f"({s['grid_points']} pts) | {s['max_abs_exact_minus_highs_N']:.1e} N ({s['checked_points']} pts) |"
         )
     m = s10["margin_at_deg"]
     c = s10["claims"]
     lines.append(
         f"| fig10 | reversed > aligned on level ground | reversed {m['0']['reversed']:.3f} vs aligned {m['0']['aligned']:.3f} N | | theta = 0 | "
-        f"{s10['max_abs_smoothed_minus_exact_N']:.1e} N ({s10['checked_points']} pts) |"
+        f"{s10['max_abs_smoothed_minus_exact_N']:.1e} N (4 curves) | {s10['max_abs_exact_minus_highs_N']:.1e} N ({s10['checked_points']} pts) |"
     )
-    lines.append(f"| fig10 | aligned > reversed on steep slopes | aligned {m['90']['aligned']:.3f} vs reversed {m['90']['reversed']:.3f} N | | theta = 90 | |")
-    lines.append(f"| fig10 | aligned fails on overhangs | aligned {m['135']['aligned']:.3f} N | | theta = 135 | |")
-    lines.append(f"| fig10 | reversed clings at a 20 deg overhang | reversed {m['110']['reversed']:.3f} N; clings up to {s10['reversed_clings_up_to_deg']:.0f} deg | | theta = 110 | |")
+    lines.append(f"| fig10 | aligned > reversed on steep slopes | aligned {m['90']['aligned']:.3f} vs reversed {m['90']['reversed']:.3f} N | | theta = 90 | | |")
+    lines.append(f"| fig10 | aligned fails on overhangs | aligned {m['135']['aligned']:.3f} N | | theta = 135 | | |")
+    lines.append(f"| fig10 | reversed clings at a 20 deg overhang | reversed {m['110']['reversed']:.3f} N; clings up to {s10['reversed_clings_up_to_deg']:.0f} deg | | theta = 110 | | |")
     lines.append(
         f"| fig10 | tail helps on steep slopes, hurts on overhangs (qualitative) | without tail at 90: aligned "
-        f"{m['90']['aligned_no_tail']:.3f} N (tail: {m['90']['aligned']:.3f}); the tail helps anywhere: {s10['tail_helps_anywhere']} | | | |"
+        f"{m['90']['aligned_no_tail']:.3f} N (tail: {m['90']['aligned']:.3f}); the tail helps anywhere: {s10['tail_helps_anywhere']} | | | | |"
     )
     ok = all(c.values())
     lines.append("")
