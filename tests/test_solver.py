@@ -104,12 +104,12 @@ def test_fuzz_cases_cover_the_distribution(fuzz_reference):
 
 
 def test_fuzz_float64_smoothed(fuzz_reference):
-    # Target: zero wrong-and-unflagged; flagged well under 1% (measured 0.05%).
+    # Target: zero wrong-and-unflagged; flagged well under 1% (measured 0.00%).
     check_fuzz(FUZZ, fuzz_reference, jnp.float64, max_flagged=0.005)
 
 
 def test_fuzz_float32_smoothed(fuzz_reference):
-    # Measured 0.8% flagged (heavy robots: forces ~200 N against slacks
+    # Measured 0.80% flagged (heavy robots: forces ~200 N against slacks
     # ~1e-3 N leave float32 a few ulps).
     check_fuzz(FUZZ, fuzz_reference, jnp.float32, max_flagged=0.01)
 
