@@ -458,7 +458,7 @@ def _interior_point(B, c, settings: BarrierSettings):
     eta = 0.99 if f64 else 0.95
     stop_dec = 1e-5 if f64 else 0.1
     scale = 1.0 + jnp.max(jnp.abs(c), axis=0)
-    gap_tol = 0.1 * _exact_tol(settings, dtype, scale)
+    gap_tol = 0.1 * _exact_tol(dtype, scale)
     dual_tol = 1e-10 if f64 else 1e-5
     e = _e_last(K, c[0])
 
@@ -528,7 +528,7 @@ def _interior_point(B, c, settings: BarrierSettings):
     return z, lam, it
 
 
-def _exact_tol(settings: BarrierSettings, dtype, scale):
+def _exact_tol(dtype, scale):
     return 1e-7 + _rounding(dtype, scale)
 
 
@@ -747,7 +747,7 @@ def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_int
     if settings.bracket_tol is not None:
         width_tol = settings.bracket_tol + allowance
     elif settings.is_exact:
-        width_tol = _exact_tol(settings, dtype, force_scale)
+        width_tol = _exact_tol(dtype, force_scale)
     else:
         width_tol = _headroom(dtype) * m / settings.t_final + allowance
     width = upper - (lower if settings.is_exact else value)

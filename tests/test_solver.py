@@ -156,7 +156,6 @@ def test_exact_mode_matches_highs():
     rb = gj.stickybot()
     rng = np.random.default_rng(5)
     inc, ang = rng.uniform(0, 180, 200), rng.uniform(-180, 180, (200, 4))
-    ref = gj.lp_margin(rb, TABLE_I_25, inc, ang)
     for lat in (True, False):
         ref = gj.lp_margin(rb, TABLE_I_25, inc, ang, lateral_internal=lat)
         sol = gj.solve_margin(rb, TABLE_I_25, inc, ang, lateral_internal=lat, settings=gj.BarrierSettings.exact())
