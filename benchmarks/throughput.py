@@ -37,7 +37,7 @@ def _args():
     ap.add_argument("--batch", type=int, default=100_000, help="problems for each JAX row")
     ap.add_argument("--lp", type=int, default=1000, help="problems for the scipy loop")
     ap.add_argument("--highspy", type=int, default=3000, help="problems for the highspy loop")
-    ap.add_argument("--peers", type=int, default=2000, help="problems for qpax (cvxpylayers: a tenth)")
+    ap.add_argument("--peers", type=int, default=2000, help="problems for qpax, at most --check (cvxpylayers: a tenth)")
     ap.add_argument("--no-peers", action="store_true", help="skip qpax and cvxpylayers")
     ap.add_argument("--check", type=int, default=500, help="problems checked against HiGHS")
     ap.add_argument("--devices", type=int, default=os.cpu_count() or 1)

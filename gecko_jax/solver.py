@@ -547,16 +547,14 @@ def _certificate(B, c, z, lam, settings: BarrierSettings):
     """Certified bracket and barrier decrement at the returned point.
 
     ``lower = d + min s`` (a feasible primal point's margin). For ``upper``,
-    multipliers ``lam`` (exact mode) or ``mu_t / s`` (smoothed: the barrier's
-    own dual estimate) are projected onto ``G^T lam = 0`` in the metric
-    ``D = lam^2`` -- which moves each multiplier by a small fraction of
-    itself, and is well conditioned because the rows that carry the weight
-    are the active ones -- and normalized to sum to one. If the result is
-    nonnegative and its residual ``G^T lam`` is at rounding level,
-    ``lam . c`` bounds d* from above by weak duality; else ``upper = inf``.
-    In smoothed mode ``lam^2 = mu_t lam / s``, so ``G^T D G`` is the leading
-    block of the barrier's Newton matrix and one factorization serves both
-    the projection and the decrement.
+    the iteration's multipliers ``lam`` are projected onto ``G^T lam = 0`` in
+    the metric ``D = lam / s`` -- which moves each multiplier by a small
+    fraction of itself near the central path -- with one refinement step,
+    and normalized to sum to one. If the result is nonnegative, ``lam . c``
+    plus the rounding residual's effect at the primal point bounds d* from
+    above by weak duality; else ``upper = inf``. One Cholesky factor of
+    ``B^T D B`` serves the projection (its leading block) and, in smoothed
+    mode, the barrier Newton decrement.
     """
     m, K, nb = B.shape
     dtype = B.dtype
@@ -569,7 +567,7 @@ def _certificate(B, c, z, lam, settings: BarrierSettings):
     pos = s > 0
     s_safe = jnp.where(pos, s, 1.0)
     lam_c = lam
-    D = lam_c / s_safe
+    D = lam / s_safe
     factor = _cholesky(_gram(B, D), reg)
     G = B[:, :-1]
     r = _rmatvec(G, lam_c)
