@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_orientation_map", "plot_fig10", "plot_comparison"]
+__all__ = ["plot_orientation_map", "plot_fig10", "plot_comparison", "plot_fig11", "plot_tradeoff"]
 
 
 def plot_orientation_map(result, path, *, title, paper_value=None, band=2e-3):
@@ -171,5 +171,93 @@ def plot_limit_3d(points, verts, path, *, title):
     ax.set_ylabel("$F_T$ (N)")
     ax.set_zlabel("$F_N$ (N)")
     ax.set_title(title, fontsize=10)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def _eq1_tn_section(adhesion, top):
+    """Eq. 1's tangential-normal section (F_L = 0) as a polygon over (F_T, F_N), capped at F_N = top."""
+    mu, ta, fmax = float(adhesion.mu), float(np.tan(np.deg2rad(float(adhesion.alpha_deg)))), float(adhesion.f_max)
+    return np.array([[fmax, top], [fmax, -fmax * ta], [0.0, 0.0], [-mu * top, top]])
+
+
+def plot_fig11(paths, adhesion, path, *, foot, title):
+    """Fig. 11: one foot's (F_T, F_N) path through a step over Eq. 1's section; margin and effort in time.
+
+    ``paths``: list of dicts with ``case`` ("quasi_static" | "dynamic"),
+    ``strategy``, ``F_T (S,)``, ``F_N (S,)`` (N), ``labels`` (S strings),
+    ``t (S,)`` s, ``margin (S,)`` N and ``effort (S,)`` N^2.
+    """
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
+    fts = np.concatenate([p["F_T"] for p in paths])
+    fns = np.concatenate([p["F_N"] for p in paths])
+    top = max(0.6, 1.3 * float(np.max(fns)))
+    poly = _eq1_tn_section(adhesion, top)
+    ax.fill(poly[:, 0], poly[:, 1], color="0.85", label=f"Eq. 1 section, alpha* = {float(adhesion.alpha_deg):g} deg")
+    ax.plot(np.r_[poly[1:, 0]], np.r_[poly[1:, 1]], color="0.4", lw=1)
+    ax.plot(poly[:2, 0], poly[:2, 1], color="0.4", lw=1)
+    colors = {"max margin": "C0", "least effort": "C3"}
+    for p in paths:
+        dyn = p["case"] == "dynamic"
+        style = dict(color=colors[p["strategy"]], lw=1.6 if dyn else 1.0, ls="-" if dyn else ":")
+        ax.plot(p["F_T"], p["F_N"], marker=".", ms=3, label=f"{p['strategy']}, {p['case'].replace('_', '-')}", **style)
+        bx.plot(p["t"], p["margin"], **style)
+        if dyn:
+            for i, lab in enumerate(p["labels"]):
+                if lab:
+                    ax.annotate(lab, (p["F_T"][i], p["F_N"][i]), xytext=(5, 4), textcoords="offset points",
+                                fontsize=10, fontweight="bold", color=style["color"])
+                    ax.plot(p["F_T"][i], p["F_N"][i], "o", color=style["color"], ms=5)
+    ax.axhline(0, color="k", lw=0.6)
+    ax.axvline(0, color="k", lw=0.6)
+    ax.set_xlim(min(-0.5, float(fts.min()) - 0.2), float(adhesion.f_max) + 0.3)
+    ax.set_ylim(min(-0.2, 1.3 * float(fns.min())), top)
+    ax.set_xlabel(f"tangential force $F_T$ of foot {foot} (N)")
+    ax.set_ylabel("normal force $F_N$ (N); < 0 is adhesion")
+    ax.set_title("force path: A preload, B end of single stance, C opposite preload, D lift-off", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+    cx = bx.twinx()
+    for p in paths:
+        dyn = p["case"] == "dynamic"
+        cx.plot(p["t"], p["effort"], color=colors[p["strategy"]], lw=1.2 if dyn else 0.8, ls="--" if dyn else (0, (1, 3)),
+                alpha=0.8)
+    ref = next(p for p in paths if p["case"] == "dynamic")
+    for i, lab in enumerate(ref["labels"]):
+        if lab:
+            bx.axvline(ref["t"][i], color="0.6", lw=0.8, ls=":")
+            bx.text(ref["t"][i], 1.0, lab, transform=bx.get_xaxis_transform(), ha="center", va="bottom", fontsize=9)
+    bx.axhline(0, color="k", lw=0.6)
+    bx.set_xlabel("time in the stride (s)")
+    bx.set_ylabel("margin the forces hold (N), solid/dotted")
+    cx.set_ylabel("actuator effort $\\sum F_L^2 + F_T^2$ (N$^2$), dashed")
+    bx.plot([], [], color="C0", label="max margin")
+    bx.plot([], [], color="C3", label="least effort")
+    bx.plot([], [], color="k", lw=1.6, label="with inertia")
+    bx.plot([], [], color="k", lw=1.0, ls=":", label="quasi-static")
+    bx.legend(fontsize=7, loc="lower left")
+    bx.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_tradeoff(curves, path, *, title):
+    """Least effort (N^2) against the margin floor (N), one curve per sample.
+
+    ``curves``: dict name -> dict with ``floor``, ``effort`` (lists), ``max_margin`` (N)
+    and ``max_margin_effort`` (N^2, the effort of the max-margin forces).
+    """
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    for k, (name, c) in enumerate(curves.items()):
+        color = f"C{k}"
+        ax.plot(c["floor"], c["effort"], "-o", ms=3, color=color, label=f"{name}, t = {c['t']:.2f} s")
+        ax.plot([c["max_margin"]], [c["max_margin_effort"]], "*", ms=11, color=color)
+    ax.plot([], [], "*", color="k", ms=9, ls="none", label="max-margin forces")
+    ax.set_xlabel("margin floor (N)")
+    ax.set_ylabel("least actuator effort $\\sum F_L^2 + F_T^2$ (N$^2$)")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
     fig.savefig(path, dpi=150)
     plt.close(fig)

@@ -78,11 +78,13 @@ def equilibrium_matrix(foot_positions, tail_position, lateral_internal: bool):
     ``foot_positions``: ``(n, 3)`` m; ``tail_position``: ``(3,)`` or None.
     Returns ``(6, nC)``, or ``(5, nC)`` without the X force row in fore-aft mode.
     """
-    E = jnp.asarray(force_basis(lateral_internal), dtype=foot_positions.dtype)
     eye = jnp.eye(3, dtype=foot_positions.dtype)
+    # Column selection rather than ``@ force_basis``: the same numbers, and no
+    # dot for XLA's CPU thread pool (see gecko_jax.barrier_qp).
+    keep = slice(0, 3) if lateral_internal else slice(1, 3)
     cols = []
     for n in range(foot_positions.shape[0]):
-        block = jnp.concatenate([eye, _skew(foot_positions[n])], 0) @ E
+        block = jnp.concatenate([eye, _skew(foot_positions[n])], 0)[:, keep]
         cols.append(block)
     if tail_position is not None:
         ez = jnp.asarray([0.0, 0.0, 1.0], dtype=foot_positions.dtype)
@@ -139,9 +141,8 @@ def dense_rows(A_foot, p_foot, phi_rad, has_tail: bool, lateral_internal: bool):
 
 def unpack_forces(C, n_feet: int, has_tail: bool, lateral_internal: bool):
     """Split ``C`` into body-frame foot forces ``(..., n, 3)`` and the tail's normal force ``(...)``."""
-    E = jnp.asarray(force_basis(lateral_internal), dtype=C.dtype)
-    q = E.shape[1]
+    q = 3 if lateral_internal else 2
     u = C[..., : n_feet * q].reshape(C.shape[:-1] + (n_feet, q))
-    feet = u @ E.T
+    feet = u if lateral_internal else jnp.concatenate([jnp.zeros_like(u[..., :1]), u], -1)
     tail = C[..., -1] if has_tail else jnp.zeros(C.shape[:-1], C.dtype)
     return feet, tail

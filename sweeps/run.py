@@ -23,11 +23,7 @@ def setup_jax(cfg: Config):
 
 
 def build(cfg: Config):
-    import gecko_jax as gj
-
-    robot = gj.Robot(np.asarray(cfg.robot.foot_positions, float), float(cfg.robot.mass),
-                     None if cfg.robot.tail_position is None else np.asarray(cfg.robot.tail_position, float))
-    adhesion = gj.DirectionalAdhesion(float(cfg.adhesion.mu), float(cfg.adhesion.alpha_deg), float(cfg.adhesion.f_max))
+    robot, adhesion = cfg.robot.robot(), cfg.adhesion.limit()
     kw = dict(settings=cfg.solver.settings(), dtype=cfg.solver.dtype, progress=cfg.solver.progress,
               devices=cfg.solver.devices)
     return robot, adhesion, kw
@@ -137,6 +133,10 @@ def run_experiment(cfg: Config, run_dir: str):
         summary = _orientation_map(cfg, out_dirs)
     elif kind == "incline_curves":
         summary = _incline_curves(cfg, out_dirs)
+    elif kind == "climbing_step":
+        from .gait_run import run_climbing_step
+
+        summary = run_climbing_step(cfg, out_dirs)
     elif kind == "design":
         from .design_run import run_design
 

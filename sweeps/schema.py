@@ -44,6 +44,12 @@ class RobotConfig:
         except ValueError as e:
             raise ConfigError(f"robot.{e}") from None
 
+    def robot(self):
+        import gecko_jax as gj
+
+        return gj.Robot(np.asarray(self.foot_positions, float), float(self.mass),
+                        None if self.tail_position is None else np.asarray(self.tail_position, float))
+
 
 @dataclass
 class AdhesionConfig:
@@ -59,6 +65,11 @@ class AdhesionConfig:
             check_limit(gj.DirectionalAdhesion(float(self.mu), float(self.alpha_deg), float(self.f_max)))
         except ValueError as e:
             raise ConfigError(f"adhesion.{e}") from None
+
+    def limit(self):
+        import gecko_jax as gj
+
+        return gj.DirectionalAdhesion(float(self.mu), float(self.alpha_deg), float(self.f_max))
 
 
 @dataclass
@@ -170,9 +181,51 @@ class LimitSurfaceConfig:
 
 
 @dataclass
+class GaitConfig:
+    """A climbing step (gecko_jax.gait); used by experiments of kind 'climbing_step'."""
+
+    pairs: List[List[int]] = field(default_factory=lambda: [[1, 3], [0, 2]])  # 0-based; pairs[0][0] is plotted
+    stride_hz: float = 0.5
+    stride_length: float = 0.12  # m (6 cm/s at 0.5 Hz)
+    duty_factor: float = 0.6
+    preload: float = 0.3  # N, compression at touchdown
+    preload_fraction: float = 0.05  # of the stride
+    velocity_ripple: float = 0.5  # COM speed ripple, fraction of the mean
+    ripple_phase: float = 0.25  # slowest instant, a fraction of a step after each touchdown
+    foot_angles_deg: Optional[List[float]] = None  # null: every foot at 0 (aligned)
+    samples_per_phase: int = 8
+    release_cap: float = 1.0  # N
+    floor: float = 0.1  # N, least-effort margin floor
+    floor_cap_fraction: float = 0.9  # a sample whose max margin is lower gets this fraction of it
+    speed_hz: GridConfig = field(default_factory=lambda: GridConfig(0.25, 2.0, 0.05))
+    tradeoff_points: int = 21
+    reference_checks: int = 4  # random samples per case checked by trust-constr, besides A-D
+    t_final: float = 1.0e6
+
+    def check(self, key: str):
+        if not self.floor >= 0:
+            raise ConfigError(f"{key}.floor must be >= 0 N; got {self.floor}")
+        if not 0 < self.floor_cap_fraction < 1:
+            raise ConfigError(f"{key}.floor_cap_fraction must lie in (0, 1); got {self.floor_cap_fraction}")
+        if not self.speed_hz.start > 0:
+            raise ConfigError(f"{key}.speed_hz.start must be > 0 Hz; got {self.speed_hz.start}")
+        if not self.speed_hz.step > 0:
+            raise ConfigError(f"{key}.speed_hz.step must be > 0 Hz; got {self.speed_hz.step}")
+        if not self.speed_hz.stop >= self.speed_hz.start:
+            raise ConfigError(f"{key}.speed_hz is an empty grid: stop {self.speed_hz.stop} < start {self.speed_hz.start}")
+        for k in ("tradeoff_points", "samples_per_phase"):
+            if getattr(self, k) < 2 if k == "tradeoff_points" else getattr(self, k) < 1:
+                raise ConfigError(f"{key}.{k} must be >= {2 if k == 'tradeoff_points' else 1}; got {getattr(self, k)}")
+        if self.reference_checks < 0:
+            raise ConfigError(f"{key}.reference_checks must be >= 0; got {self.reference_checks}")
+        if not self.t_final > 0:
+            raise ConfigError(f"{key}.t_final must be > 0; got {self.t_final}")
+
+
+@dataclass
 class ExperimentConfig:
     name: str = "fig8"
-    kind: str = "orientation_map"  # orientation_map | incline_curves | design | limit_surface
+    kind: str = "orientation_map"  # orientation_map | incline_curves | design | limit_surface | climbing_step
     incline_deg: float = 90.0
     front: GridConfig = field(default_factory=GridConfig)
     rear: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 1.0))
@@ -183,9 +236,10 @@ class ExperimentConfig:
     paper_value: Optional[float] = None
     design: DesignConfig = field(default_factory=DesignConfig)
     limit_surface: LimitSurfaceConfig = field(default_factory=LimitSurfaceConfig)
+    gait: GaitConfig = field(default_factory=GaitConfig)
 
     def __post_init__(self):
-        kinds = ("orientation_map", "incline_curves", "design", "limit_surface")
+        kinds = ("orientation_map", "incline_curves", "design", "limit_surface", "climbing_step")
         if self.kind not in kinds:
             raise ConfigError(f"experiment.kind must be one of {kinds}; got {self.kind!r}")
         for k in ("front", "rear", "inclines"):
@@ -194,6 +248,7 @@ class ExperimentConfig:
             raise ConfigError(f"experiment.check_points must be >= 0; got {self.check_points}")
         self.design.check("experiment.design")
         self.limit_surface.check("experiment.limit_surface")
+        self.gait.check("experiment.gait")
 
 
 @dataclass
@@ -206,6 +261,8 @@ class Config:
     seed: int = 0
 
     def __post_init__(self):
+        if self.experiment.kind == "climbing_step":
+            self._check_gait()
         if self.experiment.kind == "design":
             from .design_run import space_from
 
@@ -215,6 +272,32 @@ class Config:
                 space_from(self)
             except ValueError as e:
                 raise ConfigError(f"experiment.design.{e}") from None
+
+
+    def _check_gait(self):
+        from gecko_jax import gait
+
+        g = self.experiment.gait
+        # The library checks every number of the step (and names it); the prefix makes it a config key.
+        robot = self.robot.robot()
+        try:
+            step = gait.trot_step(robot, **gait_step_kwargs(self, g.stride_hz, inertia=True))
+            gait.check_step(robot, step, self.experiment.lateral_internal)
+        except ValueError as e:
+            raise ConfigError(f"experiment.gait.{e}") from None
+
+
+def gait_step_kwargs(cfg: "Config", stride_hz: float, inertia: bool) -> dict:
+    """Keyword arguments of ``gecko_jax.gait.trot_step`` for ``cfg.experiment.gait``."""
+    g = cfg.experiment.gait
+    return dict(
+        pairs=tuple(tuple(int(i) for i in p) for p in g.pairs), stride_hz=float(stride_hz),
+        stride_length=g.stride_length, duty_factor=g.duty_factor, preload=g.preload,
+        preload_fraction=g.preload_fraction, velocity_ripple=g.velocity_ripple, ripple_phase=g.ripple_phase,
+        incline_deg=cfg.experiment.incline_deg,
+        foot_angles_deg=None if g.foot_angles_deg is None else np.asarray(g.foot_angles_deg, float),
+        inertia=inertia, samples_per_phase=g.samples_per_phase, release_cap=g.release_cap,
+    )
 
 
 def validate(cfg: DictConfig) -> Config:

@@ -103,3 +103,35 @@ def stack_cases(cases):
     )
     ad = gj.DirectionalAdhesion(*(np.array([float(getattr(c.adhesion, k)) for c in cases]) for k in ("mu", "alpha_deg", "f_max")))
     return rb, ad, np.array([c.incline_deg for c in cases]), np.stack([c.angles_deg for c in cases])
+
+
+def random_step(rng, robot, samples: int, lateral_internal: bool = True):
+    """Random contact conditions for ``robot`` (a :class:`gecko_jax.gait.Step`).
+
+    Every foot draws a mode (stance, preload, release or swing), a release
+    factor (0 sometimes: the force is pinned to zero) and a preload; poses,
+    inclines (-180..180 deg) and body accelerations (|a| <= 3 m/s^2; no lateral
+    component in fore-aft mode) are random. Samples whose contacts cannot
+    balance every load are redrawn, so the set passes ``gait.check_step``.
+    """
+    from gecko_jax import gait
+
+    n = robot.n_feet
+    rows = []
+    while len(rows) < samples:
+        mode = rng.choice([gait.STANCE, gait.PRELOAD, gait.RELEASE, gait.SWING], size=n, p=[0.5, 0.15, 0.2, 0.15])
+        rel = np.where(rng.random(n) < 0.15, 0.0, rng.uniform(0.2, 1.0, n))
+        acc = rng.normal(0, 1.5, 3).clip(-3, 3)
+        if not lateral_internal:
+            acc[0] = 0.0
+        fp = np.asarray(robot.foot_positions) + np.concatenate([rng.normal(0, 0.01, (n, 2)), np.zeros((n, 1))], 1)
+        row = dict(t=np.array(float(len(rows))), mode=mode, preload=rng.uniform(0, 0.5, n), release=rel,
+                   foot_positions=fp, foot_angles_deg=rng.uniform(-180, 180, n),
+                   incline_deg=np.array(rng.uniform(-180, 180)), com_accel=acc)
+        one = gait.Step(**{k: np.asarray(v)[None] for k, v in row.items()}, release_cap=np.asarray(1.0))
+        try:
+            gait.check_step(robot, one, lateral_internal)
+        except ValueError:
+            continue
+        rows.append(row)
+    return gait.Step(**{k: np.stack([r[k] for r in rows]) for k in rows[0]}, release_cap=np.asarray(1.0))

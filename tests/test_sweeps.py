@@ -55,6 +55,9 @@ def test_every_group_option_composes(group, option):
         ("solver.max_iter=0", r"solver\.max_iter must be >= 1"),
         ("solver.t_final=-5", r"solver\.t_final must be > 0"),
         ("solver=exact solver.dtype=float32", r"exact LP mode.*float64"),
+        ("experiment=fig11 experiment.gait.duty_factor=0.4", r"experiment\.gait\.duty_factor must lie in \(0\.5, 1\)"),
+        ("experiment=fig11 experiment.gait.floor=-1", r"experiment\.gait\.floor must be >= 0"),
+        ("experiment=fig11 experiment.gait.pairs=[[0,1],[1,3]]", r"experiment\.gait\.pairs must name distinct"),
     ],
 )
 def test_bad_override_names_the_key(override, match):
@@ -101,6 +104,49 @@ def test_fig10_outputs_and_claims(tmp_path):
     assert at(110, "reversed") > 0                   # 20 deg overhang: reversed clings
     assert all(s["claims"].values())
     assert s["max_abs_smoothed_minus_exact_N"] <= 17 / 2e4
+
+
+FIG11_KEYS = {"strategy", "t", "label", "incline_deg", "mass", "com_accel", "attached", "foot_positions",
+              "tail_position", "foot_angles_deg", "lateral_internal", "mu", "alpha_deg", "f_max", "forces_foot",
+              "tail_force", "margin", "max_margin", "effort", "floor"}
+
+
+def test_fig11_outputs_and_checks(tmp_path):
+    # A coarse stride and a speed grid that brackets the zero crossing (no bisection).
+    cfg = _cfg(["experiment=fig11", "experiment.gait.samples_per_phase=3", "experiment.gait.tradeoff_points=4",
+                "experiment.gait.reference_checks=1", "experiment.gait.speed_hz.start=1.0",
+                "experiment.gait.speed_hz.stop=3.0", "experiment.gait.speed_hz.step=1.0"])
+    s = run_experiment(cfg, str(tmp_path))
+    doc = json.load(open(tmp_path / "fig11.json"))
+    assert set(doc) >= {"samples", "robot", "settings"}
+    recs = doc["samples"]
+    assert {r["strategy"] for r in recs} == {"max_margin", "least_effort"}
+    assert all(FIG11_KEYS <= set(r) for r in recs)
+    A, p = (np.asarray(v) for v in gj.DirectionalAdhesion(1.0, 15.0, 3.0).rows())
+    for r in recs:
+        ff = np.asarray(r["forces_foot"])
+        att = np.asarray(r["attached"])
+        assert np.all(ff[~att] == 0)
+        # margin is what the written forces hold: recomputed here from the file.
+        hold = [i for i, m in enumerate(r["mode"]) if m in ("stance", "preload")]
+        d = min([np.min((A @ ff[i] - p) / np.linalg.norm(A, axis=1)) for i in hold] + [r["tail_force"]])
+        assert r["margin"] == pytest.approx(d, abs=1e-9)
+        assert r["margin"] <= r["max_margin"] + 1e-9 if r["strategy"] == "least_effort" else True
+        if r["label"] == "D":
+            assert np.linalg.norm(ff[1]) <= 1e-6  # foot 2 lets go at the origin
+        if r["label"] == "A":
+            assert ff[1, 2] == pytest.approx(0.3, abs=1e-9)  # the requested preload
+    assert s["max_abs_margin_minus_highs_N"] <= s["gap_bound_N"]
+    assert s["max_rel_effort_minus_trust_constr"] <= 1e-4
+    assert s["max_eq_residual_N"] <= 1e-8 and s["flagged_points"] == 0
+    assert s["max_least_minus_max_margin_effort_N2"] <= s["gap_bound_effort_N2"]
+    with open(tmp_path / "fig11_speed.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["stride_hz", "min_margin_quasistatic", "min_margin_dynamic"] and len(rows) == 4
+    dyn = np.array(rows[1:], float)[:, 2]
+    assert np.all(np.diff(dyn) < 0) and 2.0 < s["zero_margin_stride_hz"] < 3.0  # inertia eats the margin
+    for f in ("fig11.png", "fig11_tradeoff.png"):
+        assert (tmp_path / f).stat().st_size > 10_000
 
 
 def test_evaluate_validates_devices():
