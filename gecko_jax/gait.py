@@ -48,9 +48,7 @@ is assumed.
 from __future__ import annotations
 
 import dataclasses
-import functools
-import math
-from typing import Optional, Sequence, Tuple
+from typing import Sequence, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -59,12 +57,12 @@ import numpy as np
 from . import statics
 from .barrier_qp import QP, QPSettings, affine_point, solve_qp
 from .robot import Robot
-from .validation import check_limit, check_robot
+from .validation import check_limit, check_robot, is_concrete
 
 __all__ = [
     "SWING", "STANCE", "PRELOAD", "RELEASE",
     "Step", "StepSolution", "GaitSettings", "Keyframe",
-    "schedule", "trot_keyframes", "trot_step", "com_motion",
+    "schedule", "trot_keyframes", "trot_step", "com_motion", "concatenate",
     "max_margin", "least_effort", "tradeoff", "forces_margin", "effort", "check_step",
 ]
 
@@ -113,17 +111,21 @@ class Step:
     def replace(self, **changes) -> "Step":
         return dataclasses.replace(self, **changes)
 
+    def take(self, index) -> "Step":
+        """The samples at ``index`` (ints, in that order), labels included."""
+        idx = np.atleast_1d(np.asarray(index, int))
+        arrays = {k: np.asarray(getattr(self, k))[idx] for k in _SAMPLE_FIELDS}
+        labels = tuple(self.labels[i] for i in idx) if self.labels else ()
+        return self.replace(labels=labels, **arrays)
+
     def attached(self):
         """``(S, n_feet)`` bool: the foot touches the surface (any mode but ``SWING``)."""
         return np.asarray(self.mode) != SWING
 
 
-jax.tree_util.register_dataclass(
-    Step,
-    data_fields=["t", "mode", "preload", "release", "foot_positions", "foot_angles_deg",
-                 "incline_deg", "com_accel", "release_cap"],
-    meta_fields=["labels"],
-)
+_SAMPLE_FIELDS = ("t", "mode", "preload", "release", "foot_positions", "foot_angles_deg", "incline_deg", "com_accel")
+
+jax.tree_util.register_dataclass(Step, data_fields=[*_SAMPLE_FIELDS, "release_cap"], meta_fields=["labels"])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -382,7 +384,6 @@ _solve_jit = jax.jit(_solve_unchecked, static_argnames=("lay", "settings"))
 
 def check_step(robot: Robot, step: Step, lateral_internal: bool = True, floor=None) -> None:
     """Raise ``ValueError`` (naming the field) for a step the solves cannot take; concrete inputs only."""
-    from .validation import is_concrete
 
     if not isinstance(step, Step):
         raise TypeError(f"step must be a gecko_jax.gait.Step; got {type(step).__name__}")
@@ -474,8 +475,6 @@ def _prepare(robot, limit, step, lateral_internal, floor, least):
     check_step(robot, step, lateral_internal, floor)
     if not jax.config.jax_enable_x64:
         raise ValueError("gecko_jax.gait needs float64: enable jax_enable_x64 (jax.config.update('jax_enable_x64', True))")
-    from .validation import is_concrete
-
     dt = jnp.float64
     xp = np if is_concrete(step, floor) else jnp
     cast = lambda v: xp.asarray(v, dt)
@@ -502,8 +501,6 @@ def _run(args, settings: GaitSettings, least: bool) -> StepSolution:
     n_chunks = -(-S // c)
     pad = n_chunks * c - S
     # Whole chunks (the last padded with copies of the last sample): one compilation per layout.
-    from .validation import is_concrete
-
     xp = np if is_concrete(samples) else jnp  # numpy avoids a dispatch per eager op
     grown = {k: xp.concatenate([v, xp.repeat(v[-1:], pad, 0)]) if pad else v for k, v in samples.items()}
     parts = []
@@ -553,9 +550,7 @@ def tradeoff(robot: Robot, limit, step: Step, floors, *, lateral_internal: bool 
     S = step.n_samples
     fl = np.broadcast_to(floors, (S,) + floors.shape[-1:])
     F = fl.shape[1]
-    rep = lambda a: np.repeat(np.asarray(a), F, axis=0)
-    names = ("t", "mode", "preload", "release", "foot_positions", "foot_angles_deg", "incline_deg", "com_accel")
-    flat = step.replace(labels=(), **{k: rep(getattr(step, k)) for k in names})
+    flat = step.take(np.repeat(np.arange(S), F)).replace(labels=())
     sol = least_effort(robot, limit, flat, fl.reshape(-1), lateral_internal=lateral_internal, settings=settings)
     return jax.tree_util.tree_map(lambda a: a.reshape((S, F) + a.shape[1:]), sol)
 
@@ -580,6 +575,13 @@ def effort(forces_body):
 
 # ----------------------------------------------------------------------------
 # Building steps: keyframes and a trot.
+
+
+def concatenate(steps: Sequence[Step]) -> Step:
+    """One step holding the samples of ``steps`` in order (they share ``release_cap``)."""
+    cat = {k: np.concatenate([np.asarray(getattr(s, k)) for s in steps]) for k in _SAMPLE_FIELDS}
+    labels = sum((tuple(s.labels) if s.labels else ("",) * s.n_samples for s in steps), ())
+    return Step(**cat, release_cap=steps[0].release_cap, labels=labels)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,6 +9,7 @@ with the redundant X force balance this creates).
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 from scipy.optimize import linprog
@@ -272,10 +273,14 @@ def qp_step_effort(robot, limit, step, i, floor, *, lateral_internal=True, x0=No
             LinearConstraint(c["M"], c["m"] + floor, np.inf)]
     if len(c["h"]):
         cons.append(LinearConstraint(c["H"], c["h"], np.inf))
-    res = minimize(lambda x: float(np.sum(Q * x * x)), x0, jac=lambda x: 2 * Q * x,
-                   hess=lambda x: np.diag(2 * Q), method="trust-constr", constraints=cons,
-                   options=dict(gtol=1e-12, xtol=1e-14, barrier_tol=1e-12, maxiter=20000,
-                                factorization_method="SVDFactorization"))
+    with warnings.catch_warnings():
+        # Fore-aft mode's equalities are redundant by construction (f_x = 0 and the X
+        # force balance); trust-constr warns and factors them by SVD, as asked.
+        warnings.filterwarnings("ignore", message="Singular Jacobian matrix")
+        res = minimize(lambda x: float(np.sum(Q * x * x)), x0, jac=lambda x: 2 * Q * x,
+                       hess=lambda x: np.diag(2 * Q), method="trust-constr", constraints=cons,
+                       options=dict(gtol=1e-12, xtol=1e-14, barrier_tol=1e-12, maxiter=20000,
+                                    factorization_method="SVDFactorization"))
     x = res.x
     # An infeasible floor leaves trust-constr at a point that violates it: report nan.
     viol = max(float(np.max(np.abs(c["A_eq"] @ x - c["b_eq"]))), float(np.max(c["m"] + floor - c["M"] @ x)),

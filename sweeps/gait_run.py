@@ -13,14 +13,6 @@ from .schema import Config, gait_step_kwargs
 SPEED_COLUMNS = ["stride_hz", "min_margin_quasistatic", "min_margin_dynamic"]
 
 
-def _concat(steps):
-    from gecko_jax import gait
-
-    names = ("t", "mode", "preload", "release", "foot_positions", "foot_angles_deg", "incline_deg", "com_accel")
-    cat = {k: np.concatenate([np.asarray(getattr(s, k)) for s in steps]) for k in names}
-    return gait.Step(**cat, release_cap=steps[0].release_cap)
-
-
 def _zero_crossing(freq, margin):
     """First frequency (Hz) at which ``margin`` falls to 0, linearly interpolated; None if it never does."""
     below = np.nonzero(margin <= 0)[0]
@@ -106,7 +98,7 @@ def run_climbing_step(cfg: Config, out_dirs):
         gait.max_margin(robot, adh, gait.trot_step(robot, **gait_step_kwargs(cfg, f, inertia)), **solve).margin)))
     qs = min_margin(float(freqs[0]), False)
     dyn_steps = [gait.trot_step(robot, **gait_step_kwargs(cfg, f, True)) for f in freqs]
-    dyn_sol = gait.max_margin(robot, adh, _concat(dyn_steps), **solve)
+    dyn_sol = gait.max_margin(robot, adh, gait.concatenate(dyn_steps), **solve)
     speed = dict(quasi_static=np.full(len(freqs), qs),
                  dynamic=np.min(np.asarray(dyn_sol.margin).reshape(len(freqs), -1), axis=1))
     speed_flagged = int(np.sum(~np.asarray(dyn_sol.converged)))
@@ -135,10 +127,7 @@ def run_climbing_step(cfg: Config, out_dirs):
     for name, i in trade_idx.items():
         top = float(dyn["mm"].margin[i])
         floors = np.linspace(0.0, 0.995 * top, g.tradeoff_points)
-        sub = st.replace(**{k: np.asarray(getattr(st, k))[i:i + 1] for k in
-                            ("t", "mode", "preload", "release", "foot_positions", "foot_angles_deg", "incline_deg",
-                             "com_accel")}, labels=(st.labels[i],))
-        sol = gait.tradeoff(robot, adh, sub, floors, **solve)
+        sol = gait.tradeoff(robot, adh, st.take([i]), floors, **solve)
         trade[name] = dict(sample=i, t=float(st.t[i]), floor=floors.tolist(), effort=np.asarray(sol.effort[0]).tolist(),
                            max_margin=top, max_margin_effort=float(dyn["mm"].effort[i]))
 

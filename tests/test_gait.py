@@ -131,8 +131,7 @@ def test_random_cases_against_highs_and_trust_constr():
         assert np.isnan(ref.lp_step_margin(robot, ADH15, step, int(i))[0])
     keep = np.nonzero(mm.converged)[0]
     assert len(keep) >= 6
-    names = ("t", "mode", "preload", "release", "foot_positions", "foot_angles_deg", "incline_deg", "com_accel")
-    step = step.replace(**{k: np.asarray(getattr(step, k))[keep] for k in names})
+    step = step.take(keep)
     mm = jax.tree_util.tree_map(lambda a: a[keep], mm)
     floor = mm.margin - rng.uniform(0.02, 0.3, step.n_samples)
     le = jax.tree_util.tree_map(np.asarray, gait.least_effort(robot, ADH15, step, floor))
@@ -150,10 +149,8 @@ def test_random_cases_against_highs_and_trust_constr():
 
 def test_least_effort_gradients_match_finite_differences(trot):
     step, _, _ = trot
-    i = [k for k, l in enumerate(step.labels) if l == "A"][0]
-    one = step.replace(labels=("A",), **{k: np.asarray(getattr(step, k))[i:i + 1] for k in
-                                          ("t", "mode", "preload", "release", "foot_positions", "foot_angles_deg",
-                                           "incline_deg", "com_accel")})
+    i = step.labels.index("A")
+    one = step.take([i])
 
     def effort(fp, floor):
         return gait.least_effort(ROBOT, ADH15, one.replace(foot_positions=fp), floor, lateral_internal=False).value[0]
@@ -173,10 +170,8 @@ def test_least_effort_gradients_match_finite_differences(trot):
 
 def test_tradeoff_is_increasing_and_matches_single_solves(trot):
     step, mm, _ = trot
-    i = [k for k, l in enumerate(step.labels) if l == "C"][0]
-    one = step.replace(labels=("C",), **{k: np.asarray(getattr(step, k))[i:i + 1] for k in
-                                          ("t", "mode", "preload", "release", "foot_positions", "foot_angles_deg",
-                                           "incline_deg", "com_accel")})
+    i = step.labels.index("C")
+    one = step.take([i])
     floors = np.linspace(0.0, 0.95 * mm.margin[i], 5)
     tr = gait.tradeoff(ROBOT, ADH15, one, floors, lateral_internal=False)
     eff = np.asarray(tr.effort[0])

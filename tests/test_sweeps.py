@@ -111,6 +111,8 @@ FIG11_KEYS = {"strategy", "t", "label", "incline_deg", "mass", "com_accel", "att
               "tail_force", "margin", "max_margin", "effort", "floor"}
 
 
+# On the worker that runs tests/test_gait.py: the stride's solves compile once.
+@pytest.mark.xdist_group("gait_trot")
 def test_fig11_outputs_and_checks(tmp_path):
     # A coarse stride and a speed grid that brackets the zero crossing (no bisection).
     cfg = _cfg(["experiment=fig11", "experiment.gait.samples_per_phase=3", "experiment.gait.tradeoff_points=4",
