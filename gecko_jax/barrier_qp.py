@@ -330,7 +330,6 @@ def _reduced_solve(P, H, b):
 
 
 def _iterate(qp: QP, x0, settings: QPSettings):
-    n, k = x0.shape[0], qp.E.shape[0]
     dt = x0.dtype
     reg = jnp.asarray(settings.regularization, dt)
     t_final = jnp.asarray(settings.t_final, dt)
