@@ -40,16 +40,19 @@ from typing import Optional
 import jax
 import jax.numpy as jnp
 
-__all__ = ["QP", "QPSettings", "QPSolution", "solve_qp", "residual", "affine_point"]
+__all__ = ["QP", "QPSettings", "QPSolution", "solve_qp", "residual", "affine_point", "matvec"]
 
 
 # Products as element-wise multiplies and sums, not dot_general: under vmap,
 # XLA's CPU backend runs batched dots on its Eigen thread pool, which was seen
 # to wedge (every worker parked, no progress) on this solver's graph in about
 # one run in six; element-wise reductions never enter that pool.
-def _mv(A, x):
-    """``A @ x`` for ``A (m, n)``, ``x (n,)``."""
+def matvec(A, x):
+    """``A @ x`` for ``A (m, n)``, ``x (n,)``, as an element-wise multiply and sum."""
     return jnp.sum(A * x[None, :], axis=1)
+
+
+_mv = matvec
 
 
 def _rmv(A, v):

@@ -55,7 +55,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import statics
-from .barrier_qp import QP, QPSettings, affine_point, solve_qp
+from .barrier_qp import QP, QPSettings, affine_point, matvec as _mv, solve_qp
 from .robot import Robot
 from .validation import check_limit, check_robot, is_concrete
 
@@ -63,7 +63,7 @@ __all__ = [
     "SWING", "STANCE", "PRELOAD", "RELEASE",
     "Step", "StepSolution", "GaitSettings", "Keyframe",
     "schedule", "trot_keyframes", "trot_step", "com_motion", "concatenate",
-    "max_margin", "least_effort", "tradeoff", "forces_margin", "effort", "check_step",
+    "max_margin", "least_effort", "tradeoff", "effort", "check_step",
 ]
 
 SWING, STANCE, PRELOAD, RELEASE = 0, 1, 2, 3
@@ -294,10 +294,6 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     return dict(Gm=Gm, hm=hm, wm=wm, Gh=Gh, hh=hh, wh=wh, E=E, e=e, act=act)
 
 
-def _mv(A, x):
-    return jnp.sum(A * x[None, :], axis=1)
-
-
 def _solve_sample(sample, robot, A, p, lay: _Layout, settings: GaitSettings, prior=None):
     """Phases I-II (max margin) when ``prior`` is None, else phase III (least
     effort) from ``prior``, the max-margin phases' output for the same sample."""
@@ -363,7 +359,7 @@ def _solve_unchecked(robot_arrays, A, p, samples, lay: _Layout, settings: GaitSe
     feet, feet_foot, tail = _unpack(out["x"], samples["foot_angles_deg"], lay)
     ok = out["status"] == 0
     nan = lambda v: jnp.where(ok, v, jnp.nan)
-    eff = jnp.sum(feet[..., :2] ** 2, axis=(-1, -2))
+    eff = effort(feet)
     return StepSolution(
         forces_body=feet, forces_foot=feet_foot, tail_force=tail,
         margin=nan(out["margin"]), value=nan(out["value"]), effort=nan(eff),
@@ -553,19 +549,6 @@ def tradeoff(robot: Robot, limit, step: Step, floors, *, lateral_internal: bool 
     flat = step.take(np.repeat(np.arange(S), F)).replace(labels=())
     sol = least_effort(robot, limit, flat, fl.reshape(-1), lateral_internal=lateral_internal, settings=settings)
     return jax.tree_util.tree_map(lambda a: a.reshape((S, F) + a.shape[1:]), sol)
-
-
-def forces_margin(limit, forces_foot, tail_force, mode):
-    """The margin, N, that given forces hold: the smallest normalized distance
-    of each holding (stance or preload) foot's ``forces_foot (..., n, 3)`` and
-    the tail's force to their limit rows. ``mode``: ``(..., n)``."""
-    A, p = (jnp.asarray(v) for v in limit.rows())
-    norms = jnp.linalg.norm(A, axis=-1)
-    dist = (jnp.sum(A * forces_foot[..., None, :], axis=-1) - p) / norms
-    holding = (mode == STANCE) | (mode == PRELOAD)
-    per_foot = jnp.where(holding, jnp.min(dist, -1), jnp.inf)
-    m = jnp.min(per_foot, -1)
-    return m if tail_force is None else jnp.minimum(m, tail_force)
 
 
 def effort(forces_body):

@@ -28,6 +28,8 @@ def _zero_crossing(freq, margin):
 def _records(case, strategy, step, sol, robot, adh, lat, floor, max_margin):
     import jax
 
+    from gecko_jax import gait
+
     sol = jax.tree_util.tree_map(np.asarray, sol)  # one transfer, not one per element
     out = []
     tail = None if robot.tail_position is None else np.asarray(robot.tail_position, float).tolist()
@@ -38,7 +40,7 @@ def _records(case, strategy, step, sol, robot, adh, lat, floor, max_margin):
             case=case, strategy=strategy, t=float(step.t[i]), label=step.labels[i],
             incline_deg=float(step.incline_deg[i]), mass=float(robot.mass),
             com_accel=np.asarray(step.com_accel[i], float).tolist(), attached=att[i].tolist(),
-            mode=[["swing", "stance", "preload", "release"][m] for m in np.asarray(step.mode[i])],
+            mode=[gait.MODE_NAMES[m] for m in np.asarray(step.mode[i])],
             release=np.asarray(step.release[i], float).tolist(),
             foot_positions=np.asarray(step.foot_positions[i], float).tolist(), tail_position=tail,
             foot_angles_deg=np.asarray(step.foot_angles_deg[i], float).tolist(), lateral_internal=bool(lat),

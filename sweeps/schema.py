@@ -213,9 +213,9 @@ class GaitConfig:
             raise ConfigError(f"{key}.speed_hz.step must be > 0 Hz; got {self.speed_hz.step}")
         if not self.speed_hz.stop >= self.speed_hz.start:
             raise ConfigError(f"{key}.speed_hz is an empty grid: stop {self.speed_hz.stop} < start {self.speed_hz.start}")
-        for k in ("tradeoff_points", "samples_per_phase"):
-            if getattr(self, k) < 2 if k == "tradeoff_points" else getattr(self, k) < 1:
-                raise ConfigError(f"{key}.{k} must be >= {2 if k == 'tradeoff_points' else 1}; got {getattr(self, k)}")
+        for k, least in (("tradeoff_points", 2), ("samples_per_phase", 1)):
+            if getattr(self, k) < least:
+                raise ConfigError(f"{key}.{k} must be >= {least}; got {getattr(self, k)}")
         if self.reference_checks < 0:
             raise ConfigError(f"{key}.reference_checks must be >= 0; got {self.reference_checks}")
         if not self.t_final > 0:
