@@ -253,12 +253,14 @@ def random_design(space: DesignSpace, rng) -> Design:
 
 
 def optimize(space: DesignSpace, start: Design, *, steps=300, learning_rate=0.01, log_every=1,
-             settings: Optional[BarrierSettings] = None, fixed_geometry=False):
+             settings: Optional[BarrierSettings] = None, fixed_geometry=False, progress=False, desc="design"):
     """Adam ascent of :func:`objective` with projection after each step.
 
     Angles are scaled by 100 inside the optimizer so that one learning rate
     moves positions (m) and angles (deg) comparably. ``fixed_geometry``
     optimizes the angles only (the baseline's best angles per task).
+    ``progress`` shows a tqdm bar over the steps with the current soft-min
+    objective and the latest exact worst case (N).
 
     Returns ``(best_design, log)``; ``log`` has per logged step the
     objective (N), the exact worst-case margin (N) and the margin evaluations so far.
@@ -285,6 +287,10 @@ def optimize(space: DesignSpace, start: Design, *, steps=300, learning_rate=0.01
     state = opt.init(z)
     log = []
     best, best_exact = from_z(z), -np.inf
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=steps, desc=desc, unit="step", disable=not progress)
+    soft = float("nan")
     for k in range(steps + 1):
         if k % log_every == 0 or k == steps:
             d = from_z(z)
@@ -295,8 +301,14 @@ def optimize(space: DesignSpace, start: Design, *, steps=300, learning_rate=0.01
                             flagged_tasks=flagged))
             if np.min(exact) > best_exact:
                 best, best_exact = d, float(np.min(exact))
+            bar.set_postfix(softmin=f"{obj:.4f} N", exact_worst=f"{float(np.min(exact)):.4f} N", refresh=False)
         if k < steps:
-            z, state, _ = step(z, state)
+            z, state, soft = step(z, state)
+            bar.update(1)
+            if k % log_every:
+                bar.set_postfix(softmin=f"{float(soft):.4f} N", exact_worst=f"{log[-1]['exact_worst']:.4f} N",
+                                refresh=False)
+    bar.close()
     return best, log
 
 
@@ -320,7 +332,8 @@ def grid_angles(space: DesignSpace, design: Design, grid_step=15.0):
     return pair[k], m[np.arange(space.n_tasks), k], m.size
 
 
-def best_angles(space: DesignSpace, design: Design, *, starts=6, steps=150, learning_rate=0.02, grid_step=5.0, seed=0):
+def best_angles(space: DesignSpace, design: Design, *, starts=6, steps=150, learning_rate=0.02, grid_step=5.0, seed=0,
+                progress=False):
     """Best angles per task for a fixed geometry: gradient from several starts, checked on a grid.
 
     Returns ``(design with best angles, info)``; ``info`` holds per task the
@@ -330,19 +343,26 @@ def best_angles(space: DesignSpace, design: Design, *, starts=6, steps=150, lear
     g_ang, g_m = [], []
     for _ in range(starts):
         d0 = dataclasses.replace(design, angles=jnp.asarray(rng.uniform(-180, 180, design.angles.shape)))
-        d, _ = optimize(space, d0, steps=steps, learning_rate=learning_rate, log_every=steps, fixed_geometry=True)
+        d, _ = optimize(space, d0, steps=steps, learning_rate=learning_rate, log_every=steps, fixed_geometry=True,
+                        progress=progress, desc=f"baseline angles {_ + 1}/{starts}")
         g_ang.append(np.asarray(d.angles))
         g_m.append(np.asarray(task_margins(space, d)))
     g_ang, g_m = np.stack(g_ang), np.stack(g_m)  # (starts, tasks, 2), (starts, tasks)
-    grid_ang, grid_m, _ = grid_angles(space, design, grid_step)
+    # The grid check needs the mirrored (front, rear) pair; other spaces rely on the gradient starts.
+    if space.mirror and space.n_feet == 4:
+        grid_ang, grid_m, _ = grid_angles(space, design, grid_step)
+    else:
+        grid_ang, grid_m = np.zeros((space.n_tasks, design.angles.shape[1])), np.full(space.n_tasks, -np.inf)
     best = np.zeros(design.angles.shape)
     info = []
     for t, inc in enumerate(space.inclines_deg):
         s = int(np.argmax(g_m[:, t]))
         use_grad = g_m[s, t] >= grid_m[t]
         best[t] = g_ang[s, t] if use_grad else grid_ang[t]
-        info.append(dict(incline_deg=float(inc), gradient_best=float(g_m[s, t]), grid_best=float(grid_m[t]),
-                         grid_step_deg=grid_step, chosen="gradient" if use_grad else "grid"))
+        info.append(dict(incline_deg=float(inc), gradient_best=float(g_m[s, t]),
+                         grid_best=float(grid_m[t]) if np.isfinite(grid_m[t]) else None,
+                         grid_step_deg=grid_step if np.isfinite(grid_m[t]) else None,
+                         chosen="gradient" if use_grad else "grid"))
     return dataclasses.replace(design, angles=jnp.asarray(best)), info
 
 

@@ -11,10 +11,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_orientation_map", "plot_fig10", "plot_comparison", "plot_fig11", "plot_tradeoff"]
+__all__ = ["plot_orientation_map", "plot_fig10", "plot_comparison", "plot_fig11", "plot_tradeoff", "plot_grid",
+           "plot_active_tail", "plot_head_down", "plot_support_region", "plot_passive_ankle"]
 
 
-def plot_orientation_map(result, path, *, title, paper_value=None, band=2e-3):
+def plot_orientation_map(result, path, *, title, paper_value=None, band=2e-3,
+                         xlabel=r"rear foot angle $\phi_3 = -\phi_4$ (deg)",
+                         ylabel=r"front foot angle $\phi_2 = -\phi_1$ (deg)"):
     """Heat map of margin (N) over front x rear foot angles, optimal band outlined.
 
     ``result``: dict with ``front_deg (F,)``, ``rear_deg (R,)``, ``margin (F, R)``.
@@ -38,15 +41,15 @@ def plot_orientation_map(result, path, *, title, paper_value=None, band=2e-3):
     ax.plot([], [], color="k", lw=0.8, ls="--", label="zero margin")
     if paper_value is not None:
         ax.plot([], [], ls="none", label=f"paper: ~{paper_value} N")
-    ax.set_xlabel(r"rear foot angle $\phi_3 = -\phi_4$ (deg)")
-    ax.set_ylabel(r"front foot angle $\phi_2 = -\phi_1$ (deg)")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
     fig.savefig(path, dpi=150)
     plt.close(fig)
 
 
-def plot_fig10(cols, path, *, title="Fig. 10: margin vs incline (fore-aft internal forces only)"):
+def plot_fig10(cols, path, *, title="Fig. 10: margin vs incline (fore-aft internal forces only)", annotate=True):
     """Margin (N) vs incline for aligned/reversed rear feet, with and without the tail."""
     inc = cols["incline_deg"]
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
@@ -57,8 +60,9 @@ def plot_fig10(cols, path, *, title="Fig. 10: margin vs incline (fore-aft intern
     ax.axhline(0.0, color="k", lw=0.8)
     ax.axvline(90.0, color="0.6", lw=0.8, ls=":")
     ax.axvline(110.0, color="0.6", lw=0.8, ls=":")
-    ax.annotate("paper: clings at 110 deg\nwith rear reversed", xy=(110, 0), xytext=(115, 0.45),
-                fontsize=8, arrowprops=dict(arrowstyle="->", lw=0.8))
+    if annotate:
+        ax.annotate("paper: clings at 110 deg\nwith rear reversed", xy=(110, 0), xytext=(115, 0.45),
+                    fontsize=8, arrowprops=dict(arrowstyle="->", lw=0.8))
     ax.set_xlabel(r"incline $\theta$ (deg): 0 floor, 90 wall, 180 ceiling")
     ax.set_ylabel("stability margin (N)")
     ax.set_xlim(inc[0], inc[-1])
@@ -91,7 +95,7 @@ def plot_design(result, base_feet, base_tail, base_angles, path):
     feet = np.asarray(result["foot_positions"])
     angles = np.asarray(result["foot_angles_deg"])
     for label, fp, tp, ang, color in (("optimized", feet, result["tail_position"], angles, "C3"),
-                                      ("StickyBot", base_feet, base_tail, base_angles, "C0")):
+                                      (result.get("baseline_name", "StickyBot"), base_feet, base_tail, base_angles, "C0")):
         ax.scatter(fp[:, 0], fp[:, 1], color=color, s=40, label=f"{label} feet", zorder=3)
         phi = np.deg2rad(ang[-1])  # arrows for the last (hardest) task
         ax.quiver(fp[:, 0], fp[:, 1], -0.05 * np.sin(phi), 0.05 * np.cos(phi), color=color, angles="xy",
@@ -257,6 +261,134 @@ def plot_tradeoff(curves, path, *, title):
     ax.set_xlabel("margin floor (N)")
     ax.set_ylabel("least actuator effort $\\sum F_L^2 + F_T^2$ (N$^2$)")
     ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_grid(coords, margin, path, *, labels, title):
+    """A general grid: a line (1 axis), a heat map (2 axes), or a heat map of the max over the remaining axes."""
+    names = list(coords)
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), constrained_layout=True)
+    if len(names) == 1:
+        x = coords[names[0]]
+        ax.plot(x, margin, color="C0")
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_xlabel(labels[0])
+        ax.set_ylabel("stability margin (N)")
+        ax.grid(alpha=0.3)
+    else:
+        m = margin if len(names) == 2 else np.nanmax(margin, axis=tuple(range(2, margin.ndim)))
+        y, x = coords[names[0]], coords[names[1]]
+        vmax = max(float(np.nanmax(m)), 1e-9)
+        norm = matplotlib.colors.TwoSlopeNorm(vmin=min(float(np.nanmin(m)), -vmax), vcenter=0.0, vmax=vmax)
+        mesh = ax.pcolormesh(x, y, m, shading="nearest", cmap="RdYlGn", norm=norm)
+        fig.colorbar(mesh, ax=ax).set_label("stability margin (N)" + (" (max over " + ", ".join(names[2:]) + ")"
+                                                                    if len(names) > 2 else ""))
+        if len(x) > 1 and len(y) > 1 and np.nanmin(m) < 0 < np.nanmax(m):
+            ax.contour(x, y, m, levels=[0.0], colors="k", linewidths=0.8, linestyles="--")
+        ax.set_xlabel(labels[1])
+        ax.set_ylabel(labels[0])
+    ax.set_title(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_active_tail(cols, path, *, title):
+    """Margin vs incline with the tail engaged, lifted, and chosen per incline (shaded where engaged)."""
+    inc = cols["incline_deg"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    for mode, c in (("aligned", "C0"), ("reversed", "C3")):
+        ax.plot(inc, cols[f"{mode}_tail"], color=c, lw=0.8, ls=":", label=f"rear {mode}, tail engaged")
+        ax.plot(inc, cols[f"{mode}_lifted"], color=c, lw=0.8, ls="--", label=f"rear {mode}, tail lifted")
+        ax.plot(inc, cols[f"{mode}_active"], color=c, lw=1.8, label=f"rear {mode}, active tail")
+    eng = cols["aligned_engaged"] > 0
+    lo, hi = ax.get_ylim()
+    ax.fill_between(inc, lo, hi, where=eng, color="C0", alpha=0.08, step="mid", label="tail engaged (aligned)")
+    ax.set_ylim(lo, hi)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel(r"incline $\theta$ (deg): 0 floor, 90 wall, 180 ceiling")
+    ax.set_ylabel("stability margin (N)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_head_down(cols, path, *, title):
+    """Margin vs incline over [-180, 180] for aligned, reversed and best rear feet, with the best rear angle."""
+    inc = cols["incline_deg"]
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(6.4, 6.0), sharex=True, constrained_layout=True,
+                                 gridspec_kw=dict(height_ratios=[2, 1]))
+    ax.plot(inc, cols["aligned"], color="C0", label="rear aligned (0)")
+    ax.plot(inc, cols["reversed"], color="C3", label="rear reversed (180)")
+    ax.plot(inc, cols["best"], color="k", lw=1.6, ls="--", label="rear at best angle")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.axvline(0.0, color="0.6", lw=0.8, ls=":")
+    ax.set_ylabel("stability margin (N)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.set_title(title, fontsize=9)
+    bx.plot(inc, cols["best_rear_deg"], ".", color="k", ms=3)
+    bx.set_ylabel("best rear angle (deg)")
+    bx.set_xlabel(r"incline $\theta$ (deg): < 0 head-down (gravity towards the head), 90 wall, 180 ceiling")
+    bx.set_yticks([-180, -90, 0, 90, 180])
+    bx.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_support_region(data, path, *, title):
+    """One panel per incline: margin over COM offsets, the 0 and floor contours, feet and the support polygon."""
+    incs = data["incline_deg"]
+    dx, dy, m = data["com_dx"], data["com_dy"], data["margin"]
+    fig, axes = plt.subplots(1, len(incs), figsize=(3.3 * len(incs), 4.2), constrained_layout=True, squeeze=False)
+    vmax = max(float(np.nanmax(m)), 1e-9)
+    norm = matplotlib.colors.TwoSlopeNorm(vmin=min(float(np.nanmin(m)), -vmax), vcenter=0.0, vmax=vmax)
+    feet = data["foot_positions"]
+    poly = np.vstack([data["support_polygon"], data["support_polygon"][:1]])
+    for ax, inc, mk in zip(axes[0], incs, m):
+        mesh = ax.pcolormesh(dx, dy, mk.T, shading="nearest", cmap="RdYlGn", norm=norm)
+        if np.nanmin(mk) < 0 < np.nanmax(mk):
+            ax.contour(dx, dy, mk.T, levels=[0.0], colors="k", linewidths=1.2)
+        if np.nanmin(mk) < data["floor"] < np.nanmax(mk):
+            ax.contour(dx, dy, mk.T, levels=[float(data["floor"])], colors="navy", linewidths=1.2, linestyles="--")
+        ax.plot(poly[:, 0], poly[:, 1], color="m", lw=1.2, ls="-.")
+        ax.plot(feet[:, 0], feet[:, 1], "s", color="k", ms=4)
+        if np.all(np.isfinite(data["tail_position"])):
+            ax.plot(*data["tail_position"][:2], "^", color="k", ms=5)
+        ax.set_aspect("equal")
+        ax.set_title(f"incline {inc:g} deg", fontsize=9)
+        ax.set_xlabel("COM x, lateral (m)")
+    axes[0, 0].set_ylabel("COM y, fore-aft (m)")
+    axes[0, 0].plot([], [], color="k", lw=1.2, label="margin = 0")
+    axes[0, 0].plot([], [], color="navy", lw=1.2, ls="--", label=f"margin = {float(data['floor']):g} N")
+    axes[0, 0].plot([], [], color="m", lw=1.2, ls="-.", label="support polygon (flat ground)")
+    axes[0, 0].plot([], [], "s", color="k", ms=4, label="feet (tail: triangle)")
+    axes[0, 0].legend(fontsize=6, loc="lower left")
+    fig.colorbar(mesh, ax=axes[0, -1]).set_label("stability margin (N)")
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_passive_ankle(cols, rows, path, *, title):
+    """Margin vs incline: fixed rear angle, optimal rear angle, and every passive-ankle fixed point found."""
+    inc = cols["incline_deg"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    ax.plot(inc, cols["fixed"], color="C0", label="rear fixed (aligned)")
+    ax.plot(inc, cols["optimal"], color="k", ls="--", label="rear at optimal angle")
+    for lab, stable, kw in (("passive fixed point, stable", True, dict(color="C2", mfc="C2")),
+                            ("passive fixed point, unstable", False, dict(color="C2", mfc="none"))):
+        xs = [r["incline_deg"] for r in rows for p in r["points"] if p["stable"] == stable]
+        ys = [p["margin_N"] for r in rows for p in r["points"] if p["stable"] == stable]
+        ax.plot(xs, ys, "o", ms=5, ls="none", label=lab, **kw)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel(r"incline $\theta$ (deg)")
+    ax.set_ylabel("stability margin (N)")
+    ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=150)

@@ -703,8 +703,13 @@ def _resolve_dtype(dtype, *arrays):
     return jnp.dtype(dt)
 
 
-def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype):
-    """The batch solve behind :func:`solve_margin`, without input checks (callers validate)."""
+def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None):
+    """The batch solve behind :func:`solve_margin`, without input checks (callers validate).
+
+    ``basis``: optional ``(N, pinv)`` of the robot's equilibrium matrix (see
+    ``_basis``), computed by the caller; grids over robots pass it from
+    numpy so that no LAPACK call runs under ``vmap``.
+    """
     cast = lambda x: None if x is None else jnp.asarray(x, dtype)
     fp, tp, mass = cast(robot.foot_positions), cast(robot.tail_position), cast(robot.mass)
     A, p = cast(A), cast(p)
@@ -717,7 +722,7 @@ def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_int
     phi = jnp.broadcast_to(phi, batch + (n,)).reshape(-1, n)
     static = _Static(n, tp is not None, lateral_internal, settings)
     W = statics.equilibrium_matrix(fp, tp, lateral_internal)
-    basis = _basis(W)
+    basis = _basis(W) if basis is None else tuple(jax.lax.stop_gradient(jnp.asarray(b, dtype)) for b in basis)
     shared = dict(foot_positions=fp, tail_position=tp, mass=mass, A=A, p=p)
     chunk = settings.chunk_size
     if size <= chunk:

@@ -1,33 +1,38 @@
-"""Grid sweeps of the margin: chunked, with a progress bar, sharded over all JAX devices.
+"""Grid sweeps of the margin: N-D grids of named axes, chunked, with a progress bar, over all JAX devices.
 
 Library code only (no Hydra, no plotting): the entry points in ``sweeps/``
-call these functions. Angles in degrees, margins in N.
+call these functions, and the paper's figures are configs over
+:func:`grid` (``configs/experiment/``). Angles in degrees, margins in N.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Optional
+from typing import Mapping, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import statics
+from .contact import DirectionalAdhesion
 from .reference import lp_margin
-from .robot import stickybot_angles
+from .robot import AngleMap, Robot, shift_com
 from .solver import BarrierSettings, check_settings, solve_batch_unchecked
 from .validation import check_limit, check_problem, check_robot, flatten_problem
 
-__all__ = ["SweepResult", "evaluate", "fig8", "fig9", "fig10", "check_against_lp", "PAPER"]
+__all__ = ["SweepResult", "GridResult", "evaluate", "grid", "grid_axis", "check_axes", "check_against_lp",
+           "AXIS_UNITS", "POINT_FIELDS"]
 
-#: The paper's reported values (model.md, "What the paper reports").
-PAPER = {
-    "fig8": {"value_N": 0.51, "text": "plateau of maximum margin ~0.51 N (vertical wall)"},
-    "fig9": {"value_N": 0.1, "text": "optimum ~0.1 N on an inverted surface, feet in opposition"},
-    "fig10": {"value_N": None, "text": "reversed wins on level ground, aligned on steep slopes, aligned fails "
-              "on overhangs; reversed clings at theta = 110 (20 deg overhang)"},
-}
+#: Units of the grid axes; an angle DOF of the robot's :class:`AngleMap` is in deg.
+AXIS_UNITS = {"incline_deg": "deg", "com_dx": "m", "com_dy": "m", "mass": "kg", "mu": "1", "alpha_deg": "deg",
+              "f_max": "N", "tail": "engaged (1) / lifted (0)", "lateral_internal": "lateral (1) / fore-aft only (0)"}
+_ROBOT_AXES = ("com_dx", "com_dy", "mass", "mu", "alpha_deg", "f_max")
+_STRUCTURE_AXES = ("tail", "lateral_internal")
+#: Per-point fields of :class:`gecko_jax.MarginSolution` a sweep can return (besides the defaults).
+POINT_FIELDS = ("forces_body", "forces_foot", "tail_force", "eq_residual", "decrement", "min_slack", "iterations")
+_DEFAULT_FIELDS = ("margin", "converged", "gap_bound", "lower", "upper")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +48,7 @@ class SweepResult:
     gap_bound: float
     lower: np.ndarray
     upper: np.ndarray
+    extra: dict = dataclasses.field(default_factory=dict)
 
     @property
     def n_flagged(self) -> int:
@@ -51,11 +57,11 @@ class SweepResult:
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(lateral_internal, settings, dtype, n_devices):
+def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS):
     # jax.jit retraces by itself for a new robot structure (tail or not, feet count).
     def local(robot, A, p, inc, ang):
         sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
-        return sol.margin, sol.converged, sol.gap_bound, sol.lower, sol.upper
+        return tuple(getattr(sol, f) for f in fields)
 
     if n_devices > 1:
         from jax.sharding import Mesh, PartitionSpec as P
@@ -63,9 +69,67 @@ def _compiled(lateral_internal, settings, dtype, n_devices):
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
         local = jax.shard_map(
             local, mesh=mesh,
-            in_specs=(P(), P(), P(), P("batch"), P("batch")), out_specs=(P("batch"),) * 5,
+            in_specs=(P(), P(), P(), P("batch"), P("batch")), out_specs=(P("batch"),) * len(fields),
         )
     return jax.jit(local)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled_robots(has_tail, lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS):
+    # One robot (and contact surface) per point, vmapped: one compilation per
+    # structure (feet count, tail, actuation mode) for any COM, mass or surface.
+    def one(fp, tp, mass, A, p, inc, phi, N, pinv):
+        robot = Robot(fp, mass, tp if has_tail else None)
+        sol = solve_batch_unchecked(robot, A, p, inc, phi, lateral_internal, settings, dtype, basis=(N, pinv))
+        return tuple(getattr(sol, f) for f in fields)
+
+    local = jax.vmap(one)
+    if n_devices > 1:
+        from jax.sharding import Mesh, PartitionSpec as P
+
+        mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
+        local = jax.shard_map(local, mesh=mesh, in_specs=(P("batch"),) * 9, out_specs=(P("batch"),) * len(fields))
+    return jax.jit(local)
+
+
+def _basis_np(W):
+    """``(N, pinv)`` of a stack of equilibrium matrices ``(b, r, nC)``, in numpy (as ``solver._basis``)."""
+    U, S, Vt = np.linalg.svd(W, full_matrices=True)
+    r = W.shape[1]
+    N = np.swapaxes(Vt[:, r:], 1, 2)
+    pinv = np.swapaxes(Vt[:, :r], 1, 2) @ (np.swapaxes(U, 1, 2) / S[:, :, None])
+    return N, pinv
+
+
+def _chunks(total, chunk, fn, inputs, fields, desc, progress):
+    """Run ``fn`` over ``[0, total)`` in padded chunks; ``inputs(start, stop, pad)`` gives a chunk's arguments."""
+    out = {f: None for f in fields if f != "gap_bound"}
+    gap = None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        tqdm = None
+    bar = tqdm(total=total, desc=desc, unit="pt", disable=not progress) if tqdm else None
+    flagged = 0
+    for start in range(0, total, chunk):
+        stop = min(start + chunk, total)
+        res = fn(*inputs(start, stop, chunk - (stop - start)))
+        k = stop - start
+        for f, v in zip(fields, res):
+            v = np.asarray(v)
+            if f == "gap_bound":
+                gap = float(v[0])
+                continue
+            if out[f] is None:
+                out[f] = np.empty((total,) + v.shape[1:], v.dtype)
+            out[f][start:stop] = v[:k]
+        flagged += int(np.sum(~out["converged"][start:stop]))
+        if bar is not None:
+            bar.update(k)
+            bar.set_postfix(flagged=flagged, refresh=False)
+    if bar is not None:
+        bar.close()
+    return out, gap
 
 
 def evaluate(
@@ -81,89 +145,273 @@ def evaluate(
     progress: bool = True,
     devices: Optional[int] = None,
     desc: str = "margin",
+    fields: Sequence[str] = (),
 ) -> SweepResult:
-    """Evaluate the smoothed margin over a broadcast grid, chunk by chunk.
+    """Evaluate the smoothed margin over a broadcast batch of points of one robot, chunk by chunk.
 
     Every chunk has the same padded shape (one compilation), is split evenly
     over ``devices`` JAX devices (default: all of ``jax.devices()``), and
-    advances a tqdm progress bar. Returns numpy arrays of the batch shape.
+    advances a tqdm progress bar. Returns numpy arrays of the batch shape;
+    ``fields`` adds per-point solution fields (:data:`POINT_FIELDS`) to ``extra``.
     """
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
+    fields = _check_fields(fields)
+    dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices)
+    inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
+    fn = _compiled(bool(lateral_internal), settings, dtype, n_dev, fields)
+    A, p = adhesion.rows()
+
+    def inputs(start, stop, pad):
+        ci = np.concatenate([inc[start:stop], np.repeat(inc[stop - 1 : stop], pad)])
+        ca = np.concatenate([ang[start:stop], np.repeat(ang[stop - 1 : stop], pad, 0)])
+        return robot, A, p, jnp.asarray(ci, dtype), jnp.asarray(ca, dtype)
+
+    out, gap = _chunks(inc.shape[0], chunk, fn, inputs, fields, desc, progress)
+    return _result(out, gap, batch)
+
+
+def _check_fields(extra):
+    bad = sorted(set(extra) - set(POINT_FIELDS))
+    if bad:
+        raise ValueError(f"fields {bad} are not per-point solution fields; accepted: {list(POINT_FIELDS)}")
+    return _DEFAULT_FIELDS + tuple(f for f in POINT_FIELDS if f in extra)
+
+
+def _run_settings(settings, dtype, chunk_size, devices):
     dtype = jnp.dtype(dtype)
     settings = BarrierSettings.for_dtype(dtype) if settings is None else settings
     check_settings(settings, dtype)
     chunk = int(chunk_size or settings.chunk_size)
+    if chunk < 1:
+        raise ValueError(f"chunk_size must be >= 1 point; got {chunk_size}")
     n_dev = len(jax.devices()) if devices is None else int(devices)
     if not 1 <= n_dev <= len(jax.devices()):
         raise ValueError(f"devices must be in [1, {len(jax.devices())}]; got {devices}")
-    chunk = -(-chunk // n_dev) * n_dev
-    inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
-    total = inc.shape[0]
-    fn = _compiled(bool(lateral_internal), settings, dtype, n_dev)
-    A, p = adhesion.rows()
-    out_m, out_lo, out_up = np.empty(total), np.empty(total), np.empty(total)
-    out_c = np.empty(total, dtype=bool)
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        tqdm = None
-    bar = tqdm(total=total, desc=desc, unit="pt", disable=not progress) if tqdm else None
-    for start in range(0, total, chunk):
-        stop = min(start + chunk, total)
-        pad = chunk - (stop - start)
-        ci = np.concatenate([inc[start:stop], np.repeat(inc[stop - 1 : stop], pad)])
-        ca = np.concatenate([ang[start:stop], np.repeat(ang[stop - 1 : stop], pad, 0)])
-        m, c, gap, lo, up = fn(robot, A, p, jnp.asarray(ci, dtype), jnp.asarray(ca, dtype))
-        k = stop - start
-        out_m[start:stop], out_c[start:stop] = np.asarray(m)[:k], np.asarray(c)[:k]
-        out_lo[start:stop], out_up[start:stop] = np.asarray(lo)[:k], np.asarray(up)[:k]
-        if bar is not None:
-            bar.update(k)
-            bar.set_postfix(flagged=int(np.sum(~out_c[:stop])), refresh=False)
-    if bar is not None:
-        bar.close()
-    return SweepResult(out_m.reshape(batch), out_c.reshape(batch), float(np.asarray(gap)[0]),
-                       out_lo.reshape(batch), out_up.reshape(batch))
+    return dtype, settings, -(-chunk // n_dev) * n_dev, n_dev
 
 
-def _grid(start, stop, step):
+def _result(out, gap, batch):
+    rs = lambda x: x.reshape(batch + x.shape[1:])
+    extra = {f: rs(v) for f, v in out.items() if f not in ("margin", "converged", "lower", "upper")}
+    return SweepResult(rs(out["margin"]), rs(out["converged"]), gap, rs(out["lower"]), rs(out["upper"]), extra)
+@dataclasses.dataclass(frozen=True)
+class GridResult:
+    """A margin over an N-D grid of named axes.
+
+    ``coords`` maps each axis name, in the grid's axis order, to its values
+    (units: :data:`AXIS_UNITS`; angle DOFs in deg). ``margin``, ``converged``,
+    ``lower`` and ``upper`` have the grid's shape (N; ``margin`` is ``nan``
+    where ``converged`` is False, ``lower <= d* <= upper`` is the certified
+    bracket); ``extra`` holds any requested per-point fields, each with the
+    grid's shape in front (e.g. ``forces_body (..., n_feet, 3)``).
+    """
+
+    coords: dict
+    margin: np.ndarray
+    converged: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    gap_bound: float
+    angle_map: AngleMap
+    extra: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def dims(self) -> tuple:
+        return tuple(self.coords)
+
+    @property
+    def shape(self) -> tuple:
+        return tuple(len(v) for v in self.coords.values())
+
+    @property
+    def n_flagged(self) -> int:
+        return int(np.sum(~self.converged))
+
+    def units(self) -> dict:
+        return {k: AXIS_UNITS.get(k, "deg") for k in self.coords}
+
+
+def grid_axis(start: float, stop: float, step: float) -> np.ndarray:
+    """``start, start + step, ..., stop`` (stop included when it lies on the step)."""
+    if not step > 0:
+        raise ValueError(f"step must be > 0; got {step}")
+    if not stop >= start:
+        raise ValueError(f"empty axis: stop {stop} < start {start}")
     count = int(round((stop - start) / step)) + 1
     return np.linspace(start, stop, count)
 
 
-def fig8(robot, adhesion, front=(0.0, 90.0, 1.0), rear=(0.0, 180.0, 1.0), incline_deg=90.0, **kw):
-    """Fig. 8: margin over front x rear foot angles on a wall. Returns dict of arrays."""
-    f, r = _grid(*front), _grid(*rear)
-    F, R = np.meshgrid(f, r, indexing="ij")
-    res = evaluate(robot, adhesion, incline_deg, np.asarray(stickybot_angles(F, R)), desc="fig8", **kw)
-    return dict(front_deg=f, rear_deg=r, margin=res.margin, converged=res.converged,
-                gap_bound=res.gap_bound, incline_deg=incline_deg, n_flagged=res.n_flagged)
+def check_axes(robot: Robot, adhesion, axes: Mapping, angle_map: AngleMap, incline_deg=None,
+               lateral_internal: bool = True) -> dict:
+    """Validate grid axes before any solve; return them as 1-D float arrays.
+
+    Each error names the axis (``axes.<name>``) and its accepted range.
+    """
+    angle_map.check_robot(robot)
+    known = tuple(AXIS_UNITS) + angle_map.names
+    out = {}
+    for name, values in axes.items():
+        if name not in known:
+            raise ValueError(f"axes.{name} is not a grid axis; accepted: {', '.join(known)} "
+                             f"(angle DOFs of this robot: {', '.join(angle_map.names) or 'none'})")
+        try:
+            v = np.asarray(values, dtype=float).reshape(-1) if np.ndim(values) <= 1 else None
+        except (TypeError, ValueError):
+            v = None
+        if v is None or np.ndim(values) > 1:
+            raise ValueError(f"axes.{name} must be a 1-D list of numbers; got {values!r}")
+        if v.size == 0:
+            raise ValueError(f"axes.{name} must hold at least one value")
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"axes.{name} must be finite (no NaN or inf); got {v.tolist()}")
+        if name == "incline_deg" and (v.min() < -180 or v.max() > 180):
+            raise ValueError(f"axes.incline_deg must lie in [-180, 180] deg; got {v.min():g} .. {v.max():g}")
+        if name == "mass" and not v.min() > 0:
+            raise ValueError(f"axes.mass must be > 0 kg; got {v.min():g}")
+        if name in _STRUCTURE_AXES and not np.all((v == 0) | (v == 1)):
+            raise ValueError(f"axes.{name} takes 0 or 1 ({AXIS_UNITS[name]}); got {v.tolist()}")
+        if name == "tail" and not robot.has_tail and v.max() == 1:
+            raise ValueError("axes.tail = 1 (engaged) needs a robot with a tail_position; this robot has none")
+        if name in ("mu", "alpha_deg", "f_max"):
+            if not isinstance(adhesion, DirectionalAdhesion):
+                raise ValueError(f"axes.{name} varies a DirectionalAdhesion parameter; the contact surface is "
+                                 f"a {type(adhesion).__name__}")
+            for x in v:
+                try:
+                    check_limit(adhesion.replace(**{name: float(x)}))
+                except ValueError as e:
+                    raise ValueError(f"axes.{e}") from None
+        out[name] = v
+    if incline_deg is not None and "incline_deg" not in out:
+        check_problem(incline_deg, np.zeros(robot.n_feet), robot.n_feet)
+    # Translating the COM is a change of reference point for the moments: it
+    # keeps the rank of the equilibrium matrix, so one check per structure holds for every COM.
+    lats = out.get("lateral_internal", [float(lateral_internal)])
+    tails = out.get("tail", [1.0 if robot.has_tail else 0.0])
+    for lat in sorted(set(bool(x) for x in lats)):
+        for tail in sorted(set(bool(x) for x in tails)):
+            check_robot(robot if tail else robot.replace(tail_position=None), lat)
+    return out
 
 
-def fig9(robot, adhesion, front=(-180.0, 180.0, 2.0), rear=(-180.0, 180.0, 2.0), incline_deg=180.0, **kw):
-    """Fig. 9: the same grid on an inverted surface."""
-    return fig8(robot, adhesion, front, rear, incline_deg, **kw)
+def grid(
+    robot: Robot,
+    adhesion,
+    axes: Mapping[str, Sequence[float]],
+    *,
+    angle_map: Optional[AngleMap] = None,
+    incline_deg: float = 90.0,
+    lateral_internal: bool = True,
+    fields: Sequence[str] = (),
+    settings: Optional[BarrierSettings] = None,
+    dtype=jnp.float64,
+    chunk_size: Optional[int] = None,
+    progress: bool = True,
+    devices: Optional[int] = None,
+    desc: str = "grid",
+) -> GridResult:
+    """The margin over the outer product of named axes (the grid's shape is the axes' lengths, in order).
+
+    Axes (any subset, any order): ``incline_deg`` (deg, in [-180, 180]);
+    every DOF of ``angle_map`` (deg; default :meth:`AngleMap.free`, DOFs
+    ``phi_1 .. phi_n``); ``com_dx``, ``com_dy`` (m, body frame: the COM moves
+    over fixed contacts, so every contact moves by minus the offset);
+    ``mass`` (kg); ``mu``, ``alpha_deg``, ``f_max`` (of a
+    ``DirectionalAdhesion``); ``tail`` (1 engaged, 0 lifted) and
+    ``lateral_internal`` (1 lateral internal forces, 0 fore-aft only).
+    What is not an axis takes its value from ``robot``, ``adhesion``,
+    ``incline_deg``, ``lateral_internal`` and the map's DOF defaults.
+
+    Points of one robot share one solve (:func:`evaluate`); axes that change
+    the robot or its surface batch over robots with ``vmap`` (one compilation
+    per structure: feet count, tail, actuation mode). Chunked, with a progress
+    bar, over ``devices`` JAX devices. Errors (``ValueError`` naming
+    ``axes.<name>``) are raised before any solve.
+    """
+    check_robot(robot, lateral_internal)
+    check_limit(adhesion)
+    angle_map = AngleMap.free(robot.n_feet) if angle_map is None else angle_map
+    ax = check_axes(robot, adhesion, axes, angle_map, incline_deg, lateral_internal)
+    extra_fields = _check_fields(fields)
+    dims = list(ax)
+    struct = [k for k in dims if k in _STRUCTURE_AXES]
+    rob = [k for k in dims if k in _ROBOT_AXES]
+    point = [k for k in dims if k not in _STRUCTURE_AXES and k not in _ROBOT_AXES]
+    order = struct + rob + point
+    s_shape = tuple(len(ax[k]) for k in struct)
+    r_shape = tuple(len(ax[k]) for k in rob)
+    p_shape = tuple(len(ax[k]) for k in point)
+    # The point axes: inclines and foot angles, meshed in axis order.
+    mesh = dict(zip(point, np.meshgrid(*[ax[k] for k in point], indexing="ij"))) if point else {}
+    inc = mesh.get("incline_deg", np.full(p_shape, float(incline_deg)))
+    ang = angle_map.angles({k: v for k, v in mesh.items() if k != "incline_deg"})
+    ang = np.broadcast_to(ang, p_shape + (robot.n_feet,))
+    blocks = []
+    for s_idx in np.ndindex(*s_shape):
+        sv = {k: bool(ax[k][i]) for k, i in zip(struct, s_idx)}
+        rb = robot if sv.get("tail", robot.has_tail) else robot.replace(tail_position=None)
+        lat = sv.get("lateral_internal", bool(lateral_internal))
+        label = desc + "".join(f" {k}={int(v)}" for k, v in sv.items())
+        kw = dict(settings=settings, dtype=dtype, chunk_size=chunk_size, progress=progress, devices=devices)
+        if not rob:
+            res = evaluate(rb, adhesion, inc, ang, lateral_internal=lat, desc=label,
+                           fields=[f for f in extra_fields if f in POINT_FIELDS], **kw)
+        else:
+            res = _evaluate_robots(rb, adhesion, {k: ax[k] for k in rob}, inc, ang, lat, extra_fields, label, **kw)
+        blocks.append(res)
+    shape = s_shape + r_shape + p_shape
+    stack = lambda get: np.stack([get(b) for b in blocks]).reshape(shape + get(blocks[0]).shape[len(r_shape + p_shape):])
+    perm = [order.index(k) for k in dims]
+    put = lambda x: np.transpose(x, perm + list(range(len(dims), x.ndim)))
+    extra = {f: put(stack(lambda b, f=f: b.extra[f])) for f in blocks[0].extra}
+    return GridResult(
+        coords={k: ax[k] for k in dims},
+        margin=put(stack(lambda b: b.margin)), converged=put(stack(lambda b: b.converged)),
+        lower=put(stack(lambda b: b.lower)), upper=put(stack(lambda b: b.upper)),
+        gap_bound=max(b.gap_bound for b in blocks), angle_map=angle_map, extra=extra,
+    )
 
 
-def fig10(robot, adhesion, inclines=(0.0, 180.0, 1.0), front_deg=0.0, **kw):
-    """Fig. 10: margin vs incline, rear feet aligned (0) / reversed (180), fore-aft only; with and without tail."""
-    inc = _grid(*inclines)
-    kw = dict(kw, lateral_internal=False)
-    cols = {"incline_deg": inc}
-    conv = []
-    no_tail = robot.replace(tail_position=None)
-    for name, rb in (("", robot), ("_no_tail", no_tail)):
-        for mode, rear in (("aligned", 0.0), ("reversed", 180.0)):
-            ang = np.asarray(stickybot_angles(np.full_like(inc, front_deg), np.full_like(inc, rear)))
-            res = evaluate(rb, adhesion, inc, ang, desc=f"fig10 {mode}{name}", **kw)
-            cols[mode + name] = res.margin
-            conv.append(res.converged)
-    cols["converged"] = np.all(conv, axis=0)
-    cols["n_flagged"] = int(np.sum(~np.stack(conv)))
-    return cols
+def _evaluate_robots(robot, adhesion, raxes, inc, ang, lateral_internal, fields, desc, *, settings, dtype,
+                     chunk_size, progress, devices) -> SweepResult:
+    """Points ``(robot axes..., point axes...)``: every point its own robot and surface (vmapped)."""
+    dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices)
+    r_shape = tuple(len(v) for v in raxes.values())
+    p_size = inc.size
+    total = int(np.prod(r_shape, dtype=int)) * p_size
+    inc_f, ang_f = inc.reshape(-1), ang.reshape(p_size, -1)
+    has_tail = robot.has_tail
+    fn = _compiled_robots(has_tail, bool(lateral_internal), settings, dtype, n_dev, fields)
+    W_of = jax.jit(jax.vmap(lambda f, t: statics.equilibrium_matrix(f, t if has_tail else None, lateral_internal)))
+    base = dict(mass=float(robot.mass), com_dx=0.0, com_dy=0.0)
+    if isinstance(adhesion, DirectionalAdhesion):
+        base.update(mu=float(adhesion.mu), alpha_deg=float(adhesion.alpha_deg), f_max=float(adhesion.f_max))
+    A0, p0 = (np.asarray(x, float) for x in adhesion.rows())
+    fp0 = np.asarray(robot.foot_positions, float)
+    tp0 = np.zeros(3) if not has_tail else np.asarray(robot.tail_position, float)
 
+    def inputs(start, stop, pad):
+        idx = np.arange(start, stop + pad).clip(max=total - 1)
+        r_idx, p_idx = np.divmod(idx, p_size)
+        sub = np.unravel_index(r_idx, r_shape)
+        val = {k: np.full(idx.shape, base[k]) if k in base else None for k in _ROBOT_AXES}
+        for (k, v), i in zip(raxes.items(), sub):
+            val[k] = v[i]
+        moved = shift_com(Robot(fp0, 1.0, tp0), val["com_dx"], val["com_dy"])
+        fp, tp = np.asarray(moved.foot_positions), np.asarray(moved.tail_position)
+        if "mu" in base:
+            A, p = DirectionalAdhesion(val["mu"], val["alpha_deg"], val["f_max"]).rows()
+            A, p = np.moveaxis(np.asarray(A), -1, 0), np.moveaxis(np.asarray(p), -1, 0)
+        else:
+            A, p = np.broadcast_to(A0, idx.shape + A0.shape), np.broadcast_to(p0, idx.shape + p0.shape)
+        N, pinv = _basis_np(np.asarray(W_of(jnp.asarray(fp), jnp.asarray(tp)), float))
+        cast = lambda x: jnp.asarray(x, dtype)
+        return tuple(map(cast, (fp, tp, val["mass"], A, p, inc_f[p_idx], ang_f[p_idx], N, pinv)))
+
+    out, gap = _chunks(total, chunk, fn, inputs, fields, desc, progress)
+    return _result(out, gap, r_shape + inc.shape)
 
 def check_against_lp(robot, adhesion, incline_deg, angles_deg, smoothed, *, lateral_internal=True, method="jax"):
     """Exact margins at given points and the max |smoothed - exact| there (over finite points).

@@ -9,21 +9,30 @@ import os
 import jax.numpy as jnp
 import numpy as np
 
-from .schema import Config
+from .schema import Config, design_space
 
 
-def space_from(cfg: Config):
+def baseline(cfg: Config, space):
+    """The configured robot as a fixed-geometry design: ``(space, design)`` with the robot's feet.
+
+    In a mirror-symmetric space the robot's feet must already be in the
+    space's mirrored order (StickyBot's are); otherwise, and for an odd
+    foot count, every foot is free (its angles are searched one by one).
+    """
     from gecko_jax import design as D
 
-    dc = cfg.experiment.design
-    return D.DesignSpace(
-        inclines_deg=tuple(float(x) for x in dc.inclines_deg), n_feet=len(cfg.robot.foot_positions),
-        mirror=dc.mirror_symmetric, envelope=tuple(dc.envelope), min_spacing=dc.min_spacing,
-        alpha_range=tuple(dc.alpha_range), tail_range=tuple(dc.tail_range) if dc.optimize_tail else None,
-        tail_fixed=None if cfg.robot.tail_position is None else tuple(cfg.robot.tail_position),
-        body_height=-float(cfg.robot.foot_positions[0][2]), mass=cfg.robot.mass, mu=cfg.adhesion.mu,
-        f_max=cfg.adhesion.f_max, lateral_internal=dc.lateral_internal, temperature=dc.temperature,
-    )
+    fp = np.asarray(cfg.robot.foot_positions, float)
+    tail_y = jnp.asarray(0.0 if cfg.robot.tail_position is None else float(cfg.robot.tail_position[1]))
+    fixed = dict(alpha_range=(cfg.adhesion.alpha_deg,) * 2)
+    if space.mirror:
+        free = [2 * k if k % 2 == 0 else 2 * k + 1 for k in range(space.n_free)]
+        if np.allclose(np.asarray(D.full_feet(space, jnp.asarray(fp[free, :2]))), fp):
+            sp = dataclasses.replace(space, **fixed)
+            return sp, D.Design(jnp.asarray(fp[free, :2]), jnp.zeros((space.n_tasks, space.n_free)),
+                                jnp.asarray(float(cfg.adhesion.alpha_deg)), tail_y)
+    sp = dataclasses.replace(space, mirror=False, n_feet=len(fp), **fixed)
+    return sp, D.Design(jnp.asarray(fp[:, :2]), jnp.zeros((space.n_tasks, len(fp))),
+                        jnp.asarray(float(cfg.adhesion.alpha_deg)), tail_y)
 
 
 def run_design(cfg: Config, out_dirs):
@@ -31,15 +40,19 @@ def run_design(cfg: Config, out_dirs):
     from gecko_jax import plotting
 
     dc = cfg.experiment.design
-    space = space_from(cfg)
+    space = design_space(cfg)
     rng = np.random.default_rng(cfg.seed)
     # Gradient optimizer: several random feasible starts, angles initialized on a 15 deg grid.
     evaluations, runs = 0, []
     for s in range(dc.starts):
         start = D.random_design(space, rng)
-        ang, _, n_init = D.grid_angles(space, start, 15.0)
-        start = dataclasses.replace(start, angles=jnp.asarray(ang))
-        best, log = D.optimize(space, start, steps=dc.steps, learning_rate=dc.learning_rate, log_every=dc.log_every)
+        if space.mirror and space.n_feet == 4:
+            ang, _, n_init = D.grid_angles(space, start, 15.0)
+            start = dataclasses.replace(start, angles=jnp.asarray(ang))
+        else:
+            n_init = 0  # other layouts start from random_design's random angles
+        best, log = D.optimize(space, start, steps=dc.steps, learning_rate=dc.learning_rate, log_every=dc.log_every,
+                               progress=cfg.solver.progress, desc=f"design start {s + 1}/{dc.starts}")
         evaluations += n_init + dc.steps * space.n_tasks
         runs.append((float(np.min(D.exact_margins(space, best))), best, log, s))
     runs.sort(key=lambda r: -r[0])
@@ -47,19 +60,16 @@ def run_design(cfg: Config, out_dirs):
     robot, adh, angles = D.build(space, best)
     opt_lp = D.exact_margins(space, best)
     opt_smooth = np.asarray(D.task_margins(space, best))
-    # Baseline 1: StickyBot's Table I geometry with its best angles per task.
-    fp = np.asarray(cfg.robot.foot_positions)
-    sb = D.Design(jnp.asarray(fp[[0, 3], :2]), jnp.zeros((space.n_tasks, 2)),
-                  jnp.asarray(float(cfg.adhesion.alpha_deg)), jnp.asarray(float(cfg.robot.tail_position[1])))
-    sb_space = dataclasses.replace(space, alpha_range=(cfg.adhesion.alpha_deg,) * 2)
+    # Baseline 1: the configured robot's geometry (StickyBot's Table I by default) with its best angles per task.
+    sb_space, sb = baseline(cfg, space)
     sb_best, sb_info = D.best_angles(sb_space, sb, starts=dc.angle_starts, steps=dc.steps // 2,
-                                     learning_rate=dc.learning_rate, seed=cfg.seed)
+                                     learning_rate=dc.learning_rate, seed=cfg.seed, progress=cfg.solver.progress)
     sb_lp = D.exact_margins(sb_space, sb_best)
     # Baseline 2: random search with the same number of margin evaluations.
     rs_best, rs_info = D.random_search(space, evaluations, seed=cfg.seed + 1)
     rs_lp = D.exact_margins(space, rs_best)
     result = dict(
-        name=cfg.experiment.name,
+        name=cfg.experiment.name, robot=cfg.robot.name, baseline_name=cfg.robot.name,
         foot_positions=np.asarray(robot.foot_positions).tolist(),
         tail_position=None if robot.tail_position is None else np.asarray(robot.tail_position).tolist(),
         mass=float(robot.mass), mu=float(adh.mu), alpha_deg=float(adh.alpha_deg), f_max=float(adh.f_max),
@@ -83,7 +93,7 @@ def run_design(cfg: Config, out_dirs):
         with open(os.path.join(d, f"design_{cfg.experiment.name.removeprefix('design_')}.json"), "w") as fh:
             json.dump(result, fh, indent=2)
         plotting.plot_design(result, np.asarray(sb_robot.foot_positions),
-                             np.asarray(sb_robot.tail_position), np.asarray(result["baseline_foot_angles_deg"]),
+                             None if sb_robot.tail_position is None else np.asarray(sb_robot.tail_position), np.asarray(result["baseline_foot_angles_deg"]),
                              os.path.join(d, f"design_{cfg.experiment.name.removeprefix('design_')}.png"))
     return dict(figure=cfg.experiment.name, worst_margin_lp=result["worst_margin_lp"],
                 baseline_worst_margin_lp=result["baseline_worst_margin_lp"],

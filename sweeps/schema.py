@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -26,29 +26,87 @@ class ConfigError(ValueError):
 
 
 @dataclass
+class AngleDofConfig:
+    """One named angle degree of freedom: the feet it drives (0-based) and their signs."""
+
+    feet: List[int] = field(default_factory=list)
+    signs: Optional[List[int]] = None  # +1 / -1 per foot; null: all +1
+    default_deg: float = 0.0  # its value wherever an experiment does not set or vary it
+
+
+@dataclass
 class RobotConfig:
-    foot_positions: List[List[float]] = field(default_factory=lambda: [
+    """A robot: contacts in the body frame (m), mass (kg) and its angle parameterization.
+
+    ``foot_positions`` is typed loosely so that integers (``0`` for ``0.0``)
+    are accepted; ``__post_init__`` converts and checks every row.
+    """
+
+    name: str = "stickybot"
+    foot_positions: List[Any] = field(default_factory=lambda: [
         [0.08, 0.14, -0.02], [-0.08, 0.14, -0.02], [-0.08, -0.14, -0.02], [0.08, -0.14, -0.02]])
     mass: float = 0.45
     tail_position: Optional[List[float]] = field(default_factory=lambda: [0.0, -0.47, -0.02])
+    # null: every foot its own DOF (phi_1 .. phi_n). A dict (not a list) so that
+    # keys can be overridden; configs/robot/*.yaml name their DOFs.
+    angle_dofs: Optional[Dict[str, AngleDofConfig]] = None
+    angle_offsets_deg: Optional[List[float]] = None  # per foot, deg; null: 0
 
     def __post_init__(self):
-        import gecko_jax as gj
         from gecko_jax.validation import check_robot
 
-        fp = np.asarray(self.foot_positions, dtype=float)
-        tp = None if self.tail_position is None else np.asarray(self.tail_position, dtype=float)
+        rows = []
+        for i, row in enumerate(self.foot_positions):
+            try:
+                r = [float(v) for v in row]
+            except (TypeError, ValueError):
+                raise ConfigError(f"robot.foot_positions[{i}] must be 3 numbers (x, y, z) in m; got {row!r}") from None
+            if len(r) != 3:
+                raise ConfigError(f"robot.foot_positions[{i}] must be 3 numbers (x, y, z) in m; got {row!r}")
+            rows.append(r)
+        self.foot_positions = rows
         # The library's messages start with the field name; the key prefix makes them config keys.
         try:
-            check_robot(gj.Robot(fp, float(self.mass), tp))
+            check_robot(self.robot())
         except ValueError as e:
             raise ConfigError(f"robot.{e}") from None
+        self.angle_map()
 
     def robot(self):
         import gecko_jax as gj
 
         return gj.Robot(np.asarray(self.foot_positions, float), float(self.mass),
                         None if self.tail_position is None else np.asarray(self.tail_position, float))
+
+    def angle_map(self):
+        """The robot's :class:`gecko_jax.AngleMap`; raises ConfigError naming the key."""
+        from gecko_jax.robot import AngleMap
+
+        n = len(self.foot_positions)
+        offsets = self.angle_offsets_deg
+        if offsets is not None and len(offsets) != n:
+            raise ConfigError(f"robot.angle_offsets_deg needs one angle per foot ({n}); got {len(offsets)}")
+        if self.angle_dofs is None:
+            free = AngleMap.free(n)
+            return AngleMap(free.names, free.dof_of_foot, free.signs, tuple(offsets or [0.0] * n), free.defaults_deg)
+        dofs, defaults = {}, []
+        for name, d in self.angle_dofs.items():
+            key = f"robot.angle_dofs.{name}"
+            signs = [1] * len(d.feet) if d.signs is None else list(d.signs)
+            if len(signs) != len(d.feet):
+                raise ConfigError(f"{key}.signs needs one sign per foot in {key}.feet ({len(d.feet)}); got {len(signs)}")
+            for s in signs:
+                if s not in (1, -1):
+                    raise ConfigError(f"{key}.signs must be +1 or -1; got {s}")
+            for f in d.feet:
+                if not 0 <= f < n:
+                    raise ConfigError(f"{key}.feet: foot {f} does not exist; this robot's feet are 0..{n - 1}")
+            dofs[name] = list(zip(d.feet, signs))
+            defaults.append(d.default_deg)
+        try:
+            return AngleMap.from_dofs(n, dofs, offsets, defaults)
+        except ValueError as e:
+            raise ConfigError(f"robot.angle_dofs: {e}") from None
 
 
 @dataclass
@@ -223,32 +281,118 @@ class GaitConfig:
 
 
 @dataclass
+class AxisConfig:
+    """One grid axis: ``start``/``stop``/``step`` (stop included), or an explicit ``values`` list."""
+
+    start: Optional[float] = None
+    stop: Optional[float] = None
+    step: Optional[float] = None
+    values: Optional[List[float]] = None
+
+    def array(self, key: str) -> np.ndarray:
+        from gecko_jax.sweeps import grid_axis
+
+        ranged = [v is not None for v in (self.start, self.stop, self.step)]
+        if self.values is not None:
+            if any(ranged):
+                raise ConfigError(f"{key}: give either values or start/stop/step, not both")
+            if len(self.values) == 0:
+                raise ConfigError(f"{key}.values must hold at least one value")
+            return np.asarray(self.values, float)
+        if not all(ranged):
+            raise ConfigError(f"{key} needs start, stop and step (or values)")
+        try:
+            return grid_axis(self.start, self.stop, self.step)
+        except ValueError as e:
+            raise ConfigError(f"{key}: {e}") from None
+
+
+@dataclass
+class SupportRegionConfig:
+    """Robust support region (kind 'support_region'): margin over COM offsets at a few inclines."""
+
+    inclines_deg: List[float] = field(default_factory=lambda: [0.0, 90.0, 135.0, 180.0])
+    com_dx: AxisConfig = field(default_factory=lambda: AxisConfig(-0.25, 0.25, 0.0125))  # m
+    com_dy: AxisConfig = field(default_factory=lambda: AxisConfig(-0.3, 0.3, 0.0125))  # m
+    floor: float = 0.1  # N
+    angles: str = "best"  # best: each incline's best DOF values at the nominal COM; given: the DOF defaults
+    best_step_deg: float = 15.0  # grid step of the best-angle search, deg
+
+    def check(self, key: str):
+        if len(self.inclines_deg) == 0:
+            raise ConfigError(f"{key}.inclines_deg must list at least one incline")
+        if self.angles not in ("best", "given"):
+            raise ConfigError(f"{key}.angles must be 'best' or 'given'; got {self.angles!r}")
+        if not self.floor >= 0:
+            raise ConfigError(f"{key}.floor must be >= 0 N; got {self.floor}")
+        if not 0 < self.best_step_deg <= 90:
+            raise ConfigError(f"{key}.best_step_deg must lie in (0, 90] deg; got {self.best_step_deg}")
+
+
+@dataclass
+class PassiveAnkleConfig:
+    """Passive (caster) ankles on the feet of ``experiment.rear_dof`` (kind 'passive_ankle')."""
+
+    starts: int = 6  # initial ankle angles per incline: aligned, reversed, then random
+    max_iter: int = 100
+    tol_deg: float = 1e-6  # fixed point: no ankle turns by more than this in one iteration
+    relaxation: float = 1.0  # new angle = old + relaxation * (aligned - old); 1: plain iteration
+
+    def check(self, key: str):
+        if self.starts < 1 or self.max_iter < 1:
+            raise ConfigError(f"{key}.starts and {key}.max_iter must be >= 1")
+        if not self.tol_deg > 0:
+            raise ConfigError(f"{key}.tol_deg must be > 0 deg; got {self.tol_deg}")
+        if not 0 < self.relaxation <= 1:
+            raise ConfigError(f"{key}.relaxation must lie in (0, 1]; got {self.relaxation}")
+
+
+#: Experiment kinds that evaluate a margin grid (their axes and angle DOFs are checked at start).
+GRID_KINDS = ("grid", "orientation_map", "incline_curves", "active_tail", "head_down", "support_region",
+              "passive_ankle")
+#: Kinds that turn ``experiment.rear_dof`` (aligned 0 / reversed 180).
+REAR_KINDS = ("incline_curves", "active_tail", "head_down", "passive_ankle")
+KINDS = GRID_KINDS + ("design", "limit_surface", "climbing_step")
+
+
+@dataclass
 class ExperimentConfig:
     name: str = "fig8"
-    kind: str = "orientation_map"  # orientation_map | incline_curves | design | limit_surface | climbing_step
-    incline_deg: float = 90.0
-    front: GridConfig = field(default_factory=GridConfig)
-    rear: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 1.0))
-    inclines: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 1.0))
-    front_deg: float = 0.0
+    kind: str = "orientation_map"
+    incline_deg: float = 90.0  # where incline_deg is not an axis
+    # Grid axes, in order: incline_deg, an angle DOF of the robot, com_dx, com_dy,
+    # mass, mu, alpha_deg, f_max, tail (0/1), lateral_internal (0/1).
+    axes: Dict[str, AxisConfig] = field(default_factory=dict)
+    angles_deg: Dict[str, float] = field(default_factory=dict)  # DOF values (deg) where a DOF is not an axis
+    rear_dof: str = "rear"  # the DOF that kinds in REAR_KINDS turn
+    best_step_deg: float = 5.0  # grid step (deg) of the best rear angle search (head_down, passive_ankle)
     lateral_internal: bool = True
     check_points: int = 200
     paper_value: Optional[float] = None
+    paper_text: Optional[str] = None
+    support_region: SupportRegionConfig = field(default_factory=SupportRegionConfig)
+    passive_ankle: PassiveAnkleConfig = field(default_factory=PassiveAnkleConfig)
     design: DesignConfig = field(default_factory=DesignConfig)
     limit_surface: LimitSurfaceConfig = field(default_factory=LimitSurfaceConfig)
     gait: GaitConfig = field(default_factory=GaitConfig)
 
     def __post_init__(self):
-        kinds = ("orientation_map", "incline_curves", "design", "limit_surface", "climbing_step")
-        if self.kind not in kinds:
-            raise ConfigError(f"experiment.kind must be one of {kinds}; got {self.kind!r}")
-        for k in ("front", "rear", "inclines"):
-            getattr(self, k).check(f"experiment.{k}")
+        if self.kind not in KINDS:
+            raise ConfigError(f"experiment.kind must be one of {KINDS}; got {self.kind!r}")
         if self.check_points < 0:
             raise ConfigError(f"experiment.check_points must be >= 0; got {self.check_points}")
+        if not 0 < self.best_step_deg <= 90:
+            raise ConfigError(f"experiment.best_step_deg must lie in (0, 90] deg; got {self.best_step_deg}")
+        if not -180 <= self.incline_deg <= 180:
+            raise ConfigError(f"experiment.incline_deg must lie in [-180, 180] deg; got {self.incline_deg}")
+        self.support_region.check("experiment.support_region")
+        self.passive_ankle.check("experiment.passive_ankle")
         self.design.check("experiment.design")
         self.limit_surface.check("experiment.limit_surface")
         self.gait.check("experiment.gait")
+
+    def axis_arrays(self) -> dict:
+        return {k: a.array(f"experiment.axes.{k}") for k, a in self.axes.items()}
 
 
 @dataclass
@@ -261,18 +405,57 @@ class Config:
     seed: int = 0
 
     def __post_init__(self):
-        if self.experiment.kind == "climbing_step":
+        kind = self.experiment.kind
+        if kind in GRID_KINDS:
+            self._check_grid()
+        if kind == "climbing_step":
             self._check_gait()
-        if self.experiment.kind == "design":
-            from .design_run import space_from
-
+        if kind == "design":
             # DesignSpace checks every range (and that the envelope admits a
             # layout for this robot's feet); its messages start with the field name.
             try:
-                space_from(self)
+                design_space(self)
             except ValueError as e:
                 raise ConfigError(f"experiment.design.{e}") from None
 
+    def angle_map(self):
+        """The robot's angle map with ``experiment.angles_deg`` as the DOF defaults."""
+        import dataclasses as dc
+
+        am = self.robot.angle_map()
+        unknown = sorted(set(self.experiment.angles_deg) - set(am.names))
+        if unknown:
+            raise ConfigError(f"experiment.angles_deg.{unknown[0]} is not an angle DOF of robot "
+                              f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}")
+        defaults = tuple(float(self.experiment.angles_deg.get(k, d)) for k, d in zip(am.names, am.defaults_deg))
+        return dc.replace(am, defaults_deg=defaults)
+
+    def _check_grid(self):
+        from gecko_jax.sweeps import check_axes
+
+        e = self.experiment
+        am = self.angle_map()
+        if e.kind in REAR_KINDS and e.rear_dof not in am.names:
+            raise ConfigError(f"experiment.rear_dof: {e.rear_dof!r} is not an angle DOF of robot "
+                              f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}")
+        if e.kind == "orientation_map" and len(e.axes) != 2:
+            raise ConfigError(f"experiment.axes: an orientation map needs exactly 2 axes; got {list(e.axes)}")
+        if e.kind in ("incline_curves", "active_tail", "head_down") and list(e.axes) != ["incline_deg"]:
+            raise ConfigError(f"experiment.axes: kind {e.kind!r} takes the one axis incline_deg; got {list(e.axes)}")
+        if e.kind == "grid" and not e.axes:
+            raise ConfigError("experiment.axes: a grid needs at least one axis")
+        try:
+            check_axes(self.robot.robot(), self.adhesion.limit(), e.axis_arrays(), am, e.incline_deg,
+                       e.lateral_internal)
+        except ValueError as err:
+            raise ConfigError(f"experiment.{err}") from None
+        if e.kind == "support_region":
+            s = e.support_region
+            for k in ("com_dx", "com_dy"):
+                getattr(s, k).array(f"experiment.support_region.{k}")
+            bad = [x for x in s.inclines_deg if not -180 <= x <= 180]
+            if bad:
+                raise ConfigError(f"experiment.support_region.inclines_deg must lie in [-180, 180]; got {bad[0]}")
 
     def _check_gait(self):
         from gecko_jax import gait
@@ -285,6 +468,25 @@ class Config:
             gait.check_step(robot, step, self.experiment.lateral_internal)
         except ValueError as e:
             raise ConfigError(f"experiment.gait.{e}") from None
+
+
+def design_space(cfg: "Config"):
+    """The :class:`gecko_jax.design.DesignSpace` of ``cfg.experiment.design`` for ``cfg.robot`` (any foot count)."""
+    from gecko_jax import design as D
+
+    dc = cfg.experiment.design
+    fp = np.asarray(cfg.robot.foot_positions, float)
+    tail = cfg.robot.tail_position
+    return D.DesignSpace(
+        inclines_deg=tuple(float(x) for x in dc.inclines_deg), n_feet=len(fp),
+        mirror=dc.mirror_symmetric, envelope=tuple(dc.envelope), min_spacing=dc.min_spacing,
+        alpha_range=tuple(dc.alpha_range),
+        # A robot without a tail keeps none: the study does not add one.
+        tail_range=tuple(dc.tail_range) if (dc.optimize_tail and tail is not None) else None,
+        tail_fixed=None if tail is None else tuple(tail),
+        body_height=-float(fp[0, 2]), mass=cfg.robot.mass, mu=cfg.adhesion.mu,
+        f_max=cfg.adhesion.f_max, lateral_internal=dc.lateral_internal, temperature=dc.temperature,
+    )
 
 
 def gait_step_kwargs(cfg: "Config", stride_hz: float, inertia: bool) -> dict:

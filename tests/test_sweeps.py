@@ -14,7 +14,8 @@ from hydra import compose, initialize_config_dir
 import gecko_jax as gj
 from gecko_jax import sweeps
 from problems import TABLE_I_25
-from sweeps.run import FIG10_COLUMNS, run_experiment
+from sweeps.grid_run import FIG10_COLUMNS
+from sweeps.run import run_experiment
 from sweeps.schema import validate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -35,6 +36,7 @@ def test_every_experiment_composes_and_validates(name):
 
 
 @pytest.mark.parametrize("group, option", [("adhesion", "table1_a15"), ("robot", "stickybot_no_tail"),
+                                           ("robot", "hexapod"), ("robot", "tripod"),
                                            ("solver", "fast"), ("solver", "float32"), ("solver", "exact")])
 def test_every_group_option_composes(group, option):
     cfg = _cfg([f"{group}={option}"])
@@ -45,11 +47,21 @@ def test_every_group_option_composes(group, option):
     "override, match",
     [
         ("robot.mass=-1", r"robot\.mass must be > 0"),
+        ("robot.foot_positions=[[0,0.1],[1,1,1],[2,2,2]]", r"robot\.foot_positions\[0\] must be 3 numbers"),
         ("adhesion.alpha_deg=95", r"adhesion\.alpha_deg .*\(0, 90\)"),
         ("robot.foot_positions=[[0.0,0.1,-0.02],[0.0,0.0,-0.02],[0.0,-0.1,-0.02]]", r"robot\.foot_positions .*singular"),
         ("adhesion.mu=0", r"adhesion\.mu must be > 0"),
-        ("experiment.front.stop=-5", r"experiment\.front is an empty grid"),
-        ("experiment.rear.step=0", r"experiment\.rear\.step must be > 0"),
+        ("experiment.axes.front.stop=-5", r"experiment\.axes\.front: empty axis"),
+        ("experiment.axes.rear.step=0", r"experiment\.axes\.rear: step must be > 0"),
+        ("+experiment.axes.knee={values:[1]}", r"experiment\.axes\.knee is not a grid axis"),
+        ("+experiment.axes.mu={values:[0.5,-1]}", r"experiment\.axes\.mu must be > 0"),
+        ("+experiment.axes.tail={values:[0.5]}", r"experiment\.axes\.tail takes 0 or 1"),
+        ("robot=tripod +experiment.axes.tail={values:[1]}", r"experiment\.axes\.tail = 1 .* needs a robot with a tail"),
+        ("experiment=fig10 experiment.rear_dof=hind", r"experiment\.rear_dof: 'hind' is not an angle DOF"),
+        ("robot.angle_dofs.front.feet=[1,7]", r"robot\.angle_dofs\.front\.feet: foot 7 does not exist"),
+        ("robot.angle_dofs.rear.signs=[1,2]", r"robot\.angle_dofs\.rear\.signs must be \+1 or -1"),
+        ("robot.angle_dofs.rear.feet=[1,3]", r"robot\.angle_dofs: foot 1 is driven by two DOFs"),
+        ("+experiment.angles_deg.knee=3", r"experiment\.angles_deg\.knee is not an angle DOF"),
         ("solver.dtype=float16", r"solver\.dtype must be"),
         ("robot.mass=heavy", r"robot\.mass"),
         ("solver.max_iter=0", r"solver\.max_iter must be >= 1"),
@@ -67,7 +79,7 @@ def test_bad_override_names_the_key(override, match):
 
 
 def test_fig8_outputs_and_paper_value(tmp_path):
-    cfg = _cfg(["experiment=fig8", "experiment.front.step=10", "experiment.rear.step=10", *SMALL])
+    cfg = _cfg(["experiment=fig8", "experiment.axes.front.step=10", "experiment.axes.rear.step=10", *SMALL])
     s = run_experiment(cfg, str(tmp_path))
     z = np.load(tmp_path / "fig8.npz")
     assert z["front_deg"].shape == (10,) and z["rear_deg"].shape == (19,)
@@ -83,7 +95,7 @@ def test_fig8_outputs_and_paper_value(tmp_path):
 
 
 def test_fig9_paper_value(tmp_path):
-    cfg = _cfg(["experiment=fig9", "experiment.front.step=20", "experiment.rear.step=20", *SMALL])
+    cfg = _cfg(["experiment=fig9", "experiment.axes.front.step=20", "experiment.axes.rear.step=20", *SMALL])
     s = run_experiment(cfg, str(tmp_path))
     # Paper: ~0.1 N along the opposition band. Exact max on a 20-degree grid: 0.097 N.
     assert round(s["ours_exact_at_argmax_N"], 3) == 0.097
@@ -91,7 +103,7 @@ def test_fig9_paper_value(tmp_path):
 
 
 def test_fig10_outputs_and_claims(tmp_path):
-    cfg = _cfg(["experiment=fig10", "experiment.inclines.step=5", *SMALL])
+    cfg = _cfg(["experiment=fig10", "experiment.axes.incline_deg.step=5", *SMALL])
     s = run_experiment(cfg, str(tmp_path))
     with open(tmp_path / "fig10.csv") as fh:
         rows = list(csv.reader(fh))
@@ -181,7 +193,7 @@ def test_two_device_sharded_sweep_equals_one_device():
 
 def test_gecko_sweep_cli_end_to_end(tmp_path):
     exe = os.path.join(os.path.dirname(sys.executable), "gecko-sweep")  # the installed console script
-    cmd = [exe, "experiment=fig10", "experiment.inclines.step=30",
+    cmd = [exe, "experiment=fig10", "experiment.axes.incline_deg.step=30",
            f"hydra.run.dir={tmp_path}", *SMALL]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
@@ -195,7 +207,7 @@ def test_gecko_sweep_cli_end_to_end(tmp_path):
 
 def test_multirun_and_comparison_plot(tmp_path):
     bindir = os.path.dirname(sys.executable)
-    cmd = [os.path.join(bindir, "gecko-sweep"), "-m", "experiment=fig10", "experiment.inclines.step=45",
+    cmd = [os.path.join(bindir, "gecko-sweep"), "-m", "experiment=fig10", "experiment.axes.incline_deg.step=45",
            "experiment.check_points=4", "solver.progress=false", "adhesion.alpha_deg=15,25",
            f"hydra.sweep.dir={tmp_path}"]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
@@ -203,9 +215,14 @@ def test_multirun_and_comparison_plot(tmp_path):
     # Each run computed what the library gives for its override (CSV rounding: 1e-6 N).
     for run, alpha in (("0", 15.0), ("1", 25.0)):
         got = np.loadtxt(tmp_path / run / "fig10.csv", delimiter=",", skiprows=1)
-        direct = sweeps.fig10(gj.stickybot(), gj.DirectionalAdhesion(1.0, alpha, 3.0), (0.0, 180.0, 45.0),
-                              progress=False)
-        np.testing.assert_allclose(got[:, 1:], np.stack([direct[c] for c in FIG10_COLUMNS[1:]], 1), atol=1e-6)
+        # The direct margin calls, one curve at a time (not the grid's batching).
+        inc = np.arange(0.0, 181.0, 45.0)
+        adh = gj.DirectionalAdhesion(1.0, alpha, 3.0)
+        for col, (rear, rb) in zip(FIG10_COLUMNS[1:], [(0.0, gj.stickybot()), (180.0, gj.stickybot()),
+                                                       (0.0, gj.stickybot(tail_position=None)),
+                                                       (180.0, gj.stickybot(tail_position=None))]):
+            direct = gj.margin(rb, adh, inc, gj.stickybot_angles(0.0, np.full(5, rear)), lateral_internal=False)
+            np.testing.assert_allclose(got[:, 1 + FIG10_COLUMNS[1:].index(col)], direct, atol=1e-6)
     from sweeps import compare
 
     compare.main([str(tmp_path)])

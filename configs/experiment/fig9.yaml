@@ -6,6 +6,8 @@ experiment:
   name: fig9
   kind: orientation_map
   incline_deg: 180.0
-  front: {start: -180.0, stop: 180.0, step: 2.0}
-  rear: {start: -180.0, stop: 180.0, step: 2.0}
+  axes:
+    front: {start: -180.0, stop: 180.0, step: 2.0}
+    rear: {start: -180.0, stop: 180.0, step: 2.0}
   paper_value: 0.1
+  paper_text: optimum ~0.1 N on an inverted surface, feet in opposition

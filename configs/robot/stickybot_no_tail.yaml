@@ -1,4 +1,5 @@
 defaults:
   - stickybot
   - _self_
+name: stickybot_no_tail
 tail_position: null

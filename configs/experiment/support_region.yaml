@@ -1,0 +1,17 @@
+# @package _global_
+# Robust support region: the COM positions (relative to the contacts) where the margin stays
+# >= 0 and >= a floor, on level ground (the classic support polygon's case), a wall, an
+# overhang and a ceiling, with each incline's best angles at the nominal COM.
+defaults:
+  - override /adhesion: table1_a25
+experiment:
+  name: support_region
+  kind: support_region
+  lateral_internal: true
+  support_region:
+    inclines_deg: [0.0, 90.0, 135.0, 180.0]
+    com_dx: {start: -0.25, stop: 0.25, step: 0.0125}
+    com_dy: {start: -0.3, stop: 0.3, step: 0.0125}
+    floor: 0.1
+    angles: best
+    best_step_deg: 15.0

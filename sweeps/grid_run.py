@@ -1,0 +1,465 @@
+"""Runners of the grid experiments: orientation maps (Figs. 8, 9), incline curves (Fig. 10), the
+general grid, an active tail, head-down climbing, the robust support region and passive ankles."""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+
+from .common import axis_label, build, grid_of
+from .schema import Config
+
+FIG10_COLUMNS = ["incline_deg", "aligned", "reversed", "aligned_no_tail", "reversed_no_tail"]
+
+
+def _orientation_map(cfg: Config, out_dirs):
+    from gecko_jax import plotting, sweeps
+
+    robot, adh, kw = build(cfg)
+    e = cfg.experiment
+    res = grid_of(cfg, e.axis_arrays())
+    (ny, f), (nx, r) = res.coords.items()
+    m = res.margin
+    F, R = np.meshgrid(f, r, indexing="ij")
+    grid_angles = cfg.angle_map().angles({ny: F, nx: R})
+    # The exact LP over the whole grid (the solver's exact mode), and HiGHS
+    # at the optimum plus random points as the independent check of both.
+    exact, err = sweeps.check_against_lp(robot, adh, e.incline_deg, grid_angles, m, lateral_internal=e.lateral_internal)
+    rng = np.random.default_rng(cfg.seed)
+    i_max = np.unravel_index(np.nanargmax(m), m.shape)
+    idx = [i_max] + [(rng.integers(len(f)), rng.integers(len(r))) for _ in range(e.check_points)]
+    pick = lambda a: np.array([a[i, j] for i, j in idx])
+    highs, err_highs = sweeps.check_against_lp(robot, adh, e.incline_deg, np.stack([grid_angles[i, j] for i, j in idx]),
+                                               pick(exact), lateral_internal=e.lateral_internal, method="highs")
+    band = m >= np.nanmax(m) - 2e-3
+    summary = dict(
+        figure=e.name, robot=cfg.robot.name, axes=[ny, nx], paper_value_N=e.paper_value, paper_text=e.paper_text,
+        ours_smoothed_max_N=float(np.nanmax(m)), ours_exact_at_argmax_N=float(highs[0]),
+        exact_max_N=float(np.max(exact)),
+        argmax_front_deg=float(f[i_max[0]]), argmax_rear_deg=float(r[i_max[1]]),
+        band_points_within_2mN=int(band.sum()), grid_points=int(m.size),
+        band_front_range_deg=[float(f[band.any(1)].min()), float(f[band.any(1)].max())],
+        max_abs_smoothed_minus_exact_N=err, exact_over="every grid point (exact LP mode)",
+        max_abs_exact_minus_highs_N=err_highs, checked_points=len(idx), gap_bound_N=res.gap_bound,
+        all_converged=bool(res.converged.all()), flagged_points=res.n_flagged, incline_deg=e.incline_deg,
+        alpha_deg=cfg.adhesion.alpha_deg, f_max_N=cfg.adhesion.f_max,
+    )
+    plot_in = dict(front_deg=f, rear_deg=r, margin=m)
+    for d in out_dirs:
+        key = lambda n: f"{n}_deg" if n in res.angle_map.names else n
+        np.savez(os.path.join(d, f"{e.name}.npz"), **{key(ny): f, key(nx): r}, margin=m, converged=res.converged)
+        title = f"{e.name}: margin on a {e.incline_deg:.0f} deg incline (alpha* = {cfg.adhesion.alpha_deg:g})"
+        if cfg.robot.name != "stickybot":
+            title = f"{cfg.robot.name}, " + title
+        plotting.plot_orientation_map(plot_in, os.path.join(d, f"{e.name}.png"), title=title,
+                                      paper_value=e.paper_value if cfg.robot.name == "stickybot" else None,
+                                      xlabel=axis_label(cfg, nx), ylabel=axis_label(cfg, ny))
+    return summary
+
+
+def incline_grid(cfg: Config, tails=(1, 0)):
+    """The incline curves as one grid: ``incline_deg x rear {0 (aligned), 180 (reversed)} x tail``.
+
+    Returns ``(grid result, columns dict)``; a robot without a tail gets its
+    one curve per rear pose in both the tail and the no-tail columns.
+    """
+    e = cfg.experiment
+    inc = e.axis_arrays()["incline_deg"]
+    has_tail = cfg.robot.tail_position is not None
+    tails = tails if has_tail else (0,)
+    res = grid_of(cfg, {"incline_deg": inc, e.rear_dof: [0.0, 180.0], "tail": list(tails)})
+    cols = {"incline_deg": inc}
+    for ti, tail in enumerate(tails):
+        for ri, mode in enumerate(("aligned", "reversed")):
+            names = (mode + ("" if tail else "_no_tail"),) if has_tail else (mode, mode + "_no_tail")
+            for name in names:
+                cols[name] = res.margin[:, ri, ti]
+    cols["converged"] = res.converged.all(axis=(1, 2))
+    cols["n_flagged"] = res.n_flagged
+    return res, cols
+
+
+def check_curves(cfg: Config, cols, names):
+    """Exact LP (exact mode) at every incline of each curve, HiGHS at its maximum and random inclines."""
+    from gecko_jax import sweeps
+
+    robot, adh, _ = build(cfg)
+    e = cfg.experiment
+    inc = cols["incline_deg"]
+    am = cfg.angle_map()
+    rng = np.random.default_rng(cfg.seed)
+    errs, errs_highs = [], []
+    for name in names:
+        rear = 180.0 if name.startswith("reversed") else 0.0
+        rb = robot.replace(tail_position=None) if name.endswith("_no_tail") else robot
+        ang = am.angles({e.rear_dof: np.full(len(inc), rear)})
+        exact, err = sweeps.check_against_lp(rb, adh, inc, ang, cols[name], lateral_internal=e.lateral_internal)
+        k = np.concatenate([[np.nanargmax(cols[name])], rng.integers(0, len(inc), e.check_points // 4)])
+        _, err_h = sweeps.check_against_lp(rb, adh, inc[k], ang[k], exact[k], lateral_internal=e.lateral_internal,
+                                           method="highs")
+        errs.append(err)
+        errs_highs.append(err_h)
+    return float(max(errs)), float(max(errs_highs)), len(names) * (1 + e.check_points // 4)
+
+
+def _incline_curves(cfg: Config, out_dirs):
+    from gecko_jax import plotting
+
+    e = cfg.experiment
+    _, cols = incline_grid(cfg)
+    inc = cols["incline_deg"]
+    at = lambda name, deg: float(np.interp(deg, inc, cols[name]))
+    # Exact LP at every incline (exact mode); HiGHS at each curve's maximum
+    # and random inclines as the independent check.
+    err, err_highs, n_checked = check_curves(cfg, cols, FIG10_COLUMNS[1:])
+    rev_pos = inc[cols["reversed"] > 0]
+    al_pos = inc[cols["aligned"] > 0]
+    summary = dict(
+        figure=e.name, robot=cfg.robot.name, paper_text=e.paper_text,
+        margin_at_deg={str(d): {c: at(c, d) for c in FIG10_COLUMNS[1:]} for d in (0, 45, 90, 110, 135, 180)},
+        claims=dict(
+            reversed_beats_aligned_at_0=at("reversed", 0) > at("aligned", 0),
+            aligned_beats_reversed_at_90=at("aligned", 90) > at("reversed", 90),
+            aligned_negative_at_135=at("aligned", 135) < 0,
+            reversed_positive_at_110=at("reversed", 110) > 0,
+        ),
+        aligned_clings_up_to_deg=float(al_pos.max()) if len(al_pos) else None,
+        reversed_clings_up_to_deg=float(rev_pos[rev_pos <= 180].max()) if len(rev_pos) else None,
+        tail_helps_anywhere=bool(np.any(cols["aligned"] > cols["aligned_no_tail"]) or np.any(cols["reversed"] > cols["reversed_no_tail"])),
+        max_abs_smoothed_minus_exact_N=err, exact_over="every incline of the four curves (exact LP mode)",
+        max_abs_exact_minus_highs_N=err_highs, checked_points=n_checked,
+        all_converged=bool(cols["converged"].all()), flagged_points=cols["n_flagged"],
+        alpha_deg=cfg.adhesion.alpha_deg, f_max_N=cfg.adhesion.f_max,
+    )
+    for d in out_dirs:
+        with open(os.path.join(d, f"{e.name}.csv"), "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(FIG10_COLUMNS)
+            for row in zip(*(cols[c] for c in FIG10_COLUMNS)):
+                w.writerow([f"{row[0]:g}"] + [f"{v:.6f}" for v in row[1:]])
+        title = f"{e.name}: margin vs incline, fore-aft internal forces (alpha* = {cfg.adhesion.alpha_deg:g})"
+        plotting.plot_fig10(cols, os.path.join(d, f"{e.name}.png"),
+                            title=title if cfg.robot.name == "stickybot" else f"{cfg.robot.name}, {title}",
+                            annotate=cfg.robot.name == "stickybot")
+    return summary
+
+
+def lp_at(cfg: Config, values: dict) -> float:
+    """HiGHS's exact margin (N) at one grid point, built independently of the grid's batching."""
+    import gecko_jax as gj
+    from gecko_jax.robot import shift_com
+
+    e = cfg.experiment
+    robot, adh = cfg.robot.robot(), cfg.adhesion.limit()
+    if not values.get("tail", 1):
+        robot = robot.replace(tail_position=None)
+    moved = shift_com(robot, values.get("com_dx", 0.0), values.get("com_dy", 0.0))
+    robot = gj.Robot(np.asarray(moved.foot_positions, float), float(values.get("mass", robot.mass)),
+                     None if robot.tail_position is None else np.asarray(moved.tail_position, float))
+    adh = adh.replace(**{k: float(values[k]) for k in ("mu", "alpha_deg", "f_max") if k in values})
+    am = cfg.angle_map()
+    ang = am.angles({k: v for k, v in values.items() if k in am.names})
+    lat = bool(values.get("lateral_internal", e.lateral_internal))
+    return float(gj.lp_margin(robot, adh, float(values.get("incline_deg", e.incline_deg)), ang, lateral_internal=lat))
+
+
+def check_points_lp(cfg: Config, res, n: int, fixed=None):
+    """HiGHS at the grid's argmax and ``n`` random points: ``max(exact - smoothed)`` and ``min(exact - smoothed)`` (N).
+
+    The smoothed margin must satisfy ``0 <= exact - smoothed <= gap_bound``.
+    """
+    rng = np.random.default_rng(cfg.seed)
+    m = np.where(np.isfinite(res.margin), res.margin, -np.inf)
+    idx = [np.unravel_index(np.argmax(m), m.shape)] + [tuple(rng.integers(0, s) for s in res.shape) for _ in range(n)]
+    diffs = []
+    for ix in idx:
+        if not res.converged[ix]:
+            continue
+        values = dict(fixed or {}, **{k: float(v[i]) for (k, v), i in zip(res.coords.items(), ix)})
+        diffs.append(lp_at(cfg, values) - float(res.margin[ix]))
+    return float(max(diffs)), float(min(diffs)), len(diffs)
+
+
+def _general_grid(cfg: Config, out_dirs):
+    from gecko_jax import plotting
+
+    e = cfg.experiment
+    res = grid_of(cfg, e.axis_arrays())
+    hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 50))
+    m = np.where(np.isfinite(res.margin), res.margin, -np.inf)
+    i = np.unravel_index(np.argmax(m), m.shape)
+    summary = dict(
+        figure=e.name, robot=cfg.robot.name, axes=list(res.dims), shape=list(res.shape), units=res.units(),
+        max_margin_N=float(m[i]), argmax={k: float(v[j]) for (k, v), j in zip(res.coords.items(), i)},
+        min_margin_N=float(np.nanmin(res.margin)), gap_bound_N=res.gap_bound,
+        max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n,
+        flagged_points=res.n_flagged, all_converged=bool(res.converged.all()),
+    )
+    for d in out_dirs:
+        np.savez(os.path.join(d, f"{e.name}.npz"), **res.coords, margin=res.margin, converged=res.converged,
+                 lower=res.lower, upper=res.upper, gap_bound=res.gap_bound, axes=np.array(res.dims))
+        plotting.plot_grid(res.coords, res.margin, os.path.join(d, f"{e.name}.png"),
+                           labels=[axis_label(cfg, k) for k in res.dims],
+                           title=f"{e.name} ({cfg.robot.name}): margin over {' x '.join(res.dims)}")
+    return summary
+
+
+def _intervals(x, mask):
+    """``[[start, stop], ...]`` runs of ``mask`` over the sorted grid ``x``."""
+    out, start = [], None
+    for xi, mi in zip(x, mask):
+        if mi and start is None:
+            start = xi
+        if not mi and start is not None:
+            out.append([float(start), float(prev)])
+            start = None
+        prev = xi
+    if start is not None:
+        out.append([float(start), float(prev)])
+    return out
+
+
+ACTIVE_TAIL_COLUMNS = ["incline_deg", "aligned_tail", "aligned_lifted", "aligned_active", "aligned_engaged",
+                       "reversed_tail", "reversed_lifted", "reversed_active", "reversed_engaged"]
+
+
+def _active_tail(cfg: Config, out_dirs):
+    from gecko_jax import plotting
+
+    e = cfg.experiment
+    if cfg.robot.tail_position is None:
+        from .schema import ConfigError
+
+        raise ConfigError(f"experiment=active_tail needs a robot with a tail; robot {cfg.robot.name!r} has none")
+    res, cols = incline_grid(cfg)
+    inc = cols["incline_deg"]
+    out = {"incline_deg": inc}
+    summary = dict(figure=e.name, robot=cfg.robot.name, gap_bound_N=res.gap_bound)
+    for mode in ("aligned", "reversed"):
+        tail, lifted = cols[mode], cols[mode + "_no_tail"]
+        # Engaged only where the tail helps by more than the smoothing bias (a tie lifts it).
+        engaged = tail > lifted + res.gap_bound
+        out.update({f"{mode}_tail": tail, f"{mode}_lifted": lifted, f"{mode}_active": np.where(engaged, tail, lifted),
+                    f"{mode}_engaged": engaged.astype(float)})
+        pos = lambda v: float(inc[v > 0].max()) if np.any(v > 0) else None
+        summary[mode] = dict(
+            tail_helps_deg=_intervals(inc, engaged), tail_hinders_deg=_intervals(inc, lifted > tail + res.gap_bound),
+            max_gain_N=float(np.max(np.where(engaged, tail - lifted, 0.0))),
+            clings_up_to_deg=dict(tail=pos(tail), lifted=pos(lifted), active=pos(out[f"{mode}_active"])),
+            margin_at_90_N=dict(tail=float(np.interp(90, inc, tail)), lifted=float(np.interp(90, inc, lifted))),
+        )
+    hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 40))
+    h = summary["aligned"]["tail_helps_deg"]
+    summary.update(
+        max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n,
+        flagged_points=res.n_flagged,
+        statement=(f"In this model the tail helps (rear aligned) on inclines {h} deg and hinders or does nothing "
+                   f"elsewhere; an active tail lifted where it hinders keeps the no-tail margin there."),
+    )
+    for d in out_dirs:
+        _write_csv(os.path.join(d, f"{e.name}.csv"), ACTIVE_TAIL_COLUMNS, out)
+        plotting.plot_active_tail(out, os.path.join(d, f"{e.name}.png"),
+                                  title=f"{e.name} ({cfg.robot.name}): tail engaged or lifted per incline")
+    return summary
+
+
+def _write_csv(path, columns, data):
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(columns)
+        for row in zip(*(data[c] for c in columns)):
+            w.writerow([f"{row[0]:g}"] + [f"{v:.6f}" for v in row[1:]])
+
+
+HEAD_DOWN_COLUMNS = ["incline_deg", "aligned", "reversed", "best", "best_rear_deg"]
+
+
+def _head_down(cfg: Config, out_dirs):
+    from gecko_jax import plotting
+
+    e = cfg.experiment
+    inc = e.axis_arrays()["incline_deg"]
+    search = np.arange(-180.0, 180.0, e.best_step_deg)
+    rear = np.concatenate([[0.0, 180.0], search])
+    res = grid_of(cfg, {"incline_deg": inc, e.rear_dof: rear})
+    m = np.where(res.converged, res.margin, -np.inf)
+    k = np.argmax(m[:, 2:], axis=1)
+    out = dict(incline_deg=inc, aligned=res.margin[:, 0], reversed=res.margin[:, 1],
+               best=np.maximum(m[np.arange(len(inc)), 2 + k], np.maximum(m[:, 0], m[:, 1])))
+    best_rear = search[k]
+    # The aligned / reversed poses are on the search grid's best only when they win it.
+    best_rear = np.where(m[:, 0] >= out["best"], 0.0, np.where(m[:, 1] >= out["best"], 180.0, best_rear))
+    out["best_rear_deg"] = best_rear
+    at = lambda c, deg: float(np.interp(deg, inc, out[c]))
+    hd = inc < 0
+    hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 40))
+    summary = dict(
+        figure=e.name, robot=cfg.robot.name, best_step_deg=e.best_step_deg,
+        margin_at_deg={str(dg): {c: at(c, dg) for c in HEAD_DOWN_COLUMNS[1:]} for dg in (-135, -90, -45, 0, 45, 90, 135)},
+        head_down_reversed_beats_aligned_deg=_intervals(inc[hd], (out["reversed"] > out["aligned"])[hd]),
+        head_up_aligned_beats_reversed_deg=_intervals(inc[~hd], (out["aligned"] > out["reversed"])[~hd]),
+        clings_deg=dict(aligned=_intervals(inc, out["aligned"] > 0), reversed=_intervals(inc, out["reversed"] > 0),
+                        best=_intervals(inc, out["best"] > 0)),
+        max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n, gap_bound_N=res.gap_bound,
+        flagged_points=res.n_flagged,
+    )
+    for d in out_dirs:
+        _write_csv(os.path.join(d, f"{e.name}.csv"), HEAD_DOWN_COLUMNS, out)
+        plotting.plot_head_down(out, os.path.join(d, f"{e.name}.png"),
+                                title=f"{e.name} ({cfg.robot.name}): rear feet aligned, reversed and best")
+    return summary
+
+
+def best_dofs(cfg: Config, incline_deg: float, step: float, **kw):
+    """Best values of every angle DOF at one incline on a ``step`` grid over [-180, 180) (deg), nominal COM."""
+    am = cfg.angle_map()
+    search = np.arange(-180.0, 180.0, step)
+    n_pts = len(search) ** len(am.names)
+    if n_pts > 400_000:
+        from .schema import ConfigError
+
+        raise ConfigError(f"experiment.support_region.best_step_deg = {step} gives {n_pts} angle combinations for "
+                          f"{len(am.names)} DOFs; use a coarser step or angles=given")
+    res = grid_of(cfg, {k: search for k in am.names}, incline_deg=incline_deg, progress=False, **kw)
+    m = np.where(res.converged, res.margin, -np.inf)
+    i = np.unravel_index(np.argmax(m), m.shape)
+    return {k: float(search[j]) for k, j in zip(am.names, i)}, float(m[i])
+
+
+def _support_region(cfg: Config, out_dirs):
+    import dataclasses
+
+    from gecko_jax import plotting
+    from gecko_jax.robot import inside_polygon, support_polygon
+
+    e = cfg.experiment
+    s = e.support_region
+    dx, dy = s.com_dx.array("experiment.support_region.com_dx"), s.com_dy.array("experiment.support_region.com_dy")
+    am0 = cfg.angle_map()
+    robot = cfg.robot.robot()
+    verts, eqs = support_polygon(robot)
+    margins, angles, dofs, rows, gap = [], [], [], [], 0.0
+    for inc in s.inclines_deg:
+        vals = best_dofs(cfg, inc, s.best_step_deg)[0] if s.angles == "best" else dict(zip(am0.names, am0.defaults_deg))
+        am = dataclasses.replace(am0, defaults_deg=tuple(vals[k] for k in am0.names))
+        res = grid_of(cfg, {"com_dx": dx, "com_dy": dy}, incline_deg=inc, angle_map=am, desc=f"{e.name} {inc:g} deg")
+        margins.append(res.margin)
+        angles.append(am.angles())
+        dofs.append(vals)
+        gap = max(gap, res.gap_bound)
+        X, Y = np.meshgrid(dx, dy, indexing="ij")
+        inside = inside_polygon(np.stack([X, Y], -1), eqs)
+        cell = float((dx[1] - dx[0]) * (dy[1] - dy[0])) if len(dx) > 1 and len(dy) > 1 else 0.0
+        ok = np.isfinite(res.margin)
+        rows.append(dict(
+            incline_deg=float(inc), dofs_deg=vals, area_margin_ge_0_m2=cell * int(np.sum(res.margin[ok] >= 0)),
+            area_margin_ge_floor_m2=cell * int(np.sum(res.margin[ok] >= s.floor)),
+            min_margin_inside_polygon_N=float(np.nanmin(np.where(inside, res.margin, np.nan))) if inside.any() else None,
+            fraction_of_polygon_with_margin_ge_0=float(np.mean(res.margin[inside] >= -res.gap_bound)) if inside.any() else None,
+            area_ge_0_outside_polygon_m2=cell * int(np.sum((res.margin >= 0) & ~inside)),
+            margin_at_nominal_com_N=float(res.margin[np.argmin(np.abs(dx)), np.argmin(np.abs(dy))]),
+            flagged_points=res.n_flagged,
+        ))
+        # HiGHS at random COM positions of this incline, with this incline's angles.
+        sub = dataclasses.replace(cfg.experiment, incline_deg=float(inc), angles_deg=vals)
+        sub_cfg = dataclasses.replace(cfg, experiment=sub)
+        hi, lo, n = check_points_lp(sub_cfg, res, min(e.check_points, 15))
+        rows[-1].update(max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n)
+    margin = np.stack(margins)
+    data = dict(
+        incline_deg=np.asarray(s.inclines_deg, float), com_dx=dx, com_dy=dy, margin=margin,
+        foot_positions=np.asarray(robot.foot_positions, float),
+        tail_position=np.asarray(robot.tail_position, float) if robot.has_tail else np.full(3, np.nan),
+        mass=float(robot.mass), foot_angles_deg=np.stack(angles), mu=cfg.adhesion.mu, alpha_deg=cfg.adhesion.alpha_deg,
+        f_max=cfg.adhesion.f_max, lateral_internal=e.lateral_internal, floor=s.floor, support_polygon=verts,
+        gap_bound=gap,
+    )
+    summary = dict(
+        figure=e.name, robot=cfg.robot.name, floor_N=s.floor, angles=s.angles, gap_bound_N=gap,
+        support_polygon_area_m2=float(0.5 * abs(np.sum(verts[:, 0] * np.roll(verts[:, 1], -1)
+                                                       - np.roll(verts[:, 0], -1) * verts[:, 1]))),
+        inclines=rows,
+        flat_ground_law_holds=all(r["fraction_of_polygon_with_margin_ge_0"] == 1.0 for r in rows
+                                  if r["incline_deg"] == 0.0 and r["fraction_of_polygon_with_margin_ge_0"] is not None),
+    )
+    for d in out_dirs:
+        np.savez(os.path.join(d, f"{e.name}.npz"), **data)
+        plotting.plot_support_region(data, os.path.join(d, f"{e.name}.png"),
+                                     title=f"{e.name} ({cfg.robot.name}): COM positions with margin >= 0 and >= {s.floor:g} N")
+    return summary
+
+
+def _passive_ankle(cfg: Config, out_dirs):
+    import json
+
+    from gecko_jax import ankles
+
+    from gecko_jax import plotting
+
+    robot, adh, kw = build(cfg)
+    e = cfg.experiment
+    pa = e.passive_ankle
+    am = cfg.angle_map()
+    j = am.names.index(e.rear_dof)
+    feet = [i for i, dof in enumerate(am.dof_of_foot) if dof == j]
+    inc = e.axis_arrays()["incline_deg"]
+    aligned = am.angles({e.rear_dof: 0.0})[feet]
+    reversed_ = am.angles({e.rear_dof: 180.0})[feet]
+    rng = np.random.default_rng(cfg.seed)
+    starts = np.concatenate([[aligned, reversed_], rng.uniform(-180, 180, (max(pa.starts - 2, 0), len(feet)))])[: pa.starts]
+    r = ankles.passive_fixed_point(robot, adh, inc, starts, feet=feet, angle_map=am, lateral_internal=e.lateral_internal,
+                                   max_iter=pa.max_iter, tol_deg=pa.tol_deg, settings=kw["settings"],
+                                   dtype=kw["dtype"], devices=kw["devices"], progress=kw["progress"])
+    search = np.arange(-180.0, 180.0, e.best_step_deg)
+    opt = grid_of(cfg, {"incline_deg": inc, e.rear_dof: search}, progress=False)
+    om = np.where(opt.converged, opt.margin, -np.inf)
+    fixed_m = grid_of(cfg, {"incline_deg": inc}, progress=False).margin
+    rows, csv_cols = [], {k: [] for k in PASSIVE_COLUMNS}
+    for i, th in enumerate(inc):
+        pts = []  # distinct fixed points of this incline
+        for sidx in range(len(starts)):
+            if not r.fixed_point[i, sidx]:
+                continue
+            a = r.angles_deg[i, sidx]
+            if not any(np.max(np.abs(ankles.wrap_deg(a - p["angles_deg"]))) < 1e-2 for p in pts):
+                pts.append(dict(angles_deg=a, margin_N=float(r.margin[i, sidx]), stable=bool(r.stable[i, sidx]),
+                                spectral_radius=float(r.spectral_radius[i, sidx])))
+        stable = [p for p in pts if p["stable"]]
+        best_any = max((p["margin_N"] for p in pts), default=np.nan)
+        best_stable = max((p["margin_N"] for p in stable), default=np.nan)
+        k = int(np.argmax(om[i]))
+        vals = dict(incline_deg=th, fixed=fixed_m[i], optimal=om[i, k], optimal_rear_deg=search[k],
+                    passive_stable_best=best_stable, passive_any_best=best_any, fixed_points=len(pts),
+                    stable_fixed_points=len(stable), starts_converged=int(r.fixed_point[i].sum()))
+        for c in PASSIVE_COLUMNS:
+            csv_cols[c].append(vals[c])
+        rows.append(dict(vals, optimal_rear_deg=float(search[k]), fixed=float(fixed_m[i]), optimal=float(om[i, k]),
+                         incline_deg=float(th), unique=len(pts) == 1,
+                         points=[dict(p, angles_deg=[float(x) for x in p["angles_deg"]]) for p in pts]))
+    csv_cols = {k: np.asarray(v, float) for k, v in csv_cols.items()}
+    summary = dict(
+        figure=e.name, robot=cfg.robot.name, ankle_feet=feet, starts=len(starts), tol_deg=pa.tol_deg,
+        exists_at_every_incline=all(rw["fixed_points"] > 0 for rw in rows),
+        unique_at_every_incline=all(rw["fixed_points"] == 1 for rw in rows),
+        stable_exists_at_inclines_deg=[rw["incline_deg"] for rw in rows if rw["stable_fixed_points"] > 0],
+        inclines=rows, gap_bound_N=opt.gap_bound,
+    )
+    for d in out_dirs:
+        _write_csv(os.path.join(d, f"{e.name}.csv"), PASSIVE_COLUMNS, csv_cols)
+        with open(os.path.join(d, f"{e.name}.json"), "w") as fh:
+            json.dump(dict(summary, angles_deg=r.angles_deg.tolist(), margin=np.nan_to_num(r.margin, nan=-1e9).tolist(),
+                           fixed_point=r.fixed_point.tolist(), stable=r.stable.tolist(), starts_deg=starts.tolist(),
+                           incline_deg=inc.tolist()), fh, indent=1)
+        plotting.plot_passive_ankle(csv_cols, rows, os.path.join(d, f"{e.name}.png"),
+                                    title=f"{e.name} ({cfg.robot.name}): caster rear feet vs fixed and optimal")
+    return summary
+
+
+PASSIVE_COLUMNS = ["incline_deg", "fixed", "optimal", "optimal_rear_deg", "passive_stable_best", "passive_any_best",
+                   "fixed_points", "stable_fixed_points", "starts_converged"]
+
+RUNNERS = dict(grid=_general_grid, orientation_map=_orientation_map, incline_curves=_incline_curves,
+               active_tail=_active_tail, head_down=_head_down, support_region=_support_region,
+               passive_ankle=_passive_ankle)

@@ -1,0 +1,202 @@
+"""General grids (gecko_jax.sweeps.grid), angle maps, robots as configs, and the new experiment kinds.
+
+References: direct ``gj.margin`` / ``solve_margin`` calls (the grid's batching
+must not change a number: 1e-9 N), scipy's HiGHS (``lp_margin``; the smoothed
+margin lies in ``[d* - gap_bound, d*]``), and the flat-ground support polygon.
+"""
+
+import csv
+import os
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+import gecko_jax as gj
+from gecko_jax import sweeps
+from gecko_jax.robot import AngleMap, inside_polygon, shift_com, support_polygon
+from problems import TABLE_I_25
+from sweeps.run import run_experiment
+from sweeps.schema import validate
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIGS = os.path.join(ROOT, "configs")
+SMALL = ["solver.progress=false", "experiment.check_points=4"]
+# Rounding slack on top of the gap bound when comparing with HiGHS (its own tolerance is 1e-9).
+SLACK = 1e-6
+
+
+def _cfg(overrides):
+    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
+        return validate(compose(config_name="config", overrides=overrides))
+
+
+def _robot(name):
+    return _cfg([f"robot={name}"]).robot
+
+
+def test_stickybot_map_is_bitwise_stickybot_angles():
+    f, r = np.meshgrid(np.linspace(-180, 180, 37), np.linspace(-180, 180, 19), indexing="ij")
+    a = AngleMap.stickybot().angles(dict(front=f, rear=r))
+    b = np.asarray(gj.stickybot_angles(f, r))
+    assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+    free = AngleMap.free(3)
+    assert free.names == ("phi_1", "phi_2", "phi_3")
+    np.testing.assert_array_equal(free.angles(dict(phi_2=5.0)), [0.0, 5.0, 0.0])
+
+
+@pytest.mark.parametrize("dofs, match", [
+    ({"a": [(0, 1)], "b": [(0, -1)]}, "foot 0 is driven by two DOFs"),
+    ({"a": [(4, 1)]}, "names foot 4"),
+    ({"a": [(0, 2)]}, r"signs\[0\] must be \+1 or -1"),
+    ({"mu": [(0, 1)]}, "reserved"),
+])
+def test_bad_angle_maps_are_refused(dofs, match):
+    with pytest.raises(ValueError, match=match):
+        AngleMap.from_dofs(3, dofs)
+
+
+def test_grid_equals_direct_margin_calls():
+    rb = gj.stickybot()
+    am = AngleMap.stickybot()
+    axes = {"rear": [0.0, 75.0, 180.0], "incline_deg": [0.0, 90.0, 150.0], "tail": [1, 0], "front": [10.0, 40.0]}
+    res = sweeps.grid(rb, TABLE_I_25, axes, angle_map=am, progress=False)
+    assert res.dims == tuple(axes) and res.margin.shape == (3, 3, 2, 2)
+    rng = np.random.default_rng(3)
+    for _ in range(8):
+        i = tuple(rng.integers(0, n) for n in res.shape)
+        v = {k: c[j] for (k, c), j in zip(res.coords.items(), i)}
+        r2 = rb if v["tail"] else rb.replace(tail_position=None)
+        d = float(gj.margin(r2, TABLE_I_25, v["incline_deg"], am.angles(dict(rear=v["rear"], front=v["front"]))))
+        assert res.margin[i] == pytest.approx(d, abs=1e-9)
+
+
+def test_geometry_axes_equal_per_robot_loops():
+    # Three-contact robot: COM offsets, mass, friction and actuation mode vary the robot per point (vmap).
+    cfg = _robot("tripod")
+    rb, am = cfg.robot(), cfg.angle_map()
+    axes = {"com_dx": [-0.03, 0.04], "incline_deg": [45.0, 120.0], "com_dy": [0.0, 0.05], "mass": [0.2, 0.5],
+            "mu": [0.6, 1.0], "lateral_internal": [1, 0]}
+    res = sweeps.grid(rb, TABLE_I_25, axes, angle_map=am, fields=["forces_body"], progress=False)
+    for i in np.ndindex(*res.shape):
+        v = {k: c[j] for (k, c), j in zip(res.coords.items(), i)}
+        moved = shift_com(rb, v["com_dx"], v["com_dy"])
+        r2 = gj.Robot(np.asarray(moved.foot_positions), v["mass"], None)
+        sol = gj.solve_margin(r2, TABLE_I_25.replace(mu=v["mu"]), v["incline_deg"], am.angles(),
+                              lateral_internal=bool(v["lateral_internal"]))
+        assert res.margin[i] == pytest.approx(float(sol.margin), abs=1e-9, nan_ok=True)
+        np.testing.assert_allclose(res.extra["forces_body"][i], sol.forces_body, atol=1e-8)
+
+
+@pytest.mark.parametrize("name", ["hexapod", "tripod"])
+def test_flat_ground_law_and_highs(name):
+    # Level ground: every COM inside the support polygon can be held by
+    # compression alone, so the exact margin is >= 0 there and the smoothed one >= -gap_bound.
+    cfg = _robot(name)
+    rb, am = cfg.robot(), cfg.angle_map()
+    dx, dy = np.linspace(-0.2, 0.2, 9), np.linspace(-0.25, 0.25, 11)
+    res = sweeps.grid(rb, TABLE_I_25, {"com_dx": dx, "com_dy": dy}, angle_map=am, incline_deg=0.0, progress=False)
+    _, eqs = support_polygon(rb)
+    X, Y = np.meshgrid(dx, dy, indexing="ij")
+    inside = inside_polygon(np.stack([X, Y], -1), eqs)
+    assert inside.sum() >= 10 and (~inside).sum() >= 10
+    assert np.all(res.margin[inside] >= -res.gap_bound)
+    rng = np.random.default_rng(0)
+    for i, j in zip(rng.integers(0, 9, 4), rng.integers(0, 11, 4)):
+        moved = shift_com(rb, dx[i], dy[j])
+        r2 = gj.Robot(np.asarray(moved.foot_positions), float(rb.mass),
+                      None if rb.tail_position is None else np.asarray(moved.tail_position))
+        exact = gj.lp_margin(r2, TABLE_I_25, 0.0, am.angles())
+        assert -SLACK <= exact - res.margin[i, j] <= res.gap_bound + SLACK
+
+
+def test_bad_axes_fail_before_any_solve():
+    rb = gj.stickybot()
+    with pytest.raises(ValueError, match=r"axes\.knee is not a grid axis"):
+        sweeps.grid(rb, TABLE_I_25, {"knee": [1.0]}, angle_map=AngleMap.stickybot())
+    with pytest.raises(ValueError, match=r"axes\.incline_deg must lie in \[-180, 180\]"):
+        sweeps.grid(rb, TABLE_I_25, {"incline_deg": [0.0, 200.0]})
+    with pytest.raises(ValueError, match=r"axes\.alpha_deg .*\(0, 90\)"):
+        sweeps.grid(rb, TABLE_I_25, {"alpha_deg": [10.0, 90.0]})
+    with pytest.raises(ValueError, match=r"axes\.com_dx must be finite"):
+        sweeps.grid(rb, TABLE_I_25, {"com_dx": [0.0, np.nan]})
+    with pytest.raises(ValueError, match=r"angle map covers 4 feet but the robot has 3"):
+        sweeps.grid(_robot("tripod").robot(), TABLE_I_25, {"rear": [0.0]}, angle_map=AngleMap.stickybot())
+
+
+def test_issue_overrides_now_run():
+    # The issue's two failures: six feet on a StickyBot experiment, and an integer for a float.
+    six = "[[0.1,0.1,-0.02],[0,0.1,-0.02],[-0.1,0.1,-0.02],[-0.1,-0.1,-0.02],[0,-0.1,-0.02],[0.1,-0.1,-0.02]]"
+    cfg = _cfg(["experiment=fig10", f"robot.foot_positions={six}", "robot.mass=1"])
+    assert len(cfg.robot.foot_positions) == 6 and cfg.robot.foot_positions[1][0] == 0.0
+    assert cfg.angle_map().n_feet == 6
+
+
+def _lp_point(cfg, inc, ang, dx=0.0, dy=0.0, tail=True):
+    rb = cfg.robot.robot()
+    moved = shift_com(rb, dx, dy)
+    r2 = gj.Robot(np.asarray(moved.foot_positions), float(rb.mass),
+                  np.asarray(moved.tail_position) if (tail and rb.tail_position is not None) else None)
+    return gj.lp_margin(r2, cfg.adhesion.limit(), inc, ang, lateral_internal=cfg.experiment.lateral_internal)
+
+
+EXPERIMENT_RUNS = {
+    "fig8": ["experiment.axes.front.step=45", "experiment.axes.rear.step=60"],
+    "fig10": ["experiment.axes.incline_deg.step=45"],
+    "grid": ["experiment.axes.incline_deg.step=60", "experiment.axes.mu.values=[0.5,1.0]"],
+    "active_tail": ["experiment.axes.incline_deg.step=45"],
+    "head_down": ["experiment.axes.incline_deg.step=60", "experiment.best_step_deg=60"],
+    "support_region": ["experiment.support_region.inclines_deg=[0,135]", "experiment.support_region.best_step_deg=90",
+                       "experiment.support_region.com_dx.step=0.1", "experiment.support_region.com_dy.step=0.1"],
+    "passive_ankle": ["experiment.axes.incline_deg.step=90", "experiment.passive_ankle.starts=3",
+                      "experiment.passive_ankle.max_iter=8", "experiment.best_step_deg=30"],
+    "design_overhang": ["experiment.design.steps=2", "experiment.design.starts=1", "experiment.design.angle_starts=1",
+                        "experiment.design.log_every=2", "experiment.design.inclines_deg=[135]"],
+}
+
+
+@pytest.mark.parametrize("robot", ["hexapod", "tripod"])
+@pytest.mark.parametrize("experiment", sorted(EXPERIMENT_RUNS))
+def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
+    extra = list(EXPERIMENT_RUNS[experiment])
+    if experiment == "design_overhang" and robot == "tripod":
+        extra.append("experiment.design.mirror_symmetric=false")  # three feet have no mirror pairs
+    if experiment == "active_tail" and robot == "tripod":
+        cfg = _cfg([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
+        with pytest.raises(ValueError, match="needs a robot with a tail"):
+            run_experiment(cfg, str(tmp_path))
+        return
+    cfg = _cfg([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
+    s = run_experiment(cfg, str(tmp_path))
+    assert s["figure"] == experiment
+    pngs = [p for p in os.listdir(tmp_path) if p.endswith(".png")]
+    assert pngs and all((tmp_path / p).stat().st_size > 10_000 for p in pngs)
+    if "max_exact_minus_smoothed_N" in s:  # HiGHS at the argmax and random points, inside the run
+        assert -SLACK <= s["min_exact_minus_smoothed_N"] and s["max_exact_minus_smoothed_N"] <= s["gap_bound_N"] + SLACK
+    if experiment == "fig8":
+        assert s["max_abs_smoothed_minus_exact_N"] <= s["gap_bound_N"]
+    am = cfg.angle_map()
+    gap = s.get("gap_bound_N", 0.0)
+    # The data files themselves against HiGHS at a few points.
+    if experiment == "support_region":
+        z = np.load(tmp_path / "support_region.npz")
+        assert z["margin"].shape == (2, len(z["com_dx"]), len(z["com_dy"]))
+        assert z["foot_angles_deg"].shape == (2, len(cfg.robot.foot_positions))
+        for k, i, j in ((0, 1, 2), (1, 2, 3), (1, 0, 0)):
+            exact = _lp_point(cfg, z["incline_deg"][k], z["foot_angles_deg"][k], z["com_dx"][i], z["com_dy"][j])
+            assert -SLACK <= exact - z["margin"][k, i, j] <= gap + SLACK
+        assert s["flat_ground_law_holds"]
+    if experiment == "head_down":
+        rows = list(csv.reader(open(tmp_path / "head_down.csv")))
+        assert rows[0] == ["incline_deg", "aligned", "reversed", "best", "best_rear_deg"]
+        data = np.array(rows[1:], float)
+        assert np.all(data[:, 3] >= np.maximum(data[:, 1], data[:, 2]) - 1e-6)
+        for row in data[[0, 3]]:
+            for col, rear in ((1, 0.0), (2, 180.0), (3, row[4])):
+                exact = _lp_point(cfg, row[0], am.angles({cfg.experiment.rear_dof: rear}))
+                assert -SLACK - 1e-6 <= exact - row[col] <= gap + SLACK + 1e-6  # CSV rounding: 1e-6 N
+    if experiment == "passive_ankle":
+        assert isinstance(s["unique_at_every_incline"], bool)
+        for row in s["inclines"]:
+            for p in row["points"]:  # each reported fixed point is one: the forces there align the casters
+                assert np.isfinite(p["margin_N"])
