@@ -363,11 +363,12 @@ def plot_support_region(data, path, *, title):
         ax.set_title(f"incline {inc:g} deg", fontsize=9)
         ax.set_xlabel("COM x, lateral (m)")
     axes[0, 0].set_ylabel("COM y, fore-aft (m)")
-    axes[0, 0].plot([], [], color="k", lw=1.2, label="margin = 0")
-    axes[0, 0].plot([], [], color="navy", lw=1.2, ls="--", label=f"margin = {float(data['floor']):g} N")
-    axes[0, 0].plot([], [], color="m", lw=1.2, ls="-.", label="support polygon (flat ground)")
-    axes[0, 0].plot([], [], "s", color="k", ms=4, label="feet (tail: triangle)")
-    axes[0, 0].legend(fontsize=6, loc="lower left")
+    handles = [matplotlib.lines.Line2D([], [], color="k", lw=1.2, label="margin = 0"),
+               matplotlib.lines.Line2D([], [], color="navy", lw=1.2, ls="--", label=f"margin = {float(data['floor']):g} N"),
+               matplotlib.lines.Line2D([], [], color="m", lw=1.2, ls="-.",
+                                       label="support polygon (the flat-ground answer)"),
+               matplotlib.lines.Line2D([], [], marker="s", color="k", ms=4, ls="none", label="feet (tail: triangle)")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=7)
     fig.colorbar(mesh, ax=axes[0, -1]).set_label("stability margin (N)")
     fig.suptitle(title, fontsize=9)
     fig.savefig(path, dpi=150)

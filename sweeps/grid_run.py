@@ -336,9 +336,9 @@ def _support_region(cfg: Config, out_dirs):
 
     e = cfg.experiment
     s = e.support_region
-    dx, dy = s.com_dx.array("experiment.support_region.com_dx"), s.com_dy.array("experiment.support_region.com_dy")
-    am0 = cfg.angle_map()
     robot = cfg.robot.robot()
+    dx, dy = s.com_axes(robot, "experiment.support_region")
+    am0 = cfg.angle_map()
     verts, eqs = support_polygon(robot)
     margins, angles, dofs, rows, gap = [], [], [], [], 0.0
     for inc in s.inclines_deg:

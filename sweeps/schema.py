@@ -312,8 +312,12 @@ class SupportRegionConfig:
     """Robust support region (kind 'support_region'): margin over COM offsets at a few inclines."""
 
     inclines_deg: List[float] = field(default_factory=lambda: [0.0, 90.0, 135.0, 180.0])
-    com_dx: AxisConfig = field(default_factory=lambda: AxisConfig(-0.25, 0.25, 0.0125))  # m
-    com_dy: AxisConfig = field(default_factory=lambda: AxisConfig(-0.3, 0.3, 0.0125))  # m
+    # COM offsets (m). Unset (the default): the contacts' x-y extent (feet and tail)
+    # widened by margin_m on every side, on a step_m grid that holds 0.
+    com_dx: AxisConfig = field(default_factory=AxisConfig)
+    com_dy: AxisConfig = field(default_factory=AxisConfig)
+    margin_m: float = 0.15
+    step_m: float = 0.0125
     floor: float = 0.1  # N
     angles: str = "best"  # best: each incline's best DOF values at the nominal COM; given: the DOF defaults
     best_step_deg: float = 15.0  # grid step of the best-angle search, deg
@@ -327,6 +331,24 @@ class SupportRegionConfig:
             raise ConfigError(f"{key}.floor must be >= 0 N; got {self.floor}")
         if not 0 < self.best_step_deg <= 90:
             raise ConfigError(f"{key}.best_step_deg must lie in (0, 90] deg; got {self.best_step_deg}")
+        if not (self.margin_m >= 0 and self.step_m > 0):
+            raise ConfigError(f"{key}: need margin_m >= 0 m and step_m > 0 m; got {self.margin_m}, {self.step_m}")
+
+    def com_axes(self, robot, key: str):
+        """``(com_dx, com_dy)`` arrays, m: as configured, or the contacts' extent plus ``margin_m``."""
+        out = []
+        for i, name in enumerate(("com_dx", "com_dy")):
+            a = getattr(self, name)
+            if a.values is None and a.start is None and a.stop is None and a.step is None:
+                xy = np.asarray(robot.foot_positions, float)[:, i]
+                if robot.tail_position is not None:
+                    xy = np.append(xy, float(np.asarray(robot.tail_position)[i]))
+                lo = np.floor((xy.min() - self.margin_m) / self.step_m)
+                hi = np.ceil((xy.max() + self.margin_m) / self.step_m)
+                out.append(np.arange(lo, hi + 1) * self.step_m)
+            else:
+                out.append(a.array(f"{key}.{name}"))
+        return tuple(out)
 
 
 @dataclass
@@ -347,6 +369,27 @@ class PassiveAnkleConfig:
             raise ConfigError(f"{key}.relaxation must lie in (0, 1]; got {self.relaxation}")
 
 
+def _axis(key: str, v) -> AxisConfig:
+    if isinstance(v, AxisConfig):
+        return v
+    if isinstance(v, (list, tuple)):
+        v = {"values": list(v)}
+    elif isinstance(v, (int, float)) and not isinstance(v, bool):
+        v = {"values": [v]}
+    if not isinstance(v, dict):
+        raise ConfigError(f"{key} must be {{start, stop, step}}, {{values: [...]}} or a list of numbers; got {v!r}")
+    unknown = sorted(set(v) - {"start", "stop", "step", "values"})
+    if unknown:
+        raise ConfigError(f"{key} has unknown keys {unknown}; accepted: start, stop, step, values")
+    try:
+        num = lambda x: None if x is None else float(x)
+        values = v.get("values")
+        return AxisConfig(num(v.get("start")), num(v.get("stop")), num(v.get("step")),
+                          None if values is None else [float(x) for x in values])
+    except (TypeError, ValueError):
+        raise ConfigError(f"{key} must hold numbers; got {v!r}") from None
+
+
 #: Experiment kinds that evaluate a margin grid (their axes and angle DOFs are checked at start).
 GRID_KINDS = ("grid", "orientation_map", "incline_curves", "active_tail", "head_down", "support_region",
               "passive_ankle")
@@ -362,7 +405,10 @@ class ExperimentConfig:
     incline_deg: float = 90.0  # where incline_deg is not an axis
     # Grid axes, in order: incline_deg, an angle DOF of the robot, com_dx, com_dy,
     # mass, mu, alpha_deg, f_max, tail (0/1), lateral_internal (0/1).
-    axes: Dict[str, AxisConfig] = field(default_factory=dict)
+    # Each value: {start, stop, step}, {values: [...]}, or a plain list of values. Typed
+    # loosely (converted in __post_init__) because OmegaConf cannot append a dict to a
+    # Dict[str, dataclass] from the command line (`+experiment.axes.mu={values:[0.5,1]}`).
+    axes: Dict[str, Any] = field(default_factory=dict)
     angles_deg: Dict[str, float] = field(default_factory=dict)  # DOF values (deg) where a DOF is not an axis
     rear_dof: str = "rear"  # the DOF that kinds in REAR_KINDS turn
     best_step_deg: float = 5.0  # grid step (deg) of the best rear angle search (head_down, passive_ankle)
@@ -377,6 +423,7 @@ class ExperimentConfig:
     gait: GaitConfig = field(default_factory=GaitConfig)
 
     def __post_init__(self):
+        self.axes = {str(k): _axis(f"experiment.axes.{k}", v) for k, v in self.axes.items()}
         if self.kind not in KINDS:
             raise ConfigError(f"experiment.kind must be one of {KINDS}; got {self.kind!r}")
         if self.check_points < 0:
@@ -438,21 +485,20 @@ class Config:
         if e.kind in REAR_KINDS and e.rear_dof not in am.names:
             raise ConfigError(f"experiment.rear_dof: {e.rear_dof!r} is not an angle DOF of robot "
                               f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}")
+        try:
+            check_axes(self.robot.robot(), self.adhesion.limit(), e.axis_arrays(), am, e.incline_deg,
+                       e.lateral_internal)
+        except ValueError as err:
+            raise ConfigError(f"experiment.{err}") from None
         if e.kind == "orientation_map" and len(e.axes) != 2:
             raise ConfigError(f"experiment.axes: an orientation map needs exactly 2 axes; got {list(e.axes)}")
         if e.kind in ("incline_curves", "active_tail", "head_down") and list(e.axes) != ["incline_deg"]:
             raise ConfigError(f"experiment.axes: kind {e.kind!r} takes the one axis incline_deg; got {list(e.axes)}")
         if e.kind == "grid" and not e.axes:
             raise ConfigError("experiment.axes: a grid needs at least one axis")
-        try:
-            check_axes(self.robot.robot(), self.adhesion.limit(), e.axis_arrays(), am, e.incline_deg,
-                       e.lateral_internal)
-        except ValueError as err:
-            raise ConfigError(f"experiment.{err}") from None
         if e.kind == "support_region":
             s = e.support_region
-            for k in ("com_dx", "com_dy"):
-                getattr(s, k).array(f"experiment.support_region.{k}")
+            s.com_axes(self.robot.robot(), "experiment.support_region")
             bad = [x for x in s.inclines_deg if not -180 <= x <= 180]
             if bad:
                 raise ConfigError(f"experiment.support_region.inclines_deg must lie in [-180, 180]; got {bad[0]}")

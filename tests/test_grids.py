@@ -147,7 +147,7 @@ EXPERIMENT_RUNS = {
     "active_tail": ["experiment.axes.incline_deg.step=45"],
     "head_down": ["experiment.axes.incline_deg.step=60", "experiment.best_step_deg=60"],
     "support_region": ["experiment.support_region.inclines_deg=[0,135]", "experiment.support_region.best_step_deg=90",
-                       "experiment.support_region.com_dx.step=0.1", "experiment.support_region.com_dy.step=0.1"],
+                       "experiment.support_region.step_m=0.1", "experiment.support_region.margin_m=0.1"],
     "passive_ankle": ["experiment.axes.incline_deg.step=90", "experiment.passive_ankle.starts=3",
                       "experiment.passive_ankle.max_iter=8", "experiment.best_step_deg=30"],
     "design_overhang": ["experiment.design.steps=2", "experiment.design.starts=1", "experiment.design.angle_starts=1",

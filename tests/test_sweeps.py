@@ -55,7 +55,9 @@ def test_every_group_option_composes(group, option):
         ("experiment.axes.rear.step=0", r"experiment\.axes\.rear: step must be > 0"),
         ("+experiment.axes.knee={values:[1]}", r"experiment\.axes\.knee is not a grid axis"),
         ("+experiment.axes.mu={values:[0.5,-1]}", r"experiment\.axes\.mu must be > 0"),
-        ("+experiment.axes.tail={values:[0.5]}", r"experiment\.axes\.tail takes 0 or 1"),
+        ("+experiment.axes.tail=[0.5]", r"experiment\.axes\.tail takes 0 or 1"),
+        ("+experiment.axes.mass={values:[1],stop:2}", r"experiment\.axes\.mass: give either values or start/stop/step"),
+        ("+experiment.axes.mass={top:2}", r"experiment\.axes\.mass has unknown keys \['top'\]"),
         ("robot=tripod +experiment.axes.tail={values:[1]}", r"experiment\.axes\.tail = 1 .* needs a robot with a tail"),
         ("experiment=fig10 experiment.rear_dof=hind", r"experiment\.rear_dof: 'hind' is not an angle DOF"),
         ("robot.angle_dofs.front.feet=[1,7]", r"robot\.angle_dofs\.front\.feet: foot 7 does not exist"),
@@ -180,6 +182,11 @@ inc = rng.uniform(0, 180, 301); ang = rng.uniform(-180, 180, (301, 4))
 one = sweeps.evaluate(rb, ad, inc, ang, devices=1, chunk_size=64, progress=False)
 two = sweeps.evaluate(rb, ad, inc, ang, devices=2, chunk_size=64, progress=False)
 print(float(np.max(np.abs(one.margin - two.margin))), bool(np.all(one.converged == two.converged)))
+# The robot-per-point path (grid axes that move the COM or change the surface).
+axes = {"com_dx": np.linspace(-0.1, 0.1, 7), "incline_deg": [30.0, 160.0], "f_max": [2.0, 3.0]}
+one = sweeps.grid(rb, ad, axes, devices=1, chunk_size=8, progress=False)
+two = sweeps.grid(rb, ad, axes, devices=2, chunk_size=8, progress=False)
+print(float(np.max(np.abs(one.margin - two.margin))), bool(np.all(one.converged == two.converged)))
 """
 
 
@@ -187,8 +194,10 @@ def test_two_device_sharded_sweep_equals_one_device():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     out = subprocess.run([sys.executable, "-c", SHARD_SCRIPT], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
-    diff, same = out.stdout.split()
-    assert float(diff) <= 1e-12 and same == "True"
+    for line in out.stdout.strip().splitlines():  # points of one robot, then robots per point
+        diff, same = line.split()
+        assert float(diff) <= 1e-12 and same == "True"
+    assert len(out.stdout.strip().splitlines()) == 2
 
 
 def test_gecko_sweep_cli_end_to_end(tmp_path):

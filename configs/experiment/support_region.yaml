@@ -10,8 +10,10 @@ experiment:
   lateral_internal: true
   support_region:
     inclines_deg: [0.0, 90.0, 135.0, 180.0]
-    com_dx: {start: -0.25, stop: 0.25, step: 0.0125}
-    com_dy: {start: -0.3, stop: 0.3, step: 0.0125}
+    # COM grid: the contacts' extent (feet and tail) plus margin_m on every side, step_m apart;
+    # or set com_dx / com_dy: {start, stop, step} (m) yourself.
+    margin_m: 0.15
+    step_m: 0.0125
     floor: 0.1
     angles: best
     best_step_deg: 15.0
