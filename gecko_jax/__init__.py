@@ -8,11 +8,12 @@ degrees at the interface. Frames and signs: ``shared/model.md``.
 from .contact import DirectionalAdhesion, PolyhedralLimit
 from .devices import use_host_devices
 from .reference import LPSolution, lp_margin, lp_solve
-from .robot import Robot, stickybot, stickybot_angles
+from .robot import AngleMap, Robot, stickybot, stickybot_angles
 from .solver import BarrierSettings, MarginSolution, margin, solve_margin
 
 __all__ = [
     "Robot",
+    "AngleMap",
     "stickybot",
     "stickybot_angles",
     "DirectionalAdhesion",

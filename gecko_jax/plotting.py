@@ -307,8 +307,12 @@ def plot_active_tail(cols, path, *, title):
     lo, hi = ax.get_ylim()
     ax.fill_between(inc, lo, hi, where=eng, color="C0", alpha=0.08, step="mid", label="tail engaged (aligned)")
     ax.set_ylim(lo, hi)
+    _finish_incline_plot(fig, ax, path, title, r"incline $\theta$ (deg): 0 floor, 90 wall, 180 ceiling")
+
+
+def _finish_incline_plot(fig, ax, path, title, xlabel):
     ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xlabel(r"incline $\theta$ (deg): 0 floor, 90 wall, 180 ceiling")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("stability margin (N)")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7)
@@ -386,11 +390,4 @@ def plot_passive_ankle(cols, rows, path, *, title):
         xs = [r["incline_deg"] for r in rows for p in r["points"] if p["stable"] == stable]
         ys = [p["margin_N"] for r in rows for p in r["points"] if p["stable"] == stable]
         ax.plot(xs, ys, "o", ms=5, ls="none", label=lab, **kw)
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xlabel(r"incline $\theta$ (deg)")
-    ax.set_ylabel("stability margin (N)")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _finish_incline_plot(fig, ax, path, title, r"incline $\theta$ (deg)")

@@ -22,7 +22,8 @@ from .robot import AngleMap, Robot, shift_com
 from .solver import BarrierSettings, check_settings, solve_batch_unchecked
 from .validation import check_limit, check_problem, check_robot, flatten_problem
 
-__all__ = ["SweepResult", "GridResult", "evaluate", "grid", "grid_axis", "check_axes", "check_against_lp",
+__all__ = ["SweepResult", "GridResult", "evaluate", "grid", "grid_checked", "grid_axis", "check_axes", "check_grid",
+           "check_against_lp",
            "AXIS_UNITS", "POINT_FIELDS"]
 
 #: Units of the grid axes; an angle DOF of the robot's :class:`AngleMap` is in deg.
@@ -92,6 +93,12 @@ def _compiled_robots(has_tail, lateral_internal, settings, dtype, n_devices, fie
     return jax.jit(local)
 
 
+@functools.lru_cache(maxsize=None)
+def _equilibrium_matrices(has_tail, lateral_internal):
+    # Cached: a new jit object per call would recompile for every chunk.
+    return jax.jit(jax.vmap(lambda f, t: statics.equilibrium_matrix(f, t if has_tail else None, lateral_internal)))
+
+
 def _basis_np(W):
     """``(N, pinv)`` of a stack of equilibrium matrices ``(b, r, nC)``, in numpy (as ``solver._basis``)."""
     U, S, Vt = np.linalg.svd(W, full_matrices=True)
@@ -157,6 +164,14 @@ def evaluate(
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
+    return _evaluate_points(robot, adhesion, incline_deg, foot_angles_deg, lateral_internal=lateral_internal,
+                            settings=settings, dtype=dtype, chunk_size=chunk_size, progress=progress,
+                            devices=devices, desc=desc, fields=fields)
+
+
+def _evaluate_points(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal, settings, dtype,
+                     chunk_size, progress, devices, desc, fields) -> SweepResult:
+    """:func:`evaluate` after its input checks."""
     fields = _check_fields(fields)
     dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices)
     inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
@@ -330,10 +345,26 @@ def grid(
     bar, over ``devices`` JAX devices. Errors (``ValueError`` naming
     ``axes.<name>``) are raised before any solve.
     """
+    angle_map, ax = check_grid(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, fields)
+    return grid_checked(robot, adhesion, ax, angle_map=angle_map, incline_deg=incline_deg,
+                        lateral_internal=lateral_internal, fields=fields, settings=settings, dtype=dtype,
+                        chunk_size=chunk_size, progress=progress, devices=devices, desc=desc)
+
+
+def check_grid(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, fields=()):
+    """Every check of :func:`grid`; returns ``(angle map, axes as 1-D float arrays)``."""
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
     angle_map = AngleMap.free(robot.n_feet) if angle_map is None else angle_map
     ax = check_axes(robot, adhesion, axes, angle_map, incline_deg, lateral_internal)
+    _check_fields(fields)
+    return angle_map, ax
+
+
+def grid_checked(robot, adhesion, ax, *, angle_map, incline_deg, lateral_internal, fields, settings, dtype,
+                 chunk_size, progress, devices, desc) -> GridResult:
+    """:func:`grid` on axes that :func:`check_axes` has already accepted (1-D float arrays): no checks
+    here, so that a store's many blocks of one checked grid pay for the checks once."""
     extra_fields = _check_fields(fields)
     dims = list(ax)
     struct = [k for k in dims if k in _STRUCTURE_AXES]
@@ -356,8 +387,8 @@ def grid(
         label = desc + "".join(f" {k}={int(v)}" for k, v in sv.items())
         kw = dict(settings=settings, dtype=dtype, chunk_size=chunk_size, progress=progress, devices=devices)
         if not rob:
-            res = evaluate(rb, adhesion, inc, ang, lateral_internal=lat, desc=label,
-                           fields=[f for f in extra_fields if f in POINT_FIELDS], **kw)
+            res = _evaluate_points(rb, adhesion, inc, ang, lateral_internal=lat, desc=label,
+                                   fields=[f for f in extra_fields if f in POINT_FIELDS], **kw)
         else:
             res = _evaluate_robots(rb, adhesion, {k: ax[k] for k in rob}, inc, ang, lat, extra_fields, label, **kw)
         blocks.append(res)
@@ -384,7 +415,7 @@ def _evaluate_robots(robot, adhesion, raxes, inc, ang, lateral_internal, fields,
     inc_f, ang_f = inc.reshape(-1), ang.reshape(p_size, -1)
     has_tail = robot.has_tail
     fn = _compiled_robots(has_tail, bool(lateral_internal), settings, dtype, n_dev, fields)
-    W_of = jax.jit(jax.vmap(lambda f, t: statics.equilibrium_matrix(f, t if has_tail else None, lateral_internal)))
+    W_of = _equilibrium_matrices(has_tail, bool(lateral_internal))
     base = dict(mass=float(robot.mass), com_dx=0.0, com_dy=0.0)
     if isinstance(adhesion, DirectionalAdhesion):
         base.update(mu=float(adhesion.mu), alpha_deg=float(adhesion.alpha_deg), f_max=float(adhesion.f_max))

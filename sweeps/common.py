@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from .schema import Config
+
 
 def setup_jax(cfg: Config):
     import jax
@@ -36,13 +35,78 @@ def axis_label(cfg: Config, name: str) -> str:
     return dof_label(am, name) if name in am.names else f"{name} ({AXIS_UNITS[name]})"
 
 
-def grid_of(cfg: Config, axes, **kw):
-    """``gecko_jax.sweeps.grid`` with the config's robot, surface, angle map and solver settings."""
-    from gecko_jax import sweeps
+class Incomplete(Exception):
+    """A sharded grid whose store is not complete yet: this job did its blocks; another builds the figures."""
 
+    def __init__(self, status):
+        super().__init__(f"{status.path}: {status.blocks_done} of {status.blocks_total} blocks complete "
+                         f"(this was shard {status.shard} of {status.num_shards}); the figures are built by the "
+                         f"run that completes the store (or re-run without sweep.shard)")
+        self.status = status
+
+
+def enable_compile_cache(cfg: Config):
+    """Turn on JAX's persistent compilation cache (entry points only: the library sets no global switch)."""
+    import os
+
+    import jax
+
+    if not cfg.compile_cache.enabled:
+        return None
+    path = cfg.compile_cache.path()
+    os.makedirs(path, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", float(cfg.compile_cache.min_compile_seconds))
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path
+
+
+def store_path(cfg: Config, name=None) -> str:
+    import os
+
+    return os.path.join(cfg.sweep.store_dir, f"{name or cfg.experiment.name}.zarr")
+
+
+def stored_grid(cfg: Config, axes, **kw):
+    """Evaluate the experiment's main grid into its store (resuming, this job's shard); return the store's path.
+
+    Raises :class:`Incomplete` when other shards' blocks are still missing.
+    """
+    from gecko_jax import store
+
+    robot, adh, skw = build(cfg)
+    e = cfg.experiment
+    args = dict(angle_map=cfg.angle_map(), incline_deg=e.incline_deg, lateral_internal=e.lateral_internal,
+                desc=e.name, chunk_size=cfg.solver.chunk_size, block_points=cfg.sweep.block_points,
+                shard=cfg.sweep.shard, num_shards=cfg.sweep.num_shards, overwrite=cfg.sweep.overwrite,
+                attrs=dict(experiment=e.name, robot_name=cfg.robot.name, kind=e.kind), **skw)
+    args.update(kw)
+    status = store.grid_to_store(store_path(cfg), robot, adh, axes, **args)
+    if not status.complete:
+        raise Incomplete(status)
+    return status.path
+
+
+def grid_of(cfg: Config, axes, *, stored: bool = False, **kw):
+    """The config's grid over ``axes`` in memory; ``stored``: through the experiment's zarr store (if enabled)."""
+    from gecko_jax import store, sweeps
+
+    if stored and cfg.sweep.store:
+        return store.read_result(stored_grid(cfg, axes, **kw), kw.get("angle_map", cfg.angle_map()))
     robot, adh, skw = build(cfg)
     e = cfg.experiment
     args = dict(angle_map=cfg.angle_map(), incline_deg=e.incline_deg, lateral_internal=e.lateral_internal,
                 desc=e.name, **skw)
     args.update(kw)
     return sweeps.grid(robot, adh, axes, **args)
+
+
+def write_dataset(cfg: Config, ds):
+    """Write an in-memory ``xarray.Dataset`` as ``<name>.zarr`` in the store dir (small experiments)."""
+    import shutil
+
+    if not cfg.sweep.store:
+        return
+    path = store_path(cfg)
+    shutil.rmtree(path, ignore_errors=True)
+    ds.to_zarr(path, mode="w", consolidated=False)

@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from .common import axis_label, build, grid_of
+from .common import axis_label, build, grid_of, store_path, stored_grid, write_dataset
 from .schema import Config
 
 FIG10_COLUMNS = ["incline_deg", "aligned", "reversed", "aligned_no_tail", "reversed_no_tail"]
@@ -19,7 +19,7 @@ def _orientation_map(cfg: Config, out_dirs):
 
     robot, adh, kw = build(cfg)
     e = cfg.experiment
-    res = grid_of(cfg, e.axis_arrays())
+    res = grid_of(cfg, e.axis_arrays(), stored=True)
     (ny, f), (nx, r) = res.coords.items()
     m = res.margin
     F, R = np.meshgrid(f, r, indexing="ij")
@@ -69,7 +69,7 @@ def incline_grid(cfg: Config, tails=(1, 0)):
     inc = e.axis_arrays()["incline_deg"]
     has_tail = cfg.robot.tail_position is not None
     tails = tails if has_tail else (0,)
-    res = grid_of(cfg, {"incline_deg": inc, e.rear_dof: [0.0, 180.0], "tail": list(tails)})
+    res = grid_of(cfg, {"incline_deg": inc, e.rear_dof: [0.0, 180.0], "tail": list(tails)}, stored=True)
     cols = {"incline_deg": inc}
     for ti, tail in enumerate(tails):
         for ri, mode in enumerate(("aligned", "reversed")):
@@ -182,33 +182,77 @@ def check_points_lp(cfg: Config, res, n: int, fixed=None):
     return float(max(diffs)), float(min(diffs)), len(diffs)
 
 
+def _slabs(ds, var, rows):
+    """``ds[var]`` in slabs of ``rows`` along the first axis: memory stays bounded for any grid."""
+    n0 = ds.sizes[ds[var].dims[0]]
+    for i in range(0, n0, rows):
+        yield i, np.asarray(ds[var][i : i + rows].values)
+
+
 def _general_grid(cfg: Config, out_dirs):
-    from gecko_jax import plotting
+    from gecko_jax import plotting, store
 
     e = cfg.experiment
-    res = grid_of(cfg, e.axis_arrays())
-    hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 50))
-    m = np.where(np.isfinite(res.margin), res.margin, -np.inf)
-    i = np.unravel_index(np.argmax(m), m.shape)
+    axes = e.axis_arrays()
+    if cfg.sweep.store:
+        ds = store.open_dataset(stored_grid(cfg, axes))
+    else:
+        ds = store.to_dataset(grid_of(cfg, axes))
+    dims = list(ds["margin"].dims)
+    shape = tuple(ds.sizes[d] for d in dims)
+    rows = max(1, int(4_000_000 // max(1, int(np.prod(shape[1:])))))
+    # Summary statistics and the plotted 2-D projection, slab by slab.
+    best, arg, low, flagged = -np.inf, None, np.inf, 0
+    proj = np.full(shape[:2] if len(shape) >= 2 else shape, -np.inf)
+    for i, m in _slabs(ds, "margin", rows):
+        mm = np.where(np.isfinite(m), m, -np.inf)
+        if mm.max() > best:
+            best, j = float(mm.max()), np.unravel_index(np.argmax(mm), mm.shape)
+            arg = (i + j[0],) + tuple(j[1:])
+        low = min(low, float(np.nanmin(m)) if np.isfinite(m).any() else low)
+        flagged += int(np.sum(~np.isfinite(m)))
+        proj[i : i + m.shape[0]] = mm if m.ndim <= 2 else mm.max(axis=tuple(range(2, m.ndim)))
+    gap = float(ds.attrs["gap_bound"])
+    coords = {d: np.asarray(ds[d].values) for d in dims}
+    hi, lo, n = _check_points_ds(cfg, ds, coords, arg, min(e.check_points, 50))
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, axes=list(res.dims), shape=list(res.shape), units=res.units(),
-        max_margin_N=float(m[i]), argmax={k: float(v[j]) for (k, v), j in zip(res.coords.items(), i)},
-        min_margin_N=float(np.nanmin(res.margin)), gap_bound_N=res.gap_bound,
+        figure=e.name, robot=cfg.robot.name, axes=dims, shape=list(shape), units={d: ds[d].attrs.get("units", "") for d in dims}, points=int(np.prod(shape)),
+        max_margin_N=best, argmax={d: float(coords[d][k]) for d, k in zip(dims, arg)},
+        min_margin_N=low, gap_bound_N=gap,
         max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n,
-        flagged_points=res.n_flagged, all_converged=bool(res.converged.all()),
+        flagged_points=flagged, all_converged=flagged == 0,
+        store=store_path(cfg) if cfg.sweep.store else None,
     )
+    proj = np.where(np.isfinite(proj), proj, np.nan)
     for d in out_dirs:
-        np.savez(os.path.join(d, f"{e.name}.npz"), **res.coords, margin=res.margin, converged=res.converged,
-                 lower=res.lower, upper=res.upper, gap_bound=res.gap_bound, axes=np.array(res.dims))
-        plotting.plot_grid(res.coords, res.margin, os.path.join(d, f"{e.name}.png"),
-                           labels=[axis_label(cfg, k) for k in res.dims],
-                           title=f"{e.name} ({cfg.robot.name}): margin over {' x '.join(res.dims)}")
+        if np.prod(shape) <= 4_000_000:  # the whole grid as arrays too, where it is small enough
+            np.savez(os.path.join(d, f"{e.name}.npz"), **coords, margin=ds["margin"].values,
+                     converged=ds["converged"].values, lower=ds["lower"].values, upper=ds["upper"].values,
+                     gap_bound=gap, axes=np.array(dims))
+        plotting.plot_grid({k: coords[k] for k in dims[:2]} if len(dims) > 2 else coords, proj,
+                           os.path.join(d, f"{e.name}.png"), labels=[axis_label(cfg, k) for k in dims],
+                           title=f"{e.name} ({cfg.robot.name}): margin over {' x '.join(dims)}"
+                           + (f" (max over {', '.join(dims[2:])})" if len(dims) > 2 else ""))
     return summary
+
+
+def _check_points_ds(cfg: Config, ds, coords, arg, n):
+    """HiGHS at the argmax and ``n`` random points read from the Dataset: ``max, min`` of exact - smoothed (N)."""
+    rng = np.random.default_rng(cfg.seed)
+    dims = list(coords)
+    idx = [tuple(arg)] + [tuple(int(rng.integers(0, len(coords[d]))) for d in dims) for _ in range(n)]
+    diffs = []
+    for ix in idx:
+        m = float(ds["margin"][ix].values)
+        if not np.isfinite(m):
+            continue
+        diffs.append(lp_at(cfg, {d: float(coords[d][k]) for d, k in zip(dims, ix)}) - m)
+    return float(max(diffs)), float(min(diffs)), len(diffs)
 
 
 def _intervals(x, mask):
     """``[[start, stop], ...]`` runs of ``mask`` over the sorted grid ``x``."""
-    out, start = [], None
+    out, start, prev = [], None, None
     for xi, mi in zip(x, mask):
         if mi and start is None:
             start = xi
@@ -283,7 +327,7 @@ def _head_down(cfg: Config, out_dirs):
     inc = e.axis_arrays()["incline_deg"]
     search = np.arange(-180.0, 180.0, e.best_step_deg)
     rear = np.concatenate([[0.0, 180.0], search])
-    res = grid_of(cfg, {"incline_deg": inc, e.rear_dof: rear})
+    res = grid_of(cfg, {"incline_deg": inc, e.rear_dof: rear}, stored=True)
     m = np.where(res.converged, res.margin, -np.inf)
     k = np.argmax(m[:, 2:], axis=1)
     out = dict(incline_deg=inc, aligned=res.margin[:, 0], reversed=res.margin[:, 1],
@@ -384,6 +428,11 @@ def _support_region(cfg: Config, out_dirs):
         flat_ground_law_holds=all(r["fraction_of_polygon_with_margin_ge_0"] == 1.0 for r in rows
                                   if r["incline_deg"] == 0.0 and r["fraction_of_polygon_with_margin_ge_0"] is not None),
     )
+    write_dataset(cfg, _dataset(
+        dict(margin=(("incline_deg", "com_dx", "com_dy"), margin, "N"),
+             foot_angles_deg=(("incline_deg", "foot"), data["foot_angles_deg"], "deg")),
+        dict(incline_deg=data["incline_deg"], com_dx=dx, com_dy=dy), cfg,
+        dict(floor=s.floor, gap_bound=gap, angles=s.angles)))
     for d in out_dirs:
         np.savez(os.path.join(d, f"{e.name}.npz"), **data)
         plotting.plot_support_region(data, os.path.join(d, f"{e.name}.png"),
@@ -446,6 +495,16 @@ def _passive_ankle(cfg: Config, out_dirs):
         stable_exists_at_inclines_deg=[rw["incline_deg"] for rw in rows if rw["stable_fixed_points"] > 0],
         inclines=rows, gap_bound_N=opt.gap_bound,
     )
+    write_dataset(cfg, _dataset(
+        dict(ankle_angles_deg=(("incline_deg", "start", "ankle"), r.angles_deg, "deg"),
+             margin=(("incline_deg", "start"), r.margin, "N"),
+             fixed_point=(("incline_deg", "start"), r.fixed_point, ""),
+             stable=(("incline_deg", "start"), r.stable, ""),
+             residual_deg=(("incline_deg", "start"), r.residual_deg, "deg"),
+             start_angles_deg=(("start", "ankle"), starts, "deg"),
+             **{c: (("incline_deg",), csv_cols[c], "N" if c in ("fixed", "optimal") else "")
+                for c in PASSIVE_COLUMNS[1:]}),
+        dict(incline_deg=inc, ankle=np.asarray(feet)), cfg, dict(tol_deg=pa.tol_deg, gap_bound=opt.gap_bound)))
     for d in out_dirs:
         _write_csv(os.path.join(d, f"{e.name}.csv"), PASSIVE_COLUMNS, csv_cols)
         with open(os.path.join(d, f"{e.name}.json"), "w") as fh:
@@ -455,6 +514,29 @@ def _passive_ankle(cfg: Config, out_dirs):
         plotting.plot_passive_ankle(csv_cols, rows, os.path.join(d, f"{e.name}.png"),
                                     title=f"{e.name} ({cfg.robot.name}): caster rear feet vs fixed and optimal")
     return summary
+
+
+def _dataset(variables, coords, cfg: Config, attrs):
+    """An ``xarray.Dataset`` of an experiment's result, with units and the robot, surface and solver as attributes."""
+    import json
+
+    import xarray as xr
+
+    from gecko_jax import sweeps
+
+    data = {k: (dims, np.asarray(v), dict(units=u)) for k, (dims, v, u) in variables.items()}
+    co = {k: (k, np.asarray(v), dict(units=sweeps.AXIS_UNITS.get(k, "m" if k.startswith("com") else "")))
+          for k, v in coords.items()}
+    robot = dict(name=cfg.robot.name, foot_positions=cfg.robot.foot_positions, mass=cfg.robot.mass,
+                 tail_position=cfg.robot.tail_position)
+    surface = dict(mu=cfg.adhesion.mu, alpha_deg=cfg.adhesion.alpha_deg, f_max=cfg.adhesion.f_max)
+    solver = dict(dtype=cfg.solver.dtype, t_final=cfg.solver.settings().t_final, max_iter=cfg.solver.max_iter)
+    from gecko_jax.store import version
+
+    return xr.Dataset(data, coords=co, attrs=dict(
+        attrs, experiment=cfg.experiment.name, robot=json.dumps(robot), contact_surface=json.dumps(surface),
+        solver_settings=json.dumps(solver), package_version=version(),
+        lateral_internal=int(cfg.experiment.lateral_internal)))
 
 
 PASSIVE_COLUMNS = ["incline_deg", "fixed", "optimal", "optimal_rear_deg", "passive_stable_best", "passive_any_best",

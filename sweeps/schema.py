@@ -7,6 +7,7 @@ out-of-range value fails in ``__post_init__`` with a message naming the key.
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional
 
@@ -443,11 +444,52 @@ class ExperimentConfig:
 
 
 @dataclass
+class SweepConfig:
+    """Where and how a grid experiment's labeled result is written (``gecko_jax.store``)."""
+
+    store: bool = True  # write <name>.zarr block by block (resumable); false: in memory only
+    # Folder of <name>.zarr. null: out_dir if set, else (shards of a multirun) the sweep dir
+    # that its jobs share, else the run dir. Give it (or out_dir) to resume a killed run.
+    store_dir: Optional[str] = None
+    overwrite: bool = False  # on a changed config: replace the old store (false: refuse)
+    shard: int = 0  # this job evaluates the blocks b with b % num_shards == shard
+    num_shards: int = 1
+    block_points: Optional[int] = None  # points per block (memory bound); null: 32 solver chunks
+
+    def __post_init__(self):
+        if self.num_shards < 1:
+            raise ConfigError(f"sweep.num_shards must be >= 1; got {self.num_shards}")
+        if not 0 <= self.shard < self.num_shards:
+            raise ConfigError(f"sweep.shard must lie in [0, sweep.num_shards) = [0, {self.num_shards}); got {self.shard}")
+        if self.block_points is not None and self.block_points < 1:
+            raise ConfigError(f"sweep.block_points must be >= 1 or null; got {self.block_points}")
+        if self.num_shards > 1 and not self.store:
+            raise ConfigError("sweep.num_shards > 1 needs sweep.store=true: the shards meet in the store")
+
+
+@dataclass
+class CompileCacheConfig:
+    """JAX's persistent compilation cache, enabled by the entry points (gecko-sweep, gecko-reproduce)."""
+
+    enabled: bool = True
+    dir: Optional[str] = None  # null: $XDG_CACHE_HOME/gecko_jax/jax (default ~/.cache/gecko_jax/jax)
+    min_compile_seconds: float = 0.1  # compilations faster than this are not cached
+
+    def path(self) -> str:
+        if self.dir:
+            return os.path.abspath(os.path.expanduser(self.dir))
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        return os.path.join(base, "gecko_jax", "jax")
+
+
+@dataclass
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     adhesion: AdhesionConfig = field(default_factory=AdhesionConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
+    sweep: SweepConfig = field(default_factory=SweepConfig)
+    compile_cache: CompileCacheConfig = field(default_factory=CompileCacheConfig)
     out_dir: Optional[str] = None
     seed: int = 0
 

@@ -2,7 +2,11 @@
 
 Multirun: ``gecko-sweep -m experiment=fig10 adhesion.alpha_deg=15,20,25``
 (add ``hydra/launcher=joblib`` for local parallel runs). Outputs land in
-Hydra's run directory.
+Hydra's run directory; a grid's labeled result in ``<store dir>/<name>.zarr``
+(``sweep.store_dir``, else ``out_dir``, else, for shards, the multirun's sweep dir, else the run dir).
+
+One grid over many jobs: ``gecko-sweep -m hydra/launcher=submitit_slurm experiment=grid
+sweep.num_shards=16 'sweep.shard=range(0,16)' sweep.store_dir=/shared/stores``.
 """
 
 import json
@@ -18,6 +22,9 @@ from gecko_jax.devices import use_host_devices
 # range checks do, on import); solver.devices picks how many a sweep uses.
 use_host_devices(strict=False)
 
+from hydra.types import RunMode  # noqa: E402
+
+from .common import enable_compile_cache  # noqa: E402
 from .run import run_experiment  # noqa: E402
 from .schema import validate  # noqa: E402
 
@@ -29,7 +36,13 @@ CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="config")
 def main(cfg: DictConfig) -> None:
     conf = validate(cfg)
-    summary = run_experiment(conf, HydraConfig.get().runtime.output_dir)
+    enable_compile_cache(conf)
+    hc = HydraConfig.get()
+    # The shards of one grid in a multirun meet in the sweep dir's store; other multirun
+    # jobs (other configs) each keep theirs in their own run dir.
+    sharded = hc.mode == RunMode.MULTIRUN and conf.sweep.num_shards > 1
+    store_dir = os.path.abspath(hc.sweep.dir) if sharded else None
+    summary = run_experiment(conf, hc.runtime.output_dir, store_dir=store_dir)
     print(json.dumps(summary, indent=2))
 
 

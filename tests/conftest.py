@@ -1,10 +1,20 @@
+import getpass
 import os
 import sys
+import tempfile
 
-import jax
+# One persistent compilation cache for the whole run: both xdist workers and every
+# entry point the tests start as a subprocess (gecko-sweep reads $XDG_CACHE_HOME) reuse
+# each other's compilations instead of compiling the same solver again. Never the user's cache.
+_CACHE = os.path.join(tempfile.gettempdir(), f"gecko-jax-tests-{getpass.getuser()}")
+os.environ["XDG_CACHE_HOME"] = _CACHE
+
+import jax  # noqa: E402
 
 # The library never flips global switches; tests opt in to float64 here.
 jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_compilation_cache_dir", os.path.join(_CACHE, "gecko_jax", "jax"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
 sys.path.insert(0, os.path.dirname(__file__))
 
 
@@ -18,6 +28,8 @@ _LONG_FIRST = (
     "test_sweeps.py::test_fig11_outputs_and_checks",
     "test_gradients.py::test_grad_matches_jaxopt_adjoint",
     "test_design.py::test_small_study_end_to_end_improves_exact_worst_case",
+    "test_store.py::test_sigkill",
+    "test_store.py::test_sharded",
 )
 
 

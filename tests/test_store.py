@@ -1,0 +1,155 @@
+"""Labeled results in zarr stores: equal to the in-memory grid, resumable after SIGKILL, refusing a changed
+config, and split over shards through Hydra's submitit launcher (separate processes, as under SLURM).
+
+References: the in-memory ``sweeps.grid`` (the same blocks give the same bits), an uninterrupted run
+(a resumed store must equal it bit for bit), and the single-process run (the sharded store must equal it).
+"""
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import gecko_jax as gj
+from gecko_jax import store, sweeps
+from gecko_jax.robot import AngleMap
+from problems import TABLE_I_25
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+GECKO_SWEEP = os.path.join(os.path.dirname(sys.executable), "gecko-sweep")
+VARS = ("margin", "converged", "lower", "upper")
+
+
+def _same(a, b):
+    """Bit-for-bit equality of the stored variables and coordinates of two Datasets."""
+    assert list(a["margin"].dims) == list(b["margin"].dims)
+    for d in a["margin"].dims:
+        np.testing.assert_array_equal(a[d].values, b[d].values)
+    for v in VARS:
+        x, y = a[v].values, b[v].values
+        assert x.dtype == y.dtype and x.shape == y.shape
+        assert np.array_equal(x.view(np.uint8), y.view(np.uint8)), v
+
+
+def test_store_equals_in_memory_grid_and_labels(tmp_path):
+    rb, am = gj.stickybot(), AngleMap.stickybot()
+    axes = {"incline_deg": np.arange(0.0, 181.0, 30.0), "rear": [0.0, 90.0, 180.0], "tail": [1, 0]}
+    mem = sweeps.grid(rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False, progress=False)
+    st = store.grid_to_store(str(tmp_path / "g.zarr"), rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False,
+                             progress=False)
+    assert st.complete and st.blocks_total == 1
+    ds = store.open_dataset(st.path)
+    assert list(ds["margin"].dims) == ["incline_deg", "rear", "tail"]
+    assert ds["incline_deg"].attrs["units"] == "deg" and ds["margin"].attrs["units"] == "N"
+    for k in ("robot", "contact_surface", "solver_settings", "package_version", "gap_bound"):
+        assert k in ds.attrs
+    for v in VARS:  # one block is one in-memory solve: the same bits
+        np.testing.assert_array_equal(ds[v].values, getattr(mem, v))
+    # Many blocks: each block is its own batch, so points may differ by rounding only.
+    st2 = store.grid_to_store(str(tmp_path / "g2.zarr"), rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False,
+                              progress=False, block_points=5)
+    assert st2.blocks_total > 5
+    np.testing.assert_allclose(store.open_dataset(st2.path)["margin"].values, mem.margin, rtol=0, atol=1e-14)
+
+
+def test_changed_config_never_mixes_into_an_old_store(tmp_path):
+    rb, am = gj.stickybot(), AngleMap.stickybot()
+    path = str(tmp_path / "g.zarr")
+    axes = {"incline_deg": [0.0, 90.0]}
+    store.grid_to_store(path, rb, TABLE_I_25, axes, angle_map=am, progress=False)
+    before = store.open_dataset(path)["margin"].values.copy()
+    for kw, what in ((dict(robot=rb.replace(mass=0.5)), "robot.mass"),
+                     (dict(axes={"incline_deg": [0.0, 45.0]}), "axes.incline_deg"),
+                     (dict(adhesion=TABLE_I_25.replace(alpha_deg=15.0)), "contact_surface")):
+        args = dict(robot=rb, adhesion=TABLE_I_25, axes=axes) | kw
+        with pytest.raises(ValueError, match=rf"holds another grid or config \(differs in: .*{what}"):
+            store.grid_to_store(path, args["robot"], args["adhesion"], args["axes"], angle_map=am, progress=False)
+    np.testing.assert_array_equal(store.open_dataset(path)["margin"].values, before)  # left untouched
+    st = store.grid_to_store(path, rb.replace(mass=0.5), TABLE_I_25, axes, angle_map=am, progress=False,
+                             overwrite=True)
+    assert st.complete and st.blocks_computed == 1
+    heavier = store.open_dataset(path)["margin"].values
+    np.testing.assert_allclose(heavier, gj.margin(rb.replace(mass=0.5), TABLE_I_25, np.array([0.0, 90.0]),
+                                                  np.zeros(4)), atol=1e-12)
+
+
+# 4,004 points in 182 blocks of 22: a few blocks in, the run is killed.
+GRID = ["experiment=grid", "experiment.axes.incline_deg.step=2", "experiment.axes.mu.values=[0.4,0.6,0.8,1.0]",
+        "+experiment.axes.mass=[0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0,1.1,1.2,1.3]", "sweep.block_points=32",
+        "solver.chunk_size=32", "solver.progress=false", "experiment.check_points=2"]
+
+
+def _run(args, tmp_path, name, **kw):
+    # The compile cache is the suite's ($XDG_CACHE_HOME, tests/conftest.py).
+    cmd = [GECKO_SWEEP, *GRID, f"hydra.run.dir={tmp_path / name}", *args]
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted single-process run that both the resumed and the sharded stores must equal."""
+    tmp = tmp_path_factory.mktemp("reference")
+    ref = _run([f"sweep.store_dir={tmp / 'ref'}"], tmp, "ref")
+    out, err = ref.communicate(timeout=600)
+    assert ref.returncode == 0, err[-2000:]
+    ds = store.open_dataset(str(tmp / "ref" / "grid.zarr"))
+    assert ds.attrs["blocks_total"] == 182 and ds.attrs["complete"]
+    return ds
+
+
+def _done(path):
+    import zarr
+
+    try:
+        return int(np.sum(zarr.open_group(path, mode="r")["block_complete"][:]))
+    except Exception:  # the store is being created, or a chunk is being written
+        return 0
+
+
+@pytest.mark.xdist_group("store_cli")
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
+    total = reference.attrs["blocks_total"]
+    path = str(tmp_path / "killed" / "grid.zarr")
+    proc = _run([f"sweep.store_dir={tmp_path / 'killed'}"], tmp_path, "run1")
+    t0 = time.time()
+    while _done(path) < 5 and proc.poll() is None and time.time() - t0 < 300:
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = _done(path)
+    assert proc.returncode == -signal.SIGKILL and 5 <= killed_at < total, (proc.returncode, killed_at)
+    again = _run([f"sweep.store_dir={tmp_path / 'killed'}"], tmp_path, "run2")
+    out, err = again.communicate(timeout=600)
+    assert again.returncode == 0, err[-2000:]
+    resumed = store.open_dataset(path)
+    assert resumed.attrs["complete"]
+    _same(resumed, reference)
+    # The resumed run computed only what was missing (blocks_computed in its summary).
+    import json
+
+    s = json.load(open(tmp_path / "run2" / "summary.json"))
+    assert s["status"] == "complete" and s["max_exact_minus_smoothed_N"] <= s["gap_bound_N"] + 1e-6
+
+
+@pytest.mark.xdist_group("store_cli")
+@pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is None,
+                    reason="hydra-submitit-launcher is not installed (pip install -e '.[slurm]')")
+def test_sharded_submitit_local_equals_one_process(tmp_path, reference):
+    cmd = [GECKO_SWEEP, "-m", "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10", *GRID,
+           "sweep.num_shards=3", "sweep.shard=0,1,2", f"sweep.store_dir={tmp_path / 'sharded'}",
+           f"hydra.sweep.dir={tmp_path / 'multirun'}"]
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, (res.stdout[-2000:], res.stderr[-2000:])
+    import json
+
+    summaries = [json.load(open(tmp_path / "multirun" / str(i) / "summary.json")) for i in range(3)]
+    assert sorted(s["status"] for s in summaries).count("complete") >= 1  # the last shard builds the figures
+    assert sum(s.get("blocks_computed", 0) for s in summaries if s["status"] == "incomplete") <= 182
+    # submitit ran the shards as separate processes (its job folders hold their logs).
+    assert any(p.startswith(".submitit") for p in os.listdir(tmp_path / "multirun"))
+    _same(store.open_dataset(str(tmp_path / "sharded" / "grid.zarr")), reference)
