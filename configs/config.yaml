@@ -1,4 +1,5 @@
-# Top-level config: `gecko-sweep experiment=fig8` (or fig9, fig10, design_overhang, ...).
+# Top-level config: `gecko-sweep experiment=fig8` (or fig9, fig10, fig11, grid, support_region, head_down,
+# active_tail, passive_ankle, design_overhang, ...); `robot=hexapod` or any file in configs/robot/.
 defaults:
   - base_config   # the structured schema (sweeps/schema.py)
   - robot: stickybot

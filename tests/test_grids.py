@@ -150,6 +150,9 @@ EXPERIMENT_RUNS = {
                        "experiment.support_region.step_m=0.1", "experiment.support_region.margin_m=0.1"],
     "passive_ankle": ["experiment.axes.incline_deg.step=90", "experiment.passive_ankle.starts=3",
                       "experiment.passive_ankle.max_iter=8", "experiment.best_step_deg=30"],
+    "fig11": ["experiment.gait.samples_per_phase=2", "experiment.gait.tradeoff_points=2",
+              "experiment.gait.reference_checks=0", "experiment.gait.speed_hz.start=1.0",
+              "experiment.gait.speed_hz.stop=3.0", "experiment.gait.speed_hz.step=2.0"],
     "design_overhang": ["experiment.design.steps=2", "experiment.design.starts=1", "experiment.design.angle_starts=1",
                         "experiment.design.log_every=2", "experiment.design.inclines_deg=[135]"],
 }
@@ -165,6 +168,10 @@ def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
         cfg = _cfg([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
         with pytest.raises(ValueError, match="needs a robot with a tail"):
             run_experiment(cfg, str(tmp_path))
+        return
+    if experiment == "fig11" and robot == "tripod":  # three feet cannot trot in two diagonal pairs
+        with pytest.raises(Exception, match=r"experiment\.gait\.pairs must name distinct feet in 0\.\.2"):
+            _cfg([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
         return
     cfg = _cfg([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
     s = run_experiment(cfg, str(tmp_path))
@@ -195,6 +202,8 @@ def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
             for col, rear in ((1, 0.0), (2, 180.0), (3, row[4])):
                 exact = _lp_point(cfg, row[0], am.angles({cfg.experiment.rear_dof: rear}))
                 assert -SLACK - 1e-6 <= exact - row[col] <= gap + SLACK + 1e-6  # CSV rounding: 1e-6 N
+    if experiment == "fig11":  # the hexapod's middle feet stay in stance through the trot
+        assert s["max_abs_margin_minus_highs_N"] <= s["gap_bound_N"] and s["foot_force_at_D_N"] <= 1e-6
     if experiment == "passive_ankle":
         assert isinstance(s["unique_at_every_incline"], bool)
         for row in s["inclines"]:
