@@ -205,7 +205,21 @@ def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
     if experiment == "fig11":  # the hexapod's middle feet stay in stance through the trot
         assert s["max_abs_margin_minus_highs_N"] <= s["gap_bound_N"] and s["foot_force_at_D_N"] <= 1e-6
     if experiment == "passive_ankle":
-        assert isinstance(s["unique_at_every_incline"], bool)
-        for row in s["inclines"]:
-            for p in row["points"]:  # each reported fixed point is one: the forces there align the casters
-                assert np.isfinite(p["margin_N"])
+        import json
+
+        from gecko_jax.ankles import aligned_angles, wrap_deg
+
+        doc = json.load(open(tmp_path / "passive_ankle.json"))
+        feet = doc["ankle_feet"]
+        fixed = np.asarray(doc["fixed_point"])
+        assert fixed.any()
+        # Each reported fixed point is one, checked by a direct solve (not the iteration's batch):
+        # the max-margin forces at those angles point the casters' T axes where they already are.
+        for i, j in zip(*np.nonzero(fixed)):
+            ang = am.angles()
+            ang[feet] = doc["angles_deg"][i][j]
+            sol = gj.solve_margin(cfg.robot.robot(), cfg.adhesion.limit(), doc["incline_deg"][i], ang,
+                                  lateral_internal=cfg.experiment.lateral_internal)
+            turn = wrap_deg(aligned_angles(np.asarray(sol.forces_body), feet) - np.asarray(doc["angles_deg"][i][j]))
+            assert np.max(np.abs(turn)) <= 1e-5  # 10x the Newton stop (tol_deg = 1e-6); batching moves it ~1e-13
+            assert float(sol.margin) == pytest.approx(doc["margin"][i][j], abs=1e-9)
