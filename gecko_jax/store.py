@@ -332,10 +332,10 @@ def to_dataset(result, attrs: Optional[dict] = None):
     import xarray as xr
 
     dims = list(result.dims)
-    data = {k: (dims, getattr(result, k), dict(units="N" if k != "converged" else ""))
-            for k in ("margin", "converged", "lower", "upper")}
-    for k, v in result.extra.items():
-        data[k] = (dims + [f"{k}_dim{i}" for i in range(v.ndim - len(dims))], v)
+    spec = _variables(result.angle_map.n_feet, tuple(result.extra))
+    values = dict(result.extra, margin=result.margin, converged=result.converged, lower=result.lower,
+                  upper=result.upper)
+    data = {k: (dims + list(edims), values[k], dict(units=unit)) for k, (_, edims, _, unit, _) in spec.items()}
     coords = {k: (k, v, dict(units=_sweeps.AXIS_UNITS.get(k, "deg"))) for k, v in result.coords.items()}
     return xr.Dataset(data, coords=coords, attrs=dict(attrs or {}, gap_bound=result.gap_bound,
                                                        package_version=version()))

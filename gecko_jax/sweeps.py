@@ -23,8 +23,7 @@ from .solver import BarrierSettings, check_settings, solve_batch_unchecked
 from .validation import check_limit, check_problem, check_robot, flatten_problem
 
 __all__ = ["SweepResult", "GridResult", "evaluate", "grid", "grid_checked", "grid_axis", "check_axes", "check_grid",
-           "check_against_lp",
-           "AXIS_UNITS", "POINT_FIELDS"]
+           "check_against_lp", "AXIS_UNITS", "POINT_FIELDS"]
 
 #: Units of the grid axes; an angle DOF of the robot's :class:`AngleMap` is in deg.
 AXIS_UNITS = {"incline_deg": "deg", "com_dx": "m", "com_dy": "m", "mass": "kg", "mu": "1", "alpha_deg": "deg",
@@ -211,6 +210,8 @@ def _result(out, gap, batch):
     rs = lambda x: x.reshape(batch + x.shape[1:])
     extra = {f: rs(v) for f, v in out.items() if f not in ("margin", "converged", "lower", "upper")}
     return SweepResult(rs(out["margin"]), rs(out["converged"]), gap, rs(out["lower"]), rs(out["upper"]), extra)
+
+
 @dataclasses.dataclass(frozen=True)
 class GridResult:
     """A margin over an N-D grid of named axes.
@@ -272,11 +273,12 @@ def check_axes(robot: Robot, adhesion, axes: Mapping, angle_map: AngleMap, incli
             raise ValueError(f"axes.{name} is not a grid axis; accepted: {', '.join(known)} "
                              f"(angle DOFs of this robot: {', '.join(angle_map.names) or 'none'})")
         try:
-            v = np.asarray(values, dtype=float).reshape(-1) if np.ndim(values) <= 1 else None
+            v = np.asarray(values, dtype=float)
         except (TypeError, ValueError):
             v = None
-        if v is None or np.ndim(values) > 1:
+        if v is None or v.ndim > 1:
             raise ValueError(f"axes.{name} must be a 1-D list of numbers; got {values!r}")
+        v = v.reshape(-1)
         if v.size == 0:
             raise ValueError(f"axes.{name} must hold at least one value")
         if not np.all(np.isfinite(v)):
@@ -365,7 +367,6 @@ def grid_checked(robot, adhesion, ax, *, angle_map, incline_deg, lateral_interna
                  chunk_size, progress, devices, desc) -> GridResult:
     """:func:`grid` on axes that :func:`check_axes` has already accepted (1-D float arrays): no checks
     here, so that a store's many blocks of one checked grid pay for the checks once."""
-    extra_fields = _check_fields(fields)
     dims = list(ax)
     struct = [k for k in dims if k in _STRUCTURE_AXES]
     rob = [k for k in dims if k in _ROBOT_AXES]
@@ -387,10 +388,9 @@ def grid_checked(robot, adhesion, ax, *, angle_map, incline_deg, lateral_interna
         label = desc + "".join(f" {k}={int(v)}" for k, v in sv.items())
         kw = dict(settings=settings, dtype=dtype, chunk_size=chunk_size, progress=progress, devices=devices)
         if not rob:
-            res = _evaluate_points(rb, adhesion, inc, ang, lateral_internal=lat, desc=label,
-                                   fields=[f for f in extra_fields if f in POINT_FIELDS], **kw)
+            res = _evaluate_points(rb, adhesion, inc, ang, lateral_internal=lat, desc=label, fields=fields, **kw)
         else:
-            res = _evaluate_robots(rb, adhesion, {k: ax[k] for k in rob}, inc, ang, lat, extra_fields, label, **kw)
+            res = _evaluate_robots(rb, adhesion, {k: ax[k] for k in rob}, inc, ang, lat, fields, label, **kw)
         blocks.append(res)
     shape = s_shape + r_shape + p_shape
     stack = lambda get: np.stack([get(b) for b in blocks]).reshape(shape + get(blocks[0]).shape[len(r_shape + p_shape):])
@@ -408,6 +408,7 @@ def grid_checked(robot, adhesion, ax, *, angle_map, incline_deg, lateral_interna
 def _evaluate_robots(robot, adhesion, raxes, inc, ang, lateral_internal, fields, desc, *, settings, dtype,
                      chunk_size, progress, devices) -> SweepResult:
     """Points ``(robot axes..., point axes...)``: every point its own robot and surface (vmapped)."""
+    fields = _check_fields(fields)
     dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices)
     r_shape = tuple(len(v) for v in raxes.values())
     p_size = inc.size
@@ -443,6 +444,7 @@ def _evaluate_robots(robot, adhesion, raxes, inc, ang, lateral_internal, fields,
 
     out, gap = _chunks(total, chunk, fn, inputs, fields, desc, progress)
     return _result(out, gap, r_shape + inc.shape)
+
 
 def check_against_lp(robot, adhesion, incline_deg, angles_deg, smoothed, *, lateral_internal=True, method="jax"):
     """Exact margins at given points and the max |smoothed - exact| there (over finite points).

@@ -61,10 +61,20 @@ def enable_compile_cache(cfg: Config):
     return path
 
 
-def store_path(cfg: Config, name=None) -> str:
+def store_path(cfg: Config) -> str:
     import os
 
-    return os.path.join(cfg.sweep.store_dir, f"{name or cfg.experiment.name}.zarr")
+    return os.path.join(cfg.sweep.store_dir, f"{cfg.experiment.name}.zarr")
+
+
+def _grid_args(cfg: Config, kw):
+    """``(robot, surface, keyword arguments)`` of a grid call: the config's, then ``kw``."""
+    robot, adh, skw = build(cfg)
+    e = cfg.experiment
+    args = dict(angle_map=cfg.angle_map(), incline_deg=e.incline_deg, lateral_internal=e.lateral_internal,
+                desc=e.name, **skw)
+    args.update(kw)
+    return robot, adh, args
 
 
 def stored_grid(cfg: Config, axes, **kw):
@@ -74,13 +84,10 @@ def stored_grid(cfg: Config, axes, **kw):
     """
     from gecko_jax import store
 
-    robot, adh, skw = build(cfg)
-    e = cfg.experiment
-    args = dict(angle_map=cfg.angle_map(), incline_deg=e.incline_deg, lateral_internal=e.lateral_internal,
-                desc=e.name, chunk_size=cfg.solver.chunk_size, block_points=cfg.sweep.block_points,
-                shard=cfg.sweep.shard, num_shards=cfg.sweep.num_shards, overwrite=cfg.sweep.overwrite,
-                attrs=dict(experiment=e.name, robot_name=cfg.robot.name, kind=e.kind), **skw)
-    args.update(kw)
+    e, sw = cfg.experiment, cfg.sweep
+    robot, adh, args = _grid_args(cfg, dict(
+        chunk_size=cfg.solver.chunk_size, block_points=sw.block_points, shard=sw.shard, num_shards=sw.num_shards,
+        overwrite=sw.overwrite, attrs=dict(experiment=e.name, robot_name=cfg.robot.name, kind=e.kind), **kw))
     status = store.grid_to_store(store_path(cfg), robot, adh, axes, **args)
     if not status.complete:
         raise Incomplete(status)
@@ -93,11 +100,7 @@ def grid_of(cfg: Config, axes, *, stored: bool = False, **kw):
 
     if stored and cfg.sweep.store:
         return store.read_result(stored_grid(cfg, axes, **kw), kw.get("angle_map", cfg.angle_map()))
-    robot, adh, skw = build(cfg)
-    e = cfg.experiment
-    args = dict(angle_map=cfg.angle_map(), incline_deg=e.incline_deg, lateral_internal=e.lateral_internal,
-                desc=e.name, **skw)
-    args.update(kw)
+    robot, adh, args = _grid_args(cfg, kw)
     return sweeps.grid(robot, adh, axes, **args)
 
 

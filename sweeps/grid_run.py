@@ -165,21 +165,29 @@ def lp_at(cfg: Config, values: dict) -> float:
     return float(gj.lp_margin(robot, adh, float(values.get("incline_deg", e.incline_deg)), ang, lateral_internal=lat))
 
 
-def check_points_lp(cfg: Config, res, n: int, fixed=None):
-    """HiGHS at the grid's argmax and ``n`` random points: ``max(exact - smoothed)`` and ``min(exact - smoothed)`` (N).
+def highs_at_points(cfg: Config, coords: dict, margin_at, arg, n: int, fixed=None):
+    """HiGHS at ``arg`` and ``n`` random grid points: ``max``, ``min`` of ``exact - smoothed`` (N) and the count.
 
-    The smoothed margin must satisfy ``0 <= exact - smoothed <= gap_bound``.
+    ``margin_at(index)`` reads the smoothed margin (``nan`` where flagged; those are skipped);
+    it must satisfy ``0 <= exact - smoothed <= gap_bound``.
     """
     rng = np.random.default_rng(cfg.seed)
-    m = np.where(np.isfinite(res.margin), res.margin, -np.inf)
-    idx = [np.unravel_index(np.argmax(m), m.shape)] + [tuple(rng.integers(0, s) for s in res.shape) for _ in range(n)]
+    idx = [tuple(arg)] + [tuple(int(rng.integers(0, len(v))) for v in coords.values()) for _ in range(n)]
     diffs = []
     for ix in idx:
-        if not res.converged[ix]:
+        m = float(margin_at(ix))
+        if not np.isfinite(m):
             continue
-        values = dict(fixed or {}, **{k: float(v[i]) for (k, v), i in zip(res.coords.items(), ix)})
-        diffs.append(lp_at(cfg, values) - float(res.margin[ix]))
+        values = dict(fixed or {}, **{k: float(v[i]) for (k, v), i in zip(coords.items(), ix)})
+        diffs.append(lp_at(cfg, values) - m)
     return float(max(diffs)), float(min(diffs)), len(diffs)
+
+
+def check_points_lp(cfg: Config, res, n: int, fixed=None):
+    """:func:`highs_at_points` for an in-memory grid result, from its argmax."""
+    m = np.where(np.isfinite(res.margin), res.margin, -np.inf)
+    arg = np.unravel_index(np.argmax(m), m.shape)
+    return highs_at_points(cfg, res.coords, lambda ix: res.margin[ix], arg, n, fixed)
 
 
 def _slabs(ds, var, rows):
@@ -214,9 +222,10 @@ def _general_grid(cfg: Config, out_dirs):
         proj[i : i + m.shape[0]] = mm if m.ndim <= 2 else mm.max(axis=tuple(range(2, m.ndim)))
     gap = float(ds.attrs["gap_bound"])
     coords = {d: np.asarray(ds[d].values) for d in dims}
-    hi, lo, n = _check_points_ds(cfg, ds, coords, arg, min(e.check_points, 50))
+    hi, lo, n = highs_at_points(cfg, coords, lambda ix: ds["margin"][ix].values, arg, min(e.check_points, 50))
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, axes=dims, shape=list(shape), units={d: ds[d].attrs.get("units", "") for d in dims}, points=int(np.prod(shape)),
+        figure=e.name, robot=cfg.robot.name, axes=dims, shape=list(shape), points=int(np.prod(shape)),
+        units={d: ds[d].attrs.get("units", "") for d in dims},
         max_margin_N=best, argmax={d: float(coords[d][k]) for d, k in zip(dims, arg)},
         min_margin_N=low, gap_bound_N=gap,
         max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n,
@@ -234,20 +243,6 @@ def _general_grid(cfg: Config, out_dirs):
                            title=f"{e.name} ({cfg.robot.name}): margin over {' x '.join(dims)}"
                            + (f" (max over {', '.join(dims[2:])})" if len(dims) > 2 else ""))
     return summary
-
-
-def _check_points_ds(cfg: Config, ds, coords, arg, n):
-    """HiGHS at the argmax and ``n`` random points read from the Dataset: ``max, min`` of exact - smoothed (N)."""
-    rng = np.random.default_rng(cfg.seed)
-    dims = list(coords)
-    idx = [tuple(arg)] + [tuple(int(rng.integers(0, len(coords[d]))) for d in dims) for _ in range(n)]
-    diffs = []
-    for ix in idx:
-        m = float(ds["margin"][ix].values)
-        if not np.isfinite(m):
-            continue
-        diffs.append(lp_at(cfg, {d: float(coords[d][k]) for d, k in zip(dims, ix)}) - m)
-    return float(max(diffs)), float(min(diffs)), len(diffs)
 
 
 def _intervals(x, mask):
@@ -407,9 +402,7 @@ def _support_region(cfg: Config, out_dirs):
             flagged_points=res.n_flagged,
         ))
         # HiGHS at random COM positions of this incline, with this incline's angles.
-        sub = dataclasses.replace(cfg.experiment, incline_deg=float(inc), angles_deg=vals)
-        sub_cfg = dataclasses.replace(cfg, experiment=sub)
-        hi, lo, n = check_points_lp(sub_cfg, res, min(e.check_points, 15))
+        hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 15), fixed=dict(vals, incline_deg=float(inc)))
         rows[-1].update(max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n)
     margin = np.stack(margins)
     data = dict(

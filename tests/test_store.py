@@ -149,7 +149,9 @@ def test_sharded_submitit_local_equals_one_process(tmp_path, reference):
 
     summaries = [json.load(open(tmp_path / "multirun" / str(i) / "summary.json")) for i in range(3)]
     assert sorted(s["status"] for s in summaries).count("complete") >= 1  # the last shard builds the figures
-    assert sum(s.get("blocks_computed", 0) for s in summaries if s["status"] == "incomplete") <= 182
+    for i, s in enumerate(summaries):  # an unfinished shard computed exactly its blocks b % 3 == i, once
+        if s["status"] == "incomplete":
+            assert s["blocks_computed"] == len(range(i, 182, 3))
     # submitit ran the shards as separate processes (its job folders hold their logs).
     assert any(p.startswith(".submitit") for p in os.listdir(tmp_path / "multirun"))
     _same(store.open_dataset(str(tmp_path / "sharded" / "grid.zarr")), reference)
