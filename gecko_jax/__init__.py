@@ -2,14 +2,16 @@
 
 Implements and extends Santos et al., *Gecko-Inspired Climbing Behaviors on
 Vertical and Overhanging Surfaces* (StickyBot). Units: N, m, kg; angles in
-degrees at the interface. Frames and signs: ``shared/model.md``.
+degrees at the interface. Frames and signs: ``docs/model.md``.
 """
 
-from .contact import DirectionalAdhesion, PolyhedralLimit
+from .contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
+from .demand import FrontAdhesion, front_adhesion
 from .devices import use_host_devices
-from .reference import LPSolution, lp_margin, lp_solve
+from .reference import LPSolution, lp_margin, lp_scene, lp_solve
 from .robot import AngleMap, Robot, stickybot, stickybot_angles
-from .solver import BarrierSettings, MarginSolution, margin, solve_margin
+from .scene import Contact, Scene
+from .solver import BarrierSettings, MarginSolution, SceneSolution, margin, scene_margin, solve_margin, solve_scene
 
 __all__ = [
     "Robot",
@@ -18,6 +20,18 @@ __all__ = [
     "stickybot_angles",
     "DirectionalAdhesion",
     "PolyhedralLimit",
+    "Coulomb",
+    "Unilateral",
+    "Microspine",
+    "PreloadAdhesion",
+    "Contact",
+    "Scene",
+    "SceneSolution",
+    "solve_scene",
+    "scene_margin",
+    "FrontAdhesion",
+    "front_adhesion",
+    "lp_scene",
     "BarrierSettings",
     "MarginSolution",
     "margin",

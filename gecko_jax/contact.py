@@ -1,24 +1,40 @@
-"""Contact limit surfaces in the foot frame.
+"""Contact models: limit surfaces ``A f >= p`` in a contact's own frame.
 
-Foot frame (model.md): L = (cos phi, sin phi, 0), T = (-sin phi, cos phi, 0),
-N = Z of the body frame. A force f = (F_L, F_T, F_N) (N) of the surface on
-the robot is admissible when every row of ``A f >= p`` holds. F_N > 0 is
-compression, F_T > 0 the preferred (adhesion-producing) direction.
+Contact frame: columns L, T, N of the contact's rotation (body frame), N the
+outward surface normal at the contact. For a foot on StickyBot's plane,
+L = (cos phi, sin phi, 0), T = (-sin phi, cos phi, 0), N = Z of the body
+frame. A force f = (F_L, F_T, F_N) (N) of the surface on the robot is
+admissible when every row of ``A f >= p`` holds. F_N > 0 is compression;
+for the adhesive and microspine models F_T > 0 is the loading (preferred)
+direction.
 
 Any object with a ``rows()`` method returning ``(A, p)`` -- ``A`` of shape
-``(k, 3)`` and ``p`` of shape ``(k,)``, in the foot frame -- is a contact limit
-and can be passed to :func:`gecko_jax.margin` and :func:`gecko_jax.lp_margin`.
+``(k, 3)`` and ``p`` of shape ``(k,)``, in the contact frame -- is a contact
+limit and can be passed to :func:`gecko_jax.margin`, :func:`gecko_jax.lp_margin`
+and :func:`gecko_jax.scene.contact`. A model may also define
+``force_basis() -> (3, q)`` (the force it can carry, contact frame; default
+all three components) and a ``model`` name (the scene files' ``model`` field).
+
+Models and the source of their shape:
+
+* :class:`DirectionalAdhesion`: Eq. 1 of Santos et al. (the paper's Fig. 3 fit);
+* :class:`Coulomb`: a linearized Coulomb friction cone (inscribed pyramid)
+  with the unilateral normal;
+* :class:`Unilateral`: a frictionless point that can only push (StickyBot's tail);
+* :class:`Microspine`: a spine toe after Asbeck et al. (2006);
+* :class:`PolyhedralLimit`: any convex polyhedron (e.g. a measured surface).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from typing import Optional
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["DirectionalAdhesion", "PolyhedralLimit"]
+__all__ = ["DirectionalAdhesion", "PolyhedralLimit", "Coulomb", "Unilateral", "Microspine", "PreloadAdhesion", "model_name"]
 
 
 def _as_float_array(x):
@@ -38,23 +54,32 @@ class DirectionalAdhesion:
         F_N + F_T tan(alpha*) + F_L / mu  >= 0
         F_max - F_T                       >= 0
 
+    and, if ``fn_max`` is set, ``fn_max - F_N >= 0``.
+
     Attributes:
         mu: friction coefficient in the lateral and negative tangential
             directions, > 0 (dimensionless).
         alpha_deg: adhesion angle alpha*, degrees, in (0, 90).
         f_max: maximum tangential force, N, > 0.
+        fn_max: optional largest compressive normal force, N, > 0 (None: no
+            row, the paper's model). NOTE: not in the paper; contacts that can
+            squeeze each other (an inside corner, a pole) need it, or the
+            smoothed margin is unbounded (the barrier grows along the squeeze).
     """
 
     mu: jax.Array
     alpha_deg: jax.Array
     f_max: jax.Array
+    fn_max: Optional[jax.Array] = None
+
+    model = "directional_adhesion"
 
     def __post_init__(self):
-        for name in ("mu", "alpha_deg", "f_max"):
+        for name in ("mu", "alpha_deg", "f_max", "fn_max"):
             object.__setattr__(self, name, _as_float_array(getattr(self, name)))
 
     def rows(self):
-        """Return ``(A, p)``: ``A`` is ``(4, 3)`` over (F_L, F_T, F_N), ``p`` is ``(4,)``."""
+        """Return ``(A, p)``: ``A`` is ``(4, 3)`` (5 with ``fn_max``) over (F_L, F_T, F_N), ``p`` likewise."""
         mu = jnp.asarray(self.mu)
         ta = jnp.tan(jnp.deg2rad(jnp.asarray(self.alpha_deg)))
         fmax = jnp.asarray(self.f_max)
@@ -69,6 +94,9 @@ class DirectionalAdhesion:
             ]
         )
         p = jnp.stack([zero, zero, zero, -fmax + zero])
+        if self.fn_max is not None:
+            A = jnp.concatenate([A, jnp.stack([zero, zero, -one])[None]])
+            p = jnp.concatenate([p, (-jnp.asarray(self.fn_max) + zero)[None]])
         return A, p
 
     def replace(self, **changes) -> "DirectionalAdhesion":
@@ -76,7 +104,7 @@ class DirectionalAdhesion:
 
 
 jax.tree_util.register_dataclass(
-    DirectionalAdhesion, data_fields=["mu", "alpha_deg", "f_max"], meta_fields=[]
+    DirectionalAdhesion, data_fields=["mu", "alpha_deg", "f_max", "fn_max"], meta_fields=[]
 )
 
 
@@ -96,6 +124,8 @@ class PolyhedralLimit:
     A: jax.Array
     p: jax.Array
 
+    model = "polyhedral"
+
     def __post_init__(self):
         object.__setattr__(self, "A", _as_float_array(self.A))
         object.__setattr__(self, "p", _as_float_array(self.p))
@@ -110,3 +140,243 @@ class PolyhedralLimit:
 
 
 jax.tree_util.register_dataclass(PolyhedralLimit, data_fields=["A", "p"], meta_fields=[])
+
+
+def model_name(limit) -> str:
+    """The scene files' ``model`` name of a limit (``polyhedral`` for any object without one)."""
+    return str(getattr(limit, "model", "polyhedral"))
+
+
+def _check_positive(owner, **values):
+    for name, v in values.items():
+        if isinstance(v, jax.core.Tracer):
+            continue
+        a = np.asarray(v, dtype=float)
+        if a.shape != () or not np.isfinite(a) or not a > 0:
+            raise ValueError(f"{owner}.{name} must be a finite scalar > 0; got {v!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Coulomb:
+    """Coulomb friction, linearized as an inscribed pyramid of ``facets`` faces, plus ``F_N >= 0``.
+
+    Rows, in the contact frame, for ``theta_j = 2 pi j / facets``::
+
+        mu cos(pi / facets) F_N - cos(theta_j) F_L - sin(theta_j) F_T >= 0
+        F_N                                                          >= 0
+        fn_max - F_N                                                 >= 0   (if fn_max is set)
+
+    The pyramid is inscribed in the cone ``|(F_L, F_T)| <= mu F_N`` (every
+    admissible force is admissible for the true cone: conservative). Its
+    faces have normals at ``theta_j`` in the tangent plane, so ``facets = 4``
+    gives the faces ``|F_L|, |F_T| <= mu F_N / sqrt(2)`` rotated by 0 deg:
+    the first face faces +L.
+
+    NOTE: without ``fn_max`` two contacts that can squeeze each other (an
+    inside corner, a pole) have an unbounded margin: the normal cap stands in
+    for the leg's strength, as the paper's F_max does for the adhesive feet.
+
+    Attributes:
+        mu: friction coefficient, > 0.
+        facets: number of pyramid faces, >= 4 (static).
+        fn_max: largest normal (compressive) force, N, > 0, or None (no cap).
+    """
+
+    mu: jax.Array
+    facets: int = 4
+    fn_max: Optional[jax.Array] = None
+
+    model = "coulomb"
+
+    def __post_init__(self):
+        object.__setattr__(self, "mu", _as_float_array(self.mu))
+        object.__setattr__(self, "fn_max", _as_float_array(self.fn_max))
+        if not isinstance(self.facets, (int, np.integer)) or self.facets < 4:
+            raise ValueError(f"Coulomb.facets must be an integer >= 4; got {self.facets!r}")
+        _check_positive("Coulomb", mu=self.mu)
+        if self.fn_max is not None:
+            _check_positive("Coulomb", fn_max=self.fn_max)
+
+    def rows(self):
+        k = int(self.facets)
+        mu = jnp.asarray(self.mu)
+        th = 2.0 * np.pi * np.arange(k) / k
+        one = jnp.ones_like(mu)
+        faces = jnp.stack([jnp.stack([-np.cos(t) * one, -np.sin(t) * one, mu * np.cos(np.pi / k)]) for t in th])
+        A = [faces, jnp.stack([0.0 * one, 0.0 * one, one])[None]]
+        p = [jnp.zeros(k, faces.dtype), jnp.zeros(1, faces.dtype)]
+        if self.fn_max is not None:
+            A.append(jnp.stack([0.0 * one, 0.0 * one, -one])[None])
+            p.append(-jnp.asarray(self.fn_max, faces.dtype)[None])
+        return jnp.concatenate(A), jnp.concatenate(p)
+
+
+jax.tree_util.register_dataclass(Coulomb, data_fields=["mu", "fn_max"], meta_fields=["facets"])
+
+
+@dataclasses.dataclass(frozen=True)
+class Unilateral:
+    """A frictionless point that can only push: ``F_N >= 0`` (and ``F_N <= fn_max`` if set).
+
+    It carries the normal force alone (``force_basis`` is N), as StickyBot's
+    tail does (model.md's tail row).
+
+    Attributes:
+        fn_max: largest normal force, N, > 0, or None.
+    """
+
+    fn_max: Optional[jax.Array] = None
+
+    model = "unilateral"
+
+    def __post_init__(self):
+        object.__setattr__(self, "fn_max", _as_float_array(self.fn_max))
+        if self.fn_max is not None:
+            _check_positive("Unilateral", fn_max=self.fn_max)
+
+    def rows(self):
+        A = np.array([[0.0, 0.0, 1.0]])
+        p = np.zeros(1)
+        if self.fn_max is None:
+            return jnp.asarray(A), jnp.asarray(p)
+        fn = jnp.asarray(self.fn_max)
+        return jnp.asarray([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]), jnp.stack([0.0 * fn, -fn])
+
+    def force_basis(self):
+        return np.array([[0.0], [0.0], [1.0]])
+
+
+jax.tree_util.register_dataclass(Unilateral, data_fields=["fn_max"], meta_fields=[])
+
+
+@dataclasses.dataclass(frozen=True)
+class Microspine:
+    """A microspine toe: it holds load only when pulled along its loading direction T.
+
+    Model after Asbeck, Kim, Cutkosky, Provancher and Lanzetta, "Scaling hard
+    vertical surfaces with compliant microspine arrays", IJRR 25(12), 2006:
+    a spine catches an asperity and holds a force that points along its
+    loading direction, within a cone about it, up to the load at which the
+    spine or asperity fails; pushed back (F_T < 0) it slides off and carries
+    nothing. Pressing into the surface is an ordinary contact. Rows, in the
+    contact frame::
+
+        F_T                          >= 0    engaged only when pulled
+        F_T tan(beta) + F_N          >= 0    pull-off within beta of the surface
+        F_T tan(gamma) - F_L         >= 0    lateral cone half-angle gamma
+        F_T tan(gamma) + F_L         >= 0
+        f_max - F_T                  >= 0    the toe's largest load
+        fn_max - F_N                 >= 0    (if fn_max is set) the leg's push
+
+    NOTE: Asbeck et al. report each spine's holding force against the angle of
+    the load to the wall (their Sec. 3), with engagement lost beyond about
+    15-20 deg away from the wall; the defaults (beta = 15 deg, gamma = 20
+    deg, f_max = 3 N per toe, as the paper's F_max) are assumptions in that
+    range, not a fit to their data.
+
+    Attributes:
+        beta_deg: largest pull-off angle of the load from the surface, deg, in (0, 90).
+        gamma_deg: lateral half-angle of the load cone, deg, in (0, 90).
+        f_max: largest load along T, N, > 0.
+        fn_max: largest compressive normal force, N, or None.
+    """
+
+    beta_deg: jax.Array = 15.0
+    gamma_deg: jax.Array = 20.0
+    f_max: jax.Array = 3.0
+    fn_max: Optional[jax.Array] = None
+
+    model = "microspine"
+
+    def __post_init__(self):
+        for name in ("beta_deg", "gamma_deg", "f_max", "fn_max"):
+            object.__setattr__(self, name, _as_float_array(getattr(self, name)))
+        _check_positive("Microspine", f_max=self.f_max)
+        for name in ("beta_deg", "gamma_deg"):
+            v = getattr(self, name)
+            if not isinstance(v, jax.core.Tracer) and not 0 < float(v) < 90:
+                raise ValueError(f"Microspine.{name} must lie in the open interval (0, 90) degrees; got {float(v)}")
+        if self.fn_max is not None:
+            _check_positive("Microspine", fn_max=self.fn_max)
+
+    def rows(self):
+        tb = jnp.tan(jnp.deg2rad(jnp.asarray(self.beta_deg)))
+        tg = jnp.tan(jnp.deg2rad(jnp.asarray(self.gamma_deg)))
+        fmax = jnp.asarray(self.f_max)
+        z = jnp.zeros_like(tb * tg * fmax)
+        o = z + 1.0
+        A = [jnp.stack([z, o, z]), jnp.stack([z, tb + z, o]), jnp.stack([-o, tg + z, z]),
+             jnp.stack([o, tg + z, z]), jnp.stack([z, -o, z])]
+        p = [z, z, z, z, -fmax + z]
+        if self.fn_max is not None:
+            A.append(jnp.stack([z, z, -o]))
+            p.append(-jnp.asarray(self.fn_max) + z)
+        return jnp.stack(A), jnp.stack(p)
+
+
+jax.tree_util.register_dataclass(
+    Microspine, data_fields=["beta_deg", "gamma_deg", "f_max", "fn_max"], meta_fields=[]
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class PreloadAdhesion:
+    """Directional adhesion whose alpha* depends on the preload it was attached with.
+
+    Fig. 3 of Santos et al.: the pull-off force grows with preload and
+    saturates above about 1 N; StickyBot climbs with a light preload and
+    alpha* about 15 deg (Sec. VI), against 25 deg fitted at full preload
+    (700 um, Sec. II). The curve::
+
+        alpha*(P) = alpha_full * (1 - exp(-P / P_c)),   P_c = -P_light / ln(1 - alpha_light / alpha_full)
+
+    rises from 0 at no preload (no contact, no adhesion), passes
+    ``alpha_light`` at ``preload_light`` and saturates at ``alpha_full``
+    (95% at ``3 P_c``: 0.98 N with the defaults).
+
+    NOTE: the paper gives the shape and the two end values only; the
+    exponential between them, and the anchor of 15 deg at 0.3 N (the preload
+    of our Fig. 11 step, which the paper pairs with 15 deg), are assumptions.
+    ``mu`` and ``f_max`` do not depend on the preload here.
+
+    Attributes:
+        mu: friction coefficient, > 0. f_max: N, > 0.
+        alpha_full_deg: saturated alpha*, deg, in (0, 90).
+        alpha_light_deg: alpha* at ``preload_light``, deg, in (0, alpha_full_deg).
+        preload_light: N, > 0.
+    """
+
+    mu: jax.Array = 1.0
+    f_max: jax.Array = 3.0
+    alpha_full_deg: float = 25.0
+    alpha_light_deg: float = 15.0
+    preload_light: float = 0.3
+
+    def __post_init__(self):
+        _check_positive("PreloadAdhesion", mu=self.mu, f_max=self.f_max, preload_light=self.preload_light)
+        if not 0 < self.alpha_full_deg < 90:
+            raise ValueError(f"PreloadAdhesion.alpha_full_deg must lie in (0, 90) deg; got {self.alpha_full_deg}")
+        if not 0 < self.alpha_light_deg < self.alpha_full_deg:
+            raise ValueError(f"PreloadAdhesion.alpha_light_deg must lie in (0, alpha_full_deg = "
+                             f"{self.alpha_full_deg}) deg; got {self.alpha_light_deg}")
+
+    @property
+    def preload_scale(self) -> float:
+        """``P_c``, N: the preload over which alpha* rises by 1 - 1/e of its range."""
+        return -float(self.preload_light) / float(np.log1p(-self.alpha_light_deg / self.alpha_full_deg))
+
+    def alpha_deg(self, preload):
+        """alpha*(P), deg, for ``preload`` ``(...)`` N > 0 (differentiable)."""
+        return self.alpha_full_deg * -jnp.expm1(-jnp.asarray(preload) / self.preload_scale)
+
+    def at(self, preload) -> DirectionalAdhesion:
+        """The Eq. 1 surface of a foot attached with ``preload`` N (a scalar, > 0)."""
+        if not isinstance(preload, jax.core.Tracer) and not float(preload) > 0:
+            raise ValueError(f"preload must be > 0 N (a compression at touchdown); got {float(preload)}")
+        return DirectionalAdhesion(self.mu, self.alpha_deg(preload), self.f_max)
+
+
+jax.tree_util.register_dataclass(
+    PreloadAdhesion, data_fields=["mu", "f_max"],
+    meta_fields=["alpha_full_deg", "alpha_light_deg", "preload_light"],
+)

@@ -63,7 +63,7 @@ __all__ = [
     "SWING", "STANCE", "PRELOAD", "RELEASE",
     "Step", "StepSolution", "GaitSettings", "Keyframe",
     "schedule", "trot_keyframes", "trot_step", "com_motion", "concatenate",
-    "max_margin", "least_effort", "tradeoff", "effort", "check_step",
+    "max_margin", "least_effort", "tradeoff", "effort", "check_step", "preload_stride_margin",
 ]
 
 SWING, STANCE, PRELOAD, RELEASE = 0, 1, 2, 3
@@ -549,6 +549,28 @@ def tradeoff(robot: Robot, limit, step: Step, floors, *, lateral_internal: bool 
     flat = step.take(np.repeat(np.arange(S), F)).replace(labels=())
     sol = least_effort(robot, limit, flat, fl.reshape(-1), lateral_internal=lateral_internal, settings=settings)
     return jax.tree_util.tree_map(lambda a: a.reshape((S, F) + a.shape[1:]), sol)
+
+
+def preload_stride_margin(robot: Robot, model, unit_step: Step, preload, *, lateral_internal: bool = True,
+                          settings: GaitSettings = GaitSettings()):
+    """The smallest margin over a stride whose feet are attached with ``preload`` N.
+
+    ``model``: a :class:`gecko_jax.contact.PreloadAdhesion`: the preload at
+    touchdown sets every foot's limit surface (alpha*) for its stance.
+    ``unit_step``: the step built with a preload of 1 N (e.g.
+    ``trot_step(robot, preload=1.0)``); its ``PRELOAD`` samples' compression
+    is scaled to ``preload``. The trot preloads every foot alike, so one
+    surface serves every stance.
+
+    Returns ``(value, solution)``: ``value`` the smallest smoothed margin over
+    the samples, N (differentiable in ``preload``: the gradient of the
+    binding sample's margin, through both the push-off at touchdown and the
+    adhesion gained), and the step's :class:`StepSolution`.
+    """
+    step = unit_step.replace(preload=unit_step.preload * preload)
+    sol = max_margin(robot, model.at(preload), step, lateral_internal=lateral_internal, settings=settings)
+    value = jnp.min(jnp.where(sol.converged, sol.value, jnp.nan))
+    return value, sol
 
 
 def effort(forces_body):

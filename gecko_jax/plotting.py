@@ -12,7 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 __all__ = ["plot_orientation_map", "plot_fig10", "plot_comparison", "plot_fig11", "plot_tradeoff", "plot_grid",
-           "plot_active_tail", "plot_head_down", "plot_support_region", "plot_passive_ankle"]
+           "plot_active_tail", "plot_head_down", "plot_support_region", "plot_passive_ankle", "plot_tail_study",
+           "plot_preload"]
 
 
 def plot_orientation_map(result, path, *, title, paper_value=None, band=2e-3,
@@ -391,3 +392,49 @@ def plot_passive_ankle(cols, rows, path, *, title):
         ys = [p["margin_N"] for r in rows for p in r["points"] if p["stable"] == stable]
         ax.plot(xs, ys, "o", ms=5, ls="none", label=lab, **kw)
     _finish_incline_plot(fig, ax, path, title, r"incline $\theta$ (deg)")
+
+
+def plot_tail_study(cols, path, *, title):
+    """Top: margin vs incline (tail as a margin row, as a support, no tail). Bottom: front-limb adhesion demand."""
+    inc = cols["incline_deg"]
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(6.4, 6.4), sharex=True, constrained_layout=True)
+    ax.plot(inc, cols["margin_tail_row"], color="C0", label="tail F_N >= 0 as a margin row (paper)")
+    ax.plot(inc, cols["margin_tail_support"], color="C2", ls="--", label="tail as a support (hard row)")
+    ax.plot(inc, cols["margin_no_tail"], color="C3", ls=":", lw=1.6, label="no tail")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_ylabel("stability margin (N)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    ax.set_title(title, fontsize=9)
+    bx.plot(inc, cols["front_adhesion_tail"], color="C0", label="with tail (F_N >= 0)")
+    bx.plot(inc, cols["front_adhesion_no_tail"], color="C3", ls=":", lw=1.6, label="no tail")
+    bx.axhline(0.0, color="k", lw=0.8)
+    bx.set_ylabel("least front-limb adhesion\nmax_i (-F_N,i) (N)")
+    bx.set_xlabel(r"incline $\theta$ (deg): 0 floor, 90 wall, 180 ceiling")
+    bx.legend(fontsize=7)
+    bx.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_preload(cols, path, *, title, best=None):
+    """Smallest margin over the stride vs preload (quasi-static, dynamic) and alpha*(preload)."""
+    P = cols["preload_N"]
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(6.4, 6.0), sharex=True, constrained_layout=True,
+                                 gridspec_kw=dict(height_ratios=[2, 1]))
+    ax.plot(P, cols["min_margin_stride"], color="C0", marker=".", ms=3, label="quasi-static")
+    if "min_margin_stride_dynamic" in cols:
+        ax.plot(P, cols["min_margin_stride_dynamic"], color="C1", marker=".", ms=3, label="with inertia")
+    if best is not None:
+        ax.axvline(best, color="k", lw=0.8, ls="--", label=f"best preload {best:.3g} N (gradient)")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_ylabel("smallest margin over the stride (N)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    ax.set_title(title, fontsize=9)
+    bx.plot(P, cols["alpha_deg"], color="k")
+    bx.set_ylabel(r"$\alpha^*$ (deg)")
+    bx.set_xlabel("preload at touchdown (N)")
+    bx.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

@@ -17,7 +17,8 @@ from scipy.optimize import linprog
 from .statics import GRAVITY as _G
 from .validation import check_limit, check_problem, check_robot, flatten_problem
 
-__all__ = ["LPSolution", "lp_solve", "lp_margin", "lp_step_margin", "qp_step_effort"]
+__all__ = ["LPSolution", "SceneLP", "lp_solve", "lp_margin", "lp_scene", "lp_scene_margin", "lp_step_margin",
+           "qp_step_effort"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,7 +103,8 @@ def lp_solve(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal=
     if tail is not None:
         row = np.zeros(nv)
         row[3 * n] = -1.0
-        row[idx_d] = 1.0
+        # A support tail's F_N >= 0 is a hard row (no d in it).
+        row[idx_d] = 1.0 if robot.tail_formulation == "row" else 0.0
         rows.append(row)
         rhs.append(0.0)
     c = np.zeros(nv)
@@ -146,6 +148,92 @@ def lp_margin(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal
         for i in range(inc.shape[0])
     ])
     return out.reshape(batch)
+
+
+# ----------------------------------------------------------------------------
+# Scenes (gecko_jax.scene), built here from the scene's plain arrays: all three
+# body-frame force components per contact, the force basis imposed as explicit
+# equalities (the force has no component outside its span), every row written
+# out in the body frame.
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneLP:
+    """One exact scene solve: ``margin`` d* (N, ``nan`` unless optimal), ``forces`` ``(n, 3)``
+    in each contact's frame (N), HiGHS' ``status`` and ``message``."""
+
+    margin: float
+    forces: np.ndarray
+    status: int
+    message: str
+
+
+def lp_scene(scene) -> SceneLP:
+    """Solve one (unbatched) scene's margin LP exactly: margin rows ``>= d``, hard rows ``>= 0``."""
+    from .validation import check_scene
+
+    check_scene(scene)
+    cs = scene.contacts
+    n = len(cs)
+    nv = 3 * n + 1
+    idx_d = nv - 1
+    A_eq, b_eq = np.zeros((6, nv)), np.zeros(6)
+    for j, c in enumerate(cs):
+        r = np.asarray(c.position, float)
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = 1.0
+            A_eq[:3, 3 * j + k] = e
+            A_eq[3:, 3 * j + k] = np.cross(r, e)
+    b_eq[:3] = -float(scene.mass) * _G * np.asarray(scene.gravity, float)
+    eqs, eq_rhs = [A_eq], [b_eq]
+    rows, rhs = [], []
+    for j, c in enumerate(cs):
+        R = np.asarray(c.rotation, float)
+        basis = np.asarray(c.basis, float)
+        span = basis if c.basis_frame == "body" else R @ basis
+        # The force lies in the span: it is orthogonal to the span's complement.
+        U, S, _ = np.linalg.svd(span, full_matrices=True)
+        perp = U[:, span.shape[1]:]
+        for v in perp.T:
+            row = np.zeros(nv)
+            row[3 * j: 3 * j + 3] = v
+            eqs.append(row[None])
+            eq_rhs.append(np.zeros(1))
+        for a, p, flag in zip(np.asarray(c.A, float), np.asarray(c.p, float), c.margin_rows):
+            nrm = np.linalg.norm(a)
+            row = np.zeros(nv)
+            row[3 * j: 3 * j + 3] = -(R @ a) / nrm
+            row[idx_d] = 1.0 if flag else 0.0
+            rows.append(row)
+            rhs.append(-p / nrm)
+    cost = np.zeros(nv)
+    cost[idx_d] = -1.0
+    res = linprog(cost, A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=np.vstack(eqs), b_eq=np.concatenate(eq_rhs),
+                  bounds=[(None, None)] * nv, method="highs")
+    if res.status != 0:
+        return SceneLP(np.nan, np.full((n, 3), np.nan), int(res.status), str(res.message))
+    fb = res.x[: 3 * n].reshape(n, 3)
+    fc = np.stack([np.asarray(c.rotation, float).T @ fb[j] for j, c in enumerate(cs)])
+    return SceneLP(float(res.x[idx_d]), fc, int(res.status), str(res.message))
+
+
+def lp_scene_margin(scene) -> np.ndarray:
+    """Exact margins (N) of a batched scene, looping HiGHS over its batch (``nan`` where not optimal)."""
+    from .scene import batch_shape, broadcast_flat, take
+
+    batch = batch_shape(scene)
+    flat = broadcast_flat(scene, batch, np.float64)
+    size = int(np.prod(batch, dtype=int))
+    to_np = lambda s: jax_tree_map(np.asarray, s)
+    out = np.array([lp_scene(to_np(take(flat, i))).margin for i in range(size)])
+    return out.reshape(batch)
+
+
+def jax_tree_map(fn, tree):
+    import jax
+
+    return jax.tree_util.tree_map(fn, tree)
 
 
 # ----------------------------------------------------------------------------

@@ -48,13 +48,21 @@ class Robot:
         mass: scalar, kg, > 0.
         tail_position: ``(3,)`` array or ``None``. The tail is a
             frictionless contact that carries a normal force only (F_N >= 0).
+        tail_formulation: static. ``"row"`` (default): the tail's
+            ``F_N >= 0`` is a margin row, as in the paper's numbers;
+            ``"support"``: a hard row outside the margin (the tail must only
+            push; its distance to lifting off does not count).
     """
 
     foot_positions: jax.Array
     mass: jax.Array
     tail_position: Optional[jax.Array] = None
+    tail_formulation: str = "row"
 
     def __post_init__(self):
+        if self.tail_formulation not in ("row", "support"):
+            raise ValueError(f"tail_formulation must be 'row' (a margin row) or 'support' (a hard row); "
+                             f"got {self.tail_formulation!r}")
         object.__setattr__(self, "foot_positions", _as_float_array(self.foot_positions))
         object.__setattr__(self, "mass", _as_float_array(self.mass))
         object.__setattr__(self, "tail_position", _as_float_array(self.tail_position))
@@ -72,7 +80,7 @@ class Robot:
 
 
 jax.tree_util.register_dataclass(
-    Robot, data_fields=["foot_positions", "mass", "tail_position"], meta_fields=[]
+    Robot, data_fields=["foot_positions", "mass", "tail_position"], meta_fields=["tail_formulation"]
 )
 
 
@@ -86,6 +94,7 @@ def stickybot(**overrides) -> Robot:
         foot_positions=STICKYBOT_FOOT_POSITIONS.copy(),
         mass=STICKYBOT_MASS,
         tail_position=STICKYBOT_TAIL_POSITION.copy(),
+        tail_formulation="row",
     )
     unknown = set(overrides) - set(fields)
     if unknown:
@@ -121,7 +130,7 @@ def shift_com(robot: Robot, dx, dy) -> Robot:
     d = jnp.stack(jnp.broadcast_arrays(jnp.asarray(dx), jnp.asarray(dy), jnp.zeros_like(jnp.asarray(dx))), -1)
     fp = jnp.asarray(robot.foot_positions) - d[..., None, :]
     tp = None if robot.tail_position is None else jnp.asarray(robot.tail_position) - d
-    return Robot(fp, robot.mass, tp)
+    return Robot(fp, robot.mass, tp, robot.tail_formulation)
 
 
 #: Names a degree of freedom of an :class:`AngleMap` may not take: they are grid axes of their own.

@@ -51,10 +51,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import scene as sc
 from . import statics
-from .validation import check_limit, check_problem, check_robot
+from .scene import Scene
+from .validation import check_limit, check_problem, check_robot, check_scene, is_concrete
 
-__all__ = ["BarrierSettings", "MarginSolution", "solve_margin", "margin", "kkt_residual", "check_settings"]
+__all__ = ["BarrierSettings", "MarginSolution", "SceneSolution", "solve_margin", "margin", "solve_scene", "scene_margin",
+           "kkt_residual", "check_settings", "basis_np"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -191,49 +194,61 @@ jax.tree_util.register_dataclass(
 
 @dataclasses.dataclass(frozen=True)
 class _Static:
-    n_feet: int
-    has_tail: bool
-    lateral_internal: bool
+    """What one compilation covers: the scene's structure, its margin flags and the settings."""
+
+    structure: tuple
+    mask: tuple
     settings: BarrierSettings
+    shared_basis: bool = True
+
+    @property
+    def has_hard(self) -> bool:
+        return not all(self.mask)
 
 
-def _theta_rows(theta, static: _Static):
-    return statics.dense_rows(theta["A"], theta["p"], theta["phi"], static.has_tail, static.lateral_internal)
+def _static_of(scene: Scene, settings: BarrierSettings, shared_basis: bool = True) -> _Static:
+    return _Static(scene.structure(), tuple(float(v) for v in scene.margin_mask), settings, shared_basis)
 
 
-def _equilibrium(theta, static: _Static):
-    W = statics.equilibrium_matrix(theta["foot_positions"], theta["tail_position"], static.lateral_internal)
-    b = statics.equilibrium_rhs(theta["mass"], theta["incline"], static.lateral_internal)
-    return W, b
+def _mask(static: _Static, dtype):
+    return jnp.asarray(np.asarray(static.mask), dtype)
 
 
-def kkt_residual(x, theta, t, static: _Static):
+def _theta_rows(scene, static: _Static):
+    return statics.scene_rows(scene)
+
+
+def _equilibrium(scene, static: _Static):
+    return statics.scene_equilibrium(scene)
+
+
+def kkt_residual(x, scene, t, static: _Static):
     """Optimality residual of the barrier problem, scaled by ``t``.
 
-    ``x = concat(C, [d], nu)``; ``theta`` a dict with ``foot_positions (n, 3)``,
-    ``tail_position (3,)`` or None, ``mass``, ``A (k, 3)``, ``p (k,)``,
-    ``incline`` (rad) and ``phi (n,)`` (rad). With
-    ``L = t d + sum_i log s_i + nu . (W C - b)`` the residual is
-    ``(dL/dC, dL/dd, W C - b)``; it vanishes at the barrier optimum.
+    ``x = concat(C, [d], nu)``; ``scene`` one unbatched :class:`Scene`. With
+    ``s_i = a_i . C - p_i - w_i d`` (``w_i`` 1 for a margin row, 0 for a
+    hard row) and ``L = t d + sum_i log s_i + nu . (W C - b)`` the residual
+    is ``(dL/dC, dL/dd, W C - b)``; it vanishes at the barrier optimum.
     """
-    W, b = _equilibrium(theta, static)
-    A_hat, p_hat = _theta_rows(theta, static)
+    W, b = _equilibrium(scene, static)
+    A_hat, p_hat = _theta_rows(scene, static)
+    w = _mask(static, A_hat.dtype)
     nC = W.shape[1]
     C, d, nu = x[:nC], x[nC], x[nC + 1 :]
-    s = A_hat @ C - p_hat - d
+    s = A_hat @ C - p_hat - w * d
     inv = 1.0 / s
     r_C = A_hat.T @ inv + W.T @ nu
-    r_d = t - jnp.sum(inv)
+    r_d = t - jnp.sum(w * inv)
     r_nu = W @ C - b
     return jnp.concatenate([r_C, r_d[None], r_nu])
 
 
-def _lagrangian(theta, C, d, lam, nu, static: _Static):
+def _lagrangian(scene, C, d, lam, nu, static: _Static):
     """LP Lagrangian ``d + lam . s + nu . (W C - b)``: its theta-gradient at a
     primal-dual optimum is the gradient of d* (envelope theorem)."""
-    W, b = _equilibrium(theta, static)
-    A_hat, p_hat = _theta_rows(theta, static)
-    s = A_hat @ C - p_hat - d
+    W, b = _equilibrium(scene, static)
+    A_hat, p_hat = _theta_rows(scene, static)
+    s = A_hat @ C - p_hat - _mask(static, A_hat.dtype) * d
     return d + lam @ s + nu @ (W @ C - b)
 
 
@@ -247,23 +262,28 @@ def _basis(W):
     return N, pinv
 
 
-def _block_rows(theta, basis, static: _Static):
-    """Rows in nullspace coordinates: ``s = G lam + c - d``. ``G (m, k)``, ``c (m,)``."""
+def basis_np(W):
+    """``(N, pinv)`` of a stack of full-row-rank matrices ``(b, r, nC)`` in numpy (as :func:`_basis`).
+
+    The host computes it where the scenes are concrete: jaxlib's batched
+    LAPACK kernels can deadlock on a 2-thread pool (see gecko_jax.barrier_qp).
+    """
+    W = np.asarray(W)
+    U, S, Vt = np.linalg.svd(W, full_matrices=True)
+    r = W.shape[1]
+    N = np.swapaxes(Vt[:, r:], 1, 2)
+    pinv = np.swapaxes(Vt[:, :r], 1, 2) @ (np.swapaxes(U, 1, 2) / S[:, :, None])
+    return N, pinv
+
+
+def _block_rows(scene, basis, static: _Static):
+    """Rows in nullspace coordinates: ``s = G lam + c - w d``. ``G (m, k)``, ``c (m,)``, ``C_p (nC,)``."""
     N, pinv = basis
-    n, lat = static.n_feet, static.lateral_internal
-    E = jnp.asarray(statics.force_basis(lat), dtype=N.dtype)
-    q = E.shape[1]
-    A, p = theta["A"], theta["p"]
-    norms = jnp.linalg.norm(A, axis=-1)
-    a_q = statics.foot_rows_body(A, theta["phi"]) @ E / norms[:, None]  # (n, k, q)
-    b = statics.equilibrium_rhs(theta["mass"], theta["incline"], lat)
+    A_hat, p_hat = _theta_rows(scene, static)
+    _, b = _equilibrium(scene, static)
     Cp = pinv @ b
-    K = N.shape[1]
-    G = jnp.einsum("nkq,nqj->nkj", a_q, N[: n * q].reshape(n, q, K)).reshape(-1, K)
-    c = (jnp.einsum("nkq,nq->nk", a_q, Cp[: n * q].reshape(n, q)) - p / norms).reshape(-1)
-    if static.has_tail:
-        G = jnp.concatenate([G, N[-1:]], 0)
-        c = jnp.concatenate([c, Cp[-1:]])
+    G = A_hat @ N
+    c = A_hat @ Cp - p_hat
     return G, c, Cp
 
 
@@ -439,13 +459,20 @@ def _e_last(K, like):
     return jnp.zeros((K,) + like.shape, like.dtype).at[-1].set(1.0)
 
 
-def _interior_point(B, c, settings: BarrierSettings):
+def _interior_point(B, c, settings: BarrierSettings, mask=None):
     """Mehrotra predictor-corrector on ``max d s.t. s = B z + c >= 0`` (``d = z[-1]``).
 
     Dual: ``min lam . c`` s.t. ``B^T lam = -e_d``, ``lam >= 0``. The centering
     target ``sigma mu`` is floored at ``mu_t = 1/t_final``: where the floor
     binds, the corrector's second-order term is dropped and the step is the
     Newton step to the central point at ``mu_t`` -- the barrier optimum.
+
+    ``mask``: ``(m,)`` margin flags (numpy). With only margin rows every row
+    has ``-d`` in it, so ``z = (0, min c - 1)`` is strictly feasible and the
+    slacks stay ``B z + c`` exactly. A hard row (flag 0) has no ``d``, so no
+    such start exists: the slacks become variables of their own, started
+    positive, and the primal residual ``r_p = B z + c - s`` enters the Newton
+    system (infeasible-start form); a full step removes it.
 
     Returns ``(z (K, nb), lam (m, nb), iterations (nb,))``.
     """
@@ -461,22 +488,41 @@ def _interior_point(B, c, settings: BarrierSettings):
     gap_tol = 0.1 * _exact_tol(dtype, scale)
     dual_tol = 1e-10 if f64 else 1e-5
     e = _e_last(K, c[0])
+    hard = mask is not None and not np.all(np.asarray(mask) > 0)
+    rp_tol = 0.1 * _feasibility_tol(dtype) * scale
 
-    d0 = jnp.min(c, axis=0) - 1.0
+    if hard:
+        w = jnp.asarray(np.asarray(mask), dtype)[:, None]
+        d0 = jnp.min(jnp.where(w > 0, c, jnp.inf), axis=0) - 1.0
+        s0 = jnp.where(w > 0, c - d0, jnp.maximum(c, 1.0))
+        w0 = 1.0 / s0
+        lam0 = w0 / jnp.sum(w * w0, axis=0)
+    else:
+        d0 = jnp.min(c, axis=0) - 1.0
+        s0 = None
+        w0 = 1.0 / (c - d0)
+        lam0 = w0 / jnp.sum(w0, axis=0)  # centred (s lam const) with sum lam = 1
     z0 = jnp.zeros((K, nb), dtype).at[-1].set(d0)
-    w0 = 1.0 / (c - d0)
-    lam0 = w0 / jnp.sum(w0, axis=0)  # centred (s lam const) with sum lam = 1
     rd0 = jnp.max(jnp.abs(_rmatvec(B, lam0) + e), axis=0)
 
     def body(state):
-        k, z, lam, rd, done, it = state
-        s = _matvec(B, z) + c
+        k, z, s_var, lam, rd, done, it = state
+        if hard:
+            s = s_var
+            rp = _matvec(B, z) + c - s
+        else:
+            s = _matvec(B, z) + c
         mu = jnp.sum(s * lam, axis=0) / m
         D = lam / s
         factor = _cholesky(_gram(B, D), reg)
         # Predictor: the affine-scaling direction (target mu = 0).
-        dz_a = _chol_solve(factor, e)
-        ds_a = _matvec(B, dz_a)
+        if hard:
+            Drp = _rmatvec(B, D * rp)
+            dz_a = _chol_solve(factor, e - Drp)
+            ds_a = _matvec(B, dz_a) + rp
+        else:
+            dz_a = _chol_solve(factor, e)
+            ds_a = _matvec(B, dz_a)
         dl_a = -lam - D * ds_a
         ap = _max_step(s, ds_a, 1.0)
         ad = _max_step(lam, dl_a, 1.0)
@@ -487,34 +533,51 @@ def _interior_point(B, c, settings: BarrierSettings):
         cor = jnp.where(floor, 0.0, ds_a * dl_a)
         # Corrector: H dz = e + B^T w with w = (tau - ds_a dl_a) / s; the dual
         # residual drops out of the right-hand side (infeasible-start form).
-        w = (tau - cor) / s
-        rhs = e + _rmatvec(B, w)
-        dz = _chol_solve(factor, rhs)
-        ds = _matvec(B, dz)
-        dl = w - lam - D * ds
+        wc = (tau - cor) / s
+        rhs = e + _rmatvec(B, wc)
+        if hard:
+            dz = _chol_solve(factor, rhs - Drp)
+            ds = _matvec(B, dz) + rp
+        else:
+            dz = _chol_solve(factor, rhs)
+            ds = _matvec(B, dz)
+        dl = wc - lam - D * ds
         ap = _max_step(s, ds, eta)
         ad = _max_step(lam, dl, eta)
         z_new = z + ap * dz
         lam_new = lam + ad * dl
         rd_new = rd * (1.0 - ad)
+        if hard:
+            # Snap to the true slacks as soon as they are all positive: the
+            # iterate is then primal feasible (r_p = 0) and stays so.
+            s_true = _matvec(B, z_new) + c
+            snap = jnp.all(s_true > 0, axis=0)
+            s_new = jnp.where(snap, s_true, s + ap * ds)
         if exact:
             gap = jnp.sum((s + ap * ds) * lam_new, axis=0)
             stop = (gap <= gap_tol) & (rd_new <= dual_tol)
+            if hard:
+                stop = stop & ((1.0 - ap) * jnp.max(jnp.abs(rp), axis=0) <= rp_tol)
         else:
             # Barrier Newton decrement (dimensionless) of the point before
             # the step; after a full step the error is of its square.
             dec = jnp.sqrt(jnp.maximum(jnp.sum(rhs * dz, axis=0), 0.0) / mu_t)
             stop = floor & (ap >= 1.0) & (dec <= stop_dec)
+            if hard:
+                # The decrement measures a Newton step only from a primal-feasible point.
+                stop = stop & (jnp.max(jnp.abs(rp), axis=0) <= rp_tol) & snap
         ok = jnp.all(jnp.isfinite(z_new), axis=0) & jnp.all(jnp.isfinite(lam_new), axis=0)
         move = ~done & ok
         z = jnp.where(move, z_new, z)
         lam = jnp.where(move, lam_new, lam)
         rd = jnp.where(move, rd_new, rd)
+        if hard:
+            s_var = jnp.where(move, s_new, s_var)
         it = it + (~done).astype(it.dtype)
         # A point whose step is not finite stops where it is; the certificate
         # then reports it (flagged, never NaN-poisoned).
         done = done | stop | ~ok
-        return k + 1, z, lam, rd, done, it
+        return k + 1, z, s_var, lam, rd, done, it
 
     def cond(state):
         k, *_, done, _ = state
@@ -523,9 +586,15 @@ def _interior_point(B, c, settings: BarrierSettings):
     # Carries derived from the data (not fresh constants) stay valid under
     # shard_map, where every carry must vary over the mesh like the data.
     done0 = ~jnp.isfinite(d0)
-    state = (0, z0, lam0, rd0, done0, done0.astype(jnp.int32) * 0)
-    _, z, lam, _, _, it = jax.lax.while_loop(cond, body, state)
+    s_init = s0 if hard else jnp.zeros((1, nb), dtype) + 0.0 * d0
+    state = (0, z0, s_init, lam0, rd0, done0, done0.astype(jnp.int32) * 0)
+    _, z, _, lam, _, _, it = jax.lax.while_loop(cond, body, state)
     return z, lam, it
+
+
+def _feasibility_tol(dtype) -> float:
+    """Relative tolerance on equilibrium and on hard rows (times the force scale)."""
+    return 1e-8 if dtype == jnp.float64 else 1e-3
 
 
 def _exact_tol(dtype, scale):
@@ -543,14 +612,15 @@ def _rounding(dtype, scale):
     return 256.0 * float(jnp.finfo(dtype).eps) * scale
 
 
-def _certificate(B, c, z, lam, settings: BarrierSettings):
+def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
     """Certified bracket and barrier decrement at the returned point.
 
-    ``lower = d + min s`` (a feasible primal point's margin). For ``upper``,
+    ``lower = d + min s`` over the margin rows (a feasible primal point's
+    margin; every hard row must hold, ``s > 0``). For ``upper``,
     the iteration's multipliers ``lam`` are projected onto ``G^T lam = 0`` in
     the metric ``D = lam / s`` -- which moves each multiplier by a small
     fraction of itself near the central path -- with one refinement step,
-    and normalized to sum to one. If the result is nonnegative, ``lam . c``
+    and normalized to sum to one over the margin rows. If the result is nonnegative, ``lam . c``
     plus the rounding residual's effect at the primal point bounds d* from
     above by weak duality; else ``upper = inf``. One Cholesky factor of
     ``B^T D B`` serves the projection (its leading block) and, in smoothed
@@ -563,9 +633,21 @@ def _certificate(B, c, z, lam, settings: BarrierSettings):
     s = _matvec(B, z) + c
     d = z[-1]
     smin = jnp.min(s, axis=0)
-    lower = d + smin
-    pos = s > 0
-    s_safe = jnp.where(pos, s, 1.0)
+    if mask is None or np.all(np.asarray(mask) > 0):
+        w = None
+        lower = d + smin
+        pos = s > 0
+        s_safe = jnp.where(pos, s, 1.0)
+    else:
+        w = jnp.asarray(np.asarray(mask), dtype)[:, None]
+        lower = d + jnp.min(jnp.where(w > 0, s, jnp.inf), axis=0)
+        # A hard row active at the optimum (a support that carries nothing)
+        # ends within the primal residual of zero: it is held to the same
+        # tolerance as equilibrium (eq_tol of solve_scene_unchecked).
+        allow = _feasibility_tol(dtype) * (1.0 + jnp.max(jnp.abs(c), axis=0))
+        pos = jnp.where(w > 0, s > 0, s > -allow)
+        s_safe = jnp.where(w > 0, jnp.where(pos, s, 1.0), jnp.maximum(s, allow))
+        smin = jnp.min(jnp.where(w > 0, s, s + allow), axis=0)
     lam_c = lam
     D = lam / s_safe
     factor = _cholesky(_gram(B, D), reg)
@@ -575,7 +657,7 @@ def _certificate(B, c, z, lam, settings: BarrierSettings):
     # One step of iterative refinement with the same factor: in float32 the
     # first projection leaves a residual that the certificate would reject.
     lam_p = lam_p - D * _matvec(G, _chol_solve(factor, _rmatvec(G, lam_p), size=K - 1))
-    total = jnp.sum(lam_p, axis=0)
+    total = jnp.sum(lam_p if w is None else w * lam_p, axis=0)
     lam_p = lam_p / jnp.where(total > 0, total, 1.0)
     # Weak duality for the rounded multipliers: d <= lam . c + r . z for any
     # feasible z, with r = G^T lam the residual that rounding leaves. ``upper``
@@ -596,32 +678,39 @@ def _certificate(B, c, z, lam, settings: BarrierSettings):
 
 
 # ----------------------------------------------------------------------------
-# A chunk of points of one robot, with its implicit gradient.
+# A chunk of scenes of one structure, with its implicit gradient.
 
 
-def _chunk_forward(shared, batched, basis, static: _Static):
+def _basis_axes(static: _Static):
+    return None if static.shared_basis else 0
+
+
+def _chunk_forward(scenes, basis, static: _Static):
     settings = static.settings
-    rows = jax.vmap(lambda b: _block_rows(dict(shared, **b), basis, static))
-    G, c, Cp = jax.lax.stop_gradient(rows(batched))  # (nb, m, K-1), (nb, m), (nb, nC)
+    rows = jax.vmap(lambda sc, bs: _block_rows(sc, bs, static), in_axes=(0, _basis_axes(static)))
+    G, c, Cp = jax.lax.stop_gradient(rows(scenes, basis))  # (nb, m, K-1), (nb, m), (nb, nC)
     nb, m, _ = G.shape
-    B = jnp.concatenate([G, -jnp.ones((nb, m, 1), G.dtype)], -1).transpose(1, 2, 0)
+    w = _mask(static, G.dtype)
+    B = jnp.concatenate([G, jnp.broadcast_to(-w[None, :, None], (nb, m, 1))], -1).transpose(1, 2, 0)
     ct = c.T
-    z, lam, it = _interior_point(B, ct, settings)
-    lower, upper, dec, smin, lam_c = _certificate(B, ct, z, lam, settings)
+    mask = np.asarray(static.mask)
+    z, lam, it = _interior_point(B, ct, settings, mask)
+    lower, upper, dec, smin, lam_c = _certificate(B, ct, z, lam, settings, mask)
     N, _ = basis
-    C = Cp + (N @ z[:-1]).T
+    Nz = (N @ z[:-1]).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
+    C = Cp + Nz
     value = lower if settings.is_exact else z[-1]
     out = (value, C, lower, upper, dec, smin, it)
-    return out, (shared, batched, basis, C, z[-1], lam_c.T)
+    return out, (scenes, basis, C, z[-1], lam_c.T)
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(3,))
-def _solve_chunk(shared, batched, basis, static: _Static):
-    return _chunk_forward(shared, batched, basis, static)[0]
+@functools.partial(jax.custom_vjp, nondiff_argnums=(2,))
+def _solve_chunk(scenes, basis, static: _Static):
+    return _chunk_forward(scenes, basis, static)[0]
 
 
-def _solve_chunk_fwd(shared, batched, basis, static):
-    return _chunk_forward(shared, batched, basis, static)
+def _solve_chunk_fwd(scenes, basis, static):
+    return _chunk_forward(scenes, basis, static)
 
 
 def _multiplier(A_hat, lam, pinv):
@@ -629,7 +718,7 @@ def _multiplier(A_hat, lam, pinv):
     return -pinv.T @ (A_hat.T @ lam)
 
 
-def _adjoint_point(theta, basis, C, d, C_bar, d_bar, static: _Static):
+def _adjoint_point(scene, basis, C, d, C_bar, d_bar, static: _Static):
     """Cotangent ``-w`` for the KKT residual's theta-vjp, ``w = K^{-1} (C_bar, d_bar, 0)``.
 
     ``K = [[Hxx, J^T], [J, 0]]`` (symmetric) is solved in the nullspace of
@@ -639,12 +728,13 @@ def _adjoint_point(theta, basis, C, d, C_bar, d_bar, static: _Static):
     is only a device to solve this linear system: the result is basis-free.
     """
     N, pinv = basis
-    A_hat, p_hat = _theta_rows(theta, static)
-    s = A_hat @ C - p_hat - d
+    A_hat, p_hat = _theta_rows(scene, static)
+    wm = _mask(static, A_hat.dtype)
+    s = A_hat @ C - p_hat - wm * d
     pos = jnp.all(s > 0)
     s = jnp.where(s > 0, s, 1.0)
     D2 = 1.0 / (s * s)
-    B = jnp.concatenate([A_hat @ N, -jnp.ones((s.shape[0], 1), s.dtype)], 1)
+    B = jnp.concatenate([A_hat @ N, -wm[:, None]], 1)
     H = jnp.sum((B * D2[:, None])[:, :, None] * B[:, None, :], axis=0)
     r = jnp.concatenate([N.T @ C_bar, d_bar[None]])
     K = H.shape[0]
@@ -659,32 +749,31 @@ def _adjoint_point(theta, basis, C, d, C_bar, d_bar, static: _Static):
 
 
 def _solve_chunk_bwd(static, res, cts):
-    shared, batched, basis, C, d, lam = res
+    scenes, basis, C, d, lam = res
     value_bar, C_bar = cts[0], cts[1]
     settings = static.settings
-    theta_of = lambda sh, b: dict(sh, **b)
+    bax = _basis_axes(static)
     if settings.is_exact:
         # Envelope theorem: d d*/d theta = dL/d theta at the primal-dual point.
         # NOTE: forces are LP vertices (piecewise constant); their cotangent is dropped.
-        _, pinv = basis
 
-        def lag(sh, b, C1, d1, lam1):
-            theta = theta_of(sh, b)
-            A_hat, _ = _theta_rows(theta, static)
-            nu = jax.lax.stop_gradient(_multiplier(A_hat, lam1, pinv))
-            return _lagrangian(theta, C1, d1, lam1, nu, static)
+        def lag(sc, bs, C1, d1, lam1):
+            A_hat, _ = _theta_rows(sc, static)
+            nu = jax.lax.stop_gradient(_multiplier(A_hat, lam1, bs[1]))
+            return _lagrangian(sc, C1, d1, lam1, nu, static)
 
-        fn = lambda sh, b: jax.vmap(lag, in_axes=(None, 0, 0, 0, 0))(sh, b, C, d, lam)
-        _, vjp = jax.vjp(fn, shared, batched)
-        sh_bar, b_bar = vjp(value_bar)
+        fn = lambda sc: jax.vmap(lag, in_axes=(0, bax, 0, 0, 0))(sc, basis, C, d, lam)
+        _, vjp = jax.vjp(fn, scenes)
+        (sc_bar,) = vjp(value_bar)
     else:
         t = settings.t_final
-        adj = jax.vmap(lambda b, C1, d1, Cb, db: _adjoint_point(theta_of(shared, b), basis, C1, d1, Cb, db, static))
-        ct, x = adj(batched, C, d, C_bar, value_bar)
-        fn = lambda sh, b: jax.vmap(lambda bb, xx: kkt_residual(xx, theta_of(sh, bb), t, static))(b, x)
-        _, vjp = jax.vjp(fn, shared, batched)
-        sh_bar, b_bar = vjp(ct)
-    return sh_bar, b_bar, jax.tree_util.tree_map(jnp.zeros_like, basis)
+        adj = jax.vmap(lambda sc, bs, C1, d1, Cb, db: _adjoint_point(sc, bs, C1, d1, Cb, db, static),
+                       in_axes=(0, bax, 0, 0, 0, 0))
+        ct, x = adj(scenes, basis, C, d, C_bar, value_bar)
+        fn = lambda sc: jax.vmap(lambda s1, xx: kkt_residual(xx, s1, t, static))(sc, x)
+        _, vjp = jax.vjp(fn, scenes)
+        (sc_bar,) = vjp(ct)
+    return sc_bar, jax.tree_util.tree_map(jnp.zeros_like, basis)
 
 
 _solve_chunk.defvjp(_solve_chunk_fwd, _solve_chunk_bwd)
@@ -692,6 +781,41 @@ _solve_chunk.defvjp(_solve_chunk_fwd, _solve_chunk_bwd)
 
 # ----------------------------------------------------------------------------
 # The batch.
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneSolution:
+    """Result of :func:`solve_scene`; every array has the scene's batch shape ``(...)`` in front.
+
+    Attributes:
+        margin: N, the smoothed ``d_t`` (exact mode: ``lower``); ``nan`` where not converged.
+        lower, upper: the certified bracket ``lower <= d* <= upper``, N.
+        forces: ``(..., n_contacts, 3)`` each contact's force of the surface on
+            the robot in its own frame (F_L, F_T, F_N), N.
+        forces_body: ``(..., n_contacts, 3)`` the same in the body frame, N.
+        gap_bound, eq_residual, decrement, min_slack, iterations, converged:
+            as in :class:`MarginSolution`.
+    """
+
+    margin: jax.Array
+    lower: jax.Array
+    upper: jax.Array
+    forces: jax.Array
+    forces_body: jax.Array
+    gap_bound: jax.Array
+    eq_residual: jax.Array
+    decrement: jax.Array
+    min_slack: jax.Array
+    iterations: jax.Array
+    converged: jax.Array
+
+
+jax.tree_util.register_dataclass(
+    SceneSolution,
+    data_fields=["margin", "lower", "upper", "forces", "forces_body", "gap_bound", "eq_residual", "decrement",
+                 "min_slack", "iterations", "converged"],
+    meta_fields=[],
+)
 
 
 def _resolve_dtype(dtype, *arrays):
@@ -703,48 +827,68 @@ def _resolve_dtype(dtype, *arrays):
     return jnp.dtype(dt)
 
 
-def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None):
-    """The batch solve behind :func:`solve_margin`, without input checks (callers validate).
+def _equilibrium_batched(scene: Scene) -> bool:
+    """Whether the equilibrium matrix varies over the batch (static: from the arrays' shapes)."""
+    for c in scene.contacts:
+        if np.ndim(c.position) > 1:
+            return True
+        if c.basis_frame == "body" and np.ndim(c.basis) > 2:
+            return True
+        if c.basis_frame == "contact" and c.q < 3 and (np.ndim(c.rotation) > 2 or np.ndim(c.basis) > 2):
+            return True
+    return False
 
-    ``basis``: optional ``(N, pinv)`` of the robot's equilibrium matrix (see
-    ``_basis``), computed by the caller; grids over robots pass it from
-    numpy so that no LAPACK call runs under ``vmap``.
+
+def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=None) -> SceneSolution:
+    """The batch solve behind :func:`solve_scene`, without input checks (callers validate).
+
+    ``basis``: optional ``(N, pinv)`` of the equilibrium matrix (shared,
+    ``(nC, K)``/``(nC, r)``, or per point with the batch in front), computed
+    by the caller (e.g. :func:`basis_np` on the host).
     """
-    cast = lambda x: None if x is None else jnp.asarray(x, dtype)
-    fp, tp, mass = cast(robot.foot_positions), cast(robot.tail_position), cast(robot.mass)
-    A, p = cast(A), cast(p)
-    incline = jnp.deg2rad(cast(incline_deg))
-    phi = jnp.deg2rad(cast(foot_angles_deg))
-    n = fp.shape[0]
-    batch = jnp.broadcast_shapes(incline.shape, phi.shape[:-1])
+    batch = sc.batch_shape(scene)
     size = math.prod(batch)
-    incline = jnp.broadcast_to(incline, batch).reshape(-1)
-    phi = jnp.broadcast_to(phi, batch + (n,)).reshape(-1, n)
-    static = _Static(n, tp is not None, lateral_internal, settings)
-    W = statics.equilibrium_matrix(fp, tp, lateral_internal)
-    basis = _basis(W) if basis is None else tuple(jax.lax.stop_gradient(jnp.asarray(b, dtype)) for b in basis)
-    shared = dict(foot_positions=fp, tail_position=tp, mass=mass, A=A, p=p)
+    flat = sc.broadcast_flat(scene, batch, dtype)
+    per_point = _equilibrium_batched(scene)
+    if basis is None:
+        if per_point:
+            Ws = jax.vmap(lambda s: statics.scene_equilibrium(s)[0])(flat)
+            if is_concrete(Ws):
+                basis = tuple(jnp.asarray(b, dtype) for b in basis_np(Ws))
+            else:
+                basis = jax.vmap(_basis)(Ws)
+        else:
+            basis = _basis(statics.scene_equilibrium(sc.take(flat, 0))[0])
+    else:
+        basis = tuple(jax.lax.stop_gradient(jnp.asarray(b, dtype)) for b in basis)
+        if basis[0].ndim == 3:
+            per_point = True
+            basis = tuple(jnp.broadcast_to(b, (size,) + b.shape[-2:]) if b.shape[0] != size else b for b in basis)
+    static = _static_of(scene, settings, shared_basis=not per_point)
     chunk = settings.chunk_size
     if size <= chunk:
-        out = _solve_chunk(shared, dict(incline=incline, phi=phi), basis, static)
+        out = _solve_chunk(flat, basis, static)
     else:
         # Pad with copies of the last point to whole chunks; one while_loop per chunk.
         n_chunks = -(-size // chunk)
         pad = n_chunks * chunk - size
         grow = lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, 0)]).reshape((n_chunks, chunk) + x.shape[1:])
-        xs = dict(incline=grow(incline), phi=grow(phi))
-        out = jax.lax.map(lambda b: _solve_chunk(shared, b, basis, static), xs)
+        xs = jax.tree_util.tree_map(grow, flat)
+        if per_point:
+            bs = jax.tree_util.tree_map(grow, basis)
+            out = jax.lax.map(lambda a: _solve_chunk(a[0], a[1], static), (xs, bs))
+        else:
+            out = jax.lax.map(lambda b: _solve_chunk(b, basis, static), xs)
         out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks * chunk,) + x.shape[2:])[:size], out)
     value, C, lower, upper, dec, smin, it = out
-    b = statics.equilibrium_rhs(mass, incline, lateral_internal)
-    eq = jnp.max(jnp.abs(jax.lax.stop_gradient(C) @ W.T - b), axis=-1)
-    feet, tail = statics.unpack_forces(C, n, tp is not None, lateral_internal)
-    R = statics.foot_rotation(phi)
-    feet_foot = jnp.einsum("bnji,bnj->bni", R, feet)
-    m = n * A.shape[0] + int(tp is not None)
-    force_scale = 1.0 + mass * statics.GRAVITY + jnp.max(jnp.abs(p))
+    W, b = jax.vmap(statics.scene_equilibrium)(flat)
+    eq = jnp.max(jnp.abs(jnp.einsum("bij,bj->bi", W, jax.lax.stop_gradient(C)) - b), axis=-1)
+    f_contact, f_body = jax.vmap(statics.scene_forces)(flat, C)
+    m = scene.n_rows
+    pmax = jnp.max(jnp.stack([jnp.max(jnp.abs(c.p), axis=-1) for c in flat.contacts]), axis=0)
+    force_scale = 1.0 + flat.mass * statics.GRAVITY + pmax
     allowance = _rounding(dtype, force_scale)
-    eq_tol = (1e-8 if dtype == jnp.float64 else 1e-3) * force_scale
+    eq_tol = _feasibility_tol(dtype) * force_scale
     # Smoothed: upper - margin <= m/t certifies d* - m/t <= margin <= d*
     # (margin <= lower <= d* always). Exact: the bracket's width itself.
     if settings.bracket_tol is not None:
@@ -764,19 +908,88 @@ def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_int
         converged = converged & (dec <= settings.tolerance(dtype))
     rs = lambda x, extra=(): x.reshape(batch + extra)
     gap = 0.0 if settings.is_exact else m / settings.t_final
-    return MarginSolution(
+    n = scene.n_contacts
+    return SceneSolution(
         margin=rs(jnp.where(converged, value, jnp.nan)),
         lower=rs(lower),
         upper=rs(upper),
-        forces_body=rs(feet, (n, 3)),
-        forces_foot=rs(feet_foot, (n, 3)),
-        tail_force=rs(tail),
+        forces=rs(f_contact, (n, 3)),
+        forces_body=rs(f_body, (n, 3)),
         gap_bound=jnp.full(batch, gap, dtype),
         eq_residual=rs(eq),
         decrement=rs(dec),
         min_slack=rs(smin),
         iterations=rs(it),
         converged=rs(converged),
+    )
+
+
+_solve_scene = jax.jit(solve_scene_unchecked, static_argnames=("settings", "dtype"))
+
+
+def solve_scene(scene: Scene, *, settings: Optional[BarrierSettings] = None, dtype=None) -> SceneSolution:
+    """Stability margin of a scene (or a batch of scenes of one structure), with its certified bracket.
+
+    The LP: maximize ``d`` over the contact unknowns with equilibrium and, for
+    every row, ``(a_i . f - p_i) / ||a_i|| >= d`` (a margin row) or ``>= 0``
+    (a hard row). Differentiable with ``jax.grad`` with respect to every
+    array of the scene: contact positions, rotations (hence normals), rows,
+    gravity and mass.
+
+    Args:
+        scene: :class:`gecko_jax.scene.Scene`, validated by :func:`gecko_jax.scene.check_scene`.
+        settings: :class:`BarrierSettings`; default by dtype (smoothed).
+        dtype: float dtype; default float64 where enabled.
+
+    Raises:
+        ValueError: on an invalid scene (named field), before any solve.
+    """
+    check_scene(scene)
+    dtype = _resolve_dtype(dtype, scene.gravity)
+    settings = BarrierSettings.for_dtype(dtype) if settings is None else settings
+    check_settings(settings, dtype)
+    return _solve_scene(scene, settings=settings, dtype=dtype)
+
+
+def scene_margin(scene: Scene, **kwargs):
+    """The margin, N, of :func:`solve_scene` (``nan`` where not converged); differentiable."""
+    return solve_scene(scene, **kwargs).margin
+
+
+class _Rows:
+    """A limit given as arrays ``(A, p)`` (the robot path's shared feet)."""
+
+    model = "directional_adhesion"
+
+    def __init__(self, A, p):
+        self.A, self.p = A, p
+
+    def rows(self):
+        return self.A, self.p
+
+
+def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None):
+    """The batch solve behind :func:`solve_margin`, without input checks (callers validate).
+
+    Builds the robot's scene (:func:`gecko_jax.scene.from_robot`) and solves
+    it. ``basis``: optional ``(N, pinv)`` of the robot's equilibrium matrix
+    (see ``_basis``), computed by the caller; grids over robots pass it from
+    numpy so that no LAPACK call runs under ``vmap``.
+    """
+    cast = lambda x: None if x is None else jnp.asarray(x, dtype)
+    robot = type(robot)(cast(robot.foot_positions), cast(robot.mass), cast(robot.tail_position),
+                        robot.tail_formulation)
+    scene = sc.from_robot(robot, _Rows(cast(A), cast(p)), cast(incline_deg), cast(foot_angles_deg),
+                          lateral_internal=lateral_internal)
+    sol = solve_scene_unchecked(scene, settings, dtype, basis)
+    n = robot.n_feet
+    has_tail = robot.tail_position is not None
+    tail_force = sol.forces[..., n, 2] if has_tail else jnp.zeros_like(sol.margin)
+    return MarginSolution(
+        margin=sol.margin, lower=sol.lower, upper=sol.upper,
+        forces_body=sol.forces_body[..., :n, :], forces_foot=sol.forces[..., :n, :], tail_force=tail_force,
+        gap_bound=sol.gap_bound, eq_residual=sol.eq_residual, decrement=sol.decrement, min_slack=sol.min_slack,
+        iterations=sol.iterations, converged=sol.converged,
     )
 
 
@@ -796,7 +1009,8 @@ def solve_margin(
     """Stability margin with its certified bracket, contact forces and diagnostics.
 
     Args:
-        robot: :class:`gecko_jax.Robot`.
+        robot: :class:`gecko_jax.Robot` (its ``tail_formulation`` says whether
+            the tail's row counts in the margin).
         adhesion: a contact limit (``DirectionalAdhesion`` or any object with
             ``rows() -> (A (k, 3), p (k,))`` in the foot frame), shared by all feet.
         incline_deg: ``(...)`` surface incline, degrees, in [-180, 180]

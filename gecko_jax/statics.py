@@ -20,9 +20,15 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from .scene import GRAVITY, Contact, Scene, foot_rotation, gravity_from_incline
+
 __all__ = [
     "GRAVITY",
     "foot_rotation",
+    "scene_equilibrium",
+    "scene_rows",
+    "scene_forces",
+    "contact_unknowns",
     "gravity_body",
     "force_basis",
     "equilibrium_matrix",
@@ -32,28 +38,10 @@ __all__ = [
     "unpack_forces",
 ]
 
-#: Standard gravity, m/s^2 (model.md).
-GRAVITY = 9.81
-
-
-def foot_rotation(phi_rad):
-    """Rotation from the foot frame to the body frame, columns (L, T, N).
-
-    ``phi_rad``: ``(...)`` angles about Z. Returns ``(..., 3, 3)``.
-    """
-    c, s = jnp.cos(phi_rad), jnp.sin(phi_rad)
-    z, o = jnp.zeros_like(c), jnp.ones_like(c)
-    return jnp.stack(
-        [jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2
-    )
-
-
 def gravity_body(mass, incline_rad):
     """Gravity force on the COM in the body frame, N: m g (0, -sin theta, -cos theta)."""
-    w = mass * GRAVITY
-    return jnp.stack(
-        [jnp.zeros_like(w * incline_rad), -w * jnp.sin(incline_rad), -w * jnp.cos(incline_rad)], -1
-    )
+    w = jnp.asarray(mass * GRAVITY)
+    return w[..., None] * gravity_from_incline(incline_rad)
 
 
 def force_basis(lateral_internal: bool) -> np.ndarray:
@@ -146,3 +134,84 @@ def unpack_forces(C, n_feet: int, has_tail: bool, lateral_internal: bool):
     feet = u if lateral_internal else jnp.concatenate([jnp.zeros_like(u[..., :1]), u], -1)
     tail = C[..., -1] if has_tail else jnp.zeros(C.shape[:-1], C.dtype)
     return feet, tail
+
+
+# ----------------------------------------------------------------------------
+# Scenes (gecko_jax.scene): one unbatched scene; batch with vmap.
+
+
+def contact_unknowns(c: Contact):
+    """Body-frame basis ``(3, q)`` of a contact's unknowns and its rows over them ``(k, q)`` (unnormalized).
+
+    A full contact-frame basis (q = 3) is replaced by body-frame unknowns
+    (the same span): the equilibrium matrix then does not depend on the
+    contact's rotation, which enters its rows alone (``R a`` per row).
+    """
+    R = c.rotation
+    if c.basis_frame == "body":
+        rows_body = jnp.einsum("ij,kj->ki", R, c.A)
+        return c.basis, rows_body @ c.basis
+    if c.q == 3:
+        eye = jnp.eye(3, dtype=R.dtype)
+        # Selection by the identity rather than ``@ basis``: exact, and the
+        # rows equal foot_rows_body's bit for bit.
+        return eye, jnp.einsum("ij,kj->ki", R, c.A) @ eye
+    return R @ c.basis, c.A @ c.basis
+
+
+def scene_equilibrium(scene: Scene):
+    """``W (r, nC)`` and ``b (r,)`` with ``W C = b``: the contacts balance gravity, no moment about the COM.
+
+    ``r = len(scene.wrench_rows)``; the unknowns ``C`` are stacked contact by contact.
+    """
+    cols = []
+    for c in scene.contacts:
+        Bb, _ = contact_unknowns(c)
+        cols.append(jnp.concatenate([Bb, _skew(c.position) @ Bb], 0))
+    W = jnp.concatenate(cols, 1)
+    w = scene.mass * GRAVITY
+    g = w * scene.gravity
+    b = jnp.concatenate([-g, jnp.zeros_like(g)], -1)
+    rows = np.asarray(scene.wrench_rows)
+    if tuple(scene.wrench_rows) == (0, 1, 2, 3, 4, 5):
+        return W, b
+    return W[rows], b[rows]
+
+
+def scene_rows(scene: Scene):
+    """Normalized rows ``(A_hat (m, nC), p_hat (m,))``: ``A_hat C - p_hat`` is each row's distance, N.
+
+    Rows are stacked contact by contact in each contact's row order; the
+    margin flags are ``scene.margin_mask`` in the same order.
+    """
+    blocks, ps = [], []
+    qs = [c.q for c in scene.contacts]
+    nC = sum(qs)
+    off = 0
+    for c, q in zip(scene.contacts, qs):
+        _, a = contact_unknowns(c)
+        norms = jnp.linalg.norm(c.A, axis=-1)
+        a = a / norms[:, None]
+        blocks.append(jnp.concatenate([jnp.zeros((a.shape[0], off), a.dtype), a,
+                                       jnp.zeros((a.shape[0], nC - off - q), a.dtype)], 1))
+        ps.append(c.p / norms)
+        off += q
+    return jnp.concatenate(blocks, 0), jnp.concatenate(ps)
+
+
+def scene_forces(scene: Scene, C):
+    """Contact forces from the stacked unknowns ``C (nC,)``: ``(contact frame (n, 3), body frame (n, 3))``, N."""
+    fb, fc = [], []
+    off = 0
+    for c in scene.contacts:
+        Bb, _ = contact_unknowns(c)
+        u = C[off: off + c.q]
+        off += c.q
+        if c.basis_frame == "contact" and c.q < 3:
+            fc.append(c.basis @ u)
+            fb.append(Bb @ u)
+        else:
+            f = u if (c.basis_frame == "contact") else Bb @ u
+            fb.append(f)
+            fc.append(jnp.einsum("ji,j->i", c.rotation, f))
+    return jnp.stack(fc), jnp.stack(fb)

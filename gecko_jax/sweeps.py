@@ -75,11 +75,12 @@ def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIEL
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled_robots(has_tail, lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS):
+def _compiled_robots(has_tail, lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS,
+                     tail_formulation="row"):
     # One robot (and contact surface) per point, vmapped: one compilation per
     # structure (feet count, tail, actuation mode) for any COM, mass or surface.
     def one(fp, tp, mass, A, p, inc, phi, N, pinv):
-        robot = Robot(fp, mass, tp if has_tail else None)
+        robot = Robot(fp, mass, tp if has_tail else None, tail_formulation)
         sol = solve_batch_unchecked(robot, A, p, inc, phi, lateral_internal, settings, dtype, basis=(N, pinv))
         return tuple(getattr(sol, f) for f in fields)
 
@@ -415,7 +416,7 @@ def _evaluate_robots(robot, adhesion, raxes, inc, ang, lateral_internal, fields,
     total = int(np.prod(r_shape, dtype=int)) * p_size
     inc_f, ang_f = inc.reshape(-1), ang.reshape(p_size, -1)
     has_tail = robot.has_tail
-    fn = _compiled_robots(has_tail, bool(lateral_internal), settings, dtype, n_dev, fields)
+    fn = _compiled_robots(has_tail, bool(lateral_internal), settings, dtype, n_dev, fields, robot.tail_formulation)
     W_of = _equilibrium_matrices(has_tail, bool(lateral_internal))
     base = dict(mass=float(robot.mass), com_dx=0.0, com_dy=0.0)
     if isinstance(adhesion, DirectionalAdhesion):

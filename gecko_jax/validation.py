@@ -13,9 +13,10 @@ import numpy as np
 
 from .contact import DirectionalAdhesion
 from .robot import Robot
-from .statics import equilibrium_matrix
+from .scene import GRAVITY, WRENCH_ROWS, Scene, batch_shape, broadcast_flat
+from .statics import equilibrium_matrix, scene_equilibrium
 
-__all__ = ["is_concrete", "check_robot", "check_limit", "check_problem", "flatten_problem"]
+__all__ = ["is_concrete", "check_robot", "check_limit", "check_problem", "flatten_problem", "check_scene"]
 
 
 def is_concrete(*trees) -> bool:
@@ -26,7 +27,8 @@ def is_concrete(*trees) -> bool:
 def _finite(name, x):
     x = np.asarray(x, dtype=float)
     if not np.all(np.isfinite(x)):
-        raise ValueError(f"{name} must be finite (no NaN or inf); got {x.tolist()}")
+        shown = x.tolist() if x.size <= 24 else "an array with NaN or inf"
+        raise ValueError(f"{name} must be finite (no NaN or inf); got {shown}")
     return x
 
 
@@ -94,6 +96,10 @@ def check_limit(limit) -> None:
             raise ValueError(f"alpha_deg (alpha*) must lie in the open interval (0, 90) degrees; got {float(limit.alpha_deg)}")
         if not limit.f_max > 0:
             raise ValueError(f"f_max must be > 0 N; got {float(limit.f_max)}")
+        if limit.fn_max is not None:
+            fn = _finite("fn_max", limit.fn_max)
+            if fn.shape != () or not fn > 0:
+                raise ValueError(f"fn_max must be a scalar > 0 N or None; got {fn.tolist()}")
     with jax.ensure_compile_time_eval():
         A, p = limit.rows()
         A, p = np.asarray(A, dtype=float), np.asarray(p, dtype=float)
@@ -148,3 +154,98 @@ def flatten_problem(incline_deg, foot_angles_deg):
     n = ang.shape[-1]
     batch = np.broadcast_shapes(inc.shape, ang.shape[:-1])
     return np.broadcast_to(inc, batch).reshape(-1), np.broadcast_to(ang, batch + (n,)).reshape(-1, n), batch
+
+
+# ----------------------------------------------------------------------------
+# Scenes (gecko_jax.scene).
+
+
+def check_scene(scene: Scene) -> None:
+    """Raise ``ValueError`` naming the field for a scene the solver cannot take.
+
+    Checks: shapes, finiteness, rotations (orthonormal, det +1, to 1e-6), a
+    unit gravity direction (to 1e-6), mass > 0, rows (k >= 1, no zero row,
+    one flag per row), bases (3 x q, rank q), at least one margin row, and
+    that the contacts can balance every load (the equilibrium matrix has
+    full row rank over ``wrench_rows``, and dropped rows are identically zero).
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a gecko_jax.scene.Scene; got {type(scene).__name__}")
+    if not scene.contacts:
+        raise ValueError("scene.contacts is empty; a scene needs contacts")
+    batch = batch_shape(scene)
+    if not is_concrete(scene):
+        return
+    if not set(scene.wrench_rows) <= set(WRENCH_ROWS) or len(set(scene.wrench_rows)) != len(scene.wrench_rows):
+        raise ValueError(f"scene.wrench_rows must be distinct indices in 0..5; got {scene.wrench_rows}")
+    g = _finite("scene.gravity", scene.gravity)
+    if g.shape[-1:] != (3,):
+        raise ValueError(f"scene.gravity must have shape (..., 3) (a unit direction, body frame); got {g.shape}")
+    gn = np.linalg.norm(g, axis=-1)
+    if np.any(np.abs(gn - 1.0) > 1e-6):
+        raise ValueError(f"scene.gravity must be a unit vector (|g| = 1 to 1e-6; the load is mass * {GRAVITY} * g); "
+                         f"got |g| = {float(gn.ravel()[np.argmax(np.abs(gn - 1.0).ravel())])}")
+    mass = _finite("scene.mass", scene.mass)
+    if np.any(mass <= 0):
+        raise ValueError(f"scene.mass must be > 0 kg; got {float(mass.min())}")
+    n_margin = 0
+    for j, c in enumerate(scene.contacts):
+        who = f"contacts[{j}] ({c.name or 'unnamed'})"
+        pos = _finite(f"{who}.position", c.position)
+        if pos.shape[-1:] != (3,):
+            raise ValueError(f"{who}.position must have shape (..., 3) in m; got {pos.shape}")
+        R = _finite(f"{who}.rotation", c.rotation)
+        if R.shape[-2:] != (3, 3):
+            raise ValueError(f"{who}.rotation must have shape (..., 3, 3); got {R.shape}")
+        err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max()
+        if err > 1e-6 or np.any(np.linalg.det(R) < 0):
+            raise ValueError(f"{who}.rotation must be a rotation (R^T R = I to 1e-6, det +1; columns L, T, N); got "
+                             f"max |R^T R - I| = {err:.3g}, det = {float(np.linalg.det(R).ravel()[0]):.3g}")
+        A = _finite(f"{who}.A", c.A)
+        p = _finite(f"{who}.p", c.p)
+        if A.ndim < 2 or A.shape[-1] != 3 or A.shape[-2] == 0:
+            raise ValueError(f"{who} has no rows: A must have shape (..., k >= 1, 3); got {A.shape}")
+        if p.shape[-1:] != A.shape[-2:-1]:
+            raise ValueError(f"{who}.p must have shape (..., k) = (..., {A.shape[-2]}); got {p.shape}")
+        zero = np.nonzero(np.any(np.linalg.norm(A, axis=-1).reshape(-1, A.shape[-2]) < 1e-12, axis=0))[0]
+        if zero.size:
+            raise ValueError(f"{who}.A must have no zero row (each row's norm sets its distance in N); rows "
+                             f"{zero.tolist()} are zero")
+        if len(c.margin_rows) != A.shape[-2]:
+            raise ValueError(f"{who}.margin_rows must have one flag per row ({A.shape[-2]}); got {len(c.margin_rows)}")
+        n_margin += sum(c.margin_rows)
+        b = _finite(f"{who}.basis", c.basis)
+        if b.ndim < 2 or b.shape[-2] != 3 or not 1 <= b.shape[-1] <= 3:
+            raise ValueError(f"{who}.basis (force_basis) must have shape (..., 3, q) with 1 <= q <= 3; got {b.shape}")
+        sv = np.linalg.svd(b.reshape((-1,) + b.shape[-2:]), compute_uv=False)
+        if np.any(sv[:, -1] < 1e-9 * np.maximum(sv[:, 0], 1e-300)):
+            raise ValueError(f"{who}.basis (force_basis) must have rank q = {b.shape[-1]} (independent columns)")
+    if n_margin == 0:
+        raise ValueError("the scene has no margin row (every contact's margin_rows is False): the margin is undefined")
+    _check_rank(scene, batch)
+
+
+def _check_rank(scene: Scene, batch) -> None:
+    with jax.ensure_compile_time_eval():
+        flat = broadcast_flat(scene, batch, jnp.float64 if jax.config.jax_enable_x64 else None)
+        flat_full = flat.replace(wrench_rows=WRENCH_ROWS)
+        W = np.asarray(jax.vmap(lambda s: scene_equilibrium(s)[0])(flat_full))
+        b = np.asarray(jax.vmap(lambda s: scene_equilibrium(s)[1])(flat_full))
+    kept = list(scene.wrench_rows)
+    dropped = [r for r in WRENCH_ROWS if r not in kept]
+    names = ("force x", "force y", "force z", "moment x", "moment y", "moment z")
+    scale = max(1.0, float(np.abs(W).max()))
+    for r in dropped:
+        if np.abs(W[:, r]).max() > 1e-9 * scale or np.abs(b[:, r]).max() > 1e-9 * (1.0 + np.abs(b).max()):
+            raise ValueError(f"scene.wrench_rows drops the {names[r]} row, but a contact or gravity loads it; "
+                             f"keep it (only a row that reads 0 = 0 may be dropped)")
+    Wk = W[:, kept]
+    sv = np.linalg.svd(Wk, compute_uv=False)
+    tol = sv[:, :1] * max(Wk.shape[1:]) * 1e-10
+    rank = np.sum(sv > tol, axis=1)
+    if np.any(rank < len(kept)):
+        i = int(np.argmin(rank))
+        raise ValueError(
+            f"the scene's contacts cannot balance every load: the equilibrium matrix has rank {int(rank[i])} < "
+            f"{len(kept)} (scene {i} of the batch); add contacts, spread them, or give them more force "
+            f"components (force_basis)")

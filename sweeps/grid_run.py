@@ -157,7 +157,8 @@ def lp_at(cfg: Config, values: dict) -> float:
         robot = robot.replace(tail_position=None)
     moved = shift_com(robot, values.get("com_dx", 0.0), values.get("com_dy", 0.0))
     robot = gj.Robot(np.asarray(moved.foot_positions, float), float(values.get("mass", robot.mass)),
-                     None if robot.tail_position is None else np.asarray(moved.tail_position, float))
+                     None if robot.tail_position is None else np.asarray(moved.tail_position, float),
+                     robot.tail_formulation)
     adh = adh.replace(**{k: float(values[k]) for k in ("mu", "alpha_deg", "f_max") if k in values})
     am = cfg.angle_map()
     ang = am.angles({k: v for k, v in values.items() if k in am.names})

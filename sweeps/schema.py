@@ -52,10 +52,15 @@ class RobotConfig:
     # keys can be overridden; configs/robot/*.yaml name their DOFs.
     angle_dofs: Optional[Dict[str, AngleDofConfig]] = None
     angle_offsets_deg: Optional[List[float]] = None  # per foot, deg; null: 0
+    # row: the tail's F_N >= 0 counts in the margin (the paper's numbers); support: a hard row.
+    tail_formulation: str = "row"
 
     def __post_init__(self):
         from gecko_jax.validation import check_robot
 
+        if self.tail_formulation not in ("row", "support"):
+            raise ConfigError(f"robot.tail_formulation must be 'row' (a margin row) or 'support' (a hard row); "
+                              f"got {self.tail_formulation!r}")
         rows = []
         for i, row in enumerate(self.foot_positions):
             try:
@@ -77,7 +82,8 @@ class RobotConfig:
         import gecko_jax as gj
 
         return gj.Robot(np.asarray(self.foot_positions, float), float(self.mass),
-                        None if self.tail_position is None else np.asarray(self.tail_position, float))
+                        None if self.tail_position is None else np.asarray(self.tail_position, float),
+                        self.tail_formulation)
 
     def angle_map(self):
         """The robot's :class:`gecko_jax.AngleMap`; raises ConfigError naming the key."""
@@ -396,7 +402,53 @@ GRID_KINDS = ("grid", "orientation_map", "incline_curves", "active_tail", "head_
               "passive_ankle")
 #: Kinds that turn ``experiment.rear_dof`` (aligned 0 / reversed 180).
 REAR_KINDS = ("incline_curves", "active_tail", "head_down", "passive_ankle")
-KINDS = GRID_KINDS + ("design", "limit_surface", "climbing_step")
+KINDS = GRID_KINDS + ("design", "limit_surface", "climbing_step", "tail_study", "preload")
+
+
+@dataclass
+class TailStudyConfig:
+    """The tail's two formulations and the front limbs' adhesion demand (kind 'tail_study')."""
+
+    inclines_deg: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 1.0))
+    front_feet: Optional[List[int]] = None  # 0-based; null: the feet ahead of the COM (y > 0)
+
+    def check(self, key: str):
+        self.inclines_deg.check(f"{key}.inclines_deg")
+        if not (0 <= self.inclines_deg.start and self.inclines_deg.stop <= 180):
+            raise ConfigError(f"{key}.inclines_deg must lie in [0, 180] deg; got {self.inclines_deg.start} .. "
+                              f"{self.inclines_deg.stop}")
+
+
+@dataclass
+class PreloadConfig:
+    """Preload-dependent adhesion (gecko_jax.contact.PreloadAdhesion) through the step (kind 'preload')."""
+
+    alpha_full_deg: float = 25.0  # saturated alpha* (Sec. II: 700 um, full preload)
+    alpha_light_deg: float = 15.0  # alpha* at preload_light (Sec. VI: StickyBot's light preload)
+    preload_light: float = 0.3  # N; the fig11 step's preload
+    preloads: GridConfig = field(default_factory=lambda: GridConfig(0.05, 2.0, 0.05))  # N
+    dynamic: bool = True  # also at the configured speed, with the body's inertia
+    bisection_steps: int = 24  # on the sign of d min_margin / d preload
+    reference_checks: int = 6  # preloads whose binding sample HiGHS re-solves
+
+    def check(self, key: str):
+        try:
+            self.model(1.0, 3.0)
+        except ValueError as e:
+            raise ConfigError(f"{key}.{str(e).split('PreloadAdhesion.', 1)[-1]}") from None
+        if not self.preloads.start > 0:
+            raise ConfigError(f"{key}.preloads.start must be > 0 N; got {self.preloads.start}")
+        if not self.preloads.step > 0 or not self.preloads.stop >= self.preloads.start:
+            raise ConfigError(f"{key}.preloads must be a non-empty grid with step > 0 N")
+        for k in ("bisection_steps", "reference_checks"):
+            if getattr(self, k) < 0:
+                raise ConfigError(f"{key}.{k} must be >= 0; got {getattr(self, k)}")
+
+    def model(self, mu, f_max):
+        from gecko_jax.contact import PreloadAdhesion
+
+        return PreloadAdhesion(float(mu), float(f_max), float(self.alpha_full_deg), float(self.alpha_light_deg),
+                               float(self.preload_light))
 
 
 @dataclass
@@ -422,6 +474,8 @@ class ExperimentConfig:
     design: DesignConfig = field(default_factory=DesignConfig)
     limit_surface: LimitSurfaceConfig = field(default_factory=LimitSurfaceConfig)
     gait: GaitConfig = field(default_factory=GaitConfig)
+    tail_study: TailStudyConfig = field(default_factory=TailStudyConfig)
+    preload: PreloadConfig = field(default_factory=PreloadConfig)
 
     def __post_init__(self):
         self.axes = {str(k): _axis(f"experiment.axes.{k}", v) for k, v in self.axes.items()}
@@ -438,6 +492,8 @@ class ExperimentConfig:
         self.design.check("experiment.design")
         self.limit_surface.check("experiment.limit_surface")
         self.gait.check("experiment.gait")
+        self.tail_study.check("experiment.tail_study")
+        self.preload.check("experiment.preload")
 
     def axis_arrays(self) -> dict:
         return {k: a.array(f"experiment.axes.{k}") for k, a in self.axes.items()}
@@ -497,8 +553,10 @@ class Config:
         kind = self.experiment.kind
         if kind in GRID_KINDS:
             self._check_grid()
-        if kind == "climbing_step":
+        if kind in ("climbing_step", "preload"):
             self._check_gait()
+        if kind == "tail_study" and self.robot.tail_position is None:
+            raise ConfigError(f"experiment=tail_study needs a robot with a tail; robot {self.robot.name!r} has none")
         if kind == "design":
             # DesignSpace checks every range (and that the envelope admits a
             # layout for this robot's feet); its messages start with the field name.

@@ -9,7 +9,7 @@ import pytest
 
 import gecko_jax as gj
 from gecko_jax import solver as S
-from gecko_jax import statics
+from gecko_jax import scene, statics
 from problems import TABLE_I_25, random_case
 
 INCLINE = 60.0
@@ -86,38 +86,41 @@ def test_grad_matches_jaxopt_adjoint():
         warnings.simplefilter("ignore")
         import jaxopt
     settings = gj.BarrierSettings()
-    static = S._Static(4, True, True, settings)
     t = settings.t_final
 
-    def split(th):
-        shared = {k: th[k] for k in ("foot_positions", "tail_position", "mass", "A", "p")}
-        return shared, dict(incline=th["incline"][None], phi=th["phi"][None])
+    def scene_of(th):
+        robot = gj.Robot(th["foot_positions"], th["mass"], th["tail_position"])
+        return scene.from_robot(robot, S._Rows(th["A"], th["p"]), jnp.rad2deg(th["incline"]),
+                                jnp.rad2deg(th["phi"]), lateral_internal=True)
 
-    def basis(th):
-        return S._basis(statics.equilibrium_matrix(th["foot_positions"], th["tail_position"], True))
-
-    def residual(x, theta):
-        return S.kkt_residual(x, theta, t, static)
-
-    @jaxopt.implicit_diff.custom_root(residual, solve=jaxopt.linear_solve.solve_lu)
-    def barrier_point(_init, theta):
-        shared, batched = split(theta)
-        out, _ = S._chunk_forward(shared, batched, basis(theta), static)
-        d, C = out[0][0], out[1][0]
-        A_hat, p_hat = S._theta_rows(theta, static)
-        nu = S._multiplier(A_hat, 1.0 / (A_hat @ C - p_hat - d), basis(theta)[1])
-        return jnp.concatenate([C, d[None], nu])
+    def basis(sc):
+        return S._basis(statics.scene_equilibrium(sc)[0])
 
     rb = gj.stickybot()
     A, p = TABLE_I_25.rows()
     theta = dict(foot_positions=jnp.asarray(rb.foot_positions), tail_position=jnp.asarray(rb.tail_position),
                  mass=jnp.asarray(0.45), A=A, p=p, incline=jnp.deg2rad(INCLINE), phi=jnp.deg2rad(jnp.asarray(ANGLES)))
+    static = S._static_of(scene_of(theta), settings)
+    one = lambda sc: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], sc)
+
+    def residual(x, theta):
+        return S.kkt_residual(x, scene_of(theta), t, static)
+
+    @jaxopt.implicit_diff.custom_root(residual, solve=jaxopt.linear_solve.solve_lu)
+    def barrier_point(_init, theta):
+        sc = scene_of(theta)
+        out, _ = S._chunk_forward(one(sc), basis(sc), static)
+        d, C = out[0][0], out[1][0]
+        A_hat, p_hat = S._theta_rows(sc, static)
+        nu = S._multiplier(A_hat, 1.0 / (A_hat @ C - p_hat - d), basis(sc)[1])
+        return jnp.concatenate([C, d[None], nu])
+
     nC = 13
     g_jaxopt = jax.grad(lambda th: barrier_point(None, th)[nC])(theta)
 
     def ours(th):
-        shared, batched = split(th)
-        return S._solve_chunk(shared, batched, basis(th), static)[0][0]
+        sc = scene_of(th)
+        return S._solve_chunk(one(sc), basis(sc), static)[0][0]
 
     g_ours = jax.grad(ours)(theta)
     for k in theta:
