@@ -1,7 +1,7 @@
 """Passive ankles: feet that turn like casters until their tangential axis T lies along their contact force.
 
 The paper suggests passive ankles as a first step towards feet that
-reorient themselves. In the model (model.md), a foot at angle ``phi`` has
+reorient themselves. In the model (docs/model.md), a foot at angle ``phi`` has
 ``T = (-sin phi, cos phi, 0)`` in the body frame, and ``F_T > 0`` is the
 adhesion-producing direction. A caster foot turns until ``T`` points along
 the in-plane force of the surface on it: ``phi = atan2(-F_x, F_y)``.

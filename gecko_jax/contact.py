@@ -219,7 +219,7 @@ class Unilateral:
     """A frictionless point that can only push: ``F_N >= 0`` (and ``F_N <= fn_max`` if set).
 
     It carries the normal force alone (``force_basis`` is N), as StickyBot's
-    tail does (model.md's tail row).
+    tail does (docs/model.md's tail row).
 
     Attributes:
         fn_max: largest normal force, N, > 0, or None.

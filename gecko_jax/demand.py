@@ -2,7 +2,7 @@
 
 The paper's claim about the tail (Sec. V) is about this, not the margin: "the
 tail is particularly helpful on steep slopes to reduce the necessary
-adhesive force at the front limbs". The LP (docs: model.md, "Adhesion demand")::
+adhesive force at the front limbs". The LP (docs/model.md, "Adhesion demand")::
 
     minimize_{forces}  max_{i in front} (-F_N,i)
     s.t. equilibrium,  every row of every contact  a . f >= p  (hard),

@@ -1,6 +1,6 @@
 """Host CPU devices: one XLA device per core, so batches can be split across cores.
 
-A jitted batch on XLA's CPU backend uses effectively one core (model.md,
+A jitted batch on XLA's CPU backend uses effectively one core (docs/model.md,
 solver notes); split over host devices (``jax.shard_map``, as
 :func:`gecko_jax.sweeps.evaluate` does) it uses all of them. XLA reads the
 device count once, when JAX first starts a backend, so this must run before

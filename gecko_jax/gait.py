@@ -25,7 +25,7 @@ Per sample, with the body's acceleration ``a`` (body frame), equilibrium is
 d'Alembert's: the contacts supply ``m a - F_gravity`` and no moment about
 the COM (the body translates; rotational inertia neglected). Two strategies:
 
-* :func:`max_margin`: the margin LP of model.md under the sample's conditions;
+* :func:`max_margin`: the margin LP of docs/model.md under the sample's conditions;
 * :func:`least_effort`: minimize the actuator effort, the sum over attached
   feet of the squared in-plane force ``F_L^2 + F_T^2`` (N^2), subject to the
   same conditions and ``margin >= floor``.
@@ -38,7 +38,7 @@ is ``m / t_final`` (N for the margin, N^2 for the effort). Float64 only.
 pattern, A-B-C-D as in Fig. 11) from preload, stride frequency, stride length
 and duty factor.
 
-NOTE: model.md's body frame is right-handed with Y up-slope and Z out of the
+NOTE: docs/model.md's body frame is right-handed with Y up-slope and Z out of the
 surface, so X = Y x Z points to the robot's right: Table I's foot 2
 (x = -0.08 m) is the front-left foot of Fig. 11 and foot 4 its diagonal
 partner. The paper does not state StickyBot's gait; a trot of diagonal pairs

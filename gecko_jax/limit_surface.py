@@ -1,6 +1,6 @@
 """Limit-surface toolkit: polyhedral patch surfaces, Minkowski sums of toes, Eq. 1 fitting.
 
-Forces are (F_L, F_T, F_N) in N in a contact's own frame (model.md); a
+Forces are (F_L, F_T, F_N) in N in a contact's own frame (docs/model.md); a
 polyhedral surface is :class:`gecko_jax.PolyhedralLimit`, rows ``A f >= p``.
 
 Eq. 1 is unbounded in compression (F_N -> +inf). :func:`minkowski_sum` handles
@@ -68,7 +68,7 @@ def from_points(points) -> PolyhedralLimit:
 def _rz(angle_deg):
     a = np.deg2rad(angle_deg)
     c, s = np.cos(a), np.sin(a)
-    # Columns: the rotated frame's L, T, N in the outer frame (model.md's foot convention).
+    # Columns: the rotated frame's L, T, N in the outer frame (docs/model.md's foot convention).
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 

@@ -1,6 +1,6 @@
 """Robot geometry: contact positions in the body frame and the robot's mass.
 
-Body frame (see ``shared/model.md``): origin at the centre of mass, X lateral,
+Body frame (see ``docs/model.md``): origin at the centre of mass, X lateral,
 Y fore-aft (up-slope, towards the head), Z the surface normal pointing away
 from the surface. Contacts lie on the surface at z = -h. Units: m, kg.
 """
@@ -107,7 +107,7 @@ def stickybot_angles(front_deg, rear_deg):
     """Foot-angle vector (phi_1..phi_4) in degrees for StickyBot's symmetric pairs.
 
     A front angle f gives phi_2 = f, phi_1 = -f; a rear angle r gives
-    phi_3 = r, phi_4 = -r (model.md). Broadcasts: output shape ``(..., 4)``.
+    phi_3 = r, phi_4 = -r (docs/model.md). Broadcasts: output shape ``(..., 4)``.
     Works on numpy and JAX arrays.
     """
     import jax.numpy as jnp
@@ -219,7 +219,7 @@ class AngleMap:
 
     @classmethod
     def stickybot(cls) -> "AngleMap":
-        """StickyBot's mirrored pairs (model.md): ``phi = (-front, front, rear, -rear)``."""
+        """StickyBot's mirrored pairs (docs/model.md): ``phi = (-front, front, rear, -rear)``."""
         return cls.from_dofs(4, {"front": [(1, 1), (0, -1)], "rear": [(2, 1), (3, -1)]})
 
     def check_robot(self, robot: Robot) -> None:

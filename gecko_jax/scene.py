@@ -127,7 +127,7 @@ class Scene:
         wrench_rows: static, the equilibrium rows kept (of force x, y, z,
             moment x, y, z). A row that no contact can load and that gravity
             does not load (0 = 0) must be dropped: fore-aft-only StickyBot drops
-            force x (docs: model.md, "Equilibrium").
+            force x (docs/model.md, "Equilibrium").
     """
 
     contacts: tuple
@@ -254,7 +254,7 @@ def contact(limit, position, rotation=None, *, margin_rows=True, name: str = "",
 
 def from_robot(robot, limit, incline_deg, foot_angles_deg, *, lateral_internal: bool = True,
                tail=None) -> Scene:
-    """The scene of a robot on one plane: today's model (docs: model.md).
+    """The scene of a robot on one plane: today's model (docs/model.md).
 
     ``robot``: :class:`gecko_jax.Robot`; ``limit``: the feet's contact model
     (every foot the same); ``incline_deg`` ``(...)`` and ``foot_angles_deg``
@@ -360,7 +360,7 @@ def rotate_scene(scene: Scene, R) -> Scene:
 
 
 # ----------------------------------------------------------------------------
-# Scene files (docs: model.md, "Scene files").
+# Scene files (docs/model.md, "Scene files").
 
 
 def _row_flags(flags):

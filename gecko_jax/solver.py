@@ -1,6 +1,6 @@
 """The stability margin in JAX: a primal-dual interior-point solve of the margin LP.
 
-The LP (model.md)::
+The LP (docs/model.md)::
 
     d* = max_{C, d} d   s.t.  W C = b,   (a_i . C - p_i) / ||a_i|| >= d  for every row i
 
@@ -36,7 +36,7 @@ NOTE: the iteration is written batch-minor (every array ``(..., batch)``,
 small dimensions unrolled in Python) rather than as a ``vmap`` of the
 single-problem solve: on XLA's CPU backend that layout fuses the per-point
 arithmetic into element-wise passes over the batch and measured about twice
-the throughput (model.md, solver notes). The single problem is the batch of
+the throughput (docs/model.md, solver notes). The single problem is the batch of
 one; ``vmap`` of the public functions still works (e.g. over robots).
 """
 

@@ -2,7 +2,7 @@
 
 Every contact force is expressed in the body frame, so the equilibrium matrix
 depends on the contact positions alone; foot angles enter only the constraint
-rows (model.md, solver notes).
+rows (docs/model.md, solver notes).
 
 Unknowns ``C`` are stacked per foot, then the tail. With lateral internal
 forces each foot carries (f_x, f_y, f_z); with fore-aft-only actuation the
@@ -12,7 +12,7 @@ carries (f_y, f_z).
 NOTE: in fore-aft-only mode the X force balance is identically 0 = 0
 (gravity has no X component and no contact carries f_x), so its row is
 dropped from ``W``. The paper does not spell this out; keeping the row would
-make ``W`` rank deficient (model.md, solver notes).
+make ``W`` rank deficient (docs/model.md, solver notes).
 """
 
 from __future__ import annotations

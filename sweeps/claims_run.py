@@ -132,7 +132,7 @@ def run_tail_study(cfg: Config, out_dirs):
         _write_csv(os.path.join(d, f"{e.name}.csv"), TAIL_STUDY_COLUMNS, cols)
         plotting.plot_tail_study(cols, os.path.join(d, f"{e.name}.png"),
                                  title=f"{e.name} ({cfg.robot.name}, alpha* = {cfg.adhesion.alpha_deg:g} deg, "
-                                       f"feet at 0 deg): tail as margin row, as support, and none")
+                                       f"feet at 0 deg)")
     return summary
 
 
@@ -233,9 +233,9 @@ def run_preload(cfg: Config, out_dirs):
     for d in out_dirs:
         _write_csv(os.path.join(d, f"{e.name}.csv"), [c for c in PRELOAD_COLUMNS if c in cols], cols)
         plotting.plot_preload(cols, os.path.join(d, f"{e.name}.png"), best=qs["preload_N"],
-                              title=f"{e.name} ({cfg.robot.name}): the step's smallest margin vs preload, "
-                                    f"alpha*(P) from {model.alpha_light_deg:g} deg at {model.preload_light:g} N "
-                                    f"to {model.alpha_full_deg:g} deg")
+                              title=f"{e.name} ({cfg.robot.name}, {g.stride_hz:g} Hz stride): alpha*(P) "
+                                    f"{model.alpha_light_deg:g} deg at {model.preload_light:g} N, "
+                                    f"saturating at {model.alpha_full_deg:g} deg")
     return summary
 
 

@@ -36,7 +36,7 @@ def _rot(phi_deg):
 
 
 def _equilibrium_residual(robot, step, i, forces_body, tail_force):
-    # Newton with the body's acceleration, written here from model.md: sum f = m a - F_g, sum r x f = 0.
+    # Newton with the body's acceleration, written here from docs/model.md: sum f = m a - F_g, sum r x f = 0.
     th = np.deg2rad(step.incline_deg[i])
     m = float(robot.mass)
     f_sum = forces_body.sum(0) + np.array([0.0, 0.0, tail_force])
