@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 
 __all__ = ["plot_orientation_map", "plot_fig10", "plot_comparison", "plot_fig11", "plot_tradeoff", "plot_grid",
            "plot_active_tail", "plot_head_down", "plot_support_region", "plot_passive_ankle", "plot_tail_study",
-           "plot_preload"]
+           "plot_preload", "plot_terrain_curves", "plot_terrain_pole", "plot_terrain_rough", "plot_terrain_overview"]
 
 
 def plot_orientation_map(result, path, *, title, paper_value=None, band=2e-3,
@@ -437,4 +437,84 @@ def plot_preload(cols, path, *, title, best=None):
     bx.set_xlabel("preload at touchdown (N)")
     bx.grid(alpha=0.3)
     fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+_TERRAIN_STYLE = {"directional_adhesion": ("C0", "-"), "microspine": ("C3", "--"), "coulomb": ("C2", "-."),
+                  "unilateral": ("C4", ":")}
+
+
+def _terrain_axes(ax, curves, key="series"):
+    x = np.asarray(curves["x"], float)
+    for label, v in curves[key].items():
+        c, ls = _TERRAIN_STYLE.get(label, ("k", "-"))
+        ax.plot(x, np.array(v, float), color=c, ls=ls, marker=".", ms=3, label=f"{label} feet")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel(curves["xlabel"], fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+
+
+def plot_terrain_curves(curves, path, *, title):
+    """Margin (N) against one terrain parameter, one line per feet model."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    _terrain_axes(ax, curves)
+    ax.set_ylabel("stability margin (N)")
+    ax.set_title(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_terrain_pole(curves, path, *, title):
+    """Pole: margin against the radius (left) and against the feet's angular spread (right)."""
+    fig, axs = plt.subplots(1, 2, figsize=(9.6, 4.0), constrained_layout=True)
+    for ax, key in zip(axs, ("radius", "spread")):
+        _terrain_axes(ax, curves[key])
+    axs[0].set_ylabel("stability margin (N)")
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_terrain_rough(curves, path, *, title):
+    """Rough wall: median and 5th percentile of the margin, and the fraction that holds, against the cone angle."""
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(6.4, 6.0), sharex=True, constrained_layout=True)
+    x = np.asarray(curves["x"], float)
+    for label in curves["series"]:
+        c, ls = _TERRAIN_STYLE.get(label, ("k", "-"))
+        ax.plot(x, np.array(curves["series"][label], float), color=c, ls=ls, marker="o", ms=3, label=f"{label}: median")
+        ax.plot(x, np.array(curves["p5"][label], float), color=c, ls=ls, lw=0.8, marker="v", ms=3,
+                label=f"{label}: 5th percentile")
+        bx.plot(x, 100 * np.array(curves["fraction"][label], float), color=c, ls=ls, marker="o", ms=3, label=label)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_ylabel("stability margin (N)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    ax.set_title(title, fontsize=9)
+    bx.set_ylabel("scenes that hold (%)")
+    bx.set_xlabel(curves["xlabel"], fontsize=8)
+    bx.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_terrain_overview(all_curves, path):
+    """One panel per terrain experiment found in terrain.json's curves."""
+    panels = []
+    for name, c in all_curves.items():
+        if "radius" in c:
+            panels += [(f"{name}: radius", c["radius"]), (f"{name}: spread", c["spread"])]
+        else:
+            panels.append((name, c))
+    n = max(1, len(panels))
+    cols = min(3, n)
+    rows = -(-n // cols)
+    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), constrained_layout=True, squeeze=False)
+    for ax, (name, c) in zip(axs.ravel(), panels):
+        _terrain_axes(ax, c)
+        ax.set_title(name + (" (median)" if "p5" in c else ""), fontsize=9)
+        ax.set_ylabel("margin (N)", fontsize=8)
+    for ax in axs.ravel()[len(panels):]:
+        ax.axis("off")
+    fig.savefig(path, dpi=130)
     plt.close(fig)

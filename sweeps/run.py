@@ -49,6 +49,10 @@ def run_experiment(cfg: Config, run_dir: str, store_dir=None):
         from .gait_run import run_climbing_step
 
         summary = run_climbing_step(cfg, out_dirs)
+    elif kind in ("corner", "pole", "wall_to_ceiling", "rough"):
+        from .terrain_run import RUNNERS as TERRAIN
+
+        summary = TERRAIN[kind](cfg, out_dirs)
     elif kind in ("tail_study", "preload"):
         from .claims_run import RUNNERS as CLAIMS
 

@@ -402,7 +402,101 @@ GRID_KINDS = ("grid", "orientation_map", "incline_curves", "active_tail", "head_
               "passive_ankle")
 #: Kinds that turn ``experiment.rear_dof`` (aligned 0 / reversed 180).
 REAR_KINDS = ("incline_curves", "active_tail", "head_down", "passive_ankle")
-KINDS = GRID_KINDS + ("design", "limit_surface", "climbing_step", "tail_study", "preload")
+TERRAIN_KINDS = ("corner", "pole", "wall_to_ceiling", "rough")
+KINDS = GRID_KINDS + ("design", "limit_surface", "climbing_step", "tail_study", "preload") + TERRAIN_KINDS
+CONTACT_MODELS = ("directional_adhesion", "coulomb", "microspine", "unilateral")
+
+
+@dataclass
+class ContactModelConfig:
+    """A contact model (gecko_jax.contact); fields a model does not use are ignored."""
+
+    model: str = "directional_adhesion"  # one of CONTACT_MODELS
+    mu: float = 1.0  # directional_adhesion, coulomb
+    alpha_deg: float = 25.0  # directional_adhesion
+    f_max: float = 3.0  # N: directional_adhesion (tangential), microspine (along T)
+    fn_max: Optional[float] = 3.0  # N, the leg's largest push (null: none)
+    facets: int = 4  # coulomb pyramid faces
+    beta_deg: float = 15.0  # microspine pull-off angle
+    gamma_deg: float = 20.0  # microspine lateral half-angle
+
+    def limit(self, key: str):
+        import gecko_jax as gj
+        from gecko_jax.validation import check_limit
+
+        try:
+            if self.model == "directional_adhesion":
+                lim = gj.DirectionalAdhesion(float(self.mu), float(self.alpha_deg), float(self.f_max),
+                                             None if self.fn_max is None else float(self.fn_max))
+                check_limit(lim)
+                return lim
+            if self.model == "coulomb":
+                return gj.Coulomb(float(self.mu), int(self.facets), None if self.fn_max is None else float(self.fn_max))
+            if self.model == "microspine":
+                return gj.Microspine(float(self.beta_deg), float(self.gamma_deg), float(self.f_max),
+                                     None if self.fn_max is None else float(self.fn_max))
+            if self.model == "unilateral":
+                return gj.Unilateral(None if self.fn_max is None else float(self.fn_max))
+        except ValueError as e:
+            raise ConfigError(f"{key}.{str(e).split('.', 1)[-1] if str(e).split('.', 1)[0].isidentifier() else e}") from None
+        raise ConfigError(f"{key}.model must be one of {CONTACT_MODELS}; got {self.model!r}")
+
+
+def _microspine():
+    return ContactModelConfig(model="microspine")
+
+
+@dataclass
+class TerrainConfig:
+    """Terrain experiments (kinds corner, pole, wall_to_ceiling, rough): surfaces and contact models."""
+
+    feet: ContactModelConfig = field(default_factory=ContactModelConfig)
+    compare: Optional[ContactModelConfig] = field(default_factory=_microspine)  # a second feet model, or null
+    tail: ContactModelConfig = field(default_factory=lambda: ContactModelConfig(model="unilateral", fn_max=None))
+    contacts: Dict[str, ContactModelConfig] = field(default_factory=dict)  # per foot ("foot1", ...): overrides feet
+    corner_deg: GridConfig = field(default_factory=lambda: GridConfig(60.0, 180.0, 5.0))
+    radius_m: GridConfig = field(default_factory=lambda: GridConfig(0.02, 0.30, 0.01))
+    pole_spread_deg: float = 120.0  # the radius sweep's spread
+    spread_deg: GridConfig = field(default_factory=lambda: GridConfig(30.0, 330.0, 10.0))
+    pole_radius_m: float = 0.05  # the spread sweep's radius
+    pitch_deg: GridConfig = field(default_factory=lambda: GridConfig(0.0, 90.0, 2.5))
+    cone_deg: List[float] = field(default_factory=lambda: [0.0, 10.0, 20.0, 30.0, 40.0])
+    samples: int = 1000  # rough: scenes per cone angle and model
+    cases_written: int = 20  # rough: scenes per model written to terrain.json
+    highs_checks: int = 24  # points re-solved by HiGHS per curve (rough: per cone angle and model)
+
+    def check(self, key: str):
+        self.feet.limit(f"{key}.feet")
+        if self.compare is not None:
+            self.compare.limit(f"{key}.compare")
+        self.tail.limit(f"{key}.tail")
+        for name, c in self.contacts.items():
+            c.limit(f"{key}.contacts.{name}")
+        for k in ("corner_deg", "radius_m", "spread_deg", "pitch_deg"):
+            getattr(self, k).check(f"{key}.{k}")
+        if not (0 < self.corner_deg.start and self.corner_deg.stop <= 180):
+            raise ConfigError(f"{key}.corner_deg must lie in (0, 180] deg; got {self.corner_deg.start} .. "
+                              f"{self.corner_deg.stop}")
+        if not self.radius_m.start > 0 or not self.pole_radius_m > 0:
+            raise ConfigError(f"{key}.radius_m and pole_radius_m must be > 0 m")
+        if not (0 < self.spread_deg.start and self.spread_deg.stop < 360) or not 0 < self.pole_spread_deg < 360:
+            raise ConfigError(f"{key}.spread_deg and pole_spread_deg must lie in (0, 360) deg")
+        if not (0 <= self.pitch_deg.start and self.pitch_deg.stop <= 90):
+            raise ConfigError(f"{key}.pitch_deg must lie in [0, 90] deg")
+        bad = [c for c in self.cone_deg if not 0 <= c < 90]
+        if bad or not self.cone_deg:
+            raise ConfigError(f"{key}.cone_deg must be a non-empty list in [0, 90) deg; got {self.cone_deg}")
+        for k, least in (("samples", 1), ("cases_written", 0), ("highs_checks", 0)):
+            if getattr(self, k) < least:
+                raise ConfigError(f"{key}.{k} must be >= {least}; got {getattr(self, k)}")
+
+    def feet_limits(self, n_feet: int, base: "ContactModelConfig", key: str):
+        names = [f"foot{i + 1}" for i in range(n_feet)]
+        unknown = sorted(set(self.contacts) - set(names))
+        if unknown:
+            raise ConfigError(f"{key}.contacts.{unknown[0]} is not a foot of this robot; its feet: {', '.join(names)}")
+        return [self.contacts[nm].limit(f"{key}.contacts.{nm}") if nm in self.contacts else base.limit(f"{key}.feet")
+                for nm in names]
 
 
 @dataclass
@@ -475,6 +569,7 @@ class ExperimentConfig:
     limit_surface: LimitSurfaceConfig = field(default_factory=LimitSurfaceConfig)
     gait: GaitConfig = field(default_factory=GaitConfig)
     tail_study: TailStudyConfig = field(default_factory=TailStudyConfig)
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
     preload: PreloadConfig = field(default_factory=PreloadConfig)
 
     def __post_init__(self):
@@ -493,6 +588,7 @@ class ExperimentConfig:
         self.limit_surface.check("experiment.limit_surface")
         self.gait.check("experiment.gait")
         self.tail_study.check("experiment.tail_study")
+        self.terrain.check("experiment.terrain")
         self.preload.check("experiment.preload")
 
     def axis_arrays(self) -> dict:

@@ -1,0 +1,17 @@
+# @package _global_
+# Terrain (issue: any terrain): StickyBot's feet on their own surfaces (gecko_jax.terrain), lateral
+# internal forces, adhesive feet (Table I, mu 1, alpha* 25 deg, F_max 3 N, a 3 N normal cap)
+# against microspine toes (Asbeck et al. 2006; beta 15 deg, gamma 20 deg, 3 N). A foot's model can
+# be changed alone: +experiment.terrain.contacts.foot3={model: microspine}.
+experiment:
+  name: pole
+  kind: pole
+  lateral_internal: true
+  terrain:
+    feet: {model: directional_adhesion, mu: 1.0, alpha_deg: 25.0, f_max: 3.0, fn_max: 3.0}
+    compare: {model: microspine, beta_deg: 15.0, gamma_deg: 20.0, f_max: 3.0, fn_max: 3.0}
+    tail: {model: unilateral, fn_max: null}
+    radius_m: {start: 0.02, stop: 0.30, step: 0.01}
+    pole_spread_deg: 120.0
+    spread_deg: {start: 30.0, stop: 330.0, step: 10.0}
+    pole_radius_m: 0.05
