@@ -63,7 +63,8 @@ __all__ = [
     "SWING", "STANCE", "PRELOAD", "RELEASE",
     "Step", "StepSolution", "GaitSettings", "Keyframe",
     "schedule", "trot_keyframes", "trot_step", "com_motion", "concatenate",
-    "max_margin", "least_effort", "tradeoff", "effort", "check_step", "preload_stride_margin",
+    "max_margin", "least_effort", "tradeoff", "effort", "check_step", "preload_stride_margin", "preload_step_margin",
+    "touchdown_preloads",
 ]
 
 SWING, STANCE, PRELOAD, RELEASE = 0, 1, 2, 3
@@ -245,19 +246,23 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     dt = A.dtype
     mode, pre, rel = sample["mode"], sample["preload"], sample["release"]
     phi = jnp.deg2rad(sample["foot_angles_deg"])
-    norms = jnp.linalg.norm(A, axis=-1)
+    # One surface for every foot (A (k, 3)) or one per foot (A (n, k, 3)): rows per foot either way.
+    A_n = A[None] if A.ndim == 2 else A
+    p_n = jnp.broadcast_to(p, (n,) + p.shape[-1:])
+    norms_n = jnp.broadcast_to(jnp.linalg.norm(A_n, axis=-1), (n, A_n.shape[-2]))
     # Row a of foot n in the body frame is R(phi_n) a (element-wise: see barrier_qp on dots).
     R = statics.foot_rotation(phi)
-    a_q = jnp.sum(R[:, None, :, :] * A[None, :, None, :], axis=-1)  # (n, k, 3)
+    a_q = jnp.sum(R[:, None, :, :] * A_n[:, :, None, :], axis=-1)  # (n, k, 3)
     a_q = a_q if lay.lateral_internal else a_q[..., 1:]  # (n, k, q)
-    k = A.shape[0]
+    k = A.shape[-2]
+    norms_flat, p_hat = norms_n.reshape(-1), (p_n / norms_n).reshape(-1)
     eye_n = jnp.eye(n, dtype=dt)
     blocks = (a_q[:, :, None, :] * eye_n[:, None, :, None]).reshape(n * k, n * q)
     pad = lambda M, width: jnp.concatenate([M, jnp.zeros((M.shape[0], width), dt)], 1)
 
     # Margin rows: normalized, with -d.
-    Gm = pad(blocks / jnp.tile(norms, n)[:, None], int(lay.has_tail))
-    hm = jnp.tile(p / norms, n)
+    Gm = pad(blocks / norms_flat[:, None], int(lay.has_tail))
+    hm = p_hat
     holding = (mode == STANCE) | (mode == PRELOAD)
     wm = jnp.repeat(holding, k).astype(dt)
     if lay.has_tail:
@@ -270,8 +275,8 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     # Release rows: the foot's force in release * (limit surface, F_N <= cap).
     zi = q - 1  # the body-frame z unknown of a foot
     cap_rows = jnp.zeros((n, n * q), dt).at[jnp.arange(n), jnp.arange(n) * q + zi].set(-1.0)
-    Gh = jnp.concatenate([blocks / jnp.tile(norms, n)[:, None], cap_rows])
-    hh = jnp.concatenate([jnp.repeat(rel, k) * jnp.tile(p / norms, n), -rel * sample["release_cap"]])
+    Gh = jnp.concatenate([blocks / norms_flat[:, None], cap_rows])
+    hh = jnp.concatenate([jnp.repeat(rel, k) * p_hat, -rel * sample["release_cap"]])
     releasing = (mode == RELEASE) & (rel > 0)
     wh = jnp.concatenate([jnp.repeat(releasing, k), releasing]).astype(dt)
     Gh = jnp.concatenate([pad(Gh, int(lay.has_tail)), jnp.zeros((Gh.shape[0], 1), dt)], 1)
@@ -465,16 +470,31 @@ def check_step(robot: Robot, step: Step, lateral_internal: bool = True, floor=No
         )
 
 
+def _limit_rows(limit, n_feet):
+    """``(A, p)``: one surface ``(k, 3), (k,)`` or one per foot ``(n, k, 3), (n, k)`` (the same k)."""
+    if not isinstance(limit, (list, tuple)):
+        check_limit(limit)
+        return limit.rows()
+    if len(limit) != n_feet:
+        raise ValueError(f"limit: give one contact limit, or one per foot ({n_feet}); got {len(limit)}")
+    for lim in limit:
+        check_limit(lim)
+    rows = [lim.rows() for lim in limit]
+    ks = sorted({int(np.shape(a)[0]) for a, _ in rows})
+    if len(ks) != 1:
+        raise ValueError(f"limit: every foot's surface needs the same number of rows; got {ks}")
+    return jnp.stack([jnp.asarray(a) for a, _ in rows]), jnp.stack([jnp.asarray(b) for _, b in rows])
+
+
 def _prepare(robot, limit, step, lateral_internal, floor, least):
     check_robot(robot, lateral_internal)
-    check_limit(limit)
+    A, p = _limit_rows(limit, robot.n_feet)
     check_step(robot, step, lateral_internal, floor)
     if not jax.config.jax_enable_x64:
         raise ValueError("gecko_jax.gait needs float64: enable jax_enable_x64 (jax.config.update('jax_enable_x64', True))")
     dt = jnp.float64
     xp = np if is_concrete(step, floor) else jnp
     cast = lambda v: xp.asarray(v, dt)
-    A, p = limit.rows()
     S = np.shape(step.t)[0]
     samples = dict(
         mode=xp.asarray(step.mode, np.int32), preload=cast(step.preload), release=cast(step.release),
@@ -515,7 +535,8 @@ def max_margin(robot: Robot, limit, step: Step, *, lateral_internal: bool = True
 
     ``robot`` gives the mass and tail; ``step.foot_positions`` replaces its
     foot positions sample by sample. ``limit``: the feet's contact limit
-    (``DirectionalAdhesion`` or ``PolyhedralLimit``). ``value`` is the
+    (``DirectionalAdhesion`` or ``PolyhedralLimit``), or a list of one per
+    foot (each with the same number of rows). ``value`` is the
     smoothed margin ``d_t`` (differentiable); ``margin`` the margin the
     returned forces hold, within ``gap_bound`` N of the exact LP margin.
     """
@@ -551,26 +572,47 @@ def tradeoff(robot: Robot, limit, step: Step, floors, *, lateral_internal: bool 
     return jax.tree_util.tree_map(lambda a: a.reshape((S, F) + a.shape[1:]), sol)
 
 
-def preload_stride_margin(robot: Robot, model, unit_step: Step, preload, *, lateral_internal: bool = True,
-                          settings: GaitSettings = GaitSettings()):
-    """The smallest margin over a stride whose feet are attached with ``preload`` N.
+def touchdown_preloads(step: Step):
+    """``(n_feet,)`` N: each foot's compression at touchdown, the largest over its PRELOAD samples (0 if none)."""
+    pre = jnp.asarray(step.preload)
+    return jnp.max(jnp.where(jnp.asarray(step.mode) == PRELOAD, pre, 0.0), axis=0)
 
-    ``model``: a :class:`gecko_jax.contact.PreloadAdhesion`: the preload at
-    touchdown sets every foot's limit surface (alpha*) for its stance.
-    ``unit_step``: the step built with a preload of 1 N (e.g.
-    ``trot_step(robot, preload=1.0)``); its ``PRELOAD`` samples' compression
-    is scaled to ``preload``. The trot preloads every foot alike, so one
-    surface serves every stance.
+
+def preload_step_margin(robot: Robot, model, step: Step, *, lateral_internal: bool = True,
+                        settings: GaitSettings = GaitSettings()):
+    """Max-margin forces through ``step`` with every foot's surface set by its preload at touchdown.
+
+    ``model``: a :class:`gecko_jax.contact.PreloadAdhesion`. Foot i's limit
+    for the step is ``model.at(P_i)`` with ``P_i`` its compression in its
+    PRELOAD samples (:func:`touchdown_preloads`); a foot never preloaded in
+    the step gets the lightest preload of the others. One stride: each foot
+    touches down once, so one surface per foot covers its stance.
 
     Returns ``(value, solution)``: ``value`` the smallest smoothed margin over
-    the samples, N (differentiable in ``preload``: the gradient of the
-    binding sample's margin, through both the push-off at touchdown and the
-    adhesion gained), and the step's :class:`StepSolution`.
+    the samples, N, differentiable in the step's preloads (through both the
+    push-off at touchdown and the adhesion gained); ``solution`` the
+    :class:`StepSolution`.
     """
-    step = unit_step.replace(preload=unit_step.preload * preload)
-    sol = max_margin(robot, model.at(preload), step, lateral_internal=lateral_internal, settings=settings)
+    P = touchdown_preloads(step)
+    if is_concrete(P) and not np.any(np.asarray(P) > 0):
+        raise ValueError("step: no foot is preloaded (mode PRELOAD with preload > 0), so no surface follows")
+    lightest = jnp.min(jnp.where(P > 0, P, jnp.inf))
+    P = jnp.where(P > 0, P, lightest)
+    limits = [model.at(P[i]) for i in range(robot.n_feet)]
+    sol = max_margin(robot, limits, step, lateral_internal=lateral_internal, settings=settings)
     value = jnp.min(jnp.where(sol.converged, sol.value, jnp.nan))
     return value, sol
+
+
+def preload_stride_margin(robot: Robot, model, unit_step: Step, preload, *, lateral_internal: bool = True,
+                          settings: GaitSettings = GaitSettings()):
+    """:func:`preload_step_margin` of ``unit_step`` (built with 1 N preloads) with every preload scaled to ``preload`` N.
+
+    The preload as a design variable: ``jax.grad`` of the returned value with
+    respect to ``preload`` is the implicit gradient of the binding sample's margin.
+    """
+    step = unit_step.replace(preload=unit_step.preload * preload)
+    return preload_step_margin(robot, model, step, lateral_internal=lateral_internal, settings=settings)
 
 
 def effort(forces_body):

@@ -257,7 +257,8 @@ def _step_constraints(robot, limit, step, i, lateral_internal):
     theta = np.deg2rad(float(step.incline_deg[i]))
     mass = float(robot.mass)
     acc = np.asarray(step.com_accel[i], dtype=float)
-    A_f, p_f = (np.asarray(a, dtype=float) for a in limit.rows())
+    limits = list(limit) if isinstance(limit, (list, tuple)) else [limit] * n
+    rows_of = [tuple(np.asarray(a, dtype=float) for a in lim.rows()) for lim in limits]
 
     A_eq = np.zeros((6, nf))
     for j in range(n):
@@ -292,14 +293,14 @@ def _step_constraints(robot, limit, step, i, lateral_internal):
     for j in range(n):
         R = _rot(phis[j])
         if mode[j] in (_STANCE, _PRELOAD):
-            for a, p in zip(A_f, p_f):
+            for a, p in zip(*rows_of[j]):
                 nrm = np.linalg.norm(a)
                 row = np.zeros(nf)
                 row[3 * j : 3 * j + 3] = (R @ a) / nrm
                 margin_rows.append(row)
                 margin_rhs.append(p / nrm)
         elif mode[j] == _RELEASE and rel[j] > 0:
-            for a, p in zip(A_f, p_f):
+            for a, p in zip(*rows_of[j]):
                 row = np.zeros(nf)
                 row[3 * j : 3 * j + 3] = R @ a
                 hard_rows.append(row)

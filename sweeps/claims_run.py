@@ -207,7 +207,8 @@ def run_preload(cfg: Config, out_dirs):
         _, sol = gait.preload_stride_margin(robot, model, st, x, lateral_internal=lat, settings=gs)
         k = int(np.argmin(np.asarray(sol.margin)))
         step_x = st.replace(preload=st.preload * x)
-        ref = reference.lp_step_margin(robot, model.at(x), step_x, k, lateral_internal=lat)[0]
+        limits = [model.at(float(v)) for v in np.asarray(gait.touchdown_preloads(step_x))]
+        ref = reference.lp_step_margin(robot, limits, step_x, k, lateral_internal=lat)[0]
         # The returned forces hold sol.margin; the exact LP's optimum is above it by at most the gap bound.
         worst = max(worst, abs(float(ref - np.asarray(sol.margin)[k])))
         gap = float(np.asarray(sol.gap_bound)[k])

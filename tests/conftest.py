@@ -14,7 +14,11 @@ import jax  # noqa: E402
 # The library never flips global switches; tests opt in to float64 here.
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_compilation_cache_dir", os.path.join(_CACHE, "gecko_jax", "jax"))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
+# The workers read the cache but never write it: in cold-cache runs on 2 workers, jaxlib 0.10.2
+# crashed the worker process (SIGSEGV / abort) inside the persistent cache's executable.serialize()
+# three times in two runs, at different tests; never in isolation. The entry points the tests start
+# as subprocesses still write it (their own compile_cache settings).
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0e9)
 sys.path.insert(0, os.path.dirname(__file__))
 
 
@@ -23,6 +27,10 @@ sys.path.insert(0, os.path.dirname(__file__))
 _LONG_FIRST = (
     "test_solver.py::test_fuzz_float64_smoothed",
     "test_solver.py::test_fuzz_float32_smoothed",
+    "test_terrain.py::test_fuzz_noncoplanar_scenes_float64",
+    "test_terrain.py::test_terrain_experiments_write_documented_cases",
+    "test_claims.py::test_tail_study_outputs_and_claims",
+    "test_claims.py::test_preload_outputs_and_optimum",
     "test_design.py::test_design_experiment_writes_documented_outputs",
     "test_gait.py::",
     "test_sweeps.py::test_fig11_outputs_and_checks",

@@ -116,3 +116,23 @@ def test_preload_gradient_matches_finite_differences():
         assert abs(g - fd) <= 2e-5 * max(1.0, abs(fd)), (x, g, fd)
     # Light preload: more adhesion helps (d/dP > 0); heavy: the push-off dominates (d/dP < 0).
     assert float(jax.grad(f)(jnp.asarray(0.2))) > 0 > float(jax.grad(f)(jnp.asarray(1.2)))
+
+
+def test_each_foot_gets_the_surface_of_its_own_preload():
+    # Feet 1 and 3 touch down with 0.2 N, feet 2 and 4 with 0.8 N: each stance gets its own alpha*.
+    rb = gj.stickybot()
+    model = PreloadAdhesion()
+    unit = gait.trot_step(rb, preload=1.0, incline_deg=90.0, inertia=False, samples_per_phase=3)
+    scale = np.array([0.2, 0.8, 0.2, 0.8])
+    step = unit.replace(preload=np.asarray(unit.preload) * scale)
+    P = np.asarray(gait.touchdown_preloads(step))
+    np.testing.assert_allclose(P, scale)
+    _, sol = gait.preload_step_margin(rb, model, step, lateral_internal=False)
+    limits = [model.at(float(x)) for x in P]
+    gap = np.asarray(sol.gap_bound)
+    for k in (int(np.argmin(np.asarray(sol.margin))), 5, 11):
+        ref = reference.lp_step_margin(rb, limits, step, k, lateral_internal=False)[0]
+        assert ref - gap[k] - 1e-9 <= float(sol.margin[k]) <= ref + 1e-9
+    # One surface for all (the light one) gives other margins: the per-foot surfaces are used.
+    light = gait.max_margin(rb, model.at(0.2), step, lateral_internal=False)
+    assert np.max(np.abs(np.asarray(light.margin) - np.asarray(sol.margin))) > 1e-3
