@@ -14,11 +14,20 @@ import jax  # noqa: E402
 # The library never flips global switches; tests opt in to float64 here.
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_compilation_cache_dir", os.path.join(_CACHE, "gecko_jax", "jax"))
-# The workers read the cache but never write it: in cold-cache runs on 2 workers, jaxlib 0.10.2
-# crashed the worker process (SIGSEGV / abort) inside the persistent cache's executable.serialize()
-# three times in two runs, at different tests; never in isolation. The entry points the tests start
-# as subprocesses still write it (their own compile_cache settings).
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0e9)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
+
+# Every XLA CPU executable maps ~700 memory regions (measured: margin + gradient of one robot
+# structure add ~1,500 to /proc/self/maps); a worker that compiles ~40 structures passes Linux's
+# default vm.max_map_count (65,530) and dies with SIGSEGV inside XLA. .ci/run raises the limit.
+try:
+    with open("/proc/sys/vm/max_map_count") as _fh:
+        if int(_fh.read()) < 262144:
+            import warnings
+
+            warnings.warn("vm.max_map_count < 262144: long test workers may crash inside XLA "
+                          "(sysctl -w vm.max_map_count=262144, as .ci/run does)", stacklevel=1)
+except OSError:
+    pass
 sys.path.insert(0, os.path.dirname(__file__))
 
 
