@@ -27,15 +27,28 @@ def main():
     ap.add_argument("--incline-step", type=float, default=1.8, help="1.8 deg: 101 x 100 x 100 = 1.01 M points")
     args = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="gecko-shards-")
-    grid = ["experiment=grid", "~experiment.axes.mu", "+experiment.axes.front={start:0,stop:99,step:1}",
-            "+experiment.axes.rear={start:0,stop:99,step:1}", f"experiment.axes.incline_deg.step={args.incline_step}",
-            "solver.progress=false", "experiment.check_points=0"]
+    grid = [
+        "experiment=grid",
+        "~experiment.axes.mu",
+        "+experiment.axes.front={start:0,stop:99,step:1}",
+        "+experiment.axes.rear={start:0,stop:99,step:1}",
+        f"experiment.axes.incline_deg.step={args.incline_step}",
+        "solver.progress=false",
+        "experiment.check_points=0",
+    ]
     shards = ",".join(str(i) for i in range(args.shards))
     rows = {
         "one process": lambda d: [EXE, *grid, f"hydra.run.dir={d}/run", f"sweep.store_dir={d}/store"],
         f"{args.shards} shards (submitit_local)": lambda d: [
-            EXE, "-m", "hydra/launcher=submitit_local", *grid, f"sweep.num_shards={args.shards}",
-            f"sweep.shard={shards}", f"sweep.store_dir={d}/store", f"hydra.sweep.dir={d}/multirun"],
+            EXE,
+            "-m",
+            "hydra/launcher=submitit_local",
+            *grid,
+            f"sweep.num_shards={args.shards}",
+            f"sweep.shard={shards}",
+            f"sweep.store_dir={d}/store",
+            f"hydra.sweep.dir={d}/multirun",
+        ],
     }
     best = {}
     for name, cmd in rows.items():
@@ -49,8 +62,10 @@ def main():
             shutil.rmtree(d, ignore_errors=True)
         best[name] = min(times)
     base = best["one process"]
-    print(f"machine: {os.cpu_count()} cores; grid: incline step {args.incline_step} deg x 100 x 100; "
-          f"best of {args.repeats} after a warm-up")
+    print(
+        f"machine: {os.cpu_count()} cores; grid: incline step {args.incline_step} deg x 100 x 100; "
+        f"best of {args.repeats} after a warm-up"
+    )
     for name, t in best.items():
         print(f"{name:32s} {t:7.2f} s wall   {base / t:5.2f}x one process")
     shutil.rmtree(tmp, ignore_errors=True)

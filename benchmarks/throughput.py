@@ -95,7 +95,9 @@ class DenseLP:
         self.A_f, self.p_f = A_f / self.norms[:, None], p_f / self.norms
         self.n, self.k = 4, A_f.shape[0]
         self.nv = 3 * self.n + 2
-        W = np.asarray(statics.equilibrium_matrix(jnp.asarray(ROBOT.foot_positions), jnp.asarray(ROBOT.tail_position), True))
+        W = np.asarray(
+            statics.equilibrium_matrix(jnp.asarray(ROBOT.foot_positions), jnp.asarray(ROBOT.tail_position), True)
+        )
         self.A_eq = np.zeros((6, self.nv))
         self.A_eq[:, :-1] = W
         self.weight = float(ROBOT.mass) * statics.GRAVITY
@@ -129,10 +131,12 @@ def scipy_loop(lp, inc, ang):
     c[-1] = -1.0
     G, b = lp.G(ang), lp.b_eq(inc)
     bounds = [(None, None)] * lp.nv
-    return np.array([
-        -linprog(c, A_ub=G[i], b_ub=lp.h, A_eq=lp.A_eq, b_eq=b[i], bounds=bounds, method="highs").fun
-        for i in range(len(inc))
-    ])
+    return np.array(
+        [
+            -linprog(c, A_ub=G[i], b_ub=lp.h, A_eq=lp.A_eq, b_eq=b[i], bounds=bounds, method="highs").fun
+            for i in range(len(inc))
+        ]
+    )
 
 
 def highspy_loop(lp, inc, ang):
@@ -212,8 +216,10 @@ def cvxpylayers_fn(lp):
 def main():
     args = ARGS
     n_dev = len(jax.devices())
-    print(f"machine: {platform.machine()}, {os.cpu_count()} CPU cores; jax {jax.__version__} on "
-          f"{jax.devices()[0].platform}, {n_dev} host device(s); repeats: warm-up + best of {args.repeats}")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} CPU cores; jax {jax.__version__} on "
+        f"{jax.devices()[0].platform}, {n_dev} host device(s); repeats: warm-up + best of {args.repeats}"
+    )
     lp = DenseLP()
     inc, ang = problems(max(args.lp, args.highspy, args.check))
     ref = np.array([gj.lp_solve(ROBOT, ADH, inc[i], ang[i]).margin for i in range(args.check)])
@@ -267,7 +273,15 @@ def main():
                 tf = best_time(lambda: f(G_, b_).block_until_ready(), args.repeats)
                 tg = best_time(lambda: jax.block_until_ready(g(G_, b_)), args.repeats)
                 name = jnp.dtype(dtype).name
-                rows.append((f"qpax solve_qp_primal {name} (vmap, jit)", "margins/s", n_peer / tf, err, f"{n_peer} LPs, NaN {nan:.2%}"))
+                rows.append(
+                    (
+                        f"qpax solve_qp_primal {name} (vmap, jit)",
+                        "margins/s",
+                        n_peer / tf,
+                        err,
+                        f"{n_peer} LPs, NaN {nan:.2%}",
+                    )
+                )
                 rows.append((f"qpax grad {name}", "grads/s", n_peer / tg, err, ""))
         except ImportError:
             print("qpax not installed (pip install -e '.[bench]'): rows skipped")
@@ -298,8 +312,10 @@ def main():
         out = np.asarray(f(jnp.asarray(i), jnp.asarray(a)))
         el = time.perf_counter() - t
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(f"\n10^6 batch (float64, {n_dev} device(s), chunks of {gj.BarrierSettings().chunk_size}): "
-              f"{el:.1f} s incl. compile, flagged {np.mean(np.isnan(out)):.3%}, peak RSS of this process {peak:.0f} MiB")
+        print(
+            f"\n10^6 batch (float64, {n_dev} device(s), chunks of {gj.BarrierSettings().chunk_size}): "
+            f"{el:.1f} s incl. compile, flagged {np.mean(np.isnan(out)):.3%}, peak RSS of this process {peak:.0f} MiB"
+        )
 
 
 if __name__ == "__main__":

@@ -107,8 +107,10 @@ def passive_fixed_point(
     if len(feet) == 0 or len(set(feet)) != len(feet) or not all(0 <= f < robot.n_feet for f in feet):
         raise ValueError(f"feet must be distinct foot indices in [0, {robot.n_feet}); got {feet}")
     if max_iter < 1 or not tol_deg > 0 or not max_step_deg > 0 or not fd_step_deg > 0:
-        raise ValueError(f"max_iter must be >= 1 and tol_deg, max_step_deg, fd_step_deg > 0; got "
-                         f"{max_iter}, {tol_deg}, {max_step_deg}, {fd_step_deg}")
+        raise ValueError(
+            f"max_iter must be >= 1 and tol_deg, max_step_deg, fd_step_deg > 0; got "
+            f"{max_iter}, {tol_deg}, {max_step_deg}, {fd_step_deg}"
+        )
     starts = np.asarray(starts_deg, float)
     if starts.ndim == 2:
         starts = np.broadcast_to(starts, (inc.size,) + starts.shape)
@@ -122,8 +124,14 @@ def passive_fixed_point(
     # Each Newton iteration solves the point and its 2a central-difference neighbours in one batch.
     probes = np.concatenate([np.zeros((1, a)), np.eye(a) * fd_step_deg, -np.eye(a) * fd_step_deg])
     incs = np.broadcast_to(inc[None, :, None], (len(probes), k, s))
-    kw = dict(lateral_internal=lateral_internal, settings=settings, devices=devices, progress=False,
-              chunk_size=incs.size, fields=("forces_body",))
+    kw = dict(
+        lateral_internal=lateral_internal,
+        settings=settings,
+        devices=devices,
+        progress=False,
+        chunk_size=incs.size,
+        fields=("forces_body",),
+    )
     if dtype is not None:
         kw["dtype"] = dtype
 

@@ -377,8 +377,13 @@ def _iterate(qp: QP, x0, settings: QPSettings):
         *_, it, _, done = state
         return (~done) & (it < settings.max_iter)
 
-    init = (x0, jnp.asarray(settings.t_init, dt), jnp.asarray(0, jnp.int32), jnp.asarray(jnp.inf, dt),
-            jnp.asarray(False))
+    init = (
+        x0,
+        jnp.asarray(settings.t_init, dt),
+        jnp.asarray(0, jnp.int32),
+        jnp.asarray(jnp.inf, dt),
+        jnp.asarray(False),
+    )
     x, t, it, dec, done = jax.lax.while_loop(cond, step, init)
     _, g, _ = _hessian(qp, x, t, reg)
     nu = -_row_solve(Lk, _mv(Ea, g))

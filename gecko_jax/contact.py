@@ -34,7 +34,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["DirectionalAdhesion", "PolyhedralLimit", "Coulomb", "Unilateral", "Microspine", "PreloadAdhesion", "model_name"]
+__all__ = [
+    "DirectionalAdhesion",
+    "PolyhedralLimit",
+    "Coulomb",
+    "Unilateral",
+    "Microspine",
+    "PreloadAdhesion",
+    "model_name",
+]
 
 
 def _as_float_array(x):
@@ -305,8 +313,13 @@ class Microspine:
         fmax = jnp.asarray(self.f_max)
         z = jnp.zeros_like(tb * tg * fmax)
         o = z + 1.0
-        A = [jnp.stack([z, o, z]), jnp.stack([z, tb + z, o]), jnp.stack([-o, tg + z, z]),
-             jnp.stack([o, tg + z, z]), jnp.stack([z, -o, z])]
+        A = [
+            jnp.stack([z, o, z]),
+            jnp.stack([z, tb + z, o]),
+            jnp.stack([-o, tg + z, z]),
+            jnp.stack([o, tg + z, z]),
+            jnp.stack([z, -o, z]),
+        ]
         p = [z, z, z, z, -fmax + z]
         if self.fn_max is not None:
             A.append(jnp.stack([z, z, -o]))
@@ -314,9 +327,7 @@ class Microspine:
         return jnp.stack(A), jnp.stack(p)
 
 
-jax.tree_util.register_dataclass(
-    Microspine, data_fields=["beta_deg", "gamma_deg", "f_max", "fn_max"], meta_fields=[]
-)
+jax.tree_util.register_dataclass(Microspine, data_fields=["beta_deg", "gamma_deg", "f_max", "fn_max"], meta_fields=[])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -357,8 +368,10 @@ class PreloadAdhesion:
         if not 0 < self.alpha_full_deg < 90:
             raise ValueError(f"PreloadAdhesion.alpha_full_deg must lie in (0, 90) deg; got {self.alpha_full_deg}")
         if not 0 < self.alpha_light_deg < self.alpha_full_deg:
-            raise ValueError(f"PreloadAdhesion.alpha_light_deg must lie in (0, alpha_full_deg = "
-                             f"{self.alpha_full_deg}) deg; got {self.alpha_light_deg}")
+            raise ValueError(
+                f"PreloadAdhesion.alpha_light_deg must lie in (0, alpha_full_deg = "
+                f"{self.alpha_full_deg}) deg; got {self.alpha_light_deg}"
+            )
 
     @property
     def preload_scale(self) -> float:
@@ -377,6 +390,7 @@ class PreloadAdhesion:
 
 
 jax.tree_util.register_dataclass(
-    PreloadAdhesion, data_fields=["mu", "f_max"],
+    PreloadAdhesion,
+    data_fields=["mu", "f_max"],
     meta_fields=["alpha_full_deg", "alpha_light_deg", "preload_light"],
 )

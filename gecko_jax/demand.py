@@ -45,8 +45,11 @@ def demand_scene(scene: Scene, front: Sequence[int]) -> Scene:
             A = jnp.asarray(c.A)
             row = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0], A.dtype), A.shape[:-2] + (1, 3))
             p = jnp.asarray(c.p)
-            c = c.replace(A=jnp.concatenate([A, row], -2), p=jnp.concatenate([p, jnp.zeros(p.shape[:-1] + (1,), p.dtype)], -1),
-                          margin_rows=c.margin_rows + (True,))
+            c = c.replace(
+                A=jnp.concatenate([A, row], -2),
+                p=jnp.concatenate([p, jnp.zeros(p.shape[:-1] + (1,), p.dtype)], -1),
+                margin_rows=c.margin_rows + (True,),
+            )
         cs.append(c)
     return scene.replace(contacts=tuple(cs))
 
@@ -72,9 +75,17 @@ class FrontAdhesion:
 jax.tree_util.register_dataclass(FrontAdhesion, data_fields=["demand", "lower", "upper", "solution"], meta_fields=[])
 
 
-def front_adhesion(robot, limit, incline_deg, foot_angles_deg, *, front: Optional[Sequence[int]] = None,
-                   lateral_internal: bool = True, settings: Optional[BarrierSettings] = None,
-                   dtype=None) -> FrontAdhesion:
+def front_adhesion(
+    robot,
+    limit,
+    incline_deg,
+    foot_angles_deg,
+    *,
+    front: Optional[Sequence[int]] = None,
+    lateral_internal: bool = True,
+    settings: Optional[BarrierSettings] = None,
+    dtype=None,
+) -> FrontAdhesion:
     """The least adhesion the front feet must supply, N (negative: they can all press).
 
     ``front``: 0-based foot indices; default the feet ahead of the COM

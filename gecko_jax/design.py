@@ -26,8 +26,17 @@ from .reference import lp_margin
 from .robot import Robot
 from .solver import BarrierSettings, margin, solve_margin
 
-__all__ = ["DesignSpace", "Design", "build", "objective", "optimize", "random_search",
-           "best_angles", "constraint_violation", "softmin"]
+__all__ = [
+    "DesignSpace",
+    "Design",
+    "build",
+    "objective",
+    "optimize",
+    "random_search",
+    "best_angles",
+    "constraint_violation",
+    "softmin",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -184,11 +193,19 @@ def exact_margins(space: DesignSpace, design: Design) -> np.ndarray:
     bad = ~np.isfinite(out)
     if bad.any():
         robot, adh, ang = build(space, design)
-        robot = Robot(np.asarray(robot.foot_positions), float(robot.mass),
-                      None if robot.tail_position is None else np.asarray(robot.tail_position))
+        robot = Robot(
+            np.asarray(robot.foot_positions),
+            float(robot.mass),
+            None if robot.tail_position is None else np.asarray(robot.tail_position),
+        )
         adh = DirectionalAdhesion(float(adh.mu), float(adh.alpha_deg), float(adh.f_max))
-        out[bad] = lp_margin(robot, adh, np.asarray(space.inclines_deg)[bad], np.asarray(ang)[bad],
-                             lateral_internal=space.lateral_internal)
+        out[bad] = lp_margin(
+            robot,
+            adh,
+            np.asarray(space.inclines_deg)[bad],
+            np.asarray(ang)[bad],
+            lateral_internal=space.lateral_internal,
+        )
     return out
 
 
@@ -252,8 +269,18 @@ def random_design(space: DesignSpace, rng) -> Design:
     return Design(jnp.asarray(xy), jnp.asarray(angles), jnp.asarray(alpha), jnp.asarray(tail))
 
 
-def optimize(space: DesignSpace, start: Design, *, steps=300, learning_rate=0.01, log_every=1,
-             settings: Optional[BarrierSettings] = None, fixed_geometry=False, progress=False, desc="design"):
+def optimize(
+    space: DesignSpace,
+    start: Design,
+    *,
+    steps=300,
+    learning_rate=0.01,
+    log_every=1,
+    settings: Optional[BarrierSettings] = None,
+    fixed_geometry=False,
+    progress=False,
+    desc="design",
+):
     """Adam ascent of :func:`objective` with projection after each step.
 
     Angles are scaled by 100 inside the optimizer so that one learning rate
@@ -271,8 +298,7 @@ def optimize(space: DesignSpace, start: Design, *, steps=300, learning_rate=0.01
     to_z = lambda d: jax.tree_util.tree_map(lambda a, s: a / s, d, scale)
     from_z = lambda z: jax.tree_util.tree_map(lambda a, s: a * s, z, scale)
     opt = optax.adam(learning_rate)
-    mask = Design(0.0 if fixed_geometry else 1.0, 1.0, 0.0 if fixed_geometry else 1.0,
-                  0.0 if fixed_geometry else 1.0)
+    mask = Design(0.0 if fixed_geometry else 1.0, 1.0, 0.0 if fixed_geometry else 1.0, 0.0 if fixed_geometry else 1.0)
 
     @jax.jit
     def step(z, state):
@@ -297,8 +323,15 @@ def optimize(space: DesignSpace, start: Design, *, steps=300, learning_rate=0.01
             exact = exact_margins(space, d)
             obj = float(objective(space, d, settings))
             flagged = int(np.sum(~np.asarray(task_solutions(space, d, settings).converged)))
-            log.append(dict(step=k, objective=obj, exact_worst=float(np.min(exact)), evaluations=k * space.n_tasks,
-                            flagged_tasks=flagged))
+            log.append(
+                dict(
+                    step=k,
+                    objective=obj,
+                    exact_worst=float(np.min(exact)),
+                    evaluations=k * space.n_tasks,
+                    flagged_tasks=flagged,
+                )
+            )
             if np.min(exact) > best_exact:
                 best, best_exact = d, float(np.min(exact))
             bar.set_postfix(softmin=f"{obj:.4f} N", exact_worst=f"{float(np.min(exact)):.4f} N", refresh=False)
@@ -306,8 +339,9 @@ def optimize(space: DesignSpace, start: Design, *, steps=300, learning_rate=0.01
             z, state, soft = step(z, state)
             bar.update(1)
             if k % log_every:
-                bar.set_postfix(softmin=f"{float(soft):.4f} N", exact_worst=f"{log[-1]['exact_worst']:.4f} N",
-                                refresh=False)
+                bar.set_postfix(
+                    softmin=f"{float(soft):.4f} N", exact_worst=f"{log[-1]['exact_worst']:.4f} N", refresh=False
+                )
     bar.close()
     return best, log
 
@@ -325,15 +359,25 @@ def grid_angles(space: DesignSpace, design: Design, grid_step=15.0):
     pair = np.stack([F.ravel(), R.ravel()], 1)
     full = np.asarray(full_angles(space, jnp.asarray(pair)))
     inc = np.repeat(np.asarray(space.inclines_deg, float), len(pair))
-    m = np.asarray(margin(robot, adh, inc, np.tile(full, (space.n_tasks, 1)),
-                          lateral_internal=space.lateral_internal)).reshape(space.n_tasks, len(pair))
+    m = np.asarray(
+        margin(robot, adh, inc, np.tile(full, (space.n_tasks, 1)), lateral_internal=space.lateral_internal)
+    ).reshape(space.n_tasks, len(pair))
     m = np.where(np.isnan(m), -np.inf, m)  # a flagged grid point never wins
     k = np.argmax(m, axis=1)
     return pair[k], m[np.arange(space.n_tasks), k], m.size
 
 
-def best_angles(space: DesignSpace, design: Design, *, starts=6, steps=150, learning_rate=0.02, grid_step=5.0, seed=0,
-                progress=False):
+def best_angles(
+    space: DesignSpace,
+    design: Design,
+    *,
+    starts=6,
+    steps=150,
+    learning_rate=0.02,
+    grid_step=5.0,
+    seed=0,
+    progress=False,
+):
     """Best angles per task for a fixed geometry: gradient from several starts, checked on a grid.
 
     Returns ``(design with best angles, info)``; ``info`` holds per task the
@@ -343,8 +387,16 @@ def best_angles(space: DesignSpace, design: Design, *, starts=6, steps=150, lear
     g_ang, g_m = [], []
     for _ in range(starts):
         d0 = dataclasses.replace(design, angles=jnp.asarray(rng.uniform(-180, 180, design.angles.shape)))
-        d, _ = optimize(space, d0, steps=steps, learning_rate=learning_rate, log_every=steps, fixed_geometry=True,
-                        progress=progress, desc=f"baseline angles {_ + 1}/{starts}")
+        d, _ = optimize(
+            space,
+            d0,
+            steps=steps,
+            learning_rate=learning_rate,
+            log_every=steps,
+            fixed_geometry=True,
+            progress=progress,
+            desc=f"baseline angles {_ + 1}/{starts}",
+        )
         g_ang.append(np.asarray(d.angles))
         g_m.append(np.asarray(task_margins(space, d)))
     g_ang, g_m = np.stack(g_ang), np.stack(g_m)  # (starts, tasks, 2), (starts, tasks)
@@ -359,15 +411,21 @@ def best_angles(space: DesignSpace, design: Design, *, starts=6, steps=150, lear
         s = int(np.argmax(g_m[:, t]))
         use_grad = g_m[s, t] >= grid_m[t]
         best[t] = g_ang[s, t] if use_grad else grid_ang[t]
-        info.append(dict(incline_deg=float(inc), gradient_best=float(g_m[s, t]),
-                         grid_best=float(grid_m[t]) if np.isfinite(grid_m[t]) else None,
-                         grid_step_deg=grid_step if np.isfinite(grid_m[t]) else None,
-                         chosen="gradient" if use_grad else "grid"))
+        info.append(
+            dict(
+                incline_deg=float(inc),
+                gradient_best=float(g_m[s, t]),
+                grid_best=float(grid_m[t]) if np.isfinite(grid_m[t]) else None,
+                grid_step_deg=grid_step if np.isfinite(grid_m[t]) else None,
+                chosen="gradient" if use_grad else "grid",
+            )
+        )
     return dataclasses.replace(design, angles=jnp.asarray(best)), info
 
 
-def random_search(space: DesignSpace, evaluations: int, *, seed=0, batch=256,
-                  settings: Optional[BarrierSettings] = None):
+def random_search(
+    space: DesignSpace, evaluations: int, *, seed=0, batch=256, settings: Optional[BarrierSettings] = None
+):
     """Best of random feasible designs using ``evaluations`` margin evaluations (one per task per design)."""
     rng = np.random.default_rng(seed)
     n_designs = max(1, evaluations // space.n_tasks)

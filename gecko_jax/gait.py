@@ -60,10 +60,26 @@ from .robot import Robot
 from .validation import check_limit, check_robot, is_concrete
 
 __all__ = [
-    "SWING", "STANCE", "PRELOAD", "RELEASE",
-    "Step", "StepSolution", "GaitSettings", "Keyframe",
-    "schedule", "trot_keyframes", "trot_step", "com_motion", "concatenate",
-    "max_margin", "least_effort", "tradeoff", "effort", "check_step", "preload_stride_margin", "preload_step_margin",
+    "SWING",
+    "STANCE",
+    "PRELOAD",
+    "RELEASE",
+    "Step",
+    "StepSolution",
+    "GaitSettings",
+    "Keyframe",
+    "schedule",
+    "trot_keyframes",
+    "trot_step",
+    "com_motion",
+    "concatenate",
+    "max_margin",
+    "least_effort",
+    "tradeoff",
+    "effort",
+    "check_step",
+    "preload_stride_margin",
+    "preload_step_margin",
     "touchdown_preloads",
 ]
 
@@ -209,8 +225,20 @@ class StepSolution:
 
 jax.tree_util.register_dataclass(
     StepSolution,
-    data_fields=["forces_body", "forces_foot", "tail_force", "margin", "value", "effort", "floor",
-                 "gap_bound", "eq_residual", "iterations", "status", "converged"],
+    data_fields=[
+        "forces_body",
+        "forces_foot",
+        "tail_force",
+        "margin",
+        "value",
+        "effort",
+        "floor",
+        "gap_bound",
+        "eq_residual",
+        "iterations",
+        "status",
+        "converged",
+    ],
     meta_fields=[],
 )
 
@@ -333,19 +361,36 @@ def _solve_sample(sample, robot, A, p, lay: _Layout, settings: GaitSettings, pri
         iters = sol1.iterations + sol.iterations
         status = jnp.where(~feasible, 1, jnp.where(sol.converged, 0, 3))
         aux = dict(x=jax.lax.stop_gradient(sol.x), status=status, iterations=iters)
-        return dict(x=sol.x, value=sol.x[-1], margin=held_of(sol.x), eq=sol.eq_residual, iterations=iters,
-                    status=status, gap=gap), aux
+        return dict(
+            x=sol.x,
+            value=sol.x[-1],
+            margin=held_of(sol.x),
+            eq=sol.eq_residual,
+            iterations=iters,
+            status=status,
+            gap=gap,
+        ), aux
     # Phase III: least effort at the floor, from the max-margin forces.
     C2 = prior["x"]
     reachable = held_of(C2) > sample["floor"]
     x3 = C2.at[-1].set(sample["floor"])
-    inplane = jnp.zeros(nc + 1, dt).at[: lay.n_feet * lay.q].set(
-        jnp.tile(jnp.asarray([1.0] * (lay.q - 1) + [0.0], dt), lay.n_feet))
+    inplane = (
+        jnp.zeros(nc + 1, dt)
+        .at[: lay.n_feet * lay.q]
+        .set(jnp.tile(jnp.asarray([1.0] * (lay.q - 1) + [0.0], dt), lay.n_feet))
+    )
     sol = solve_qp(QP(zeros, 2.0 * inplane, Gmh, hmh, wmh, r["E"], r["e"], r["act"]), x3, qs)
     status = jnp.where(prior["status"] != 0, prior["status"], jnp.where(~reachable, 2, jnp.where(sol.converged, 0, 3)))
     iters = prior["iterations"] + sol.iterations
-    return dict(x=sol.x, value=jnp.sum(inplane * sol.x * sol.x), margin=held_of(sol.x), eq=sol.eq_residual,
-                iterations=iters, status=status, gap=gap), prior
+    return dict(
+        x=sol.x,
+        value=jnp.sum(inplane * sol.x * sol.x),
+        margin=held_of(sol.x),
+        eq=sol.eq_residual,
+        iterations=iters,
+        status=status,
+        gap=gap,
+    ), prior
 
 
 def _unpack(x, phi_deg, lay: _Layout):
@@ -366,11 +411,18 @@ def _solve_unchecked(robot_arrays, A, p, samples, lay: _Layout, settings: GaitSe
     nan = lambda v: jnp.where(ok, v, jnp.nan)
     eff = effort(feet)
     return StepSolution(
-        forces_body=feet, forces_foot=feet_foot, tail_force=tail,
-        margin=nan(out["margin"]), value=nan(out["value"]), effort=nan(eff),
+        forces_body=feet,
+        forces_foot=feet_foot,
+        tail_force=tail,
+        margin=nan(out["margin"]),
+        value=nan(out["value"]),
+        effort=nan(eff),
         floor=jnp.where(samples["use_floor"], samples["floor"], jnp.nan),
-        gap_bound=out["gap"], eq_residual=out["eq"], iterations=out["iterations"],
-        status=out["status"], converged=ok,
+        gap_bound=out["gap"],
+        eq_residual=out["eq"],
+        iterations=out["iterations"],
+        status=out["status"],
+        converged=ok,
     ), aux
 
 
@@ -393,8 +445,16 @@ def check_step(robot: Robot, step: Step, lateral_internal: bool = True, floor=No
     t = np.asarray(step.t, float)
     S = t.shape[0] if t.ndim == 1 else -1
     n = robot.n_feet
-    shapes = dict(t=(S,), mode=(S, n), preload=(S, n), release=(S, n), foot_positions=(S, n, 3),
-                  foot_angles_deg=(S, n), incline_deg=(S,), com_accel=(S, 3))
+    shapes = dict(
+        t=(S,),
+        mode=(S, n),
+        preload=(S, n),
+        release=(S, n),
+        foot_positions=(S, n, 3),
+        foot_angles_deg=(S, n),
+        incline_deg=(S,),
+        com_accel=(S, 3),
+    )
     if S < 1:
         raise ValueError(f"Step.t must have shape (samples >= 1,) in s; got shape {t.shape}")
     for name, shape in shapes.items():
@@ -417,7 +477,9 @@ def check_step(robot: Robot, step: Step, lateral_internal: bool = True, floor=No
         raise ValueError(f"Step.release_cap must be a finite scalar > 0 N; got {cap}")
     inc = np.asarray(step.incline_deg, float)
     if inc.min() < -180 or inc.max() > 180:
-        raise ValueError(f"Step.incline_deg must lie in [-180, 180] degrees; got values in [{inc.min():g}, {inc.max():g}]")
+        raise ValueError(
+            f"Step.incline_deg must lie in [-180, 180] degrees; got values in [{inc.min():g}, {inc.max():g}]"
+        )
     acc = np.asarray(step.com_accel, float)
     if not lateral_internal and np.any(acc[:, 0] != 0):
         i = int(np.nonzero(acc[:, 0] != 0)[0][0])
@@ -447,7 +509,7 @@ def check_step(robot: Robot, step: Step, lateral_internal: bool = True, floor=No
         skew = np.zeros((S, 3, 3))
         skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
         skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-        block = np.concatenate([np.broadcast_to(np.eye(3), (S, 3, 3)), skew], 1)[:, :, 3 - q:]
+        block = np.concatenate([np.broadcast_to(np.eye(3), (S, 3, 3)), skew], 1)[:, :, 3 - q :]
         zero = (mode[:, j] == SWING) | ((mode[:, j] == RELEASE) & (rel[:, j] <= 0))
         cols.append(block * ~zero[:, None, None])
     if robot.tail_position is not None:
@@ -491,21 +553,28 @@ def _prepare(robot, limit, step, lateral_internal, floor, least):
     A, p = _limit_rows(limit, robot.n_feet)
     check_step(robot, step, lateral_internal, floor)
     if not jax.config.jax_enable_x64:
-        raise ValueError("gecko_jax.gait needs float64: enable jax_enable_x64 (jax.config.update('jax_enable_x64', True))")
+        raise ValueError(
+            "gecko_jax.gait needs float64: enable jax_enable_x64 (jax.config.update('jax_enable_x64', True))"
+        )
     dt = jnp.float64
     xp = np if is_concrete(step, floor) else jnp
     cast = lambda v: xp.asarray(v, dt)
     S = np.shape(step.t)[0]
     samples = dict(
-        mode=xp.asarray(step.mode, np.int32), preload=cast(step.preload), release=cast(step.release),
-        foot_positions=cast(step.foot_positions), foot_angles_deg=cast(step.foot_angles_deg),
-        incline_deg=cast(step.incline_deg), com_accel=cast(step.com_accel),
+        mode=xp.asarray(step.mode, np.int32),
+        preload=cast(step.preload),
+        release=cast(step.release),
+        foot_positions=cast(step.foot_positions),
+        foot_angles_deg=cast(step.foot_angles_deg),
+        incline_deg=cast(step.incline_deg),
+        com_accel=cast(step.com_accel),
         release_cap=xp.broadcast_to(cast(step.release_cap), (S,)),
         floor=xp.broadcast_to(cast(0.0 if floor is None else floor), (S,)),
         use_floor=xp.full((S,), bool(least)),
     )
-    robot_arrays = dict(mass=cast(robot.mass),
-                        tail_position=None if robot.tail_position is None else cast(robot.tail_position))
+    robot_arrays = dict(
+        mass=cast(robot.mass), tail_position=None if robot.tail_position is None else cast(robot.tail_position)
+    )
     lay = _Layout(robot.n_feet, robot.has_tail, bool(lateral_internal))
     return robot_arrays, cast(A), cast(p), samples, lay
 
@@ -521,7 +590,7 @@ def _run(args, settings: GaitSettings, least: bool) -> StepSolution:
     grown = {k: xp.concatenate([v, xp.repeat(v[-1:], pad, 0)]) if pad else v for k, v in samples.items()}
     parts = []
     for i in range(n_chunks):
-        chunk = {k: v[i * c:(i + 1) * c] for k, v in grown.items()}
+        chunk = {k: v[i * c : (i + 1) * c] for k, v in grown.items()}
         sol, aux = _solve_jit(robot_arrays, A, p, chunk, lay=lay, settings=settings, prior=None)
         if least:
             sol, _ = _solve_jit(robot_arrays, A, p, chunk, lay=lay, settings=settings, prior=aux)
@@ -529,8 +598,9 @@ def _run(args, settings: GaitSettings, least: bool) -> StepSolution:
     return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:S], *parts)
 
 
-def max_margin(robot: Robot, limit, step: Step, *, lateral_internal: bool = True,
-               settings: GaitSettings = GaitSettings()) -> StepSolution:
+def max_margin(
+    robot: Robot, limit, step: Step, *, lateral_internal: bool = True, settings: GaitSettings = GaitSettings()
+) -> StepSolution:
     """Max-margin contact forces at every sample of ``step`` (``vmap`` over samples).
 
     ``robot`` gives the mass and tail; ``step.foot_positions`` replaces its
@@ -544,8 +614,9 @@ def max_margin(robot: Robot, limit, step: Step, *, lateral_internal: bool = True
     return _run(args, settings, least=False)
 
 
-def least_effort(robot: Robot, limit, step: Step, floor, *, lateral_internal: bool = True,
-                 settings: GaitSettings = GaitSettings()) -> StepSolution:
+def least_effort(
+    robot: Robot, limit, step: Step, floor, *, lateral_internal: bool = True, settings: GaitSettings = GaitSettings()
+) -> StepSolution:
     """Least-effort contact forces with ``margin >= floor`` at every sample.
 
     ``floor``: scalar or ``(S,)``, N. ``value`` is the effort, N^2, within
@@ -557,8 +628,9 @@ def least_effort(robot: Robot, limit, step: Step, floor, *, lateral_internal: bo
     return _run(args, settings, least=True)
 
 
-def tradeoff(robot: Robot, limit, step: Step, floors, *, lateral_internal: bool = True,
-             settings: GaitSettings = GaitSettings()) -> StepSolution:
+def tradeoff(
+    robot: Robot, limit, step: Step, floors, *, lateral_internal: bool = True, settings: GaitSettings = GaitSettings()
+) -> StepSolution:
     """Least effort over a grid of floors for every sample: arrays ``(S, F)`` in front.
 
     ``floors``: ``(F,)`` N, shared by all samples, or ``(S, F)``.
@@ -578,8 +650,9 @@ def touchdown_preloads(step: Step):
     return jnp.max(jnp.where(jnp.asarray(step.mode) == PRELOAD, pre, 0.0), axis=0)
 
 
-def preload_step_margin(robot: Robot, model, step: Step, *, lateral_internal: bool = True,
-                        settings: GaitSettings = GaitSettings()):
+def preload_step_margin(
+    robot: Robot, model, step: Step, *, lateral_internal: bool = True, settings: GaitSettings = GaitSettings()
+):
     """Max-margin forces through ``step`` with every foot's surface set by its preload at touchdown.
 
     ``model``: a :class:`gecko_jax.contact.PreloadAdhesion`. Foot i's limit
@@ -604,8 +677,15 @@ def preload_step_margin(robot: Robot, model, step: Step, *, lateral_internal: bo
     return value, sol
 
 
-def preload_stride_margin(robot: Robot, model, unit_step: Step, preload, *, lateral_internal: bool = True,
-                          settings: GaitSettings = GaitSettings()):
+def preload_stride_margin(
+    robot: Robot,
+    model,
+    unit_step: Step,
+    preload,
+    *,
+    lateral_internal: bool = True,
+    settings: GaitSettings = GaitSettings(),
+):
     """:func:`preload_step_margin` of ``unit_step`` (built with 1 N preloads) with every preload scaled to ``preload`` N.
 
     The preload as a design variable: ``jax.grad`` of the returned value with
@@ -685,12 +765,24 @@ def schedule(keyframes: Sequence[Keyframe], samples_per_phase: int = 8):
         pres.append(np.asarray(k.preload, float))
         rels.append(np.asarray(k.release, float))
         labels.append(k.label)
-    return (np.asarray(ts, float), np.asarray(modes, np.int32), np.asarray(pres, float),
-            np.asarray(rels, float), tuple(labels))
+    return (
+        np.asarray(ts, float),
+        np.asarray(modes, np.int32),
+        np.asarray(pres, float),
+        np.asarray(rels, float),
+        tuple(labels),
+    )
 
 
-def trot_keyframes(n_feet: int = 4, pairs=((1, 3), (0, 2)), *, stride_period: float = 2.0,
-                   duty_factor: float = 0.6, preload: float = 0.3, preload_fraction: float = 0.05):
+def trot_keyframes(
+    n_feet: int = 4,
+    pairs=((1, 3), (0, 2)),
+    *,
+    stride_period: float = 2.0,
+    duty_factor: float = 0.6,
+    preload: float = 0.3,
+    preload_fraction: float = 0.05,
+):
     """One stride of a trot, from the touchdown of ``pairs[0]`` (0-based foot indices; default
     StickyBot's front-left foot 2 and its diagonal, foot 4).
 
@@ -767,11 +859,23 @@ def com_motion(t, stride_hz: float, stride_length: float, velocity_ripple: float
     return v * (t - r * np.sin(u) / w), v * (1.0 - r * np.cos(u)), v * r * w * np.sin(u)
 
 
-def trot_step(robot: Robot, *, pairs=((1, 3), (0, 2)), stride_hz: float = 0.5, stride_length: float = 0.12,
-              duty_factor: float = 0.6, preload: float = 0.3, preload_fraction: float = 0.05,
-              velocity_ripple: float = 0.5, ripple_phase: float = 0.25, incline_deg: float = 90.0,
-              foot_angles_deg=None,
-              inertia: bool = True, samples_per_phase: int = 8, release_cap: float = 1.0) -> Step:
+def trot_step(
+    robot: Robot,
+    *,
+    pairs=((1, 3), (0, 2)),
+    stride_hz: float = 0.5,
+    stride_length: float = 0.12,
+    duty_factor: float = 0.6,
+    preload: float = 0.3,
+    preload_fraction: float = 0.05,
+    velocity_ripple: float = 0.5,
+    ripple_phase: float = 0.25,
+    incline_deg: float = 90.0,
+    foot_angles_deg=None,
+    inertia: bool = True,
+    samples_per_phase: int = 8,
+    release_cap: float = 1.0,
+) -> Step:
     """A trot stride as a :class:`Step` (StickyBot's by default: feet 2 and 4, then 1 and 3).
 
     Args:
@@ -801,8 +905,9 @@ def trot_step(robot: Robot, *, pairs=((1, 3), (0, 2)), stride_hz: float = 0.5, s
         raise ValueError(f"ripple_phase must lie in [0, 1) (a fraction of a step); got {ripple_phase}")
     n = robot.n_feet
     T = 1.0 / stride_hz
-    keys = trot_keyframes(n, pairs, stride_period=T, duty_factor=duty_factor, preload=preload,
-                          preload_fraction=preload_fraction)
+    keys = trot_keyframes(
+        n, pairs, stride_period=T, duty_factor=duty_factor, preload=preload, preload_fraction=preload_fraction
+    )
     t, mode, pre, rel, labels = schedule(keys, samples_per_phase)
     y_c, _, a_y = com_motion(t, stride_hz, stride_length, velocity_ripple, ripple_phase)
     nominal = np.asarray(robot.foot_positions, float)
@@ -819,10 +924,14 @@ def trot_step(robot: Robot, *, pairs=((1, 3), (0, 2)), stride_hz: float = 0.5, s
         tau = np.where((mode[:, j] == SWING) & (tau <= beta * T), tau + T, tau)
         t_mid = t - tau + beta * T / 2
         stance_y = nominal[j, 1] + com_motion(t_mid, stride_hz, stride_length, velocity_ripple, ripple_phase)[0] - y_c
-        lift_y = nominal[j, 1] + (com_motion(t_mid, stride_hz, stride_length, velocity_ripple, ripple_phase)[0]
-                                  - com_motion(t_mid + beta * T / 2, stride_hz, stride_length, velocity_ripple, ripple_phase)[0])
-        land_y = nominal[j, 1] + (com_motion(t_mid + T, stride_hz, stride_length, velocity_ripple, ripple_phase)[0]
-                                  - com_motion(t_mid + T - beta * T / 2, stride_hz, stride_length, velocity_ripple, ripple_phase)[0])
+        lift_y = nominal[j, 1] + (
+            com_motion(t_mid, stride_hz, stride_length, velocity_ripple, ripple_phase)[0]
+            - com_motion(t_mid + beta * T / 2, stride_hz, stride_length, velocity_ripple, ripple_phase)[0]
+        )
+        land_y = nominal[j, 1] + (
+            com_motion(t_mid + T, stride_hz, stride_length, velocity_ripple, ripple_phase)[0]
+            - com_motion(t_mid + T - beta * T / 2, stride_hz, stride_length, velocity_ripple, ripple_phase)[0]
+        )
         u = np.clip((tau - beta * T) / ((1 - beta) * T), 0.0, 1.0)
         in_stance = mode[:, j] != SWING
         pos[:, j, 1] = np.where(in_stance, stance_y, lift_y + u * (land_y - lift_y))
@@ -833,7 +942,14 @@ def trot_step(robot: Robot, *, pairs=((1, 3), (0, 2)), stride_hz: float = 0.5, s
     if inertia:
         acc[:, 1] = a_y
     return Step(
-        t=t, mode=mode, preload=pre, release=rel, foot_positions=pos,
-        foot_angles_deg=np.repeat(ang[None], len(t), 0), incline_deg=np.full(len(t), float(incline_deg)),
-        com_accel=acc, release_cap=np.asarray(float(release_cap)), labels=labels,
+        t=t,
+        mode=mode,
+        preload=pre,
+        release=rel,
+        foot_positions=pos,
+        foot_angles_deg=np.repeat(ang[None], len(t), 0),
+        incline_deg=np.full(len(t), float(incline_deg)),
+        com_accel=acc,
+        release_cap=np.asarray(float(release_cap)),
+        labels=labels,
     )

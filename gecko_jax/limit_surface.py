@@ -25,9 +25,23 @@ from scipy.spatial import ConvexHull, HalfspaceIntersection
 from .contact import DirectionalAdhesion, PolyhedralLimit
 
 __all__ = [
-    "from_eq1", "from_points", "rotate", "vertices", "minkowski_sum", "support",
-    "signed_distance", "fit_eq1", "Eq1Fit", "PatchModel", "synthetic_experiment",
-    "load_failure_csv", "boundary_points", "eq1_rows", "cross_section", "interior_point", "sphere_directions",
+    "from_eq1",
+    "from_points",
+    "rotate",
+    "vertices",
+    "minkowski_sum",
+    "support",
+    "signed_distance",
+    "fit_eq1",
+    "Eq1Fit",
+    "PatchModel",
+    "synthetic_experiment",
+    "load_failure_csv",
+    "boundary_points",
+    "eq1_rows",
+    "cross_section",
+    "interior_point",
+    "sphere_directions",
 ]
 
 
@@ -84,8 +98,9 @@ def rotate(limit: PolyhedralLimit, angle_deg: float) -> PolyhedralLimit:
 def _interior_point(A, p):
     # Chebyshev centre: max r s.t. a_i . x - r |a_i| >= p_i.
     norms = np.linalg.norm(A, axis=1)
-    res = linprog(np.r_[0, 0, 0, -1.0], A_ub=np.c_[-A, norms], b_ub=-p,
-                  bounds=[(None, None)] * 3 + [(0, 1e3)], method="highs")
+    res = linprog(
+        np.r_[0, 0, 0, -1.0], A_ub=np.c_[-A, norms], b_ub=-p, bounds=[(None, None)] * 3 + [(0, 1e3)], method="highs"
+    )
     if res.status != 0 or res.x[3] <= 1e-9:
         raise ValueError("the limit surface has an empty interior")
     return res.x[:3]
@@ -112,8 +127,9 @@ def _capped_sum(parts, cap):
     return from_points(pts)
 
 
-def minkowski_sum(parts: Sequence[PolyhedralLimit], angles_deg: Optional[Sequence[float]] = None,
-                  cap: float = 100.0) -> PolyhedralLimit:
+def minkowski_sum(
+    parts: Sequence[PolyhedralLimit], angles_deg: Optional[Sequence[float]] = None, cap: float = 100.0
+) -> PolyhedralLimit:
     """Minkowski sum of polyhedral surfaces, each rotated by its toe angle (deg) about N.
 
     Exact for polytopes. Summands unbounded in compression are capped at
@@ -328,8 +344,9 @@ def load_failure_csv(path):
         cols = reader.fieldnames or []
         missing = [c for c in ("F_L", "F_T", "F_N") if c not in cols]
         if missing:
-            raise ValueError(f"{path}: missing column(s) {missing}; need F_L,F_T,F_N in N (optional trial, path); "
-                             f"found {cols}")
+            raise ValueError(
+                f"{path}: missing column(s) {missing}; need F_L,F_T,F_N in N (optional trial, path); found {cols}"
+            )
         rows = list(reader)
     pts, trial, pid = [], [], []
     for i, r in enumerate(rows, start=2):
@@ -363,8 +380,9 @@ def cross_section(limit: PolyhedralLimit, axis: str, value: float = 0.0, cap: fl
     norms = np.linalg.norm(A2, axis=1)
     ok = norms > 1e-12
     A2, p2, norms = A2[ok], p2[ok], norms[ok]
-    res = linprog(np.r_[0, 0, -1.0], A_ub=np.c_[-A2, norms], b_ub=-p2, bounds=[(None, None)] * 2 + [(0, 1e3)],
-                  method="highs")
+    res = linprog(
+        np.r_[0, 0, -1.0], A_ub=np.c_[-A2, norms], b_ub=-p2, bounds=[(None, None)] * 2 + [(0, 1e3)], method="highs"
+    )
     if res.status != 0 or res.x[2] <= 1e-9:
         return np.zeros((0, 2))
     hs = HalfspaceIntersection(np.c_[-A2, p2], res.x[:2])

@@ -11,14 +11,36 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_orientation_map", "plot_fig10", "plot_comparison", "plot_fig11", "plot_tradeoff", "plot_grid",
-           "plot_active_tail", "plot_head_down", "plot_support_region", "plot_passive_ankle", "plot_tail_study",
-           "plot_preload", "plot_terrain_curves", "plot_terrain_pole", "plot_terrain_rough", "plot_terrain_overview"]
+__all__ = [
+    "plot_orientation_map",
+    "plot_fig10",
+    "plot_comparison",
+    "plot_fig11",
+    "plot_tradeoff",
+    "plot_grid",
+    "plot_active_tail",
+    "plot_head_down",
+    "plot_support_region",
+    "plot_passive_ankle",
+    "plot_tail_study",
+    "plot_preload",
+    "plot_terrain_curves",
+    "plot_terrain_pole",
+    "plot_terrain_rough",
+    "plot_terrain_overview",
+]
 
 
-def plot_orientation_map(result, path, *, title, paper_value=None, band=2e-3,
-                         xlabel=r"rear foot angle $\phi_3 = -\phi_4$ (deg)",
-                         ylabel=r"front foot angle $\phi_2 = -\phi_1$ (deg)"):
+def plot_orientation_map(
+    result,
+    path,
+    *,
+    title,
+    paper_value=None,
+    band=2e-3,
+    xlabel=r"rear foot angle $\phi_3 = -\phi_4$ (deg)",
+    ylabel=r"front foot angle $\phi_2 = -\phi_1$ (deg)",
+):
     """Heat map of margin (N) over front x rear foot angles, optimal band outlined.
 
     ``result``: dict with ``front_deg (F,)``, ``rear_deg (R,)``, ``margin (F, R)``.
@@ -36,8 +58,15 @@ def plot_orientation_map(result, path, *, title, paper_value=None, band=2e-3,
     ax.contour(r, f, m, levels=[0.0], colors="k", linewidths=0.8, linestyles="--")
     ax.contour(r, f, m, levels=[vmax - band], colors="navy", linewidths=1.6)
     i = np.unravel_index(np.argmax(m), m.shape)
-    ax.plot(r[i[1]], f[i[0]], marker="*", color="navy", ms=12, ls="none",
-            label=f"max {vmax:.3f} N at front {f[i[0]]:.0f}, rear {r[i[1]]:.0f} deg")
+    ax.plot(
+        r[i[1]],
+        f[i[0]],
+        marker="*",
+        color="navy",
+        ms=12,
+        ls="none",
+        label=f"max {vmax:.3f} N at front {f[i[0]]:.0f}, rear {r[i[1]]:.0f} deg",
+    )
     ax.plot([], [], color="navy", lw=1.6, label=f"optimal band (within {band * 1e3:.0f} mN)")
     ax.plot([], [], color="k", lw=0.8, ls="--", label="zero margin")
     if paper_value is not None:
@@ -62,8 +91,13 @@ def plot_fig10(cols, path, *, title="Fig. 10: margin vs incline (fore-aft intern
     ax.axvline(90.0, color="0.6", lw=0.8, ls=":")
     ax.axvline(110.0, color="0.6", lw=0.8, ls=":")
     if annotate:
-        ax.annotate("paper: clings at 110 deg\nwith rear reversed", xy=(110, 0), xytext=(115, 0.45),
-                    fontsize=8, arrowprops=dict(arrowstyle="->", lw=0.8))
+        ax.annotate(
+            "paper: clings at 110 deg\nwith rear reversed",
+            xy=(110, 0),
+            xytext=(115, 0.45),
+            fontsize=8,
+            arrowprops=dict(arrowstyle="->", lw=0.8),
+        )
     ax.set_xlabel(r"incline $\theta$ (deg): 0 floor, 90 wall, 180 ceiling")
     ax.set_ylabel("stability margin (N)")
     ax.set_xlim(inc[0], inc[-1])
@@ -91,16 +125,29 @@ def plot_comparison(runs, path, *, column="aligned", title=None):
 
 def plot_design(result, base_feet, base_tail, base_angles, path):
     """Top view of the optimized and StickyBot layouts (feet, foot T directions, tail) and margin per task."""
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.8), constrained_layout=True,
-                                 gridspec_kw=dict(width_ratios=[1.0, 1.4]))
+    fig, (ax, bx) = plt.subplots(
+        1, 2, figsize=(11, 4.8), constrained_layout=True, gridspec_kw=dict(width_ratios=[1.0, 1.4])
+    )
     feet = np.asarray(result["foot_positions"])
     angles = np.asarray(result["foot_angles_deg"])
-    for label, fp, tp, ang, color in (("optimized", feet, result["tail_position"], angles, "C3"),
-                                      (result.get("baseline_name", "StickyBot"), base_feet, base_tail, base_angles, "C0")):
+    for label, fp, tp, ang, color in (
+        ("optimized", feet, result["tail_position"], angles, "C3"),
+        (result.get("baseline_name", "StickyBot"), base_feet, base_tail, base_angles, "C0"),
+    ):
         ax.scatter(fp[:, 0], fp[:, 1], color=color, s=40, label=f"{label} feet", zorder=3)
         phi = np.deg2rad(ang[-1])  # arrows for the last (hardest) task
-        ax.quiver(fp[:, 0], fp[:, 1], -0.05 * np.sin(phi), 0.05 * np.cos(phi), color=color, angles="xy",
-                  scale_units="xy", scale=1.0, width=0.008, alpha=0.85)
+        ax.quiver(
+            fp[:, 0],
+            fp[:, 1],
+            -0.05 * np.sin(phi),
+            0.05 * np.cos(phi),
+            color=color,
+            angles="xy",
+            scale_units="xy",
+            scale=1.0,
+            width=0.008,
+            alpha=0.85,
+        )
         if tp is not None:
             tp = np.asarray(tp)
             ax.scatter([tp[0]], [tp[1]], color=color, marker="s", s=40, label=f"{label} tail")
@@ -113,10 +160,20 @@ def plot_design(result, base_feet, base_tail, base_angles, path):
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     inc = np.asarray(result["inclines_deg"])
     bx.plot(inc, result["margin_lp"], "o-", color="C3", label=f"optimized (worst {result['worst_margin_lp']:.3f} N)")
-    bx.plot(inc, result["baseline_margin_lp"], "s-", color="C0",
-            label=f"StickyBot, best angles (worst {result['baseline_worst_margin_lp']:.3f} N)")
-    bx.plot(inc, result["random_search_margin_lp"], "^:", color="0.4",
-            label=f"random search (worst {result['random_search_worst_margin_lp']:.3f} N)")
+    bx.plot(
+        inc,
+        result["baseline_margin_lp"],
+        "s-",
+        color="C0",
+        label=f"StickyBot, best angles (worst {result['baseline_worst_margin_lp']:.3f} N)",
+    )
+    bx.plot(
+        inc,
+        result["random_search_margin_lp"],
+        "^:",
+        color="0.4",
+        label=f"random search (worst {result['random_search_worst_margin_lp']:.3f} N)",
+    )
     bx.axhline(0, color="k", lw=0.8)
     bx.set_xlabel("task incline (deg)")
     bx.set_ylabel("exact margin, HiGHS (N)")
@@ -131,8 +188,15 @@ def _poly(ax, xy, **kw):
     if len(xy):
         ax.fill(xy[:, 0], xy[:, 1], alpha=0.15, **kw)
         ax.plot(np.r_[xy[:, 0], xy[:1, 0]], np.r_[xy[:, 1], xy[:1, 1]], **kw)
-        ax.text(xy[:, 0].mean(), xy[:, 1].max(), "capped for display", fontsize=6, ha="center", va="bottom",
-                color=kw.get("color", "k"))
+        ax.text(
+            xy[:, 0].mean(),
+            xy[:, 1].max(),
+            "capped for display",
+            fontsize=6,
+            ha="center",
+            va="bottom",
+            color=kw.get("color", "k"),
+        )
 
 
 def plot_limit_sections(data, sections, path, *, axis, title):
@@ -170,7 +234,9 @@ def plot_limit_3d(points, verts, path, *, title):
     tri = [t for t in hull.simplices if np.all(verts[t, 0] >= -1e-9)]
     if tri:
         ax.plot_trisurf(verts[:, 0], verts[:, 1], verts[:, 2], triangles=np.array(tri), alpha=0.25, color="C3")
-    xx, yy = np.meshgrid(np.linspace(0, max(1e-3, half[:, 0].max()), 2), np.linspace(half[:, 1].min(), half[:, 1].max(), 2))
+    xx, yy = np.meshgrid(
+        np.linspace(0, max(1e-3, half[:, 0].max()), 2), np.linspace(half[:, 1].min(), half[:, 1].max(), 2)
+    )
     ax.plot_surface(xx, yy, 0 * xx, alpha=0.1, color="k")
     ax.set_xlabel("$F_L$ (N)")
     ax.set_ylabel("$F_T$ (N)")
@@ -210,8 +276,15 @@ def plot_fig11(paths, adhesion, path, *, foot, title):
         if dyn:
             for i, lab in enumerate(p["labels"]):
                 if lab:
-                    ax.annotate(lab, (p["F_T"][i], p["F_N"][i]), xytext=(5, 4), textcoords="offset points",
-                                fontsize=10, fontweight="bold", color=style["color"])
+                    ax.annotate(
+                        lab,
+                        (p["F_T"][i], p["F_N"][i]),
+                        xytext=(5, 4),
+                        textcoords="offset points",
+                        fontsize=10,
+                        fontweight="bold",
+                        color=style["color"],
+                    )
                     ax.plot(p["F_T"][i], p["F_N"][i], "o", color=style["color"], ms=5)
     ax.axhline(0, color="k", lw=0.6)
     ax.axvline(0, color="k", lw=0.6)
@@ -225,8 +298,14 @@ def plot_fig11(paths, adhesion, path, *, foot, title):
     cx = bx.twinx()
     for p in paths:
         dyn = p["case"] == "dynamic"
-        cx.plot(p["t"], p["effort"], color=colors[p["strategy"]], lw=1.2 if dyn else 0.8, ls="--" if dyn else (0, (1, 3)),
-                alpha=0.8)
+        cx.plot(
+            p["t"],
+            p["effort"],
+            color=colors[p["strategy"]],
+            lw=1.2 if dyn else 0.8,
+            ls="--" if dyn else (0, (1, 3)),
+            alpha=0.8,
+        )
     ref = next(p for p in paths if p["case"] == "dynamic")
     for i, lab in enumerate(ref["labels"]):
         if lab:
@@ -285,8 +364,9 @@ def plot_grid(coords, margin, path, *, labels, title):
         vmax = max(float(np.nanmax(m)), 1e-9)
         norm = matplotlib.colors.TwoSlopeNorm(vmin=min(float(np.nanmin(m)), -vmax), vcenter=0.0, vmax=vmax)
         mesh = ax.pcolormesh(x, y, m, shading="nearest", cmap="RdYlGn", norm=norm)
-        fig.colorbar(mesh, ax=ax).set_label("stability margin (N)" + (" (max over " + ", ".join(names[2:]) + ")"
-                                                                    if len(names) > 2 else ""))
+        fig.colorbar(mesh, ax=ax).set_label(
+            "stability margin (N)" + (" (max over " + ", ".join(names[2:]) + ")" if len(names) > 2 else "")
+        )
         if len(x) > 1 and len(y) > 1 and np.nanmin(m) < 0 < np.nanmax(m):
             ax.contour(x, y, m, levels=[0.0], colors="k", linewidths=0.8, linestyles="--")
         ax.set_xlabel(labels[1])
@@ -325,8 +405,9 @@ def _finish_incline_plot(fig, ax, path, title, xlabel):
 def plot_head_down(cols, path, *, title):
     """Margin vs incline over [-180, 180] for aligned, reversed and best rear feet, with the best rear angle."""
     inc = cols["incline_deg"]
-    fig, (ax, bx) = plt.subplots(2, 1, figsize=(6.4, 6.0), sharex=True, constrained_layout=True,
-                                 gridspec_kw=dict(height_ratios=[2, 1]))
+    fig, (ax, bx) = plt.subplots(
+        2, 1, figsize=(6.4, 6.0), sharex=True, constrained_layout=True, gridspec_kw=dict(height_ratios=[2, 1])
+    )
     ax.plot(inc, cols["aligned"], color="C0", label="rear aligned (0)")
     ax.plot(inc, cols["reversed"], color="C3", label="rear reversed (180)")
     ax.plot(inc, cols["best"], color="k", lw=1.6, ls="--", label="rear at best angle")
@@ -368,11 +449,12 @@ def plot_support_region(data, path, *, title):
         ax.set_title(f"incline {inc:g} deg", fontsize=9)
         ax.set_xlabel("COM x, lateral (m)")
     axes[0, 0].set_ylabel("COM y, fore-aft (m)")
-    handles = [matplotlib.lines.Line2D([], [], color="k", lw=1.2, label="margin = 0"),
-               matplotlib.lines.Line2D([], [], color="navy", lw=1.2, ls="--", label=f"margin = {float(data['floor']):g} N"),
-               matplotlib.lines.Line2D([], [], color="m", lw=1.2, ls="-.",
-                                       label="support polygon (the flat-ground answer)"),
-               matplotlib.lines.Line2D([], [], marker="s", color="k", ms=4, ls="none", label="feet (tail: triangle)")]
+    handles = [
+        matplotlib.lines.Line2D([], [], color="k", lw=1.2, label="margin = 0"),
+        matplotlib.lines.Line2D([], [], color="navy", lw=1.2, ls="--", label=f"margin = {float(data['floor']):g} N"),
+        matplotlib.lines.Line2D([], [], color="m", lw=1.2, ls="-.", label="support polygon (the flat-ground answer)"),
+        matplotlib.lines.Line2D([], [], marker="s", color="k", ms=4, ls="none", label="feet (tail: triangle)"),
+    ]
     fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=7)
     fig.colorbar(mesh, ax=axes[0, -1]).set_label("stability margin (N)")
     fig.suptitle(title, fontsize=9)
@@ -386,8 +468,10 @@ def plot_passive_ankle(cols, rows, path, *, title):
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     ax.plot(inc, cols["fixed"], color="C0", label="rear fixed (aligned)")
     ax.plot(inc, cols["optimal"], color="k", ls="--", label="rear at optimal angle")
-    for lab, stable, kw in (("passive fixed point, stable", True, dict(color="C2", mfc="C2")),
-                            ("passive fixed point, unstable", False, dict(color="C2", mfc="none"))):
+    for lab, stable, kw in (
+        ("passive fixed point, stable", True, dict(color="C2", mfc="C2")),
+        ("passive fixed point, unstable", False, dict(color="C2", mfc="none")),
+    ):
         xs = [r["incline_deg"] for r in rows for p in r["points"] if p["stable"] == stable]
         ys = [p["margin_N"] for r in rows for p in r["points"] if p["stable"] == stable]
         ax.plot(xs, ys, "o", ms=5, ls="none", label=lab, **kw)
@@ -420,8 +504,9 @@ def plot_tail_study(cols, path, *, title):
 def plot_preload(cols, path, *, title, best=None):
     """Smallest margin over the stride vs preload (quasi-static, dynamic) and alpha*(preload)."""
     P = cols["preload_N"]
-    fig, (ax, bx) = plt.subplots(2, 1, figsize=(6.4, 6.0), sharex=True, constrained_layout=True,
-                                 gridspec_kw=dict(height_ratios=[2, 1]))
+    fig, (ax, bx) = plt.subplots(
+        2, 1, figsize=(6.4, 6.0), sharex=True, constrained_layout=True, gridspec_kw=dict(height_ratios=[2, 1])
+    )
     ax.plot(P, cols["min_margin_stride"], color="C0", marker=".", ms=3, label="quasi-static")
     if "min_margin_stride_dynamic" in cols:
         ax.plot(P, cols["min_margin_stride_dynamic"], color="C1", marker=".", ms=3, label="with inertia")
@@ -440,8 +525,12 @@ def plot_preload(cols, path, *, title, best=None):
     plt.close(fig)
 
 
-_TERRAIN_STYLE = {"directional_adhesion": ("C0", "-"), "microspine": ("C3", "--"), "coulomb": ("C2", "-."),
-                  "unilateral": ("C4", ":")}
+_TERRAIN_STYLE = {
+    "directional_adhesion": ("C0", "-"),
+    "microspine": ("C3", "--"),
+    "coulomb": ("C2", "-."),
+    "unilateral": ("C4", ":"),
+}
 
 
 def _terrain_axes(ax, curves, key="series"):
@@ -483,8 +572,16 @@ def plot_terrain_rough(curves, path, *, title):
     for label in curves["series"]:
         c, ls = _TERRAIN_STYLE.get(label, ("k", "-"))
         ax.plot(x, np.array(curves["series"][label], float), color=c, ls=ls, marker="o", ms=3, label=f"{label}: median")
-        ax.plot(x, np.array(curves["p5"][label], float), color=c, ls=ls, lw=0.8, marker="v", ms=3,
-                label=f"{label}: 5th percentile")
+        ax.plot(
+            x,
+            np.array(curves["p5"][label], float),
+            color=c,
+            ls=ls,
+            lw=0.8,
+            marker="v",
+            ms=3,
+            label=f"{label}: 5th percentile",
+        )
         bx.plot(x, 100 * np.array(curves["fraction"][label], float), color=c, ls=ls, marker="o", ms=3, label=label)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_ylabel("stability margin (N)")
@@ -514,7 +611,7 @@ def plot_terrain_overview(all_curves, path):
         _terrain_axes(ax, c)
         ax.set_title(name + (" (median)" if "p5" in c else ""), fontsize=9)
         ax.set_ylabel("margin (N)", fontsize=8)
-    for ax in axs.ravel()[len(panels):]:
+    for ax in axs.ravel()[len(panels) :]:
         ax.axis("off")
     fig.savefig(path, dpi=130)
     plt.close(fig)

@@ -17,8 +17,16 @@ from scipy.optimize import linprog
 from .statics import GRAVITY as _G
 from .validation import check_limit, check_problem, check_robot, flatten_problem
 
-__all__ = ["LPSolution", "SceneLP", "lp_solve", "lp_margin", "lp_scene", "lp_scene_margin", "lp_step_margin",
-           "qp_step_effort"]
+__all__ = [
+    "LPSolution",
+    "SceneLP",
+    "lp_solve",
+    "lp_margin",
+    "lp_scene",
+    "lp_scene_margin",
+    "lp_step_margin",
+    "qp_step_effort",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,13 +118,26 @@ def lp_solve(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal=
     c = np.zeros(nv)
     c[idx_d] = -1.0
     res = linprog(
-        c, A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=A_eq, b_eq=b_eq,
-        bounds=[(None, None)] * nv, method="highs",
+        c,
+        A_ub=np.array(rows),
+        b_ub=np.array(rhs),
+        A_eq=A_eq,
+        b_eq=b_eq,
+        bounds=[(None, None)] * nv,
+        method="highs",
     )
     if res.status != 0:
         nanv = np.full(3, np.nan)
-        return LPSolution(np.nan, np.tile(nanv, (n, 1)), np.tile(nanv, (n, 1)), np.nan,
-                          int(res.status), str(res.message), np.full(len(b_eq), np.nan), np.full(len(rhs), np.nan))
+        return LPSolution(
+            np.nan,
+            np.tile(nanv, (n, 1)),
+            np.tile(nanv, (n, 1)),
+            np.nan,
+            int(res.status),
+            str(res.message),
+            np.full(len(b_eq), np.nan),
+            np.full(len(rhs), np.nan),
+        )
     x = res.x
     fb = x[: 3 * n].reshape(n, 3)
     ff = np.stack([_rot(phis[i]).T @ fb[i] for i in range(n)])
@@ -143,10 +164,12 @@ def lp_margin(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal
     check_limit(adhesion)
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
     inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
-    out = np.array([
-        lp_solve(robot, adhesion, inc[i], ang[i], lateral_internal=lateral_internal, validate=False).margin
-        for i in range(inc.shape[0])
-    ])
+    out = np.array(
+        [
+            lp_solve(robot, adhesion, inc[i], ang[i], lateral_internal=lateral_internal, validate=False).margin
+            for i in range(inc.shape[0])
+        ]
+    )
     return out.reshape(batch)
 
 
@@ -194,23 +217,30 @@ def lp_scene(scene) -> SceneLP:
         span = basis if c.basis_frame == "body" else R @ basis
         # The force lies in the span: it is orthogonal to the span's complement.
         U, S, _ = np.linalg.svd(span, full_matrices=True)
-        perp = U[:, span.shape[1]:]
+        perp = U[:, span.shape[1] :]
         for v in perp.T:
             row = np.zeros(nv)
-            row[3 * j: 3 * j + 3] = v
+            row[3 * j : 3 * j + 3] = v
             eqs.append(row[None])
             eq_rhs.append(np.zeros(1))
         for a, p, flag in zip(np.asarray(c.A, float), np.asarray(c.p, float), c.margin_rows):
             nrm = np.linalg.norm(a)
             row = np.zeros(nv)
-            row[3 * j: 3 * j + 3] = -(R @ a) / nrm
+            row[3 * j : 3 * j + 3] = -(R @ a) / nrm
             row[idx_d] = 1.0 if flag else 0.0
             rows.append(row)
             rhs.append(-p / nrm)
     cost = np.zeros(nv)
     cost[idx_d] = -1.0
-    res = linprog(cost, A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=np.vstack(eqs), b_eq=np.concatenate(eq_rhs),
-                  bounds=[(None, None)] * nv, method="highs")
+    res = linprog(
+        cost,
+        A_ub=np.array(rows),
+        b_ub=np.array(rhs),
+        A_eq=np.vstack(eqs),
+        b_eq=np.concatenate(eq_rhs),
+        bounds=[(None, None)] * nv,
+        method="highs",
+    )
     if res.status != 0:
         return SceneLP(np.nan, np.full((n, 3), np.nan), int(res.status), str(res.message))
     fb = res.x[: 3 * n].reshape(n, 3)
@@ -318,8 +348,17 @@ def _step_constraints(robot, limit, step, i, lateral_internal):
     for j in range(n):
         Q[3 * j : 3 * j + 2] = 1.0
     as_arr = lambda rows: np.array(rows).reshape(-1, nf)
-    return dict(n=n, nf=nf, A_eq=A_eq, b_eq=b_eq, M=as_arr(margin_rows), m=np.array(margin_rhs),
-                H=as_arr(hard_rows), h=np.array(hard_rhs), Q=Q)
+    return dict(
+        n=n,
+        nf=nf,
+        A_eq=A_eq,
+        b_eq=b_eq,
+        M=as_arr(margin_rows),
+        m=np.array(margin_rhs),
+        H=as_arr(hard_rows),
+        h=np.array(hard_rhs),
+        Q=Q,
+    )
 
 
 def lp_step_margin(robot, limit, step, i, *, lateral_internal=True):
@@ -330,14 +369,16 @@ def lp_step_margin(robot, limit, step, i, *, lateral_internal=True):
     c = _step_constraints(robot, limit, step, i, lateral_internal)
     nf = c["nf"]
     # Variables (f, d): margin rows  d - M f <= -m; release rows  -H f <= -h.
-    A_ub = np.vstack([np.hstack([-c["M"], np.ones((len(c["m"]), 1))]),
-                      np.hstack([-c["H"], np.zeros((len(c["h"]), 1))])])
+    A_ub = np.vstack(
+        [np.hstack([-c["M"], np.ones((len(c["m"]), 1))]), np.hstack([-c["H"], np.zeros((len(c["h"]), 1))])]
+    )
     b_ub = np.concatenate([-c["m"], -c["h"]])
     A_eq = np.hstack([c["A_eq"], np.zeros((len(c["b_eq"]), 1))])
     cost = np.zeros(nf + 1)
     cost[-1] = -1.0
-    res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=c["b_eq"], bounds=[(None, None)] * (nf + 1),
-                  method="highs")
+    res = linprog(
+        cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=c["b_eq"], bounds=[(None, None)] * (nf + 1), method="highs"
+    )
     if res.status != 0:
         return np.nan, np.full((c["n"], 3), np.nan), np.nan
     x = res.x
@@ -358,21 +399,30 @@ def qp_step_effort(robot, limit, step, i, floor, *, lateral_internal=True, x0=No
         _, fb, tail = lp_step_margin(robot, limit, step, i, lateral_internal=lateral_internal)
         x0 = np.concatenate([fb.reshape(-1), [tail] if c["nf"] > 3 * c["n"] else []])
     Q = c["Q"]
-    cons = [LinearConstraint(c["A_eq"], c["b_eq"], c["b_eq"]),
-            LinearConstraint(c["M"], c["m"] + floor, np.inf)]
+    cons = [LinearConstraint(c["A_eq"], c["b_eq"], c["b_eq"]), LinearConstraint(c["M"], c["m"] + floor, np.inf)]
     if len(c["h"]):
         cons.append(LinearConstraint(c["H"], c["h"], np.inf))
     with warnings.catch_warnings():
         # Fore-aft mode's equalities are redundant by construction (f_x = 0 and the X
         # force balance); trust-constr warns and factors them by SVD, as asked.
         warnings.filterwarnings("ignore", message="Singular Jacobian matrix")
-        res = minimize(lambda x: float(np.sum(Q * x * x)), x0, jac=lambda x: 2 * Q * x,
-                       hess=lambda x: np.diag(2 * Q), method="trust-constr", constraints=cons,
-                       options=dict(gtol=1e-12, xtol=1e-14, barrier_tol=1e-12, maxiter=20000,
-                                    factorization_method="SVDFactorization"))
+        res = minimize(
+            lambda x: float(np.sum(Q * x * x)),
+            x0,
+            jac=lambda x: 2 * Q * x,
+            hess=lambda x: np.diag(2 * Q),
+            method="trust-constr",
+            constraints=cons,
+            options=dict(
+                gtol=1e-12, xtol=1e-14, barrier_tol=1e-12, maxiter=20000, factorization_method="SVDFactorization"
+            ),
+        )
     x = res.x
     # An infeasible floor leaves trust-constr at a point that violates it: report nan.
-    viol = max(float(np.max(np.abs(c["A_eq"] @ x - c["b_eq"]))), float(np.max(c["m"] + floor - c["M"] @ x)),
-               float(np.max(c["h"] - c["H"] @ x)) if len(c["h"]) else 0.0)
+    viol = max(
+        float(np.max(np.abs(c["A_eq"] @ x - c["b_eq"]))),
+        float(np.max(c["m"] + floor - c["M"] @ x)),
+        float(np.max(c["h"] - c["H"] @ x)) if len(c["h"]) else 0.0,
+    )
     effort = float(res.fun) if viol <= 1e-7 else np.nan
     return effort, x[: 3 * c["n"]].reshape(-1, 3), res

@@ -13,8 +13,16 @@ from typing import Mapping, Optional, Sequence
 import jax
 import numpy as np
 
-__all__ = ["Robot", "AngleMap", "stickybot", "stickybot_angles", "shift_com", "support_polygon", "inside_polygon",
-           "STICKYBOT_FOOT_POSITIONS"]
+__all__ = [
+    "Robot",
+    "AngleMap",
+    "stickybot",
+    "stickybot_angles",
+    "shift_com",
+    "support_polygon",
+    "inside_polygon",
+    "STICKYBOT_FOOT_POSITIONS",
+]
 
 #: Table I foot positions (x, y, z) in m; feet 1, 2 front, 3, 4 rear.
 STICKYBOT_FOOT_POSITIONS = np.array(
@@ -61,8 +69,10 @@ class Robot:
 
     def __post_init__(self):
         if self.tail_formulation not in ("row", "support"):
-            raise ValueError(f"tail_formulation must be 'row' (a margin row) or 'support' (a hard row); "
-                             f"got {self.tail_formulation!r}")
+            raise ValueError(
+                f"tail_formulation must be 'row' (a margin row) or 'support' (a hard row); "
+                f"got {self.tail_formulation!r}"
+            )
         object.__setattr__(self, "foot_positions", _as_float_array(self.foot_positions))
         object.__setattr__(self, "mass", _as_float_array(self.mass))
         object.__setattr__(self, "tail_position", _as_float_array(self.tail_position))
@@ -134,8 +144,17 @@ def shift_com(robot: Robot, dx, dy) -> Robot:
 
 
 #: Names a degree of freedom of an :class:`AngleMap` may not take: they are grid axes of their own.
-RESERVED_AXIS_NAMES = ("incline_deg", "com_dx", "com_dy", "mass", "mu", "alpha_deg", "f_max", "tail",
-                       "lateral_internal")
+RESERVED_AXIS_NAMES = (
+    "incline_deg",
+    "com_dx",
+    "com_dy",
+    "mass",
+    "mu",
+    "alpha_deg",
+    "f_max",
+    "tail",
+    "lateral_internal",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -173,13 +192,17 @@ class AngleMap:
         if clash:
             raise ValueError(f"names {clash} are reserved for other grid axes ({', '.join(RESERVED_AXIS_NAMES)})")
         if len(self.signs) != n or len(self.offsets_deg) != n:
-            raise ValueError(f"signs and offsets_deg need one entry per foot ({n}); got {len(self.signs)} and "
-                             f"{len(self.offsets_deg)}")
+            raise ValueError(
+                f"signs and offsets_deg need one entry per foot ({n}); got {len(self.signs)} and "
+                f"{len(self.offsets_deg)}"
+            )
         if len(self.defaults_deg) != len(self.names):
             raise ValueError(f"defaults_deg needs one value per DOF ({len(self.names)}); got {len(self.defaults_deg)}")
         for i, j in enumerate(self.dof_of_foot):
             if not (isinstance(j, (int, np.integer)) and -1 <= j < len(self.names)):
-                raise ValueError(f"dof_of_foot[{i}] must be -1 (fixed) or a DOF index in [0, {len(self.names)}); got {j}")
+                raise ValueError(
+                    f"dof_of_foot[{i}] must be -1 (fixed) or a DOF index in [0, {len(self.names)}); got {j}"
+                )
             if j >= 0 and self.signs[i] not in (1, -1):
                 raise ValueError(f"signs[{i}] must be +1 or -1; got {self.signs[i]}")
         for k in ("offsets_deg", "defaults_deg"):
@@ -208,9 +231,13 @@ class AngleMap:
         defaults = defaults_deg if defaults_deg is not None else [0.0] * len(dofs)
         if isinstance(defaults, Mapping):
             defaults = [float(defaults.get(k, 0.0)) for k in dofs]
-        return cls(tuple(dofs), tuple(owner), tuple(signs),
-                   tuple(float(o) for o in (offsets_deg if offsets_deg is not None else [0.0] * n_feet)),
-                   tuple(float(d) for d in defaults))
+        return cls(
+            tuple(dofs),
+            tuple(owner),
+            tuple(signs),
+            tuple(float(o) for o in (offsets_deg if offsets_deg is not None else [0.0] * n_feet)),
+            tuple(float(d) for d in defaults),
+        )
 
     @classmethod
     def free(cls, n_feet: int) -> "AngleMap":

@@ -40,9 +40,25 @@ import numpy as np
 
 from .contact import DirectionalAdhesion, Unilateral, model_name
 
-__all__ = ["GRAVITY", "Contact", "Scene", "contact", "frame_from_normal", "foot_rotation", "gravity_from_incline",
-           "gravity_from_rpy", "from_robot", "scene_to_dict", "scene_from_dict", "batch_shape",
-           "take", "stack_scenes", "rotate_scene", "FORE_AFT_BASIS", "WRENCH_ROWS"]
+__all__ = [
+    "GRAVITY",
+    "Contact",
+    "Scene",
+    "contact",
+    "frame_from_normal",
+    "foot_rotation",
+    "gravity_from_incline",
+    "gravity_from_rpy",
+    "from_robot",
+    "scene_to_dict",
+    "scene_from_dict",
+    "batch_shape",
+    "take",
+    "stack_scenes",
+    "rotate_scene",
+    "FORE_AFT_BASIS",
+    "WRENCH_ROWS",
+]
 
 #: Standard gravity, m/s^2.
 GRAVITY = 9.81
@@ -111,7 +127,8 @@ class Contact:
 
 
 jax.tree_util.register_dataclass(
-    Contact, data_fields=["position", "rotation", "A", "p", "basis"],
+    Contact,
+    data_fields=["position", "rotation", "A", "p", "basis"],
     meta_fields=["margin_rows", "basis_frame", "name", "model"],
 )
 
@@ -161,8 +178,7 @@ class Scene:
 
     def structure(self) -> tuple:
         """Static structure (hashable): what one compilation of the solver covers."""
-        return (self.wrench_rows,) + tuple(
-            (c.n_rows, c.q, c.basis_frame, c.margin_rows) for c in self.contacts)
+        return (self.wrench_rows,) + tuple((c.n_rows, c.q, c.basis_frame, c.margin_rows) for c in self.contacts)
 
     def replace(self, **changes) -> "Scene":
         return dataclasses.replace(self, **changes)
@@ -182,9 +198,7 @@ def foot_rotation(phi_rad):
     """
     c, s = jnp.cos(phi_rad), jnp.sin(phi_rad)
     z, o = jnp.zeros_like(c), jnp.ones_like(c)
-    return jnp.stack(
-        [jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2
-    )
+    return jnp.stack([jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2)
 
 
 def frame_from_normal(normal, loading):
@@ -233,8 +247,9 @@ def gravity_from_rpy(roll, pitch, yaw=0.0):
 # Builders.
 
 
-def contact(limit, position, rotation=None, *, margin_rows=True, name: str = "", basis=None,
-            basis_frame: str = "contact") -> Contact:
+def contact(
+    limit, position, rotation=None, *, margin_rows=True, name: str = "", basis=None, basis_frame: str = "contact"
+) -> Contact:
     """A :class:`Contact` from a contact model (any object with ``rows()``).
 
     ``rotation`` defaults to the identity (the body's plane). ``margin_rows``:
@@ -252,8 +267,7 @@ def contact(limit, position, rotation=None, *, margin_rows=True, name: str = "",
     return Contact(position, rot, A, p, basis, tuple(margin_rows), basis_frame, name, model_name(limit))
 
 
-def from_robot(robot, limit, incline_deg, foot_angles_deg, *, lateral_internal: bool = True,
-               tail=None) -> Scene:
+def from_robot(robot, limit, incline_deg, foot_angles_deg, *, lateral_internal: bool = True, tail=None) -> Scene:
     """The scene of a robot on one plane: today's model (docs/model.md).
 
     ``robot``: :class:`gecko_jax.Robot`; ``limit``: the feet's contact model
@@ -274,12 +288,25 @@ def from_robot(robot, limit, incline_deg, foot_angles_deg, *, lateral_internal: 
     fp = robot.foot_positions
     basis, frame = (np.eye(3), "contact") if lateral_internal else (FORE_AFT_BASIS, "body")
     k = int(np.shape(A)[-2])
-    contacts = [Contact(fp[i], R[..., i, :, :], A, p, basis, (True,) * k, frame, f"foot{i + 1}", model_name(limit))
-                for i in range(robot.n_feet)]
+    contacts = [
+        Contact(fp[i], R[..., i, :, :], A, p, basis, (True,) * k, frame, f"foot{i + 1}", model_name(limit))
+        for i in range(robot.n_feet)
+    ]
     if robot.tail_position is not None:
         uA, up = Unilateral().rows()
-        contacts.append(Contact(robot.tail_position, np.eye(3), uA, up, Unilateral().force_basis(),
-                                (tail == "row",), "contact", "tail", "unilateral"))
+        contacts.append(
+            Contact(
+                robot.tail_position,
+                np.eye(3),
+                uA,
+                up,
+                Unilateral().force_basis(),
+                (tail == "row",),
+                "contact",
+                "tail",
+                "unilateral",
+            )
+        )
     g = gravity_from_incline(jnp.broadcast_to(inc, batch))
     rows = WRENCH_ROWS if lateral_internal else WRENCH_ROWS[1:]
     return Scene(tuple(contacts), g, robot.mass, rows)
@@ -320,7 +347,7 @@ def broadcast_flat(scene: Scene, batch: tuple, dtype=None) -> Scene:
 
     def fn(x, core):
         x = jnp.asarray(x, dtype)
-        core_shape = x.shape[x.ndim - core:]
+        core_shape = x.shape[x.ndim - core :]
         return jnp.broadcast_to(x, batch + core_shape).reshape((size,) + core_shape)
 
     return _map_leaves(scene, fn)
@@ -350,13 +377,17 @@ def rotate_scene(scene: Scene, R) -> Scene:
 
     def rot_contact(c: Contact) -> Contact:
         b = c.basis if c.basis_frame == "contact" else jnp.einsum("ij,...jq->...iq", R, c.basis)
-        return c.replace(position=jnp.einsum("ij,...j->...i", R, c.position),
-                         rotation=jnp.einsum("ij,...jk->...ik", R, c.rotation), basis=b)
+        return c.replace(
+            position=jnp.einsum("ij,...j->...i", R, c.position),
+            rotation=jnp.einsum("ij,...jk->...ik", R, c.rotation),
+            basis=b,
+        )
 
     if scene.wrench_rows != WRENCH_ROWS:
         raise ValueError("rotate_scene needs all six wrench rows (a dropped row is tied to the body's axes)")
-    return scene.replace(contacts=tuple(rot_contact(c) for c in scene.contacts),
-                         gravity=jnp.einsum("ij,...j->...i", R, scene.gravity))
+    return scene.replace(
+        contacts=tuple(rot_contact(c) for c in scene.contacts), gravity=jnp.einsum("ij,...j->...i", R, scene.gravity)
+    )
 
 
 # ----------------------------------------------------------------------------
@@ -373,16 +404,27 @@ def scene_to_dict(scene: Scene, forces=None) -> dict:
     ``forces``: optional ``(n_contacts, 3)`` contact-frame forces (N) to store
     as each contact's ``force``. Bases are written in the contact frame.
     """
-    out = dict(gravity_body=np.asarray(scene.gravity, float).tolist(), mass=float(scene.mass),
-               lateral_internal=scene.lateral_internal, contacts=[])
+    out = dict(
+        gravity_body=np.asarray(scene.gravity, float).tolist(),
+        mass=float(scene.mass),
+        lateral_internal=scene.lateral_internal,
+        contacts=[],
+    )
     for j, c in enumerate(scene.contacts):
         R = np.asarray(c.rotation, float)
         b = np.asarray(c.basis, float)
         if c.basis_frame == "body":
             b = R.T @ b
-        d = dict(name=c.name, model=c.model, position=np.asarray(c.position, float).tolist(), rotation=R.tolist(),
-                 force_basis=b.tolist(), rows=np.asarray(c.A, float).tolist(), p=np.asarray(c.p, float).tolist(),
-                 margin_rows=_row_flags(c.margin_rows))
+        d = dict(
+            name=c.name,
+            model=c.model,
+            position=np.asarray(c.position, float).tolist(),
+            rotation=R.tolist(),
+            force_basis=b.tolist(),
+            rows=np.asarray(c.A, float).tolist(),
+            p=np.asarray(c.p, float).tolist(),
+            margin_rows=_row_flags(c.margin_rows),
+        )
         if c.basis_frame == "body":
             d["basis_body"] = np.asarray(c.basis, float).tolist()
         if forces is not None:
@@ -404,9 +446,19 @@ def scene_from_dict(d: dict) -> Scene:
             basis, frame = np.asarray(c["basis_body"], float), "body"
         else:
             basis, frame = np.asarray(c["force_basis"], float), "contact"
-        contacts.append(Contact(np.asarray(c["position"], float), np.asarray(c["rotation"], float),
-                                np.asarray(c["rows"], float), np.asarray(c["p"], float), basis, flags, frame,
-                                str(c.get("name", f"c{j}")), str(c.get("model", "polyhedral"))))
+        contacts.append(
+            Contact(
+                np.asarray(c["position"], float),
+                np.asarray(c["rotation"], float),
+                np.asarray(c["rows"], float),
+                np.asarray(c["p"], float),
+                basis,
+                flags,
+                frame,
+                str(c.get("name", f"c{j}")),
+                str(c.get("model", "polyhedral")),
+            )
+        )
     rows = tuple(d.get("wrench_rows", WRENCH_ROWS))
     return Scene(tuple(contacts), np.asarray(d["gravity_body"], float), float(d["mass"]), rows)
 

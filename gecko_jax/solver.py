@@ -56,8 +56,18 @@ from . import statics
 from .scene import Scene
 from .validation import check_limit, check_problem, check_robot, check_scene, is_concrete
 
-__all__ = ["BarrierSettings", "MarginSolution", "SceneSolution", "solve_margin", "margin", "solve_scene", "scene_margin",
-           "kkt_residual", "check_settings", "basis_np"]
+__all__ = [
+    "BarrierSettings",
+    "MarginSolution",
+    "SceneSolution",
+    "solve_margin",
+    "margin",
+    "solve_scene",
+    "scene_margin",
+    "kkt_residual",
+    "check_settings",
+    "basis_np",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,8 +195,18 @@ class MarginSolution:
 jax.tree_util.register_dataclass(
     MarginSolution,
     data_fields=[
-        "margin", "lower", "upper", "forces_body", "forces_foot", "tail_force", "gap_bound",
-        "eq_residual", "decrement", "min_slack", "iterations", "converged",
+        "margin",
+        "lower",
+        "upper",
+        "forces_body",
+        "forces_foot",
+        "tail_force",
+        "gap_bound",
+        "eq_residual",
+        "decrement",
+        "min_slack",
+        "iterations",
+        "converged",
     ],
     meta_fields=[],
 )
@@ -767,8 +787,9 @@ def _solve_chunk_bwd(static, res, cts):
         (sc_bar,) = vjp(value_bar)
     else:
         t = settings.t_final
-        adj = jax.vmap(lambda sc, bs, C1, d1, Cb, db: _adjoint_point(sc, bs, C1, d1, Cb, db, static),
-                       in_axes=(0, bax, 0, 0, 0, 0))
+        adj = jax.vmap(
+            lambda sc, bs, C1, d1, Cb, db: _adjoint_point(sc, bs, C1, d1, Cb, db, static), in_axes=(0, bax, 0, 0, 0, 0)
+        )
         ct, x = adj(scenes, basis, C, d, C_bar, value_bar)
         fn = lambda sc: jax.vmap(lambda s1, xx: kkt_residual(xx, s1, t, static))(sc, x)
         _, vjp = jax.vjp(fn, scenes)
@@ -812,8 +833,19 @@ class SceneSolution:
 
 jax.tree_util.register_dataclass(
     SceneSolution,
-    data_fields=["margin", "lower", "upper", "forces", "forces_body", "gap_bound", "eq_residual", "decrement",
-                 "min_slack", "iterations", "converged"],
+    data_fields=[
+        "margin",
+        "lower",
+        "upper",
+        "forces",
+        "forces_body",
+        "gap_bound",
+        "eq_residual",
+        "decrement",
+        "min_slack",
+        "iterations",
+        "converged",
+    ],
     meta_fields=[],
 )
 
@@ -900,10 +932,7 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
     width = upper - (lower if settings.is_exact else value)
     # The primal point certifies ``lower`` only if it holds equilibrium.
     lower = jnp.where(eq <= eq_tol, lower, -jnp.inf)
-    converged = (
-        jnp.isfinite(value) & jnp.isfinite(upper) & (width <= width_tol)
-        & (smin > 0) & (eq <= eq_tol)
-    )
+    converged = jnp.isfinite(value) & jnp.isfinite(upper) & (width <= width_tol) & (smin > 0) & (eq <= eq_tol)
     if not settings.is_exact:
         converged = converged & (dec <= settings.tolerance(dtype))
     rs = lambda x, extra=(): x.reshape(batch + extra)
@@ -977,19 +1006,27 @@ def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_int
     numpy so that no LAPACK call runs under ``vmap``.
     """
     cast = lambda x: None if x is None else jnp.asarray(x, dtype)
-    robot = type(robot)(cast(robot.foot_positions), cast(robot.mass), cast(robot.tail_position),
-                        robot.tail_formulation)
-    scene = sc.from_robot(robot, _Rows(cast(A), cast(p)), cast(incline_deg), cast(foot_angles_deg),
-                          lateral_internal=lateral_internal)
+    robot = type(robot)(cast(robot.foot_positions), cast(robot.mass), cast(robot.tail_position), robot.tail_formulation)
+    scene = sc.from_robot(
+        robot, _Rows(cast(A), cast(p)), cast(incline_deg), cast(foot_angles_deg), lateral_internal=lateral_internal
+    )
     sol = solve_scene_unchecked(scene, settings, dtype, basis)
     n = robot.n_feet
     has_tail = robot.tail_position is not None
     tail_force = sol.forces[..., n, 2] if has_tail else jnp.zeros_like(sol.margin)
     return MarginSolution(
-        margin=sol.margin, lower=sol.lower, upper=sol.upper,
-        forces_body=sol.forces_body[..., :n, :], forces_foot=sol.forces[..., :n, :], tail_force=tail_force,
-        gap_bound=sol.gap_bound, eq_residual=sol.eq_residual, decrement=sol.decrement, min_slack=sol.min_slack,
-        iterations=sol.iterations, converged=sol.converged,
+        margin=sol.margin,
+        lower=sol.lower,
+        upper=sol.upper,
+        forces_body=sol.forces_body[..., :n, :],
+        forces_foot=sol.forces[..., :n, :],
+        tail_force=tail_force,
+        gap_bound=sol.gap_bound,
+        eq_residual=sol.eq_residual,
+        decrement=sol.decrement,
+        min_slack=sol.min_slack,
+        iterations=sol.iterations,
+        converged=sol.converged,
     )
 
 
@@ -1038,8 +1075,14 @@ def solve_margin(
     check_settings(settings, dtype)
     A, p = adhesion.rows()
     return _solve_batch(
-        robot, A, p, incline_deg, foot_angles_deg,
-        lateral_internal=bool(lateral_internal), settings=settings, dtype=dtype,
+        robot,
+        A,
+        p,
+        incline_deg,
+        foot_angles_deg,
+        lateral_internal=bool(lateral_internal),
+        settings=settings,
+        dtype=dtype,
     )
 
 

@@ -38,6 +38,7 @@ __all__ = [
     "unpack_forces",
 ]
 
+
 def gravity_body(mass, incline_rad):
     """Gravity force on the COM in the body frame, N: m g (0, -sin theta, -cos theta)."""
     w = jnp.asarray(mass * GRAVITY)
@@ -192,8 +193,11 @@ def scene_rows(scene: Scene):
         _, a = contact_unknowns(c)
         norms = jnp.linalg.norm(c.A, axis=-1)
         a = a / norms[:, None]
-        blocks.append(jnp.concatenate([jnp.zeros((a.shape[0], off), a.dtype), a,
-                                       jnp.zeros((a.shape[0], nC - off - q), a.dtype)], 1))
+        blocks.append(
+            jnp.concatenate(
+                [jnp.zeros((a.shape[0], off), a.dtype), a, jnp.zeros((a.shape[0], nC - off - q), a.dtype)], 1
+            )
+        )
         ps.append(c.p / norms)
         off += q
     return jnp.concatenate(blocks, 0), jnp.concatenate(ps)
@@ -205,7 +209,7 @@ def scene_forces(scene: Scene, C):
     off = 0
     for c in scene.contacts:
         Bb, _ = contact_unknowns(c)
-        u = C[off: off + c.q]
+        u = C[off : off + c.q]
         off += c.q
         if c.basis_frame == "contact" and c.q < 3:
             fc.append(c.basis @ u)

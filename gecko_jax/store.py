@@ -37,8 +37,16 @@ from . import sweeps as _sweeps
 from .contact import DirectionalAdhesion
 from .robot import AngleMap, Robot
 
-__all__ = ["StoreStatus", "describe", "grid_to_store", "open_dataset", "to_dataset", "block_shape", "read_result",
-           "version"]
+__all__ = [
+    "StoreStatus",
+    "describe",
+    "grid_to_store",
+    "open_dataset",
+    "to_dataset",
+    "block_shape",
+    "read_result",
+    "version",
+]
 
 FORMAT = 1
 #: Source files whose content decides the numbers in a store (a change there makes a new description).
@@ -74,29 +82,67 @@ def _plain(x):
     return x
 
 
-def describe(robot: Robot, adhesion, axes: Mapping, *, angle_map: AngleMap, incline_deg, lateral_internal,
-             settings, dtype, fields=(), chunk_size, block) -> dict:
+def describe(
+    robot: Robot,
+    adhesion,
+    axes: Mapping,
+    *,
+    angle_map: AngleMap,
+    incline_deg,
+    lateral_internal,
+    settings,
+    dtype,
+    fields=(),
+    chunk_size,
+    block,
+) -> dict:
     """The JSON description a store records (and is refused against), as plain JSON types."""
-    return json.loads(json.dumps(_describe(robot, adhesion, axes, angle_map, incline_deg, lateral_internal,
-                                           settings, dtype, fields, chunk_size, block)))
+    return json.loads(
+        json.dumps(
+            _describe(
+                robot,
+                adhesion,
+                axes,
+                angle_map,
+                incline_deg,
+                lateral_internal,
+                settings,
+                dtype,
+                fields,
+                chunk_size,
+                block,
+            )
+        )
+    )
 
 
-def _describe(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, settings, dtype, fields, chunk_size,
-              block):
+def _describe(
+    robot, adhesion, axes, angle_map, incline_deg, lateral_internal, settings, dtype, fields, chunk_size, block
+):
     A, p = adhesion.rows()
     surface = dict(type=type(adhesion).__name__, A=_plain(A), p=_plain(p))
     if isinstance(adhesion, DirectionalAdhesion):
         surface.update(mu=float(adhesion.mu), alpha_deg=float(adhesion.alpha_deg), f_max=float(adhesion.f_max))
     return dict(
-        format=FORMAT, package_version=version(), solver_source=_source_digest(),
-        robot=dict(foot_positions=_plain(robot.foot_positions), mass=float(robot.mass),
-                   tail_position=None if robot.tail_position is None else _plain(robot.tail_position)),
+        format=FORMAT,
+        package_version=version(),
+        solver_source=_source_digest(),
+        robot=dict(
+            foot_positions=_plain(robot.foot_positions),
+            mass=float(robot.mass),
+            tail_position=None if robot.tail_position is None else _plain(robot.tail_position),
+        ),
         contact_surface=surface,
-        axes={k: _plain(v) for k, v in axes.items()}, dims=list(axes),
+        axes={k: _plain(v) for k, v in axes.items()},
+        dims=list(axes),
         angle_map=dict((f.name, _plain(getattr(angle_map, f.name))) for f in dataclasses.fields(angle_map)),
-        incline_deg=float(incline_deg), lateral_internal=bool(lateral_internal),
+        incline_deg=float(incline_deg),
+        lateral_internal=bool(lateral_internal),
         settings=dict((f.name, _plain(getattr(settings, f.name))) for f in dataclasses.fields(settings)),
-        dtype=str(np.dtype(dtype)), fields=list(fields), chunk_size=int(chunk_size), block=list(block),
+        dtype=str(np.dtype(dtype)),
+        fields=list(fields),
+        chunk_size=int(chunk_size),
+        block=list(block),
     )
 
 
@@ -150,17 +196,23 @@ def _block_slices(shape, block):
         yield b_id, tuple(slice(i * b, min((i + 1) * b, n)) for i, b, n in zip(idx, block, shape))
 
 
-
-
 def _variables(n_feet, fields):
     """``name -> (numpy dtype, extra dims, extra shape, units, fill)`` of the stored per-point variables."""
-    v = dict(margin=("f8", (), (), "N", np.nan), converged=("bool", (), (), "", False),
-             lower=("f8", (), (), "N", np.nan), upper=("f8", (), (), "N", np.nan))
-    extra = dict(forces_body=("f8", ("foot", "component"), (n_feet, 3), "N", np.nan),
-                 forces_foot=("f8", ("foot", "component"), (n_feet, 3), "N", np.nan),
-                 tail_force=("f8", (), (), "N", np.nan), eq_residual=("f8", (), (), "N", np.nan),
-                 decrement=("f8", (), (), "", np.nan), min_slack=("f8", (), (), "N", np.nan),
-                 iterations=("i4", (), (), "", 0))
+    v = dict(
+        margin=("f8", (), (), "N", np.nan),
+        converged=("bool", (), (), "", False),
+        lower=("f8", (), (), "N", np.nan),
+        upper=("f8", (), (), "N", np.nan),
+    )
+    extra = dict(
+        forces_body=("f8", ("foot", "component"), (n_feet, 3), "N", np.nan),
+        forces_foot=("f8", ("foot", "component"), (n_feet, 3), "N", np.nan),
+        tail_force=("f8", (), (), "N", np.nan),
+        eq_residual=("f8", (), (), "N", np.nan),
+        decrement=("f8", (), (), "", np.nan),
+        min_slack=("f8", (), (), "N", np.nan),
+        iterations=("i4", (), (), "", 0),
+    )
     v.update({f: extra[f] for f in fields})
     return v
 
@@ -178,15 +230,19 @@ def _create(path, desc, coords, units, variables, block, attrs):
         a[:] = np.asarray(values, float)
         a.attrs.update(units=units.get(name, ""))
     for name, (dt, edims, eshape, unit, fill) in variables.items():
-        a = root.create_array(name, shape=shape + eshape, chunks=tuple(block) + eshape, dtype=dt,
-                              dimension_names=dims + list(edims), fill_value=fill)
+        a = root.create_array(
+            name,
+            shape=shape + eshape,
+            chunks=tuple(block) + eshape,
+            dtype=dt,
+            dimension_names=dims + list(edims),
+            fill_value=fill,
+        )
         a.attrs.update(units=unit)
     n_blocks = sum(1 for _ in _block_slices(shape, block))
     # Written after a block's data, so a block killed half-way is recomputed.
-    root.create_array(_DONE, shape=(n_blocks,), chunks=(1,), dtype="bool", fill_value=False,
-                      dimension_names=["block"])
-    root.attrs.update(dict(attrs, gecko_description=json.dumps(desc, sort_keys=True),
-                           gecko_digest=_digest(desc)))
+    root.create_array(_DONE, shape=(n_blocks,), chunks=(1,), dtype="bool", fill_value=False, dimension_names=["block"])
+    root.attrs.update(dict(attrs, gecko_description=json.dumps(desc, sort_keys=True), gecko_digest=_digest(desc)))
     try:
         os.rename(tmp, path)  # atomic: of shards starting together, one store wins
     except OSError:
@@ -248,18 +304,35 @@ def grid_to_store(
     chunk = int(chunk_size or settings.chunk_size)
     shape = tuple(len(v) for v in ax.values())
     block = block_shape(shape, block_points or 32 * chunk)
-    description = describe(robot, adhesion, ax, angle_map=angle_map, incline_deg=incline_deg,
-                           lateral_internal=lateral_internal, settings=settings, dtype=dt, fields=fields,
-                           chunk_size=chunk, block=block)
+    description = describe(
+        robot,
+        adhesion,
+        ax,
+        angle_map=angle_map,
+        incline_deg=incline_deg,
+        lateral_internal=lateral_internal,
+        settings=settings,
+        dtype=dt,
+        fields=fields,
+        chunk_size=chunk,
+        block=block,
+    )
     variables = _variables(robot.n_feet, fields)
     if os.path.exists(path) and overwrite:
         shutil.rmtree(path)
     if not os.path.exists(path):
-        extra = dict(attrs or {}, gap_bound=None, package_version=version(),
-                     robot=json.dumps(description["robot"]), contact_surface=json.dumps(description["contact_surface"]),
-                     solver_settings=json.dumps(description["settings"]), dtype=description["dtype"],
-                     lateral_internal=int(bool(lateral_internal)), incline_deg=float(incline_deg),
-                     angle_dofs=json.dumps(list(angle_map.names)))
+        extra = dict(
+            attrs or {},
+            gap_bound=None,
+            package_version=version(),
+            robot=json.dumps(description["robot"]),
+            contact_surface=json.dumps(description["contact_surface"]),
+            solver_settings=json.dumps(description["settings"]),
+            dtype=description["dtype"],
+            lateral_internal=int(bool(lateral_internal)),
+            incline_deg=float(incline_deg),
+            angle_dofs=json.dumps(list(angle_map.names)),
+        )
         _create(path, description, ax, {k: _sweeps.AXIS_UNITS.get(k, "deg") for k in ax}, variables, block, extra)
     _check_existing(path, description)
     import zarr
@@ -274,14 +347,34 @@ def grid_to_store(
     except ImportError:  # pragma: no cover - tqdm is a dependency
         tqdm = None
     total = int(sum(np.prod([s.stop - s.start for s in sl]) for _, sl in mine))
-    bar = tqdm(total=total, desc=desc + (f" shard {shard}/{num_shards}" if num_shards > 1 else ""), unit="pt",
-               disable=not progress) if tqdm else None
+    bar = (
+        tqdm(
+            total=total,
+            desc=desc + (f" shard {shard}/{num_shards}" if num_shards > 1 else ""),
+            unit="pt",
+            disable=not progress,
+        )
+        if tqdm
+        else None
+    )
     gap = None
     for b, sl in mine:
         sub = {k: v[s] for (k, v), s in zip(ax.items(), sl)}
-        res = _sweeps.grid_checked(robot, adhesion, sub, angle_map=angle_map, incline_deg=incline_deg,
-                                   lateral_internal=lateral_internal, fields=fields, settings=settings, dtype=dt,
-                                   chunk_size=chunk, progress=False, devices=devices, desc=desc)
+        res = _sweeps.grid_checked(
+            robot,
+            adhesion,
+            sub,
+            angle_map=angle_map,
+            incline_deg=incline_deg,
+            lateral_internal=lateral_internal,
+            fields=fields,
+            settings=settings,
+            dtype=dt,
+            chunk_size=chunk,
+            progress=False,
+            devices=devices,
+            desc=desc,
+        )
         gap = res.gap_bound
         for name in variables:
             value = getattr(res, name) if name in ("margin", "converged", "lower", "upper") else res.extra[name]
@@ -320,11 +413,19 @@ def read_result(path: str, angle_map: AngleMap):
         raise ValueError(f"store {path} is incomplete: {ds.attrs['blocks_done']} of {ds.attrs['blocks_total']} blocks")
     dims = list(ds["margin"].dims)
     coords = {d: np.asarray(ds[d].values) for d in dims}
-    extra = {k: np.asarray(ds[k].values) for k in ds.data_vars
-             if k not in ("margin", "converged", "lower", "upper", _DONE)}
-    return _sweeps.GridResult(coords, np.asarray(ds["margin"].values), np.asarray(ds["converged"].values),
-                              np.asarray(ds["lower"].values), np.asarray(ds["upper"].values),
-                              float(ds.attrs["gap_bound"]), angle_map, extra)
+    extra = {
+        k: np.asarray(ds[k].values) for k in ds.data_vars if k not in ("margin", "converged", "lower", "upper", _DONE)
+    }
+    return _sweeps.GridResult(
+        coords,
+        np.asarray(ds["margin"].values),
+        np.asarray(ds["converged"].values),
+        np.asarray(ds["lower"].values),
+        np.asarray(ds["upper"].values),
+        float(ds.attrs["gap_bound"]),
+        angle_map,
+        extra,
+    )
 
 
 def to_dataset(result, attrs: Optional[dict] = None):
@@ -333,9 +434,11 @@ def to_dataset(result, attrs: Optional[dict] = None):
 
     dims = list(result.dims)
     spec = _variables(result.angle_map.n_feet, tuple(result.extra))
-    values = dict(result.extra, margin=result.margin, converged=result.converged, lower=result.lower,
-                  upper=result.upper)
+    values = dict(
+        result.extra, margin=result.margin, converged=result.converged, lower=result.lower, upper=result.upper
+    )
     data = {k: (dims + list(edims), values[k], dict(units=unit)) for k, (_, edims, _, unit, _) in spec.items()}
     coords = {k: (k, v, dict(units=_sweeps.AXIS_UNITS.get(k, "deg"))) for k, v in result.coords.items()}
-    return xr.Dataset(data, coords=coords, attrs=dict(attrs or {}, gap_bound=result.gap_bound,
-                                                       package_version=version()))
+    return xr.Dataset(
+        data, coords=coords, attrs=dict(attrs or {}, gap_bound=result.gap_bound, package_version=version())
+    )

@@ -22,12 +22,32 @@ from .robot import AngleMap, Robot, shift_com
 from .solver import BarrierSettings, check_settings, solve_batch_unchecked
 from .validation import check_limit, check_problem, check_robot, flatten_problem
 
-__all__ = ["SweepResult", "GridResult", "evaluate", "grid", "grid_checked", "grid_axis", "check_axes", "check_grid",
-           "check_against_lp", "AXIS_UNITS", "POINT_FIELDS"]
+__all__ = [
+    "SweepResult",
+    "GridResult",
+    "evaluate",
+    "grid",
+    "grid_checked",
+    "grid_axis",
+    "check_axes",
+    "check_grid",
+    "check_against_lp",
+    "AXIS_UNITS",
+    "POINT_FIELDS",
+]
 
 #: Units of the grid axes; an angle DOF of the robot's :class:`AngleMap` is in deg.
-AXIS_UNITS = {"incline_deg": "deg", "com_dx": "m", "com_dy": "m", "mass": "kg", "mu": "1", "alpha_deg": "deg",
-              "f_max": "N", "tail": "engaged (1) / lifted (0)", "lateral_internal": "lateral (1) / fore-aft only (0)"}
+AXIS_UNITS = {
+    "incline_deg": "deg",
+    "com_dx": "m",
+    "com_dy": "m",
+    "mass": "kg",
+    "mu": "1",
+    "alpha_deg": "deg",
+    "f_max": "N",
+    "tail": "engaged (1) / lifted (0)",
+    "lateral_internal": "lateral (1) / fore-aft only (0)",
+}
 _ROBOT_AXES = ("com_dx", "com_dy", "mass", "mu", "alpha_deg", "f_max")
 _STRUCTURE_AXES = ("tail", "lateral_internal")
 #: Per-point fields of :class:`gecko_jax.MarginSolution` a sweep can return (besides the defaults).
@@ -68,15 +88,18 @@ def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIEL
 
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
         local = jax.shard_map(
-            local, mesh=mesh,
-            in_specs=(P(), P(), P(), P("batch"), P("batch")), out_specs=(P("batch"),) * len(fields),
+            local,
+            mesh=mesh,
+            in_specs=(P(), P(), P(), P("batch"), P("batch")),
+            out_specs=(P("batch"),) * len(fields),
         )
     return jax.jit(local)
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled_robots(has_tail, lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS,
-                     tail_formulation="row"):
+def _compiled_robots(
+    has_tail, lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, tail_formulation="row"
+):
     # One robot (and contact surface) per point, vmapped: one compilation per
     # structure (feet count, tail, actuation mode) for any COM, mass or surface.
     def one(fp, tp, mass, A, p, inc, phi, N, pinv):
@@ -164,13 +187,37 @@ def evaluate(
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
-    return _evaluate_points(robot, adhesion, incline_deg, foot_angles_deg, lateral_internal=lateral_internal,
-                            settings=settings, dtype=dtype, chunk_size=chunk_size, progress=progress,
-                            devices=devices, desc=desc, fields=fields)
+    return _evaluate_points(
+        robot,
+        adhesion,
+        incline_deg,
+        foot_angles_deg,
+        lateral_internal=lateral_internal,
+        settings=settings,
+        dtype=dtype,
+        chunk_size=chunk_size,
+        progress=progress,
+        devices=devices,
+        desc=desc,
+        fields=fields,
+    )
 
 
-def _evaluate_points(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal, settings, dtype,
-                     chunk_size, progress, devices, desc, fields) -> SweepResult:
+def _evaluate_points(
+    robot,
+    adhesion,
+    incline_deg,
+    foot_angles_deg,
+    *,
+    lateral_internal,
+    settings,
+    dtype,
+    chunk_size,
+    progress,
+    devices,
+    desc,
+    fields,
+) -> SweepResult:
     """:func:`evaluate` after its input checks."""
     fields = _check_fields(fields)
     dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices)
@@ -260,8 +307,9 @@ def grid_axis(start: float, stop: float, step: float) -> np.ndarray:
     return np.linspace(start, stop, count)
 
 
-def check_axes(robot: Robot, adhesion, axes: Mapping, angle_map: AngleMap, incline_deg=None,
-               lateral_internal: bool = True) -> dict:
+def check_axes(
+    robot: Robot, adhesion, axes: Mapping, angle_map: AngleMap, incline_deg=None, lateral_internal: bool = True
+) -> dict:
     """Validate grid axes before any solve; return them as 1-D float arrays.
 
     Each error names the axis (``axes.<name>``) and its accepted range.
@@ -271,8 +319,10 @@ def check_axes(robot: Robot, adhesion, axes: Mapping, angle_map: AngleMap, incli
     out = {}
     for name, values in axes.items():
         if name not in known:
-            raise ValueError(f"axes.{name} is not a grid axis; accepted: {', '.join(known)} "
-                             f"(angle DOFs of this robot: {', '.join(angle_map.names) or 'none'})")
+            raise ValueError(
+                f"axes.{name} is not a grid axis; accepted: {', '.join(known)} "
+                f"(angle DOFs of this robot: {', '.join(angle_map.names) or 'none'})"
+            )
         try:
             v = np.asarray(values, dtype=float)
         except (TypeError, ValueError):
@@ -294,8 +344,10 @@ def check_axes(robot: Robot, adhesion, axes: Mapping, angle_map: AngleMap, incli
             raise ValueError("axes.tail = 1 (engaged) needs a robot with a tail_position; this robot has none")
         if name in ("mu", "alpha_deg", "f_max"):
             if not isinstance(adhesion, DirectionalAdhesion):
-                raise ValueError(f"axes.{name} varies a DirectionalAdhesion parameter; the contact surface is "
-                                 f"a {type(adhesion).__name__}")
+                raise ValueError(
+                    f"axes.{name} varies a DirectionalAdhesion parameter; the contact surface is "
+                    f"a {type(adhesion).__name__}"
+                )
             for x in v:
                 try:
                     check_limit(adhesion.replace(**{name: float(x)}))
@@ -349,9 +401,21 @@ def grid(
     ``axes.<name>``) are raised before any solve.
     """
     angle_map, ax = check_grid(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, fields)
-    return grid_checked(robot, adhesion, ax, angle_map=angle_map, incline_deg=incline_deg,
-                        lateral_internal=lateral_internal, fields=fields, settings=settings, dtype=dtype,
-                        chunk_size=chunk_size, progress=progress, devices=devices, desc=desc)
+    return grid_checked(
+        robot,
+        adhesion,
+        ax,
+        angle_map=angle_map,
+        incline_deg=incline_deg,
+        lateral_internal=lateral_internal,
+        fields=fields,
+        settings=settings,
+        dtype=dtype,
+        chunk_size=chunk_size,
+        progress=progress,
+        devices=devices,
+        desc=desc,
+    )
 
 
 def check_grid(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, fields=()):
@@ -364,8 +428,22 @@ def check_grid(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, 
     return angle_map, ax
 
 
-def grid_checked(robot, adhesion, ax, *, angle_map, incline_deg, lateral_internal, fields, settings, dtype,
-                 chunk_size, progress, devices, desc) -> GridResult:
+def grid_checked(
+    robot,
+    adhesion,
+    ax,
+    *,
+    angle_map,
+    incline_deg,
+    lateral_internal,
+    fields,
+    settings,
+    dtype,
+    chunk_size,
+    progress,
+    devices,
+    desc,
+) -> GridResult:
     """:func:`grid` on axes that :func:`check_axes` has already accepted (1-D float arrays): no checks
     here, so that a store's many blocks of one checked grid pay for the checks once."""
     dims = list(ax)
@@ -394,20 +472,27 @@ def grid_checked(robot, adhesion, ax, *, angle_map, incline_deg, lateral_interna
             res = _evaluate_robots(rb, adhesion, {k: ax[k] for k in rob}, inc, ang, lat, fields, label, **kw)
         blocks.append(res)
     shape = s_shape + r_shape + p_shape
-    stack = lambda get: np.stack([get(b) for b in blocks]).reshape(shape + get(blocks[0]).shape[len(r_shape + p_shape):])
+    stack = lambda get: np.stack([get(b) for b in blocks]).reshape(
+        shape + get(blocks[0]).shape[len(r_shape + p_shape) :]
+    )
     perm = [order.index(k) for k in dims]
     put = lambda x: np.transpose(x, perm + list(range(len(dims), x.ndim)))
     extra = {f: put(stack(lambda b, f=f: b.extra[f])) for f in blocks[0].extra}
     return GridResult(
         coords={k: ax[k] for k in dims},
-        margin=put(stack(lambda b: b.margin)), converged=put(stack(lambda b: b.converged)),
-        lower=put(stack(lambda b: b.lower)), upper=put(stack(lambda b: b.upper)),
-        gap_bound=max(b.gap_bound for b in blocks), angle_map=angle_map, extra=extra,
+        margin=put(stack(lambda b: b.margin)),
+        converged=put(stack(lambda b: b.converged)),
+        lower=put(stack(lambda b: b.lower)),
+        upper=put(stack(lambda b: b.upper)),
+        gap_bound=max(b.gap_bound for b in blocks),
+        angle_map=angle_map,
+        extra=extra,
     )
 
 
-def _evaluate_robots(robot, adhesion, raxes, inc, ang, lateral_internal, fields, desc, *, settings, dtype,
-                     chunk_size, progress, devices) -> SweepResult:
+def _evaluate_robots(
+    robot, adhesion, raxes, inc, ang, lateral_internal, fields, desc, *, settings, dtype, chunk_size, progress, devices
+) -> SweepResult:
     """Points ``(robot axes..., point axes...)``: every point its own robot and surface (vmapped)."""
     fields = _check_fields(fields)
     dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices)
@@ -456,14 +541,24 @@ def check_against_lp(robot, adhesion, incline_deg, angles_deg, smoothed, *, late
     if method == "highs":
         exact = lp_margin(robot, adhesion, incline_deg, angles_deg, lateral_internal=lateral_internal)
     elif method == "jax":
-        exact = np.asarray(evaluate(robot, adhesion, incline_deg, angles_deg, lateral_internal=lateral_internal,
-                                    settings=BarrierSettings.exact(), progress=False).margin)
+        exact = np.asarray(
+            evaluate(
+                robot,
+                adhesion,
+                incline_deg,
+                angles_deg,
+                lateral_internal=lateral_internal,
+                settings=BarrierSettings.exact(),
+                progress=False,
+            ).margin
+        )
         bad = ~np.isfinite(exact)
         if bad.any():
             inc, ang, _ = flatten_problem(incline_deg, angles_deg)
             flat = exact.reshape(-1)
-            flat[bad.reshape(-1)] = lp_margin(robot, adhesion, inc[bad.reshape(-1)], ang[bad.reshape(-1)],
-                                              lateral_internal=lateral_internal)
+            flat[bad.reshape(-1)] = lp_margin(
+                robot, adhesion, inc[bad.reshape(-1)], ang[bad.reshape(-1)], lateral_internal=lateral_internal
+            )
             exact = flat.reshape(exact.shape)
     else:
         raise ValueError(f"method must be 'jax' or 'highs'; got {method!r}")

@@ -20,8 +20,7 @@ import numpy as np
 from .contact import Unilateral
 from .scene import Scene, contact, stack_scenes
 
-__all__ = ["foot_frame", "corner_scene", "pole_scene", "wall_to_ceiling_scene", "rough_scenes", "cone_normals",
-           "sweep"]
+__all__ = ["foot_frame", "corner_scene", "pole_scene", "wall_to_ceiling_scene", "rough_scenes", "cone_normals", "sweep"]
 
 _Y = np.array([0.0, 1.0, 0.0])
 _Z = np.array([0.0, 0.0, 1.0])
@@ -66,12 +65,14 @@ def _tail(robot, tail_limit, normal=_Z, up=_Y):
         return []
     lim = Unilateral() if tail_limit is None else tail_limit
     margin = robot.tail_formulation == "row"
-    return [contact(lim, np.asarray(robot.tail_position, float), foot_frame(normal, up), margin_rows=margin,
-                    name="tail")]
+    return [
+        contact(lim, np.asarray(robot.tail_position, float), foot_frame(normal, up), margin_rows=margin, name="tail")
+    ]
 
 
-def corner_scene(robot, limit, corner_deg: float, *, foot_angles_deg=None, tail_limit=None,
-                 gravity=(0.0, -1.0, 0.0)) -> Scene:
+def corner_scene(
+    robot, limit, corner_deg: float, *, foot_angles_deg=None, tail_limit=None, gravity=(0.0, -1.0, 0.0)
+) -> Scene:
     """A vertical inside corner: two walls meeting at ``corner_deg`` (in (0, 180]; 180 is one flat wall).
 
     The edge runs along the body's Y (vertical: the robot climbs it head up,
@@ -97,8 +98,9 @@ def corner_scene(robot, limit, corner_deg: float, *, foot_angles_deg=None, tail_
     return Scene(tuple(cs), np.asarray(gravity, float), robot.mass)
 
 
-def pole_scene(robot, limit, radius: float, spread_deg: float, *, foot_angles_deg=None, tail_limit=None,
-               gravity=(0.0, -1.0, 0.0)) -> Scene:
+def pole_scene(
+    robot, limit, radius: float, spread_deg: float, *, foot_angles_deg=None, tail_limit=None, gravity=(0.0, -1.0, 0.0)
+) -> Scene:
     """A vertical pole (or trunk) of ``radius`` m along the body's Y, its top line at the feet's depth.
 
     Feet with ``x >= 0`` grip at ``+spread_deg / 2`` around the pole from the
@@ -150,13 +152,22 @@ def cone_normals(rng, cone_deg: float, shape) -> np.ndarray:
     """Unit normals ``shape + (3,)`` uniform on the spherical cap within ``cone_deg`` of +Z."""
     u = rng.uniform(0.0, 1.0, shape)
     cos_t = 1.0 - u * (1.0 - np.cos(np.deg2rad(cone_deg)))
-    sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t ** 2))
+    sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t**2))
     az = rng.uniform(0.0, 2 * np.pi, shape)
     return np.stack([sin_t * np.cos(az), sin_t * np.sin(az), cos_t], -1)
 
 
-def rough_scenes(robot, limit, cone_deg: float, samples: int, rng, *, incline_deg: float = 90.0,
-                 foot_angles_deg=None, tail_limit=None) -> Scene:
+def rough_scenes(
+    robot,
+    limit,
+    cone_deg: float,
+    samples: int,
+    rng,
+    *,
+    incline_deg: float = 90.0,
+    foot_angles_deg=None,
+    tail_limit=None,
+) -> Scene:
     """``samples`` scenes of rough rock on an incline: every foot's normal random within ``cone_deg``
     of the mean normal (uniform on the cap), the feet at their positions, T the foot's direction
     projected onto its facet. Returns one scene batched over the samples (rotations ``(S, 3, 3)``).
@@ -172,8 +183,10 @@ def rough_scenes(robot, limit, cone_deg: float, samples: int, rng, *, incline_de
     fp = np.asarray(robot.foot_positions, float)
     limits = _limits(robot, limit)
     # One contact per foot with its rotations batched over the samples: one solve for all.
-    cs = [contact(lim, r, foot_frame(normals[:, i], _Y, ang[i]), name=f"foot{i + 1}")
-          for i, (lim, r) in enumerate(zip(limits, fp))]
+    cs = [
+        contact(lim, r, foot_frame(normals[:, i], _Y, ang[i]), name=f"foot{i + 1}")
+        for i, (lim, r) in enumerate(zip(limits, fp))
+    ]
     cs += _tail(robot, tail_limit)
     return Scene(tuple(cs), g, robot.mass)
 

@@ -93,7 +93,9 @@ def check_limit(limit) -> None:
         if not limit.mu > 0:
             raise ValueError(f"mu must be > 0; got {float(limit.mu)}")
         if not 0 < limit.alpha_deg < 90:
-            raise ValueError(f"alpha_deg (alpha*) must lie in the open interval (0, 90) degrees; got {float(limit.alpha_deg)}")
+            raise ValueError(
+                f"alpha_deg (alpha*) must lie in the open interval (0, 90) degrees; got {float(limit.alpha_deg)}"
+            )
         if not limit.f_max > 0:
             raise ValueError(f"f_max must be > 0 N; got {float(limit.f_max)}")
         if limit.fn_max is not None:
@@ -142,8 +144,7 @@ def check_problem(incline_deg, foot_angles_deg, n_feet: int) -> None:
         np.broadcast_shapes(inc.shape, ang.shape[:-1])
     except ValueError:
         raise ValueError(
-            f"incline_deg shape {inc.shape} does not broadcast with the batch shape "
-            f"{ang.shape[:-1]} of foot_angles_deg"
+            f"incline_deg shape {inc.shape} does not broadcast with the batch shape {ang.shape[:-1]} of foot_angles_deg"
         ) from None
 
 
@@ -183,8 +184,10 @@ def check_scene(scene: Scene) -> None:
         raise ValueError(f"scene.gravity must have shape (..., 3) (a unit direction, body frame); got {g.shape}")
     gn = np.linalg.norm(g, axis=-1)
     if np.any(np.abs(gn - 1.0) > 1e-6):
-        raise ValueError(f"scene.gravity must be a unit vector (|g| = 1 to 1e-6; the load is mass * {GRAVITY} * g); "
-                         f"got |g| = {float(gn.ravel()[np.argmax(np.abs(gn - 1.0).ravel())])}")
+        raise ValueError(
+            f"scene.gravity must be a unit vector (|g| = 1 to 1e-6; the load is mass * {GRAVITY} * g); "
+            f"got |g| = {float(gn.ravel()[np.argmax(np.abs(gn - 1.0).ravel())])}"
+        )
     mass = _finite("scene.mass", scene.mass)
     if np.any(mass <= 0):
         raise ValueError(f"scene.mass must be > 0 kg; got {float(mass.min())}")
@@ -199,8 +202,10 @@ def check_scene(scene: Scene) -> None:
             raise ValueError(f"{who}.rotation must have shape (..., 3, 3); got {R.shape}")
         err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max()
         if err > 1e-6 or np.any(np.linalg.det(R) < 0):
-            raise ValueError(f"{who}.rotation must be a rotation (R^T R = I to 1e-6, det +1; columns L, T, N); got "
-                             f"max |R^T R - I| = {err:.3g}, det = {float(np.linalg.det(R).ravel()[0]):.3g}")
+            raise ValueError(
+                f"{who}.rotation must be a rotation (R^T R = I to 1e-6, det +1; columns L, T, N); got "
+                f"max |R^T R - I| = {err:.3g}, det = {float(np.linalg.det(R).ravel()[0]):.3g}"
+            )
         A = _finite(f"{who}.A", c.A)
         p = _finite(f"{who}.p", c.p)
         if A.ndim < 2 or A.shape[-1] != 3 or A.shape[-2] == 0:
@@ -209,8 +214,9 @@ def check_scene(scene: Scene) -> None:
             raise ValueError(f"{who}.p must have shape (..., k) = (..., {A.shape[-2]}); got {p.shape}")
         zero = np.nonzero(np.any(np.linalg.norm(A, axis=-1).reshape(-1, A.shape[-2]) < 1e-12, axis=0))[0]
         if zero.size:
-            raise ValueError(f"{who}.A must have no zero row (each row's norm sets its distance in N); rows "
-                             f"{zero.tolist()} are zero")
+            raise ValueError(
+                f"{who}.A must have no zero row (each row's norm sets its distance in N); rows {zero.tolist()} are zero"
+            )
         if len(c.margin_rows) != A.shape[-2]:
             raise ValueError(f"{who}.margin_rows must have one flag per row ({A.shape[-2]}); got {len(c.margin_rows)}")
         n_margin += sum(c.margin_rows)
@@ -237,8 +243,10 @@ def _check_rank(scene: Scene, batch) -> None:
     scale = max(1.0, float(np.abs(W).max()))
     for r in dropped:
         if np.abs(W[:, r]).max() > 1e-9 * scale or np.abs(b[:, r]).max() > 1e-9 * (1.0 + np.abs(b).max()):
-            raise ValueError(f"scene.wrench_rows drops the {names[r]} row, but a contact or gravity loads it; "
-                             f"keep it (only a row that reads 0 = 0 may be dropped)")
+            raise ValueError(
+                f"scene.wrench_rows drops the {names[r]} row, but a contact or gravity loads it; "
+                f"keep it (only a row that reads 0 = 0 may be dropped)"
+            )
     Wk = W[:, kept]
     sv = np.linalg.svd(Wk, compute_uv=False)
     tol = sv[:, :1] * max(Wk.shape[1:]) * 1e-10
@@ -248,4 +256,5 @@ def _check_rank(scene: Scene, batch) -> None:
         raise ValueError(
             f"the scene's contacts cannot balance every load: the equilibrium matrix has rank {int(rank[i])} < "
             f"{len(kept)} (scene {i} of the batch); add contacts, spread them, or give them more force "
-            f"components (force_basis)")
+            f"components (force_basis)"
+        )

@@ -10,8 +10,14 @@ import numpy as np
 
 from .schema import Config, gait_step_kwargs
 
-TAIL_STUDY_COLUMNS = ["incline_deg", "margin_tail_row", "margin_tail_support", "margin_no_tail",
-                      "front_adhesion_tail", "front_adhesion_no_tail"]
+TAIL_STUDY_COLUMNS = [
+    "incline_deg",
+    "margin_tail_row",
+    "margin_tail_support",
+    "margin_no_tail",
+    "front_adhesion_tail",
+    "front_adhesion_no_tail",
+]
 PRELOAD_COLUMNS = ["preload_N", "alpha_deg", "min_margin_stride", "min_margin_stride_dynamic"]
 
 
@@ -49,13 +55,18 @@ def run_tail_study(cfg: Config, out_dirs):
     lat = e.lateral_internal
     ang = np.broadcast_to(cfg.angle_map().angles(), (len(inc), robot.n_feet))
     exact = gj.BarrierSettings.exact()
-    robots = dict(row=robot.replace(tail_formulation="row"), support=robot.replace(tail_formulation="support"),
-                  none=robot.replace(tail_position=None))
+    robots = dict(
+        row=robot.replace(tail_formulation="row"),
+        support=robot.replace(tail_formulation="support"),
+        none=robot.replace(tail_position=None),
+    )
     sols = {k: gj.solve_margin(r, adh, inc, ang, lateral_internal=lat, settings=exact) for k, r in robots.items()}
     y = np.asarray(robot.foot_positions, float)[:, 1]
     front = tuple(ts.front_feet) if ts.front_feet is not None else tuple(int(i) for i in np.nonzero(y > 0)[0])
-    fa = {k: demand.front_adhesion(robots[r], adh, inc, ang, front=front, lateral_internal=lat, settings=exact)
-          for k, r in (("tail", "support"), ("no_tail", "none"))}
+    fa = {
+        k: demand.front_adhesion(robots[r], adh, inc, ang, front=front, lateral_internal=lat, settings=exact)
+        for k, r in (("tail", "support"), ("no_tail", "none"))
+    }
     m = {k: np.asarray(s.margin, float) for k, s in sols.items()}
     cols = dict(incline_deg=inc, margin_tail_row=m["row"], margin_tail_support=m["support"], margin_no_tail=m["none"])
     infeasible_uncertified = 0
@@ -98,7 +109,9 @@ def run_tail_study(cfg: Config, out_dirs):
     sup_vs = m["support"] - m["none"]
     only_tail = np.isfinite(fa_t) & ~np.isfinite(fa_n)
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, front_feet=[f + 1 for f in front],
+        figure=e.name,
+        robot=cfg.robot.name,
+        front_feet=[f + 1 for f in front],
         tail_reduces_front_adhesion_deg=_intervals(inc, reduces),
         max_front_adhesion_reduction_N=float(np.nanmax(red)) if np.any(both) else None,
         max_reduction_at_deg=float(inc[int(np.nanargmax(red))]) if np.any(both) else None,
@@ -106,15 +119,20 @@ def run_tail_study(cfg: Config, out_dirs):
         front_limbs_press_with_tail_deg=_intervals(inc, np.isfinite(fa_t) & (fa_t <= 0)),
         front_limbs_press_without_tail_deg=_intervals(inc, np.isfinite(fa_n) & (fa_n <= 0)),
         feasible_only_with_tail_deg=_intervals(inc, only_tail),
-        margin_row_minus_no_tail_N=dict(min=float(np.nanmin(row_vs)), max=float(np.nanmax(row_vs)),
-                                        at_90=float(row_vs[i90])),
-        margin_support_minus_no_tail_N=dict(min=float(np.nanmin(sup_vs)), max=float(np.nanmax(sup_vs)),
-                                            at_90=float(sup_vs[i90])),
+        margin_row_minus_no_tail_N=dict(
+            min=float(np.nanmin(row_vs)), max=float(np.nanmax(row_vs)), at_90=float(row_vs[i90])
+        ),
+        margin_support_minus_no_tail_N=dict(
+            min=float(np.nanmin(sup_vs)), max=float(np.nanmax(sup_vs)), at_90=float(sup_vs[i90])
+        ),
         tail_row_lowers_margin_deg=_intervals(inc, row_vs < -tol),
         tail_support_raises_margin_deg=_intervals(inc, sup_vs > tol),
         support_ge_row_everywhere=bool(np.all(m["support"] >= m["row"] - 1e-7)),
-        clings_up_to_deg=dict(row=_last(inc, m["row"]), support=_last(inc, m["support"]), no_tail=_last(inc, m["none"])),
-        highs_checked=n_checked, max_abs_highs_minus_ours_N=worst,
+        clings_up_to_deg=dict(
+            row=_last(inc, m["row"]), support=_last(inc, m["support"]), no_tail=_last(inc, m["none"])
+        ),
+        highs_checked=n_checked,
+        max_abs_highs_minus_ours_N=worst,
         flagged_not_certified_infeasible=infeasible_uncertified,
         flagged_margins={k: int(np.sum(~np.asarray(s.converged))) for k, s in sols.items()},
     )
@@ -130,9 +148,11 @@ def run_tail_study(cfg: Config, out_dirs):
     )
     for d in out_dirs:
         _write_csv(os.path.join(d, f"{e.name}.csv"), TAIL_STUDY_COLUMNS, cols)
-        plotting.plot_tail_study(cols, os.path.join(d, f"{e.name}.png"),
-                                 title=f"{e.name} ({cfg.robot.name}, alpha* = {cfg.adhesion.alpha_deg:g} deg, "
-                                       f"feet at 0 deg)")
+        plotting.plot_tail_study(
+            cols,
+            os.path.join(d, f"{e.name}.png"),
+            title=f"{e.name} ({cfg.robot.name}, alpha* = {cfg.adhesion.alpha_deg:g} deg, feet at 0 deg)",
+        )
     return summary
 
 
@@ -170,8 +190,7 @@ def run_preload(cfg: Config, out_dirs):
             # The margin the forces hold (within the gap bound of the exact LP), the stride's smallest.
             vals.append(float(np.min(np.asarray(sol.margin))) if np.all(np.asarray(sol.converged)) else np.nan)
         curves[key], flagged[key] = np.asarray(vals), fl
-    cols = dict(preload_N=P, alpha_deg=np.asarray(model.alpha_deg(P), float),
-                min_margin_stride=curves["quasi_static"])
+    cols = dict(preload_N=P, alpha_deg=np.asarray(model.alpha_deg(P), float), min_margin_stride=curves["quasi_static"])
     if "dynamic" in curves:
         cols["min_margin_stride_dynamic"] = curves["dynamic"]
 
@@ -194,14 +213,24 @@ def run_preload(cfg: Config, out_dirs):
             else:
                 hi = mid
         xb = 0.5 * (lo + hi)
-        best[key] = dict(preload_N=xb, alpha_deg=float(model.alpha_deg(xb)), min_margin_N=float(f(jnp.asarray(xb))),
-                         grad_left=float(df(jnp.asarray(xb - 1e-3))), grad_right=float(df(jnp.asarray(xb + 1e-3))),
-                         grid_best_preload_N=float(P[i]), grid_best_min_margin_N=float(curves[key][i]))
+        best[key] = dict(
+            preload_N=xb,
+            alpha_deg=float(model.alpha_deg(xb)),
+            min_margin_N=float(f(jnp.asarray(xb))),
+            grad_left=float(df(jnp.asarray(xb - 1e-3))),
+            grad_right=float(df(jnp.asarray(xb + 1e-3))),
+            grid_best_preload_N=float(P[i]),
+            grid_best_min_margin_N=float(curves[key][i]),
+        )
 
     # HiGHS re-solves the binding sample at a few preloads (and the best), quasi-static.
     st = unit["quasi_static"]
-    picks = sorted(set([float(P[j]) for j in np.linspace(0, len(P) - 1, max(pc.reference_checks, 1)).astype(int)]
-                       + [best["quasi_static"]["preload_N"]]))
+    picks = sorted(
+        set(
+            [float(P[j]) for j in np.linspace(0, len(P) - 1, max(pc.reference_checks, 1)).astype(int)]
+            + [best["quasi_static"]["preload_N"]]
+        )
+    )
     worst, gap = 0.0, None
     for x in picks[: pc.reference_checks + 1]:
         _, sol = gait.preload_stride_margin(robot, model, st, x, lateral_internal=lat, settings=gs)
@@ -215,11 +244,17 @@ def run_preload(cfg: Config, out_dirs):
     i03 = int(np.argmin(np.abs(P - pc.preload_light)))
     qs = best["quasi_static"]
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, stride_hz=g.stride_hz, speed_m_s=g.stride_hz * g.stride_length,
-        preload_scale_N=model.preload_scale, best=best, flagged_samples=flagged,
+        figure=e.name,
+        robot=cfg.robot.name,
+        stride_hz=g.stride_hz,
+        speed_m_s=g.stride_hz * g.stride_length,
+        preload_scale_N=model.preload_scale,
+        best=best,
+        flagged_samples=flagged,
         min_margin_at_light_preload_N=float(curves["quasi_static"][i03]),
         min_margin_at_max_preload_N=float(curves["quasi_static"][-1]),
-        highs_checked=len(picks[: pc.reference_checks + 1]), max_abs_highs_minus_ours_N=worst,
+        highs_checked=len(picks[: pc.reference_checks + 1]),
+        max_abs_highs_minus_ours_N=worst,
         gap_bound_N=gap,
     )
     dyn = best.get("dynamic")
@@ -228,15 +263,23 @@ def run_preload(cfg: Config, out_dirs):
         f"{qs['preload_N']:.3f} N preload (alpha* {qs['alpha_deg']:.1f} deg, {qs['min_margin_N']:.3f} N), against "
         f"{summary['min_margin_at_light_preload_N']:.3f} N at {P[i03]:g} N and "
         f"{summary['min_margin_at_max_preload_N']:.3f} N at {P[-1]:g} N"
-        + (f"; with inertia at {100 * g.stride_hz * g.stride_length:.0f} cm/s it peaks at {dyn['preload_N']:.3f} N "
-           f"({dyn['min_margin_N']:.3f} N)." if dyn else ".")
+        + (
+            f"; with inertia at {100 * g.stride_hz * g.stride_length:.0f} cm/s it peaks at {dyn['preload_N']:.3f} N "
+            f"({dyn['min_margin_N']:.3f} N)."
+            if dyn
+            else "."
+        )
     )
     for d in out_dirs:
         _write_csv(os.path.join(d, f"{e.name}.csv"), [c for c in PRELOAD_COLUMNS if c in cols], cols)
-        plotting.plot_preload(cols, os.path.join(d, f"{e.name}.png"), best=qs["preload_N"],
-                              title=f"{e.name} ({cfg.robot.name}, {g.stride_hz:g} Hz stride): alpha*(P) "
-                                    f"{model.alpha_light_deg:g} deg at {model.preload_light:g} N, "
-                                    f"saturating at {model.alpha_full_deg:g} deg")
+        plotting.plot_preload(
+            cols,
+            os.path.join(d, f"{e.name}.png"),
+            best=qs["preload_N"],
+            title=f"{e.name} ({cfg.robot.name}, {g.stride_hz:g} Hz stride): alpha*(P) "
+            f"{model.alpha_light_deg:g} deg at {model.preload_light:g} N, "
+            f"saturating at {model.alpha_full_deg:g} deg",
+        )
     return summary
 
 

@@ -14,16 +14,19 @@ def setup_jax(cfg: Config):
 
 def build(cfg: Config):
     robot, adhesion = cfg.robot.robot(), cfg.adhesion.limit()
-    kw = dict(settings=cfg.solver.settings(), dtype=cfg.solver.dtype, progress=cfg.solver.progress,
-              devices=cfg.solver.devices)
+    kw = dict(
+        settings=cfg.solver.settings(), dtype=cfg.solver.dtype, progress=cfg.solver.progress, devices=cfg.solver.devices
+    )
     return robot, adhesion, kw
 
 
 def dof_label(angle_map, name: str) -> str:
     """Axis label of an angle DOF, e.g. ``front foot angle $\\phi_2 = -\\phi_1$ (deg)`` (feet 1-based, as the paper)."""
     j = angle_map.names.index(name)
-    feet = sorted(((i, s) for i, (d, s) in enumerate(zip(angle_map.dof_of_foot, angle_map.signs)) if d == j),
-                  key=lambda t: (t[1] < 0, t[0]))
+    feet = sorted(
+        ((i, s) for i, (d, s) in enumerate(zip(angle_map.dof_of_foot, angle_map.signs)) if d == j),
+        key=lambda t: (t[1] < 0, t[0]),
+    )
     terms = [("" if s > 0 else "-") + rf"\phi_{i + 1}" for i, s in feet]
     return f"{name} foot angle ${' = '.join(terms)}$ (deg)"
 
@@ -39,9 +42,11 @@ class Incomplete(Exception):
     """A sharded grid whose store is not complete yet: this job did its blocks; another builds the figures."""
 
     def __init__(self, status):
-        super().__init__(f"{status.path}: {status.blocks_done} of {status.blocks_total} blocks complete "
-                         f"(this was shard {status.shard} of {status.num_shards}); the figures are built by the "
-                         f"run that completes the store (or re-run without sweep.shard)")
+        super().__init__(
+            f"{status.path}: {status.blocks_done} of {status.blocks_total} blocks complete "
+            f"(this was shard {status.shard} of {status.num_shards}); the figures are built by the "
+            f"run that completes the store (or re-run without sweep.shard)"
+        )
         self.status = status
 
 
@@ -71,8 +76,9 @@ def _grid_args(cfg: Config, kw):
     """``(robot, surface, keyword arguments)`` of a grid call: the config's, then ``kw``."""
     robot, adh, skw = build(cfg)
     e = cfg.experiment
-    args = dict(angle_map=cfg.angle_map(), incline_deg=e.incline_deg, lateral_internal=e.lateral_internal,
-                desc=e.name, **skw)
+    args = dict(
+        angle_map=cfg.angle_map(), incline_deg=e.incline_deg, lateral_internal=e.lateral_internal, desc=e.name, **skw
+    )
     args.update(kw)
     return robot, adh, args
 
@@ -85,9 +91,18 @@ def stored_grid(cfg: Config, axes, **kw):
     from gecko_jax import store
 
     e, sw = cfg.experiment, cfg.sweep
-    robot, adh, args = _grid_args(cfg, dict(
-        chunk_size=cfg.solver.chunk_size, block_points=sw.block_points, shard=sw.shard, num_shards=sw.num_shards,
-        overwrite=sw.overwrite, attrs=dict(experiment=e.name, robot_name=cfg.robot.name, kind=e.kind), **kw))
+    robot, adh, args = _grid_args(
+        cfg,
+        dict(
+            chunk_size=cfg.solver.chunk_size,
+            block_points=sw.block_points,
+            shard=sw.shard,
+            num_shards=sw.num_shards,
+            overwrite=sw.overwrite,
+            attrs=dict(experiment=e.name, robot_name=cfg.robot.name, kind=e.kind),
+            **kw,
+        ),
+    )
     status = store.grid_to_store(store_path(cfg), robot, adh, axes, **args)
     if not status.complete:
         raise Incomplete(status)

@@ -30,8 +30,9 @@ def _labels(runs):
     """Each run's label: the overrides that differ between the runs (all of them if none differ)."""
     ovs = [_overrides(r) for r in runs]
     common = set.intersection(*map(set, ovs)) if ovs else set()
-    return [", ".join(o for o in ov if o not in common) or ", ".join(ov) or os.path.basename(r)
-            for r, ov in zip(runs, ovs)]
+    return [
+        ", ".join(o for o in ov if o not in common) or ", ".join(ov) or os.path.basename(r) for r, ov in zip(runs, ovs)
+    ]
 
 
 def main(argv=None):

@@ -28,11 +28,16 @@ def baseline(cfg: Config, space):
         free = [2 * k if k % 2 == 0 else 2 * k + 1 for k in range(space.n_free)]
         if np.allclose(np.asarray(D.full_feet(space, jnp.asarray(fp[free, :2]))), fp):
             sp = dataclasses.replace(space, **fixed)
-            return sp, D.Design(jnp.asarray(fp[free, :2]), jnp.zeros((space.n_tasks, space.n_free)),
-                                jnp.asarray(float(cfg.adhesion.alpha_deg)), tail_y)
+            return sp, D.Design(
+                jnp.asarray(fp[free, :2]),
+                jnp.zeros((space.n_tasks, space.n_free)),
+                jnp.asarray(float(cfg.adhesion.alpha_deg)),
+                tail_y,
+            )
     sp = dataclasses.replace(space, mirror=False, n_feet=len(fp), **fixed)
-    return sp, D.Design(jnp.asarray(fp[:, :2]), jnp.zeros((space.n_tasks, len(fp))),
-                        jnp.asarray(float(cfg.adhesion.alpha_deg)), tail_y)
+    return sp, D.Design(
+        jnp.asarray(fp[:, :2]), jnp.zeros((space.n_tasks, len(fp))), jnp.asarray(float(cfg.adhesion.alpha_deg)), tail_y
+    )
 
 
 def run_design(cfg: Config, out_dirs):
@@ -51,8 +56,15 @@ def run_design(cfg: Config, out_dirs):
             start = dataclasses.replace(start, angles=jnp.asarray(ang))
         else:
             n_init = 0  # other layouts start from random_design's random angles
-        best, log = D.optimize(space, start, steps=dc.steps, learning_rate=dc.learning_rate, log_every=dc.log_every,
-                               progress=cfg.solver.progress, desc=f"design start {s + 1}/{dc.starts}")
+        best, log = D.optimize(
+            space,
+            start,
+            steps=dc.steps,
+            learning_rate=dc.learning_rate,
+            log_every=dc.log_every,
+            progress=cfg.solver.progress,
+            desc=f"design start {s + 1}/{dc.starts}",
+        )
         evaluations += n_init + dc.steps * space.n_tasks
         runs.append((float(np.min(D.exact_margins(space, best))), best, log, s))
     runs.sort(key=lambda r: -r[0])
@@ -62,41 +74,73 @@ def run_design(cfg: Config, out_dirs):
     opt_smooth = np.asarray(D.task_margins(space, best))
     # Baseline 1: the configured robot's geometry (StickyBot's Table I by default) with its best angles per task.
     sb_space, sb = baseline(cfg, space)
-    sb_best, sb_info = D.best_angles(sb_space, sb, starts=dc.angle_starts, steps=dc.steps // 2,
-                                     learning_rate=dc.learning_rate, seed=cfg.seed, progress=cfg.solver.progress)
+    sb_best, sb_info = D.best_angles(
+        sb_space,
+        sb,
+        starts=dc.angle_starts,
+        steps=dc.steps // 2,
+        learning_rate=dc.learning_rate,
+        seed=cfg.seed,
+        progress=cfg.solver.progress,
+    )
     sb_lp = D.exact_margins(sb_space, sb_best)
     # Baseline 2: random search with the same number of margin evaluations.
     rs_best, rs_info = D.random_search(space, evaluations, seed=cfg.seed + 1)
     rs_lp = D.exact_margins(space, rs_best)
     result = dict(
-        name=cfg.experiment.name, robot=cfg.robot.name, baseline_name=cfg.robot.name,
+        name=cfg.experiment.name,
+        robot=cfg.robot.name,
+        baseline_name=cfg.robot.name,
         foot_positions=np.asarray(robot.foot_positions).tolist(),
         tail_position=None if robot.tail_position is None else np.asarray(robot.tail_position).tolist(),
-        mass=float(robot.mass), mu=float(adh.mu), alpha_deg=float(adh.alpha_deg), f_max=float(adh.f_max),
-        inclines_deg=list(space.inclines_deg), lateral_internal=space.lateral_internal,
+        mass=float(robot.mass),
+        mu=float(adh.mu),
+        alpha_deg=float(adh.alpha_deg),
+        f_max=float(adh.f_max),
+        inclines_deg=list(space.inclines_deg),
+        lateral_internal=space.lateral_internal,
         foot_angles_deg=np.asarray(angles).tolist(),
-        margin_smoothed=opt_smooth.tolist(), margin_lp=opt_lp.tolist(),
+        margin_smoothed=opt_smooth.tolist(),
+        margin_lp=opt_lp.tolist(),
         worst_margin_lp=float(opt_lp.min()),
-        baseline_margin_lp=sb_lp.tolist(), baseline_worst_margin_lp=float(sb_lp.min()),
+        baseline_margin_lp=sb_lp.tolist(),
+        baseline_worst_margin_lp=float(sb_lp.min()),
         baseline_foot_angles_deg=np.asarray(D.full_angles(sb_space, sb_best.angles)).tolist(),
         baseline_angle_search=sb_info,
-        random_search_margin_lp=rs_lp.tolist(), random_search_worst_margin_lp=float(rs_lp.min()),
-        random_search=rs_info, gradient_evaluations=evaluations,
+        random_search_margin_lp=rs_lp.tolist(),
+        random_search_worst_margin_lp=float(rs_lp.min()),
+        random_search=rs_info,
+        gradient_evaluations=evaluations,
         ratio_vs_stickybot=float(opt_lp.min() / sb_lp.min()) if sb_lp.min() > 0 else None,
         constraint_violation=D.constraint_violation(space, best),
-        starts=[dict(start=s, exact_worst=e) for e, _, _, s in runs], best_start=start_id, log=log,
-        constraints=dict(envelope=list(space.envelope), min_spacing=space.min_spacing,
-                         alpha_range=list(space.alpha_range), tail_range=space.tail_range, mirror=space.mirror),
+        starts=[dict(start=s, exact_worst=e) for e, _, _, s in runs],
+        best_start=start_id,
+        log=log,
+        constraints=dict(
+            envelope=list(space.envelope),
+            min_spacing=space.min_spacing,
+            alpha_range=list(space.alpha_range),
+            tail_range=space.tail_range,
+            mirror=space.mirror,
+        ),
     )
     sb_robot, _, _ = D.build(sb_space, sb_best)
     for d in out_dirs:
         with open(os.path.join(d, f"design_{cfg.experiment.name.removeprefix('design_')}.json"), "w") as fh:
             json.dump(result, fh, indent=2)
-        plotting.plot_design(result, np.asarray(sb_robot.foot_positions),
-                             None if sb_robot.tail_position is None else np.asarray(sb_robot.tail_position), np.asarray(result["baseline_foot_angles_deg"]),
-                             os.path.join(d, f"design_{cfg.experiment.name.removeprefix('design_')}.png"))
-    return dict(figure=cfg.experiment.name, worst_margin_lp=result["worst_margin_lp"],
-                baseline_worst_margin_lp=result["baseline_worst_margin_lp"],
-                random_search_worst_margin_lp=result["random_search_worst_margin_lp"],
-                ratio_vs_stickybot=result["ratio_vs_stickybot"], gradient_evaluations=evaluations,
-                constraint_violation=result["constraint_violation"])
+        plotting.plot_design(
+            result,
+            np.asarray(sb_robot.foot_positions),
+            None if sb_robot.tail_position is None else np.asarray(sb_robot.tail_position),
+            np.asarray(result["baseline_foot_angles_deg"]),
+            os.path.join(d, f"design_{cfg.experiment.name.removeprefix('design_')}.png"),
+        )
+    return dict(
+        figure=cfg.experiment.name,
+        worst_margin_lp=result["worst_margin_lp"],
+        baseline_worst_margin_lp=result["baseline_worst_margin_lp"],
+        random_search_worst_margin_lp=result["random_search_worst_margin_lp"],
+        ratio_vs_stickybot=result["ratio_vs_stickybot"],
+        gradient_evaluations=evaluations,
+        constraint_violation=result["constraint_violation"],
+    )

@@ -36,19 +36,34 @@ def _records(case, strategy, step, sol, robot, adh, lat, floor, max_margin):
     att = step.attached()
     for i in range(step.n_samples):
         ff = np.where(att[i][:, None], np.asarray(sol.forces_foot[i]), 0.0)
-        out.append(dict(
-            case=case, strategy=strategy, t=float(step.t[i]), label=step.labels[i],
-            incline_deg=float(step.incline_deg[i]), mass=float(robot.mass),
-            com_accel=np.asarray(step.com_accel[i], float).tolist(), attached=att[i].tolist(),
-            mode=[gait.MODE_NAMES[m] for m in np.asarray(step.mode[i])],
-            release=np.asarray(step.release[i], float).tolist(),
-            foot_positions=np.asarray(step.foot_positions[i], float).tolist(), tail_position=tail,
-            foot_angles_deg=np.asarray(step.foot_angles_deg[i], float).tolist(), lateral_internal=bool(lat),
-            mu=float(adh.mu), alpha_deg=float(adh.alpha_deg), f_max=float(adh.f_max),
-            forces_foot=ff.tolist(), tail_force=float(sol.tail_force[i]),
-            margin=float(sol.margin[i]), max_margin=float(max_margin[i]), effort=float(sol.effort[i]),
-            floor=None if floor is None else float(floor[i]), converged=bool(sol.converged[i]),
-        ))
+        out.append(
+            dict(
+                case=case,
+                strategy=strategy,
+                t=float(step.t[i]),
+                label=step.labels[i],
+                incline_deg=float(step.incline_deg[i]),
+                mass=float(robot.mass),
+                com_accel=np.asarray(step.com_accel[i], float).tolist(),
+                attached=att[i].tolist(),
+                mode=[gait.MODE_NAMES[m] for m in np.asarray(step.mode[i])],
+                release=np.asarray(step.release[i], float).tolist(),
+                foot_positions=np.asarray(step.foot_positions[i], float).tolist(),
+                tail_position=tail,
+                foot_angles_deg=np.asarray(step.foot_angles_deg[i], float).tolist(),
+                lateral_internal=bool(lat),
+                mu=float(adh.mu),
+                alpha_deg=float(adh.alpha_deg),
+                f_max=float(adh.f_max),
+                forces_foot=ff.tolist(),
+                tail_force=float(sol.tail_force[i]),
+                margin=float(sol.margin[i]),
+                max_margin=float(max_margin[i]),
+                effort=float(sol.effort[i]),
+                floor=None if floor is None else float(floor[i]),
+                converged=bool(sol.converged[i]),
+            )
+        )
     return out
 
 
@@ -82,7 +97,9 @@ def run_climbing_step(cfg: Config, out_dirs):
     err_mm, err_le, le_checked = [], [], 0
     for case, c in cases.items():
         step, mm, le = c["step"], c["mm"], c["le"]
-        exact = np.array([ref.lp_step_margin(robot, adh, step, i, lateral_internal=lat)[0] for i in range(step.n_samples)])
+        exact = np.array(
+            [ref.lp_step_margin(robot, adh, step, i, lateral_internal=lat)[0] for i in range(step.n_samples)]
+        )
         c["exact"] = exact
         err_mm.append(float(np.max(np.abs(np.asarray(mm.margin) - exact))))
         named = [i for i, lab in enumerate(step.labels) if lab]
@@ -96,13 +113,19 @@ def run_climbing_step(cfg: Config, out_dirs):
     # the poses at a phase of the stride do not depend on the frequency (the body's
     # travel scales with the period), so one stride gives every row.
     freqs = np.arange(g.speed_hz.start, g.speed_hz.stop + 0.5 * g.speed_hz.step, g.speed_hz.step)
-    min_margin = lambda f, inertia: float(np.min(np.asarray(
-        gait.max_margin(robot, adh, gait.trot_step(robot, **gait_step_kwargs(cfg, f, inertia)), **solve).margin)))
+    min_margin = lambda f, inertia: float(
+        np.min(
+            np.asarray(
+                gait.max_margin(robot, adh, gait.trot_step(robot, **gait_step_kwargs(cfg, f, inertia)), **solve).margin
+            )
+        )
+    )
     qs = min_margin(float(freqs[0]), False)
     dyn_steps = [gait.trot_step(robot, **gait_step_kwargs(cfg, f, True)) for f in freqs]
     dyn_sol = gait.max_margin(robot, adh, gait.concatenate(dyn_steps), **solve)
-    speed = dict(quasi_static=np.full(len(freqs), qs),
-                 dynamic=np.min(np.asarray(dyn_sol.margin).reshape(len(freqs), -1), axis=1))
+    speed = dict(
+        quasi_static=np.full(len(freqs), qs), dynamic=np.min(np.asarray(dyn_sol.margin).reshape(len(freqs), -1), axis=1)
+    )
     speed_flagged = int(np.sum(~np.asarray(dyn_sol.converged)))
     f_zero = _zero_crossing(freqs, speed["dynamic"])
     zero_where = "on the grid (linear interpolation)"
@@ -122,16 +145,26 @@ def run_climbing_step(cfg: Config, out_dirs):
     dyn = cases["dynamic"]
     st = dyn["step"]
     lab = {lab: i for i, lab in enumerate(st.labels) if lab}
-    mid = int(np.argmin(np.abs(np.asarray(st.release)[:, int(g.pairs[1][0])] - 0.5)
-                        + 10 * (np.asarray(st.mode)[:, int(g.pairs[1][0])] != gait.RELEASE)))
+    mid = int(
+        np.argmin(
+            np.abs(np.asarray(st.release)[:, int(g.pairs[1][0])] - 0.5)
+            + 10 * (np.asarray(st.mode)[:, int(g.pairs[1][0])] != gait.RELEASE)
+        )
+    )
     trade_idx = {"A (preload)": lab["A"], "A-B (load transfer)": mid, "C (opposite preload)": lab["C"]}
     trade = {}
     for name, i in trade_idx.items():
         top = float(dyn["mm"].margin[i])
         floors = np.linspace(0.0, 0.995 * top, g.tradeoff_points)
         sol = gait.tradeoff(robot, adh, st.take([i]), floors, **solve)
-        trade[name] = dict(sample=i, t=float(st.t[i]), floor=floors.tolist(), effort=np.asarray(sol.effort[0]).tolist(),
-                           max_margin=top, max_margin_effort=float(dyn["mm"].effort[i]))
+        trade[name] = dict(
+            sample=i,
+            t=float(st.t[i]),
+            floor=floors.tolist(),
+            effort=np.asarray(sol.effort[0]).tolist(),
+            max_margin=top,
+            max_margin_effort=float(dyn["mm"].effort[i]),
+        )
 
     # What the acceptance asks, measured.
     D = lab["D"]
@@ -145,45 +178,81 @@ def run_climbing_step(cfg: Config, out_dirs):
     flagged = sum(int(np.sum(~np.asarray(sol.converged))) for _, sol in all_sols)
     summary = dict(
         figure=e.name,
-        paper_text=("Fig. 11: the front-left foot's force through one step on a vertical wall: preload (A), shear "
-                    "and adhesion rise (A-B), the opposite foot's preload raises the adhesion needed (C), the force "
-                    "returns to the origin and the foot detaches (D); at 6 cm/s and 0.5 Hz inertia disturbs B and D."),
-        foot_plotted=foot + 1, stride_hz=g.stride_hz, speed_m_s=g.stride_hz * g.stride_length,
+        paper_text=(
+            "Fig. 11: the front-left foot's force through one step on a vertical wall: preload (A), shear "
+            "and adhesion rise (A-B), the opposite foot's preload raises the adhesion needed (C), the force "
+            "returns to the origin and the foot detaches (D); at 6 cm/s and 0.5 Hz inertia disturbs B and D."
+        ),
+        foot_plotted=foot + 1,
+        stride_hz=g.stride_hz,
+        speed_m_s=g.stride_hz * g.stride_length,
         samples_per_case=int(st.n_samples),
-        min_margin_N=dict(quasi_static=float(np.nanmin(cases["quasi_static"]["mm"].margin)),
-                          dynamic=float(np.nanmin(dyn["mm"].margin))),
+        min_margin_N=dict(
+            quasi_static=float(np.nanmin(cases["quasi_static"]["mm"].margin)),
+            dynamic=float(np.nanmin(dyn["mm"].margin)),
+        ),
         margin_at_N={case: {k: float(c["mm"].margin[lab[k]]) for k in "ABCD"} for case, c in cases.items()},
-        effort_mean_N2={case: dict(max_margin=float(np.mean(c["mm"].effort)), least_effort=float(np.mean(c["le"].effort)))
-                        for case, c in cases.items()},
-        foot_force_at_D_N=max(float(np.linalg.norm(c[s].forces_foot[D, foot])) for c in cases.values()
-                              for s in ("mm", "le")),
-        preload_error_at_A_N=max(float(abs(c[s].forces_foot[A, foot, 2] - g.preload)) for c in cases.values()
-                                 for s in ("mm", "le")),
+        effort_mean_N2={
+            case: dict(max_margin=float(np.mean(c["mm"].effort)), least_effort=float(np.mean(c["le"].effort)))
+            for case, c in cases.items()
+        },
+        foot_force_at_D_N=max(
+            float(np.linalg.norm(c[s].forces_foot[D, foot])) for c in cases.values() for s in ("mm", "le")
+        ),
+        preload_error_at_A_N=max(
+            float(abs(c[s].forces_foot[A, foot, 2] - g.preload)) for c in cases.values() for s in ("mm", "le")
+        ),
         max_eq_residual_N=eq_max,
-        max_abs_margin_minus_highs_N=max(err_mm), gap_bound_N=gap, highs_checked=2 * int(st.n_samples),
-        max_rel_effort_minus_trust_constr=max(err_le) if err_le else None, trust_constr_checked=le_checked,
+        max_abs_margin_minus_highs_N=max(err_mm),
+        gap_bound_N=gap,
+        highs_checked=2 * int(st.n_samples),
+        max_rel_effort_minus_trust_constr=max(err_le) if err_le else None,
+        trust_constr_checked=le_checked,
         gap_bound_effort_N2=gap_le,
-        max_least_minus_max_margin_effort_N2=le_vs_mm, min_least_effort_margin_minus_floor_N=le_floor,
-        zero_margin_stride_hz=f_zero, zero_margin_speed_m_s=None if f_zero is None else f_zero * g.stride_length,
+        max_least_minus_max_margin_effort_N2=le_vs_mm,
+        min_least_effort_margin_minus_floor_N=le_floor,
+        zero_margin_stride_hz=f_zero,
+        zero_margin_speed_m_s=None if f_zero is None else f_zero * g.stride_length,
         zero_margin_found=zero_where if f_zero is not None else "not below 64x the grid's top frequency",
         speed_flagged=speed_flagged,
-        flagged_points=flagged, all_converged=flagged == 0,
-        alpha_deg=cfg.adhesion.alpha_deg, f_max_N=cfg.adhesion.f_max, incline_deg=e.incline_deg,
+        flagged_points=flagged,
+        all_converged=flagged == 0,
+        alpha_deg=cfg.adhesion.alpha_deg,
+        f_max_N=cfg.adhesion.f_max,
+        incline_deg=e.incline_deg,
     )
     doc = dict(
-        robot=dict(foot_positions=np.asarray(robot.foot_positions).tolist(), mass=float(robot.mass),
-                   tail_position=None if robot.tail_position is None else np.asarray(robot.tail_position).tolist()),
-        settings=dict(gait=dict(pairs=[list(p) for p in g.pairs], stride_hz=g.stride_hz, stride_length=g.stride_length,
-                                duty_factor=g.duty_factor, preload=g.preload, preload_fraction=g.preload_fraction,
-                                velocity_ripple=g.velocity_ripple, ripple_phase=g.ripple_phase, release_cap=g.release_cap, floor=g.floor,
-                                floor_cap_fraction=g.floor_cap_fraction),
-                      solver=dict(t_final=settings.t_final, max_iter=settings.max_iter),
-                      lateral_internal=bool(lat), adhesion=dict(mu=cfg.adhesion.mu, alpha_deg=cfg.adhesion.alpha_deg,
-                                                                f_max=cfg.adhesion.f_max)),
+        robot=dict(
+            foot_positions=np.asarray(robot.foot_positions).tolist(),
+            mass=float(robot.mass),
+            tail_position=None if robot.tail_position is None else np.asarray(robot.tail_position).tolist(),
+        ),
+        settings=dict(
+            gait=dict(
+                pairs=[list(p) for p in g.pairs],
+                stride_hz=g.stride_hz,
+                stride_length=g.stride_length,
+                duty_factor=g.duty_factor,
+                preload=g.preload,
+                preload_fraction=g.preload_fraction,
+                velocity_ripple=g.velocity_ripple,
+                ripple_phase=g.ripple_phase,
+                release_cap=g.release_cap,
+                floor=g.floor,
+                floor_cap_fraction=g.floor_cap_fraction,
+            ),
+            solver=dict(t_final=settings.t_final, max_iter=settings.max_iter),
+            lateral_internal=bool(lat),
+            adhesion=dict(mu=cfg.adhesion.mu, alpha_deg=cfg.adhesion.alpha_deg, f_max=cfg.adhesion.f_max),
+        ),
         samples=records,
         tradeoff=trade,
-        speed=dict(stride_hz=freqs.tolist(), min_margin_quasistatic=speed["quasi_static"].tolist(),
-                   min_margin_dynamic=speed["dynamic"].tolist(), zero_margin_stride_hz=f_zero),
+        speed=dict(
+            stride_hz=freqs.tolist(),
+            min_margin_quasistatic=speed["quasi_static"].tolist(),
+            min_margin_dynamic=speed["dynamic"].tolist(),
+            zero_margin_stride_hz=f_zero,
+        ),
         summary=summary,
     )
     who = " (front left)" if robot.n_feet == 4 and foot == 1 else ""
@@ -191,8 +260,18 @@ def run_climbing_step(cfg: Config, out_dirs):
     for case, c in cases.items():
         for s, name in (("mm", "max margin"), ("le", "least effort")):
             ff = np.asarray(c[s].forces_foot)[:, foot]
-            paths.append(dict(case=case, strategy=name, F_T=ff[:, 1], F_N=ff[:, 2], labels=c["step"].labels,
-                              t=np.asarray(c["step"].t), margin=np.asarray(c[s].margin), effort=np.asarray(c[s].effort)))
+            paths.append(
+                dict(
+                    case=case,
+                    strategy=name,
+                    F_T=ff[:, 1],
+                    F_N=ff[:, 2],
+                    labels=c["step"].labels,
+                    t=np.asarray(c["step"].t),
+                    margin=np.asarray(c[s].margin),
+                    effort=np.asarray(c[s].effort),
+                )
+            )
     for d in out_dirs:
         with open(os.path.join(d, f"{e.name}.json"), "w") as fh:
             json.dump(doc, fh, indent=1)
@@ -201,9 +280,17 @@ def run_climbing_step(cfg: Config, out_dirs):
             w.writerow(SPEED_COLUMNS)
             for row in zip(freqs, speed["quasi_static"], speed["dynamic"]):
                 w.writerow([f"{row[0]:.4g}", f"{row[1]:.6f}", f"{row[2]:.6f}"])
-        plotting.plot_fig11(paths, adh, os.path.join(d, f"{e.name}.png"), foot=foot + 1,
-                            title=f"{e.name}: foot {foot + 1}{who} through one stride, {g.stride_hz:g} Hz, "
-                                  f"{100 * g.stride_hz * g.stride_length:.0f} cm/s, alpha* = {cfg.adhesion.alpha_deg:g}")
-        plotting.plot_tradeoff(trade, os.path.join(d, f"{e.name}_tradeoff.png"),
-                               title=f"{e.name}: least actuator effort vs margin floor ({g.stride_hz:g} Hz, with inertia)")
+        plotting.plot_fig11(
+            paths,
+            adh,
+            os.path.join(d, f"{e.name}.png"),
+            foot=foot + 1,
+            title=f"{e.name}: foot {foot + 1}{who} through one stride, {g.stride_hz:g} Hz, "
+            f"{100 * g.stride_hz * g.stride_length:.0f} cm/s, alpha* = {cfg.adhesion.alpha_deg:g}",
+        )
+        plotting.plot_tradeoff(
+            trade,
+            os.path.join(d, f"{e.name}_tradeoff.png"),
+            title=f"{e.name}: least actuator effort vs margin floor ({g.stride_hz:g} Hz, with inertia)",
+        )
     return summary

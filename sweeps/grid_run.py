@@ -31,20 +31,40 @@ def _orientation_map(cfg: Config, out_dirs):
     i_max = np.unravel_index(np.nanargmax(m), m.shape)
     idx = [i_max] + [(rng.integers(len(f)), rng.integers(len(r))) for _ in range(e.check_points)]
     pick = lambda a: np.array([a[i, j] for i, j in idx])
-    highs, err_highs = sweeps.check_against_lp(robot, adh, e.incline_deg, np.stack([grid_angles[i, j] for i, j in idx]),
-                                               pick(exact), lateral_internal=e.lateral_internal, method="highs")
+    highs, err_highs = sweeps.check_against_lp(
+        robot,
+        adh,
+        e.incline_deg,
+        np.stack([grid_angles[i, j] for i, j in idx]),
+        pick(exact),
+        lateral_internal=e.lateral_internal,
+        method="highs",
+    )
     band = m >= np.nanmax(m) - 2e-3
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, axes=[ny, nx], paper_value_N=e.paper_value, paper_text=e.paper_text,
-        ours_smoothed_max_N=float(np.nanmax(m)), ours_exact_at_argmax_N=float(highs[0]),
+        figure=e.name,
+        robot=cfg.robot.name,
+        axes=[ny, nx],
+        paper_value_N=e.paper_value,
+        paper_text=e.paper_text,
+        ours_smoothed_max_N=float(np.nanmax(m)),
+        ours_exact_at_argmax_N=float(highs[0]),
         exact_max_N=float(np.max(exact)),
-        argmax_front_deg=float(f[i_max[0]]), argmax_rear_deg=float(r[i_max[1]]),
-        band_points_within_2mN=int(band.sum()), grid_points=int(m.size),
+        argmax_front_deg=float(f[i_max[0]]),
+        argmax_rear_deg=float(r[i_max[1]]),
+        band_points_within_2mN=int(band.sum()),
+        grid_points=int(m.size),
         band_front_range_deg=[float(f[band.any(1)].min()), float(f[band.any(1)].max())],
-        max_abs_smoothed_minus_exact_N=err, exact_over="every grid point (exact LP mode)",
-        max_abs_exact_minus_highs_N=err_highs, checked_points=len(idx), gap_bound_N=res.gap_bound,
-        all_converged=bool(res.converged.all()), flagged_points=res.n_flagged, incline_deg=e.incline_deg,
-        alpha_deg=cfg.adhesion.alpha_deg, f_max_N=cfg.adhesion.f_max,
+        max_abs_smoothed_minus_exact_N=err,
+        exact_over="every grid point (exact LP mode)",
+        max_abs_exact_minus_highs_N=err_highs,
+        checked_points=len(idx),
+        gap_bound_N=res.gap_bound,
+        all_converged=bool(res.converged.all()),
+        flagged_points=res.n_flagged,
+        incline_deg=e.incline_deg,
+        alpha_deg=cfg.adhesion.alpha_deg,
+        f_max_N=cfg.adhesion.f_max,
     )
     plot_in = dict(front_deg=f, rear_deg=r, margin=m)
     for d in out_dirs:
@@ -53,9 +73,14 @@ def _orientation_map(cfg: Config, out_dirs):
         title = f"{e.name}: margin on a {e.incline_deg:.0f} deg incline (alpha* = {cfg.adhesion.alpha_deg:g})"
         if cfg.robot.name != "stickybot":
             title = f"{cfg.robot.name}, " + title
-        plotting.plot_orientation_map(plot_in, os.path.join(d, f"{e.name}.png"), title=title,
-                                      paper_value=e.paper_value if cfg.robot.name == "stickybot" else None,
-                                      xlabel=axis_label(cfg, nx), ylabel=axis_label(cfg, ny))
+        plotting.plot_orientation_map(
+            plot_in,
+            os.path.join(d, f"{e.name}.png"),
+            title=title,
+            paper_value=e.paper_value if cfg.robot.name == "stickybot" else None,
+            xlabel=axis_label(cfg, nx),
+            ylabel=axis_label(cfg, ny),
+        )
     return summary
 
 
@@ -97,8 +122,9 @@ def check_curves(cfg: Config, cols, names):
         ang = am.angles({e.rear_dof: np.full(len(inc), rear)})
         exact, err = sweeps.check_against_lp(rb, adh, inc, ang, cols[name], lateral_internal=e.lateral_internal)
         k = np.concatenate([[np.nanargmax(cols[name])], rng.integers(0, len(inc), e.check_points // 4)])
-        _, err_h = sweeps.check_against_lp(rb, adh, inc[k], ang[k], exact[k], lateral_internal=e.lateral_internal,
-                                           method="highs")
+        _, err_h = sweeps.check_against_lp(
+            rb, adh, inc[k], ang[k], exact[k], lateral_internal=e.lateral_internal, method="highs"
+        )
         errs.append(err)
         errs_highs.append(err_h)
     return float(max(errs)), float(max(errs_highs)), len(names) * (1 + e.check_points // 4)
@@ -117,7 +143,9 @@ def _incline_curves(cfg: Config, out_dirs):
     rev_pos = inc[cols["reversed"] > 0]
     al_pos = inc[cols["aligned"] > 0]
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, paper_text=e.paper_text,
+        figure=e.name,
+        robot=cfg.robot.name,
+        paper_text=e.paper_text,
         margin_at_deg={str(d): {c: at(c, d) for c in FIG10_COLUMNS[1:]} for d in (0, 45, 90, 110, 135, 180)},
         claims=dict(
             reversed_beats_aligned_at_0=at("reversed", 0) > at("aligned", 0),
@@ -127,11 +155,17 @@ def _incline_curves(cfg: Config, out_dirs):
         ),
         aligned_clings_up_to_deg=float(al_pos.max()) if len(al_pos) else None,
         reversed_clings_up_to_deg=float(rev_pos[rev_pos <= 180].max()) if len(rev_pos) else None,
-        tail_helps_anywhere=bool(np.any(cols["aligned"] > cols["aligned_no_tail"]) or np.any(cols["reversed"] > cols["reversed_no_tail"])),
-        max_abs_smoothed_minus_exact_N=err, exact_over="every incline of the four curves (exact LP mode)",
-        max_abs_exact_minus_highs_N=err_highs, checked_points=n_checked,
-        all_converged=bool(cols["converged"].all()), flagged_points=cols["n_flagged"],
-        alpha_deg=cfg.adhesion.alpha_deg, f_max_N=cfg.adhesion.f_max,
+        tail_helps_anywhere=bool(
+            np.any(cols["aligned"] > cols["aligned_no_tail"]) or np.any(cols["reversed"] > cols["reversed_no_tail"])
+        ),
+        max_abs_smoothed_minus_exact_N=err,
+        exact_over="every incline of the four curves (exact LP mode)",
+        max_abs_exact_minus_highs_N=err_highs,
+        checked_points=n_checked,
+        all_converged=bool(cols["converged"].all()),
+        flagged_points=cols["n_flagged"],
+        alpha_deg=cfg.adhesion.alpha_deg,
+        f_max_N=cfg.adhesion.f_max,
     )
     for d in out_dirs:
         with open(os.path.join(d, f"{e.name}.csv"), "w", newline="") as fh:
@@ -140,9 +174,12 @@ def _incline_curves(cfg: Config, out_dirs):
             for row in zip(*(cols[c] for c in FIG10_COLUMNS)):
                 w.writerow([f"{row[0]:g}"] + [f"{v:.6f}" for v in row[1:]])
         title = f"{e.name}: margin vs incline, fore-aft internal forces (alpha* = {cfg.adhesion.alpha_deg:g})"
-        plotting.plot_fig10(cols, os.path.join(d, f"{e.name}.png"),
-                            title=title if cfg.robot.name == "stickybot" else f"{cfg.robot.name}, {title}",
-                            annotate=cfg.robot.name == "stickybot")
+        plotting.plot_fig10(
+            cols,
+            os.path.join(d, f"{e.name}.png"),
+            title=title if cfg.robot.name == "stickybot" else f"{cfg.robot.name}, {title}",
+            annotate=cfg.robot.name == "stickybot",
+        )
     return summary
 
 
@@ -156,9 +193,12 @@ def lp_at(cfg: Config, values: dict) -> float:
     if not values.get("tail", 1):
         robot = robot.replace(tail_position=None)
     moved = shift_com(robot, values.get("com_dx", 0.0), values.get("com_dy", 0.0))
-    robot = gj.Robot(np.asarray(moved.foot_positions, float), float(values.get("mass", robot.mass)),
-                     None if robot.tail_position is None else np.asarray(moved.tail_position, float),
-                     robot.tail_formulation)
+    robot = gj.Robot(
+        np.asarray(moved.foot_positions, float),
+        float(values.get("mass", robot.mass)),
+        None if robot.tail_position is None else np.asarray(moved.tail_position, float),
+        robot.tail_formulation,
+    )
     adh = adh.replace(**{k: float(values[k]) for k in ("mu", "alpha_deg", "f_max") if k in values})
     am = cfg.angle_map()
     ang = am.angles({k: v for k, v in values.items() if k in am.names})
@@ -225,24 +265,44 @@ def _general_grid(cfg: Config, out_dirs):
     coords = {d: np.asarray(ds[d].values) for d in dims}
     hi, lo, n = highs_at_points(cfg, coords, lambda ix: ds["margin"][ix].values, arg, min(e.check_points, 50))
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, axes=dims, shape=list(shape), points=int(np.prod(shape)),
+        figure=e.name,
+        robot=cfg.robot.name,
+        axes=dims,
+        shape=list(shape),
+        points=int(np.prod(shape)),
         units={d: ds[d].attrs.get("units", "") for d in dims},
-        max_margin_N=best, argmax={d: float(coords[d][k]) for d, k in zip(dims, arg)},
-        min_margin_N=low, gap_bound_N=gap,
-        max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n,
-        flagged_points=flagged, all_converged=flagged == 0,
+        max_margin_N=best,
+        argmax={d: float(coords[d][k]) for d, k in zip(dims, arg)},
+        min_margin_N=low,
+        gap_bound_N=gap,
+        max_exact_minus_smoothed_N=hi,
+        min_exact_minus_smoothed_N=lo,
+        highs_checked=n,
+        flagged_points=flagged,
+        all_converged=flagged == 0,
         store=store_path(cfg) if cfg.sweep.store else None,
     )
     proj = np.where(np.isfinite(proj), proj, np.nan)
     for d in out_dirs:
         if np.prod(shape) <= 4_000_000:  # the whole grid as arrays too, where it is small enough
-            np.savez(os.path.join(d, f"{e.name}.npz"), **coords, margin=ds["margin"].values,
-                     converged=ds["converged"].values, lower=ds["lower"].values, upper=ds["upper"].values,
-                     gap_bound=gap, axes=np.array(dims))
-        plotting.plot_grid({k: coords[k] for k in dims[:2]} if len(dims) > 2 else coords, proj,
-                           os.path.join(d, f"{e.name}.png"), labels=[axis_label(cfg, k) for k in dims],
-                           title=f"{e.name} ({cfg.robot.name}): margin over {' x '.join(dims)}"
-                           + (f" (max over {', '.join(dims[2:])})" if len(dims) > 2 else ""))
+            np.savez(
+                os.path.join(d, f"{e.name}.npz"),
+                **coords,
+                margin=ds["margin"].values,
+                converged=ds["converged"].values,
+                lower=ds["lower"].values,
+                upper=ds["upper"].values,
+                gap_bound=gap,
+                axes=np.array(dims),
+            )
+        plotting.plot_grid(
+            {k: coords[k] for k in dims[:2]} if len(dims) > 2 else coords,
+            proj,
+            os.path.join(d, f"{e.name}.png"),
+            labels=[axis_label(cfg, k) for k in dims],
+            title=f"{e.name} ({cfg.robot.name}): margin over {' x '.join(dims)}"
+            + (f" (max over {', '.join(dims[2:])})" if len(dims) > 2 else ""),
+        )
     return summary
 
 
@@ -261,8 +321,17 @@ def _intervals(x, mask):
     return out
 
 
-ACTIVE_TAIL_COLUMNS = ["incline_deg", "aligned_tail", "aligned_lifted", "aligned_active", "aligned_engaged",
-                       "reversed_tail", "reversed_lifted", "reversed_active", "reversed_engaged"]
+ACTIVE_TAIL_COLUMNS = [
+    "incline_deg",
+    "aligned_tail",
+    "aligned_lifted",
+    "aligned_active",
+    "aligned_engaged",
+    "reversed_tail",
+    "reversed_lifted",
+    "reversed_active",
+    "reversed_engaged",
+]
 
 
 def _active_tail(cfg: Config, out_dirs):
@@ -281,11 +350,18 @@ def _active_tail(cfg: Config, out_dirs):
         tail, lifted = cols[mode], cols[mode + "_no_tail"]
         # Engaged only where the tail helps by more than the smoothing bias (a tie lifts it).
         engaged = tail > lifted + res.gap_bound
-        out.update({f"{mode}_tail": tail, f"{mode}_lifted": lifted, f"{mode}_active": np.where(engaged, tail, lifted),
-                    f"{mode}_engaged": engaged.astype(float)})
+        out.update(
+            {
+                f"{mode}_tail": tail,
+                f"{mode}_lifted": lifted,
+                f"{mode}_active": np.where(engaged, tail, lifted),
+                f"{mode}_engaged": engaged.astype(float),
+            }
+        )
         pos = lambda v: float(inc[v > 0].max()) if np.any(v > 0) else None
         summary[mode] = dict(
-            tail_helps_deg=_intervals(inc, engaged), tail_hinders_deg=_intervals(inc, lifted > tail + res.gap_bound),
+            tail_helps_deg=_intervals(inc, engaged),
+            tail_hinders_deg=_intervals(inc, lifted > tail + res.gap_bound),
             max_gain_N=float(np.max(np.where(engaged, tail - lifted, 0.0))),
             clings_up_to_deg=dict(tail=pos(tail), lifted=pos(lifted), active=pos(out[f"{mode}_active"])),
             margin_at_90_N=dict(tail=float(np.interp(90, inc, tail)), lifted=float(np.interp(90, inc, lifted))),
@@ -293,15 +369,22 @@ def _active_tail(cfg: Config, out_dirs):
     hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 40))
     h = summary["aligned"]["tail_helps_deg"]
     summary.update(
-        max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n,
+        max_exact_minus_smoothed_N=hi,
+        min_exact_minus_smoothed_N=lo,
+        highs_checked=n,
         flagged_points=res.n_flagged,
-        statement=(f"In this model the tail helps (rear aligned) on inclines {h} deg and hinders or does nothing "
-                   f"elsewhere; an active tail lifted where it hinders keeps the no-tail margin there."),
+        statement=(
+            f"In this model the tail helps (rear aligned) on inclines {h} deg and hinders or does nothing "
+            f"elsewhere; an active tail lifted where it hinders keeps the no-tail margin there."
+        ),
     )
     for d in out_dirs:
         _write_csv(os.path.join(d, f"{e.name}.csv"), ACTIVE_TAIL_COLUMNS, out)
-        plotting.plot_active_tail(out, os.path.join(d, f"{e.name}.png"),
-                                  title=f"{e.name} ({cfg.robot.name}): tail engaged or lifted per incline")
+        plotting.plot_active_tail(
+            out,
+            os.path.join(d, f"{e.name}.png"),
+            title=f"{e.name} ({cfg.robot.name}): tail engaged or lifted per incline",
+        )
     return summary
 
 
@@ -326,8 +409,12 @@ def _head_down(cfg: Config, out_dirs):
     res = grid_of(cfg, {"incline_deg": inc, e.rear_dof: rear}, stored=True)
     m = np.where(res.converged, res.margin, -np.inf)
     k = np.argmax(m[:, 2:], axis=1)
-    out = dict(incline_deg=inc, aligned=res.margin[:, 0], reversed=res.margin[:, 1],
-               best=np.maximum(m[np.arange(len(inc)), 2 + k], np.maximum(m[:, 0], m[:, 1])))
+    out = dict(
+        incline_deg=inc,
+        aligned=res.margin[:, 0],
+        reversed=res.margin[:, 1],
+        best=np.maximum(m[np.arange(len(inc)), 2 + k], np.maximum(m[:, 0], m[:, 1])),
+    )
     best_rear = search[k]
     # The aligned / reversed poses are on the search grid's best only when they win it.
     best_rear = np.where(m[:, 0] >= out["best"], 0.0, np.where(m[:, 1] >= out["best"], 180.0, best_rear))
@@ -336,19 +423,32 @@ def _head_down(cfg: Config, out_dirs):
     hd = inc < 0
     hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 40))
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, best_step_deg=e.best_step_deg,
-        margin_at_deg={str(dg): {c: at(c, dg) for c in HEAD_DOWN_COLUMNS[1:]} for dg in (-135, -90, -45, 0, 45, 90, 135)},
+        figure=e.name,
+        robot=cfg.robot.name,
+        best_step_deg=e.best_step_deg,
+        margin_at_deg={
+            str(dg): {c: at(c, dg) for c in HEAD_DOWN_COLUMNS[1:]} for dg in (-135, -90, -45, 0, 45, 90, 135)
+        },
         head_down_reversed_beats_aligned_deg=_intervals(inc[hd], (out["reversed"] > out["aligned"])[hd]),
         head_up_aligned_beats_reversed_deg=_intervals(inc[~hd], (out["aligned"] > out["reversed"])[~hd]),
-        clings_deg=dict(aligned=_intervals(inc, out["aligned"] > 0), reversed=_intervals(inc, out["reversed"] > 0),
-                        best=_intervals(inc, out["best"] > 0)),
-        max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n, gap_bound_N=res.gap_bound,
+        clings_deg=dict(
+            aligned=_intervals(inc, out["aligned"] > 0),
+            reversed=_intervals(inc, out["reversed"] > 0),
+            best=_intervals(inc, out["best"] > 0),
+        ),
+        max_exact_minus_smoothed_N=hi,
+        min_exact_minus_smoothed_N=lo,
+        highs_checked=n,
+        gap_bound_N=res.gap_bound,
         flagged_points=res.n_flagged,
     )
     for d in out_dirs:
         _write_csv(os.path.join(d, f"{e.name}.csv"), HEAD_DOWN_COLUMNS, out)
-        plotting.plot_head_down(out, os.path.join(d, f"{e.name}.png"),
-                                title=f"{e.name} ({cfg.robot.name}): rear feet aligned, reversed and best")
+        plotting.plot_head_down(
+            out,
+            os.path.join(d, f"{e.name}.png"),
+            title=f"{e.name} ({cfg.robot.name}): rear feet aligned, reversed and best",
+        )
     return summary
 
 
@@ -360,8 +460,10 @@ def best_dofs(cfg: Config, incline_deg: float, step: float, **kw):
     if n_pts > 400_000:
         from .schema import ConfigError
 
-        raise ConfigError(f"experiment.support_region.best_step_deg = {step} gives {n_pts} angle combinations for "
-                          f"{len(am.names)} DOFs; use a coarser step or angles=given")
+        raise ConfigError(
+            f"experiment.support_region.best_step_deg = {step} gives {n_pts} angle combinations for "
+            f"{len(am.names)} DOFs; use a coarser step or angles=given"
+        )
     res = grid_of(cfg, {k: search for k in am.names}, incline_deg=incline_deg, progress=False, **kw)
     m = np.where(res.converged, res.margin, -np.inf)
     i = np.unravel_index(np.argmax(m), m.shape)
@@ -393,44 +495,79 @@ def _support_region(cfg: Config, out_dirs):
         inside = inside_polygon(np.stack([X, Y], -1), eqs)
         cell = float((dx[1] - dx[0]) * (dy[1] - dy[0])) if len(dx) > 1 and len(dy) > 1 else 0.0
         ok = np.isfinite(res.margin)
-        rows.append(dict(
-            incline_deg=float(inc), dofs_deg=vals, area_margin_ge_0_m2=cell * int(np.sum(res.margin[ok] >= 0)),
-            area_margin_ge_floor_m2=cell * int(np.sum(res.margin[ok] >= s.floor)),
-            min_margin_inside_polygon_N=float(np.nanmin(np.where(inside, res.margin, np.nan))) if inside.any() else None,
-            fraction_of_polygon_with_margin_ge_0=float(np.mean(res.margin[inside] >= -res.gap_bound)) if inside.any() else None,
-            area_ge_0_outside_polygon_m2=cell * int(np.sum((res.margin >= 0) & ~inside)),
-            margin_at_nominal_com_N=float(res.margin[np.argmin(np.abs(dx)), np.argmin(np.abs(dy))]),
-            flagged_points=res.n_flagged,
-        ))
+        rows.append(
+            dict(
+                incline_deg=float(inc),
+                dofs_deg=vals,
+                area_margin_ge_0_m2=cell * int(np.sum(res.margin[ok] >= 0)),
+                area_margin_ge_floor_m2=cell * int(np.sum(res.margin[ok] >= s.floor)),
+                min_margin_inside_polygon_N=float(np.nanmin(np.where(inside, res.margin, np.nan)))
+                if inside.any()
+                else None,
+                fraction_of_polygon_with_margin_ge_0=float(np.mean(res.margin[inside] >= -res.gap_bound))
+                if inside.any()
+                else None,
+                area_ge_0_outside_polygon_m2=cell * int(np.sum((res.margin >= 0) & ~inside)),
+                margin_at_nominal_com_N=float(res.margin[np.argmin(np.abs(dx)), np.argmin(np.abs(dy))]),
+                flagged_points=res.n_flagged,
+            )
+        )
         # HiGHS at random COM positions of this incline, with this incline's angles.
         hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 15), fixed=dict(vals, incline_deg=float(inc)))
         rows[-1].update(max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n)
     margin = np.stack(margins)
     data = dict(
-        incline_deg=np.asarray(s.inclines_deg, float), com_dx=dx, com_dy=dy, margin=margin,
+        incline_deg=np.asarray(s.inclines_deg, float),
+        com_dx=dx,
+        com_dy=dy,
+        margin=margin,
         foot_positions=np.asarray(robot.foot_positions, float),
         tail_position=np.asarray(robot.tail_position, float) if robot.has_tail else np.full(3, np.nan),
-        mass=float(robot.mass), foot_angles_deg=np.stack(angles), mu=cfg.adhesion.mu, alpha_deg=cfg.adhesion.alpha_deg,
-        f_max=cfg.adhesion.f_max, lateral_internal=e.lateral_internal, floor=s.floor, support_polygon=verts,
+        mass=float(robot.mass),
+        foot_angles_deg=np.stack(angles),
+        mu=cfg.adhesion.mu,
+        alpha_deg=cfg.adhesion.alpha_deg,
+        f_max=cfg.adhesion.f_max,
+        lateral_internal=e.lateral_internal,
+        floor=s.floor,
+        support_polygon=verts,
         gap_bound=gap,
     )
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, floor_N=s.floor, angles=s.angles, gap_bound_N=gap,
-        support_polygon_area_m2=float(0.5 * abs(np.sum(verts[:, 0] * np.roll(verts[:, 1], -1)
-                                                       - np.roll(verts[:, 0], -1) * verts[:, 1]))),
+        figure=e.name,
+        robot=cfg.robot.name,
+        floor_N=s.floor,
+        angles=s.angles,
+        gap_bound_N=gap,
+        support_polygon_area_m2=float(
+            0.5 * abs(np.sum(verts[:, 0] * np.roll(verts[:, 1], -1) - np.roll(verts[:, 0], -1) * verts[:, 1]))
+        ),
         inclines=rows,
-        flat_ground_law_holds=all(r["fraction_of_polygon_with_margin_ge_0"] == 1.0 for r in rows
-                                  if r["incline_deg"] == 0.0 and r["fraction_of_polygon_with_margin_ge_0"] is not None),
+        flat_ground_law_holds=all(
+            r["fraction_of_polygon_with_margin_ge_0"] == 1.0
+            for r in rows
+            if r["incline_deg"] == 0.0 and r["fraction_of_polygon_with_margin_ge_0"] is not None
+        ),
     )
-    write_dataset(cfg, _dataset(
-        dict(margin=(("incline_deg", "com_dx", "com_dy"), margin, "N"),
-             foot_angles_deg=(("incline_deg", "foot"), data["foot_angles_deg"], "deg")),
-        dict(incline_deg=data["incline_deg"], com_dx=dx, com_dy=dy), cfg,
-        dict(floor=s.floor, gap_bound=gap, angles=s.angles)))
+    write_dataset(
+        cfg,
+        _dataset(
+            dict(
+                margin=(("incline_deg", "com_dx", "com_dy"), margin, "N"),
+                foot_angles_deg=(("incline_deg", "foot"), data["foot_angles_deg"], "deg"),
+            ),
+            dict(incline_deg=data["incline_deg"], com_dx=dx, com_dy=dy),
+            cfg,
+            dict(floor=s.floor, gap_bound=gap, angles=s.angles),
+        ),
+    )
     for d in out_dirs:
         np.savez(os.path.join(d, f"{e.name}.npz"), **data)
-        plotting.plot_support_region(data, os.path.join(d, f"{e.name}.png"),
-                                     title=f"{e.name} ({cfg.robot.name}): COM positions with margin >= 0 and >= {s.floor:g} N")
+        plotting.plot_support_region(
+            data,
+            os.path.join(d, f"{e.name}.png"),
+            title=f"{e.name} ({cfg.robot.name}): COM positions with margin >= 0 and >= {s.floor:g} N",
+        )
     return summary
 
 
@@ -451,10 +588,24 @@ def _passive_ankle(cfg: Config, out_dirs):
     aligned = am.angles({e.rear_dof: 0.0})[feet]
     reversed_ = am.angles({e.rear_dof: 180.0})[feet]
     rng = np.random.default_rng(cfg.seed)
-    starts = np.concatenate([[aligned, reversed_], rng.uniform(-180, 180, (max(pa.starts - 2, 0), len(feet)))])[: pa.starts]
-    r = ankles.passive_fixed_point(robot, adh, inc, starts, feet=feet, angle_map=am, lateral_internal=e.lateral_internal,
-                                   max_iter=pa.max_iter, tol_deg=pa.tol_deg, settings=kw["settings"],
-                                   dtype=kw["dtype"], devices=kw["devices"], progress=kw["progress"])
+    starts = np.concatenate([[aligned, reversed_], rng.uniform(-180, 180, (max(pa.starts - 2, 0), len(feet)))])[
+        : pa.starts
+    ]
+    r = ankles.passive_fixed_point(
+        robot,
+        adh,
+        inc,
+        starts,
+        feet=feet,
+        angle_map=am,
+        lateral_internal=e.lateral_internal,
+        max_iter=pa.max_iter,
+        tol_deg=pa.tol_deg,
+        settings=kw["settings"],
+        dtype=kw["dtype"],
+        devices=kw["devices"],
+        progress=kw["progress"],
+    )
     search = np.arange(-180.0, 180.0, e.best_step_deg)
     opt = grid_of(cfg, {"incline_deg": inc, e.rear_dof: search}, progress=False)
     om = np.where(opt.converged, opt.margin, -np.inf)
@@ -467,46 +618,97 @@ def _passive_ankle(cfg: Config, out_dirs):
                 continue
             a = r.angles_deg[i, sidx]
             if not any(np.max(np.abs(ankles.wrap_deg(a - p["angles_deg"]))) < 1e-2 for p in pts):
-                pts.append(dict(angles_deg=a, margin_N=float(r.margin[i, sidx]), stable=bool(r.stable[i, sidx]),
-                                spectral_radius=float(r.spectral_radius[i, sidx])))
+                pts.append(
+                    dict(
+                        angles_deg=a,
+                        margin_N=float(r.margin[i, sidx]),
+                        stable=bool(r.stable[i, sidx]),
+                        spectral_radius=float(r.spectral_radius[i, sidx]),
+                    )
+                )
         stable = [p for p in pts if p["stable"]]
         best_any = max((p["margin_N"] for p in pts), default=np.nan)
         best_stable = max((p["margin_N"] for p in stable), default=np.nan)
         k = int(np.argmax(om[i]))
-        vals = dict(incline_deg=th, fixed=fixed_m[i], optimal=om[i, k], optimal_rear_deg=search[k],
-                    passive_stable_best=best_stable, passive_any_best=best_any, fixed_points=len(pts),
-                    stable_fixed_points=len(stable), starts_converged=int(r.fixed_point[i].sum()))
+        vals = dict(
+            incline_deg=th,
+            fixed=fixed_m[i],
+            optimal=om[i, k],
+            optimal_rear_deg=search[k],
+            passive_stable_best=best_stable,
+            passive_any_best=best_any,
+            fixed_points=len(pts),
+            stable_fixed_points=len(stable),
+            starts_converged=int(r.fixed_point[i].sum()),
+        )
         for c in PASSIVE_COLUMNS:
             csv_cols[c].append(vals[c])
-        rows.append(dict(vals, optimal_rear_deg=float(search[k]), fixed=float(fixed_m[i]), optimal=float(om[i, k]),
-                         incline_deg=float(th), unique=len(pts) == 1,
-                         points=[dict(p, angles_deg=[float(x) for x in p["angles_deg"]]) for p in pts]))
+        rows.append(
+            dict(
+                vals,
+                optimal_rear_deg=float(search[k]),
+                fixed=float(fixed_m[i]),
+                optimal=float(om[i, k]),
+                incline_deg=float(th),
+                unique=len(pts) == 1,
+                points=[dict(p, angles_deg=[float(x) for x in p["angles_deg"]]) for p in pts],
+            )
+        )
     csv_cols = {k: np.asarray(v, float) for k, v in csv_cols.items()}
     summary = dict(
-        figure=e.name, robot=cfg.robot.name, ankle_feet=feet, starts=len(starts), tol_deg=pa.tol_deg,
+        figure=e.name,
+        robot=cfg.robot.name,
+        ankle_feet=feet,
+        starts=len(starts),
+        tol_deg=pa.tol_deg,
         exists_at_every_incline=all(rw["fixed_points"] > 0 for rw in rows),
         unique_at_every_incline=all(rw["fixed_points"] == 1 for rw in rows),
         stable_exists_at_inclines_deg=[rw["incline_deg"] for rw in rows if rw["stable_fixed_points"] > 0],
-        inclines=rows, gap_bound_N=opt.gap_bound,
+        inclines=rows,
+        gap_bound_N=opt.gap_bound,
     )
-    write_dataset(cfg, _dataset(
-        dict(ankle_angles_deg=(("incline_deg", "start", "ankle"), r.angles_deg, "deg"),
-             margin=(("incline_deg", "start"), r.margin, "N"),
-             fixed_point=(("incline_deg", "start"), r.fixed_point, ""),
-             stable=(("incline_deg", "start"), r.stable, ""),
-             residual_deg=(("incline_deg", "start"), r.residual_deg, "deg"),
-             start_angles_deg=(("start", "ankle"), starts, "deg"),
-             **{c: (("incline_deg",), csv_cols[c], "N" if c in ("fixed", "optimal") else "")
-                for c in PASSIVE_COLUMNS[1:]}),
-        dict(incline_deg=inc, ankle=np.asarray(feet)), cfg, dict(tol_deg=pa.tol_deg, gap_bound=opt.gap_bound)))
+    write_dataset(
+        cfg,
+        _dataset(
+            dict(
+                ankle_angles_deg=(("incline_deg", "start", "ankle"), r.angles_deg, "deg"),
+                margin=(("incline_deg", "start"), r.margin, "N"),
+                fixed_point=(("incline_deg", "start"), r.fixed_point, ""),
+                stable=(("incline_deg", "start"), r.stable, ""),
+                residual_deg=(("incline_deg", "start"), r.residual_deg, "deg"),
+                start_angles_deg=(("start", "ankle"), starts, "deg"),
+                **{
+                    c: (("incline_deg",), csv_cols[c], "N" if c in ("fixed", "optimal") else "")
+                    for c in PASSIVE_COLUMNS[1:]
+                },
+            ),
+            dict(incline_deg=inc, ankle=np.asarray(feet)),
+            cfg,
+            dict(tol_deg=pa.tol_deg, gap_bound=opt.gap_bound),
+        ),
+    )
     for d in out_dirs:
         _write_csv(os.path.join(d, f"{e.name}.csv"), PASSIVE_COLUMNS, csv_cols)
         with open(os.path.join(d, f"{e.name}.json"), "w") as fh:
-            json.dump(dict(summary, angles_deg=r.angles_deg.tolist(), margin=np.nan_to_num(r.margin, nan=-1e9).tolist(),
-                           fixed_point=r.fixed_point.tolist(), stable=r.stable.tolist(), starts_deg=starts.tolist(),
-                           incline_deg=inc.tolist()), fh, indent=1)
-        plotting.plot_passive_ankle(csv_cols, rows, os.path.join(d, f"{e.name}.png"),
-                                    title=f"{e.name} ({cfg.robot.name}): caster rear feet vs fixed and optimal")
+            json.dump(
+                dict(
+                    summary,
+                    angles_deg=r.angles_deg.tolist(),
+                    margin=np.nan_to_num(r.margin, nan=-1e9).tolist(),
+                    fixed_point=r.fixed_point.tolist(),
+                    stable=r.stable.tolist(),
+                    starts_deg=starts.tolist(),
+                    incline_deg=inc.tolist(),
+                ),
+                fh,
+                indent=1,
+            )
+        plotting.plot_passive_ankle(
+            csv_cols,
+            rows,
+            os.path.join(d, f"{e.name}.png"),
+            title=f"{e.name} ({cfg.robot.name}): caster rear feet vs fixed and optimal",
+        )
     return summary
 
 
@@ -519,23 +721,53 @@ def _dataset(variables, coords, cfg: Config, attrs):
     from gecko_jax import sweeps
 
     data = {k: (dims, np.asarray(v), dict(units=u)) for k, (dims, v, u) in variables.items()}
-    co = {k: (k, np.asarray(v), dict(units=sweeps.AXIS_UNITS.get(k, "m" if k.startswith("com") else "")))
-          for k, v in coords.items()}
-    robot = dict(name=cfg.robot.name, foot_positions=cfg.robot.foot_positions, mass=cfg.robot.mass,
-                 tail_position=cfg.robot.tail_position)
+    co = {
+        k: (k, np.asarray(v), dict(units=sweeps.AXIS_UNITS.get(k, "m" if k.startswith("com") else "")))
+        for k, v in coords.items()
+    }
+    robot = dict(
+        name=cfg.robot.name,
+        foot_positions=cfg.robot.foot_positions,
+        mass=cfg.robot.mass,
+        tail_position=cfg.robot.tail_position,
+    )
     surface = dict(mu=cfg.adhesion.mu, alpha_deg=cfg.adhesion.alpha_deg, f_max=cfg.adhesion.f_max)
     solver = dict(dtype=cfg.solver.dtype, t_final=cfg.solver.settings().t_final, max_iter=cfg.solver.max_iter)
     from gecko_jax.store import version
 
-    return xr.Dataset(data, coords=co, attrs=dict(
-        attrs, experiment=cfg.experiment.name, robot=json.dumps(robot), contact_surface=json.dumps(surface),
-        solver_settings=json.dumps(solver), package_version=version(),
-        lateral_internal=int(cfg.experiment.lateral_internal)))
+    return xr.Dataset(
+        data,
+        coords=co,
+        attrs=dict(
+            attrs,
+            experiment=cfg.experiment.name,
+            robot=json.dumps(robot),
+            contact_surface=json.dumps(surface),
+            solver_settings=json.dumps(solver),
+            package_version=version(),
+            lateral_internal=int(cfg.experiment.lateral_internal),
+        ),
+    )
 
 
-PASSIVE_COLUMNS = ["incline_deg", "fixed", "optimal", "optimal_rear_deg", "passive_stable_best", "passive_any_best",
-                   "fixed_points", "stable_fixed_points", "starts_converged"]
+PASSIVE_COLUMNS = [
+    "incline_deg",
+    "fixed",
+    "optimal",
+    "optimal_rear_deg",
+    "passive_stable_best",
+    "passive_any_best",
+    "fixed_points",
+    "stable_fixed_points",
+    "starts_converged",
+]
 
-RUNNERS = dict(grid=_general_grid, orientation_map=_orientation_map, incline_curves=_incline_curves,
-               active_tail=_active_tail, head_down=_head_down, support_region=_support_region,
-               passive_ankle=_passive_ankle)
+RUNNERS = dict(
+    grid=_general_grid,
+    orientation_map=_orientation_map,
+    incline_curves=_incline_curves,
+    active_tail=_active_tail,
+    head_down=_head_down,
+    support_region=_support_region,
+    passive_ankle=_passive_ankle,
+)

@@ -21,11 +21,22 @@ def run_limit_surface(cfg: Config, out_dirs):
         source = dict(csv=lc.csv)
     else:
         model = L.PatchModel(mu=lc.patch_mu, alpha_deg=lc.patch_alpha_deg, f_max=lc.patch_f_max)
-        pts, groups, trial = L.synthetic_experiment(model, paths=lc.paths, repeats=lc.repeats, noise=lc.noise,
-                                                    seed=cfg.seed)
-        source = dict(synthetic=dict(mu=model.mu, alpha_deg=model.alpha_deg, f_max=model.f_max,
-                                     saturation=model.saturation, delta=model.delta, beta=model.beta,
-                                     paths=lc.paths, repeats=lc.repeats, noise_N=lc.noise))
+        pts, groups, trial = L.synthetic_experiment(
+            model, paths=lc.paths, repeats=lc.repeats, noise=lc.noise, seed=cfg.seed
+        )
+        source = dict(
+            synthetic=dict(
+                mu=model.mu,
+                alpha_deg=model.alpha_deg,
+                f_max=model.f_max,
+                saturation=model.saturation,
+                delta=model.delta,
+                beta=model.beta,
+                paths=lc.paths,
+                repeats=lc.repeats,
+                noise_N=lc.noise,
+            )
+        )
     fit = L.fit_eq1(pts, groups=groups, bootstrap=lc.bootstrap, seed=cfg.seed)
     toe = L.from_eq1(fit.mu, fit.alpha_deg, fit.f_max)
     angles = list(lc.toe_angles_deg)
@@ -35,19 +46,34 @@ def run_limit_surface(cfg: Config, out_dirs):
     # the summed extent of the patch data (beyond it, compression is unbounded).
     c = len(angles) * np.array([0.0, 0.4 * fit.f_max, 0.1 * fit.f_max])
     reach = len(angles) * float(np.max(np.linalg.norm(pts - pts.mean(0), axis=1)))
-    fpts, _ = L.boundary_points(lambda f: L.signed_distance(f, foot.A, foot.p), c, L.sphere_directions(1500),
-                                s_max=reach)
+    fpts, _ = L.boundary_points(
+        lambda f: L.signed_distance(f, foot.A, foot.p), c, L.sphere_directions(1500), s_max=reach
+    )
     foot_fit = L.fit_eq1(fpts, bootstrap=0, x0=(fit.mu, fit.alpha_deg, len(angles) * fit.f_max))
     result = dict(
         source=source,
-        patch_fit=dict(mu=fit.mu, alpha_deg=fit.alpha_deg, f_max=fit.f_max, mean_abs_error=fit.mean_abs_error,
-                       se_mu=fit.se_mu, se_alpha_deg=fit.se_alpha_deg, se_f_max=fit.se_f_max,
-                       se_mean_abs_error=fit.se_mean_abs_error, points=fit.points, bootstrap=lc.bootstrap),
+        patch_fit=dict(
+            mu=fit.mu,
+            alpha_deg=fit.alpha_deg,
+            f_max=fit.f_max,
+            mean_abs_error=fit.mean_abs_error,
+            se_mu=fit.se_mu,
+            se_alpha_deg=fit.se_alpha_deg,
+            se_f_max=fit.se_f_max,
+            se_mean_abs_error=fit.se_mean_abs_error,
+            points=fit.points,
+            bootstrap=lc.bootstrap,
+        ),
         toe=dict(A=np.asarray(toe.A).tolist(), p=np.asarray(toe.p).tolist()),
         toe_angles_deg=angles,
         foot=dict(A=np.asarray(foot.A).tolist(), p=np.asarray(foot.p).tolist()),
-        foot_fit=dict(mu=foot_fit.mu, alpha_deg=foot_fit.alpha_deg, f_max=foot_fit.f_max,
-                      mean_abs_error=foot_fit.mean_abs_error, points=foot_fit.points),
+        foot_fit=dict(
+            mu=foot_fit.mu,
+            alpha_deg=foot_fit.alpha_deg,
+            f_max=foot_fit.f_max,
+            mean_abs_error=foot_fit.mean_abs_error,
+            points=foot_fit.points,
+        ),
         compression_cap_N=lc.cap,
     )
     tn_data = pts[np.abs(pts[:, 0]) < lc.slice_halfwidth][:, [1, 2]]
@@ -59,21 +85,42 @@ def run_limit_surface(cfg: Config, out_dirs):
     tn_data = tn_data[tn_data[:, 1] <= disp_cap]
     ln_data = ln_data[ln_data[:, 1] <= disp_cap]
     for d in out_dirs:
-        plotting.plot_limit_sections(tn_data, [
-            ("toe: fitted Eq. 1", L.cross_section(toe, "L", 0.0, disp_cap), dict(color="C0")),
-            (f"foot: {len(angles)} toes summed", L.cross_section(foot, "L", 0.0, 2 * disp_cap), dict(color="C3")),
-        ], os.path.join(d, "limit_surface_tn.png"), axis="L",
+        plotting.plot_limit_sections(
+            tn_data,
+            [
+                ("toe: fitted Eq. 1", L.cross_section(toe, "L", 0.0, disp_cap), dict(color="C0")),
+                (f"foot: {len(angles)} toes summed", L.cross_section(foot, "L", 0.0, 2 * disp_cap), dict(color="C3")),
+            ],
+            os.path.join(d, "limit_surface_tn.png"),
+            axis="L",
             title=f"tangential-normal section ($F_L$ = 0)\nfit mu={fit.mu:.2f}, alpha*={fit.alpha_deg:.1f}, "
-                  f"F_max={fit.f_max:.2f} N, mean err {fit.mean_abs_error:.2f} N")
-        plotting.plot_limit_sections(ln_data, [
-            (f"toe at F_T = {ft:g} N", L.cross_section(toe, "T", ft, disp_cap), dict(color="C0")),
-            (f"foot at F_T = {len(angles) * ft:g} N", L.cross_section(foot, "T", len(angles) * ft, 2 * disp_cap),
-             dict(color="C3")),
-        ], os.path.join(d, "limit_surface_ln.png"), axis="T",
-            title="lateral-normal section: the rotated toes widen the foot laterally")
-        plotting.plot_limit_3d(pts[pts[:, 2] <= disp_cap], L.vertices(toe, cap=disp_cap), os.path.join(d, "limit_surface_3d.png"),
-                               title="failure forces and the fitted toe surface (half, F_L >= 0)")
+            f"F_max={fit.f_max:.2f} N, mean err {fit.mean_abs_error:.2f} N",
+        )
+        plotting.plot_limit_sections(
+            ln_data,
+            [
+                (f"toe at F_T = {ft:g} N", L.cross_section(toe, "T", ft, disp_cap), dict(color="C0")),
+                (
+                    f"foot at F_T = {len(angles) * ft:g} N",
+                    L.cross_section(foot, "T", len(angles) * ft, 2 * disp_cap),
+                    dict(color="C3"),
+                ),
+            ],
+            os.path.join(d, "limit_surface_ln.png"),
+            axis="T",
+            title="lateral-normal section: the rotated toes widen the foot laterally",
+        )
+        plotting.plot_limit_3d(
+            pts[pts[:, 2] <= disp_cap],
+            L.vertices(toe, cap=disp_cap),
+            os.path.join(d, "limit_surface_3d.png"),
+            title="failure forces and the fitted toe surface (half, F_L >= 0)",
+        )
         with open(os.path.join(d, "limit_surface.json"), "w") as fh:
             json.dump(result, fh, indent=2)
-    return dict(figure="limit_surface", patch_fit=result["patch_fit"], foot_fit=result["foot_fit"],
-                foot_rows=len(result["foot"]["p"]))
+    return dict(
+        figure="limit_surface",
+        patch_fit=result["patch_fit"],
+        foot_fit=result["foot_fit"],
+        foot_rows=len(result["foot"]["p"]),
+    )

@@ -36,9 +36,17 @@ def run_experiment(cfg: Config, run_dir: str, store_dir=None):
             summary = RUNNERS[kind](cfg, out_dirs)
         except Incomplete as inc:
             st = inc.status
-            summary = dict(figure=cfg.experiment.name, status="incomplete", message=str(inc), store=st.path,
-                           blocks_done=st.blocks_done, blocks_total=st.blocks_total, shard=st.shard,
-                           num_shards=st.num_shards, blocks_computed=st.blocks_computed)
+            summary = dict(
+                figure=cfg.experiment.name,
+                status="incomplete",
+                message=str(inc),
+                store=st.path,
+                blocks_done=st.blocks_done,
+                blocks_total=st.blocks_total,
+                shard=st.shard,
+                num_shards=st.num_shards,
+                blocks_computed=st.blocks_computed,
+            )
         else:
             if cfg.sweep.store:
                 from .common import store_path

@@ -44,8 +44,9 @@ class RobotConfig:
     """
 
     name: str = "stickybot"
-    foot_positions: List[Any] = field(default_factory=lambda: [
-        [0.08, 0.14, -0.02], [-0.08, 0.14, -0.02], [-0.08, -0.14, -0.02], [0.08, -0.14, -0.02]])
+    foot_positions: List[Any] = field(
+        default_factory=lambda: [[0.08, 0.14, -0.02], [-0.08, 0.14, -0.02], [-0.08, -0.14, -0.02], [0.08, -0.14, -0.02]]
+    )
     mass: float = 0.45
     tail_position: Optional[List[float]] = field(default_factory=lambda: [0.0, -0.47, -0.02])
     # null: every foot its own DOF (phi_1 .. phi_n). A dict (not a list) so that
@@ -59,8 +60,10 @@ class RobotConfig:
         from gecko_jax.validation import check_robot
 
         if self.tail_formulation not in ("row", "support"):
-            raise ConfigError(f"robot.tail_formulation must be 'row' (a margin row) or 'support' (a hard row); "
-                              f"got {self.tail_formulation!r}")
+            raise ConfigError(
+                f"robot.tail_formulation must be 'row' (a margin row) or 'support' (a hard row); "
+                f"got {self.tail_formulation!r}"
+            )
         rows = []
         for i, row in enumerate(self.foot_positions):
             try:
@@ -81,9 +84,12 @@ class RobotConfig:
     def robot(self):
         import gecko_jax as gj
 
-        return gj.Robot(np.asarray(self.foot_positions, float), float(self.mass),
-                        None if self.tail_position is None else np.asarray(self.tail_position, float),
-                        self.tail_formulation)
+        return gj.Robot(
+            np.asarray(self.foot_positions, float),
+            float(self.mass),
+            None if self.tail_position is None else np.asarray(self.tail_position, float),
+            self.tail_formulation,
+        )
 
     def angle_map(self):
         """The robot's :class:`gecko_jax.AngleMap`; raises ConfigError naming the key."""
@@ -101,7 +107,9 @@ class RobotConfig:
             key = f"robot.angle_dofs.{name}"
             signs = [1] * len(d.feet) if d.signs is None else list(d.signs)
             if len(signs) != len(d.feet):
-                raise ConfigError(f"{key}.signs needs one sign per foot in {key}.feet ({len(d.feet)}); got {len(signs)}")
+                raise ConfigError(
+                    f"{key}.signs needs one sign per foot in {key}.feet ({len(d.feet)}); got {len(signs)}"
+                )
             for s in signs:
                 if s not in (1, -1):
                     raise ConfigError(f"{key}.signs must be +1 or -1; got {s}")
@@ -165,7 +173,8 @@ class SolverConfig:
         base = gj.BarrierSettings.for_dtype(self.dtype)
         settings = gj.BarrierSettings(
             t_final=base.t_final if self.t_final is None else float(self.t_final),
-            max_iter=int(self.max_iter), chunk_size=int(self.chunk_size),
+            max_iter=int(self.max_iter),
+            chunk_size=int(self.chunk_size),
         )
         check_settings(settings, self.dtype)
         return settings
@@ -277,7 +286,9 @@ class GaitConfig:
         if not self.speed_hz.step > 0:
             raise ConfigError(f"{key}.speed_hz.step must be > 0 Hz; got {self.speed_hz.step}")
         if not self.speed_hz.stop >= self.speed_hz.start:
-            raise ConfigError(f"{key}.speed_hz is an empty grid: stop {self.speed_hz.stop} < start {self.speed_hz.start}")
+            raise ConfigError(
+                f"{key}.speed_hz is an empty grid: stop {self.speed_hz.stop} < start {self.speed_hz.start}"
+            )
         for k, least in (("tradeoff_points", 2), ("samples_per_phase", 1)):
             if getattr(self, k) < least:
                 raise ConfigError(f"{key}.{k} must be >= {least}; got {getattr(self, k)}")
@@ -391,15 +402,26 @@ def _axis(key: str, v) -> AxisConfig:
     try:
         num = lambda x: None if x is None else float(x)
         values = v.get("values")
-        return AxisConfig(num(v.get("start")), num(v.get("stop")), num(v.get("step")),
-                          None if values is None else [float(x) for x in values])
+        return AxisConfig(
+            num(v.get("start")),
+            num(v.get("stop")),
+            num(v.get("step")),
+            None if values is None else [float(x) for x in values],
+        )
     except (TypeError, ValueError):
         raise ConfigError(f"{key} must hold numbers; got {v!r}") from None
 
 
 #: Experiment kinds that evaluate a margin grid (their axes and angle DOFs are checked at start).
-GRID_KINDS = ("grid", "orientation_map", "incline_curves", "active_tail", "head_down", "support_region",
-              "passive_ankle")
+GRID_KINDS = (
+    "grid",
+    "orientation_map",
+    "incline_curves",
+    "active_tail",
+    "head_down",
+    "support_region",
+    "passive_ankle",
+)
 #: Kinds that turn ``experiment.rear_dof`` (aligned 0 / reversed 180).
 REAR_KINDS = ("incline_curves", "active_tail", "head_down", "passive_ankle")
 TERRAIN_KINDS = ("corner", "pole", "wall_to_ceiling", "rough")
@@ -426,19 +448,29 @@ class ContactModelConfig:
 
         try:
             if self.model == "directional_adhesion":
-                lim = gj.DirectionalAdhesion(float(self.mu), float(self.alpha_deg), float(self.f_max),
-                                             None if self.fn_max is None else float(self.fn_max))
+                lim = gj.DirectionalAdhesion(
+                    float(self.mu),
+                    float(self.alpha_deg),
+                    float(self.f_max),
+                    None if self.fn_max is None else float(self.fn_max),
+                )
                 check_limit(lim)
                 return lim
             if self.model == "coulomb":
                 return gj.Coulomb(float(self.mu), int(self.facets), None if self.fn_max is None else float(self.fn_max))
             if self.model == "microspine":
-                return gj.Microspine(float(self.beta_deg), float(self.gamma_deg), float(self.f_max),
-                                     None if self.fn_max is None else float(self.fn_max))
+                return gj.Microspine(
+                    float(self.beta_deg),
+                    float(self.gamma_deg),
+                    float(self.f_max),
+                    None if self.fn_max is None else float(self.fn_max),
+                )
             if self.model == "unilateral":
                 return gj.Unilateral(None if self.fn_max is None else float(self.fn_max))
         except ValueError as e:
-            raise ConfigError(f"{key}.{str(e).split('.', 1)[-1] if str(e).split('.', 1)[0].isidentifier() else e}") from None
+            raise ConfigError(
+                f"{key}.{str(e).split('.', 1)[-1] if str(e).split('.', 1)[0].isidentifier() else e}"
+            ) from None
         raise ConfigError(f"{key}.model must be one of {CONTACT_MODELS}; got {self.model!r}")
 
 
@@ -475,8 +507,9 @@ class TerrainConfig:
         for k in ("corner_deg", "radius_m", "spread_deg", "pitch_deg"):
             getattr(self, k).check(f"{key}.{k}")
         if not (0 < self.corner_deg.start and self.corner_deg.stop <= 180):
-            raise ConfigError(f"{key}.corner_deg must lie in (0, 180] deg; got {self.corner_deg.start} .. "
-                              f"{self.corner_deg.stop}")
+            raise ConfigError(
+                f"{key}.corner_deg must lie in (0, 180] deg; got {self.corner_deg.start} .. {self.corner_deg.stop}"
+            )
         if not self.radius_m.start > 0 or not self.pole_radius_m > 0:
             raise ConfigError(f"{key}.radius_m and pole_radius_m must be > 0 m")
         if not (0 < self.spread_deg.start and self.spread_deg.stop < 360) or not 0 < self.pole_spread_deg < 360:
@@ -495,8 +528,10 @@ class TerrainConfig:
         unknown = sorted(set(self.contacts) - set(names))
         if unknown:
             raise ConfigError(f"{key}.contacts.{unknown[0]} is not a foot of this robot; its feet: {', '.join(names)}")
-        return [self.contacts[nm].limit(f"{key}.contacts.{nm}") if nm in self.contacts else base.limit(f"{key}.feet")
-                for nm in names]
+        return [
+            self.contacts[nm].limit(f"{key}.contacts.{nm}") if nm in self.contacts else base.limit(f"{key}.feet")
+            for nm in names
+        ]
 
 
 @dataclass
@@ -509,8 +544,10 @@ class TailStudyConfig:
     def check(self, key: str):
         self.inclines_deg.check(f"{key}.inclines_deg")
         if not (0 <= self.inclines_deg.start and self.inclines_deg.stop <= 180):
-            raise ConfigError(f"{key}.inclines_deg must lie in [0, 180] deg; got {self.inclines_deg.start} .. "
-                              f"{self.inclines_deg.stop}")
+            raise ConfigError(
+                f"{key}.inclines_deg must lie in [0, 180] deg; got {self.inclines_deg.start} .. "
+                f"{self.inclines_deg.stop}"
+            )
 
 
 @dataclass
@@ -541,8 +578,9 @@ class PreloadConfig:
     def model(self, mu, f_max):
         from gecko_jax.contact import PreloadAdhesion
 
-        return PreloadAdhesion(float(mu), float(f_max), float(self.alpha_full_deg), float(self.alpha_light_deg),
-                               float(self.preload_light))
+        return PreloadAdhesion(
+            float(mu), float(f_max), float(self.alpha_full_deg), float(self.alpha_light_deg), float(self.preload_light)
+        )
 
 
 @dataclass
@@ -612,7 +650,9 @@ class SweepConfig:
         if self.num_shards < 1:
             raise ConfigError(f"sweep.num_shards must be >= 1; got {self.num_shards}")
         if not 0 <= self.shard < self.num_shards:
-            raise ConfigError(f"sweep.shard must lie in [0, sweep.num_shards) = [0, {self.num_shards}); got {self.shard}")
+            raise ConfigError(
+                f"sweep.shard must lie in [0, sweep.num_shards) = [0, {self.num_shards}); got {self.shard}"
+            )
         if self.block_points is not None and self.block_points < 1:
             raise ConfigError(f"sweep.block_points must be >= 1 or null; got {self.block_points}")
         if self.num_shards > 1 and not self.store:
@@ -668,8 +708,10 @@ class Config:
         am = self.robot.angle_map()
         unknown = sorted(set(self.experiment.angles_deg) - set(am.names))
         if unknown:
-            raise ConfigError(f"experiment.angles_deg.{unknown[0]} is not an angle DOF of robot "
-                              f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}")
+            raise ConfigError(
+                f"experiment.angles_deg.{unknown[0]} is not an angle DOF of robot "
+                f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}"
+            )
         defaults = tuple(float(self.experiment.angles_deg.get(k, d)) for k, d in zip(am.names, am.defaults_deg))
         return dc.replace(am, defaults_deg=defaults)
 
@@ -679,11 +721,14 @@ class Config:
         e = self.experiment
         am = self.angle_map()
         if e.kind in REAR_KINDS and e.rear_dof not in am.names:
-            raise ConfigError(f"experiment.rear_dof: {e.rear_dof!r} is not an angle DOF of robot "
-                              f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}")
+            raise ConfigError(
+                f"experiment.rear_dof: {e.rear_dof!r} is not an angle DOF of robot "
+                f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}"
+            )
         try:
-            check_axes(self.robot.robot(), self.adhesion.limit(), e.axis_arrays(), am, e.incline_deg,
-                       e.lateral_internal)
+            check_axes(
+                self.robot.robot(), self.adhesion.limit(), e.axis_arrays(), am, e.incline_deg, e.lateral_internal
+            )
         except ValueError as err:
             raise ConfigError(f"experiment.{err}") from None
         if e.kind == "orientation_map" and len(e.axes) != 2:
@@ -720,14 +765,21 @@ def design_space(cfg: "Config"):
     fp = np.asarray(cfg.robot.foot_positions, float)
     tail = cfg.robot.tail_position
     return D.DesignSpace(
-        inclines_deg=tuple(float(x) for x in dc.inclines_deg), n_feet=len(fp),
-        mirror=dc.mirror_symmetric, envelope=tuple(dc.envelope), min_spacing=dc.min_spacing,
+        inclines_deg=tuple(float(x) for x in dc.inclines_deg),
+        n_feet=len(fp),
+        mirror=dc.mirror_symmetric,
+        envelope=tuple(dc.envelope),
+        min_spacing=dc.min_spacing,
         alpha_range=tuple(dc.alpha_range),
         # A robot without a tail keeps none: the study does not add one.
         tail_range=tuple(dc.tail_range) if (dc.optimize_tail and tail is not None) else None,
         tail_fixed=None if tail is None else tuple(tail),
-        body_height=-float(fp[0, 2]), mass=cfg.robot.mass, mu=cfg.adhesion.mu,
-        f_max=cfg.adhesion.f_max, lateral_internal=dc.lateral_internal, temperature=dc.temperature,
+        body_height=-float(fp[0, 2]),
+        mass=cfg.robot.mass,
+        mu=cfg.adhesion.mu,
+        f_max=cfg.adhesion.f_max,
+        lateral_internal=dc.lateral_internal,
+        temperature=dc.temperature,
     )
 
 
@@ -735,12 +787,19 @@ def gait_step_kwargs(cfg: "Config", stride_hz: float, inertia: bool) -> dict:
     """Keyword arguments of ``gecko_jax.gait.trot_step`` for ``cfg.experiment.gait``."""
     g = cfg.experiment.gait
     return dict(
-        pairs=tuple(tuple(int(i) for i in p) for p in g.pairs), stride_hz=float(stride_hz),
-        stride_length=g.stride_length, duty_factor=g.duty_factor, preload=g.preload,
-        preload_fraction=g.preload_fraction, velocity_ripple=g.velocity_ripple, ripple_phase=g.ripple_phase,
+        pairs=tuple(tuple(int(i) for i in p) for p in g.pairs),
+        stride_hz=float(stride_hz),
+        stride_length=g.stride_length,
+        duty_factor=g.duty_factor,
+        preload=g.preload,
+        preload_fraction=g.preload_fraction,
+        velocity_ripple=g.velocity_ripple,
+        ripple_phase=g.ripple_phase,
         incline_deg=cfg.experiment.incline_deg,
         foot_angles_deg=None if g.foot_angles_deg is None else np.asarray(g.foot_angles_deg, float),
-        inertia=inertia, samples_per_phase=g.samples_per_phase, release_cap=g.release_cap,
+        inertia=inertia,
+        samples_per_phase=g.samples_per_phase,
+        release_cap=g.release_cap,
     )
 
 

@@ -66,8 +66,12 @@ def _cases(prefix, batch, sol, labels):
     for i, label in labels:
         one = jax.tree_util.tree_map(np.asarray, scene.take(flat, int(i)))
         d = scene.scene_to_dict(one, forces=np.asarray(sol.forces).reshape(-1, one.n_contacts, 3)[i])
-        d = dict(name=f"{prefix}{label}", margin=_num(np.asarray(sol.margin).reshape(-1)[i]),
-                 gap_bound=float(np.asarray(sol.gap_bound).reshape(-1)[i]), **d)
+        d = dict(
+            name=f"{prefix}{label}",
+            margin=_num(np.asarray(sol.margin).reshape(-1)[i]),
+            gap_bound=float(np.asarray(sol.gap_bound).reshape(-1)[i]),
+            **d,
+        )
         out.append(d)
     return out
 
@@ -125,24 +129,50 @@ def run_corner(cfg: Config, out_dirs):
     robot = cfg.robot.robot()
     angles = _axis(t.corner_deg)
     series, cases, worst, checked, flagged = _sweep_models(
-        cfg, lambda feet, tail, a: terrain.corner_scene(robot, feet, a, tail_limit=tail), angles, f"{e.name}_")
+        cfg, lambda feet, tail, a: terrain.corner_scene(robot, feet, a, tail_limit=tail), angles, f"{e.name}_"
+    )
     curves = dict(x=angles.tolist(), xlabel="corner angle (deg; 180 = flat wall)", series=series)
     base = curves["series"][t.feet.model]
     i90 = int(np.argmin(np.abs(angles - 90)))
-    flat = float(gj.margin(robot, _models(cfg)[0][1][0], 90.0, np.zeros(robot.n_feet))) \
-        if t.feet.model == "directional_adhesion" and not t.contacts else None
-    summary = dict(figure=e.name, robot=cfg.robot.name, margin_at_90_N=base[i90], margin_at_180_N=base[-1],
-                   flat_wall_margin_N=flat, best_corner_deg=float(angles[int(np.nanargmax(np.array(base, float)))]),
-                   highs_checked=checked, max_highs_outside_gap_N=worst, flagged_points=flagged,
-                   series={k: dict(min=float(np.nanmin(np.array(v, float))), max=float(np.nanmax(np.array(v, float))))
-                           for k, v in curves["series"].items()})
+    flat = (
+        float(gj.margin(robot, _models(cfg)[0][1][0], 90.0, np.zeros(robot.n_feet)))
+        if t.feet.model == "directional_adhesion" and not t.contacts
+        else None
+    )
+    summary = dict(
+        figure=e.name,
+        robot=cfg.robot.name,
+        margin_at_90_N=base[i90],
+        margin_at_180_N=base[-1],
+        flat_wall_margin_N=flat,
+        best_corner_deg=float(angles[int(np.nanargmax(np.array(base, float)))]),
+        highs_checked=checked,
+        max_highs_outside_gap_N=worst,
+        flagged_points=flagged,
+        series={
+            k: dict(min=float(np.nanmin(np.array(v, float))), max=float(np.nanmax(np.array(v, float))))
+            for k, v in curves["series"].items()
+        },
+    )
     summary["statement"] = (
         f"Inside corner, {t.feet.model} feet: margin {base[i90]:.3f} N in a 90 deg corner against {base[-1]:.3f} N "
         f"on the flat wall (180 deg); the narrowest corner swept ({angles[0]:g} deg) gives {base[0]:.3f} N: walls "
-        f"that face each other let the feet squeeze." + "".join(
-            f" {k}: {v[i90]:.3f} N at 90 deg, {v[-1]:.3f} N flat." for k, v in curves["series"].items() if k != t.feet.model))
-    _write(cfg, out_dirs, e.name, cases, curves, summary,
-           lambda p: plotting.plot_terrain_curves(curves, p, title=f"{e.name} ({cfg.robot.name}): vertical inside corner"))
+        f"that face each other let the feet squeeze."
+        + "".join(
+            f" {k}: {v[i90]:.3f} N at 90 deg, {v[-1]:.3f} N flat."
+            for k, v in curves["series"].items()
+            if k != t.feet.model
+        )
+    )
+    _write(
+        cfg,
+        out_dirs,
+        e.name,
+        cases,
+        curves,
+        summary,
+        lambda p: plotting.plot_terrain_curves(curves, p, title=f"{e.name} ({cfg.robot.name}): vertical inside corner"),
+    )
     return summary
 
 
@@ -155,11 +185,21 @@ def run_pole(cfg: Config, out_dirs):
     c_r = dict(x=radii.tolist(), xlabel=f"pole radius (m), feet spread {t.pole_spread_deg:g} deg", series={})
     c_s = dict(x=spreads.tolist(), xlabel=f"feet spread around the pole (deg), radius {t.pole_radius_m:g} m", series={})
     s_r, cases_r, w_r, n_r, f_r = _sweep_models(
-        cfg, lambda feet, tail, r: terrain.pole_scene(robot, feet, r, t.pole_spread_deg, tail_limit=tail), radii,
-        f"{e.name}_r_", every=3, checks=t.highs_checks // 2)
+        cfg,
+        lambda feet, tail, r: terrain.pole_scene(robot, feet, r, t.pole_spread_deg, tail_limit=tail),
+        radii,
+        f"{e.name}_r_",
+        every=3,
+        checks=t.highs_checks // 2,
+    )
     s_s, cases_s, w_s, n_s, f_s = _sweep_models(
-        cfg, lambda feet, tail, sp: terrain.pole_scene(robot, feet, t.pole_radius_m, sp, tail_limit=tail), spreads,
-        f"{e.name}_spread_", every=3, checks=t.highs_checks // 2)
+        cfg,
+        lambda feet, tail, sp: terrain.pole_scene(robot, feet, t.pole_radius_m, sp, tail_limit=tail),
+        spreads,
+        f"{e.name}_spread_",
+        every=3,
+        checks=t.highs_checks // 2,
+    )
     c_r["series"], c_s["series"] = s_r, s_s
     cases, worst, checked, flagged = cases_r + cases_s, max(w_r, w_s), n_r + n_s, f_r + f_s
     curves = dict(radius=c_r, spread=c_s)
@@ -170,19 +210,45 @@ def run_pole(cfg: Config, out_dirs):
     summ = {}
     for label in c_r["series"]:
         r, s = arr(c_r["series"][label]), arr(c_s["series"][label])
-        summ[label] = dict(margin_at_min_radius_N=_num(r[0]), margin_at_max_radius_N=_num(r[-1]),
-                           best_spread_deg=float(spreads[int(np.nanargmax(s))]) if np.any(np.isfinite(s)) else None,
-                           best_spread_margin_N=_num(np.nanmax(s)) if np.any(np.isfinite(s)) else None,
-                           holds_spread_deg=[float(spreads[np.isfinite(s) & (s > 0)].min()),
-                                             float(spreads[np.isfinite(s) & (s > 0)].max())] if np.any(s > 0) else None)
-    summary = dict(figure=e.name, robot=cfg.robot.name, models=summ, highs_checked=checked,
-                   max_highs_outside_gap_N=worst, flagged_points=flagged)
-    summary["statement"] = "Pole: " + "; ".join(
-        f"{k} feet {v['margin_at_min_radius_N']:.3f} N at r = {radii[0]:g} m and {v['margin_at_max_radius_N']:.3f} N "
-        f"at {radii[-1]:g} m ({t.pole_spread_deg:g} deg spread), best spread {v['best_spread_deg']:g} deg "
-        f"({v['best_spread_margin_N']:.3f} N at r = {t.pole_radius_m:g} m)" for k, v in summ.items()) + "."
-    _write(cfg, out_dirs, e.name, cases, curves, summary,
-           lambda p: plotting.plot_terrain_pole(curves, p, title=f"{e.name} ({cfg.robot.name}): vertical pole"))
+        summ[label] = dict(
+            margin_at_min_radius_N=_num(r[0]),
+            margin_at_max_radius_N=_num(r[-1]),
+            best_spread_deg=float(spreads[int(np.nanargmax(s))]) if np.any(np.isfinite(s)) else None,
+            best_spread_margin_N=_num(np.nanmax(s)) if np.any(np.isfinite(s)) else None,
+            holds_spread_deg=[
+                float(spreads[np.isfinite(s) & (s > 0)].min()),
+                float(spreads[np.isfinite(s) & (s > 0)].max()),
+            ]
+            if np.any(s > 0)
+            else None,
+        )
+    summary = dict(
+        figure=e.name,
+        robot=cfg.robot.name,
+        models=summ,
+        highs_checked=checked,
+        max_highs_outside_gap_N=worst,
+        flagged_points=flagged,
+    )
+    summary["statement"] = (
+        "Pole: "
+        + "; ".join(
+            f"{k} feet {v['margin_at_min_radius_N']:.3f} N at r = {radii[0]:g} m and {v['margin_at_max_radius_N']:.3f} N "
+            f"at {radii[-1]:g} m ({t.pole_spread_deg:g} deg spread), best spread {v['best_spread_deg']:g} deg "
+            f"({v['best_spread_margin_N']:.3f} N at r = {t.pole_radius_m:g} m)"
+            for k, v in summ.items()
+        )
+        + "."
+    )
+    _write(
+        cfg,
+        out_dirs,
+        e.name,
+        cases,
+        curves,
+        summary,
+        lambda p: plotting.plot_terrain_pole(curves, p, title=f"{e.name} ({cfg.robot.name}): vertical pole"),
+    )
     return summary
 
 
@@ -192,26 +258,56 @@ def run_wall_to_ceiling(cfg: Config, out_dirs):
     e, t = cfg.experiment, cfg.experiment.terrain
     robot = cfg.robot.robot()
     pitch = _axis(t.pitch_deg)
-    curves = dict(x=pitch.tolist(), xlabel="body pitch through the edge (deg; 0 on the wall, 90 on the ceiling)",
-                  series={})
+    curves = dict(
+        x=pitch.tolist(), xlabel="body pitch through the edge (deg; 0 on the wall, 90 on the ceiling)", series={}
+    )
     curves["series"], cases, worst, checked, flagged = _sweep_models(
-        cfg, lambda feet, tail, b: terrain.wall_to_ceiling_scene(robot, feet, b, tail_limit=tail), pitch,
-        f"{e.name}_", every=2)
+        cfg,
+        lambda feet, tail, b: terrain.wall_to_ceiling_scene(robot, feet, b, tail_limit=tail),
+        pitch,
+        f"{e.name}_",
+        every=2,
+    )
     summ = {}
     for label, v in curves["series"].items():
         v = np.array(v, float)
         holds = np.isfinite(v) & (v > 0)
-        summ[label] = dict(min_N=_num(np.nanmin(v)), min_at_deg=float(pitch[int(np.nanargmin(v))]),
-                           holds_through=bool(np.all(holds)),
-                           fails_deg=[float(pitch[~holds].min()), float(pitch[~holds].max())] if np.any(~holds) else None)
-    summary = dict(figure=e.name, robot=cfg.robot.name, models=summ, highs_checked=checked,
-                   max_highs_outside_gap_N=worst, flagged_points=flagged)
-    summary["statement"] = "Wall to ceiling (rear feet on the wall, front feet on the ceiling): " + "; ".join(
-        f"{k} feet: smallest margin {v['min_N']:.3f} N at {v['min_at_deg']:g} deg pitch, "
-        + ("holds throughout" if v["holds_through"] else f"fails on {v['fails_deg'][0]:g}-{v['fails_deg'][1]:g} deg")
-        for k, v in summ.items()) + "."
-    _write(cfg, out_dirs, e.name, cases, curves, summary,
-           lambda p: plotting.plot_terrain_curves(curves, p, title=f"{e.name} ({cfg.robot.name}): wall-to-ceiling edge"))
+        summ[label] = dict(
+            min_N=_num(np.nanmin(v)),
+            min_at_deg=float(pitch[int(np.nanargmin(v))]),
+            holds_through=bool(np.all(holds)),
+            fails_deg=[float(pitch[~holds].min()), float(pitch[~holds].max())] if np.any(~holds) else None,
+        )
+    summary = dict(
+        figure=e.name,
+        robot=cfg.robot.name,
+        models=summ,
+        highs_checked=checked,
+        max_highs_outside_gap_N=worst,
+        flagged_points=flagged,
+    )
+    summary["statement"] = (
+        "Wall to ceiling (rear feet on the wall, front feet on the ceiling): "
+        + "; ".join(
+            f"{k} feet: smallest margin {v['min_N']:.3f} N at {v['min_at_deg']:g} deg pitch, "
+            + (
+                "holds throughout"
+                if v["holds_through"]
+                else f"fails on {v['fails_deg'][0]:g}-{v['fails_deg'][1]:g} deg"
+            )
+            for k, v in summ.items()
+        )
+        + "."
+    )
+    _write(
+        cfg,
+        out_dirs,
+        e.name,
+        cases,
+        curves,
+        summary,
+        lambda p: plotting.plot_terrain_curves(curves, p, title=f"{e.name} ({cfg.robot.name}): wall-to-ceiling edge"),
+    )
     return summary
 
 
@@ -222,8 +318,13 @@ def run_rough(cfg: Config, out_dirs):
     robot = cfg.robot.robot()
     rng = np.random.default_rng(cfg.seed)
     cones = np.asarray(t.cone_deg, float)
-    curves = dict(x=cones.tolist(), xlabel="facet normals within a cone of (deg) about the wall's normal",
-                  series={}, p5={}, fraction={})
+    curves = dict(
+        x=cones.tolist(),
+        xlabel="facet normals within a cone of (deg) about the wall's normal",
+        series={},
+        p5={},
+        fraction={},
+    )
     cases, worst, checked, flagged = [], 0.0, 0, 0
     per_cone = max(1, -(-t.cases_written // len(cones))) if t.cases_written else 0
     for label, feet, tail in _models(cfg):
@@ -240,20 +341,44 @@ def run_rough(cfg: Config, out_dirs):
             w, n = _check_highs(batch, sol, rng.choice(t.samples, min(t.highs_checks, t.samples), replace=False))
             worst, checked = max(worst, w), checked + n
             if per_cone:
-                cases += _cases(f"{e.name}_{label}_cone{c:g}_", batch, sol,
-                                [(int(i), f"s{int(i)}") for i in range(min(per_cone, t.samples))])
+                cases += _cases(
+                    f"{e.name}_{label}_cone{c:g}_",
+                    batch,
+                    sol,
+                    [(int(i), f"s{int(i)}") for i in range(min(per_cone, t.samples))],
+                )
         curves["series"][label], curves["p5"][label], curves["fraction"][label] = med, p5, frac
-    summary = dict(figure=e.name, robot=cfg.robot.name, samples_per_cone=t.samples, highs_checked=checked,
-                   max_highs_outside_gap_N=worst, flagged_points=flagged,
-                   models={k: dict(median_N=curves["series"][k], p5_N=curves["p5"][k], fraction_holding=curves["fraction"][k])
-                           for k in curves["series"]})
-    summary["statement"] = "Rough wall: " + "; ".join(
-        f"{k} feet: median margin {v[0]:.3f} -> {v[-1]:.3f} N, 5th percentile {curves['p5'][k][0]:.3f} -> "
-        f"{curves['p5'][k][-1]:.3f} N, holding {100 * curves['fraction'][k][0]:.1f}% -> "
-        f"{100 * curves['fraction'][k][-1]:.1f}% from a {cones[0]:g} to a {cones[-1]:g} deg cone"
-        for k, v in curves["series"].items()) + f" ({t.samples} scenes per cone)."
-    _write(cfg, out_dirs, e.name, cases, curves, summary,
-           lambda p: plotting.plot_terrain_rough(curves, p, title=f"{e.name} ({cfg.robot.name}): rough wall"))
+    summary = dict(
+        figure=e.name,
+        robot=cfg.robot.name,
+        samples_per_cone=t.samples,
+        highs_checked=checked,
+        max_highs_outside_gap_N=worst,
+        flagged_points=flagged,
+        models={
+            k: dict(median_N=curves["series"][k], p5_N=curves["p5"][k], fraction_holding=curves["fraction"][k])
+            for k in curves["series"]
+        },
+    )
+    summary["statement"] = (
+        "Rough wall: "
+        + "; ".join(
+            f"{k} feet: median margin {v[0]:.3f} -> {v[-1]:.3f} N, 5th percentile {curves['p5'][k][0]:.3f} -> "
+            f"{curves['p5'][k][-1]:.3f} N, holding {100 * curves['fraction'][k][0]:.1f}% -> "
+            f"{100 * curves['fraction'][k][-1]:.1f}% from a {cones[0]:g} to a {cones[-1]:g} deg cone"
+            for k, v in curves["series"].items()
+        )
+        + f" ({t.samples} scenes per cone)."
+    )
+    _write(
+        cfg,
+        out_dirs,
+        e.name,
+        cases,
+        curves,
+        summary,
+        lambda p: plotting.plot_terrain_rough(curves, p, title=f"{e.name} ({cfg.robot.name}): rough wall"),
+    )
     return summary
 
 

@@ -24,8 +24,11 @@ try:
         if int(_fh.read()) < 262144:
             import warnings
 
-            warnings.warn("vm.max_map_count < 262144: long test workers may crash inside XLA "
-                          "(sysctl -w vm.max_map_count=262144, as .ci/run does)", stacklevel=1)
+            warnings.warn(
+                "vm.max_map_count < 262144: long test workers may crash inside XLA "
+                "(sysctl -w vm.max_map_count=262144, as .ci/run does)",
+                stacklevel=1,
+            )
 except OSError:
     pass
 sys.path.insert(0, os.path.dirname(__file__))

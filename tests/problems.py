@@ -101,7 +101,9 @@ def stack_cases(cases):
         np.array([float(c.robot.mass) for c in cases]),
         None if not cases[0].robot.has_tail else np.stack([c.robot.tail_position for c in cases]),
     )
-    ad = gj.DirectionalAdhesion(*(np.array([float(getattr(c.adhesion, k)) for c in cases]) for k in ("mu", "alpha_deg", "f_max")))
+    ad = gj.DirectionalAdhesion(
+        *(np.array([float(getattr(c.adhesion, k)) for c in cases]) for k in ("mu", "alpha_deg", "f_max"))
+    )
     return rb, ad, np.array([c.incline_deg for c in cases]), np.stack([c.angles_deg for c in cases])
 
 
@@ -125,9 +127,16 @@ def random_step(rng, robot, samples: int, lateral_internal: bool = True):
         if not lateral_internal:
             acc[0] = 0.0
         fp = np.asarray(robot.foot_positions) + np.concatenate([rng.normal(0, 0.01, (n, 2)), np.zeros((n, 1))], 1)
-        row = dict(t=np.array(float(len(rows))), mode=mode, preload=rng.uniform(0, 0.5, n), release=rel,
-                   foot_positions=fp, foot_angles_deg=rng.uniform(-180, 180, n),
-                   incline_deg=np.array(rng.uniform(-180, 180)), com_accel=acc)
+        row = dict(
+            t=np.array(float(len(rows))),
+            mode=mode,
+            preload=rng.uniform(0, 0.5, n),
+            release=rel,
+            foot_positions=fp,
+            foot_angles_deg=rng.uniform(-180, 180, n),
+            incline_deg=np.array(rng.uniform(-180, 180)),
+            com_accel=acc,
+        )
         one = gait.Step(**{k: np.asarray(v)[None] for k, v in row.items()}, release_cap=np.asarray(1.0))
         try:
             gait.check_step(robot, one, lateral_internal)

@@ -25,8 +25,12 @@ def _random_qp(seed):
     w = np.ones(m)
     w[-1] = 0.0
     h[-1] = G[-1] @ x0 + 10.0  # violated by x0: must be ignored
-    qp = QP(*(jnp.asarray(a) for a in (rng.normal(size=n), rng.uniform(0.1, 2.0, n), G, h, w, E, e,
-                                         np.array([1.0, 1.0, 0.0]))))
+    qp = QP(
+        *(
+            jnp.asarray(a)
+            for a in (rng.normal(size=n), rng.uniform(0.1, 2.0, n), G, h, w, E, e, np.array([1.0, 1.0, 0.0]))
+        )
+    )
     return qp, jnp.asarray(x0)
 
 
@@ -44,11 +48,18 @@ def test_optimum_within_gap_bound_of_trust_constr(seed):
     a = {k: np.asarray(getattr(qp, k)) for k in ("c", "q", "G", "h", "w", "E", "e")}
     on = a["w"] > 0
     f = lambda x: a["c"] @ x + 0.5 * np.sum(a["q"] * x * x)
-    ref = minimize(f, np.asarray(x0), jac=lambda x: a["c"] + a["q"] * x, hess=lambda x: np.diag(a["q"]),
-                   method="trust-constr",
-                   constraints=[LinearConstraint(a["G"][on], a["h"][on], np.inf),
-                                LinearConstraint(a["E"][:2], a["e"][:2], a["e"][:2])],
-                   options=dict(gtol=1e-12, xtol=1e-14, barrier_tol=1e-12, maxiter=5000))
+    ref = minimize(
+        f,
+        np.asarray(x0),
+        jac=lambda x: a["c"] + a["q"] * x,
+        hess=lambda x: np.diag(a["q"]),
+        method="trust-constr",
+        constraints=[
+            LinearConstraint(a["G"][on], a["h"][on], np.inf),
+            LinearConstraint(a["E"][:2], a["e"][:2], a["e"][:2]),
+        ],
+        options=dict(gtol=1e-12, xtol=1e-14, barrier_tol=1e-12, maxiter=5000),
+    )
     ours = float(f(np.asarray(sol.x)))
     gap = on.sum() / QPSettings().t_final
     # Barrier duality gap: f* <= f(x_t) <= f* + m/t; trust-constr's own error is far below m/t here.
@@ -100,8 +111,9 @@ def test_gradient_matches_finite_differences_and_jaxopt():
 
     g2 = jax.grad(value_jaxopt)(qp)
     for name in ("c", "q", "G", "h", "E", "e"):
-        np.testing.assert_allclose(np.asarray(getattr(g, name)), np.asarray(getattr(g2, name)), rtol=1e-6,
-                                   atol=1e-8, err_msg=name)
+        np.testing.assert_allclose(
+            np.asarray(getattr(g, name)), np.asarray(getattr(g2, name)), rtol=1e-6, atol=1e-8, err_msg=name
+        )
 
 
 def test_bad_settings_name_the_field():

@@ -55,15 +55,23 @@ def test_tail_study_outputs_and_claims(tmp_path):
         ang = np.zeros(4)
         ref = reference.lp_solve(rb, gj.DirectionalAdhesion(1.0, 25.0, 3.0), inc[i], ang, lateral_internal=False)
         assert abs(ref.margin - c["margin_tail_support"][i]) <= 1e-7
-        sc = demand.demand_scene(scene.from_robot(rb, gj.DirectionalAdhesion(1.0, 25.0, 3.0), inc[i], ang,
-                                                  lateral_internal=False), (0, 1))
+        sc = demand.demand_scene(
+            scene.from_robot(rb, gj.DirectionalAdhesion(1.0, 25.0, 3.0), inc[i], ang, lateral_internal=False), (0, 1)
+        )
         assert abs(-reference.lp_scene(sc).margin - c["front_adhesion_tail"][i]) <= 1e-7
 
 
 def test_preload_outputs_and_optimum(tmp_path):
-    cfg = _cfg(["experiment=preload", "experiment.preload.preloads.step=0.25", "experiment.preload.dynamic=false",
-                "experiment.preload.bisection_steps=12", "experiment.preload.reference_checks=2",
-                "experiment.gait.samples_per_phase=3"])
+    cfg = _cfg(
+        [
+            "experiment=preload",
+            "experiment.preload.preloads.step=0.25",
+            "experiment.preload.dynamic=false",
+            "experiment.preload.bisection_steps=12",
+            "experiment.preload.reference_checks=2",
+            "experiment.gait.samples_per_phase=3",
+        ]
+    )
     s = run_experiment(cfg, str(tmp_path))
     head, c = _read(tmp_path / "preload.csv")
     assert head == [k for k in PRELOAD_COLUMNS if k != "min_margin_stride_dynamic"]
@@ -77,13 +85,16 @@ def test_preload_outputs_and_optimum(tmp_path):
     assert s["max_abs_highs_minus_ours_N"] <= s["gap_bound_N"] + 1e-9
 
 
-@pytest.mark.parametrize("override, match", [
-    ("experiment=preload experiment.preload.alpha_light_deg=40", r"experiment\.preload\.alpha_light_deg"),
-    ("experiment=preload experiment.preload.preloads.start=0", r"experiment\.preload\.preloads\.start must be > 0"),
-    ("experiment=tail_study experiment.tail_study.inclines_deg.stop=200", r"experiment\.tail_study\.inclines_deg"),
-    ("experiment=tail_study robot=tripod", r"tail_study needs a robot with a tail"),
-    ("robot.tail_formulation=push", r"robot\.tail_formulation must be 'row'"),
-])
+@pytest.mark.parametrize(
+    "override, match",
+    [
+        ("experiment=preload experiment.preload.alpha_light_deg=40", r"experiment\.preload\.alpha_light_deg"),
+        ("experiment=preload experiment.preload.preloads.start=0", r"experiment\.preload\.preloads\.start must be > 0"),
+        ("experiment=tail_study experiment.tail_study.inclines_deg.stop=200", r"experiment\.tail_study\.inclines_deg"),
+        ("experiment=tail_study robot=tripod", r"tail_study needs a robot with a tail"),
+        ("robot.tail_formulation=push", r"robot\.tail_formulation must be 'row'"),
+    ],
+)
 def test_bad_claims_overrides_are_named(override, match):
     with pytest.raises(Exception, match=match):
         _cfg(override.split())

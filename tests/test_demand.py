@@ -23,7 +23,9 @@ EXACT_TOL = 1e-7
 def _cases(seed, count):
     rng = np.random.default_rng(seed)
     inc = rng.uniform(0.0, 150.0, count)
-    ang = gj.stickybot_angles(rng.uniform(-60, 60, count), rng.choice([0.0, 180.0], count) + rng.uniform(-30, 30, count))
+    ang = gj.stickybot_angles(
+        rng.uniform(-60, 60, count), rng.choice([0.0, 180.0], count) + rng.uniform(-30, 30, count)
+    )
     return inc, np.asarray(ang)
 
 
@@ -50,8 +52,9 @@ def test_support_is_looser_than_row_and_equals_no_tail_where_the_tail_is_idle():
     inc, ang = _cases(2, 16)
     ex = gj.BarrierSettings.exact()
     row = gj.solve_margin(gj.stickybot(), TABLE_I_25, inc, ang, lateral_internal=False, settings=ex)
-    sup = gj.solve_margin(gj.stickybot(tail_formulation="support"), TABLE_I_25, inc, ang, lateral_internal=False,
-                          settings=ex)
+    sup = gj.solve_margin(
+        gj.stickybot(tail_formulation="support"), TABLE_I_25, inc, ang, lateral_internal=False, settings=ex
+    )
     none = gj.solve_margin(gj.stickybot(tail_position=None), TABLE_I_25, inc, ang, lateral_internal=False, settings=ex)
     pos = np.asarray(row.margin) >= 0
     assert pos.sum() >= 4
@@ -67,14 +70,21 @@ def test_front_adhesion_against_highs_and_gradient():
     ex = gj.BarrierSettings.exact()
     for rb in (gj.stickybot(), gj.stickybot(tail_position=None)):
         fa = gj.front_adhesion(rb, TABLE_I_25, inc, ang, lateral_internal=False, settings=ex)
-        feasible = np.asarray(gj.solve_margin(rb.replace(tail_formulation="support"), TABLE_I_25, inc, ang,
-                                              lateral_internal=False, settings=ex).upper) >= 0
+        feasible = (
+            np.asarray(
+                gj.solve_margin(
+                    rb.replace(tail_formulation="support"), TABLE_I_25, inc, ang, lateral_internal=False, settings=ex
+                ).upper
+            )
+            >= 0
+        )
         conv = np.asarray(fa.solution.converged)
         # Flagged exactly where no forces satisfy every limit (certified by the margin's upper < 0).
         assert np.all(conv | ~feasible) and np.any(conv)
         for i in np.nonzero(conv)[0]:
-            sc = demand.demand_scene(scene.from_robot(rb, TABLE_I_25, inc[i], ang[i], lateral_internal=False,
-                                                      tail="support"), (0, 1))
+            sc = demand.demand_scene(
+                scene.from_robot(rb, TABLE_I_25, inc[i], ang[i], lateral_internal=False, tail="support"), (0, 1)
+            )
             ref = -reference.lp_scene(sc).margin
             assert abs(float(fa.demand[i]) - ref) <= EXACT_TOL
             assert float(fa.lower[i]) - EXACT_TOL <= ref <= float(fa.upper[i]) + EXACT_TOL

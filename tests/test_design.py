@@ -15,8 +15,12 @@ SPACE = D.DesignSpace(inclines_deg=(90.0, 150.0))
 
 
 def test_objective_gradient_matches_central_differences():
-    d = D.Design(jnp.array([[0.07, 0.12], [0.09, -0.13]]), jnp.array([[10.0, 170.0], [-20.0, 160.0]]),
-                 jnp.asarray(20.0), jnp.asarray(-0.4))
+    d = D.Design(
+        jnp.array([[0.07, 0.12], [0.09, -0.13]]),
+        jnp.array([[10.0, 170.0], [-20.0, 160.0]]),
+        jnp.asarray(20.0),
+        jnp.asarray(-0.4),
+    )
     g = jax.grad(lambda x: D.objective(SPACE, x))(d)
     f = lambda x: float(D.objective(SPACE, x))
     # Central differences, steps 1e-6 m / 1e-5 deg: the barrier optimum is solved
@@ -27,8 +31,10 @@ def test_objective_gradient_matches_central_differences():
         for idx in np.ndindex(x.shape):
             e = np.zeros_like(x)
             e[idx] = h
-            fd[idx] = (f(dataclasses.replace(d, **{name: jnp.asarray(x + e)}))
-                       - f(dataclasses.replace(d, **{name: jnp.asarray(x - e)}))) / (2 * h)
+            fd[idx] = (
+                f(dataclasses.replace(d, **{name: jnp.asarray(x + e)}))
+                - f(dataclasses.replace(d, **{name: jnp.asarray(x - e)}))
+            ) / (2 * h)
         np.testing.assert_allclose(np.asarray(getattr(g, name)), fd, rtol=1e-5, atol=1e-7, err_msg=name)
         assert np.abs(fd).max() > 1e-5, name
 
@@ -83,16 +89,35 @@ def test_design_experiment_writes_documented_outputs(tmp_path):
     from test_sweeps import CONFIGS
 
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        cfg = validate(compose(config_name="config", overrides=[
-            "experiment=design_overhang", "experiment.design.inclines_deg=[90.0,180.0]",
-            "experiment.design.steps=6", "experiment.design.starts=1", "experiment.design.angle_starts=1",
-            "experiment.design.log_every=3", "solver.progress=false"]))
+        cfg = validate(
+            compose(
+                config_name="config",
+                overrides=[
+                    "experiment=design_overhang",
+                    "experiment.design.inclines_deg=[90.0,180.0]",
+                    "experiment.design.steps=6",
+                    "experiment.design.starts=1",
+                    "experiment.design.angle_starts=1",
+                    "experiment.design.log_every=3",
+                    "solver.progress=false",
+                ],
+            )
+        )
     s = run_experiment(cfg, str(tmp_path))
     r = json.load(open(tmp_path / "design_overhang.json"))
     assert np.asarray(r["foot_positions"]).shape == (4, 3)
     assert np.asarray(r["foot_angles_deg"]).shape == (2, 4)
-    for k in ("tail_position", "mass", "mu", "alpha_deg", "f_max", "inclines_deg", "margin_smoothed",
-              "margin_lp", "baseline_margin_lp"):
+    for k in (
+        "tail_position",
+        "mass",
+        "mu",
+        "alpha_deg",
+        "f_max",
+        "inclines_deg",
+        "margin_smoothed",
+        "margin_lp",
+        "baseline_margin_lp",
+    ):
         assert k in r
     assert r["constraint_violation"] <= 0
     # Every smoothed margin reported is re-checked by HiGHS and lies within m/t below it.
@@ -102,11 +127,14 @@ def test_design_experiment_writes_documented_outputs(tmp_path):
     assert s["gradient_evaluations"] > 0
 
 
-@pytest.mark.parametrize("override, match", [
-    ("experiment.design.inclines_deg=[]", r"experiment\.design\.inclines_deg must list"),
-    ("experiment.design.alpha_range=[10.0,95.0]", r"experiment\.design\.alpha_range"),
-    ("experiment.design.envelope=[0.0,0.1]", r"experiment\.design\.envelope"),
-])
+@pytest.mark.parametrize(
+    "override, match",
+    [
+        ("experiment.design.inclines_deg=[]", r"experiment\.design\.inclines_deg must list"),
+        ("experiment.design.alpha_range=[10.0,95.0]", r"experiment\.design\.alpha_range"),
+        ("experiment.design.envelope=[0.0,0.1]", r"experiment\.design\.envelope"),
+    ],
+)
 def test_bad_design_config_names_the_key(override, match):
     from hydra import compose, initialize_config_dir
 
@@ -126,5 +154,9 @@ def test_envelope_excluding_layouts_fails_at_start():
 
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
         with pytest.raises(Exception, match=r"experiment\.design\.envelope .* excludes every layout"):
-            validate(compose(config_name="config", overrides=[
-                "experiment=design_overhang", "experiment.design.envelope=[0.02,0.02]"]))
+            validate(
+                compose(
+                    config_name="config",
+                    overrides=["experiment=design_overhang", "experiment.design.envelope=[0.02,0.02]"],
+                )
+            )

@@ -71,7 +71,7 @@ def test_trot_keyframes_follow_fig11():
     assert step.mode[lab["D"], fl] == gait.RELEASE and step.release[lab["D"], fl] == 0.0
     assert step.t[lab["D"]] == pytest.approx(0.6 * 2.0)  # duty factor 0.6 of a 2 s stride
     # A stance foot is fixed on the wall: in the body frame it moves down by the body's travel.
-    stance = (step.mode[:, fl] == gait.STANCE)
+    stance = step.mode[:, fl] == gait.STANCE
     y_c, _, _ = gait.com_motion(step.t, 0.5, 0.12)
     np.testing.assert_allclose(np.ptp(step.foot_positions[stance, fl, 1] + y_c[stance]), 0.0, atol=1e-12)
     # Diagonal partners move together; the other pair is half a stride out of phase.
@@ -101,7 +101,7 @@ def test_trot_conditions_and_equilibrium(trot):
             held = _held_margin(ADH15, step, i, sol.forces_body[i], sol.tail_force[i], True)
             assert sol.margin[i] == pytest.approx(held, abs=1e-12)
     # C-D: the released foot's force shrinks inside its limit surface to the origin.
-    rel = (step.mode[:, 1] == gait.RELEASE)
+    rel = step.mode[:, 1] == gait.RELEASE
     norms = np.linalg.norm(mm.forces_foot[rel, 1], axis=1)
     assert norms[-1] <= 1e-6 and np.all(norms[:-1] > 0)
 
@@ -187,31 +187,36 @@ def test_unreachable_floor_is_flagged_not_wrong(trot):
     assert np.all(np.isnan(np.asarray(le.effort))) and not np.any(np.asarray(le.converged))
 
 
-@pytest.mark.parametrize("change, match", [
-    (dict(release=lambda s: s.release + 2.0), r"Step\.release must lie in \[0, 1\]"),
-    (dict(mode=lambda s: s.mode + 7), r"Step\.mode must hold integers"),
-    (dict(com_accel=lambda s: s.com_accel + np.array([1.0, 0.0, 0.0])), r"Step\.com_accel\[0, 0\].*lateral"),
-    (dict(incline_deg=lambda s: s.incline_deg + 300.0), r"Step\.incline_deg must lie in \[-180, 180\]"),
-    (dict(foot_angles_deg=lambda s: s.foot_angles_deg * np.nan), r"Step\.foot_angles_deg must be finite"),
-    (dict(mode=lambda s: np.where(np.arange(4) < 3, gait.SWING, gait.STANCE) + 0 * s.mode),
-     r"singular layout"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(release=lambda s: s.release + 2.0), r"Step\.release must lie in \[0, 1\]"),
+        (dict(mode=lambda s: s.mode + 7), r"Step\.mode must hold integers"),
+        (dict(com_accel=lambda s: s.com_accel + np.array([1.0, 0.0, 0.0])), r"Step\.com_accel\[0, 0\].*lateral"),
+        (dict(incline_deg=lambda s: s.incline_deg + 300.0), r"Step\.incline_deg must lie in \[-180, 180\]"),
+        (dict(foot_angles_deg=lambda s: s.foot_angles_deg * np.nan), r"Step\.foot_angles_deg must be finite"),
+        (dict(mode=lambda s: np.where(np.arange(4) < 3, gait.SWING, gait.STANCE) + 0 * s.mode), r"singular layout"),
+    ],
+)
 def test_bad_steps_name_the_field(change, match):
     step = gait.trot_step(ROBOT, samples_per_phase=1)
-    (k, f), = change.items()
+    ((k, f),) = change.items()
     bad = step.replace(**{k: f(step)})
     with pytest.raises(ValueError, match=match):
         gait.max_margin(ROBOT, ADH15, bad, lateral_internal=False)
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(duty_factor=0.4), r"duty_factor must lie in \(0\.5, 1\)"),
-    (dict(preload=-1.0), r"preload must be >= 0 N"),
-    (dict(stride_hz=0.0), r"stride_hz must be > 0 Hz"),
-    (dict(preload_fraction=0.2), r"preload_fraction must lie in"),
-    (dict(pairs=((0, 1), (1, 3))), r"pairs must name distinct feet"),
-    (dict(velocity_ripple=2.0), r"velocity_ripple must lie in \[0, 1\]"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(duty_factor=0.4), r"duty_factor must lie in \(0\.5, 1\)"),
+        (dict(preload=-1.0), r"preload must be >= 0 N"),
+        (dict(stride_hz=0.0), r"stride_hz must be > 0 Hz"),
+        (dict(preload_fraction=0.2), r"preload_fraction must lie in"),
+        (dict(pairs=((0, 1), (1, 3))), r"pairs must name distinct feet"),
+        (dict(velocity_ripple=2.0), r"velocity_ripple must lie in \[0, 1\]"),
+    ],
+)
 def test_bad_trot_arguments_name_the_field(kw, match):
     with pytest.raises(ValueError, match=match):
         gait.trot_step(ROBOT, **kw)

@@ -24,10 +24,14 @@ def _margin_of(params, lateral_internal=True):
 
 def _params(robot, adh, incline, angles):
     return dict(
-        foot_positions=jnp.asarray(robot.foot_positions), mass=jnp.asarray(robot.mass),
-        tail_position=jnp.asarray(robot.tail_position), mu=jnp.asarray(adh.mu),
-        alpha_deg=jnp.asarray(adh.alpha_deg), f_max=jnp.asarray(adh.f_max),
-        incline_deg=jnp.asarray(incline), foot_angles_deg=jnp.asarray(angles),
+        foot_positions=jnp.asarray(robot.foot_positions),
+        mass=jnp.asarray(robot.mass),
+        tail_position=jnp.asarray(robot.tail_position),
+        mu=jnp.asarray(adh.mu),
+        alpha_deg=jnp.asarray(adh.alpha_deg),
+        f_max=jnp.asarray(adh.f_max),
+        incline_deg=jnp.asarray(incline),
+        foot_angles_deg=jnp.asarray(angles),
     )
 
 
@@ -47,8 +51,16 @@ def _central_fd(fun, params, name, h):
 # a Newton decrement below ~1e-9 (a full step from a decrement <= 1e-5), so
 # the value noise (~1e-14 N) over h stays below 1e-8. The 1e-5 relative + 1e-6 absolute tolerance covers the h^2 term at the
 # curvature seen here (margins vary on scales of ~1e-2 m and ~1 degree).
-STEPS = dict(foot_positions=1e-6, mass=1e-6, tail_position=1e-6, mu=1e-6, alpha_deg=1e-5,
-             f_max=1e-6, incline_deg=1e-5, foot_angles_deg=1e-5)
+STEPS = dict(
+    foot_positions=1e-6,
+    mass=1e-6,
+    tail_position=1e-6,
+    mu=1e-6,
+    alpha_deg=1e-5,
+    f_max=1e-6,
+    incline_deg=1e-5,
+    foot_angles_deg=1e-5,
+)
 
 
 @pytest.mark.parametrize(
@@ -90,16 +102,24 @@ def test_grad_matches_jaxopt_adjoint():
 
     def scene_of(th):
         robot = gj.Robot(th["foot_positions"], th["mass"], th["tail_position"])
-        return scene.from_robot(robot, S._Rows(th["A"], th["p"]), jnp.rad2deg(th["incline"]),
-                                jnp.rad2deg(th["phi"]), lateral_internal=True)
+        return scene.from_robot(
+            robot, S._Rows(th["A"], th["p"]), jnp.rad2deg(th["incline"]), jnp.rad2deg(th["phi"]), lateral_internal=True
+        )
 
     def basis(sc):
         return S._basis(statics.scene_equilibrium(sc)[0])
 
     rb = gj.stickybot()
     A, p = TABLE_I_25.rows()
-    theta = dict(foot_positions=jnp.asarray(rb.foot_positions), tail_position=jnp.asarray(rb.tail_position),
-                 mass=jnp.asarray(0.45), A=A, p=p, incline=jnp.deg2rad(INCLINE), phi=jnp.deg2rad(jnp.asarray(ANGLES)))
+    theta = dict(
+        foot_positions=jnp.asarray(rb.foot_positions),
+        tail_position=jnp.asarray(rb.tail_position),
+        mass=jnp.asarray(0.45),
+        A=A,
+        p=p,
+        incline=jnp.deg2rad(INCLINE),
+        phi=jnp.deg2rad(jnp.asarray(ANGLES)),
+    )
     static = S._static_of(scene_of(theta), settings)
     one = lambda sc: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], sc)
 

@@ -45,12 +45,15 @@ def test_stickybot_map_is_bitwise_stickybot_angles():
     np.testing.assert_array_equal(free.angles(dict(phi_2=5.0)), [0.0, 5.0, 0.0])
 
 
-@pytest.mark.parametrize("dofs, match", [
-    ({"a": [(0, 1)], "b": [(0, -1)]}, "foot 0 is driven by two DOFs"),
-    ({"a": [(4, 1)]}, "names foot 4"),
-    ({"a": [(0, 2)]}, r"signs\[0\] must be \+1 or -1"),
-    ({"mu": [(0, 1)]}, "reserved"),
-])
+@pytest.mark.parametrize(
+    "dofs, match",
+    [
+        ({"a": [(0, 1)], "b": [(0, -1)]}, "foot 0 is driven by two DOFs"),
+        ({"a": [(4, 1)]}, "names foot 4"),
+        ({"a": [(0, 2)]}, r"signs\[0\] must be \+1 or -1"),
+        ({"mu": [(0, 1)]}, "reserved"),
+    ],
+)
 def test_bad_angle_maps_are_refused(dofs, match):
     with pytest.raises(ValueError, match=match):
         AngleMap.from_dofs(3, dofs)
@@ -75,15 +78,26 @@ def test_geometry_axes_equal_per_robot_loops():
     # Three-contact robot: COM offsets, mass, friction and actuation mode vary the robot per point (vmap).
     cfg = _robot("tripod")
     rb, am = cfg.robot(), cfg.angle_map()
-    axes = {"com_dx": [-0.03, 0.04], "incline_deg": [45.0, 120.0], "com_dy": [0.0, 0.05], "mass": [0.2, 0.5],
-            "mu": [0.6, 1.0], "lateral_internal": [1, 0]}
+    axes = {
+        "com_dx": [-0.03, 0.04],
+        "incline_deg": [45.0, 120.0],
+        "com_dy": [0.0, 0.05],
+        "mass": [0.2, 0.5],
+        "mu": [0.6, 1.0],
+        "lateral_internal": [1, 0],
+    }
     res = sweeps.grid(rb, TABLE_I_25, axes, angle_map=am, fields=["forces_body"], progress=False)
     for i in np.ndindex(*res.shape):
         v = {k: c[j] for (k, c), j in zip(res.coords.items(), i)}
         moved = shift_com(rb, v["com_dx"], v["com_dy"])
         r2 = gj.Robot(np.asarray(moved.foot_positions), v["mass"], None)
-        sol = gj.solve_margin(r2, TABLE_I_25.replace(mu=v["mu"]), v["incline_deg"], am.angles(),
-                              lateral_internal=bool(v["lateral_internal"]))
+        sol = gj.solve_margin(
+            r2,
+            TABLE_I_25.replace(mu=v["mu"]),
+            v["incline_deg"],
+            am.angles(),
+            lateral_internal=bool(v["lateral_internal"]),
+        )
         assert res.margin[i] == pytest.approx(float(sol.margin), abs=1e-9, nan_ok=True)
         np.testing.assert_allclose(res.extra["forces_body"][i], sol.forces_body, atol=1e-8)
 
@@ -104,8 +118,11 @@ def test_flat_ground_law_and_highs(name):
     rng = np.random.default_rng(0)
     for i, j in zip(rng.integers(0, 9, 4), rng.integers(0, 11, 4)):
         moved = shift_com(rb, dx[i], dy[j])
-        r2 = gj.Robot(np.asarray(moved.foot_positions), float(rb.mass),
-                      None if rb.tail_position is None else np.asarray(moved.tail_position))
+        r2 = gj.Robot(
+            np.asarray(moved.foot_positions),
+            float(rb.mass),
+            None if rb.tail_position is None else np.asarray(moved.tail_position),
+        )
         exact = gj.lp_margin(r2, TABLE_I_25, 0.0, am.angles())
         assert -SLACK <= exact - res.margin[i, j] <= res.gap_bound + SLACK
 
@@ -135,8 +152,11 @@ def test_issue_overrides_now_run():
 def _lp_point(cfg, inc, ang, dx=0.0, dy=0.0, tail=True):
     rb = cfg.robot.robot()
     moved = shift_com(rb, dx, dy)
-    r2 = gj.Robot(np.asarray(moved.foot_positions), float(rb.mass),
-                  np.asarray(moved.tail_position) if (tail and rb.tail_position is not None) else None)
+    r2 = gj.Robot(
+        np.asarray(moved.foot_positions),
+        float(rb.mass),
+        np.asarray(moved.tail_position) if (tail and rb.tail_position is not None) else None,
+    )
     return gj.lp_margin(r2, cfg.adhesion.limit(), inc, ang, lateral_internal=cfg.experiment.lateral_internal)
 
 
@@ -146,15 +166,33 @@ EXPERIMENT_RUNS = {
     "grid": ["experiment.axes.incline_deg.step=60", "experiment.axes.mu.values=[0.5,1.0]"],
     "active_tail": ["experiment.axes.incline_deg.step=45"],
     "head_down": ["experiment.axes.incline_deg.step=60", "experiment.best_step_deg=60"],
-    "support_region": ["experiment.support_region.inclines_deg=[0,135]", "experiment.support_region.best_step_deg=90",
-                       "experiment.support_region.step_m=0.1", "experiment.support_region.margin_m=0.1"],
-    "passive_ankle": ["experiment.axes.incline_deg.step=90", "experiment.passive_ankle.starts=3",
-                      "experiment.passive_ankle.max_iter=8", "experiment.best_step_deg=30"],
-    "fig11": ["experiment.gait.samples_per_phase=2", "experiment.gait.tradeoff_points=2",
-              "experiment.gait.reference_checks=0", "experiment.gait.speed_hz.start=1.0",
-              "experiment.gait.speed_hz.stop=3.0", "experiment.gait.speed_hz.step=2.0"],
-    "design_overhang": ["experiment.design.steps=2", "experiment.design.starts=1", "experiment.design.angle_starts=1",
-                        "experiment.design.log_every=2", "experiment.design.inclines_deg=[135]"],
+    "support_region": [
+        "experiment.support_region.inclines_deg=[0,135]",
+        "experiment.support_region.best_step_deg=90",
+        "experiment.support_region.step_m=0.1",
+        "experiment.support_region.margin_m=0.1",
+    ],
+    "passive_ankle": [
+        "experiment.axes.incline_deg.step=90",
+        "experiment.passive_ankle.starts=3",
+        "experiment.passive_ankle.max_iter=8",
+        "experiment.best_step_deg=30",
+    ],
+    "fig11": [
+        "experiment.gait.samples_per_phase=2",
+        "experiment.gait.tradeoff_points=2",
+        "experiment.gait.reference_checks=0",
+        "experiment.gait.speed_hz.start=1.0",
+        "experiment.gait.speed_hz.stop=3.0",
+        "experiment.gait.speed_hz.step=2.0",
+    ],
+    "design_overhang": [
+        "experiment.design.steps=2",
+        "experiment.design.starts=1",
+        "experiment.design.angle_starts=1",
+        "experiment.design.log_every=2",
+        "experiment.design.inclines_deg=[135]",
+    ],
 }
 
 
@@ -218,8 +256,13 @@ def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
         for i, j in zip(*np.nonzero(fixed)):
             ang = am.angles()
             ang[feet] = doc["angles_deg"][i][j]
-            sol = gj.solve_margin(cfg.robot.robot(), cfg.adhesion.limit(), doc["incline_deg"][i], ang,
-                                  lateral_internal=cfg.experiment.lateral_internal)
+            sol = gj.solve_margin(
+                cfg.robot.robot(),
+                cfg.adhesion.limit(),
+                doc["incline_deg"][i],
+                ang,
+                lateral_internal=cfg.experiment.lateral_internal,
+            )
             turn = wrap_deg(aligned_angles(np.asarray(sol.forces_body), feet) - np.asarray(doc["angles_deg"][i][j]))
             assert np.max(np.abs(turn)) <= 1e-5  # 10x the Newton stop (tol_deg = 1e-6); batching moves it ~1e-13
             assert float(sol.margin) == pytest.approx(doc["margin"][i][j], abs=1e-9)

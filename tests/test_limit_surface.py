@@ -84,8 +84,10 @@ def test_fit_of_nonlinear_patch_is_in_the_papers_range():
     pts, path, _ = L.synthetic_experiment()
     assert pts.shape == (900, 3)
     fit = L.fit_eq1(pts, groups=path, bootstrap=20)
-    print(f"synthetic patch fit: mu={fit.mu:.3f} alpha*={fit.alpha_deg:.2f} F_max={fit.f_max:.2f} "
-          f"mean error {fit.mean_abs_error:.3f} N (paper: 0.3 N)")
+    print(
+        f"synthetic patch fit: mu={fit.mu:.3f} alpha*={fit.alpha_deg:.2f} F_max={fit.f_max:.2f} "
+        f"mean error {fit.mean_abs_error:.3f} N (paper: 0.3 N)"
+    )
     # Got 0.25 N; the paper reports 0.3 N for a DPS patch.
     assert 0.1 <= fit.mean_abs_error <= 0.5
     assert fit.mu == pytest.approx(0.75, abs=0.05) and fit.alpha_deg == pytest.approx(25.0, abs=3.0)
@@ -112,12 +114,15 @@ def test_eq1_polyhedron_equals_directional_adhesion_in_solvers():
     assert float(a) == pytest.approx(float(b), abs=1e-12)
 
 
-@pytest.mark.parametrize("content, match", [
-    ("F_L,F_T\n1,2\n", r"missing column\(s\) \['F_N'\]"),
-    ("F_L,F_T,F_N\n1,2,abc\n1,2,3\n1,2,3\n1,2,3\n", r"line 2: non-numeric"),
-    ("F_L,F_T,F_N\n1,2,3\n1,2,4\n", r"needs at least 4"),
-    ("F_L,F_T,F_N\n1,2,nan\n1,2,3\n1,2,3\n1,2,3\n", r"must be finite"),
-])
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        ("F_L,F_T\n1,2\n", r"missing column\(s\) \['F_N'\]"),
+        ("F_L,F_T,F_N\n1,2,abc\n1,2,3\n1,2,3\n1,2,3\n", r"line 2: non-numeric"),
+        ("F_L,F_T,F_N\n1,2,3\n1,2,4\n", r"needs at least 4"),
+        ("F_L,F_T,F_N\n1,2,nan\n1,2,3\n1,2,3\n1,2,3\n", r"must be finite"),
+    ],
+)
 def test_bad_csv_gives_clear_error(tmp_path, content, match):
     f = tmp_path / "forces.csv"
     f.write_text(content)
@@ -145,8 +150,16 @@ def test_limit_surface_experiment_outputs(tmp_path):
     from test_sweeps import CONFIGS
 
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        cfg = validate(compose(config_name="config", overrides=[
-            "experiment=limit_surface", "experiment.limit_surface.bootstrap=5", "experiment.limit_surface.paths=120"]))
+        cfg = validate(
+            compose(
+                config_name="config",
+                overrides=[
+                    "experiment=limit_surface",
+                    "experiment.limit_surface.bootstrap=5",
+                    "experiment.limit_surface.paths=120",
+                ],
+            )
+        )
     run_experiment(cfg, str(tmp_path))
     r = json.load(open(tmp_path / "limit_surface.json"))
     for k in ("mu", "alpha_deg", "f_max", "mean_abs_error", "se_mu", "se_alpha_deg", "se_f_max"):

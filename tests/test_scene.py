@@ -67,8 +67,16 @@ def test_robot_path_equals_hand_built_scene_and_lp_scene():
 
 
 def test_hexapod_fore_aft_scene_matches_lp():
-    feet = np.array([[0.08, 0.16, -0.02], [-0.08, 0.16, -0.02], [-0.1, 0.0, -0.02], [0.1, 0.0, -0.02],
-                     [-0.08, -0.16, -0.02], [0.08, -0.16, -0.02]])
+    feet = np.array(
+        [
+            [0.08, 0.16, -0.02],
+            [-0.08, 0.16, -0.02],
+            [-0.1, 0.0, -0.02],
+            [0.1, 0.0, -0.02],
+            [-0.08, -0.16, -0.02],
+            [0.08, -0.16, -0.02],
+        ]
+    )
     rb = gj.Robot(feet, 0.6, [0.0, -0.45, -0.02])
     inc = np.array([30.0, 90.0, 120.0])
     ang = np.array([[0, 0, 20, -20, 180, -180]] * 3, float)
@@ -98,8 +106,11 @@ def test_rotating_scene_and_gravity_together_leaves_margin(yaw, pitch, roll, cor
     # is the same physical scene (the smoothed margin too: the barrier problem is the same up to rounding).
     sc = corner_scene(corner)
     cz, sz, cy, sy, cx, sx = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
-    R = (np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]]) @ np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-         @ np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]]))
+    R = (
+        np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+        @ np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+        @ np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    )
     a = float(gj.scene_margin(sc))
     b = float(gj.scene_margin(scene.rotate_scene(sc, R)))
     assert abs(a - b) <= 1e-8
@@ -191,9 +202,13 @@ def test_unilateral_and_microspine():
 def test_mixed_models_scene_against_highs():
     # Two adhesive front feet, two microspine rear toes, a Coulomb pad and a unilateral tail on a wall.
     g = np.array([0.0, -1.0, 0.0])
-    feet = [([0.08, 0.14, -0.02], TABLE_I_25), ([-0.08, 0.14, -0.02], TABLE_I_25),
-            ([-0.08, -0.14, -0.02], C.Microspine()), ([0.08, -0.14, -0.02], C.Microspine()),
-            ([0.0, 0.0, -0.02], C.Coulomb(0.6, facets=6, fn_max=5.0))]
+    feet = [
+        ([0.08, 0.14, -0.02], TABLE_I_25),
+        ([-0.08, 0.14, -0.02], TABLE_I_25),
+        ([-0.08, -0.14, -0.02], C.Microspine()),
+        ([0.08, -0.14, -0.02], C.Microspine()),
+        ([0.0, 0.0, -0.02], C.Coulomb(0.6, facets=6, fn_max=5.0)),
+    ]
     cs = [scene.contact(lim, pos, name=f"c{i}") for i, (pos, lim) in enumerate(feet)]
     cs.append(scene.contact(C.Unilateral(), [0.0, -0.47, -0.02], name="tail"))
     sc = scene.Scene(tuple(cs), g, 0.45)
@@ -228,8 +243,11 @@ def test_bad_scenes_are_named():
     _bad(sc.replace(gravity=np.array([0.0, -2.0, 0.0])), "gravity must be a unit vector")
     _bad(sc.replace(mass=-1.0), "mass must be > 0")
     # Two unilateral points cannot balance a sideways load: rank.
-    two = scene.Scene((scene.contact(C.Unilateral(), [0.1, 0, -0.02]), scene.contact(C.Unilateral(), [-0.1, 0, -0.02])),
-                      np.array([0.0, 0.0, -1.0]), 1.0)
+    two = scene.Scene(
+        (scene.contact(C.Unilateral(), [0.1, 0, -0.02]), scene.contact(C.Unilateral(), [-0.1, 0, -0.02])),
+        np.array([0.0, 0.0, -1.0]),
+        1.0,
+    )
     _bad(two, "cannot balance every load")
     _bad(sc.replace(contacts=tuple(c.replace(margin_rows=(False,) * c.n_rows) for c in sc.contacts)), "no margin row")
 

@@ -28,10 +28,12 @@ FUZZ = fuzz_cases(seed=20261213, count=2000)
 
 
 def _reference(cases):
-    return np.array([
-        gj.lp_margin(c.robot, c.adhesion, c.incline_deg, c.angles_deg, lateral_internal=c.lateral_internal)
-        for c in cases
-    ])
+    return np.array(
+        [
+            gj.lp_margin(c.robot, c.adhesion, c.incline_deg, c.angles_deg, lateral_internal=c.lateral_internal)
+            for c in cases
+        ]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -47,10 +49,14 @@ def solve_cases(cases, dtype, settings=None):
     out = {}
     for (_, _, lat), idx in groups.items():
         rb, ad, inc, ang = stack_cases([cases[i] for i in idx])
-        solve = jax.vmap(lambda r, a, i, g: gj.solve_margin(r, a, i, g, lateral_internal=lat, dtype=dtype, settings=settings))
+        solve = jax.vmap(
+            lambda r, a, i, g: gj.solve_margin(r, a, i, g, lateral_internal=lat, dtype=dtype, settings=settings)
+        )
         sol = solve(rb, ad, jnp.asarray(inc, dtype), jnp.asarray(ang, dtype))
         for k in ("margin", "lower", "upper", "gap_bound", "converged", "iterations"):
-            out.setdefault(k, np.zeros(len(cases), bool if k == "converged" else float))[idx] = np.asarray(getattr(sol, k))
+            out.setdefault(k, np.zeros(len(cases), bool if k == "converged" else float))[idx] = np.asarray(
+                getattr(sol, k)
+            )
     return out
 
 
@@ -59,9 +65,20 @@ def allowance(cases, dtype):
     loads in the nullspace basis) come from an SVD of W in the working
     precision, accurate to eps cond(W) relative (backward stability)."""
     scale = np.array([1.0 + float(c.robot.mass) * 9.81 + float(c.adhesion.f_max) for c in cases])
-    cond = np.array([np.linalg.cond(np.asarray(statics.equilibrium_matrix(
-        jnp.asarray(c.robot.foot_positions), None if c.robot.tail_position is None else jnp.asarray(c.robot.tail_position),
-        c.lateral_internal))) for c in cases])
+    cond = np.array(
+        [
+            np.linalg.cond(
+                np.asarray(
+                    statics.equilibrium_matrix(
+                        jnp.asarray(c.robot.foot_positions),
+                        None if c.robot.tail_position is None else jnp.asarray(c.robot.tail_position),
+                        c.lateral_internal,
+                    )
+                )
+            )
+            for c in cases
+        ]
+    )
     return 256 * float(jnp.finfo(dtype).eps) * scale * cond
 
 
@@ -86,9 +103,11 @@ def check_fuzz(cases, ref, dtype, settings=None, max_flagged=0.01):
     assert not np.any(np.isfinite(sol["margin"][~conv])), "a flagged point must return NaN"
     flagged = 1 - conv.mean()
     mode = "exact" if settings is not None and settings.is_exact else "smoothed"
-    print(f"{jnp.dtype(dtype).name} {mode}: {len(cases)} fuzz cases, flagged {flagged:.2%}, max |margin - lp| "
-          f"(converged) {np.abs(err[conv]).max():.2e} N, iterations mean {sol['iterations'].mean():.1f} "
-          f"max {sol['iterations'].max():.0f}")
+    print(
+        f"{jnp.dtype(dtype).name} {mode}: {len(cases)} fuzz cases, flagged {flagged:.2%}, max |margin - lp| "
+        f"(converged) {np.abs(err[conv]).max():.2e} N, iterations mean {sol['iterations'].mean():.1f} "
+        f"max {sol['iterations'].max():.0f}"
+    )
     assert flagged <= max_flagged, f"flagged {flagged:.2%} > {max_flagged:.2%}"
     return sol
 

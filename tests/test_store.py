@@ -40,8 +40,9 @@ def test_store_equals_in_memory_grid_and_labels(tmp_path):
     rb, am = gj.stickybot(), AngleMap.stickybot()
     axes = {"incline_deg": np.arange(0.0, 181.0, 30.0), "rear": [0.0, 90.0, 180.0], "tail": [1, 0]}
     mem = sweeps.grid(rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False, progress=False)
-    st = store.grid_to_store(str(tmp_path / "g.zarr"), rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False,
-                             progress=False)
+    st = store.grid_to_store(
+        str(tmp_path / "g.zarr"), rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False, progress=False
+    )
     assert st.complete and st.blocks_total == 1
     ds = store.open_dataset(st.path)
     assert list(ds["margin"].dims) == ["incline_deg", "rear", "tail"]
@@ -51,8 +52,16 @@ def test_store_equals_in_memory_grid_and_labels(tmp_path):
     for v in VARS:  # one block is one in-memory solve: the same bits
         np.testing.assert_array_equal(ds[v].values, getattr(mem, v))
     # Many blocks: each block is its own batch, so points may differ by rounding only.
-    st2 = store.grid_to_store(str(tmp_path / "g2.zarr"), rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False,
-                              progress=False, block_points=5)
+    st2 = store.grid_to_store(
+        str(tmp_path / "g2.zarr"),
+        rb,
+        TABLE_I_25,
+        axes,
+        angle_map=am,
+        lateral_internal=False,
+        progress=False,
+        block_points=5,
+    )
     assert st2.blocks_total > 5
     np.testing.assert_allclose(store.open_dataset(st2.path)["margin"].values, mem.margin, rtol=0, atol=1e-14)
 
@@ -63,25 +72,34 @@ def test_changed_config_never_mixes_into_an_old_store(tmp_path):
     axes = {"incline_deg": [0.0, 90.0]}
     store.grid_to_store(path, rb, TABLE_I_25, axes, angle_map=am, progress=False)
     before = store.open_dataset(path)["margin"].values.copy()
-    for kw, what in ((dict(robot=rb.replace(mass=0.5)), "robot.mass"),
-                     (dict(axes={"incline_deg": [0.0, 45.0]}), "axes.incline_deg"),
-                     (dict(adhesion=TABLE_I_25.replace(alpha_deg=15.0)), "contact_surface")):
+    for kw, what in (
+        (dict(robot=rb.replace(mass=0.5)), "robot.mass"),
+        (dict(axes={"incline_deg": [0.0, 45.0]}), "axes.incline_deg"),
+        (dict(adhesion=TABLE_I_25.replace(alpha_deg=15.0)), "contact_surface"),
+    ):
         args = dict(robot=rb, adhesion=TABLE_I_25, axes=axes) | kw
         with pytest.raises(ValueError, match=rf"holds another grid or config \(differs in: .*{what}"):
             store.grid_to_store(path, args["robot"], args["adhesion"], args["axes"], angle_map=am, progress=False)
     np.testing.assert_array_equal(store.open_dataset(path)["margin"].values, before)  # left untouched
-    st = store.grid_to_store(path, rb.replace(mass=0.5), TABLE_I_25, axes, angle_map=am, progress=False,
-                             overwrite=True)
+    st = store.grid_to_store(path, rb.replace(mass=0.5), TABLE_I_25, axes, angle_map=am, progress=False, overwrite=True)
     assert st.complete and st.blocks_computed == 1
     heavier = store.open_dataset(path)["margin"].values
-    np.testing.assert_allclose(heavier, gj.margin(rb.replace(mass=0.5), TABLE_I_25, np.array([0.0, 90.0]),
-                                                  np.zeros(4)), atol=1e-12)
+    np.testing.assert_allclose(
+        heavier, gj.margin(rb.replace(mass=0.5), TABLE_I_25, np.array([0.0, 90.0]), np.zeros(4)), atol=1e-12
+    )
 
 
 # 4,004 points in 182 blocks of 22: a few blocks in, the run is killed.
-GRID = ["experiment=grid", "experiment.axes.incline_deg.step=2", "experiment.axes.mu.values=[0.4,0.6,0.8,1.0]",
-        "+experiment.axes.mass=[0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0,1.1,1.2,1.3]", "sweep.block_points=32",
-        "solver.chunk_size=32", "solver.progress=false", "experiment.check_points=2"]
+GRID = [
+    "experiment=grid",
+    "experiment.axes.incline_deg.step=2",
+    "experiment.axes.mu.values=[0.4,0.6,0.8,1.0]",
+    "+experiment.axes.mass=[0.3,0.4,0.5,0.6,0.7,0.8,0.9,1.0,1.1,1.2,1.3]",
+    "sweep.block_points=32",
+    "solver.chunk_size=32",
+    "solver.progress=false",
+    "experiment.check_points=2",
+]
 
 
 def _run(args, tmp_path, name, **kw):
@@ -137,12 +155,22 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
 
 
 @pytest.mark.xdist_group("store_cli")
-@pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is None,
-                    reason="hydra-submitit-launcher is not installed (pip install -e '.[slurm]')")
+@pytest.mark.skipif(
+    importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is None,
+    reason="hydra-submitit-launcher is not installed (pip install -e '.[slurm]')",
+)
 def test_sharded_submitit_local_equals_one_process(tmp_path, reference):
-    cmd = [GECKO_SWEEP, "-m", "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10", *GRID,
-           "sweep.num_shards=3", "sweep.shard=0,1,2", f"sweep.store_dir={tmp_path / 'sharded'}",
-           f"hydra.sweep.dir={tmp_path / 'multirun'}"]
+    cmd = [
+        GECKO_SWEEP,
+        "-m",
+        "hydra/launcher=submitit_local",
+        "hydra.launcher.timeout_min=10",
+        *GRID,
+        "sweep.num_shards=3",
+        "sweep.shard=0,1,2",
+        f"sweep.store_dir={tmp_path / 'sharded'}",
+        f"hydra.sweep.dir={tmp_path / 'multirun'}",
+    ]
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, (res.stdout[-2000:], res.stderr[-2000:])
     import json

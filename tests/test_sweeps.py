@@ -35,9 +35,18 @@ def test_every_experiment_composes_and_validates(name):
     assert cfg.experiment.name == name
 
 
-@pytest.mark.parametrize("group, option", [("adhesion", "table1_a15"), ("robot", "stickybot_no_tail"),
-                                           ("robot", "hexapod"), ("robot", "tripod"),
-                                           ("solver", "fast"), ("solver", "float32"), ("solver", "exact")])
+@pytest.mark.parametrize(
+    "group, option",
+    [
+        ("adhesion", "table1_a15"),
+        ("robot", "stickybot_no_tail"),
+        ("robot", "hexapod"),
+        ("robot", "tripod"),
+        ("solver", "fast"),
+        ("solver", "float32"),
+        ("solver", "exact"),
+    ],
+)
 def test_every_group_option_composes(group, option):
     cfg = _cfg([f"{group}={option}"])
     assert cfg is not None
@@ -49,7 +58,10 @@ def test_every_group_option_composes(group, option):
         ("robot.mass=-1", r"robot\.mass must be > 0"),
         ("robot.foot_positions=[[0,0.1],[1,1,1],[2,2,2]]", r"robot\.foot_positions\[0\] must be 3 numbers"),
         ("adhesion.alpha_deg=95", r"adhesion\.alpha_deg .*\(0, 90\)"),
-        ("robot.foot_positions=[[0.0,0.1,-0.02],[0.0,0.0,-0.02],[0.0,-0.1,-0.02]]", r"robot\.foot_positions .*singular"),
+        (
+            "robot.foot_positions=[[0.0,0.1,-0.02],[0.0,0.0,-0.02],[0.0,-0.1,-0.02]]",
+            r"robot\.foot_positions .*singular",
+        ),
         ("adhesion.mu=0", r"adhesion\.mu must be > 0"),
         ("experiment.axes.front.stop=-5", r"experiment\.axes\.front: empty axis"),
         ("experiment.axes.rear.step=0", r"experiment\.axes\.rear: step must be > 0"),
@@ -112,26 +124,53 @@ def test_fig10_outputs_and_claims(tmp_path):
     assert rows[0] == FIG10_COLUMNS and len(rows) == 1 + 37
     data = np.array(rows[1:], float)
     at = lambda deg, col: data[np.argmin(np.abs(data[:, 0] - deg)), FIG10_COLUMNS.index(col)]
-    assert at(0, "reversed") > at(0, "aligned")      # level ground: reversed wins
-    assert at(90, "aligned") > at(90, "reversed")    # wall: aligned wins
-    assert at(135, "aligned") < 0                    # overhang: aligned fails
-    assert at(110, "reversed") > 0                   # 20 deg overhang: reversed clings
+    assert at(0, "reversed") > at(0, "aligned")  # level ground: reversed wins
+    assert at(90, "aligned") > at(90, "reversed")  # wall: aligned wins
+    assert at(135, "aligned") < 0  # overhang: aligned fails
+    assert at(110, "reversed") > 0  # 20 deg overhang: reversed clings
     assert all(s["claims"].values())
     assert s["max_abs_smoothed_minus_exact_N"] <= 17 / 2e4
 
 
-FIG11_KEYS = {"strategy", "t", "label", "incline_deg", "mass", "com_accel", "attached", "foot_positions",
-              "tail_position", "foot_angles_deg", "lateral_internal", "mu", "alpha_deg", "f_max", "forces_foot",
-              "tail_force", "margin", "max_margin", "effort", "floor"}
+FIG11_KEYS = {
+    "strategy",
+    "t",
+    "label",
+    "incline_deg",
+    "mass",
+    "com_accel",
+    "attached",
+    "foot_positions",
+    "tail_position",
+    "foot_angles_deg",
+    "lateral_internal",
+    "mu",
+    "alpha_deg",
+    "f_max",
+    "forces_foot",
+    "tail_force",
+    "margin",
+    "max_margin",
+    "effort",
+    "floor",
+}
 
 
 # On the worker that runs tests/test_gait.py: the stride's solves compile once.
 @pytest.mark.xdist_group("gait_trot")
 def test_fig11_outputs_and_checks(tmp_path):
     # A coarse stride and a speed grid that brackets the zero crossing (no bisection).
-    cfg = _cfg(["experiment=fig11", "experiment.gait.samples_per_phase=3", "experiment.gait.tradeoff_points=4",
-                "experiment.gait.reference_checks=1", "experiment.gait.speed_hz.start=1.0",
-                "experiment.gait.speed_hz.stop=3.0", "experiment.gait.speed_hz.step=1.0"])
+    cfg = _cfg(
+        [
+            "experiment=fig11",
+            "experiment.gait.samples_per_phase=3",
+            "experiment.gait.tradeoff_points=4",
+            "experiment.gait.reference_checks=1",
+            "experiment.gait.speed_hz.start=1.0",
+            "experiment.gait.speed_hz.stop=3.0",
+            "experiment.gait.speed_hz.step=1.0",
+        ]
+    )
     s = run_experiment(cfg, str(tmp_path))
     doc = json.load(open(tmp_path / "fig11.json"))
     assert set(doc) >= {"samples", "robot", "settings"}
@@ -202,23 +241,30 @@ def test_two_device_sharded_sweep_equals_one_device():
 
 def test_gecko_sweep_cli_end_to_end(tmp_path):
     exe = os.path.join(os.path.dirname(sys.executable), "gecko-sweep")  # the installed console script
-    cmd = [exe, "experiment=fig10", "experiment.axes.incline_deg.step=30",
-           f"hydra.run.dir={tmp_path}", *SMALL]
+    cmd = [exe, "experiment=fig10", "experiment.axes.incline_deg.step=30", f"hydra.run.dir={tmp_path}", *SMALL]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (tmp_path / "fig10.csv").exists() and (tmp_path / "summary.json").exists()
     # The entry point starts one host device per core before JAX does.
     assert json.load(open(tmp_path / "summary.json"))["host_devices"] == os.cpu_count()
-    bad = subprocess.run([exe, "robot.mass=-2", f"hydra.run.dir={tmp_path}"],
-                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    bad = subprocess.run(
+        [exe, "robot.mass=-2", f"hydra.run.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
     assert bad.returncode != 0 and "robot.mass must be > 0" in bad.stderr
 
 
 def test_multirun_and_comparison_plot(tmp_path):
     bindir = os.path.dirname(sys.executable)
-    cmd = [os.path.join(bindir, "gecko-sweep"), "-m", "experiment=fig10", "experiment.axes.incline_deg.step=45",
-           "experiment.check_points=4", "solver.progress=false", "adhesion.alpha_deg=15,25",
-           f"hydra.sweep.dir={tmp_path}"]
+    cmd = [
+        os.path.join(bindir, "gecko-sweep"),
+        "-m",
+        "experiment=fig10",
+        "experiment.axes.incline_deg.step=45",
+        "experiment.check_points=4",
+        "solver.progress=false",
+        "adhesion.alpha_deg=15,25",
+        f"hydra.sweep.dir={tmp_path}",
+    ]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     # Each run computed what the library gives for its override (CSV rounding: 1e-6 N).
@@ -227,16 +273,25 @@ def test_multirun_and_comparison_plot(tmp_path):
         # The direct margin calls, one curve at a time (not the grid's batching).
         inc = np.arange(0.0, 181.0, 45.0)
         adh = gj.DirectionalAdhesion(1.0, alpha, 3.0)
-        for col, (rear, rb) in zip(FIG10_COLUMNS[1:], [(0.0, gj.stickybot()), (180.0, gj.stickybot()),
-                                                       (0.0, gj.stickybot(tail_position=None)),
-                                                       (180.0, gj.stickybot(tail_position=None))]):
+        for col, (rear, rb) in zip(
+            FIG10_COLUMNS[1:],
+            [
+                (0.0, gj.stickybot()),
+                (180.0, gj.stickybot()),
+                (0.0, gj.stickybot(tail_position=None)),
+                (180.0, gj.stickybot(tail_position=None)),
+            ],
+        ):
             direct = gj.margin(rb, adh, inc, gj.stickybot_angles(0.0, np.full(5, rear)), lateral_internal=False)
             np.testing.assert_allclose(got[:, 1 + FIG10_COLUMNS[1:].index(col)], direct, atol=1e-6)
     from sweeps import compare
 
     compare.main([str(tmp_path)])
     assert (tmp_path / "comparison.png").stat().st_size > 10_000
-    assert compare._labels([str(tmp_path / "0"), str(tmp_path / "1")]) == ["adhesion.alpha_deg=15", "adhesion.alpha_deg=25"]
+    assert compare._labels([str(tmp_path / "0"), str(tmp_path / "1")]) == [
+        "adhesion.alpha_deg=15",
+        "adhesion.alpha_deg=25",
+    ]
 
 
 DEVICES_SCRIPT = """

@@ -30,8 +30,9 @@ def test_flat_corner_is_the_wall_and_foot_frames_match():
     a = float(gj.scene_margin(flat))
     b = float(gj.margin(rb, PLAIN, 90.0, ang))
     assert abs(a - b) <= 1e-9
-    np.testing.assert_allclose(terrain.foot_frame([0, 0, 1], [0, 1, 0], 37.0),
-                               scene.foot_rotation(np.deg2rad(37.0)), atol=1e-15)
+    np.testing.assert_allclose(
+        terrain.foot_frame([0, 0, 1], [0, 1, 0], 37.0), scene.foot_rotation(np.deg2rad(37.0)), atol=1e-15
+    )
     with pytest.raises(ValueError, match="corner_deg"):
         terrain.corner_scene(rb, PLAIN, 200.0)
     with pytest.raises(ValueError, match="radius"):
@@ -49,9 +50,12 @@ def test_rough_normals_lie_in_their_cone():
 
 def _random_scene(rng, support_tail):
     """Five contacts on their own facets (normals within 60 deg of +Z), mixed models, gravity anywhere."""
-    models = [PLAIN.replace(fn_max=float(rng.uniform(2, 6))), PLAIN.replace(alpha_deg=float(rng.uniform(10, 40)),
-                                                                           fn_max=4.0),
-              gj.Microspine(f_max=float(rng.uniform(1, 5)), fn_max=4.0), gj.Coulomb(float(rng.uniform(0.3, 1.2)), 6, 5.0)]
+    models = [
+        PLAIN.replace(fn_max=float(rng.uniform(2, 6))),
+        PLAIN.replace(alpha_deg=float(rng.uniform(10, 40)), fn_max=4.0),
+        gj.Microspine(f_max=float(rng.uniform(1, 5)), fn_max=4.0),
+        gj.Coulomb(float(rng.uniform(0.3, 1.2)), 6, 5.0),
+    ]
     while True:
         ang = np.sort(rng.uniform(0, 2 * np.pi, 4))
         xy = np.stack([rng.uniform(0.05, 0.15) * np.cos(ang), rng.uniform(0.08, 0.2) * np.sin(ang)], 1)
@@ -94,9 +98,17 @@ def _cfg(overrides):
 
 
 def test_terrain_experiments_write_documented_cases(tmp_path):
-    for name, extra in (("corner", ["experiment.terrain.corner_deg.step=30"]),
-                        ("rough", ["experiment.terrain.samples=40", "experiment.terrain.cone_deg=[0,20,40]",
-                                   "experiment.terrain.highs_checks=5"])):
+    for name, extra in (
+        ("corner", ["experiment.terrain.corner_deg.step=30"]),
+        (
+            "rough",
+            [
+                "experiment.terrain.samples=40",
+                "experiment.terrain.cone_deg=[0,20,40]",
+                "experiment.terrain.highs_checks=5",
+            ],
+        ),
+    ):
         cfg = _cfg([f"experiment={name}", "solver.progress=false", f"out_dir={tmp_path}", *extra])
         s = run_experiment(cfg, str(tmp_path / name))
         assert s["flagged_points"] == 0 and s["max_highs_outside_gap_N"] == 0.0 and s["highs_checked"] >= 8

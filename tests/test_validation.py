@@ -20,10 +20,23 @@ ANG = np.zeros(4)
         (gj.stickybot(), gj.DirectionalAdhesion(1.0, 95.0, 3.0), 90.0, ANG, r"alpha_deg .* \(0, 90\)"),
         (gj.stickybot(), gj.DirectionalAdhesion(1.0, 0.0, 3.0), 90.0, ANG, r"alpha_deg .* \(0, 90\)"),
         (gj.stickybot(), gj.DirectionalAdhesion(1.0, 25.0, 0.0), 90.0, ANG, r"f_max must be > 0 N"),
-        (gj.stickybot(foot_positions=np.zeros((2, 3)) + [[0.1, 0, 0], [0, 0.1, 0]]), TABLE_I_25, 90.0, np.zeros(2),
-         r"at least 3 feet"),
-        (gj.stickybot(foot_positions=[[0.0, 0.1, -0.02], [0.0, 0.0, -0.02], [0.0, -0.1, -0.02], [0.0, -0.2, -0.02]],
-                      tail_position=None), TABLE_I_25, 90.0, ANG, r"singular contact layout"),
+        (
+            gj.stickybot(foot_positions=np.zeros((2, 3)) + [[0.1, 0, 0], [0, 0.1, 0]]),
+            TABLE_I_25,
+            90.0,
+            np.zeros(2),
+            r"at least 3 feet",
+        ),
+        (
+            gj.stickybot(
+                foot_positions=[[0.0, 0.1, -0.02], [0.0, 0.0, -0.02], [0.0, -0.1, -0.02], [0.0, -0.2, -0.02]],
+                tail_position=None,
+            ),
+            TABLE_I_25,
+            90.0,
+            ANG,
+            r"singular contact layout",
+        ),
         (gj.stickybot(mass=float("nan")), TABLE_I_25, 90.0, ANG, r"mass must be finite"),
         (gj.stickybot(), gj.DirectionalAdhesion(1.0, 25.0, float("inf")), 90.0, ANG, r"f_max must be finite"),
         (gj.stickybot(), TABLE_I_25, float("nan"), ANG, r"incline_deg must be finite"),
@@ -33,9 +46,20 @@ ANG = np.zeros(4)
         (gj.stickybot(tail_position=[0.0, -0.4]), TABLE_I_25, 90.0, ANG, r"tail_position must have shape \(3,\)"),
         (gj.stickybot(), TABLE_I_25, np.zeros(3), np.zeros((2, 4)), r"does not broadcast"),
         (gj.stickybot(), TABLE_I_25, 400.0, ANG, r"incline_deg must lie in \[-180, 180\] degrees.*got 400"),
-        (gj.stickybot(), TABLE_I_25, np.array([0.0, -180.5]), np.zeros((2, 4)), r"incline_deg must lie in \[-180, 180\]"),
-        (gj.stickybot(), gj.PolyhedralLimit(np.zeros((0, 3)), np.zeros(0)), 90.0, ANG,
-         r"PolyhedralLimit.A must have at least one row"),
+        (
+            gj.stickybot(),
+            TABLE_I_25,
+            np.array([0.0, -180.5]),
+            np.zeros((2, 4)),
+            r"incline_deg must lie in \[-180, 180\]",
+        ),
+        (
+            gj.stickybot(),
+            gj.PolyhedralLimit(np.zeros((0, 3)), np.zeros(0)),
+            90.0,
+            ANG,
+            r"PolyhedralLimit.A must have at least one row",
+        ),
     ],
 )
 def test_bad_input_raises_named_error(solve, robot, adhesion, incline, angles, match):
@@ -74,7 +98,9 @@ def test_negative_inclines_are_valid_head_down():
     # Head-down on a wall (-90): gravity points towards the head (+Y).
     rb = gj.stickybot()
     d = float(gj.margin(rb, TABLE_I_25, -90.0, gj.stickybot_angles(180.0, 0.0)))
-    assert d == pytest.approx(float(gj.lp_margin(rb, TABLE_I_25, -90.0, np.asarray(gj.stickybot_angles(180.0, 0.0)))), abs=2e-3)
+    assert d == pytest.approx(
+        float(gj.lp_margin(rb, TABLE_I_25, -90.0, np.asarray(gj.stickybot_angles(180.0, 0.0)))), abs=2e-3
+    )
 
 
 def test_exact_mode_needs_float64():
