@@ -174,10 +174,13 @@ def highspy_loop(lp, inc, ang):
 
 
 def jax_fns(dtype, settings, devices):
-    f = lambda i, a: gj.margin(ROBOT, ADH, i, a, settings=settings, dtype=dtype)
+    def f(i, a):
+        return gj.margin(ROBOT, ADH, i, a, settings=settings, dtype=dtype)
+
     g = jax.grad(lambda i, a: jnp.nansum(gj.margin(ROBOT, ADH, i, a, settings=settings, dtype=dtype)), argnums=(0, 1))
     if devices > 1:
-        from jax.sharding import Mesh, PartitionSpec as P
+        from jax.sharding import Mesh
+        from jax.sharding import PartitionSpec as P
 
         mesh = Mesh(np.array(jax.devices()[:devices]), ("b",))
         f = jax.shard_map(f, mesh=mesh, in_specs=(P("b"), P("b")), out_specs=P("b"))
@@ -209,7 +212,10 @@ def cvxpylayers_fn(lp):
     bp = cp.Parameter(6)
     prob = cp.Problem(cp.Maximize(x[-1]), [Gp @ x <= lp.h, lp.A_eq @ x == bp])
     layer = CvxpyLayer(prob, parameters=[Gp, bp], variables=[x])
-    val = lambda G, b: layer(G, b)[0][..., -1]
+
+    def val(G, b):
+        return layer(G, b)[0][..., -1]
+
     return val, jax.grad(lambda G, b: jnp.sum(val(G, b)), argnums=(0, 1))
 
 
@@ -253,8 +259,8 @@ def main():
                 out = np.asarray(f(i, a), float)
                 err = float(np.nanmax(np.abs(out[: args.check] - ref)))
                 flagged = float(np.mean(np.isnan(out)))
-                tf = best_time(lambda: f(i, a).block_until_ready(), args.repeats)
-                tg = best_time(lambda: jax.block_until_ready(g(i, a)), args.repeats)
+                tf = best_time(lambda: f(i, a).block_until_ready(), args.repeats)  # noqa: B023 (timed in this iteration)
+                tg = best_time(lambda: jax.block_until_ready(g(i, a)), args.repeats)  # noqa: B023
                 where = f"{dev} device" + ("s" if dev > 1 else "")
                 note = f"batch {args.batch}, {where}, flagged {flagged:.3%}, grad/fwd {tg / tf:.2f}"
                 rows.append((f"gecko_jax margin {name} {mode}, {where}", "margins/s", args.batch / tf, err, note))
@@ -270,8 +276,8 @@ def main():
                 out = np.asarray(f(G_, b_), float)
                 nan = float(np.mean(~np.isfinite(out)))
                 err = float(np.nanmax(np.abs(out - ref[:n_peer])))
-                tf = best_time(lambda: f(G_, b_).block_until_ready(), args.repeats)
-                tg = best_time(lambda: jax.block_until_ready(g(G_, b_)), args.repeats)
+                tf = best_time(lambda: f(G_, b_).block_until_ready(), args.repeats)  # noqa: B023
+                tg = best_time(lambda: jax.block_until_ready(g(G_, b_)), args.repeats)  # noqa: B023
                 name = jnp.dtype(dtype).name
                 rows.append(
                     (

@@ -5,6 +5,7 @@ Vertical and Overhanging Surfaces* (StickyBot). Units: N, m, kg; angles in
 degrees at the interface. Frames and signs: ``docs/model.md``.
 """
 
+from ._version import __version__
 from .contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
 from .demand import FrontAdhesion, front_adhesion
 from .devices import use_host_devices
@@ -14,6 +15,7 @@ from .scene import Contact, Scene
 from .solver import BarrierSettings, MarginSolution, SceneSolution, margin, scene_margin, solve_margin, solve_scene
 
 __all__ = [
+    "__version__",
     "Robot",
     "AngleMap",
     "stickybot",

@@ -18,10 +18,13 @@ pose a frictionless caster would settle in under the max-margin forces.
 from __future__ import annotations
 
 import dataclasses
-from typing import Optional, Sequence
+import typing
+from collections.abc import Sequence
 
 import numpy as np
+from jax.typing import ArrayLike
 
+from ._typing import LimitSurface
 from .robot import AngleMap, Robot
 from .sweeps import evaluate
 
@@ -71,12 +74,12 @@ class AnkleResult:
 
 def passive_fixed_point(
     robot: Robot,
-    adhesion,
-    incline_deg,
-    starts_deg,
+    adhesion: LimitSurface,
+    incline_deg: ArrayLike,
+    starts_deg: ArrayLike,
     *,
     feet: Sequence[int],
-    angle_map: Optional[AngleMap] = None,
+    angle_map: AngleMap | None = None,
     lateral_internal: bool = True,
     max_iter: int = 50,
     tol_deg: float = 1e-6,
@@ -124,7 +127,7 @@ def passive_fixed_point(
     # Each Newton iteration solves the point and its 2a central-difference neighbours in one batch.
     probes = np.concatenate([np.zeros((1, a)), np.eye(a) * fd_step_deg, -np.eye(a) * fd_step_deg])
     incs = np.broadcast_to(inc[None, :, None], (len(probes), k, s))
-    kw = dict(
+    kw: dict[str, typing.Any] = dict(
         lateral_internal=lateral_internal,
         settings=settings,
         devices=devices,

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Optional
 
 import jax
 import jax.numpy as jnp
@@ -121,7 +120,7 @@ class QPSettings:
     centering_tol: float = 1e-10
     regularization: float = 1e-10
     line_search_steps: int = 30
-    stop_above: Optional[float] = None
+    stop_above: float | None = None
 
     def __post_init__(self):
         if not (self.t_final > 0 and self.t_init > 0 and self.t_init <= self.t_final):
@@ -273,7 +272,9 @@ def _chol_solve(L, b, unroll=False):
             x[i] = acc / L[i, i]
         return jnp.stack(x)
     idx = jnp.arange(n)
-    col = lambda v: v.reshape(v.shape + (1,) * (b.ndim - 1))
+
+    def col(v):
+        return v.reshape(v.shape + (1,) * (b.ndim - 1))
 
     def forward(i, y):
         return y.at[i].set((b[i] - jnp.sum(col(jnp.where(idx < i, L[i], 0.0)) * y, axis=0)) / L[i, i])

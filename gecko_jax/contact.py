@@ -28,11 +28,13 @@ Models and the source of their shape:
 from __future__ import annotations
 
 import dataclasses
-from typing import Optional
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
+
+from ._typing import Leaf
 
 __all__ = [
     "DirectionalAdhesion",
@@ -75,10 +77,10 @@ class DirectionalAdhesion:
             smoothed margin is unbounded (the barrier grows along the squeeze).
     """
 
-    mu: jax.Array
-    alpha_deg: jax.Array
-    f_max: jax.Array
-    fn_max: Optional[jax.Array] = None
+    mu: Leaf
+    alpha_deg: Leaf
+    f_max: Leaf
+    fn_max: Leaf | None = None
 
     model = "directional_adhesion"
 
@@ -107,7 +109,7 @@ class DirectionalAdhesion:
             p = jnp.concatenate([p, (-jnp.asarray(self.fn_max) + zero)[None]])
         return A, p
 
-    def replace(self, **changes) -> "DirectionalAdhesion":
+    def replace(self, **changes) -> DirectionalAdhesion:
         return dataclasses.replace(self, **changes)
 
 
@@ -129,8 +131,8 @@ class PolyhedralLimit:
     origin strictly (``p < 0``) or on its boundary is the physical case.
     """
 
-    A: jax.Array
-    p: jax.Array
+    A: Leaf
+    p: Leaf
 
     model = "polyhedral"
 
@@ -142,7 +144,7 @@ class PolyhedralLimit:
         return jnp.asarray(self.A), jnp.asarray(self.p)
 
     @classmethod
-    def from_adhesion(cls, adhesion: DirectionalAdhesion) -> "PolyhedralLimit":
+    def from_adhesion(cls, adhesion: DirectionalAdhesion) -> PolyhedralLimit:
         A, p = adhesion.rows()
         return cls(np.asarray(A), np.asarray(p))
 
@@ -157,7 +159,7 @@ def model_name(limit) -> str:
 
 def _check_positive(owner, **values):
     for name, v in values.items():
-        if isinstance(v, jax.core.Tracer):
+        if isinstance(v, Tracer):
             continue
         a = np.asarray(v, dtype=float)
         if a.shape != () or not np.isfinite(a) or not a > 0:
@@ -190,9 +192,9 @@ class Coulomb:
         fn_max: largest normal (compressive) force, N, > 0, or None (no cap).
     """
 
-    mu: jax.Array
+    mu: Leaf
     facets: int = 4
-    fn_max: Optional[jax.Array] = None
+    fn_max: Leaf | None = None
 
     model = "coulomb"
 
@@ -233,7 +235,7 @@ class Unilateral:
         fn_max: largest normal force, N, > 0, or None.
     """
 
-    fn_max: Optional[jax.Array] = None
+    fn_max: Leaf | None = None
 
     model = "unilateral"
 
@@ -289,10 +291,10 @@ class Microspine:
         fn_max: largest compressive normal force, N, or None.
     """
 
-    beta_deg: jax.Array = 15.0
-    gamma_deg: jax.Array = 20.0
-    f_max: jax.Array = 3.0
-    fn_max: Optional[jax.Array] = None
+    beta_deg: Leaf = 15.0
+    gamma_deg: Leaf = 20.0
+    f_max: Leaf = 3.0
+    fn_max: Leaf | None = None
 
     model = "microspine"
 
@@ -302,7 +304,7 @@ class Microspine:
         _check_positive("Microspine", f_max=self.f_max)
         for name in ("beta_deg", "gamma_deg"):
             v = getattr(self, name)
-            if not isinstance(v, jax.core.Tracer) and not 0 < float(v) < 90:
+            if not isinstance(v, Tracer) and not 0 < float(v) < 90:
                 raise ValueError(f"Microspine.{name} must lie in the open interval (0, 90) degrees; got {float(v)}")
         if self.fn_max is not None:
             _check_positive("Microspine", fn_max=self.fn_max)
@@ -357,8 +359,8 @@ class PreloadAdhesion:
         preload_light: N, > 0.
     """
 
-    mu: jax.Array = 1.0
-    f_max: jax.Array = 3.0
+    mu: Leaf = 1.0
+    f_max: Leaf = 3.0
     alpha_full_deg: float = 25.0
     alpha_light_deg: float = 15.0
     preload_light: float = 0.3
@@ -384,7 +386,7 @@ class PreloadAdhesion:
 
     def at(self, preload) -> DirectionalAdhesion:
         """The Eq. 1 surface of a foot attached with ``preload`` N (a scalar, > 0)."""
-        if not isinstance(preload, jax.core.Tracer) and not float(preload) > 0:
+        if not isinstance(preload, Tracer) and not float(preload) > 0:
             raise ValueError(f"preload must be > 0 N (a compression at touchdown); got {float(preload)}")
         return DirectionalAdhesion(self.mu, self.alpha_deg(preload), self.f_max)
 

@@ -18,7 +18,7 @@ bracket, exact and smoothed modes and implicit gradients.
 from __future__ import annotations
 
 import dataclasses
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -31,7 +31,8 @@ __all__ = ["demand_scene", "front_adhesion", "FrontAdhesion"]
 
 
 def demand_scene(scene: Scene, front: Sequence[int]) -> Scene:
-    """The demand LP's scene: every row of ``scene`` hard, plus ``F_N >= d`` (a margin row) on each ``front`` contact."""
+    """The demand LP's scene: every row of ``scene`` hard, plus ``F_N >= d`` (a margin row) on each ``front``
+    contact."""
     front = tuple(int(i) for i in front)
     if not front:
         raise ValueError("front must name at least one contact")
@@ -81,9 +82,9 @@ def front_adhesion(
     incline_deg,
     foot_angles_deg,
     *,
-    front: Optional[Sequence[int]] = None,
+    front: Sequence[int] | None = None,
     lateral_internal: bool = True,
-    settings: Optional[BarrierSettings] = None,
+    settings: BarrierSettings | None = None,
     dtype=None,
 ) -> FrontAdhesion:
     """The least adhesion the front feet must supply, N (negative: they can all press).

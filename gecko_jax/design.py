@@ -15,12 +15,12 @@ feet take the negated angle (phi -> -phi), as StickyBot's pairs do.
 from __future__ import annotations
 
 import dataclasses
-from typing import Optional, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._typing import Leaf
 from .contact import DirectionalAdhesion
 from .reference import lp_margin
 from .robot import Robot
@@ -49,8 +49,8 @@ class DesignSpace:
     envelope: tuple = (0.10, 0.16)  # |x| <= ex, |y| <= ey
     min_spacing: float = 0.05
     alpha_range: tuple = (15.0, 25.0)
-    tail_range: Optional[tuple] = (-0.50, -0.20)  # None: tail fixed at tail_fixed
-    tail_fixed: Optional[tuple] = (0.0, -0.47, -0.02)
+    tail_range: tuple | None = (-0.50, -0.20)  # None: tail fixed at tail_fixed
+    tail_fixed: tuple | None = (0.0, -0.47, -0.02)
     body_height: float = 0.02
     mass: float = 0.45
     mu: float = 1.0
@@ -95,10 +95,10 @@ class DesignSpace:
 class Design:
     """Free decision variables. ``xy (n_free, 2)`` m, ``angles (tasks, n_free)`` deg, ``alpha`` deg, ``tail_y`` m."""
 
-    xy: jax.Array
-    angles: jax.Array
-    alpha: jax.Array
-    tail_y: jax.Array
+    xy: Leaf
+    angles: Leaf
+    alpha: Leaf
+    tail_y: Leaf
 
 
 jax.tree_util.register_dataclass(Design, data_fields=["xy", "angles", "alpha", "tail_y"], meta_fields=[])
@@ -166,14 +166,14 @@ def softmin(values, temperature):
     return -temperature * jax.nn.logsumexp(-values / temperature)
 
 
-def task_solutions(space: DesignSpace, design: Design, settings: Optional[BarrierSettings] = None):
+def task_solutions(space: DesignSpace, design: Design, settings: BarrierSettings | None = None):
     """:class:`MarginSolution` of every task, shape ``(tasks,)``."""
     robot, adh, ang = build(space, design)
-    inc = jnp.asarray(space.inclines_deg, ang.dtype)
+    inc = jnp.asarray(space.inclines_deg, jnp.asarray(ang).dtype)
     return solve_margin(robot, adh, inc, ang, lateral_internal=space.lateral_internal, settings=settings)
 
 
-def task_margins(space: DesignSpace, design: Design, settings: Optional[BarrierSettings] = None):
+def task_margins(space: DesignSpace, design: Design, settings: BarrierSettings | None = None):
     """Smoothed margin per task, N. A task whose solve is flagged counts with
     its certified lower bound (and no gradient), so one hard point can
     neither poison the optimizer with NaN nor flatter the design."""
@@ -181,7 +181,7 @@ def task_margins(space: DesignSpace, design: Design, settings: Optional[BarrierS
     return jnp.where(sol.converged, sol.margin, jax.lax.stop_gradient(sol.lower))
 
 
-def objective(space: DesignSpace, design: Design, settings: Optional[BarrierSettings] = None):
+def objective(space: DesignSpace, design: Design, settings: BarrierSettings | None = None):
     """Smooth worst-case smoothed margin over the tasks, N."""
     return softmin(task_margins(space, design, settings), space.temperature)
 
@@ -218,7 +218,10 @@ def project(space: DesignSpace, design: Design, sweeps: int = 20) -> Design:
     """
     ex, ey = space.envelope
     lo_x = space.min_spacing / 2 if space.mirror else -ex
-    box = lambda p: jnp.stack([jnp.clip(p[:, 0], lo_x, ex), jnp.clip(p[:, 1], -ey, ey)], 1)
+
+    def box(p):
+        return jnp.stack([jnp.clip(p[:, 0], lo_x, ex), jnp.clip(p[:, 1], -ey, ey)], 1)
+
     xy = box(design.xy)
     n = xy.shape[0]
     s = space.min_spacing
@@ -276,7 +279,7 @@ def optimize(
     steps=300,
     learning_rate=0.01,
     log_every=1,
-    settings: Optional[BarrierSettings] = None,
+    settings: BarrierSettings | None = None,
     fixed_geometry=False,
     progress=False,
     desc="design",
@@ -295,8 +298,13 @@ def optimize(
     import optax
 
     scale = Design(jnp.ones_like(start.xy), jnp.full_like(start.angles, 100.0), jnp.asarray(100.0), jnp.asarray(1.0))
-    to_z = lambda d: jax.tree_util.tree_map(lambda a, s: a / s, d, scale)
-    from_z = lambda z: jax.tree_util.tree_map(lambda a, s: a * s, z, scale)
+
+    def to_z(d):
+        return jax.tree_util.tree_map(lambda a, s: a / s, d, scale)
+
+    def from_z(z):
+        return jax.tree_util.tree_map(lambda a, s: a * s, z, scale)
+
     opt = optax.adam(learning_rate)
     mask = Design(0.0 if fixed_geometry else 1.0, 1.0, 0.0 if fixed_geometry else 1.0, 0.0 if fixed_geometry else 1.0)
 
@@ -386,7 +394,7 @@ def best_angles(
     rng = np.random.default_rng(seed)
     g_ang, g_m = [], []
     for _ in range(starts):
-        d0 = dataclasses.replace(design, angles=jnp.asarray(rng.uniform(-180, 180, design.angles.shape)))
+        d0 = dataclasses.replace(design, angles=jnp.asarray(rng.uniform(-180, 180, np.shape(design.angles))))
         d, _ = optimize(
             space,
             d0,
@@ -404,8 +412,8 @@ def best_angles(
     if space.mirror and space.n_feet == 4:
         grid_ang, grid_m, _ = grid_angles(space, design, grid_step)
     else:
-        grid_ang, grid_m = np.zeros((space.n_tasks, design.angles.shape[1])), np.full(space.n_tasks, -np.inf)
-    best = np.zeros(design.angles.shape)
+        grid_ang, grid_m = np.zeros((space.n_tasks, np.shape(design.angles)[1])), np.full(space.n_tasks, -np.inf)
+    best = np.zeros(np.shape(design.angles))
     info = []
     for t, inc in enumerate(space.inclines_deg):
         s = int(np.argmax(g_m[:, t]))
@@ -423,9 +431,7 @@ def best_angles(
     return dataclasses.replace(design, angles=jnp.asarray(best)), info
 
 
-def random_search(
-    space: DesignSpace, evaluations: int, *, seed=0, batch=256, settings: Optional[BarrierSettings] = None
-):
+def random_search(space: DesignSpace, evaluations: int, *, seed=0, batch=256, settings: BarrierSettings | None = None):
     """Best of random feasible designs using ``evaluations`` margin evaluations (one per task per design)."""
     rng = np.random.default_rng(seed)
     n_designs = max(1, evaluations // space.n_tasks)
@@ -434,7 +440,7 @@ def random_search(
     f = jax.jit(jax.vmap(lambda d: objective(space, d, settings)))
     vals = []
     for i in range(0, n_designs, batch):
-        chunk = jax.tree_util.tree_map(lambda a: a[i : i + batch], stacked)
+        chunk = jax.tree_util.tree_map(lambda a, i=i: a[i : i + batch], stacked)
         vals.append(np.asarray(f(chunk)))
     vals = np.concatenate(vals)
     best = designs[int(np.argmax(vals))]

@@ -20,7 +20,6 @@ from __future__ import annotations
 import os
 import re
 import sys
-from typing import Optional
 
 __all__ = ["use_host_devices"]
 
@@ -35,7 +34,7 @@ def _backends_started() -> bool:
     return bool(xla_bridge.backends_are_initialized())
 
 
-def use_host_devices(count: Optional[int] = None, *, strict: bool = True) -> int:
+def use_host_devices(count: int | None = None, *, strict: bool = True) -> int:
     """Ask XLA for ``count`` host CPU devices; returns the count in force.
 
     ``count=None``: every core (``os.cpu_count()``), unless ``XLA_FLAGS``

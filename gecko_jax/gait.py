@@ -48,14 +48,17 @@ is assumed.
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence, Tuple
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from . import statics
-from .barrier_qp import QP, QPSettings, affine_point, matvec as _mv, solve_qp
+from ._typing import Leaf
+from .barrier_qp import QP, QPSettings, affine_point, solve_qp
+from .barrier_qp import matvec as _mv
 from .robot import Robot
 from .validation import check_limit, check_robot, is_concrete
 
@@ -106,16 +109,16 @@ class Step:
         labels: ``S`` strings (static): "A", "B", ... at named instants, else "".
     """
 
-    t: jax.Array
-    mode: jax.Array
-    preload: jax.Array
-    release: jax.Array
-    foot_positions: jax.Array
-    foot_angles_deg: jax.Array
-    incline_deg: jax.Array
-    com_accel: jax.Array
-    release_cap: jax.Array = 1.0
-    labels: Tuple[str, ...] = ()
+    t: Leaf
+    mode: Leaf
+    preload: Leaf
+    release: Leaf
+    foot_positions: Leaf
+    foot_angles_deg: Leaf
+    incline_deg: Leaf
+    com_accel: Leaf
+    release_cap: Leaf = 1.0
+    labels: tuple[str, ...] = ()
 
     @property
     def n_samples(self) -> int:
@@ -125,10 +128,10 @@ class Step:
     def n_feet(self) -> int:
         return int(np.shape(self.mode)[-1])
 
-    def replace(self, **changes) -> "Step":
+    def replace(self, **changes) -> Step:
         return dataclasses.replace(self, **changes)
 
-    def take(self, index) -> "Step":
+    def take(self, index) -> Step:
         """The samples at ``index`` (ints, in that order), labels included."""
         idx = np.atleast_1d(np.asarray(index, int))
         arrays = {k: np.asarray(getattr(self, k))[idx] for k in _SAMPLE_FIELDS}
@@ -286,7 +289,9 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     norms_flat, p_hat = norms_n.reshape(-1), (p_n / norms_n).reshape(-1)
     eye_n = jnp.eye(n, dtype=dt)
     blocks = (a_q[:, :, None, :] * eye_n[:, None, :, None]).reshape(n * k, n * q)
-    pad = lambda M, width: jnp.concatenate([M, jnp.zeros((M.shape[0], width), dt)], 1)
+
+    def pad(M, width):
+        return jnp.concatenate([M, jnp.zeros((M.shape[0], width), dt)], 1)
 
     # Margin rows: normalized, with -d.
     Gm = pad(blocks / norms_flat[:, None], int(lay.has_tail))
@@ -340,7 +345,10 @@ def _solve_sample(sample, robot, A, p, lay: _Layout, settings: GaitSettings, pri
     Gmh = jnp.concatenate([r["Gm"], r["Gh"]])
     hmh = jnp.concatenate([r["hm"], r["hh"]])
     wmh = jnp.concatenate([r["wm"], r["wh"]])
-    held_of = lambda x: jnp.min(jnp.where(r["wm"] > 0, _mv(r["Gm"], x.at[-1].set(0.0)) - r["hm"], jnp.inf))
+
+    def held_of(x):
+        return jnp.min(jnp.where(r["wm"] > 0, _mv(r["Gm"], x.at[-1].set(0.0)) - r["hm"], jnp.inf))
+
     gap = jnp.sum(wmh) / settings.t_final
     if prior is None:
         x_eq = affine_point(r["E"], r["e"], eq_no_floor, zeros)
@@ -408,7 +416,10 @@ def _solve_unchecked(robot_arrays, A, p, samples, lay: _Layout, settings: GaitSe
     out, aux = jax.vmap(one)(samples, prior)
     feet, feet_foot, tail = _unpack(out["x"], samples["foot_angles_deg"], lay)
     ok = out["status"] == 0
-    nan = lambda v: jnp.where(ok, v, jnp.nan)
+
+    def nan(v):
+        return jnp.where(ok, v, jnp.nan)
+
     eff = effort(feet)
     return StepSolution(
         forces_body=feet,
@@ -552,13 +563,16 @@ def _prepare(robot, limit, step, lateral_internal, floor, least):
     check_robot(robot, lateral_internal)
     A, p = _limit_rows(limit, robot.n_feet)
     check_step(robot, step, lateral_internal, floor)
-    if not jax.config.jax_enable_x64:
+    if not jax.config.read("jax_enable_x64"):
         raise ValueError(
             "gecko_jax.gait needs float64: enable jax_enable_x64 (jax.config.update('jax_enable_x64', True))"
         )
     dt = jnp.float64
     xp = np if is_concrete(step, floor) else jnp
-    cast = lambda v: xp.asarray(v, dt)
+
+    def cast(v):
+        return xp.asarray(v, dt)
+
     S = np.shape(step.t)[0]
     samples = dict(
         mode=xp.asarray(step.mode, np.int32),
@@ -686,7 +700,7 @@ def preload_stride_margin(
     lateral_internal: bool = True,
     settings: GaitSettings = GaitSettings(),
 ):
-    """:func:`preload_step_margin` of ``unit_step`` (built with 1 N preloads) with every preload scaled to ``preload`` N.
+    """:func:`preload_step_margin` of ``unit_step`` (built with 1 N preloads), every preload scaled to ``preload`` N.
 
     The preload as a design variable: ``jax.grad`` of the returned value with
     respect to ``preload`` is the implicit gradient of the binding sample's margin.
@@ -725,9 +739,9 @@ class Keyframe:
     """
 
     t: float
-    mode: Tuple[int, ...]
-    preload: Tuple[float, ...]
-    release: Tuple[float, ...]
+    mode: tuple[int, ...]
+    preload: tuple[float, ...]
+    release: tuple[float, ...]
     label: str = ""
 
 
@@ -871,7 +885,7 @@ def trot_step(
     velocity_ripple: float = 0.5,
     ripple_phase: float = 0.25,
     incline_deg: float = 90.0,
-    foot_angles_deg=None,
+    foot_angles_deg: ArrayLike | None = None,
     inertia: bool = True,
     samples_per_phase: int = 8,
     release_cap: float = 1.0,
@@ -882,9 +896,13 @@ def trot_step(
         robot: its ``foot_positions`` are the nominal (mid-stance) positions, m.
         stride_hz: stride frequency, Hz; speed ``stride_length * stride_hz`` m/s.
         stride_length: m per stride (StickyBot: 6 cm/s at 0.5 Hz, 0.12 m).
-        duty_factor, preload (N), preload_fraction: see :func:`trot_keyframes`.
-        velocity_ripple, ripple_phase: see :func:`com_motion`.
-        incline_deg: degrees; foot_angles_deg: ``(n_feet,)`` degrees (default 0).
+        duty_factor: see :func:`trot_keyframes`.
+        preload: N, see :func:`trot_keyframes`.
+        preload_fraction: see :func:`trot_keyframes`.
+        velocity_ripple: see :func:`com_motion`.
+        ripple_phase: see :func:`com_motion`.
+        incline_deg: degrees.
+        foot_angles_deg: ``(n_feet,)`` degrees (default 0).
         inertia: include the body's acceleration (False: quasi-static, same positions).
         samples_per_phase: samples per phase between keyframes.
         release_cap: N, see :class:`Step`.

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.optimize import least_squares, linprog
@@ -106,7 +106,7 @@ def _interior_point(A, p):
     return res.x[:3]
 
 
-def vertices(limit: PolyhedralLimit, cap: Optional[float] = None) -> np.ndarray:
+def vertices(limit: PolyhedralLimit, cap: float | None = None) -> np.ndarray:
     """Vertices ``(v, 3)``; with ``cap``, of the surface intersected with ``F_N <= cap``."""
     A, p = (np.asarray(x, float) for x in limit.rows())
     if cap is not None:
@@ -128,7 +128,7 @@ def _capped_sum(parts, cap):
 
 
 def minkowski_sum(
-    parts: Sequence[PolyhedralLimit], angles_deg: Optional[Sequence[float]] = None, cap: float = 100.0
+    parts: Sequence[PolyhedralLimit], angles_deg: Sequence[float] | None = None, cap: float = 100.0
 ) -> PolyhedralLimit:
     """Minkowski sum of polyhedral surfaces, each rotated by its toe angle (deg) about N.
 
@@ -141,14 +141,14 @@ def minkowski_sum(
     if angles_deg is not None:
         if len(angles_deg) != len(parts):
             raise ValueError(f"angles_deg needs one angle per part: {len(angles_deg)} != {len(parts)}")
-        parts = [rotate(s, a) for s, a in zip(parts, angles_deg)]
+        parts = [rotate(s, a) for s, a in zip(parts, angles_deg, strict=False)]
     bounded = all(_is_bounded(s) for s in parts)
     if bounded:
         return _capped_sum(parts, None)
     A1, p1 = (np.asarray(x) for x in _capped_sum(parts, cap).rows())
     A2, p2 = (np.asarray(x) for x in _capped_sum(parts, 2 * cap).rows())
     keep = []
-    for a, b in zip(A1, p1):
+    for a, b in zip(A1, p1, strict=False):
         d = np.abs(A2 - a).sum(1) + np.abs(p2 - b) / max(1.0, abs(b))
         if d.min() < 1e-6:
             keep.append(True)
@@ -281,8 +281,8 @@ class PatchModel:
         FL, FT, FN = f[:, 0], f[:, 1], f[:, 2]
         fc = self.saturation * self.f_max
         a = np.tan(np.deg2rad(self.alpha_deg)) * (FT - FT**2 / (2 * fc))
-        l = np.sqrt(FL**2 + self.delta**2) - self.delta
-        return np.minimum.reduce([FT + self.mu * FN, FN + a - l / self.mu, self.f_max + self.beta * FN - FT])
+        lat = np.sqrt(FL**2 + self.delta**2) - self.delta
+        return np.minimum.reduce([FT + self.mu * FN, FN + a - lat / self.mu, self.f_max + self.beta * FN - FT])
 
 
 def boundary_points(inside, center, directions, s_max=60.0, iters=60):
@@ -391,7 +391,7 @@ def cross_section(limit: PolyhedralLimit, axis: str, value: float = 0.0, cap: fl
     return v[np.argsort(np.arctan2(v[:, 1] - c[1], v[:, 0] - c[0]))]
 
 
-def interior_point(limit: PolyhedralLimit, cap: Optional[float] = None):
+def interior_point(limit: PolyhedralLimit, cap: float | None = None):
     """A point deep inside the surface (Chebyshev centre, compression capped at ``cap``)."""
     A, p = (np.asarray(x, float) for x in limit.rows())
     if cap is not None:

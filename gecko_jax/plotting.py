@@ -8,6 +8,9 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.colors  # noqa: E402
+import matplotlib.lines  # noqa: E402
+import matplotlib.patches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -435,7 +438,7 @@ def plot_support_region(data, path, *, title):
     norm = matplotlib.colors.TwoSlopeNorm(vmin=min(float(np.nanmin(m)), -vmax), vcenter=0.0, vmax=vmax)
     feet = data["foot_positions"]
     poly = np.vstack([data["support_polygon"], data["support_polygon"][:1]])
-    for ax, inc, mk in zip(axes[0], incs, m):
+    for ax, inc, mk in zip(axes[0], incs, m, strict=False):
         mesh = ax.pcolormesh(dx, dy, mk.T, shading="nearest", cmap="RdYlGn", norm=norm)
         if np.nanmin(mk) < 0 < np.nanmax(mk):
             ax.contour(dx, dy, mk.T, levels=[0.0], colors="k", linewidths=1.2)
@@ -474,7 +477,7 @@ def plot_passive_ankle(cols, rows, path, *, title):
     ):
         xs = [r["incline_deg"] for r in rows for p in r["points"] if p["stable"] == stable]
         ys = [p["margin_N"] for r in rows for p in r["points"] if p["stable"] == stable]
-        ax.plot(xs, ys, "o", ms=5, ls="none", label=lab, **kw)
+        ax.plot(xs, ys, "o", ms=5, ls="none", label=lab, color=kw["color"], mfc=kw["mfc"])
     _finish_incline_plot(fig, ax, path, title, r"incline $\theta$ (deg)")
 
 
@@ -557,7 +560,7 @@ def plot_terrain_curves(curves, path, *, title):
 def plot_terrain_pole(curves, path, *, title):
     """Pole: margin against the radius (left) and against the feet's angular spread (right)."""
     fig, axs = plt.subplots(1, 2, figsize=(9.6, 4.0), constrained_layout=True)
-    for ax, key in zip(axs, ("radius", "spread")):
+    for ax, key in zip(axs, ("radius", "spread"), strict=False):
         _terrain_axes(ax, curves[key])
     axs[0].set_ylabel("stability margin (N)")
     fig.suptitle(title, fontsize=9)
@@ -607,7 +610,7 @@ def plot_terrain_overview(all_curves, path):
     cols = min(3, n)
     rows = -(-n // cols)
     fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), constrained_layout=True, squeeze=False)
-    for ax, (name, c) in zip(axs.ravel(), panels):
+    for ax, (name, c) in zip(axs.ravel(), panels, strict=False):
         _terrain_axes(ax, c)
         ax.set_title(name + (" (median)" if "p5" in c else ""), fontsize=9)
         ax.set_ylabel("margin (N)", fontsize=8)

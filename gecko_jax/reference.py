@@ -101,7 +101,7 @@ def lp_solve(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal=
     rows, rhs = [], []
     for i in range(n):
         R = _rot(phis[i])
-        for a, p in zip(A_f, p_f):
+        for a, p in zip(A_f, p_f, strict=False):
             nrm = np.linalg.norm(a)
             row = np.zeros(nv)
             row[3 * i : 3 * i + 3] = -(R @ a) / nrm
@@ -223,7 +223,7 @@ def lp_scene(scene) -> SceneLP:
             row[3 * j : 3 * j + 3] = v
             eqs.append(row[None])
             eq_rhs.append(np.zeros(1))
-        for a, p, flag in zip(np.asarray(c.A, float), np.asarray(c.p, float), c.margin_rows):
+        for a, p, flag in zip(np.asarray(c.A, float), np.asarray(c.p, float), c.margin_rows, strict=False):
             nrm = np.linalg.norm(a)
             row = np.zeros(nv)
             row[3 * j : 3 * j + 3] = -(R @ a) / nrm
@@ -255,15 +255,11 @@ def lp_scene_margin(scene) -> np.ndarray:
     batch = batch_shape(scene)
     flat = broadcast_flat(scene, batch, np.float64)
     size = int(np.prod(batch, dtype=int))
-    to_np = lambda s: jax_tree_map(np.asarray, s)
-    out = np.array([lp_scene(to_np(take(flat, i))).margin for i in range(size)])
-    return out.reshape(batch)
 
-
-def jax_tree_map(fn, tree):
     import jax
 
-    return jax.tree_util.tree_map(fn, tree)
+    out = np.array([lp_scene(jax.tree_util.tree_map(np.asarray, take(flat, i))).margin for i in range(size)])
+    return out.reshape(batch)
 
 
 # ----------------------------------------------------------------------------
@@ -323,14 +319,14 @@ def _step_constraints(robot, limit, step, i, lateral_internal):
     for j in range(n):
         R = _rot(phis[j])
         if mode[j] in (_STANCE, _PRELOAD):
-            for a, p in zip(*rows_of[j]):
+            for a, p in zip(*rows_of[j], strict=False):
                 nrm = np.linalg.norm(a)
                 row = np.zeros(nf)
                 row[3 * j : 3 * j + 3] = (R @ a) / nrm
                 margin_rows.append(row)
                 margin_rhs.append(p / nrm)
         elif mode[j] == _RELEASE and rel[j] > 0:
-            for a, p in zip(*rows_of[j]):
+            for a, p in zip(*rows_of[j], strict=False):
                 row = np.zeros(nf)
                 row[3 * j : 3 * j + 3] = R @ a
                 hard_rows.append(row)
@@ -347,7 +343,10 @@ def _step_constraints(robot, limit, step, i, lateral_internal):
     Q = np.zeros(nf)
     for j in range(n):
         Q[3 * j : 3 * j + 2] = 1.0
-    as_arr = lambda rows: np.array(rows).reshape(-1, nf)
+
+    def as_arr(rows):
+        return np.array(rows).reshape(-1, nf)
+
     return dict(
         n=n,
         nf=nf,

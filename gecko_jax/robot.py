@@ -8,10 +8,13 @@ from the surface. Contacts lie on the surface at z = -h. Units: m, kg.
 from __future__ import annotations
 
 import dataclasses
-from typing import Mapping, Optional, Sequence
+import typing
+from collections.abc import Mapping, Sequence
 
 import jax
 import numpy as np
+
+from ._typing import Leaf
 
 __all__ = [
     "Robot",
@@ -62,9 +65,9 @@ class Robot:
             push; its distance to lifting off does not count).
     """
 
-    foot_positions: jax.Array
-    mass: jax.Array
-    tail_position: Optional[jax.Array] = None
+    foot_positions: Leaf
+    mass: Leaf
+    tail_position: Leaf | None = None
     tail_formulation: str = "row"
 
     def __post_init__(self):
@@ -85,7 +88,7 @@ class Robot:
     def has_tail(self) -> bool:
         return self.tail_position is not None
 
-    def replace(self, **changes) -> "Robot":
+    def replace(self, **changes) -> Robot:
         return dataclasses.replace(self, **changes)
 
 
@@ -100,7 +103,7 @@ def stickybot(**overrides) -> Robot:
     Any field of :class:`Robot` can be overridden, e.g. ``stickybot(tail_position=None)``
     for the robot without its tail.
     """
-    fields = dict(
+    fields: dict[str, typing.Any] = dict(
         foot_positions=STICKYBOT_FOOT_POSITIONS.copy(),
         mass=STICKYBOT_MASS,
         tail_position=STICKYBOT_TAIL_POSITION.copy(),
@@ -215,7 +218,7 @@ class AngleMap:
         return len(self.dof_of_foot)
 
     @classmethod
-    def from_dofs(cls, n_feet: int, dofs: Mapping[str, Sequence], offsets_deg=None, defaults_deg=None) -> "AngleMap":
+    def from_dofs(cls, n_feet: int, dofs: Mapping[str, Sequence], offsets_deg=None, defaults_deg=None) -> AngleMap:
         """From ``{name: [(foot, sign), ...]}`` (0-based feet); feet named by no DOF stay at their offset."""
         owner, signs = [-1] * n_feet, [1] * n_feet
         for j, (name, feet) in enumerate(dofs.items()):
@@ -240,12 +243,12 @@ class AngleMap:
         )
 
     @classmethod
-    def free(cls, n_feet: int) -> "AngleMap":
+    def free(cls, n_feet: int) -> AngleMap:
         """Every foot its own DOF, ``phi_1 .. phi_n`` (1-based, as the paper numbers feet)."""
         return cls.from_dofs(n_feet, {f"phi_{i + 1}": [(i, 1)] for i in range(n_feet)})
 
     @classmethod
-    def stickybot(cls) -> "AngleMap":
+    def stickybot(cls) -> AngleMap:
         """StickyBot's mirrored pairs (docs/model.md): ``phi = (-front, front, rear, -rear)``."""
         return cls.from_dofs(4, {"front": [(1, 1), (0, -1)], "rear": [(2, 1), (3, -1)]})
 
@@ -253,7 +256,7 @@ class AngleMap:
         if self.n_feet != robot.n_feet:
             raise ValueError(f"angle map covers {self.n_feet} feet but the robot has {robot.n_feet}")
 
-    def angles(self, values: Optional[Mapping] = None):
+    def angles(self, values: Mapping | None = None):
         """Foot angles ``(..., n_feet)`` in degrees (numpy) from DOF values (deg), broadcast together.
 
         DOFs missing from ``values`` take their default; an unknown name is an error.
@@ -262,11 +265,11 @@ class AngleMap:
         unknown = sorted(set(values) - set(self.names))
         if unknown:
             raise ValueError(f"unknown angle DOFs {unknown}; this map has {list(self.names)}")
-        vals = [np.asarray(values.get(k, d), dtype=float) for k, d in zip(self.names, self.defaults_deg)]
+        vals = [np.asarray(values.get(k, d), dtype=float) for k, d in zip(self.names, self.defaults_deg, strict=False)]
         shape = np.broadcast_shapes(*[v.shape for v in vals]) if vals else ()
         vals = [np.broadcast_to(v, shape) for v in vals]
         cols = []
-        for j, s, off in zip(self.dof_of_foot, self.signs, self.offsets_deg):
+        for j, s, off in zip(self.dof_of_foot, self.signs, self.offsets_deg, strict=False):
             if j < 0:
                 cols.append(np.full(shape, off))
                 continue

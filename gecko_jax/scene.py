@@ -32,13 +32,14 @@ StickyBot's fore-aft-only legs fix the body-frame ``f_x``, not the foot's
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .contact import DirectionalAdhesion, Unilateral, model_name
+from ._typing import Leaf
+from .contact import Unilateral, model_name
 
 __all__ = [
     "GRAVITY",
@@ -97,11 +98,11 @@ class Contact:
         model: static model name (``directional_adhesion``, ``coulomb``, ...).
     """
 
-    position: jax.Array
-    rotation: jax.Array
-    A: jax.Array
-    p: jax.Array
-    basis: jax.Array
+    position: Leaf
+    rotation: Leaf
+    A: Leaf
+    p: Leaf
+    basis: Leaf
     margin_rows: tuple = ()
     basis_frame: str = "contact"
     name: str = ""
@@ -122,7 +123,7 @@ class Contact:
     def q(self) -> int:
         return int(np.shape(self.basis)[-1])
 
-    def replace(self, **changes) -> "Contact":
+    def replace(self, **changes) -> Contact:
         return dataclasses.replace(self, **changes)
 
 
@@ -148,8 +149,8 @@ class Scene:
     """
 
     contacts: tuple
-    gravity: jax.Array
-    mass: jax.Array
+    gravity: Leaf
+    mass: Leaf
     wrench_rows: tuple = WRENCH_ROWS
 
     def __post_init__(self):
@@ -180,7 +181,7 @@ class Scene:
         """Static structure (hashable): what one compilation of the solver covers."""
         return (self.wrench_rows,) + tuple((c.n_rows, c.q, c.basis_frame, c.margin_rows) for c in self.contacts)
 
-    def replace(self, **changes) -> "Scene":
+    def replace(self, **changes) -> Scene:
         return dataclasses.replace(self, **changes)
 
 
@@ -461,8 +462,3 @@ def scene_from_dict(d: dict) -> Scene:
         )
     rows = tuple(d.get("wrench_rows", WRENCH_ROWS))
     return Scene(tuple(contacts), np.asarray(d["gravity_body"], float), float(d["mass"]), rows)
-
-
-def default_limit() -> DirectionalAdhesion:
-    """Table I's feet (mu 1, alpha* 25 deg, F_max 3 N)."""
-    return DirectionalAdhesion(1.0, 25.0, 3.0)

@@ -45,14 +45,16 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Optional
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike, DTypeLike
 
 from . import scene as sc
 from . import statics
+from ._typing import LimitSurface
+from .robot import Robot
 from .scene import Scene
 from .validation import check_limit, check_problem, check_robot, check_scene, is_concrete
 
@@ -101,8 +103,8 @@ class BarrierSettings:
 
     t_final: float = 2.0e4
     max_iter: int = 40
-    decrement_tol: Optional[float] = None
-    bracket_tol: Optional[float] = None
+    decrement_tol: float | None = None
+    bracket_tol: float | None = None
     chunk_size: int = 2048
 
     def __post_init__(self):
@@ -117,7 +119,7 @@ class BarrierSettings:
                 raise ValueError(f"BarrierSettings.{name} must be > 0 or None; got {v}")
 
     @classmethod
-    def for_dtype(cls, dtype) -> "BarrierSettings":
+    def for_dtype(cls, dtype) -> BarrierSettings:
         """Defaults: float64 smooths at ``t_final = 2e4`` (gap m/2e4 N); float32
         at ``t_final = 5e3``, where its Newton systems stay well conditioned."""
         if jnp.dtype(dtype) == jnp.float64:
@@ -125,12 +127,12 @@ class BarrierSettings:
         return cls(t_final=5.0e3)
 
     @classmethod
-    def fast(cls) -> "BarrierSettings":
+    def fast(cls) -> BarrierSettings:
         """A 5x coarser gap bound (m / 4e3 N): fewer iterations on big grids."""
         return cls(t_final=4.0e3)
 
     @classmethod
-    def exact(cls, **kw) -> "BarrierSettings":
+    def exact(cls, **kw) -> BarrierSettings:
         """The exact LP margin d* (``t_final = inf``), certified to ``bracket_tol``."""
         return cls(t_final=math.inf, **kw)
 
@@ -782,8 +784,10 @@ def _solve_chunk_bwd(static, res, cts):
             nu = jax.lax.stop_gradient(_multiplier(A_hat, lam1, bs[1]))
             return _lagrangian(sc, C1, d1, lam1, nu, static)
 
-        fn = lambda sc: jax.vmap(lag, in_axes=(0, bax, 0, 0, 0))(sc, basis, C, d, lam)
-        _, vjp = jax.vjp(fn, scenes)
+        def envelope(sc):
+            return jax.vmap(lag, in_axes=(0, bax, 0, 0, 0))(sc, basis, C, d, lam)
+
+        _, vjp = jax.vjp(envelope, scenes)
         (sc_bar,) = vjp(value_bar)
     else:
         t = settings.t_final
@@ -791,8 +795,11 @@ def _solve_chunk_bwd(static, res, cts):
             lambda sc, bs, C1, d1, Cb, db: _adjoint_point(sc, bs, C1, d1, Cb, db, static), in_axes=(0, bax, 0, 0, 0, 0)
         )
         ct, x = adj(scenes, basis, C, d, C_bar, value_bar)
-        fn = lambda sc: jax.vmap(lambda s1, xx: kkt_residual(xx, s1, t, static))(sc, x)
-        _, vjp = jax.vjp(fn, scenes)
+
+        def residual(sc):
+            return jax.vmap(lambda s1, xx: kkt_residual(xx, s1, t, static))(sc, x)
+
+        _, vjp = jax.vjp(residual, scenes)
         (sc_bar,) = vjp(ct)
     return sc_bar, jax.tree_util.tree_map(jnp.zeros_like, basis)
 
@@ -904,7 +911,10 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
         # Pad with copies of the last point to whole chunks; one while_loop per chunk.
         n_chunks = -(-size // chunk)
         pad = n_chunks * chunk - size
-        grow = lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, 0)]).reshape((n_chunks, chunk) + x.shape[1:])
+
+        def grow(x):
+            return jnp.concatenate([x, jnp.repeat(x[-1:], pad, 0)]).reshape((n_chunks, chunk) + x.shape[1:])
+
         xs = jax.tree_util.tree_map(grow, flat)
         if per_point:
             bs = jax.tree_util.tree_map(grow, basis)
@@ -912,7 +922,7 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
         else:
             out = jax.lax.map(lambda b: _solve_chunk(b, basis, static), xs)
         out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks * chunk,) + x.shape[2:])[:size], out)
-    value, C, lower, upper, dec, smin, it = out
+    value, C, lower, upper, dec, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 7-tuple pytree)
     W, b = jax.vmap(statics.scene_equilibrium)(flat)
     eq = jnp.max(jnp.abs(jnp.einsum("bij,bj->bi", W, jax.lax.stop_gradient(C)) - b), axis=-1)
     f_contact, f_body = jax.vmap(statics.scene_forces)(flat, C)
@@ -935,7 +945,10 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
     converged = jnp.isfinite(value) & jnp.isfinite(upper) & (width <= width_tol) & (smin > 0) & (eq <= eq_tol)
     if not settings.is_exact:
         converged = converged & (dec <= settings.tolerance(dtype))
-    rs = lambda x, extra=(): x.reshape(batch + extra)
+
+    def rs(x, extra=()):
+        return x.reshape(batch + extra)
+
     gap = 0.0 if settings.is_exact else m / settings.t_final
     n = scene.n_contacts
     return SceneSolution(
@@ -956,7 +969,9 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
 _solve_scene = jax.jit(solve_scene_unchecked, static_argnames=("settings", "dtype"))
 
 
-def solve_scene(scene: Scene, *, settings: Optional[BarrierSettings] = None, dtype=None) -> SceneSolution:
+def solve_scene(
+    scene: Scene, *, settings: BarrierSettings | None = None, dtype: DTypeLike | None = None
+) -> SceneSolution:
     """Stability margin of a scene (or a batch of scenes of one structure), with its certified bracket.
 
     The LP: maximize ``d`` over the contact unknowns with equilibrium and, for
@@ -1005,7 +1020,10 @@ def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_int
     (see ``_basis``), computed by the caller; grids over robots pass it from
     numpy so that no LAPACK call runs under ``vmap``.
     """
-    cast = lambda x: None if x is None else jnp.asarray(x, dtype)
+
+    def cast(x):
+        return None if x is None else jnp.asarray(x, dtype)
+
     robot = type(robot)(cast(robot.foot_positions), cast(robot.mass), cast(robot.tail_position), robot.tail_formulation)
     scene = sc.from_robot(
         robot, _Rows(cast(A), cast(p)), cast(incline_deg), cast(foot_angles_deg), lateral_internal=lateral_internal
@@ -1034,14 +1052,14 @@ _solve_batch = jax.jit(solve_batch_unchecked, static_argnames=("lateral_internal
 
 
 def solve_margin(
-    robot,
-    adhesion,
-    incline_deg,
-    foot_angles_deg,
+    robot: Robot,
+    adhesion: LimitSurface,
+    incline_deg: ArrayLike,
+    foot_angles_deg: ArrayLike,
     *,
     lateral_internal: bool = True,
-    settings: Optional[BarrierSettings] = None,
-    dtype=None,
+    settings: BarrierSettings | None = None,
+    dtype: DTypeLike | None = None,
 ) -> MarginSolution:
     """Stability margin with its certified bracket, contact forces and diagnostics.
 
@@ -1092,7 +1110,8 @@ def check_settings(settings: BarrierSettings, dtype) -> None:
         raise TypeError(f"settings must be a gecko_jax.BarrierSettings; got {type(settings).__name__}")
     if settings.is_exact and jnp.dtype(dtype) != jnp.float64:
         raise ValueError(
-            f"settings.t_final = inf (exact LP mode) needs dtype float64 (enable jax_enable_x64); got {jnp.dtype(dtype).name}. "
+            "settings.t_final = inf (exact LP mode) needs dtype float64 (enable jax_enable_x64); "
+            f"got {jnp.dtype(dtype).name}. "
             f"Accepted in float32: a finite t_final (default 5e3)."
         )
 

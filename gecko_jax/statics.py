@@ -148,16 +148,16 @@ def contact_unknowns(c: Contact):
     (the same span): the equilibrium matrix then does not depend on the
     contact's rotation, which enters its rows alone (``R a`` per row).
     """
-    R = c.rotation
+    R, basis, A = jnp.asarray(c.rotation), jnp.asarray(c.basis), jnp.asarray(c.A)
     if c.basis_frame == "body":
-        rows_body = jnp.einsum("ij,kj->ki", R, c.A)
-        return c.basis, rows_body @ c.basis
+        rows_body = jnp.einsum("ij,kj->ki", R, A)
+        return basis, rows_body @ basis
     if c.q == 3:
         eye = jnp.eye(3, dtype=R.dtype)
         # Selection by the identity rather than ``@ basis``: exact, and the
         # rows equal foot_rows_body's bit for bit.
-        return eye, jnp.einsum("ij,kj->ki", R, c.A) @ eye
-    return R @ c.basis, c.A @ c.basis
+        return eye, jnp.einsum("ij,kj->ki", R, A) @ eye
+    return R @ basis, A @ basis
 
 
 def scene_equilibrium(scene: Scene):
@@ -189,7 +189,7 @@ def scene_rows(scene: Scene):
     qs = [c.q for c in scene.contacts]
     nC = sum(qs)
     off = 0
-    for c, q in zip(scene.contacts, qs):
+    for c, q in zip(scene.contacts, qs, strict=False):
         _, a = contact_unknowns(c)
         norms = jnp.linalg.norm(c.A, axis=-1)
         a = a / norms[:, None]

@@ -29,7 +29,8 @@ import hashlib
 import json
 import os
 import shutil
-from typing import Mapping, Optional, Sequence
+import typing
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -56,13 +57,10 @@ _DONE = "block_complete"
 
 
 def version() -> str:
-    """The installed package version."""
-    try:
-        from importlib.metadata import version
+    """The package version (``gecko_jax.__version__``)."""
+    from ._version import __version__
 
-        return version("gecko_jax")
-    except Exception:  # pragma: no cover - an uninstalled checkout
-        return "unknown"
+    return __version__
 
 
 def _source_digest() -> str:
@@ -191,9 +189,9 @@ class StoreStatus:
 
 
 def _block_slices(shape, block):
-    counts = [-(-n // b) for n, b in zip(shape, block)]
+    counts = [-(-n // b) for n, b in zip(shape, block, strict=False)]
     for b_id, idx in enumerate(np.ndindex(*counts)):
-        yield b_id, tuple(slice(i * b, min((i + 1) * b, n)) for i, b, n in zip(idx, block, shape))
+        yield b_id, tuple(slice(i * b, min((i + 1) * b, n)) for i, b, n in zip(idx, block, shape, strict=False))
 
 
 def _variables(n_feet, fields):
@@ -253,7 +251,7 @@ def _check_existing(path, desc):
     import zarr
 
     root = zarr.open_group(path, mode="r")
-    old = json.loads(root.attrs["gecko_description"])
+    old = json.loads(str(root.attrs["gecko_description"]))
     if root.attrs.get("gecko_digest") != _digest(desc):
         diff = _differences(old, desc)
         raise ValueError(
@@ -269,21 +267,21 @@ def grid_to_store(
     adhesion,
     axes: Mapping[str, Sequence[float]],
     *,
-    angle_map: Optional[AngleMap] = None,
+    angle_map: AngleMap | None = None,
     incline_deg: float = 90.0,
     lateral_internal: bool = True,
     fields: Sequence[str] = (),
     settings=None,
     dtype="float64",
-    chunk_size: Optional[int] = None,
-    block_points: Optional[int] = None,
+    chunk_size: int | None = None,
+    block_points: int | None = None,
     shard: int = 0,
     num_shards: int = 1,
     overwrite: bool = False,
     progress: bool = True,
-    devices: Optional[int] = None,
+    devices: int | None = None,
     desc: str = "grid",
-    attrs: Optional[dict] = None,
+    attrs: dict | None = None,
 ) -> StoreStatus:
     """Evaluate :func:`gecko_jax.sweeps.grid` into the zarr store at ``path``, block by block.
 
@@ -338,7 +336,7 @@ def grid_to_store(
     import zarr
 
     root = zarr.open_group(path, mode="r+")
-    arrays = {name: root[name] for name in (*variables, _DONE)}
+    arrays: dict[str, typing.Any] = {name: root[name] for name in (*variables, _DONE)}
     blocks = list(_block_slices(shape, block))
     done = np.asarray(arrays[_DONE][:])
     mine = [(b, sl) for b, sl in blocks if b % num_shards == shard and not done[b]]
@@ -359,7 +357,7 @@ def grid_to_store(
     )
     gap = None
     for b, sl in mine:
-        sub = {k: v[s] for (k, v), s in zip(ax.items(), sl)}
+        sub = {k: v[s] for (k, v), s in zip(ax.items(), sl, strict=False)}
         res = _sweeps.grid_checked(
             robot,
             adhesion,
@@ -388,6 +386,16 @@ def grid_to_store(
     if gap is not None and root.attrs.get("gap_bound") is None:
         root.attrs["gap_bound"] = float(gap)
     done = int(np.sum(arrays[_DONE][:]))
+    if done == len(blocks):
+        # Complete: no metadata changes after this, so one consolidated copy lets a plain
+        # xarray.open_zarr(path) open it silently with one read. Shards finishing together
+        # write the same bytes. zarr warns that consolidation is outside the v3 spec; xarray
+        # reads and writes it all the same (to_zarr consolidates by default).
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Consolidated metadata", category=UserWarning)
+            zarr.consolidate_metadata(path)
     return StoreStatus(path, len(blocks), done, len(mine), shard, num_shards)
 
 
@@ -397,9 +405,10 @@ def open_dataset(path: str):
     import zarr
 
     root = zarr.open_group(path, mode="r")
-    flags = np.asarray(root[_DONE][:])
+    flag_array: typing.Any = root[_DONE]  # an Array (zarr types it Array | Group)
+    flags = np.asarray(flag_array[:])
     n_done, n_blocks = int(flags.sum()), int(flags.size)
-    ds = xr.open_zarr(path, consolidated=False)
+    ds = xr.open_zarr(path, consolidated=n_done == n_blocks)
     ds.attrs["complete"] = int(n_done == n_blocks)
     ds.attrs["blocks_done"], ds.attrs["blocks_total"] = n_done, n_blocks
     ds.attrs.pop("gecko_description", None)
@@ -428,7 +437,7 @@ def read_result(path: str, angle_map: AngleMap):
     )
 
 
-def to_dataset(result, attrs: Optional[dict] = None):
+def to_dataset(result, attrs: dict | None = None):
     """An in-memory :class:`gecko_jax.sweeps.GridResult` as a labeled ``xarray.Dataset``."""
     import xarray as xr
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Mapping, Optional, Sequence
+import typing
+from collections.abc import Mapping, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -19,7 +20,7 @@ from . import statics
 from .contact import DirectionalAdhesion
 from .reference import lp_margin
 from .robot import AngleMap, Robot, shift_com
-from .solver import BarrierSettings, check_settings, solve_batch_unchecked
+from .solver import BarrierSettings, basis_np, check_settings, solve_batch_unchecked
 from .validation import check_limit, check_problem, check_robot, flatten_problem
 
 __all__ = [
@@ -76,7 +77,7 @@ class SweepResult:
         return int(np.sum(~self.converged))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS):
     # jax.jit retraces by itself for a new robot structure (tail or not, feet count).
     def local(robot, A, p, inc, ang):
@@ -84,7 +85,8 @@ def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIEL
         return tuple(getattr(sol, f) for f in fields)
 
     if n_devices > 1:
-        from jax.sharding import Mesh, PartitionSpec as P
+        from jax.sharding import Mesh
+        from jax.sharding import PartitionSpec as P
 
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
         local = jax.shard_map(
@@ -96,7 +98,7 @@ def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIEL
     return jax.jit(local)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compiled_robots(
     has_tail, lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, tail_formulation="row"
 ):
@@ -109,31 +111,23 @@ def _compiled_robots(
 
     local = jax.vmap(one)
     if n_devices > 1:
-        from jax.sharding import Mesh, PartitionSpec as P
+        from jax.sharding import Mesh
+        from jax.sharding import PartitionSpec as P
 
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
         local = jax.shard_map(local, mesh=mesh, in_specs=(P("batch"),) * 9, out_specs=(P("batch"),) * len(fields))
     return jax.jit(local)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _equilibrium_matrices(has_tail, lateral_internal):
     # Cached: a new jit object per call would recompile for every chunk.
     return jax.jit(jax.vmap(lambda f, t: statics.equilibrium_matrix(f, t if has_tail else None, lateral_internal)))
 
 
-def _basis_np(W):
-    """``(N, pinv)`` of a stack of equilibrium matrices ``(b, r, nC)``, in numpy (as ``solver._basis``)."""
-    U, S, Vt = np.linalg.svd(W, full_matrices=True)
-    r = W.shape[1]
-    N = np.swapaxes(Vt[:, r:], 1, 2)
-    pinv = np.swapaxes(Vt[:, :r], 1, 2) @ (np.swapaxes(U, 1, 2) / S[:, :, None])
-    return N, pinv
-
-
 def _chunks(total, chunk, fn, inputs, fields, desc, progress):
     """Run ``fn`` over ``[0, total)`` in padded chunks; ``inputs(start, stop, pad)`` gives a chunk's arguments."""
-    out = {f: None for f in fields if f != "gap_bound"}
+    out: dict[str, typing.Any] = {f: None for f in fields if f != "gap_bound"}
     gap = None
     try:
         from tqdm.auto import tqdm
@@ -145,7 +139,7 @@ def _chunks(total, chunk, fn, inputs, fields, desc, progress):
         stop = min(start + chunk, total)
         res = fn(*inputs(start, stop, chunk - (stop - start)))
         k = stop - start
-        for f, v in zip(fields, res):
+        for f, v in zip(fields, res, strict=False):
             v = np.asarray(v)
             if f == "gap_bound":
                 gap = float(v[0])
@@ -169,11 +163,11 @@ def evaluate(
     foot_angles_deg,
     *,
     lateral_internal: bool = True,
-    settings: Optional[BarrierSettings] = None,
+    settings: BarrierSettings | None = None,
     dtype=jnp.float64,
-    chunk_size: Optional[int] = None,
+    chunk_size: int | None = None,
     progress: bool = True,
-    devices: Optional[int] = None,
+    devices: int | None = None,
     desc: str = "margin",
     fields: Sequence[str] = (),
 ) -> SweepResult:
@@ -255,7 +249,9 @@ def _run_settings(settings, dtype, chunk_size, devices):
 
 
 def _result(out, gap, batch):
-    rs = lambda x: x.reshape(batch + x.shape[1:])
+    def rs(x):
+        return x.reshape(batch + x.shape[1:])
+
     extra = {f: rs(v) for f, v in out.items() if f not in ("margin", "converged", "lower", "upper")}
     return SweepResult(rs(out["margin"]), rs(out["converged"]), gap, rs(out["lower"]), rs(out["upper"]), extra)
 
@@ -371,15 +367,15 @@ def grid(
     adhesion,
     axes: Mapping[str, Sequence[float]],
     *,
-    angle_map: Optional[AngleMap] = None,
+    angle_map: AngleMap | None = None,
     incline_deg: float = 90.0,
     lateral_internal: bool = True,
     fields: Sequence[str] = (),
-    settings: Optional[BarrierSettings] = None,
+    settings: BarrierSettings | None = None,
     dtype=jnp.float64,
-    chunk_size: Optional[int] = None,
+    chunk_size: int | None = None,
     progress: bool = True,
-    devices: Optional[int] = None,
+    devices: int | None = None,
     desc: str = "grid",
 ) -> GridResult:
     """The margin over the outer product of named axes (the grid's shape is the axes' lengths, in order).
@@ -455,13 +451,13 @@ def grid_checked(
     r_shape = tuple(len(ax[k]) for k in rob)
     p_shape = tuple(len(ax[k]) for k in point)
     # The point axes: inclines and foot angles, meshed in axis order.
-    mesh = dict(zip(point, np.meshgrid(*[ax[k] for k in point], indexing="ij"))) if point else {}
+    mesh = dict(zip(point, np.meshgrid(*[ax[k] for k in point], indexing="ij"), strict=False)) if point else {}
     inc = mesh.get("incline_deg", np.full(p_shape, float(incline_deg)))
     ang = angle_map.angles({k: v for k, v in mesh.items() if k != "incline_deg"})
     ang = np.broadcast_to(ang, p_shape + (robot.n_feet,))
     blocks = []
     for s_idx in np.ndindex(*s_shape):
-        sv = {k: bool(ax[k][i]) for k, i in zip(struct, s_idx)}
+        sv = {k: bool(ax[k][i]) for k, i in zip(struct, s_idx, strict=False)}
         rb = robot if sv.get("tail", robot.has_tail) else robot.replace(tail_position=None)
         lat = sv.get("lateral_internal", bool(lateral_internal))
         label = desc + "".join(f" {k}={int(v)}" for k, v in sv.items())
@@ -472,11 +468,15 @@ def grid_checked(
             res = _evaluate_robots(rb, adhesion, {k: ax[k] for k in rob}, inc, ang, lat, fields, label, **kw)
         blocks.append(res)
     shape = s_shape + r_shape + p_shape
-    stack = lambda get: np.stack([get(b) for b in blocks]).reshape(
-        shape + get(blocks[0]).shape[len(r_shape + p_shape) :]
-    )
+
+    def stack(get):
+        return np.stack([get(b) for b in blocks]).reshape(shape + get(blocks[0]).shape[len(r_shape + p_shape) :])
+
     perm = [order.index(k) for k in dims]
-    put = lambda x: np.transpose(x, perm + list(range(len(dims), x.ndim)))
+
+    def put(x):
+        return np.transpose(x, perm + list(range(len(dims), x.ndim)))
+
     extra = {f: put(stack(lambda b, f=f: b.extra[f])) for f in blocks[0].extra}
     return GridResult(
         coords={k: ax[k] for k in dims},
@@ -514,8 +514,8 @@ def _evaluate_robots(
         idx = np.arange(start, stop + pad).clip(max=total - 1)
         r_idx, p_idx = np.divmod(idx, p_size)
         sub = np.unravel_index(r_idx, r_shape)
-        val = {k: np.full(idx.shape, base[k]) if k in base else None for k in _ROBOT_AXES}
-        for (k, v), i in zip(raxes.items(), sub):
+        val: dict[str, typing.Any] = {k: np.full(idx.shape, base[k]) if k in base else None for k in _ROBOT_AXES}
+        for (k, v), i in zip(raxes.items(), sub, strict=False):
             val[k] = v[i]
         moved = shift_com(Robot(fp0, 1.0, tp0), val["com_dx"], val["com_dy"])
         fp, tp = np.asarray(moved.foot_positions), np.asarray(moved.tail_position)
@@ -524,8 +524,11 @@ def _evaluate_robots(
             A, p = np.moveaxis(np.asarray(A), -1, 0), np.moveaxis(np.asarray(p), -1, 0)
         else:
             A, p = np.broadcast_to(A0, idx.shape + A0.shape), np.broadcast_to(p0, idx.shape + p0.shape)
-        N, pinv = _basis_np(np.asarray(W_of(jnp.asarray(fp), jnp.asarray(tp)), float))
-        cast = lambda x: jnp.asarray(x, dtype)
+        N, pinv = basis_np(np.asarray(W_of(jnp.asarray(fp), jnp.asarray(tp)), float))
+
+        def cast(x):
+            return jnp.asarray(x, dtype)
+
         return tuple(map(cast, (fp, tp, val["mass"], A, p, inc_f[p_idx], ang_f[p_idx], N, pinv)))
 
     out, gap = _chunks(total, chunk, fn, inputs, fields, desc, progress)

@@ -13,7 +13,7 @@ body's Z wherever the terrain puts it, are ours.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -88,7 +88,7 @@ def corner_scene(
     fp = np.asarray(robot.foot_positions, float)
     ang = _angles(robot, foot_angles_deg)
     cs = []
-    for i, (lim, r) in enumerate(zip(_limits(robot, limit), fp)):
+    for i, (lim, r) in enumerate(zip(_limits(robot, limit), fp, strict=False)):
         s = 1.0 if r[0] >= 0 else -1.0
         along = np.array([s * np.sin(half), 0.0, np.cos(half)])
         n = np.array([-s * np.cos(half), 0.0, np.sin(half)])
@@ -114,7 +114,7 @@ def pole_scene(
     fp = np.asarray(robot.foot_positions, float)
     ang = _angles(robot, foot_angles_deg)
     cs = []
-    for i, (lim, r) in enumerate(zip(_limits(robot, limit), fp)):
+    for i, (lim, r) in enumerate(zip(_limits(robot, limit), fp, strict=False)):
         psi = np.deg2rad(spread_deg) / 2.0 * (1.0 if r[0] >= 0 else -1.0)
         n = np.array([np.sin(psi), 0.0, np.cos(psi)])
         axis = np.array([0.0, r[1], r[2] - radius])
@@ -141,7 +141,7 @@ def wall_to_ceiling_scene(robot, limit, pitch_deg: float, *, foot_angles_deg=Non
     fp = np.asarray(robot.foot_positions, float)
     ang = _angles(robot, foot_angles_deg)
     cs = []
-    for i, (lim, r) in enumerate(zip(_limits(robot, limit), fp)):
+    for i, (lim, r) in enumerate(zip(_limits(robot, limit), fp, strict=False)):
         n, up = (n_ceil, up_ceil) if r[1] > 0 else (n_wall, up_wall)
         cs.append(contact(lim, r, foot_frame(n, up, ang[i]), name=f"foot{i + 1}"))
     cs += _tail(robot, tail_limit, normal=n_wall, up=up_wall)
@@ -185,7 +185,7 @@ def rough_scenes(
     # One contact per foot with its rotations batched over the samples: one solve for all.
     cs = [
         contact(lim, r, foot_frame(normals[:, i], _Y, ang[i]), name=f"foot{i + 1}")
-        for i, (lim, r) in enumerate(zip(limits, fp))
+        for i, (lim, r) in enumerate(zip(limits, fp, strict=False))
     ]
     cs += _tail(robot, tail_limit)
     return Scene(tuple(cs), g, robot.mass)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 
 from .contact import DirectionalAdhesion
 from .robot import Robot
@@ -21,7 +22,7 @@ __all__ = ["is_concrete", "check_robot", "check_limit", "check_problem", "flatte
 
 def is_concrete(*trees) -> bool:
     leaves = jax.tree_util.tree_leaves(trees)
-    return not any(isinstance(x, jax.core.Tracer) for x in leaves)
+    return not any(isinstance(x, Tracer) for x in leaves)
 
 
 def _finite(name, x):
@@ -149,7 +150,8 @@ def check_problem(incline_deg, foot_angles_deg, n_feet: int) -> None:
 
 
 def flatten_problem(incline_deg, foot_angles_deg):
-    """Broadcast ``(...)`` inclines with ``(..., n)`` angles; return ``(inc (B,), ang (B, n), batch shape)`` in numpy."""
+    """Broadcast ``(...)`` inclines with ``(..., n)`` angles; return ``(inc (B,), ang (B, n), batch shape)``
+    in numpy."""
     inc = np.asarray(incline_deg, dtype=float)
     ang = np.asarray(foot_angles_deg, dtype=float)
     n = ang.shape[-1]
@@ -233,7 +235,7 @@ def check_scene(scene: Scene) -> None:
 
 def _check_rank(scene: Scene, batch) -> None:
     with jax.ensure_compile_time_eval():
-        flat = broadcast_flat(scene, batch, jnp.float64 if jax.config.jax_enable_x64 else None)
+        flat = broadcast_flat(scene, batch, jnp.float64 if jax.config.read("jax_enable_x64") else None)
         flat_full = flat.replace(wrench_rows=WRENCH_ROWS)
         W = np.asarray(jax.vmap(lambda s: scene_equilibrium(s)[0])(flat_full))
         b = np.asarray(jax.vmap(lambda s: scene_equilibrium(s)[1])(flat_full))

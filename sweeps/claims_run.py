@@ -38,7 +38,7 @@ def _write_csv(path, columns, data):
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(columns)
-        for row in zip(*[data[c] for c in columns]):
+        for row in zip(*[data[c] for c in columns], strict=False):
             w.writerow(["" if (isinstance(v, float) and math.isnan(v)) else f"{v:.9g}" for v in row])
 
 

@@ -24,7 +24,7 @@ def dof_label(angle_map, name: str) -> str:
     """Axis label of an angle DOF, e.g. ``front foot angle $\\phi_2 = -\\phi_1$ (deg)`` (feet 1-based, as the paper)."""
     j = angle_map.names.index(name)
     feet = sorted(
-        ((i, s) for i, (d, s) in enumerate(zip(angle_map.dof_of_foot, angle_map.signs)) if d == j),
+        ((i, s) for i, (d, s) in enumerate(zip(angle_map.dof_of_foot, angle_map.signs, strict=False)) if d == j),
         key=lambda t: (t[1] < 0, t[0]),
     )
     terms = [("" if s > 0 else "-") + rf"\phi_{i + 1}" for i, s in feet]

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import csv
 import glob
-import json
 import os
 
 import numpy as np
@@ -31,7 +30,8 @@ def _labels(runs):
     ovs = [_overrides(r) for r in runs]
     common = set.intersection(*map(set, ovs)) if ovs else set()
     return [
-        ", ".join(o for o in ov if o not in common) or ", ".join(ov) or os.path.basename(r) for r, ov in zip(runs, ovs)
+        ", ".join(o for o in ov if o not in common) or ", ".join(ov) or os.path.basename(r)
+        for r, ov in zip(runs, ovs, strict=False)
     ]
 
 
@@ -45,7 +45,7 @@ def main(argv=None):
     runs = sorted(d for d in glob.glob(os.path.join(args.multirun_dir, "*")) if os.path.isdir(d))
     runs = [r for r in runs if glob.glob(os.path.join(r, "*.csv"))]
     curves = []
-    for run, label in zip(runs, _labels(runs)):
+    for run, label in zip(runs, _labels(runs), strict=False):
         with open(glob.glob(os.path.join(run, "*.csv"))[0]) as fh:
             rows = list(csv.DictReader(fh))
         curves.append((label, {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}))

@@ -95,7 +95,7 @@ def run_climbing_step(cfg: Config, out_dirs):
     # Independent checks: HiGHS at every sample, trust-constr at labelled and random samples.
     rng = np.random.default_rng(cfg.seed)
     err_mm, err_le, le_checked = [], [], 0
-    for case, c in cases.items():
+    for c in cases.values():
         step, mm, le = c["step"], c["mm"], c["le"]
         exact = np.array(
             [ref.lp_step_margin(robot, adh, step, i, lateral_internal=lat)[0] for i in range(step.n_samples)]
@@ -113,13 +113,18 @@ def run_climbing_step(cfg: Config, out_dirs):
     # the poses at a phase of the stride do not depend on the frequency (the body's
     # travel scales with the period), so one stride gives every row.
     freqs = np.arange(g.speed_hz.start, g.speed_hz.stop + 0.5 * g.speed_hz.step, g.speed_hz.step)
-    min_margin = lambda f, inertia: float(
-        np.min(
-            np.asarray(
-                gait.max_margin(robot, adh, gait.trot_step(robot, **gait_step_kwargs(cfg, f, inertia)), **solve).margin
+
+    def min_margin(f, inertia):
+        return float(
+            np.min(
+                np.asarray(
+                    gait.max_margin(
+                        robot, adh, gait.trot_step(robot, **gait_step_kwargs(cfg, f, inertia)), **solve
+                    ).margin
+                )
             )
         )
-    )
+
     qs = min_margin(float(freqs[0]), False)
     dyn_steps = [gait.trot_step(robot, **gait_step_kwargs(cfg, f, True)) for f in freqs]
     dyn_sol = gait.max_margin(robot, adh, gait.concatenate(dyn_steps), **solve)
@@ -278,7 +283,7 @@ def run_climbing_step(cfg: Config, out_dirs):
         with open(os.path.join(d, f"{e.name}_speed.csv"), "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(SPEED_COLUMNS)
-            for row in zip(freqs, speed["quasi_static"], speed["dynamic"]):
+            for row in zip(freqs, speed["quasi_static"], speed["dynamic"], strict=False):
                 w.writerow([f"{row[0]:.4g}", f"{row[1]:.6f}", f"{row[2]:.6f}"])
         plotting.plot_fig11(
             paths,

@@ -30,7 +30,10 @@ def _orientation_map(cfg: Config, out_dirs):
     rng = np.random.default_rng(cfg.seed)
     i_max = np.unravel_index(np.nanargmax(m), m.shape)
     idx = [i_max] + [(rng.integers(len(f)), rng.integers(len(r))) for _ in range(e.check_points)]
-    pick = lambda a: np.array([a[i, j] for i, j in idx])
+
+    def pick(a):
+        return np.array([a[i, j] for i, j in idx])
+
     highs, err_highs = sweeps.check_against_lp(
         robot,
         adh,
@@ -68,7 +71,10 @@ def _orientation_map(cfg: Config, out_dirs):
     )
     plot_in = dict(front_deg=f, rear_deg=r, margin=m)
     for d in out_dirs:
-        key = lambda n: f"{n}_deg" if n in res.angle_map.names else n
+
+        def key(n):
+            return f"{n}_deg" if n in res.angle_map.names else n
+
         np.savez(os.path.join(d, f"{e.name}.npz"), **{key(ny): f, key(nx): r}, margin=m, converged=res.converged)
         title = f"{e.name}: margin on a {e.incline_deg:.0f} deg incline (alpha* = {cfg.adhesion.alpha_deg:g})"
         if cfg.robot.name != "stickybot":
@@ -136,7 +142,10 @@ def _incline_curves(cfg: Config, out_dirs):
     e = cfg.experiment
     _, cols = incline_grid(cfg)
     inc = cols["incline_deg"]
-    at = lambda name, deg: float(np.interp(deg, inc, cols[name]))
+
+    def at(name, deg):
+        return float(np.interp(deg, inc, cols[name]))
+
     # Exact LP at every incline (exact mode); HiGHS at each curve's maximum
     # and random inclines as the independent check.
     err, err_highs, n_checked = check_curves(cfg, cols, FIG10_COLUMNS[1:])
@@ -171,7 +180,7 @@ def _incline_curves(cfg: Config, out_dirs):
         with open(os.path.join(d, f"{e.name}.csv"), "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(FIG10_COLUMNS)
-            for row in zip(*(cols[c] for c in FIG10_COLUMNS)):
+            for row in zip(*(cols[c] for c in FIG10_COLUMNS), strict=False):
                 w.writerow([f"{row[0]:g}"] + [f"{v:.6f}" for v in row[1:]])
         title = f"{e.name}: margin vs incline, fore-aft internal forces (alpha* = {cfg.adhesion.alpha_deg:g})"
         plotting.plot_fig10(
@@ -219,7 +228,7 @@ def highs_at_points(cfg: Config, coords: dict, margin_at, arg, n: int, fixed=Non
         m = float(margin_at(ix))
         if not np.isfinite(m):
             continue
-        values = dict(fixed or {}, **{k: float(v[i]) for (k, v), i in zip(coords.items(), ix)})
+        values = dict(fixed or {}, **{k: float(v[i]) for (k, v), i in zip(coords.items(), ix, strict=False)})
         diffs.append(lp_at(cfg, values) - m)
     return float(max(diffs)), float(min(diffs)), len(diffs)
 
@@ -272,7 +281,7 @@ def _general_grid(cfg: Config, out_dirs):
         points=int(np.prod(shape)),
         units={d: ds[d].attrs.get("units", "") for d in dims},
         max_margin_N=best,
-        argmax={d: float(coords[d][k]) for d, k in zip(dims, arg)},
+        argmax={d: float(coords[d][k]) for d, k in zip(dims, arg, strict=False)},
         min_margin_N=low,
         gap_bound_N=gap,
         max_exact_minus_smoothed_N=hi,
@@ -309,7 +318,7 @@ def _general_grid(cfg: Config, out_dirs):
 def _intervals(x, mask):
     """``[[start, stop], ...]`` runs of ``mask`` over the sorted grid ``x``."""
     out, start, prev = [], None, None
-    for xi, mi in zip(x, mask):
+    for xi, mi in zip(x, mask, strict=False):
         if mi and start is None:
             start = xi
         if not mi and start is not None:
@@ -358,7 +367,10 @@ def _active_tail(cfg: Config, out_dirs):
                 f"{mode}_engaged": engaged.astype(float),
             }
         )
-        pos = lambda v: float(inc[v > 0].max()) if np.any(v > 0) else None
+
+        def pos(v):
+            return float(inc[v > 0].max()) if np.any(v > 0) else None
+
         summary[mode] = dict(
             tail_helps_deg=_intervals(inc, engaged),
             tail_hinders_deg=_intervals(inc, lifted > tail + res.gap_bound),
@@ -392,7 +404,7 @@ def _write_csv(path, columns, data):
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(columns)
-        for row in zip(*(data[c] for c in columns)):
+        for row in zip(*(data[c] for c in columns), strict=False):
             w.writerow([f"{row[0]:g}"] + [f"{v:.6f}" for v in row[1:]])
 
 
@@ -419,7 +431,10 @@ def _head_down(cfg: Config, out_dirs):
     # The aligned / reversed poses are on the search grid's best only when they win it.
     best_rear = np.where(m[:, 0] >= out["best"], 0.0, np.where(m[:, 1] >= out["best"], 180.0, best_rear))
     out["best_rear_deg"] = best_rear
-    at = lambda c, deg: float(np.interp(deg, inc, out[c]))
+
+    def at(c, deg):
+        return float(np.interp(deg, inc, out[c]))
+
     hd = inc < 0
     hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 40))
     summary = dict(
@@ -467,7 +482,7 @@ def best_dofs(cfg: Config, incline_deg: float, step: float, **kw):
     res = grid_of(cfg, {k: search for k in am.names}, incline_deg=incline_deg, progress=False, **kw)
     m = np.where(res.converged, res.margin, -np.inf)
     i = np.unravel_index(np.argmax(m), m.shape)
-    return {k: float(search[j]) for k, j in zip(am.names, i)}, float(m[i])
+    return {k: float(search[j]) for k, j in zip(am.names, i, strict=False)}, float(m[i])
 
 
 def _support_region(cfg: Config, out_dirs):
@@ -484,7 +499,11 @@ def _support_region(cfg: Config, out_dirs):
     verts, eqs = support_polygon(robot)
     margins, angles, dofs, rows, gap = [], [], [], [], 0.0
     for inc in s.inclines_deg:
-        vals = best_dofs(cfg, inc, s.best_step_deg)[0] if s.angles == "best" else dict(zip(am0.names, am0.defaults_deg))
+        vals = (
+            best_dofs(cfg, inc, s.best_step_deg)[0]
+            if s.angles == "best"
+            else dict(zip(am0.names, am0.defaults_deg, strict=False))
+        )
         am = dataclasses.replace(am0, defaults_deg=tuple(vals[k] for k in am0.names))
         res = grid_of(cfg, {"com_dx": dx, "com_dy": dy}, incline_deg=inc, angle_map=am, desc=f"{e.name} {inc:g} deg")
         margins.append(res.margin)
@@ -574,9 +593,7 @@ def _support_region(cfg: Config, out_dirs):
 def _passive_ankle(cfg: Config, out_dirs):
     import json
 
-    from gecko_jax import ankles
-
-    from gecko_jax import plotting
+    from gecko_jax import ankles, plotting
 
     robot, adh, kw = build(cfg)
     e = cfg.experiment

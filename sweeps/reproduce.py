@@ -10,7 +10,7 @@ import json
 import os
 import time
 
-from hydra import compose, initialize_config_dir
+from hydra import compose, initialize_config_module
 
 from gecko_jax.devices import use_host_devices
 
@@ -22,7 +22,7 @@ from .common import enable_compile_cache  # noqa: E402
 from .run import run_experiment  # noqa: E402
 from .schema import validate  # noqa: E402
 
-CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
+CONFIG_MODULE = "gecko_sweeps.configs"
 EXPERIMENTS = ("fig8", "fig9", "fig10", "fig11")
 
 
@@ -72,7 +72,7 @@ def table(summaries) -> str:
     lines.append(
         f"| fig11 | inertia at 6 cm/s, 0.5 Hz disturbs the balance | min margin {s11['min_margin_N']['dynamic']:.3f} N "
         f"(quasi-static {s11['min_margin_N']['quasi_static']:.3f}); zero at "
-        f"{'%.2f Hz' % zero if zero is not None else 'no frequency found'} | | stride 0.12 m | | |"
+        f"{f'{zero:.2f} Hz' if zero is not None else 'no frequency found'} | | stride 0.12 m | | |"
     )
     ok = all(c.values())
     lines.append("")
@@ -88,7 +88,7 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
     summaries = {}
-    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+    with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3"):
         for name in EXPERIMENTS:
             # figures/ is this command's own folder: a store from another config is replaced, not refused.
             cfg = validate(

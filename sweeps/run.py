@@ -7,7 +7,6 @@ import json
 import os
 import time
 
-
 from .common import setup_jax
 from .schema import GRID_KINDS, Config
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional
+from typing import Any
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -30,8 +30,8 @@ class ConfigError(ValueError):
 class AngleDofConfig:
     """One named angle degree of freedom: the feet it drives (0-based) and their signs."""
 
-    feet: List[int] = field(default_factory=list)
-    signs: Optional[List[int]] = None  # +1 / -1 per foot; null: all +1
+    feet: list[int] = field(default_factory=list)
+    signs: list[int] | None = None  # +1 / -1 per foot; null: all +1
     default_deg: float = 0.0  # its value wherever an experiment does not set or vary it
 
 
@@ -44,15 +44,15 @@ class RobotConfig:
     """
 
     name: str = "stickybot"
-    foot_positions: List[Any] = field(
+    foot_positions: list[Any] = field(
         default_factory=lambda: [[0.08, 0.14, -0.02], [-0.08, 0.14, -0.02], [-0.08, -0.14, -0.02], [0.08, -0.14, -0.02]]
     )
     mass: float = 0.45
-    tail_position: Optional[List[float]] = field(default_factory=lambda: [0.0, -0.47, -0.02])
+    tail_position: list[float] | None = field(default_factory=lambda: [0.0, -0.47, -0.02])
     # null: every foot its own DOF (phi_1 .. phi_n). A dict (not a list) so that
     # keys can be overridden; configs/robot/*.yaml name their DOFs.
-    angle_dofs: Optional[Dict[str, AngleDofConfig]] = None
-    angle_offsets_deg: Optional[List[float]] = None  # per foot, deg; null: 0
+    angle_dofs: dict[str, AngleDofConfig] | None = None
+    angle_offsets_deg: list[float] | None = None  # per foot, deg; null: 0
     # row: the tail's F_N >= 0 counts in the margin (the paper's numbers); support: a hard row.
     tail_formulation: str = "row"
 
@@ -116,7 +116,7 @@ class RobotConfig:
             for f in d.feet:
                 if not 0 <= f < n:
                     raise ConfigError(f"{key}.feet: foot {f} does not exist; this robot's feet are 0..{n - 1}")
-            dofs[name] = list(zip(d.feet, signs))
+            dofs[name] = list(zip(d.feet, signs, strict=False))
             defaults.append(d.default_deg)
         try:
             return AngleMap.from_dofs(n, dofs, offsets, defaults)
@@ -150,10 +150,10 @@ class SolverConfig:
     """gecko_jax.BarrierSettings plus where and how to run (dtype, devices, progress)."""
 
     dtype: str = "float64"
-    t_final: Optional[float] = None  # None: the dtype's default (2e4 float64, 5e3 float32); .inf: exact LP
+    t_final: float | None = None  # None: the dtype's default (2e4 float64, 5e3 float32); .inf: exact LP
     max_iter: int = 40
     chunk_size: int = 2048
-    devices: Optional[int] = None  # None: all jax.devices() (one host device per core)
+    devices: int | None = None  # None: all jax.devices() (one host device per core)
     progress: bool = True
 
     def __post_init__(self):
@@ -200,13 +200,13 @@ class GridConfig:
 class DesignConfig:
     """Design-study settings (gecko_jax.design); used by experiments of kind 'design'."""
 
-    inclines_deg: List[float] = field(default_factory=lambda: [90.0, 110.0, 135.0, 180.0])
+    inclines_deg: list[float] = field(default_factory=lambda: [90.0, 110.0, 135.0, 180.0])
     lateral_internal: bool = _SPACE["lateral_internal"]
     mirror_symmetric: bool = _SPACE["mirror"]
     optimize_tail: bool = True
-    tail_range: List[float] = field(default_factory=lambda: list(_SPACE["tail_range"]))
-    alpha_range: List[float] = field(default_factory=lambda: list(_SPACE["alpha_range"]))
-    envelope: List[float] = field(default_factory=lambda: list(_SPACE["envelope"]))  # |x| <= ex, |y| <= ey, m
+    tail_range: list[float] = field(default_factory=lambda: list(_SPACE["tail_range"]))
+    alpha_range: list[float] = field(default_factory=lambda: list(_SPACE["alpha_range"]))
+    envelope: list[float] = field(default_factory=lambda: list(_SPACE["envelope"]))  # |x| <= ex, |y| <= ey, m
     min_spacing: float = _SPACE["min_spacing"]
     temperature: float = _SPACE["temperature"]
     steps: int = 100
@@ -228,7 +228,7 @@ class DesignConfig:
 class LimitSurfaceConfig:
     """Limit-surface experiment (gecko_jax.limit_surface); used by experiments of kind 'limit_surface'."""
 
-    csv: Optional[str] = None  # measured F_L,F_T,F_N (N) [,trial,path]; null: the synthetic patch
+    csv: str | None = None  # measured F_L,F_T,F_N (N) [,trial,path]; null: the synthetic patch
     patch_mu: float = _PATCH.mu
     patch_alpha_deg: float = _PATCH.alpha_deg
     patch_f_max: float = _PATCH.f_max
@@ -236,7 +236,7 @@ class LimitSurfaceConfig:
     repeats: int = 3
     noise: float = 0.04
     bootstrap: int = 100
-    toe_angles_deg: List[float] = field(default_factory=lambda: [-45.0, -15.0, 15.0, 45.0])
+    toe_angles_deg: list[float] = field(default_factory=lambda: [-45.0, -15.0, 15.0, 45.0])
     cap: float = 100.0
     slice_halfwidth: float = 0.6
     ln_tangential: float = 2.0
@@ -258,7 +258,7 @@ class LimitSurfaceConfig:
 class GaitConfig:
     """A climbing step (gecko_jax.gait); used by experiments of kind 'climbing_step'."""
 
-    pairs: List[List[int]] = field(default_factory=lambda: [[1, 3], [0, 2]])  # 0-based; pairs[0][0] is plotted
+    pairs: list[list[int]] = field(default_factory=lambda: [[1, 3], [0, 2]])  # 0-based; pairs[0][0] is plotted
     stride_hz: float = 0.5
     stride_length: float = 0.12  # m (6 cm/s at 0.5 Hz)
     duty_factor: float = 0.6
@@ -266,7 +266,7 @@ class GaitConfig:
     preload_fraction: float = 0.05  # of the stride
     velocity_ripple: float = 0.5  # COM speed ripple, fraction of the mean
     ripple_phase: float = 0.25  # slowest instant, a fraction of a step after each touchdown
-    foot_angles_deg: Optional[List[float]] = None  # null: every foot at 0 (aligned)
+    foot_angles_deg: list[float] | None = None  # null: every foot at 0 (aligned)
     samples_per_phase: int = 8
     release_cap: float = 1.0  # N
     floor: float = 0.1  # N, least-effort margin floor
@@ -302,10 +302,10 @@ class GaitConfig:
 class AxisConfig:
     """One grid axis: ``start``/``stop``/``step`` (stop included), or an explicit ``values`` list."""
 
-    start: Optional[float] = None
-    stop: Optional[float] = None
-    step: Optional[float] = None
-    values: Optional[List[float]] = None
+    start: float | None = None
+    stop: float | None = None
+    step: float | None = None
+    values: list[float] | None = None
 
     def array(self, key: str) -> np.ndarray:
         from gecko_jax.sweeps import grid_axis
@@ -329,7 +329,7 @@ class AxisConfig:
 class SupportRegionConfig:
     """Robust support region (kind 'support_region'): margin over COM offsets at a few inclines."""
 
-    inclines_deg: List[float] = field(default_factory=lambda: [0.0, 90.0, 135.0, 180.0])
+    inclines_deg: list[float] = field(default_factory=lambda: [0.0, 90.0, 135.0, 180.0])
     # COM offsets (m). Unset (the default): the contacts' x-y extent (feet and tail)
     # widened by margin_m on every side, on a step_m grid that holds 0.
     com_dx: AxisConfig = field(default_factory=AxisConfig)
@@ -400,7 +400,10 @@ def _axis(key: str, v) -> AxisConfig:
     if unknown:
         raise ConfigError(f"{key} has unknown keys {unknown}; accepted: start, stop, step, values")
     try:
-        num = lambda x: None if x is None else float(x)
+
+        def num(x):
+            return None if x is None else float(x)
+
         values = v.get("values")
         return AxisConfig(
             num(v.get("start")),
@@ -437,7 +440,7 @@ class ContactModelConfig:
     mu: float = 1.0  # directional_adhesion, coulomb
     alpha_deg: float = 25.0  # directional_adhesion
     f_max: float = 3.0  # N: directional_adhesion (tangential), microspine (along T)
-    fn_max: Optional[float] = 3.0  # N, the leg's largest push (null: none)
+    fn_max: float | None = 3.0  # N, the leg's largest push (null: none)
     facets: int = 4  # coulomb pyramid faces
     beta_deg: float = 15.0  # microspine pull-off angle
     gamma_deg: float = 20.0  # microspine lateral half-angle
@@ -483,16 +486,16 @@ class TerrainConfig:
     """Terrain experiments (kinds corner, pole, wall_to_ceiling, rough): surfaces and contact models."""
 
     feet: ContactModelConfig = field(default_factory=ContactModelConfig)
-    compare: Optional[ContactModelConfig] = field(default_factory=_microspine)  # a second feet model, or null
+    compare: ContactModelConfig | None = field(default_factory=_microspine)  # a second feet model, or null
     tail: ContactModelConfig = field(default_factory=lambda: ContactModelConfig(model="unilateral", fn_max=None))
-    contacts: Dict[str, ContactModelConfig] = field(default_factory=dict)  # per foot ("foot1", ...): overrides feet
+    contacts: dict[str, ContactModelConfig] = field(default_factory=dict)  # per foot ("foot1", ...): overrides feet
     corner_deg: GridConfig = field(default_factory=lambda: GridConfig(60.0, 180.0, 5.0))
     radius_m: GridConfig = field(default_factory=lambda: GridConfig(0.02, 0.30, 0.01))
     pole_spread_deg: float = 120.0  # the radius sweep's spread
     spread_deg: GridConfig = field(default_factory=lambda: GridConfig(30.0, 330.0, 10.0))
     pole_radius_m: float = 0.05  # the spread sweep's radius
     pitch_deg: GridConfig = field(default_factory=lambda: GridConfig(0.0, 90.0, 2.5))
-    cone_deg: List[float] = field(default_factory=lambda: [0.0, 10.0, 20.0, 30.0, 40.0])
+    cone_deg: list[float] = field(default_factory=lambda: [0.0, 10.0, 20.0, 30.0, 40.0])
     samples: int = 1000  # rough: scenes per cone angle and model
     cases_written: int = 20  # rough: scenes per model written to terrain.json
     highs_checks: int = 24  # points re-solved by HiGHS per curve (rough: per cone angle and model)
@@ -523,7 +526,7 @@ class TerrainConfig:
             if getattr(self, k) < least:
                 raise ConfigError(f"{key}.{k} must be >= {least}; got {getattr(self, k)}")
 
-    def feet_limits(self, n_feet: int, base: "ContactModelConfig", key: str):
+    def feet_limits(self, n_feet: int, base: ContactModelConfig, key: str):
         names = [f"foot{i + 1}" for i in range(n_feet)]
         unknown = sorted(set(self.contacts) - set(names))
         if unknown:
@@ -539,7 +542,7 @@ class TailStudyConfig:
     """The tail's two formulations and the front limbs' adhesion demand (kind 'tail_study')."""
 
     inclines_deg: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 1.0))
-    front_feet: Optional[List[int]] = None  # 0-based; null: the feet ahead of the COM (y > 0)
+    front_feet: list[int] | None = None  # 0-based; null: the feet ahead of the COM (y > 0)
 
     def check(self, key: str):
         self.inclines_deg.check(f"{key}.inclines_deg")
@@ -593,14 +596,14 @@ class ExperimentConfig:
     # Each value: {start, stop, step}, {values: [...]}, or a plain list of values. Typed
     # loosely (converted in __post_init__) because OmegaConf cannot append a dict to a
     # Dict[str, dataclass] from the command line (`+experiment.axes.mu={values:[0.5,1]}`).
-    axes: Dict[str, Any] = field(default_factory=dict)
-    angles_deg: Dict[str, float] = field(default_factory=dict)  # DOF values (deg) where a DOF is not an axis
+    axes: dict[str, Any] = field(default_factory=dict)
+    angles_deg: dict[str, float] = field(default_factory=dict)  # DOF values (deg) where a DOF is not an axis
     rear_dof: str = "rear"  # the DOF that kinds in REAR_KINDS turn
     best_step_deg: float = 5.0  # grid step (deg) of the best rear angle search (head_down, passive_ankle)
     lateral_internal: bool = True
     check_points: int = 200
-    paper_value: Optional[float] = None
-    paper_text: Optional[str] = None
+    paper_value: float | None = None
+    paper_text: str | None = None
     support_region: SupportRegionConfig = field(default_factory=SupportRegionConfig)
     passive_ankle: PassiveAnkleConfig = field(default_factory=PassiveAnkleConfig)
     design: DesignConfig = field(default_factory=DesignConfig)
@@ -640,11 +643,11 @@ class SweepConfig:
     store: bool = True  # write <name>.zarr block by block (resumable); false: in memory only
     # Folder of <name>.zarr. null: out_dir if set, else (shards of a multirun) the sweep dir
     # that its jobs share, else the run dir. Give it (or out_dir) to resume a killed run.
-    store_dir: Optional[str] = None
+    store_dir: str | None = None
     overwrite: bool = False  # on a changed config: replace the old store (false: refuse)
     shard: int = 0  # this job evaluates the blocks b with b % num_shards == shard
     num_shards: int = 1
-    block_points: Optional[int] = None  # points per block (memory bound); null: 32 solver chunks
+    block_points: int | None = None  # points per block (memory bound); null: 32 solver chunks
 
     def __post_init__(self):
         if self.num_shards < 1:
@@ -664,7 +667,7 @@ class CompileCacheConfig:
     """JAX's persistent compilation cache, enabled by the entry points (gecko-sweep, gecko-reproduce)."""
 
     enabled: bool = True
-    dir: Optional[str] = None  # null: $XDG_CACHE_HOME/gecko_jax/jax (default ~/.cache/gecko_jax/jax)
+    dir: str | None = None  # null: $XDG_CACHE_HOME/gecko_jax/jax (default ~/.cache/gecko_jax/jax)
     min_compile_seconds: float = 0.1  # compilations faster than this are not cached
 
     def path(self) -> str:
@@ -682,7 +685,7 @@ class Config:
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     compile_cache: CompileCacheConfig = field(default_factory=CompileCacheConfig)
-    out_dir: Optional[str] = None
+    out_dir: str | None = None
     seed: int = 0
 
     def __post_init__(self):
@@ -712,7 +715,9 @@ class Config:
                 f"experiment.angles_deg.{unknown[0]} is not an angle DOF of robot "
                 f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}"
             )
-        defaults = tuple(float(self.experiment.angles_deg.get(k, d)) for k, d in zip(am.names, am.defaults_deg))
+        defaults = tuple(
+            float(self.experiment.angles_deg.get(k, d)) for k, d in zip(am.names, am.defaults_deg, strict=False)
+        )
         return dc.replace(am, defaults_deg=defaults)
 
     def _check_grid(self):
@@ -757,7 +762,7 @@ class Config:
             raise ConfigError(f"experiment.gait.{e}") from None
 
 
-def design_space(cfg: "Config"):
+def design_space(cfg: Config):
     """The :class:`gecko_jax.design.DesignSpace` of ``cfg.experiment.design`` for ``cfg.robot`` (any foot count)."""
     from gecko_jax import design as D
 
@@ -783,7 +788,7 @@ def design_space(cfg: "Config"):
     )
 
 
-def gait_step_kwargs(cfg: "Config", stride_hz: float, inertia: bool) -> dict:
+def gait_step_kwargs(cfg: Config, stride_hz: float, inertia: bool) -> dict:
     """Keyword arguments of ``gecko_jax.gait.trot_step`` for ``cfg.experiment.gait``."""
     g = cfg.experiment.gait
     return dict(

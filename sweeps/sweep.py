@@ -28,12 +28,12 @@ from .common import enable_compile_cache  # noqa: E402
 from .run import run_experiment  # noqa: E402
 from .schema import validate  # noqa: E402
 
+# The configs ship as package data: the same path in a checkout (editable install) and a wheel.
+# A user's own config dir joins the search path: --config-dir DIR, or hydra.searchpath=[file://DIR].
+CONFIG_MODULE = "gecko_sweeps.configs"
 
-# An absolute path: as a console script, Hydra would read a relative path as a Python package.
-CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
 
-
-@hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="config")
+@hydra.main(version_base="1.3", config_path="pkg://" + CONFIG_MODULE, config_name="config")
 def main(cfg: DictConfig) -> None:
     conf = validate(cfg)
     enable_compile_cache(conf)

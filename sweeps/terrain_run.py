@@ -38,7 +38,8 @@ def _solve(cfg: Config, batch):
 
 
 def _check_highs(batch, sol, idx):
-    """Max over ``idx`` of the distance of the smoothed margin from ``[d* - gap, d*]`` (0 when inside), and the count."""
+    """Max over ``idx`` of the distance of the smoothed margin from ``[d* - gap, d*]`` (0 when inside), and the
+    count."""
     import jax
 
     from gecko_jax import reference, scene
@@ -81,7 +82,7 @@ def _num(v):
     return v if np.isfinite(v) else None
 
 
-def _pick(n, k, rng=None):
+def _pick(n, k):
     if n <= k:
         return np.arange(n)
     return np.unique(np.linspace(0, n - 1, k).astype(int))
@@ -233,7 +234,8 @@ def run_pole(cfg: Config, out_dirs):
     summary["statement"] = (
         "Pole: "
         + "; ".join(
-            f"{k} feet {v['margin_at_min_radius_N']:.3f} N at r = {radii[0]:g} m and {v['margin_at_max_radius_N']:.3f} N "
+            f"{k} feet {v['margin_at_min_radius_N']:.3f} N at r = {radii[0]:g} m and "
+            f"{v['margin_at_max_radius_N']:.3f} N "
             f"at {radii[-1]:g} m ({t.pole_spread_deg:g} deg spread), best spread {v['best_spread_deg']:g} deg "
             f"({v['best_spread_margin_N']:.3f} N at r = {t.pole_radius_m:g} m)"
             for k, v in summ.items()

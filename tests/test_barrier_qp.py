@@ -47,7 +47,10 @@ def test_optimum_within_gap_bound_of_trust_constr(seed):
     assert bool(sol.converged)
     a = {k: np.asarray(getattr(qp, k)) for k in ("c", "q", "G", "h", "w", "E", "e")}
     on = a["w"] > 0
-    f = lambda x: a["c"] @ x + 0.5 * np.sum(a["q"] * x * x)
+
+    def f(x):
+        return a["c"] @ x + 0.5 * np.sum(a["q"] * x * x)
+
     ref = minimize(
         f,
         np.asarray(x0),

@@ -12,13 +12,13 @@ import csv
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from test_sweeps import CONFIGS
 
 import gecko_jax as gj
 from gecko_jax import demand, reference, scene
-from sweeps.claims_run import PRELOAD_COLUMNS, TAIL_STUDY_COLUMNS
-from sweeps.run import run_experiment
-from sweeps.schema import validate
-from test_sweeps import CONFIGS
+from gecko_sweeps.claims_run import PRELOAD_COLUMNS, TAIL_STUDY_COLUMNS
+from gecko_sweeps.run import run_experiment
+from gecko_sweeps.schema import validate
 
 
 def _cfg(overrides):

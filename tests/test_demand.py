@@ -10,11 +10,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from problems import TABLE_I_25
 
 import gecko_jax as gj
 from gecko_jax import demand, gait, reference, scene
 from gecko_jax.contact import PreloadAdhesion
-from problems import TABLE_I_25
 
 HIGHS_TOL = 1e-9
 EXACT_TOL = 1e-7
@@ -90,7 +90,10 @@ def test_front_adhesion_against_highs_and_gradient():
             assert float(fa.lower[i]) - EXACT_TOL <= ref <= float(fa.upper[i]) + EXACT_TOL
     # Implicit gradient of the smoothed demand with respect to the incline, against central differences.
     rb = gj.stickybot()
-    f = lambda th: gj.front_adhesion(rb, TABLE_I_25, th, gj.stickybot_angles(0.0, 0.0), lateral_internal=False).demand
+
+    def f(th):
+        return gj.front_adhesion(rb, TABLE_I_25, th, gj.stickybot_angles(0.0, 0.0), lateral_internal=False).demand
+
     g = float(jax.grad(f)(60.0))
     h = 1e-3
     fd = float((f(60.0 + h) - f(60.0 - h)) / (2 * h))
@@ -116,7 +119,10 @@ def test_preload_gradient_matches_finite_differences():
     rb = gj.stickybot()
     model = PreloadAdhesion()
     unit = gait.trot_step(rb, preload=1.0, incline_deg=90.0, inertia=False, samples_per_phase=3)
-    f = lambda x: gait.preload_stride_margin(rb, model, unit, x, lateral_internal=False)[0]
+
+    def f(x):
+        return gait.preload_stride_margin(rb, model, unit, x, lateral_internal=False)[0]
+
     for x in (0.2, 1.2):
         g = float(jax.grad(f)(jnp.asarray(x)))
         h = 1e-4

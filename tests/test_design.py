@@ -7,7 +7,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gecko_jax import design as D
 
@@ -22,7 +23,10 @@ def test_objective_gradient_matches_central_differences():
         jnp.asarray(-0.4),
     )
     g = jax.grad(lambda x: D.objective(SPACE, x))(d)
-    f = lambda x: float(D.objective(SPACE, x))
+
+    def f(x):
+        return float(D.objective(SPACE, x))
+
     # Central differences, steps 1e-6 m / 1e-5 deg: the barrier optimum is solved
     # to a Newton decrement ~1e-11, so truncation O(h^2) dominates; 1e-5 relative suffices.
     for name, h in (("xy", 1e-6), ("angles", 1e-5), ("alpha", 1e-5), ("tail_y", 1e-6)):
@@ -83,10 +87,10 @@ def test_bad_design_space_raises(kw, match):
 
 def test_design_experiment_writes_documented_outputs(tmp_path):
     from hydra import compose, initialize_config_dir
-
-    from sweeps.run import run_experiment
-    from sweeps.schema import validate
     from test_sweeps import CONFIGS
+
+    from gecko_sweeps.run import run_experiment
+    from gecko_sweeps.schema import validate
 
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
         cfg = validate(
@@ -137,9 +141,9 @@ def test_design_experiment_writes_documented_outputs(tmp_path):
 )
 def test_bad_design_config_names_the_key(override, match):
     from hydra import compose, initialize_config_dir
-
-    from sweeps.schema import validate
     from test_sweeps import CONFIGS
+
+    from gecko_sweeps.schema import validate
 
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
         with pytest.raises(Exception, match=match):
@@ -148,9 +152,9 @@ def test_bad_design_config_names_the_key(override, match):
 
 def test_envelope_excluding_layouts_fails_at_start():
     from hydra import compose, initialize_config_dir
-
-    from sweeps.schema import validate
     from test_sweeps import CONFIGS
+
+    from gecko_sweeps.schema import validate
 
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
         with pytest.raises(Exception, match=r"experiment\.design\.envelope .* excludes every layout"):

@@ -6,11 +6,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from problems import random_robot, random_step
 
 import gecko_jax as gj
 from gecko_jax import gait
 from gecko_jax import reference as ref
-from problems import random_robot, random_step
 
 ADH15 = gj.DirectionalAdhesion(1.0, 15.0, 3.0)
 ROBOT = gj.stickybot()
@@ -62,7 +62,7 @@ def _held_margin(adh, step, i, forces_body, tail_force, has_tail):
 
 def test_trot_keyframes_follow_fig11():
     step = gait.trot_step(ROBOT)
-    lab = {l: i for i, l in enumerate(step.labels) if l}
+    lab = {name: i for i, name in enumerate(step.labels) if name}
     assert set(lab) == {"A", "B", "C", "D"}
     fl, fr = 1, 0  # foot 2 (front left) and foot 1 (front right), 0-based
     assert step.mode[lab["A"], fl] == gait.PRELOAD and step.preload[lab["A"], fl] == 0.3
@@ -81,7 +81,7 @@ def test_trot_keyframes_follow_fig11():
 
 def test_trot_conditions_and_equilibrium(trot):
     step, mm, le = trot
-    lab = {l: i for i, l in enumerate(step.labels) if l}
+    lab = {name: i for i, name in enumerate(step.labels) if name}
     for sol in (mm, le):
         assert sol.converged.all()
         # D: the released foot's force is zero; A: the preload is the requested compression.

@@ -6,11 +6,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from problems import TABLE_I_25, random_case
 
 import gecko_jax as gj
-from gecko_jax import solver as S
 from gecko_jax import scene, statics
-from problems import TABLE_I_25, random_case
+from gecko_jax import solver as S
 
 INCLINE = 60.0
 ANGLES = np.array([-20.0, 20.0, 150.0, -150.0])
@@ -49,8 +49,8 @@ def _central_fd(fun, params, name, h):
 
 # Steps: central differences err O(h^2 f'''); the barrier optimum is solved to
 # a Newton decrement below ~1e-9 (a full step from a decrement <= 1e-5), so
-# the value noise (~1e-14 N) over h stays below 1e-8. The 1e-5 relative + 1e-6 absolute tolerance covers the h^2 term at the
-# curvature seen here (margins vary on scales of ~1e-2 m and ~1 degree).
+# the value noise (~1e-14 N) over h stays below 1e-8. The 1e-5 relative + 1e-6 absolute
+# tolerance covers the h^2 term at the curvature seen here (margins vary on scales of ~1e-2 m and ~1 degree).
 STEPS = dict(
     foot_positions=1e-6,
     mass=1e-6,
@@ -70,7 +70,10 @@ STEPS = dict(
 )
 def test_grad_matches_central_differences(lateral_internal, incline, angles):
     params = _params(gj.stickybot(), TABLE_I_25, incline, angles)
-    fun = lambda p: _margin_of(p, lateral_internal)
+
+    def fun(p):
+        return _margin_of(p, lateral_internal)
+
     grads = jax.grad(fun)(params)
     for name, h in STEPS.items():
         fd = _central_fd(fun, params, name, h)
@@ -121,7 +124,9 @@ def test_grad_matches_jaxopt_adjoint():
         phi=jnp.deg2rad(jnp.asarray(ANGLES)),
     )
     static = S._static_of(scene_of(theta), settings)
-    one = lambda sc: jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], sc)
+
+    def one(sc):
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], sc)
 
     def residual(x, theta):
         return S.kkt_residual(x, scene_of(theta), t, static)
@@ -172,7 +177,7 @@ def test_grad_converges_to_lp_dual_sensitivity():
         def fun(p):
             robot = gj.Robot(p["foot_positions"], p["mass"], p["tail_position"])
             adh = gj.DirectionalAdhesion(p["mu"], p["alpha_deg"], p["f_max"])
-            return gj.margin(robot, adh, p["incline_deg"], p["foot_angles_deg"], settings=settings)
+            return gj.margin(robot, adh, p["incline_deg"], p["foot_angles_deg"], settings=settings)  # noqa: B023
 
         g = jax.grad(fun)(params)
         errs[t_final] = {k: abs(float(g[k]) - lp[k]) / max(abs(lp[k]), 1e-3) for k in lp}
@@ -203,7 +208,9 @@ def test_grad_of_batch_sum_equals_sum_of_grads():
     inc = jnp.array([30.0, 90.0, 150.0])
     ang = gj.stickybot_angles(jnp.array([10.0, 0.0, 0.0]), jnp.array([170.0, 90.0, 180.0]))
     g_batch = jax.grad(lambda r: gj.margin(r, TABLE_I_25, inc, ang).sum())(rb)
-    g_loop = sum(np.asarray(jax.grad(lambda r: gj.margin(r, TABLE_I_25, inc[k], ang[k]))(rb).mass) for k in range(3))
+    g_loop = sum(
+        np.asarray(jax.grad(lambda r, k=k: gj.margin(r, TABLE_I_25, inc[k], ang[k]))(rb).mass) for k in range(3)
+    )
     np.testing.assert_allclose(np.asarray(g_batch.mass), g_loop, rtol=1e-10)
 
 

@@ -11,13 +11,13 @@ import os
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from problems import TABLE_I_25
 
 import gecko_jax as gj
 from gecko_jax import sweeps
 from gecko_jax.robot import AngleMap, inside_polygon, shift_com, support_polygon
-from problems import TABLE_I_25
-from sweeps.run import run_experiment
-from sweeps.schema import validate
+from gecko_sweeps.run import run_experiment
+from gecko_sweeps.schema import validate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIGS = os.path.join(ROOT, "configs")
@@ -68,7 +68,7 @@ def test_grid_equals_direct_margin_calls():
     rng = np.random.default_rng(3)
     for _ in range(8):
         i = tuple(rng.integers(0, n) for n in res.shape)
-        v = {k: c[j] for (k, c), j in zip(res.coords.items(), i)}
+        v = {k: c[j] for (k, c), j in zip(res.coords.items(), i, strict=False)}
         r2 = rb if v["tail"] else rb.replace(tail_position=None)
         d = float(gj.margin(r2, TABLE_I_25, v["incline_deg"], am.angles(dict(rear=v["rear"], front=v["front"]))))
         assert res.margin[i] == pytest.approx(d, abs=1e-9)
@@ -88,7 +88,7 @@ def test_geometry_axes_equal_per_robot_loops():
     }
     res = sweeps.grid(rb, TABLE_I_25, axes, angle_map=am, fields=["forces_body"], progress=False)
     for i in np.ndindex(*res.shape):
-        v = {k: c[j] for (k, c), j in zip(res.coords.items(), i)}
+        v = {k: c[j] for (k, c), j in zip(res.coords.items(), i, strict=False)}
         moved = shift_com(rb, v["com_dx"], v["com_dy"])
         r2 = gj.Robot(np.asarray(moved.foot_positions), v["mass"], None)
         sol = gj.solve_margin(
@@ -116,7 +116,7 @@ def test_flat_ground_law_and_highs(name):
     assert inside.sum() >= 10 and (~inside).sum() >= 10
     assert np.all(res.margin[inside] >= -res.gap_bound)
     rng = np.random.default_rng(0)
-    for i, j in zip(rng.integers(0, 9, 4), rng.integers(0, 11, 4)):
+    for i, j in zip(rng.integers(0, 9, 4), rng.integers(0, 11, 4), strict=False):
         moved = shift_com(rb, dx[i], dy[j])
         r2 = gj.Robot(
             np.asarray(moved.foot_positions),
@@ -253,7 +253,7 @@ def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
         assert fixed.any()
         # Each reported fixed point is one, checked by a direct solve (not the iteration's batch):
         # the max-margin forces at those angles point the casters' T axes where they already are.
-        for i, j in zip(*np.nonzero(fixed)):
+        for i, j in zip(*np.nonzero(fixed), strict=False):
             ang = am.angles()
             ang[feet] = doc["angles_deg"][i][j]
             sol = gj.solve_margin(

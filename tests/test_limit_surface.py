@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+from problems import random_cases
 
 import gecko_jax as gj
 from gecko_jax import limit_surface as L
-from problems import random_cases
 
 
 def _box(lo, hi):
@@ -32,7 +32,7 @@ def test_support_functions_add_for_random_polytopes_and_rotations():
     angles = [0.0, 30.0, -75.0]
     s = L.minkowski_sum(parts, angles)
     for u in _directions(40, seed=2):
-        h = sum(L.support(L.rotate(p, a), u) for p, a in zip(parts, angles))
+        h = sum(L.support(L.rotate(p, a), u) for p, a in zip(parts, angles, strict=False))
         assert L.support(s, u) == pytest.approx(h, abs=1e-7)  # Qhull's facet round-off
 
 
@@ -64,7 +64,10 @@ def test_eq1_toes_sum_unbounded_in_compression_with_exact_bounded_support():
     # Rotated toes widen the foot laterally: at the same adhesion, more lateral force.
     toe_ln = L.cross_section(toe, "T", 2.0, cap=5.0)
     foot_ln = L.cross_section(foot, "T", 8.0, cap=20.0)
-    lat = lambda poly, fn: np.interp(fn, *zip(*sorted((y, x) for x, y in poly if x >= 0)))
+
+    def lat(poly, fn):
+        return np.interp(fn, *zip(*sorted((y, x) for x, y in poly if x >= 0), strict=False))
+
     assert lat(foot_ln, 0.0) > 4 * lat(toe_ln, 0.0)
 
 
@@ -133,7 +136,9 @@ def test_bad_csv_gives_clear_error(tmp_path, content, match):
 def test_csv_round_trip(tmp_path):
     pts, path, trial = L.synthetic_experiment(paths=20, repeats=2)
     f = tmp_path / "forces.csv"
-    rows = ["F_L,F_T,F_N,trial,path"] + [f"{a},{b},{c},{t},{q}" for (a, b, c), t, q in zip(pts, trial, path)]
+    rows = ["F_L,F_T,F_N,trial,path"] + [
+        f"{a},{b},{c},{t},{q}" for (a, b, c), t, q in zip(pts, trial, path, strict=False)
+    ]
     f.write_text("\n".join(rows) + "\n")
     got, t2, p2 = L.load_failure_csv(f)
     np.testing.assert_allclose(got, pts)
@@ -144,10 +149,10 @@ def test_limit_surface_experiment_outputs(tmp_path):
     import json
 
     from hydra import compose, initialize_config_dir
-
-    from sweeps.run import run_experiment
-    from sweeps.schema import validate
     from test_sweeps import CONFIGS
+
+    from gecko_sweeps.run import run_experiment
+    from gecko_sweeps.schema import validate
 
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
         cfg = validate(

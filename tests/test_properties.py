@@ -1,10 +1,11 @@
 """Laws that hold for all inputs (hypothesis): mirror symmetry and monotonicity in F_max."""
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from problems import TABLE_I_25
 
 import gecko_jax as gj
-from problems import TABLE_I_25
 
 angle = st.floats(-180.0, 180.0)
 incline = st.floats(0.0, 180.0)

@@ -11,13 +11,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from problems import TABLE_I_25, random_case
 
 import gecko_jax as gj
 from gecko_jax import contact as C
 from gecko_jax import reference, scene
 from gecko_jax.validation import check_scene
-from problems import TABLE_I_25, random_case
 
 HIGHS_TOL = 1e-9
 
@@ -136,7 +137,9 @@ def test_gradients_wrt_normals_and_gravity_match_finite_differences():
         g = jnp.stack([jnp.sin(gang), -jnp.cos(gang), 0.0 * gang])
         return base.replace(contacts=tuple(cs), gravity=g)
 
-    f = lambda tilt, gang: gj.solve_scene(with_params(tilt, gang)).margin
+    def f(tilt, gang):
+        return gj.solve_scene(with_params(tilt, gang)).margin
+
     g_tilt, g_grav = jax.grad(f, argnums=(0, 1))(0.1, 0.2)
     h = 1e-5
     fd_tilt = (f(0.1 + h, 0.2) - f(0.1 - h, 0.2)) / (2 * h)
@@ -234,7 +237,10 @@ def _bad(sc, match):
 def test_bad_scenes_are_named():
     sc = corner_scene(90.0)
     c0 = sc.contacts[0]
-    swap = lambda **kw: sc.replace(contacts=(c0.replace(**kw),) + sc.contacts[1:])
+
+    def swap(**kw):
+        return sc.replace(contacts=(c0.replace(**kw),) + sc.contacts[1:])
+
     _bad(swap(rotation=np.diag([1.0, 1.0, -1.0])), r"contacts\[0\].*rotation must be a rotation")
     _bad(swap(rotation=2.0 * np.eye(3)), r"rotation must be a rotation")
     _bad(swap(A=np.zeros((0, 3)), p=np.zeros(0), margin_rows=()), r"contacts\[0\].*has no rows")

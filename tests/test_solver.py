@@ -19,10 +19,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from problems import TABLE_I_25, fuzz_cases, random_cases, stack_cases, structure
 
 import gecko_jax as gj
 from gecko_jax import statics
-from problems import TABLE_I_25, fuzz_cases, random_cases, stack_cases, structure
 
 FUZZ = fuzz_cases(seed=20261213, count=2000)
 
@@ -50,7 +50,7 @@ def solve_cases(cases, dtype, settings=None):
     for (_, _, lat), idx in groups.items():
         rb, ad, inc, ang = stack_cases([cases[i] for i in idx])
         solve = jax.vmap(
-            lambda r, a, i, g: gj.solve_margin(r, a, i, g, lateral_internal=lat, dtype=dtype, settings=settings)
+            lambda r, a, i, g: gj.solve_margin(r, a, i, g, lateral_internal=lat, dtype=dtype, settings=settings)  # noqa: B023
         )
         sol = solve(rb, ad, jnp.asarray(inc, dtype), jnp.asarray(ang, dtype))
         for k in ("margin", "lower", "upper", "gap_bound", "converged", "iterations"):

@@ -14,11 +14,11 @@ import time
 
 import numpy as np
 import pytest
+from problems import TABLE_I_25
 
 import gecko_jax as gj
 from gecko_jax import store, sweeps
 from gecko_jax.robot import AngleMap
-from problems import TABLE_I_25
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GECKO_SWEEP = os.path.join(os.path.dirname(sys.executable), "gecko-sweep")
@@ -64,6 +64,52 @@ def test_store_equals_in_memory_grid_and_labels(tmp_path):
     )
     assert st2.blocks_total > 5
     np.testing.assert_allclose(store.open_dataset(st2.path)["margin"].values, mem.margin, rtol=0, atol=1e-14)
+
+
+def test_complete_store_opens_with_plain_xarray_silently(tmp_path):
+    """A complete store carries consolidated metadata: ``xr.open_zarr(path)`` warns about nothing."""
+    import warnings
+
+    import xarray as xr
+
+    rb, am = gj.stickybot(), AngleMap.stickybot()
+    axes = {"incline_deg": [0.0, 90.0, 180.0], "rear": [0.0, 180.0]}
+    path = str(tmp_path / "c.zarr")
+    # Half the blocks first (shard 0 of 2): incomplete, so no consolidated copy may exist yet.
+    st = store.grid_to_store(
+        path,
+        rb,
+        TABLE_I_25,
+        axes,
+        angle_map=am,
+        lateral_internal=False,
+        progress=False,
+        block_points=2,
+        shard=0,
+        num_shards=2,
+    )
+    assert not st.complete
+    import zarr
+
+    assert zarr.open_group(path, mode="r").metadata.consolidated_metadata is None
+    st = store.grid_to_store(
+        path,
+        rb,
+        TABLE_I_25,
+        axes,
+        angle_map=am,
+        lateral_internal=False,
+        progress=False,
+        block_points=2,
+        shard=1,
+        num_shards=2,
+    )
+    assert st.complete
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ds = xr.open_zarr(path)
+    np.testing.assert_array_equal(ds["margin"].values, store.open_dataset(path)["margin"].values)
+    assert ds["margin"].dims == ("incline_deg", "rear")
 
 
 def test_changed_config_never_mixes_into_an_old_store(tmp_path):

@@ -10,13 +10,13 @@ import sys
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from problems import TABLE_I_25
 
 import gecko_jax as gj
 from gecko_jax import sweeps
-from problems import TABLE_I_25
-from sweeps.grid_run import FIG10_COLUMNS
-from sweeps.run import run_experiment
-from sweeps.schema import validate
+from gecko_sweeps.grid_run import FIG10_COLUMNS
+from gecko_sweeps.run import run_experiment
+from gecko_sweeps.schema import validate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIGS = os.path.join(ROOT, "configs")
@@ -123,7 +123,10 @@ def test_fig10_outputs_and_claims(tmp_path):
         rows = list(csv.reader(fh))
     assert rows[0] == FIG10_COLUMNS and len(rows) == 1 + 37
     data = np.array(rows[1:], float)
-    at = lambda deg, col: data[np.argmin(np.abs(data[:, 0] - deg)), FIG10_COLUMNS.index(col)]
+
+    def at(deg, col):
+        return data[np.argmin(np.abs(data[:, 0] - deg)), FIG10_COLUMNS.index(col)]
+
     assert at(0, "reversed") > at(0, "aligned")  # level ground: reversed wins
     assert at(90, "aligned") > at(90, "reversed")  # wall: aligned wins
     assert at(135, "aligned") < 0  # overhang: aligned fails
@@ -281,10 +284,11 @@ def test_multirun_and_comparison_plot(tmp_path):
                 (0.0, gj.stickybot(tail_position=None)),
                 (180.0, gj.stickybot(tail_position=None)),
             ],
+            strict=False,
         ):
             direct = gj.margin(rb, adh, inc, gj.stickybot_angles(0.0, np.full(5, rear)), lateral_internal=False)
             np.testing.assert_allclose(got[:, 1 + FIG10_COLUMNS[1:].index(col)], direct, atol=1e-6)
-    from sweeps import compare
+    from gecko_sweeps import compare
 
     compare.main([str(tmp_path)])
     assert (tmp_path / "comparison.png").stat().st_size > 10_000

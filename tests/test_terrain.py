@@ -12,12 +12,12 @@ import jax
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from test_sweeps import CONFIGS
 
 import gecko_jax as gj
 from gecko_jax import reference, scene, terrain
-from sweeps.run import run_experiment
-from sweeps.schema import validate
-from test_sweeps import CONFIGS
+from gecko_sweeps.run import run_experiment
+from gecko_sweeps.schema import validate
 
 HIGHS_TOL = 1e-9
 PLAIN = gj.DirectionalAdhesion(1.0, 25.0, 3.0)

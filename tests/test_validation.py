@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from problems import TABLE_I_25
 
 import gecko_jax as gj
-from problems import TABLE_I_25
 
 ANG = np.zeros(4)
 

@@ -1,0 +1,1 @@
+"""gecko_sweeps.configs: the Hydra configs as package data (``pkg://gecko_sweeps.configs``)."""
