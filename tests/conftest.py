@@ -3,6 +3,8 @@ import os
 import sys
 import tempfile
 
+import pytest
+
 # One persistent compilation cache for the whole run: both xdist workers and every
 # entry point the tests start as a subprocess (gecko-sweep reads $XDG_CACHE_HOME) reuse
 # each other's compilations instead of compiling the same solver again. Never the user's cache.
@@ -53,7 +55,81 @@ _LONG_FIRST = (
 )
 
 
+# The full tier (python -m pytest -m full): every experiment end to end, the fuzzes, the
+# second-adjoint and loop-equivalence checks that compile many structures, the subprocess
+# tests (CLI, multirun, sharding, SIGKILL, wheel) and the tutorial. The default tier keeps,
+# per module, its tests against its reference (HiGHS, finite differences, jaxopt for the QP,
+# numpy, the paper's numbers) that compile few structures: within 4 minutes on 2 cores cold.
+FULL_TIER = (
+    # fuzzes against HiGHS (2,000 cases; non-coplanar scenes)
+    "test_solver.py::test_fuzz_cases_cover_the_distribution",
+    "test_solver.py::test_fuzz_float64_smoothed",
+    "test_solver.py::test_fuzz_float32_smoothed",
+    "test_terrain.py::test_fuzz_noncoplanar",
+    # experiments end to end (the default tier runs fig10's and composes every config)
+    "test_claims.py::test_tail_study_outputs_and_claims",
+    "test_claims.py::test_preload_outputs_and_optimum",
+    "test_design.py::test_design_experiment_writes_documented_outputs",
+    "test_design.py::test_small_study_end_to_end_improves_exact_worst_case",
+    "test_grids.py::test_experiments_run_for_other_robots",
+    "test_terrain.py::test_terrain_experiments_write_documented_cases",
+    "test_sweeps.py::test_fig8_outputs_and_paper_value",
+    "test_sweeps.py::test_fig11_outputs_and_checks",
+    "test_limit_surface.py::test_polyhedral_foot_in_margin_agrees_with_lp",
+    # subprocesses: the CLI, multirun, shards, SIGKILL and resume
+    "test_sweeps.py::test_gecko_sweep_cli_end_to_end",
+    "test_sweeps.py::test_multirun_and_comparison_plot",
+    "test_sweeps.py::test_two_device_sharded_sweep_equals_one_device",
+    "test_store.py::test_sigkill",
+    "test_store.py::test_sharded",
+    # gradients: the second adjoint (jaxopt) and the loops (the default tier keeps central
+    # differences on random geometry and the barrier QP's jaxopt check)
+    "test_gradients.py::test_grad_matches_jaxopt_adjoint",
+    "test_gradients.py::test_grad_matches_central_differences[",
+    "test_gradients.py::test_grad_of_batch_sum_equals_sum_of_grads",
+    "test_gradients.py::test_vmap_grad_equals_loop_of_grad",
+    "test_gradients.py::test_grad_converges_to_lp_dual_sensitivity",
+    "test_gradients.py::test_exact_mode_gradient_is_the_lp_dual_sensitivity",
+    "test_gradients.py::test_gradient_of_flagged_point_is_zero_not_nan",
+    # solver: loops, chunking and settings (the default tier keeps HiGHS, exact mode, the paper)
+    "test_solver.py::test_vmap_and_jit_equal_loop",
+    "test_solver.py::test_chunked_equals_unchunked",
+    "test_solver.py::test_free_force_directions_solve_to_highs",
+    "test_solver.py::test_bracket_holds_before_convergence",
+    "test_solver.py::test_fast_settings_trade_accuracy_for_iterations",
+    "test_solver.py::test_too_few_iterations_is_flagged_not_returned_silently",
+    "test_solver.py::test_vmap_over_robots_equals_loop",
+    "test_solver.py::test_broadcasting_and_solution_shapes",
+    # scenes, demand, gait, grids: many-structure checks
+    "test_scene.py::test_robot_path_equals_hand_built_scene_and_lp_scene",
+    "test_scene.py::test_gravity_from_rpy_is_the_incline_for_roll",
+    "test_scene.py::test_gradients_wrt_normals_and_gravity_match_finite_differences",
+    "test_scene.py::test_rotating_scene_and_gravity_together_leaves_margin",
+    "test_scene.py::test_batched_scenes_equal_one_by_one",
+    "test_scene.py::test_scene_file_round_trip",
+    "test_demand.py::test_front_adhesion_against_highs_and_gradient",
+    "test_demand.py::test_support_is_looser_than_row_and_equals_no_tail_where_the_tail_is_idle",
+    "test_demand.py::test_tail_formulations_against_highs[support]",
+    "test_demand.py::test_preload_gradient_matches_finite_differences",
+    "test_solver.py::test_per_point_convergence_freezes_finished_points",
+    "test_sweeps.py::test_fig9_paper_value",
+    "test_gait.py::test_least_effort_gradients_match_finite_differences",
+    "test_gait.py::test_trot_conditions_and_equilibrium",
+    "test_grids.py::test_grid_equals_direct_margin_calls",
+    "test_grids.py::test_geometry_axes_equal_per_robot_loops",
+    "test_grids.py::test_flat_ground_law_and_highs[hexapod]",
+)
+
+
+# tryfirst: the markers must be on the items before the mark plugin's -m deselection runs.
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
+    full = pytest.mark.full
+    for item in items:
+        # The 10^4-case fuzz stays in its own tier (-m slow), out of both.
+        if any(key in item.nodeid for key in FULL_TIER) and item.get_closest_marker("slow") is None:
+            item.add_marker(full)
+
     def rank(item):
         hits = [i for i, key in enumerate(_LONG_FIRST) if key in item.nodeid]
         return hits[0] if hits else len(_LONG_FIRST)
