@@ -75,35 +75,27 @@ def test_complete_store_opens_with_plain_xarray_silently(tmp_path):
     rb, am = gj.stickybot(), AngleMap.stickybot()
     axes = {"incline_deg": [0.0, 90.0, 180.0], "rear": [0.0, 180.0]}
     path = str(tmp_path / "c.zarr")
+
+    def shard(k):
+        return store.grid_to_store(
+            path,
+            rb,
+            TABLE_I_25,
+            axes,
+            angle_map=am,
+            lateral_internal=False,
+            progress=False,
+            block_points=2,
+            shard=k,
+            num_shards=2,
+        )
+
     # Half the blocks first (shard 0 of 2): incomplete, so no consolidated copy may exist yet.
-    st = store.grid_to_store(
-        path,
-        rb,
-        TABLE_I_25,
-        axes,
-        angle_map=am,
-        lateral_internal=False,
-        progress=False,
-        block_points=2,
-        shard=0,
-        num_shards=2,
-    )
-    assert not st.complete
+    assert not shard(0).complete
     import zarr
 
     assert zarr.open_group(path, mode="r").metadata.consolidated_metadata is None
-    st = store.grid_to_store(
-        path,
-        rb,
-        TABLE_I_25,
-        axes,
-        angle_map=am,
-        lateral_internal=False,
-        progress=False,
-        block_points=2,
-        shard=1,
-        num_shards=2,
-    )
+    st = shard(1)
     assert st.complete
     with warnings.catch_warnings():
         warnings.simplefilter("error")
