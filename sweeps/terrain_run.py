@@ -88,6 +88,18 @@ def _pick(n, k):
     return np.unique(np.linspace(0, n - 1, k).astype(int))
 
 
+def _summary(cfg: Config, checked, worst, flagged, **fields):
+    """A terrain experiment's summary: its own fields, then the HiGHS check and the flagged count."""
+    return dict(
+        figure=cfg.experiment.name,
+        robot=cfg.robot.name,
+        **fields,
+        highs_checked=checked,
+        max_highs_outside_gap_N=worst,
+        flagged_points=flagged,
+    )
+
+
 def _write(cfg: Config, out_dirs, name, cases, curves, summary, plot):
     from gecko_jax import plotting
 
@@ -140,16 +152,15 @@ def run_corner(cfg: Config, out_dirs):
         if t.feet.model == "directional_adhesion" and not t.contacts
         else None
     )
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = _summary(
+        cfg,
+        checked,
+        worst,
+        flagged,
         margin_at_90_N=base[i90],
         margin_at_180_N=base[-1],
         flat_wall_margin_N=flat,
         best_corner_deg=float(angles[int(np.nanargmax(np.array(base, float)))]),
-        highs_checked=checked,
-        max_highs_outside_gap_N=worst,
-        flagged_points=flagged,
         series={
             k: dict(min=float(np.nanmin(np.array(v, float))), max=float(np.nanmax(np.array(v, float))))
             for k, v in curves["series"].items()
@@ -223,13 +234,12 @@ def run_pole(cfg: Config, out_dirs):
             if np.any(s > 0)
             else None,
         )
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = _summary(
+        cfg,
+        checked,
+        worst,
+        flagged,
         models=summ,
-        highs_checked=checked,
-        max_highs_outside_gap_N=worst,
-        flagged_points=flagged,
     )
     summary["statement"] = (
         "Pole: "
@@ -280,13 +290,12 @@ def run_wall_to_ceiling(cfg: Config, out_dirs):
             holds_through=bool(np.all(holds)),
             fails_deg=[float(pitch[~holds].min()), float(pitch[~holds].max())] if np.any(~holds) else None,
         )
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = _summary(
+        cfg,
+        checked,
+        worst,
+        flagged,
         models=summ,
-        highs_checked=checked,
-        max_highs_outside_gap_N=worst,
-        flagged_points=flagged,
     )
     summary["statement"] = (
         "Wall to ceiling (rear feet on the wall, front feet on the ceiling): "
@@ -350,13 +359,12 @@ def run_rough(cfg: Config, out_dirs):
                     [(int(i), f"s{int(i)}") for i in range(min(per_cone, t.samples))],
                 )
         curves["series"][label], curves["p5"][label], curves["fraction"][label] = med, p5, frac
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = _summary(
+        cfg,
+        checked,
+        worst,
+        flagged,
         samples_per_cone=t.samples,
-        highs_checked=checked,
-        max_highs_outside_gap_N=worst,
-        flagged_points=flagged,
         models={
             k: dict(median_N=curves["series"][k], p5_N=curves["p5"][k], fraction_holding=curves["fraction"][k])
             for k in curves["series"]

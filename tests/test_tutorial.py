@@ -36,4 +36,5 @@ def test_tutorial_executes_and_its_numbers_hold(tmp_path):
     assert "converged: True" in text and "flagged: 0" in text and "all solved: True" in text
     start = [float(x) for x in re.search(r"start \[\s*([-\d.]+)\s+([-\d.]+)\]", text).groups()]
     opt = [float(x) for x in re.search(r"optimized \[\s*([-\d.]+)\s+([-\d.]+)\]", text).groups()]
+    # printed to 3 decimals: each side rounds by at most 5e-4 N, so 1e-3 N covers both
     assert min(opt) >= min(start) - 1e-3
