@@ -26,6 +26,9 @@ __all__ = [
     "lp_scene_margin",
     "lp_step_margin",
     "qp_step_effort",
+    "LoadLP",
+    "lp_support",
+    "lp_capacity",
 ]
 
 
@@ -200,6 +203,26 @@ def lp_scene(scene) -> SceneLP:
     n = len(cs)
     nv = 3 * n + 1
     idx_d = nv - 1
+    A_eq, b_eq, A_ub, b_ub = _scene_constraints(scene, nv, idx_d)
+    cost = np.zeros(nv)
+    cost[idx_d] = -1.0
+    res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=[(None, None)] * nv, method="highs")
+    if res.status != 0:
+        return SceneLP(np.nan, np.full((n, 3), np.nan), int(res.status), str(res.message))
+    fb = res.x[: 3 * n].reshape(n, 3)
+    fc = np.stack([np.asarray(c.rotation, float).T @ fb[j] for j, c in enumerate(cs)])
+    return SceneLP(float(res.x[idx_d]), fc, int(res.status), str(res.message))
+
+
+def _scene_constraints(scene, nv, idx_d=None, floor=0.0):
+    """A scene's LP over body-frame forces (3 per contact, first in ``nv`` variables), in HiGHS' form.
+
+    ``A_eq x = b_eq``: the six wrench rows, then each contact's force held in
+    its basis' span. ``A_ub x <= b_ub``: every limit row's distance ``>= d``
+    (``x[idx_d]``) on a margin row, ``>= floor`` on a margin row when
+    ``idx_d`` is None, ``>= 0`` on a hard row.
+    """
+    cs = scene.contacts
     A_eq, b_eq = np.zeros((6, nv)), np.zeros(6)
     for j, c in enumerate(cs):
         r = np.asarray(c.position, float)
@@ -227,25 +250,11 @@ def lp_scene(scene) -> SceneLP:
             nrm = np.linalg.norm(a)
             row = np.zeros(nv)
             row[3 * j : 3 * j + 3] = -(R @ a) / nrm
-            row[idx_d] = 1.0 if flag else 0.0
+            if idx_d is not None:
+                row[idx_d] = 1.0 if flag else 0.0
             rows.append(row)
-            rhs.append(-p / nrm)
-    cost = np.zeros(nv)
-    cost[idx_d] = -1.0
-    res = linprog(
-        cost,
-        A_ub=np.array(rows),
-        b_ub=np.array(rhs),
-        A_eq=np.vstack(eqs),
-        b_eq=np.concatenate(eq_rhs),
-        bounds=[(None, None)] * nv,
-        method="highs",
-    )
-    if res.status != 0:
-        return SceneLP(np.nan, np.full((n, 3), np.nan), int(res.status), str(res.message))
-    fb = res.x[: 3 * n].reshape(n, 3)
-    fc = np.stack([np.asarray(c.rotation, float).T @ fb[j] for j, c in enumerate(cs)])
-    return SceneLP(float(res.x[idx_d]), fc, int(res.status), str(res.message))
+            rhs.append(-p / nrm - (floor if (flag and idx_d is None) else 0.0))
+    return np.vstack(eqs), np.concatenate(eq_rhs), np.array(rows), np.array(rhs)
 
 
 def lp_scene_margin(scene) -> np.ndarray:
@@ -425,3 +434,74 @@ def qp_step_effort(robot, limit, step, i, floor, *, lateral_internal=True, x0=No
     )
     effort = float(res.fun) if viol <= 1e-7 else np.nan
     return effort, x[: 3 * c["n"]].reshape(-1, 3), res
+
+
+# ----------------------------------------------------------------------------
+# Load LPs (gecko_jax.regions), built here from the scene's fields and the
+# mechanics directly: body-frame forces, the load's wrench written out.
+
+
+@dataclasses.dataclass(frozen=True)
+class LoadLP:
+    """One exact load LP: ``value`` (``nan`` unless optimal), the load scalars ``y``, HiGHS' ``status``."""
+
+    value: float
+    y: np.ndarray
+    status: int
+    message: str
+
+
+def _load_lp(scene, wrench, objective, bounds, floor):
+    """``max objective . y`` s.t. the contacts balance gravity plus ``sum_j y_j wrench[j]`` (6-vectors: the
+    wrench the contacts must add per unit y_j), every margin row ``>= floor``, hard rows ``>= 0``."""
+    n = len(scene.contacts)
+    n_y = len(objective)
+    nv = 3 * n + n_y
+    A_eq, b_eq, A_ub, b_ub = _scene_constraints(scene, nv, None, floor)
+    for j in range(n_y):
+        A_eq[:6, 3 * n + j] = -np.asarray(wrench[j], float)
+    cost = np.zeros(nv)
+    cost[3 * n :] = -np.asarray(objective, float)
+    res = linprog(
+        cost,
+        A_ub=A_ub,
+        b_ub=b_ub,
+        A_eq=A_eq,
+        b_eq=b_eq,
+        bounds=[(None, None)] * (3 * n) + list(bounds),
+        method="highs",
+    )
+    if res.status != 0:
+        return LoadLP(np.nan, np.full(n_y, np.nan), int(res.status), str(res.message))
+    return LoadLP(float(-res.fun), res.x[3 * n :], int(res.status), str(res.message))
+
+
+def lp_support(scene, direction, plane, box, floor=0.0) -> LoadLP:
+    """Support function ``max u . y`` of ``{COM y_1 e1 + y_2 e2 in box : margin >= floor}`` (HiGHS).
+
+    Moving the COM to ``c`` keeps the contacts' total force ``F = -mass g`` and
+    asks them for the moment ``c x F`` about the old COM (no moment about ``c``).
+    """
+    F = -float(scene.mass) * _G * np.asarray(scene.gravity, float)
+    P = np.asarray(plane, float)
+    wrench = [np.concatenate([np.zeros(3), np.cross(P[j], F)]) for j in range(2)]
+    u = np.asarray(direction, float)
+    u = u / np.linalg.norm(u)
+    return _load_lp(scene, wrench, u, [(box[0], box[1]), (box[2], box[3])], floor)
+
+
+def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None) -> LoadLP:
+    """The largest tool force (N), payload (kg) or COM acceleration (m/s^2) that keeps every margin row
+    ``>= floor`` (HiGHS; conventions of :func:`gecko_jax.regions.capacity`); ``cap`` bounds the value."""
+    g = np.asarray(scene.gravity, float)
+    if kind == "payload":
+        f = -_G * g
+        w = np.concatenate([f, np.cross(np.asarray(point, float), f)])
+    else:
+        d = np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        if kind == "force":
+            w = np.concatenate([d, np.cross(np.asarray(point, float), d)])
+        else:
+            w = np.concatenate([float(scene.mass) * d, np.zeros(3)])
+    return _load_lp(scene, [w], [1.0], [(None, cap)], floor)

@@ -494,7 +494,9 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
     slacks stay ``B z + c`` exactly. A hard row (flag 0) has no ``d``, so no
     such start exists: the slacks become variables of their own, started
     positive, and the primal residual ``r_p = B z + c - s`` enters the Newton
-    system (infeasible-start form); a full step removes it.
+    system (infeasible-start form); a full step removes it. With no margin
+    row at all (every flag 0) the problem is a general LP ``max z[-1]`` with
+    an arbitrary last column, started at ``z = 0`` in the same form.
 
     Returns ``(z (K, nb), lam (m, nb), iterations (nb,))``.
     """
@@ -511,9 +513,18 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
     dual_tol = 1e-10 if f64 else 1e-5
     e = _e_last(K, c[0])
     hard = mask is not None and not np.all(np.asarray(mask) > 0)
+    generic = mask is not None and not np.any(np.asarray(mask) > 0)
     rp_tol = 0.1 * _feasibility_tol(dtype) * scale
 
-    if hard:
+    if generic:
+        # No margin rows: a general LP ``max z[-1] s.t. B z + c >= 0`` (the
+        # load LPs of gecko_jax.regions). Start at z = 0 with positive slacks.
+        g = jnp.abs(B[:, -1])
+        d0 = jnp.where(jnp.all(jnp.isfinite(c), axis=0), 0.0, jnp.nan).astype(dtype)
+        s0 = jnp.maximum(c, 1.0)
+        w0 = 1.0 / s0
+        lam0 = w0 / jnp.maximum(jnp.sum(g * w0, axis=0), jnp.finfo(dtype).tiny)
+    elif hard:
         w = jnp.asarray(np.asarray(mask), dtype)[:, None]
         d0 = jnp.min(jnp.where(w > 0, c, jnp.inf), axis=0) - 1.0
         s0 = jnp.where(w > 0, c - d0, jnp.maximum(c, 1.0))
@@ -524,7 +535,7 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
         s0 = None
         w0 = 1.0 / (c - d0)
         lam0 = w0 / jnp.sum(w0, axis=0)  # centred (s lam const) with sum lam = 1
-    z0 = jnp.zeros((K, nb), dtype).at[-1].set(d0)
+    z0 = jnp.zeros((K, nb), dtype).at[-1].set(jnp.zeros_like(d0) if generic else d0)
     rd0 = jnp.max(jnp.abs(_rmatvec(B, lam0) + e), axis=0)
 
     def body(state):
@@ -655,6 +666,7 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
     s = _matvec(B, z) + c
     d = z[-1]
     smin = jnp.min(s, axis=0)
+    generic = mask is not None and not np.any(np.asarray(mask) > 0)
     if mask is None or np.all(np.asarray(mask) > 0):
         w = None
         lower = d + smin
@@ -670,6 +682,9 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
         pos = jnp.where(w > 0, s > 0, s > -allow)
         s_safe = jnp.where(w > 0, jnp.where(pos, s, 1.0), jnp.maximum(s, allow))
         smin = jnp.min(jnp.where(w > 0, s, s + allow), axis=0)
+        if generic:
+            # A general LP's objective is z[-1] itself, certified by a primal point that holds every row.
+            lower = jnp.where(jnp.all(pos, axis=0), d, -jnp.inf)
     lam_c = lam
     D = lam / s_safe
     factor = _cholesky(_gram(B, D), reg)
@@ -679,7 +694,11 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
     # One step of iterative refinement with the same factor: in float32 the
     # first projection leaves a residual that the certificate would reject.
     lam_p = lam_p - D * _matvec(G, _chol_solve(factor, _rmatvec(G, lam_p), size=K - 1))
-    total = jnp.sum(lam_p if w is None else w * lam_p, axis=0)
+    if generic:
+        # The dual normalization g . lam = -1 for the objective column g.
+        total = -jnp.sum(B[:, -1] * lam_p, axis=0)
+    else:
+        total = jnp.sum(lam_p if w is None else w * lam_p, axis=0)
     lam_p = lam_p / jnp.where(total > 0, total, 1.0)
     # Weak duality for the rounded multipliers: d <= lam . c + r . z for any
     # feasible z, with r = G^T lam the residual that rounding leaves. ``upper``
@@ -878,16 +897,14 @@ def _equilibrium_batched(scene: Scene) -> bool:
     return False
 
 
-def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=None) -> SceneSolution:
-    """The batch solve behind :func:`solve_scene`, without input checks (callers validate).
+def scene_basis(scene: Scene, flat: Scene, dtype, basis=None):
+    """``((N, pinv), per_point)``: the equilibrium nullspace basis of a flat batch of scenes.
 
-    ``basis``: optional ``(N, pinv)`` of the equilibrium matrix (shared,
-    ``(nC, K)``/``(nC, r)``, or per point with the batch in front), computed
-    by the caller (e.g. :func:`basis_np` on the host).
+    Shared (one SVD) where the equilibrium matrix does not vary over the batch,
+    else one per point (on the host where the scenes are concrete). A given
+    ``basis`` is taken as it is (broadcast to the batch if it is per point).
     """
-    batch = sc.batch_shape(scene)
-    size = math.prod(batch)
-    flat = sc.broadcast_flat(scene, batch, dtype)
+    size = int(np.prod(sc.batch_shape(scene), dtype=int))
     per_point = _equilibrium_batched(scene)
     if basis is None:
         if per_point:
@@ -903,6 +920,20 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
         if basis[0].ndim == 3:
             per_point = True
             basis = tuple(jnp.broadcast_to(b, (size,) + b.shape[-2:]) if b.shape[0] != size else b for b in basis)
+    return basis, per_point
+
+
+def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=None) -> SceneSolution:
+    """The batch solve behind :func:`solve_scene`, without input checks (callers validate).
+
+    ``basis``: optional ``(N, pinv)`` of the equilibrium matrix (shared,
+    ``(nC, K)``/``(nC, r)``, or per point with the batch in front), computed
+    by the caller (e.g. :func:`basis_np` on the host).
+    """
+    batch = sc.batch_shape(scene)
+    size = math.prod(batch)
+    flat = sc.broadcast_flat(scene, batch, dtype)
+    basis, per_point = scene_basis(scene, flat, dtype, basis)
     static = _static_of(scene, settings, shared_basis=not per_point)
     chunk = settings.chunk_size
     if size <= chunk:
