@@ -31,6 +31,9 @@ __all__ = [
     "plot_terrain_pole",
     "plot_terrain_rough",
     "plot_terrain_overview",
+    "plot_regions",
+    "plot_capacity",
+    "plot_design_region",
 ]
 
 
@@ -617,4 +620,106 @@ def plot_terrain_overview(all_curves, path):
     for ax in axs.ravel()[len(panels) :]:
         ax.axis("off")
     fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def _closed(poly):
+    poly = np.asarray(poly, float).reshape(-1, 2)
+    return np.vstack([poly, poly[:1]]) if len(poly) else poly
+
+
+def plot_regions(panels, path, *, title):
+    """One panel per case: the exact inner and outer polygons over the grid-based margin (where there is one)."""
+    n = len(panels)
+    cols = min(n, 4)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.6 * rows), constrained_layout=True, squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    for ax, p in zip(axes.ravel(), panels, strict=False):
+        R, g = p["R"], p["grid"]
+        if g is not None:
+            m = g["margin"]
+            vmax = max(float(np.nanmax(np.abs(m))), 1e-9)
+            ax.pcolormesh(g["dx"], g["dy"], m.T, shading="nearest", cmap="RdYlGn", vmin=-vmax, vmax=vmax, alpha=0.8)
+            if np.nanmin(m) < p["floor"] < np.nanmax(m):
+                ax.contour(g["dx"], g["dy"], m.T, levels=[p["floor"]], colors="navy", linewidths=1.0, linestyles="--")
+        outer, inner = _closed(R.outer), _closed(R.inner)
+        if len(outer):
+            ax.plot(outer[:, 0], outer[:, 1], color="k", lw=1.0, ls=":")
+        if len(inner):
+            ax.fill(inner[:, 0], inner[:, 1], color="C0", alpha=0.25)
+            ax.plot(inner[:, 0], inner[:, 1], color="C0", lw=1.4)
+        box = R.box
+        ax.plot([box[0], box[1], box[1], box[0], box[0]], [box[2], box[2], box[3], box[3], box[2]], color="0.6", lw=0.6)
+        pos = np.array([np.asarray(c.position, float) for c in p["scene"].contacts]) @ np.asarray(R.plane).T
+        ax.plot(pos[:, 0], pos[:, 1], "s", color="k", ms=3)
+        ax.set_aspect("equal")
+        ax.set_title(
+            f"{p['name']}: {R.area_inner * 1e4:.1f} cm$^2$" + (" (box-clipped)" if R.any_clipped else ""), fontsize=8
+        )
+        ax.set_xlabel("COM offset along e1 (m)", fontsize=7)
+        ax.set_ylabel("COM offset along e2 (m)", fontsize=7)
+        ax.tick_params(labelsize=7)
+    handles = [
+        matplotlib.patches.Patch(color="C0", alpha=0.4, label="inner polygon (certified: margin >= floor)"),
+        matplotlib.lines.Line2D([], [], color="k", ls=":", label="outer polygon (certified: contains the region)"),
+        matplotlib.lines.Line2D([], [], color="navy", ls="--", label="grid: smoothed margin = floor"),
+        matplotlib.lines.Line2D([], [], color="0.6", label="box"),
+        matplotlib.lines.Line2D([], [], marker="s", color="k", ms=3, ls="none", label="contacts"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_capacity(curves, path, *, title):
+    """Three panels: the tool force against the swept angle, the payload and the acceleration against incline."""
+    groups = [
+        ("tool force into the wall (N)", [k for k in curves if k.startswith("tool_force")]),
+        ("payload (kg)", [k for k in curves if k == "payload"]),
+        ("up-slope acceleration (m/s$^2$)", [k for k in curves if k.startswith("acceleration")]),
+    ]
+    fig, axes = plt.subplots(1, 3, figsize=(12.0, 3.8), constrained_layout=True)
+    for ax, (ylabel, keys) in zip(axes, groups, strict=True):
+        for key in keys:
+            c = curves[key]
+            y = np.array([np.nan if v is None else v for v in c["value"]], float)
+            ax.plot(c["x"], y, marker="o", ms=3, label=key.replace("_", " "))
+            ax.set_xlabel(c["x_name"])
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        if keys:
+            ax.legend(fontsize=7)
+    fig.suptitle(title + " (a gap: unbounded up to the cap, or flagged)", fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_design_region(data, path, *, title):
+    """The two layouts' regions and feet (left) and the differentiable area through the Adam steps (right)."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(9.0, 4.2), constrained_layout=True)
+    for key, color in (("stickybot", "C3"), ("optimized", "C0")):
+        d = data[key]
+        inner = _closed(d["inner"])
+        if len(inner):
+            ax.fill(inner[:, 0], inner[:, 1], color=color, alpha=0.2)
+            ax.plot(inner[:, 0], inner[:, 1], color=color, lw=1.4, label=f"{key}: {d['area_inner'] * 1e4:.1f} cm$^2$")
+        feet = np.asarray(d["feet"])
+        ax.plot(feet[:, 0], feet[:, 1], "s", color=color, ms=4)
+    ax.set_aspect("equal")
+    ax.set_xlabel("COM x, lateral (m)")
+    ax.set_ylabel("COM y, fore-aft (m)")
+    ax.legend(fontsize=7)
+    ax.set_title("regions (filled) and feet (squares)", fontsize=9)
+    steps = [r["step"] for r in data["log"]]
+    area = [r["area_m2"] * 1e4 for r in data["log"]]
+    bx.plot(steps, area, color="C0")
+    bx.set_xlabel("Adam step")
+    bx.set_ylabel(f"outer area, {data['directions']} directions (cm$^2$)")
+    bx.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=150)
     plt.close(fig)

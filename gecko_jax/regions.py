@@ -74,6 +74,8 @@ __all__ = [
     "default_box",
     "capacity",
     "capacity_load",
+    "default_cap",
+    "support_unchecked",
     "shift_com",
     "check_plane",
     "check_box",
@@ -425,7 +427,8 @@ jax.tree_util.register_dataclass(
 )
 
 
-def _support(scene, directions, plane, box, floor, dtype):
+def support_unchecked(scene, directions, plane, box, floor, dtype):
+    """:func:`support` without input checks (jittable; ``plane (2, 3)``, ``box (4,)`` arrays)."""
     u = directions / jnp.linalg.norm(directions, axis=-1, keepdims=True)
     K = u.shape[0]
     scene = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene)
@@ -448,7 +451,7 @@ def _support(scene, directions, plane, box, floor, dtype):
     return SupportSolution(sol.value, sol.upper, sol.y, clipped, sol.converged)
 
 
-_support_jit = jax.jit(_support, static_argnames=("dtype",))
+_support_jit = jax.jit(support_unchecked, static_argnames=("dtype",))
 
 
 def support(scene: Scene, directions, *, plane=DEFAULT_PLANE, box=None, floor: float = 0.0, dtype=None):
@@ -825,6 +828,14 @@ def _capacity(scene, beta, floor, cap, dtype):
 _capacity_jit = jax.jit(_capacity, static_argnames=("dtype",))
 
 
+def default_cap(scene: Scene, kind: str) -> float:
+    """1e3 times the (largest) weight in N, mass in kg, or GRAVITY in m/s^2: beyond it a capacity is unbounded."""
+    if kind == "acceleration":
+        return 1e3 * GRAVITY
+    mass = float(np.max(np.asarray(scene.mass)))
+    return 1e3 * (mass * GRAVITY if kind == "force" else mass)
+
+
 def capacity(
     scene: Scene,
     kind: str,
@@ -874,10 +885,9 @@ def capacity(
                 raise ValueError(f"point must have shape (..., 3) (body frame, m); got shape {pt.shape}")
         check_floor(floor)
     if cap is None:
-        mass = float(np.max(np.asarray(scene.mass))) if is_concrete(scene.mass) else None
-        if kind != "acceleration" and mass is None:
+        if kind != "acceleration" and not is_concrete(scene.mass):
             raise ValueError("capacity needs an explicit cap when the scene's mass is traced")
-        cap = 1e3 * {"force": (mass or 0.0) * GRAVITY, "payload": mass or 0.0, "acceleration": GRAVITY}[kind]
+        cap = default_cap(scene, kind)
     if not (np.isfinite(cap) and cap > 0):
         raise ValueError(f"cap must be finite and > 0 (the kind's unit); got {cap}")
     direction = None if direction is None else jnp.asarray(direction, dtype)

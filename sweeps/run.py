@@ -64,6 +64,10 @@ def run_experiment(cfg: Config, run_dir: str, store_dir=None):
         from .claims_run import RUNNERS as CLAIMS
 
         summary = CLAIMS[kind](cfg, out_dirs)
+    elif kind in ("region", "capacity", "design_region"):
+        from .region_run import RUNNERS as REGIONS
+
+        summary = REGIONS[kind](cfg, out_dirs)
     elif kind == "design":
         from .design_run import run_design
 

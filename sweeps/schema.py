@@ -428,7 +428,10 @@ GRID_KINDS = (
 #: Kinds that turn ``experiment.rear_dof`` (aligned 0 / reversed 180).
 REAR_KINDS = ("incline_curves", "active_tail", "head_down", "passive_ankle")
 TERRAIN_KINDS = ("corner", "pole", "wall_to_ceiling", "rough")
-KINDS = GRID_KINDS + ("design", "limit_surface", "climbing_step", "tail_study", "preload") + TERRAIN_KINDS
+REGION_KINDS = ("region", "capacity", "design_region")
+KINDS = (
+    GRID_KINDS + ("design", "limit_surface", "climbing_step", "tail_study", "preload") + TERRAIN_KINDS + REGION_KINDS
+)
 CONTACT_MODELS = ("directional_adhesion", "coulomb", "microspine", "unilateral")
 
 
@@ -587,6 +590,100 @@ class PreloadConfig:
 
 
 @dataclass
+class RegionConfig:
+    """Exact robust support regions (gecko_jax.regions; kind 'region')."""
+
+    inclines_deg: list[float] = field(default_factory=lambda: [0.0, 90.0, 135.0, 180.0])
+    floor: float = 0.1  # N
+    tol: float = 0.01  # area gap, a fraction of the outer polygon's area
+    margin_m: float = 0.15  # box: the contacts' extent widened by this on every side, m
+    angles: str = "best"  # best: each incline's best DOF values at the nominal COM; given: the DOF defaults
+    best_step_deg: float = 15.0
+    grid_step_m: float = 0.0125  # the grid-based support region drawn beneath (and checked against)
+    other_robots: list[str] = field(default_factory=lambda: ["hexapod"])  # configs/robot names, at other_incline_deg
+    other_incline_deg: float = 135.0
+    corner_deg: float | None = 120.0  # a non-coplanar case: the robot in a vertical inside corner (null: none)
+    highs_directions: int = 24  # HiGHS support-function checks per case
+
+    def check(self, key: str):
+        if not self.inclines_deg:
+            raise ConfigError(f"{key}.inclines_deg must list at least one incline")
+        bad = [x for x in self.inclines_deg + [self.other_incline_deg] if not -180 <= x <= 180]
+        if bad:
+            raise ConfigError(f"{key}.inclines_deg must lie in [-180, 180] deg; got {bad[0]}")
+        if not self.floor >= 0:
+            raise ConfigError(f"{key}.floor must be >= 0 N; got {self.floor}")
+        if not 0 < self.tol < 1:
+            raise ConfigError(f"{key}.tol must lie in (0, 1); got {self.tol}")
+        if not (self.margin_m > 0 and self.grid_step_m > 0):
+            raise ConfigError(
+                f"{key}: need margin_m > 0 m and grid_step_m > 0 m; got {self.margin_m}, {self.grid_step_m}"
+            )
+        if self.angles not in ("best", "given"):
+            raise ConfigError(f"{key}.angles must be 'best' or 'given'; got {self.angles!r}")
+        if not 0 < self.best_step_deg <= 90:
+            raise ConfigError(f"{key}.best_step_deg must lie in (0, 90] deg; got {self.best_step_deg}")
+        if self.corner_deg is not None and not 0 < self.corner_deg <= 180:
+            raise ConfigError(f"{key}.corner_deg must lie in (0, 180] deg or be null; got {self.corner_deg}")
+        if self.highs_directions < 0:
+            raise ConfigError(f"{key}.highs_directions must be >= 0; got {self.highs_directions}")
+
+
+@dataclass
+class CapacityConfig:
+    """Load capacities (gecko_jax.regions.capacity; kind 'capacity')."""
+
+    floor: float = 0.1  # N
+    tool_point: list[float] = field(default_factory=lambda: [0.0, 0.10, 0.0])  # body frame, m (10 cm ahead)
+    tool_incline_deg: float = 90.0  # the tool pushes into a vertical wall (-z, into the surface)
+    tool_dof: str = "rear"  # the angle DOF swept for the tool force
+    tool_angles: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 15.0))  # deg
+    payload_point: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # body frame, m (at the COM)
+    inclines: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 15.0))  # deg: payload, acceleration
+    highs_checks: int = 6  # HiGHS re-solves per curve
+
+    def check(self, key: str):
+        if not self.floor >= 0:
+            raise ConfigError(f"{key}.floor must be >= 0 N; got {self.floor}")
+        for name in ("tool_point", "payload_point"):
+            v = getattr(self, name)
+            if len(v) != 3:
+                raise ConfigError(f"{key}.{name} must be 3 numbers (body frame, m); got {v}")
+        if not -180 <= self.tool_incline_deg <= 180:
+            raise ConfigError(f"{key}.tool_incline_deg must lie in [-180, 180] deg; got {self.tool_incline_deg}")
+        for name in ("tool_angles", "inclines"):
+            g = getattr(self, name)
+            if not (g.step > 0 and g.stop >= g.start):
+                raise ConfigError(f"{key}.{name} must be a non-empty grid with step > 0")
+        if not (-180 <= self.inclines.start and self.inclines.stop <= 180):
+            raise ConfigError(f"{key}.inclines must lie in [-180, 180] deg")
+        if self.highs_checks < 0:
+            raise ConfigError(f"{key}.highs_checks must be >= 0; got {self.highs_checks}")
+
+
+@dataclass
+class DesignRegionConfig:
+    """Foot positions that maximize the robust region's area (kind 'design_region')."""
+
+    incline_deg: float = 135.0
+    floor: float = 0.1  # N
+    directions: int = 32  # fixed support directions of the differentiable area
+    steps: int = 60
+    learning_rate: float = 0.004  # m per Adam step
+    best_step_deg: float = 15.0  # the foot angles: StickyBot's best at this incline, nominal COM
+
+    def check(self, key: str):
+        if not -180 <= self.incline_deg <= 180:
+            raise ConfigError(f"{key}.incline_deg must lie in [-180, 180] deg; got {self.incline_deg}")
+        if not self.floor >= 0:
+            raise ConfigError(f"{key}.floor must be >= 0 N; got {self.floor}")
+        if self.directions < 8 or self.steps < 1 or not self.learning_rate > 0:
+            raise ConfigError(f"{key}: need directions >= 8, steps >= 1 and learning_rate > 0")
+        if not 0 < self.best_step_deg <= 90:
+            raise ConfigError(f"{key}.best_step_deg must lie in (0, 90] deg; got {self.best_step_deg}")
+
+
+@dataclass
 class ExperimentConfig:
     name: str = "fig8"
     kind: str = "orientation_map"
@@ -612,6 +709,9 @@ class ExperimentConfig:
     tail_study: TailStudyConfig = field(default_factory=TailStudyConfig)
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     preload: PreloadConfig = field(default_factory=PreloadConfig)
+    region: RegionConfig = field(default_factory=RegionConfig)
+    capacity: CapacityConfig = field(default_factory=CapacityConfig)
+    design_region: DesignRegionConfig = field(default_factory=DesignRegionConfig)
 
     def __post_init__(self):
         self.axes = {str(k): _axis(f"experiment.axes.{k}", v) for k, v in self.axes.items()}
@@ -631,6 +731,9 @@ class ExperimentConfig:
         self.tail_study.check("experiment.tail_study")
         self.terrain.check("experiment.terrain")
         self.preload.check("experiment.preload")
+        self.region.check("experiment.region")
+        self.capacity.check("experiment.capacity")
+        self.design_region.check("experiment.design_region")
 
     def axis_arrays(self) -> dict:
         return {k: a.array(f"experiment.axes.{k}") for k, a in self.axes.items()}
@@ -696,7 +799,14 @@ class Config:
             self._check_gait()
         if kind == "tail_study" and self.robot.tail_position is None:
             raise ConfigError(f"experiment=tail_study needs a robot with a tail; robot {self.robot.name!r} has none")
-        if kind == "design":
+        if kind == "capacity":
+            dof = self.experiment.capacity.tool_dof
+            if dof not in self.angle_map().names:
+                raise ConfigError(
+                    f"experiment.capacity.tool_dof: {dof!r} is not an angle DOF of robot {self.robot.name!r}; "
+                    f"its DOFs: {', '.join(self.angle_map().names)}"
+                )
+        if kind in ("design", "design_region"):
             # DesignSpace checks every range (and that the envelope admits a
             # layout for this robot's feet); its messages start with the field name.
             try:

@@ -43,6 +43,7 @@ _LONG_FIRST = (
     "test_solver.py::test_fuzz_float32_smoothed",
     "test_terrain.py::test_fuzz_noncoplanar_scenes_float64",
     "test_terrain.py::test_terrain_experiments_write_documented_cases",
+    "test_regions.py::test_region_experiments_write_documented_files",
     "test_claims.py::test_tail_study_outputs_and_claims",
     "test_claims.py::test_preload_outputs_and_optimum",
     "test_design.py::test_design_experiment_writes_documented_outputs",
@@ -118,6 +119,11 @@ FULL_TIER = (
     "test_grids.py::test_grid_equals_direct_margin_calls",
     "test_grids.py::test_geometry_axes_equal_per_robot_loops",
     "test_grids.py::test_flat_ground_law_and_highs[hexapod]",
+    # regions: the experiments end to end, pypoman's polygon, the flat-ground law, the gradients
+    "test_regions.py::test_region_experiments_write_documented_files",
+    "test_regions.py::test_static_equilibrium_polygon_equals_pypoman",
+    "test_regions.py::test_flat_ground_region_contains_the_support_polygon",
+    "test_regions.py::test_capacity_gradients_match_finite_differences",
 )
 
 

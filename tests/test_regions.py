@@ -129,9 +129,16 @@ def test_capacity_against_highs(inclines, kind, kw):
         assert c.converged[i]
         assert abs(float(c.value[i]) - ref.value) <= 1e-6
         assert c.lower[i] - 1e-6 <= ref.value <= c.upper[i] + 1e-6
-    # the limiting row is a binding one: its slack at the optimum is the floor
-    lim = np.asarray(c.limiting_contact)
-    assert np.all((lim >= 0) | np.asarray(c.unbounded))
+    # the limiting row binds: its distance at the optimum is the floor (a margin row) or 0 (a hard row)
+    for i in range(len(inc)):
+        if c.unbounded[i]:
+            assert c.limiting_contact[i] == -1
+            continue
+        j, r = int(c.limiting_contact[i]), int(c.limiting_row[i])
+        cj = _np(sc.take(flat, i)).contacts[j]
+        a, p = np.asarray(cj.A)[r], float(np.asarray(cj.p)[r])
+        dist = (a @ np.asarray(c.forces)[i, j] - p) / np.linalg.norm(a)
+        assert abs(dist - (0.1 if cj.margin_rows[r] else 0.0)) <= 1e-6
 
 
 def test_capacity_gradients_match_finite_differences():
@@ -273,3 +280,75 @@ def test_bad_input_is_named_before_any_solve():
         regions.support(s, np.zeros((3, 2)))
     with pytest.raises(ValueError, match="unbatched"):
         regions.region(stickybot_scene(np.array([90.0, 100.0])))
+
+
+def test_region_experiments_write_documented_files(tmp_path):
+    """region, capacity and design_region end to end (small): the documented fields of region.json and
+    capacity.json re-checked from the files alone (scene_from_dict, HiGHS), and each summary's claims."""
+    import json
+
+    from test_sweeps import _cfg
+
+    from gecko_sweeps.run import run_experiment
+
+    small = ["solver.progress=false", f"out_dir={tmp_path}"]
+    cfg = _cfg(
+        [
+            "experiment=region",
+            "experiment.region.inclines_deg=[90,135]",
+            "experiment.region.other_robots=[]",
+            "experiment.region.highs_directions=8",
+            *small,
+        ]
+    )
+    s = run_experiment(cfg, str(tmp_path / "region"))
+    assert s["all_ok"] and s["grid_agrees"] and s["max_highs_miss_m"] <= SUPPORT_TOL
+    data = json.loads((tmp_path / "region.json").read_text())
+    assert [c["name"] for c in data["cases"]] == ["stickybot_90", "stickybot_135", "corner_120"]
+    for case in data["cases"]:
+        one = sc.scene_from_dict(case["scene"])
+        P, box = np.asarray(case["plane"]), np.asarray(case["box"])
+        inner, outer = np.asarray(case["inner"]), np.asarray(case["outer"])
+        assert P.shape == (2, 3) and box.shape == (4,) and inner.shape[1] == 2 == outer.shape[1]
+        assert abs(regions._area(inner) - case["area_inner"]) <= 1e-12
+        # counter-clockwise
+        assert np.sum(inner[:, 0] * np.roll(inner[:, 1], -1) - np.roll(inner[:, 0], -1) * inner[:, 1]) > 0
+        for u in _ref_directions(6):
+            h = reference.lp_support(_np(one), u, P, box, case["floor"]).value
+            assert np.max(inner @ u) <= h + SUPPORT_TOL and np.max(outer @ u) >= h - SUPPORT_TOL
+    assert data["cases"][0]["clipped_by_box"] and not data["cases"][1]["clipped_by_box"]
+    assert (tmp_path / "region.png").stat().st_size > 10_000
+
+    cfg = _cfg(
+        [
+            "experiment=capacity",
+            "experiment.capacity.tool_angles.step=45",
+            "experiment.capacity.inclines.step=45",
+            "experiment.capacity.highs_checks=3",
+            *small,
+        ]
+    )
+    s = run_experiment(cfg, str(tmp_path / "capacity"))
+    assert s["flagged_points"] == 0 and s["highs_checked"] >= 8 and s["max_highs_difference"] <= 1e-6
+    data = json.loads((tmp_path / "capacity.json").read_text())
+    kinds = {c["kind"] for c in data["cases"]}
+    assert kinds == {"force", "payload", "acceleration"}
+    for case in data["cases"][::3]:
+        one = _np(sc.scene_from_dict(case["scene"]))
+        kw = dict(point=case["point"]) if case["kind"] == "payload" else dict(direction=case["direction"])
+        if case["kind"] == "force":
+            kw["point"] = case["point"]
+        ref = reference.lp_capacity(
+            one, case["kind"], floor=case["floor"], cap=regions.default_cap(one, case["kind"]), **kw
+        )
+        if case["value"] is None:
+            assert ref.value >= regions.default_cap(one, case["kind"]) - 1e-6
+        else:
+            assert abs(case["value"] - ref.value) <= 1e-6
+            assert case["limiting"]["contact_name"] == one.contacts[case["limiting"]["contact"]].name
+
+    cfg = _cfg(["experiment=design_region", "experiment.design_region.steps=8", *small])
+    s = run_experiment(cfg, str(tmp_path / "design_region"))
+    assert s["feasible"] and s["max_highs_miss_m"] <= SUPPORT_TOL
+    # the optimizer keeps its best iterate: never worse than StickyBot by more than the polygons' gap
+    assert s["optimized_area_m2"][1] >= s["stickybot_area_m2"][0]
