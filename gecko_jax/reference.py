@@ -29,6 +29,8 @@ __all__ = [
     "LoadLP",
     "lp_support",
     "lp_capacity",
+    "load_polytope",
+    "com_wrench",
 ]
 
 
@@ -451,16 +453,37 @@ class LoadLP:
     message: str
 
 
-def _load_lp(scene, wrench, objective, bounds, floor):
-    """``max objective . y`` s.t. the contacts balance gravity plus ``sum_j y_j wrench[j]`` (6-vectors: the
-    wrench the contacts must add per unit y_j), every margin row ``>= floor``, hard rows ``>= 0``."""
+def load_polytope(scene, wrench, floor=0.0):
+    """The load LP's polyhedron over ``x = (f_1 .. f_n body frame, y_1 .. y_k)`` in the standard form of
+    HiGHS and of projection tools (pypoman): ``A_ub x <= b_ub``, ``A_eq x = b_eq``.
+
+    The contacts balance gravity plus ``sum_j y_j wrench[j]`` (6-vectors: the wrench the contacts must
+    add per unit ``y_j``); every margin row ``>= floor``, hard rows ``>= 0``.
+    """
     n = len(scene.contacts)
-    n_y = len(objective)
-    nv = 3 * n + n_y
+    nv = 3 * n + len(wrench)
     A_eq, b_eq, A_ub, b_ub = _scene_constraints(scene, nv, None, floor)
-    for j in range(n_y):
-        A_eq[:6, 3 * n + j] = -np.asarray(wrench[j], float)
-    cost = np.zeros(nv)
+    for j, w in enumerate(wrench):
+        A_eq[:6, 3 * n + j] = -np.asarray(w, float)
+    return A_ub, b_ub, A_eq, b_eq
+
+
+def com_wrench(scene, plane):
+    """The two wrenches of a COM shift along the plane's axes (per m): ``(0, e_j x F)``, ``F = -mass g``.
+
+    Moving the COM to ``c`` keeps the contacts' total force ``F`` and asks them for the moment
+    ``c x F`` about the old COM (no moment about ``c``).
+    """
+    F = -float(scene.mass) * _G * np.asarray(scene.gravity, float)
+    P = np.asarray(plane, float)
+    return [np.concatenate([np.zeros(3), np.cross(P[j], F)]) for j in range(2)]
+
+
+def _load_lp(scene, wrench, objective, bounds, floor):
+    """``max objective . y`` over :func:`load_polytope` with ``bounds`` on ``y``."""
+    n = len(scene.contacts)
+    A_ub, b_ub, A_eq, b_eq = load_polytope(scene, wrench, floor)
+    cost = np.zeros(A_ub.shape[1])
     cost[3 * n :] = -np.asarray(objective, float)
     res = linprog(
         cost,
@@ -472,19 +495,13 @@ def _load_lp(scene, wrench, objective, bounds, floor):
         method="highs",
     )
     if res.status != 0:
-        return LoadLP(np.nan, np.full(n_y, np.nan), int(res.status), str(res.message))
+        return LoadLP(np.nan, np.full(len(objective), np.nan), int(res.status), str(res.message))
     return LoadLP(float(-res.fun), res.x[3 * n :], int(res.status), str(res.message))
 
 
 def lp_support(scene, direction, plane, box, floor=0.0) -> LoadLP:
-    """Support function ``max u . y`` of ``{COM y_1 e1 + y_2 e2 in box : margin >= floor}`` (HiGHS).
-
-    Moving the COM to ``c`` keeps the contacts' total force ``F = -mass g`` and
-    asks them for the moment ``c x F`` about the old COM (no moment about ``c``).
-    """
-    F = -float(scene.mass) * _G * np.asarray(scene.gravity, float)
-    P = np.asarray(plane, float)
-    wrench = [np.concatenate([np.zeros(3), np.cross(P[j], F)]) for j in range(2)]
+    """Support function ``max u . y`` of ``{COM y_1 e1 + y_2 e2 in box : margin >= floor}`` (HiGHS)."""
+    wrench = com_wrench(scene, plane)
     u = np.asarray(direction, float)
     u = u / np.linalg.norm(u)
     return _load_lp(scene, wrench, u, [(box[0], box[1]), (box[2], box[3])], floor)

@@ -391,14 +391,18 @@ def default_box(scene: Scene, plane=DEFAULT_PLANE, margin_m: float = 0.15) -> np
 
 
 def _com_beta(scene, plane):
-    """``(2, r)``: the wrench the contacts must add per metre of COM shift along each plane axis."""
-    F = -scene.mass * GRAVITY * scene.gravity
-    cols = [jnp.concatenate([jnp.zeros(3, F.dtype), jnp.cross(plane[j], F)]) for j in range(2)]
-    return jnp.stack(cols)[:, np.asarray(scene.wrench_rows)]
+    """``(..., 2, r)``: the wrench the contacts must add per metre of COM shift along each plane axis."""
+    F = -jnp.asarray(scene.mass)[..., None] * GRAVITY * jnp.asarray(scene.gravity)
+    cols = [jnp.concatenate([jnp.zeros_like(F), jnp.cross(plane[j], F)], -1) for j in range(2)]
+    return jnp.stack(cols, -2)[..., np.asarray(scene.wrench_rows)]
 
 
 # The box as rows E y + e >= 0: u >= u_min, u <= u_max, v >= v_min, v <= v_max.
 _BOX_E = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+
+
+def _box_e(box):
+    return np.array([-box[0], box[1], -box[2], box[3]])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -428,26 +432,28 @@ jax.tree_util.register_dataclass(
 
 
 def support_unchecked(scene, directions, plane, box, floor, dtype):
-    """:func:`support` without input checks (jittable; ``plane (2, 3)``, ``box (4,)`` arrays)."""
+    """:func:`support` without input checks (jittable), for a batch of scenes too.
+
+    ``scene`` of batch shape ``S``; ``directions (S..., K, 2)``; ``plane (2, 3)``; ``box (S..., 4)``;
+    ``floor`` broadcasts to ``S``. Every field of the result has shape ``S + (K,)``.
+    """
     u = directions / jnp.linalg.norm(directions, axis=-1, keepdims=True)
-    K = u.shape[0]
-    scene = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene)
+    K = u.shape[-2]
+
+    def with_k(x, core):
+        x = jnp.asarray(x, dtype)
+        return jnp.expand_dims(x, x.ndim - core) if x.ndim > core else x
+
+    scene = sc.map_leaves(scene, with_k)
     beta = _com_beta(scene, jnp.asarray(plane, dtype))
     box = jnp.asarray(box, dtype)
-    e = jnp.stack([-box[0], box[1], -box[2], box[3]])
-    y0 = jnp.stack([0.5 * (box[0] + box[1]), 0.5 * (box[2] + box[3])])
-    sol = solve_loads_unchecked(
-        scene,
-        jnp.broadcast_to(beta, (K,) + beta.shape),
-        u,
-        _BOX_E,
-        e,
-        y0,
-        jnp.broadcast_to(jnp.asarray(floor, dtype), (K,)),
-        dtype,
-    )
+    e = jnp.stack([-box[..., 0], box[..., 1], -box[..., 2], box[..., 3]], -1)[..., None, :]
+    y0 = jnp.stack([0.5 * (box[..., 0] + box[..., 1]), 0.5 * (box[..., 2] + box[..., 3])], -1)[..., None, :]
+    floor = jnp.broadcast_to(jnp.asarray(floor, dtype)[..., None], u.shape[:-1])
+    sol = solve_loads_unchecked(scene, beta, u, _BOX_E, e, y0, floor, dtype)
     m = scene.n_rows
-    clipped = jnp.max(sol.multipliers[:, m:], axis=-1) > _ACTIVE
+    clipped = jnp.max(sol.multipliers[..., m:], axis=-1) > _ACTIVE
+    del K
     return SupportSolution(sol.value, sol.upper, sol.y, clipped, sol.converged)
 
 
@@ -545,7 +551,21 @@ def _clip(poly, u, h):
     return np.asarray(out, float).reshape(-1, 2)
 
 
-def _outer(box, dirs, upper):
+def _outer(box, dirs, upper, interior=None):
+    """The box cut by ``u_k . y <= upper_k``: Qhull's half-space intersection about a strictly interior
+    point (the inner polygon's centroid), else one half-plane at a time."""
+    if interior is not None:
+        from scipy.spatial import HalfspaceIntersection
+
+        hs = np.concatenate(
+            [np.concatenate([dirs, -upper[:, None]], 1), np.concatenate([_BOX_E, -_box_e(box)[:, None]], 1)]
+        )
+        hs[-4:, :2] *= -1.0
+        if np.all(hs[:, :2] @ interior + hs[:, 2] < -1e-12):
+            try:
+                return _hull(HalfspaceIntersection(hs, interior).intersections)
+            except Exception:  # noqa: BLE001 -- a Qhull precision error: fall back to exact clipping
+                pass
     poly = np.array([[box[0], box[2]], [box[1], box[2]], [box[1], box[3]], [box[0], box[3]]])
     for u, h in zip(dirs, upper, strict=True):
         poly = _clip(poly, u, h)
@@ -618,7 +638,7 @@ def region(
     per_round: int = 16,
     max_rounds: int = 12,
     dtype: DTypeLike | None = None,
-) -> Region:
+):
     """The robust support region ``{c in plane : margin(c) >= floor}`` within ``box``, as certified polygons.
 
     Incremental projection by ray shooting on the support function: ``per_round``
@@ -627,84 +647,120 @@ def region(
     inner polygon's edges where the outer polygon lies farthest outside, until
     ``area_outer - area_inner <= tol * area_outer`` or ``max_rounds``.
 
+    A batched ``scene`` (batch shape ``S``) gives a list of ``prod(S)`` regions in its flattened
+    order, all refined together: every round is one solve over every scene's new directions.
+    ``box`` is then ``(4,)`` or ``(prod(S), 4)``; default each scene's :func:`default_box`.
+
+    Returns:
+        :class:`Region` (one scene) or a list of them (a batch).
+
     Raises:
         ValueError: on a bad scene, plane (not two orthonormal vectors), box
             (min >= max), floor (< 0 or not finite) or tol, before any solve.
     """
     check_scene(scene)
-    _check_unbatched(scene, "region")
     P = check_plane(plane)
-    box = default_box(scene, P) if box is None else check_box(box)
     floor = check_floor(floor)
     if not (0 < tol < 1):
         raise ValueError(f"tol must lie in (0, 1) (a fraction of the outer area); got {tol}")
     if int(per_round) < 4 or int(max_rounds) < 1:
         raise ValueError(f"need per_round >= 4 and max_rounds >= 1; got {per_round}, {max_rounds}")
     dtype = _dtype(dtype, scene)
-    scene = jax.tree_util.tree_map(np.asarray, scene)
+    shape = sc.batch_shape(scene)
+    n = int(np.prod(shape, dtype=int))
+    flat = jax.tree_util.tree_map(np.asarray, sc.broadcast_flat(scene, shape) if shape else scene)
+    ones = [jax.tree_util.tree_map(np.asarray, sc.take(flat, i)) for i in range(n)] if shape else [flat]
+    if box is None:
+        boxes = np.stack([default_box(o, P) for o in ones])
+    else:
+        b = np.asarray(box, float)
+        boxes = np.stack([check_box(bb) for bb in np.broadcast_to(b, (n, 4)).reshape(n, 4)])
     ang = 2 * np.pi * np.arange(per_round) / per_round
-    new = np.stack([np.cos(ang), np.sin(ang)], 1)
-    dirs, lo, up, pts, clip, ok = (
-        np.zeros((0, 2)),
-        np.zeros(0),
-        np.zeros(0),
-        np.zeros((0, 2)),
-        np.zeros(0, bool),
-        np.zeros(0, bool),
-    )
-    status, rounds = "max_rounds", 0
-    inner = outer = np.zeros((0, 2))
-    a_in = a_out = 0.0
-    for k_round in range(1, max_rounds + 1):
-        rounds = k_round
-        n_new = len(new)
-        batch = np.concatenate([new, np.repeat(new[-1:], per_round - n_new, 0)]) if n_new < per_round else new
-        s = jax.tree_util.tree_map(
-            np.asarray, _support_jit(scene, jnp.asarray(batch, dtype), P, box, floor, dtype=dtype)
-        )
-        sl = slice(0, n_new)
-        dirs = np.concatenate([dirs, batch[sl]])
-        lo = np.concatenate([lo, s.value[sl]])
-        up = np.concatenate([up, s.upper[sl]])
-        pts = np.concatenate([pts, s.point[sl]])
-        clip = np.concatenate([clip, s.clipped[sl]])
-        ok = np.concatenate([ok, s.converged[sl]])
-        if not ok.any():
-            status = "empty"
+    first = np.stack([np.cos(ang), np.sin(ang)], 1)
+    state = [_RegionState(boxes[i]) for i in range(n)]
+    new = [first] * n
+    for rnd in range(1, max_rounds + 1):
+        live = [i for i in range(n) if state[i].status is None]
+        if not live:
             break
+        batch = np.stack([_pad(new[i] if state[i].status is None else first[:1], per_round) for i in range(n)])
+        arg = (flat, jnp.asarray(batch if shape else batch[0], dtype), P, boxes if shape else boxes[0], floor)
+        sol = jax.tree_util.tree_map(np.asarray, _support_jit(*arg, dtype=dtype))
+        if not shape:
+            sol = jax.tree_util.tree_map(lambda x: x[None], sol)
+        for i in live:
+            new[i] = state[i].update(
+                batch[i][: len(new[i])], jax.tree_util.tree_map(lambda x, i=i: x[i], sol), tol, per_round, rnd
+            )
+    out = [st.result(P, floor, tol) for st in state]
+    return out if shape else out[0]
+
+
+def _pad(d, k):
+    return np.concatenate([d, np.repeat(d[-1:], k - len(d), 0)]) if len(d) < k else d
+
+
+class _RegionState:
+    """One region's directions and polygons through the rounds (host side)."""
+
+    def __init__(self, box):
+        self.box = box
+        self.dirs, self.lo, self.up = np.zeros((0, 2)), np.zeros(0), np.zeros(0)
+        self.pts, self.clip, self.ok = np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool)
+        self.inner = self.outer = np.zeros((0, 2))
+        self.a_in = self.a_out = 0.0
+        self.status, self.rounds = None, 0
+
+    def update(self, dirs, s, tol, per_round, rnd):
+        k = len(dirs)
+        self.rounds = rnd
+        self.dirs = np.concatenate([self.dirs, dirs])
+        self.lo = np.concatenate([self.lo, s.value[:k]])
+        self.up = np.concatenate([self.up, s.upper[:k]])
+        self.pts = np.concatenate([self.pts, s.point[:k]])
+        self.clip = np.concatenate([self.clip, s.clipped[:k]])
+        self.ok = np.concatenate([self.ok, s.converged[:k]])
+        if not self.ok.any():
+            self.status = "empty"
+            return dirs[:0]
         # Only certified directions enter the polygons; a flagged one (a degenerate optimum the
         # interior point could not certify) is retried 1e-3 rad off, where any direction serves.
-        inner = _hull(pts[ok])
-        outer = _outer(box, dirs[ok], up[ok])
-        a_in, a_out = _area(inner), _area(outer)
-        if a_out - a_in <= tol * a_out:
-            status = "ok"
-            break
-        failed = batch[sl][~s.converged[sl]]
+        ok = self.ok
+        self.inner = _hull(self.pts[ok])
+        centre = self.inner.mean(0) if len(self.inner) >= 3 else None
+        self.outer = _outer(self.box, self.dirs[ok], self.up[ok], centre)
+        self.a_in, self.a_out = _area(self.inner), _area(self.outer)
+        if self.a_out - self.a_in <= tol * self.a_out:
+            self.status = "ok"
+            return dirs[:0]
+        failed = dirs[~s.converged[:k]]
         ang = np.arctan2(failed[:, 1], failed[:, 0]) + 1e-3
         retry = np.stack([np.cos(ang), np.sin(ang)], 1)
-        new = np.concatenate([retry, _refine(inner, outer, dirs, per_round)])[:per_round]
+        new = np.concatenate([retry, _refine(self.inner, self.outer, self.dirs, per_round)])[:per_round]
         if len(new) == 0:
-            break
-    order = np.argsort(np.arctan2(dirs[:, 1], dirs[:, 0]))
-    return Region(
-        inner=inner,
-        outer=outer,
-        area_inner=a_in,
-        area_outer=a_out,
-        directions=dirs[order],
-        support_lower=lo[order],
-        support_upper=up[order],
-        points=pts[order],
-        clipped=clip[order],
-        converged=ok[order],
-        status=status,
-        plane=P,
-        box=np.asarray(box, float),
-        floor=floor,
-        tol=float(tol),
-        rounds=rounds,
-    )
+            self.status = "max_rounds"
+        return new
+
+    def result(self, P, floor, tol) -> Region:
+        order = np.argsort(np.arctan2(self.dirs[:, 1], self.dirs[:, 0]))
+        return Region(
+            inner=self.inner,
+            outer=self.outer,
+            area_inner=self.a_in,
+            area_outer=self.a_out,
+            directions=self.dirs[order],
+            support_lower=self.lo[order],
+            support_upper=self.up[order],
+            points=self.pts[order],
+            clipped=self.clip[order],
+            converged=self.ok[order],
+            status=self.status or "max_rounds",
+            plane=P,
+            box=np.asarray(self.box, float),
+            floor=floor,
+            tol=float(tol),
+            rounds=self.rounds,
+        )
 
 
 def _refine(inner, outer, dirs, k):

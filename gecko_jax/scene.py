@@ -54,6 +54,7 @@ __all__ = [
     "scene_to_dict",
     "scene_from_dict",
     "batch_shape",
+    "map_leaves",
     "take",
     "stack_scenes",
     "rotate_scene",
@@ -336,7 +337,7 @@ def batch_shape(scene: Scene) -> tuple:
         raise ValueError(f"the scene's arrays have batch shapes {sorted(set(shapes))} that do not broadcast") from None
 
 
-def _map_leaves(scene: Scene, fn) -> Scene:
+def map_leaves(scene: Scene, fn) -> Scene:
     """Apply ``fn(x, core_ndim)`` to every array of the scene."""
     cs = tuple(c.replace(**{k: fn(getattr(c, k), core) for k, core in _CORE_NDIM.items()}) for c in scene.contacts)
     return scene.replace(contacts=cs, gravity=fn(scene.gravity, 1), mass=fn(scene.mass, 0))
@@ -351,7 +352,7 @@ def broadcast_flat(scene: Scene, batch: tuple, dtype=None) -> Scene:
         core_shape = x.shape[x.ndim - core :]
         return jnp.broadcast_to(x, batch + core_shape).reshape((size,) + core_shape)
 
-    return _map_leaves(scene, fn)
+    return map_leaves(scene, fn)
 
 
 def take(scene: Scene, index) -> Scene:

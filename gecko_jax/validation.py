@@ -233,12 +233,22 @@ def check_scene(scene: Scene) -> None:
     _check_rank(scene, batch)
 
 
+# One scene's equilibrium for the rank check, compiled once per scene structure (eager, its ~100 small
+# ops cost ~20 ms of dispatch every call).
+_equilibrium_jit = jax.jit(scene_equilibrium)
+
+
 def _check_rank(scene: Scene, batch) -> None:
     with jax.ensure_compile_time_eval():
-        flat = broadcast_flat(scene, batch, jnp.float64 if jax.config.read("jax_enable_x64") else None)
-        flat_full = flat.replace(wrench_rows=WRENCH_ROWS)
-        W = np.asarray(jax.vmap(lambda s: scene_equilibrium(s)[0])(flat_full))
-        b = np.asarray(jax.vmap(lambda s: scene_equilibrium(s)[1])(flat_full))
+        dtype = jnp.float64 if jax.config.read("jax_enable_x64") else None
+        if batch == ():
+            # One scene: the plain call (a vmap's tracing costs ~10x the arithmetic of one small scene).
+            one = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype), scene.replace(wrench_rows=WRENCH_ROWS))
+            W0, b0 = _equilibrium_jit(one)
+            W, b = np.asarray(W0)[None], np.asarray(b0)[None]
+        else:
+            flat_full = broadcast_flat(scene, batch, dtype).replace(wrench_rows=WRENCH_ROWS)
+            W, b = (np.asarray(x) for x in jax.vmap(scene_equilibrium)(flat_full))
     kept = list(scene.wrench_rows)
     dropped = [r for r in WRENCH_ROWS if r not in kept]
     names = ("force x", "force y", "force z", "moment x", "moment y", "moment z")

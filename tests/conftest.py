@@ -124,6 +124,7 @@ FULL_TIER = (
     "test_regions.py::test_static_equilibrium_polygon_equals_pypoman",
     "test_regions.py::test_flat_ground_region_contains_the_support_polygon",
     "test_regions.py::test_capacity_gradients_match_finite_differences",
+    "test_regions.py::test_batched_regions_equal_one_by_one",
 )
 
 

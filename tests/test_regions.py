@@ -185,26 +185,11 @@ def test_static_equilibrium_polygon_equals_pypoman():
     box = np.array([-0.6, 0.6, -0.6, 0.6])
     R = regions.region(s, box=box, floor=0.0, tol=1e-4, max_rounds=20)
     assert R.status == "ok" and not R.any_clipped
-    # pypoman: x = (f_1..f_n body frame, c_x, c_y); A x <= b the pyramids, C x = d the six wrench rows.
+    # pypoman gets the polyhedron over x = (body-frame forces, c_x, c_y) in its own standard form,
+    # A x <= b, C x = d (reference.load_polytope: the scene's rows and the COM's wrench written out).
     n = len(s.contacts)
-    nv = 3 * n + 2
-    A, b = [], []
-    for j, c in enumerate(s.contacts):
-        Rj = np.asarray(c.rotation)
-        for a, p in zip(np.asarray(c.A), np.asarray(c.p), strict=True):
-            row = np.zeros(nv)
-            row[3 * j : 3 * j + 3] = -(Rj @ a)
-            A.append(row)
-            b.append(-p)
-    W = 9.81 * float(s.mass)
-    C = np.zeros((6, nv))
-    for j, c in enumerate(s.contacts):
-        C[:3, 3 * j : 3 * j + 3] = np.eye(3)
-        C[3:, 3 * j : 3 * j + 3] = _skew(np.asarray(c.position))
-    # moment about the new COM vanishes: sum p x f = c x F, F = (0, 0, W): c x F = (c_y W, -c_x W, 0)
-    C[3, 3 * n + 1] = -W
-    C[4, 3 * n] = W
-    d = np.array([0.0, 0.0, W, 0.0, 0.0, 0.0])
+    A, b, C, d = reference.load_polytope(s, reference.com_wrench(s, regions.DEFAULT_PLANE), 0.0)
+    nv = A.shape[1]
     # Bretl's method as pypoman implements it stops expanding an edge below an absolute cross product
     # of 1e-4 and drops vertices closer than 1e-2 (units of its output): projecting onto COM coordinates
     # in units of 1e-4 m makes those 1e-12 m^2 and 1e-6 m. (pypoman's cdd method, in floating point,
@@ -213,7 +198,7 @@ def test_static_equilibrium_polygon_equals_pypoman():
     E = np.zeros((2, nv))
     E[0, 3 * n], E[1, 3 * n + 1] = 1.0 / unit, 1.0 / unit
     verts = unit * np.asarray(
-        pypoman.project_polytope((E, np.zeros(2)), (np.array(A), np.array(b)), (C, d), method="bretl", max_iter=2000)
+        pypoman.project_polytope((E, np.zeros(2)), (A, b), (C, d), method="bretl", max_iter=2000)
     )
     for u in _ref_directions(36):
         hp = float(np.max(verts @ u))
@@ -221,10 +206,6 @@ def test_static_equilibrium_polygon_equals_pypoman():
         assert np.max(R.outer @ u) >= hp - SUPPORT_TOL
     area_p = regions._area(regions._hull(verts))
     assert R.area_inner - 1e-6 <= area_p <= R.area_outer + 1e-6
-
-
-def _skew(r):
-    return np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
 
 
 @settings(max_examples=8, deadline=None)
@@ -279,7 +260,26 @@ def test_bad_input_is_named_before_any_solve():
     with pytest.raises(ValueError, match="nonzero length"):
         regions.support(s, np.zeros((3, 2)))
     with pytest.raises(ValueError, match="unbatched"):
-        regions.region(stickybot_scene(np.array([90.0, 100.0])))
+        regions.support(stickybot_scene(np.array([90.0, 100.0])), np.eye(2))
+    with pytest.raises(ValueError, match="tol must lie in"):
+        regions.region(s, tol=0.0)
+
+
+def test_batched_regions_equal_one_by_one(overhang):
+    """A batch of scenes refines together (one solve per round); each region equals its own solve."""
+    s, R = overhang
+    batch = stickybot_scene(np.array([135.0, 180.0]), 0.0, np.array([90.0, 180.0]))
+    Rs = regions.region(batch, floor=0.1)
+    assert len(Rs) == 2
+    for i, Ri in enumerate(Rs):
+        one = regions.region(_np(sc.take(sc.broadcast_flat(batch, (2,)), i)), floor=0.1)
+        assert Ri.status == one.status == "ok"
+        # 1e-9 m: each vertex is an exact LP solution to ~1e-9; the batch only changes its rounding
+        # (one vertex measured 1e-12 apart), provided the rounds pick the same directions.
+        assert Ri.inner.shape == one.inner.shape
+        np.testing.assert_allclose(Ri.inner, one.inner, atol=1e-9)
+        np.testing.assert_allclose(Ri.area_outer, one.area_outer, rtol=1e-9)
+    np.testing.assert_allclose(Rs[0].area_inner, R.area_inner, rtol=1e-9)
 
 
 def test_region_experiments_write_documented_files(tmp_path):
