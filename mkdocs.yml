@@ -52,4 +52,5 @@ nav:
       - Any terrain: terrain.md
       - "The paper's two claims": claims.md
       - Limit surfaces: limit_surfaces.md
+      - Regions and capacities: regions.md
   - API reference: api.md

@@ -9,7 +9,8 @@ from ._version import __version__
 from .contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
 from .demand import FrontAdhesion, front_adhesion
 from .devices import use_host_devices
-from .reference import LPSolution, lp_margin, lp_scene, lp_solve
+from .reference import LPSolution, lp_capacity, lp_margin, lp_scene, lp_solve, lp_support
+from .regions import CapacitySolution, Region, capacity, region
 from .robot import AngleMap, Robot, stickybot, stickybot_angles
 from .scene import Contact, Scene
 from .solver import BarrierSettings, MarginSolution, SceneSolution, margin, scene_margin, solve_margin, solve_scene
@@ -42,4 +43,10 @@ __all__ = [
     "lp_margin",
     "lp_solve",
     "use_host_devices",
+    "Region",
+    "region",
+    "CapacitySolution",
+    "capacity",
+    "lp_support",
+    "lp_capacity",
 ]

@@ -456,9 +456,8 @@ def region_scene(space: DesignSpace, design: Design, task: int = 0, tail: str | 
     from .scene import from_robot
 
     robot, adh, angles = build(space, design)
-    return from_robot(
-        robot, adh, space.inclines_deg[task], angles[task], lateral_internal=space.lateral_internal, tail=tail
-    )
+    phi = jnp.asarray(angles)[task]
+    return from_robot(robot, adh, space.inclines_deg[task], phi, lateral_internal=space.lateral_internal, tail=tail)
 
 
 def optimize_region(

@@ -43,6 +43,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy.typing as npt
 from jax.typing import DTypeLike
 
 from . import scene as sc
@@ -460,7 +461,15 @@ def support_unchecked(scene, directions, plane, box, floor, dtype):
 _support_jit = jax.jit(support_unchecked, static_argnames=("dtype",))
 
 
-def support(scene: Scene, directions, *, plane=DEFAULT_PLANE, box=None, floor: float = 0.0, dtype=None):
+def support(
+    scene: Scene,
+    directions: npt.ArrayLike,
+    *,
+    plane: npt.ArrayLike = DEFAULT_PLANE,
+    box: npt.ArrayLike | None = None,
+    floor: float = 0.0,
+    dtype: DTypeLike | None = None,
+) -> SupportSolution:
     """Support function of the robust support region ``{c : margin(c) >= floor} within box``.
 
     Args:
@@ -631,14 +640,14 @@ class Region:
 def region(
     scene: Scene,
     *,
-    plane=DEFAULT_PLANE,
-    box=None,
+    plane: npt.ArrayLike = DEFAULT_PLANE,
+    box: npt.ArrayLike | None = None,
     floor: float = 0.0,
     tol: float = 0.01,
     per_round: int = 16,
     max_rounds: int = 12,
     dtype: DTypeLike | None = None,
-):
+) -> Region | list[Region]:
     """The robust support region ``{c in plane : margin(c) >= floor}`` within ``box``, as certified polygons.
 
     Incremental projection by ray shooting on the support function: ``per_round``
@@ -896,8 +905,8 @@ def capacity(
     scene: Scene,
     kind: str,
     *,
-    direction=None,
-    point=None,
+    direction: npt.ArrayLike | None = None,
+    point: npt.ArrayLike | None = None,
     floor: float = 0.0,
     cap: float | None = None,
     dtype: DTypeLike | None = None,

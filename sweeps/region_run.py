@@ -130,7 +130,6 @@ def _case(name, scene, R, **extra):
 
 
 def run_region(cfg: Config, out_dirs):
-    import gecko_jax as gj
     from gecko_jax import plotting, regions, terrain
     from gecko_jax import scene as sc
 
@@ -138,27 +137,18 @@ def run_region(cfg: Config, out_dirs):
     r = e.region
     cases, panels, rows = [], [], []
 
-    def robot_case(c: Config, label: str, incline: float):
-        am0 = c.angle_map()
-        if r.angles == "best":
-            vals = _best_angles(c, incline, r.best_step_deg)
-        else:
-            vals = dict(zip(am0.names, am0.defaults_deg, strict=False))
-        am = dataclasses.replace(am0, defaults_deg=tuple(vals[k] for k in am0.names))
-        robot, adh = c.robot.robot(), c.adhesion.limit()
-        scene = _np(sc.from_robot(robot, adh, incline, am.angles(), lateral_internal=e.lateral_internal))
+    def add(scene, name, title, grid_of_region=None, **fields):
+        """Solve one case's region, check it (HiGHS; the grid where there is one) and record it."""
         box = regions.default_box(scene, margin_m=r.margin_m)
         R = regions.region(scene, box=box, floor=r.floor, tol=r.tol)
-        grid, agree = _grid_check(c, R, incline, am, r.floor)
+        grid, agree = grid_of_region(R) if grid_of_region is not None else (None, {})
         worst, n = _highs_check(scene, R, r.highs_directions)
-        name = f"{label}_{incline:g}"
-        cases.append(_case(name, scene, R, incline_deg=incline, angles_deg=vals))
-        panels.append(dict(name=f"{label}, {incline:g} deg", R=R, grid=grid, scene=scene, floor=r.floor))
+        cases.append(_case(name, scene, R, **fields))
+        panels.append(dict(name=title, R=R, grid=grid, scene=scene, floor=r.floor))
         rows.append(
             dict(
                 name=name,
-                incline_deg=incline,
-                angles_deg=vals,
+                **fields,
                 area_inner_m2=R.area_inner,
                 area_outer_m2=R.area_outer,
                 clipped_by_box=R.any_clipped,
@@ -169,36 +159,41 @@ def run_region(cfg: Config, out_dirs):
             )
         )
 
+    def robot_case(c: Config, label: str, incline: float):
+        am0 = c.angle_map()
+        if r.angles == "best":
+            vals = _best_angles(c, incline, r.best_step_deg)
+        else:
+            vals = dict(zip(am0.names, am0.defaults_deg, strict=False))
+        am = dataclasses.replace(am0, defaults_deg=tuple(vals[k] for k in am0.names))
+        robot, adh = c.robot.robot(), c.adhesion.limit()
+        scene = _np(sc.from_robot(robot, adh, incline, am.angles(), lateral_internal=e.lateral_internal))
+        add(
+            scene,
+            f"{label}_{incline:g}",
+            f"{label}, {incline:g} deg",
+            lambda R: _grid_check(c, R, incline, am, r.floor),
+            incline_deg=incline,
+            angles_deg=vals,
+        )
+
     for inc in r.inclines_deg:
         robot_case(cfg, cfg.robot.name, float(inc))
     for name in r.other_robots:
-        other = dataclasses.replace(cfg, robot=_robot_config(name))
-        robot_case(other, name, float(r.other_incline_deg))
+        robot_case(dataclasses.replace(cfg, robot=_robot_config(name)), name, float(r.other_incline_deg))
     if r.corner_deg is not None:
         # A non-coplanar scene: the feet on the two walls of a vertical inside corner.
+        am = cfg.angle_map()
         robot, adh = cfg.robot.robot(), cfg.adhesion.limit()
-        vals = dict(zip(cfg.angle_map().names, cfg.angle_map().defaults_deg, strict=False))
-        scene = _np(terrain.corner_scene(robot, adh, float(r.corner_deg), foot_angles_deg=cfg.angle_map().angles()))
-        box = regions.default_box(scene, margin_m=r.margin_m)
-        R = regions.region(scene, box=box, floor=r.floor, tol=r.tol)
-        worst, n = _highs_check(scene, R, r.highs_directions)
-        name = f"corner_{r.corner_deg:g}"
-        cases.append(_case(name, scene, R, corner_deg=float(r.corner_deg), angles_deg=vals))
-        panels.append(
-            dict(name=f"{cfg.robot.name}, corner {r.corner_deg:g} deg", R=R, grid=None, scene=scene, floor=r.floor)
+        scene = _np(terrain.corner_scene(robot, adh, float(r.corner_deg), foot_angles_deg=am.angles()))
+        vals = dict(zip(am.names, am.defaults_deg, strict=False))
+        add(
+            scene,
+            f"corner_{r.corner_deg:g}",
+            f"{cfg.robot.name}, corner {r.corner_deg:g} deg",
+            corner_deg=float(r.corner_deg),
+            angles_deg=vals,
         )
-        rows.append(
-            dict(
-                name=name,
-                area_inner_m2=R.area_inner,
-                area_outer_m2=R.area_outer,
-                clipped_by_box=R.any_clipped,
-                status=R.status,
-                max_highs_miss_m=worst,
-                highs_directions=n,
-            )
-        )
-    del gj
     summary = dict(
         figure=e.name,
         robot=cfg.robot.name,
@@ -225,8 +220,6 @@ def _incline_axis(g):
 
 
 def run_capacity(cfg: Config, out_dirs):
-    import jax
-
     from gecko_jax import plotting, reference, regions
     from gecko_jax import robot as rb
     from gecko_jax import scene as sc
@@ -287,7 +280,6 @@ def run_capacity(cfg: Config, out_dirs):
     s = _np(sc.from_robot(robot, adh, inc, am.angles(), lateral_internal=e.lateral_internal))
     solve("payload", s, "payload", inc, "incline (deg)", point=np.asarray(k.payload_point, float))
     solve("acceleration_upslope", s, "acceleration", inc, "incline (deg)", direction=np.array([0.0, 1.0, 0.0]))
-    del jax
 
     def at(label, x):
         c = curves[label]

@@ -125,6 +125,8 @@ FULL_TIER = (
     "test_regions.py::test_flat_ground_region_contains_the_support_polygon",
     "test_regions.py::test_capacity_gradients_match_finite_differences",
     "test_regions.py::test_batched_regions_equal_one_by_one",
+    "test_regions.py::test_region_area_gradient_wrt_angles_alpha_and_mass",
+    "test_regions.py::test_region_area_gradient_matches_finite_differences",
 )
 
 

@@ -197,9 +197,7 @@ def test_static_equilibrium_polygon_equals_pypoman():
     unit = 1e-4
     E = np.zeros((2, nv))
     E[0, 3 * n], E[1, 3 * n + 1] = 1.0 / unit, 1.0 / unit
-    verts = unit * np.asarray(
-        pypoman.project_polytope((E, np.zeros(2)), (A, b), (C, d), method="bretl", max_iter=2000)
-    )
+    verts = unit * np.asarray(pypoman.project_polytope((E, np.zeros(2)), (A, b), (C, d), method="bretl", max_iter=2000))
     for u in _ref_directions(36):
         hp = float(np.max(verts @ u))
         assert np.max(R.inner @ u) <= hp + SUPPORT_TOL
@@ -352,3 +350,30 @@ def test_region_experiments_write_documented_files(tmp_path):
     assert s["feasible"] and s["max_highs_miss_m"] <= SUPPORT_TOL
     # the optimizer keeps its best iterate: never worse than StickyBot by more than the polygons' gap
     assert s["optimized_area_m2"][1] >= s["stickybot_area_m2"][0]
+
+
+def test_region_area_gradient_wrt_angles_alpha_and_mass():
+    """d area / d (rear angle, alpha*, mass) through the whole robot-to-scene path, against central
+    differences (step 1e-5 deg / kg; 1e-4 relative: the area of 16 fixed directions is piecewise
+    smooth, the step stays within one set of active rows)."""
+    a = 2 * np.pi * (np.arange(16) + 0.29) / 16
+    dirs = np.stack([np.cos(a), np.sin(a)], 1)
+    box = regions.default_box(stickybot_scene(135.0))
+
+    def area(rear, alpha, mass):
+        rb = gj.stickybot()
+        rb = gj.Robot(rb.foot_positions, mass, rb.tail_position)
+        foot = gj.DirectionalAdhesion(1.0, alpha, 3.0)
+        ang = jnp.stack([jnp.asarray(-30.0), jnp.asarray(30.0), rear, -rear])
+        s = sc.from_robot(rb, foot, 135.0, ang)
+        return regions.region_area(s, dirs, box=box, floor=0.1)
+
+    x0 = (jnp.asarray(-105.0), jnp.asarray(25.0), jnp.asarray(0.45))
+    g = jax.grad(area, argnums=(0, 1, 2))(*x0)
+    h = 1e-5
+    for i in range(3):
+        up = list(x0)
+        dn = list(x0)
+        up[i], dn[i] = x0[i] + h, x0[i] - h
+        fd = (area(*up) - area(*dn)) / (2 * h)
+        np.testing.assert_allclose(float(g[i]), float(fd), rtol=1e-4, atol=1e-9)
