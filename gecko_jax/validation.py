@@ -233,18 +233,14 @@ def check_scene(scene: Scene) -> None:
     _check_rank(scene, batch)
 
 
-# One scene's equilibrium for the rank check, compiled once per scene structure (eager, its ~100 small
-# ops cost ~20 ms of dispatch every call).
-_equilibrium_jit = jax.jit(scene_equilibrium)
-
-
 def _check_rank(scene: Scene, batch) -> None:
     with jax.ensure_compile_time_eval():
         dtype = jnp.float64 if jax.config.read("jax_enable_x64") else None
         if batch == ():
-            # One scene: the plain call (a vmap's tracing costs ~10x the arithmetic of one small scene).
-            one = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype), scene.replace(wrench_rows=WRENCH_ROWS))
-            W0, b0 = _equilibrium_jit(one)
+            # One scene: the plain eager call. A vmap's tracing cost ~4x more (84 ms against 23 ms for
+            # StickyBot); a jit would be ~1 ms per call but 0.4 s more on a structure's first call.
+            one = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.replace(wrench_rows=WRENCH_ROWS))
+            W0, b0 = scene_equilibrium(one)
             W, b = np.asarray(W0)[None], np.asarray(b0)[None]
         else:
             flat_full = broadcast_flat(scene, batch, dtype).replace(wrench_rows=WRENCH_ROWS)

@@ -127,6 +127,11 @@ FULL_TIER = (
     "test_regions.py::test_batched_regions_equal_one_by_one",
     "test_regions.py::test_region_area_gradient_wrt_angles_alpha_and_mass",
     "test_regions.py::test_region_area_gradient_matches_finite_differences",
+    "test_regions.py::test_inner_vertices_resolved_hold_the_floor",
+    # the default tier keeps test_store_equals_in_memory_grid_and_labels and the corner and
+    # mixed-model scenes against HiGHS; these two are the slowest of the same kind (~30 s each)
+    "test_store.py::test_changed_config_never_mixes_into_an_old_store",
+    "test_scene.py::test_hexapod_fore_aft_scene_matches_lp",
 )
 
 

@@ -25,6 +25,10 @@ import gecko_jax as gj
 from gecko_jax import reference, regions
 from gecko_jax import scene as sc
 
+# One worker takes every test here: they share two compilations (the support LP and the capacity LP
+# of StickyBot's structure), which a second worker would repeat.
+pytestmark = pytest.mark.xdist_group("regions")
+
 SUPPORT_TOL = 1e-6
 FOOT = gj.DirectionalAdhesion(mu=1.0, alpha_deg=25.0, f_max=3.0)
 
