@@ -189,7 +189,6 @@ def _rows(scene, basis, beta, u, E, e, y0, floor, mask):
 class _LoadStatic:
     structure: tuple
     mask: tuple
-    n_extra: int
     shared_basis: bool
 
 
@@ -327,7 +326,7 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
 
     beta, u, E, e, y0, floor = fl(beta, 2), fl(u, 1), fl(E, 2), fl(e, 1), fl(y0, 1), fl(floor, 0)
     u, E, e, y0 = (jax.lax.stop_gradient(x) for x in (u, E, e, y0))
-    static = _LoadStatic(scene.structure(), tuple(float(v) for v in scene.margin_mask), E.shape[1], not per_point)
+    static = _LoadStatic(scene.structure(), tuple(float(v) for v in scene.margin_mask), not per_point)
     out = _solve_loads(flat, basis, beta, u, E, e, y0, floor, static)
     value, lower, upper, y, C, lam_n, width_t, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 9-tuple)
     W, b0 = jax.vmap(statics.scene_equilibrium)(flat)
@@ -439,7 +438,6 @@ def support_unchecked(scene, directions, plane, box, floor, dtype):
     ``floor`` broadcasts to ``S``. Every field of the result has shape ``S + (K,)``.
     """
     u = directions / jnp.linalg.norm(directions, axis=-1, keepdims=True)
-    K = u.shape[-2]
 
     def with_k(x, core):
         x = jnp.asarray(x, dtype)
@@ -454,7 +452,6 @@ def support_unchecked(scene, directions, plane, box, floor, dtype):
     sol = solve_loads_unchecked(scene, beta, u, _BOX_E, e, y0, floor, dtype)
     m = scene.n_rows
     clipped = jnp.max(sol.multipliers[..., m:], axis=-1) > _ACTIVE
-    del K
     return SupportSolution(sol.value, sol.upper, sol.y, clipped, sol.converged)
 
 
@@ -678,8 +675,8 @@ def region(
     shape = sc.batch_shape(scene)
     n = int(np.prod(shape, dtype=int))
     flat = jax.tree_util.tree_map(np.asarray, sc.broadcast_flat(scene, shape) if shape else scene)
-    ones = [jax.tree_util.tree_map(np.asarray, sc.take(flat, i)) for i in range(n)] if shape else [flat]
     if box is None:
+        ones = [jax.tree_util.tree_map(np.asarray, sc.take(flat, i)) for i in range(n)] if shape else [flat]
         boxes = np.stack([default_box(o, P) for o in ones])
     else:
         b = np.asarray(box, float)
@@ -856,18 +853,9 @@ def capacity_load(scene: Scene, kind: str, direction=None, point=None):
 
 
 def _capacity(scene, beta, floor, cap, dtype):
-    batch = jnp.broadcast_shapes(sc.batch_shape(scene), beta.shape[:-2], jnp.shape(floor))
-    one = jnp.ones(batch + (1,), dtype)
-    sol = solve_loads_unchecked(
-        scene,
-        jnp.broadcast_to(beta, batch + beta.shape[-2:]),
-        one,
-        -one[..., None],
-        cap * one,
-        0.0 * one,
-        jnp.broadcast_to(jnp.asarray(floor, dtype), batch),
-        dtype,
-    )
+    """``beta (..., 1, r)`` and ``floor (...)`` already broadcast to the batch by :func:`capacity`."""
+    one = jnp.ones(floor.shape + (1,), dtype)
+    sol = solve_loads_unchecked(scene, beta, one, -one[..., None], cap * one, 0.0 * one, floor, dtype)
     m = scene.n_rows
     lam = sol.multipliers
     unbounded = sol.converged & (lam[..., m] > _ACTIVE)

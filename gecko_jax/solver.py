@@ -535,7 +535,7 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
         s0 = None
         w0 = 1.0 / (c - d0)
         lam0 = w0 / jnp.sum(w0, axis=0)  # centred (s lam const) with sum lam = 1
-    z0 = jnp.zeros((K, nb), dtype).at[-1].set(jnp.zeros_like(d0) if generic else d0)
+    z0 = jnp.zeros((K, nb), dtype).at[-1].set(d0)
     rd0 = jnp.max(jnp.abs(_rmatvec(B, lam0) + e), axis=0)
 
     def body(state):

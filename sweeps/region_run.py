@@ -15,6 +15,8 @@ import os
 
 import numpy as np
 
+from gecko_jax.sweeps import grid_axis
+
 from .common import grid_of
 from .schema import Config, RobotConfig
 
@@ -215,10 +217,6 @@ def run_region(cfg: Config, out_dirs):
     return summary
 
 
-def _incline_axis(g):
-    return np.arange(g.start, g.stop + 0.5 * g.step, g.step)
-
-
 def run_capacity(cfg: Config, out_dirs):
     from gecko_jax import plotting, reference, regions
     from gecko_jax import robot as rb
@@ -267,7 +265,7 @@ def run_capacity(cfg: Config, out_dirs):
         return vals
 
     # Tool force into a vertical wall, 10 cm ahead of the COM, against the tool DOF; with and without the tail.
-    angles = _incline_axis(k.tool_angles)
+    angles = grid_axis(*k.tool_angles.astuple())
     phis = am.angles({k.tool_dof: angles})
     tool = dict(direction=np.array([0.0, 0.0, -1.0]), point=np.asarray(k.tool_point, float))
     robots = [("tool_force_tail", robot)] if robot.tail_position is not None else []
@@ -276,7 +274,7 @@ def run_capacity(cfg: Config, out_dirs):
         s = _np(sc.from_robot(rob, adh, k.tool_incline_deg, phis, lateral_internal=e.lateral_internal))
         solve(label, s, "force", angles, f"{k.tool_dof} angle (deg)", **tool)
     # Payload at a point, and the largest up-slope acceleration, against the incline (the DOF defaults).
-    inc = _incline_axis(k.inclines)
+    inc = grid_axis(*k.inclines.astuple())
     s = _np(sc.from_robot(robot, adh, inc, am.angles(), lateral_internal=e.lateral_internal))
     solve("payload", s, "payload", inc, "incline (deg)", point=np.asarray(k.payload_point, float))
     solve("acceleration_upslope", s, "acceleration", inc, "incline (deg)", direction=np.array([0.0, 1.0, 0.0]))
@@ -329,6 +327,7 @@ def run_design_region(cfg: Config, out_dirs):
 
     from gecko_jax import design as D
     from gecko_jax import plotting, regions
+    from gecko_jax import scene as sc
 
     from .design_run import baseline
     from .schema import design_space
@@ -376,7 +375,11 @@ def run_design_region(cfg: Config, out_dirs):
         incline_deg=dr.incline_deg,
         floor=dr.floor,
         angles_deg=vals,
+        # Each layout's scene, plane and box: enough to re-solve both regions from this file alone.
+        plane=np.asarray(R0.plane).tolist(),
+        box=np.asarray(box).tolist(),
         stickybot=dict(
+            scene=sc.scene_to_dict(s0),
             feet=feet0.tolist(),
             area_inner=R0.area_inner,
             area_outer=R0.area_outer,
@@ -384,6 +387,7 @@ def run_design_region(cfg: Config, out_dirs):
             outer=R0.outer.tolist(),
         ),
         optimized=dict(
+            scene=sc.scene_to_dict(s1),
             feet=feet1.tolist(),
             area_inner=R1.area_inner,
             area_outer=R1.area_outer,

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import gecko_jax as gj
@@ -217,8 +217,7 @@ def test_flat_ground_region_contains_the_support_polygon(xy, mu):
     (equal for pure friction; adhesive feet that can pull make it larger)."""
     pts = np.asarray(xy).reshape(4, 2)
     hull = regions._hull(pts)
-    if regions._area(hull) < 4e-3:
-        return
+    assume(regions._area(hull) >= 4e-3)  # a sliver stance: its region is a sliver too, and ill-posed
     cs = tuple(sc.contact(gj.Coulomb(mu=mu), np.array([x, y, -0.05])) for x, y in pts)
     s = _np(sc.Scene(cs, np.array([0.0, 0.0, -1.0]), 0.5))
     box = np.array([-0.5, 0.5, -0.5, 0.5])
@@ -354,6 +353,13 @@ def test_region_experiments_write_documented_files(tmp_path):
     assert s["feasible"] and s["max_highs_miss_m"] <= SUPPORT_TOL
     # the optimizer keeps its best iterate: never worse than StickyBot by more than the polygons' gap
     assert s["optimized_area_m2"][1] >= s["stickybot_area_m2"][0]
+    data = json.loads((tmp_path / "design_region.json").read_text())
+    for key in ("stickybot", "optimized"):
+        one = _np(sc.scene_from_dict(data[key]["scene"]))
+        inner, outer = np.asarray(data[key]["inner"]), np.asarray(data[key]["outer"])
+        for u in _ref_directions(4):
+            h = reference.lp_support(one, u, data["plane"], data["box"], data["floor"]).value
+            assert np.max(inner @ u) <= h + SUPPORT_TOL and np.max(outer @ u) >= h - SUPPORT_TOL
 
 
 def test_region_area_gradient_wrt_angles_alpha_and_mass():
