@@ -9,11 +9,13 @@ from ._version import __version__
 from .contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
 from .demand import FrontAdhesion, front_adhesion
 from .devices import use_host_devices
+from .legs import Leg, LeggedRobot, leg_scene
 from .reference import LPSolution, lp_capacity, lp_margin, lp_scene, lp_solve, lp_support
 from .regions import CapacitySolution, Region, capacity, region
 from .robot import AngleMap, Robot, stickybot, stickybot_angles
 from .scene import Contact, Scene
 from .solver import BarrierSettings, MarginSolution, SceneSolution, margin, scene_margin, solve_margin, solve_scene
+from .urdf import load_urdf
 
 __all__ = [
     "__version__",
@@ -49,4 +51,8 @@ __all__ = [
     "capacity",
     "lp_support",
     "lp_capacity",
+    "Leg",
+    "LeggedRobot",
+    "leg_scene",
+    "load_urdf",
 ]

@@ -24,6 +24,9 @@ __all__ = [
     "lp_margin",
     "lp_scene",
     "lp_scene_margin",
+    "torque_body_rows",
+    "TorqueLP",
+    "lp_min_torques",
     "lp_step_margin",
     "qp_step_effort",
     "LoadLP",
@@ -196,8 +199,14 @@ class SceneLP:
     message: str
 
 
-def lp_scene(scene) -> SceneLP:
-    """Solve one (unbatched) scene's margin LP exactly: margin rows ``>= d``, hard rows ``>= 0``."""
+def lp_scene(scene, body_rows=None) -> SceneLP:
+    """Solve one (unbatched) scene's margin LP exactly: margin rows ``>= d``, hard rows ``>= 0``.
+
+    ``body_rows``: optional ``{contact index: (G (k, 3), h (k,))}``, more margin
+    rows ``G F <= h`` on that contact's body-frame force, each at distance
+    ``(h_i - g_i . F) / |g_i| >= d`` (N): joint-torque limits written from the
+    mechanics (:func:`torque_body_rows`) rather than from a scene's rows.
+    """
     from .validation import check_scene
 
     check_scene(scene)
@@ -206,6 +215,9 @@ def lp_scene(scene) -> SceneLP:
     nv = 3 * n + 1
     idx_d = nv - 1
     A_eq, b_eq, A_ub, b_ub = _scene_constraints(scene, nv, idx_d)
+    if body_rows:
+        extra, extra_rhs = _body_rows(body_rows, n, nv, idx_d)
+        A_ub, b_ub = np.vstack([A_ub, extra]), np.concatenate([b_ub, extra_rhs])
     cost = np.zeros(nv)
     cost[idx_d] = -1.0
     res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=[(None, None)] * nv, method="highs")
@@ -257,6 +269,120 @@ def _scene_constraints(scene, nv, idx_d=None, floor=0.0):
             rows.append(row)
             rhs.append(-p / nrm - (floor if (flag and idx_d is None) else 0.0))
     return np.vstack(eqs), np.concatenate(eq_rhs), np.array(rows), np.array(rhs)
+
+
+def torque_body_rows(J, tau_max):
+    """``(G, h)`` of ``|J_k . F| <= tau_max_k`` for every column ``k`` of a foot's Jacobian ``J (3, n)``.
+
+    ``tau_k = J_k . F`` is the torque the contact force ``F`` (body frame, N)
+    puts on joint ``k`` (virtual work: ``J`` maps joint rates to the foot's
+    velocity). Returns ``G (2n, 3)`` (``J_k^T`` then ``-J_k^T``) and ``h (2n,)``.
+    """
+    J = np.asarray(J, float)
+    t = np.asarray(tau_max, float)
+    return np.vstack([J.T, -J.T]), np.concatenate([t, t])
+
+
+def _body_rows(body_rows, n, nv, idx_d=None, floor=0.0):
+    rows, rhs = [], []
+    for j, (G, h) in body_rows.items():
+        if not 0 <= int(j) < n:
+            raise ValueError(f"body_rows: contact {j} does not exist; the scene has {n} contacts")
+        for g, hi in zip(np.asarray(G, float), np.asarray(h, float), strict=True):
+            nrm = np.linalg.norm(g)
+            row = np.zeros(nv)
+            row[3 * int(j) : 3 * int(j) + 3] = g / nrm
+            if idx_d is not None:
+                row[idx_d] = 1.0
+            rows.append(row)
+            rhs.append(hi / nrm - (floor if idx_d is None else 0.0))
+    return np.array(rows), np.array(rhs)
+
+
+@dataclasses.dataclass(frozen=True)
+class TorqueLP:
+    """The least weighted torque budget of :func:`lp_min_torques`.
+
+    Attributes:
+        tau_max: ``(n_joints,)`` N m, the joints in the order of ``jacobians``' columns, leg by leg.
+        budget: ``weights . tau_max``.
+        status, message: scipy's (0 = optimal).
+    """
+
+    tau_max: np.ndarray
+    budget: float
+    status: int
+    message: str
+
+
+def lp_min_torques(scenes, jacobians, weights, floor) -> TorqueLP:
+    """The smallest ``weights . tau_max`` whose torque rows keep every scene's margin ``>= floor`` (one LP).
+
+    ``scenes``: unbatched scenes (the pads' and tail's rows, no torque rows),
+    one per load case, the same legged robot in each; ``jacobians``: one
+    ``(3, n_i)`` per leg, leg ``i`` carrying contact ``i``; ``weights``
+    ``(sum n_i,)`` (e.g. motor mass per N m). The margin is concave in the
+    limits, so this LP is the design problem's global optimum: every scene
+    has its own forces, all share ``tau_max >= 0``; every margin row keeps
+    ``>= floor`` N and every torque row ``(tau_k -+ J_k . F) / |J_k| >= floor``.
+    """
+    Js = [np.asarray(J, float) for J in jacobians]
+    nj = sum(J.shape[1] for J in Js)
+    w = np.asarray(weights, float)
+    if w.shape != (nj,):
+        raise ValueError(f"weights needs one weight per joint ({nj}); got shape {w.shape}")
+    blocks = []
+    for s in scenes:
+        nc = len(s.contacts)
+        A_eq, b_eq, A_ub, b_ub = _scene_constraints(s, 3 * nc, None, floor)
+        rows, rhs = [], []
+        off = 0
+        for i, J in enumerate(Js):
+            for k in range(J.shape[1]):
+                g = J[:, k]
+                nrm = np.linalg.norm(g)
+                for sign in (1.0, -1.0):
+                    # sign * J_k . F - tau_k <= -floor |J_k|
+                    r = np.zeros(3 * nc + nj)
+                    r[3 * i : 3 * i + 3] = sign * g
+                    r[3 * nc + off + k] = -1.0
+                    rows.append(r)
+                    rhs.append(-floor * nrm)
+            off += J.shape[1]
+        blocks.append((A_eq, b_eq, A_ub, b_ub, np.array(rows), np.array(rhs), nc))
+    nF = sum(3 * b[6] for b in blocks)
+    nv = nF + nj
+    eqs, eq_rhs, ubs, ub_rhs = [], [], [], []
+    col = 0
+    for A_eq, b_eq, A_ub, b_ub, T, t, nc in blocks:
+        # This scene's forces occupy columns col .. col + 3 nc; the shared limits the last nj.
+        for M, rhs_, tau_cols, dest, dest_rhs in (
+            (A_eq, b_eq, None, eqs, eq_rhs),
+            (A_ub, b_ub, None, ubs, ub_rhs),
+            (T[:, : 3 * nc], t, T[:, 3 * nc :], ubs, ub_rhs),
+        ):
+            out = np.zeros((M.shape[0], nv))
+            out[:, col : col + 3 * nc] = M[:, : 3 * nc]
+            if tau_cols is not None:
+                out[:, nF:] = tau_cols
+            dest.append(out)
+            dest_rhs.append(rhs_)
+        col += 3 * nc
+    cost = np.concatenate([np.zeros(nF), w])
+    bounds = [(None, None)] * nF + [(0.0, None)] * nj
+    res = linprog(
+        cost,
+        A_ub=np.vstack(ubs),
+        b_ub=np.concatenate(ub_rhs),
+        A_eq=np.vstack(eqs),
+        b_eq=np.concatenate(eq_rhs),
+        bounds=bounds,
+        method="highs",
+    )
+    if res.status != 0:
+        return TorqueLP(np.full(nj, np.nan), np.nan, int(res.status), str(res.message))
+    tau = np.asarray(res.x[nF:])
+    return TorqueLP(tau, float(w @ tau), 0, str(res.message))
 
 
 def lp_scene_margin(scene) -> np.ndarray:

@@ -68,6 +68,10 @@ def run_experiment(cfg: Config, run_dir: str, store_dir=None):
         from .region_run import RUNNERS as REGIONS
 
         summary = REGIONS[kind](cfg, out_dirs)
+    elif kind in ("actuation", "posture", "motor_sizing"):
+        from .actuation_run import RUNNERS as ACTUATION
+
+        summary = ACTUATION[kind](cfg, out_dirs)
     elif kind == "design":
         from .design_run import run_design
 

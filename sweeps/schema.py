@@ -55,10 +55,21 @@ class RobotConfig:
     angle_offsets_deg: list[float] | None = None  # per foot, deg; null: 0
     # row: the tail's F_N >= 0 counts in the margin (the paper's numbers); support: a hard row.
     tail_formulation: str = "row"
+    # A robot from URDF (gecko_jax.urdf): foot_positions, mass and tail_position are then computed from
+    # the file at posture_rad (feet and tail relative to the COM) and replace the fields above.
+    urdf: str | None = None  # a path; a bare file name is looked up in configs/robot/
+    feet_links: list[str] | None = None  # the foot links, in foot order (needed with urdf)
+    tail_link: str | None = None  # the passive tail's contact link (null: no tail)
+    posture_rad: dict[str, float] = field(default_factory=dict)  # joint -> rad (m); joints not named: 0
+    effort: dict[str, float] = field(default_factory=dict)  # joint -> effort limit, N m, replacing the URDF's
 
     def __post_init__(self):
         from gecko_jax.validation import check_robot
 
+        if self.urdf is not None:
+            self._from_urdf()
+        elif self.feet_links or self.tail_link or self.posture_rad or self.effort:
+            raise ConfigError("robot.feet_links, tail_link, posture_rad and effort need robot.urdf")
         if self.tail_formulation not in ("row", "support"):
             raise ConfigError(
                 f"robot.tail_formulation must be 'row' (a margin row) or 'support' (a hard row); "
@@ -80,6 +91,56 @@ class RobotConfig:
         except ValueError as e:
             raise ConfigError(f"robot.{e}") from None
         self.angle_map()
+
+    def urdf_path(self) -> str:
+        import importlib.resources
+
+        p = os.path.expanduser(str(self.urdf))
+        if os.path.isfile(p) or os.path.dirname(p):
+            return os.path.abspath(p)
+        return str(importlib.resources.files("gecko_sweeps.configs") / "robot" / p)
+
+    def legged(self):
+        """The :class:`gecko_jax.legs.LeggedRobot` of ``robot.urdf``; raises ConfigError naming the key."""
+        from gecko_jax.urdf import load_urdf
+
+        if self.urdf is None:
+            raise ConfigError(f"robot {self.name!r} has no legs: give robot.urdf and robot.feet_links")
+        if not self.feet_links:
+            raise ConfigError("robot.feet_links must name the foot links of robot.urdf (at least 3)")
+        try:
+            return load_urdf(self.urdf_path(), list(self.feet_links), tail=self.tail_link, effort=dict(self.effort))
+        except ValueError as e:
+            raise ConfigError(f"robot.{e}") from None
+
+    def posture(self, legged=None):
+        """One ``(n_i,)`` array per leg (rad) from ``robot.posture_rad``; raises ConfigError naming the joint."""
+        from gecko_jax import legs
+
+        legged = self.legged() if legged is None else legged
+        unknown = sorted(set(self.posture_rad) - set(legged.joint_names))
+        if unknown:
+            raise ConfigError(
+                f"robot.posture_rad.{unknown[0]} is not a leg joint of {self.urdf!r}; its joints: "
+                f"{', '.join(legged.joint_names)}"
+            )
+        q = tuple(np.array([float(self.posture_rad.get(n, 0.0)) for n in leg.joint_names]) for leg in legged.legs)
+        try:
+            legs.check_posture(legged, q)
+        except ValueError as e:
+            raise ConfigError(f"robot.posture_rad: {e}") from None
+        return q
+
+    def _from_urdf(self):
+        from gecko_jax import legs
+
+        legged = self.legged()
+        q = self.posture(legged)
+        com = np.asarray(legs.center_of_mass(legged, q))
+        self.foot_positions = (np.asarray(legs.foot_positions(legged, q)) - com).tolist()
+        self.mass = float(legs.total_mass(legged))
+        tp = legged.tail_position
+        self.tail_position = None if tp is None else (np.asarray(tp) - com).tolist()
 
     def robot(self):
         import gecko_jax as gj
@@ -429,8 +490,13 @@ GRID_KINDS = (
 REAR_KINDS = ("incline_curves", "active_tail", "head_down", "passive_ankle")
 TERRAIN_KINDS = ("corner", "pole", "wall_to_ceiling", "rough")
 REGION_KINDS = ("region", "capacity", "design_region")
+ACTUATION_KINDS = ("actuation", "posture", "motor_sizing")
 KINDS = (
-    GRID_KINDS + ("design", "limit_surface", "climbing_step", "tail_study", "preload") + TERRAIN_KINDS + REGION_KINDS
+    GRID_KINDS
+    + ("design", "limit_surface", "climbing_step", "tail_study", "preload")
+    + TERRAIN_KINDS
+    + REGION_KINDS
+    + ACTUATION_KINDS
 )
 CONTACT_MODELS = ("directional_adhesion", "coulomb", "microspine", "unilateral")
 
@@ -684,6 +750,58 @@ class DesignRegionConfig:
 
 
 @dataclass
+class ActuationConfig:
+    """Torque-limited legs (gecko_jax.legs; kinds 'actuation', 'posture', 'motor_sizing').
+
+    Every kind needs a robot with legs (robot.urdf), e.g. ``robot=stickybot_legs``.
+    """
+
+    # N: the pads' own tangential cap once torque rows stand in for the actuators (the paper's
+    # adhesive patches hold 15-20 N ultimately; its 3 N was the actuator stand-in). The adhesion
+    # group's f_max (3 N) draws the paper's model beside.
+    pad_f_max: float = 15.0
+    inclines: GridConfig = field(default_factory=lambda: GridConfig(0.0, 180.0, 2.0))  # actuation, deg
+    case_every_deg: float = 15.0  # actuation: a case in actuation.json every this many degrees
+    heights: GridConfig = field(default_factory=lambda: GridConfig(0.008, 0.032, 0.001))  # posture: body height, m
+    posture_inclines_deg: list[float] = field(default_factory=lambda: [90.0, 135.0])
+    sizing_inclines_deg: list[float] = field(default_factory=lambda: [0.0, 45.0, 90.0, 135.0, 180.0])
+    sizing_rear_deg: float = 180.0  # motor_sizing: the rear DOF's angle at every incline (reversed)
+    sizing_floor: float = 0.5  # N: the worst-case margin the motors must keep
+    # kg per N m of effort limit: a 9 g micro servo per 0.176 N m (SG90 class), the budget's weight.
+    motor_mass_per_Nm: float = 0.051
+    steps: int = 600
+    learning_rate: float = 0.02  # Adam, on log tau_max
+    penalty: float = 50.0  # per N^2 of margin below the floor, in units of the budget (kg)
+    highs_checks: int = 6
+
+    def check(self, key: str):
+        if not self.pad_f_max > 0:
+            raise ConfigError(f"{key}.pad_f_max must be > 0 N; got {self.pad_f_max}")
+        for name in ("inclines", "heights"):
+            g = getattr(self, name)
+            if not (g.step > 0 and g.stop >= g.start):
+                raise ConfigError(f"{key}.{name} must be a non-empty grid with step > 0")
+        if not (-180 <= self.inclines.start and self.inclines.stop <= 180):
+            raise ConfigError(f"{key}.inclines must lie in [-180, 180] deg")
+        if not self.heights.start > 0:
+            raise ConfigError(f"{key}.heights must be > 0 m (the body above the surface); got {self.heights.start}")
+        for name in ("posture_inclines_deg", "sizing_inclines_deg"):
+            v = getattr(self, name)
+            if not v or any(not -180 <= x <= 180 for x in v):
+                raise ConfigError(f"{key}.{name} must list inclines in [-180, 180] deg; got {v}")
+        if not self.case_every_deg > 0:
+            raise ConfigError(f"{key}.case_every_deg must be > 0 deg; got {self.case_every_deg}")
+        if not self.sizing_floor >= 0:
+            raise ConfigError(f"{key}.sizing_floor must be >= 0 N; got {self.sizing_floor}")
+        if not self.motor_mass_per_Nm > 0:
+            raise ConfigError(f"{key}.motor_mass_per_Nm must be > 0 kg/(N m); got {self.motor_mass_per_Nm}")
+        if self.steps < 1 or not self.learning_rate > 0 or not self.penalty > 0:
+            raise ConfigError(f"{key}: need steps >= 1, learning_rate > 0 and penalty > 0")
+        if self.highs_checks < 0:
+            raise ConfigError(f"{key}.highs_checks must be >= 0; got {self.highs_checks}")
+
+
+@dataclass
 class ExperimentConfig:
     name: str = "fig8"
     kind: str = "orientation_map"
@@ -712,6 +830,7 @@ class ExperimentConfig:
     region: RegionConfig = field(default_factory=RegionConfig)
     capacity: CapacityConfig = field(default_factory=CapacityConfig)
     design_region: DesignRegionConfig = field(default_factory=DesignRegionConfig)
+    actuation: ActuationConfig = field(default_factory=ActuationConfig)
 
     def __post_init__(self):
         self.axes = {str(k): _axis(f"experiment.axes.{k}", v) for k, v in self.axes.items()}
@@ -734,6 +853,7 @@ class ExperimentConfig:
         self.region.check("experiment.region")
         self.capacity.check("experiment.capacity")
         self.design_region.check("experiment.design_region")
+        self.actuation.check("experiment.actuation")
 
     def axis_arrays(self) -> dict:
         return {k: a.array(f"experiment.axes.{k}") for k, a in self.axes.items()}
@@ -804,6 +924,18 @@ class Config:
             if dof not in self.angle_map().names:
                 raise ConfigError(
                     f"experiment.capacity.tool_dof: {dof!r} is not an angle DOF of robot {self.robot.name!r}; "
+                    f"its DOFs: {', '.join(self.angle_map().names)}"
+                )
+        if kind in ACTUATION_KINDS:
+            if self.robot.urdf is None:
+                raise ConfigError(
+                    f"experiment={kind} needs a robot with legs (robot.urdf and robot.feet_links), e.g. "
+                    f"robot=stickybot_legs; robot {self.robot.name!r} has foot coordinates only"
+                )
+            dof = self.experiment.rear_dof
+            if dof not in self.angle_map().names:
+                raise ConfigError(
+                    f"experiment.rear_dof: {dof!r} is not an angle DOF of robot {self.robot.name!r}; "
                     f"its DOFs: {', '.join(self.angle_map().names)}"
                 )
         if kind in ("design", "design_region"):

@@ -44,6 +44,7 @@ _LONG_FIRST = (
     "test_terrain.py::test_fuzz_noncoplanar_scenes_float64",
     "test_terrain.py::test_terrain_experiments_write_documented_cases",
     "test_regions.py::test_region_experiments_write_documented_files",
+    "test_legs.py::test_actuation_experiments_write_documented_files",
     "test_claims.py::test_tail_study_outputs_and_claims",
     "test_claims.py::test_preload_outputs_and_optimum",
     "test_design.py::test_design_experiment_writes_documented_outputs",
@@ -116,6 +117,8 @@ FULL_TIER = (
     "test_sweeps.py::test_fig9_paper_value",
     "test_gait.py::test_least_effort_gradients_match_finite_differences",
     "test_gait.py::test_trot_conditions_and_equilibrium",
+    # a random robot's step: a structure of its own (the default keeps the trot against HiGHS)
+    "test_gait.py::test_random_cases_against_highs_and_trust_constr",
     "test_grids.py::test_grid_equals_direct_margin_calls",
     "test_grids.py::test_geometry_axes_equal_per_robot_loops",
     "test_grids.py::test_flat_ground_law_and_highs[hexapod]",
@@ -132,6 +135,13 @@ FULL_TIER = (
     # mixed-model scenes against HiGHS; these two are the slowest of the same kind (~30 s each)
     "test_store.py::test_changed_config_never_mixes_into_an_old_store",
     "test_scene.py::test_hexapod_fore_aft_scene_matches_lp",
+    # legs: the experiments end to end, today's margin (another structure), HiGHS' dual and the sizing LP
+    "test_legs.py::test_actuation_experiments_write_documented_files",
+    "test_legs.py::test_huge_torque_limits_give_todays_margin",
+    "test_legs.py::test_smoothed_margin_with_torque_rows_within_its_gap_of_highs",
+    "test_legs.py::test_gradients_wrt_posture_links_and_limits_match_finite_differences",
+    "test_legs.py::test_exact_tau_gradient_is_highs_dual",
+    "test_legs.py::test_motor_sizing_lp_is_the_least_budget",
 )
 
 

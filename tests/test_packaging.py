@@ -56,6 +56,9 @@ def test_wheel_installs_only_its_own_namespace(wheel_venv):
     shipped = sorted(os.path.basename(n) for n in names if n.startswith("gecko_sweeps/configs/experiment/"))
     assert shipped == experiments
     assert "gecko_jax/py.typed" in names and "gecko_sweeps/configs/config.yaml" in names
+    assert {"gecko_sweeps/configs/robot/stickybot_legs.urdf", "gecko_sweeps/configs/robot/hexapod_legs.urdf"} <= set(
+        names
+    )
 
 
 def test_wheel_runs_an_experiment_from_an_empty_directory(wheel_venv, tmp_path):

@@ -42,6 +42,8 @@ def test_every_experiment_composes_and_validates(name):
         ("robot", "stickybot_no_tail"),
         ("robot", "hexapod"),
         ("robot", "tripod"),
+        ("robot", "stickybot_legs"),
+        ("robot", "hexapod_legs"),
         ("solver", "fast"),
         ("solver", "float32"),
         ("solver", "exact"),

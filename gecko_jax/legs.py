@@ -1,0 +1,439 @@
+"""Actuated legs: serial chains from the body to the feet, their kinematics, and joint-torque rows.
+
+A :class:`Leg` is the chain of joints between the body (the URDF's root link)
+and one foot point; a :class:`LeggedRobot` is the legs, the mass they and the
+body carry, and an optional passive tail (docs: ``docs/actuation.md``).
+
+Frames and units: the *root frame* is the URDF's root link, oriented as the
+body frame of ``docs/model.md`` (x lateral, y fore-aft towards the head, z
+the surface normal away from the surface); the scene's body frame is the
+same axes with its origin moved to the centre of mass, which moves with the
+posture ``q``. Lengths m, masses kg, revolute joints rad and N m, prismatic
+joints m and N. A posture is one array per leg, ``q[i]: (..., n_i)``.
+
+Torque rows: the contact force ``F`` (body frame, of the surface on the
+foot) loads joint ``k`` of the foot's leg with ``tau_k = J_k . F``, where
+``J_k`` is column ``k`` of the foot point's Jacobian ``J = d p_foot / d q``
+(3 x n, m/rad). A motor that can hold ``|tau_k| <= tau_max_k`` adds the two
+rows ``tau_max_k -+ J_k . F >= 0``. The margin normalizes every row by its
+norm, so these rows' distances are ``(tau_max_k -+ J_k . F) / |J_k|``: a
+force in N, like every other margin row (a disturbance ``delta`` at the
+foot changes ``tau_k`` by at most ``|J_k| |delta|``).
+
+NOTE: the paper caps each foot's tangential force at F_max = 3 N "to account
+for actuator limits"; torque rows are the actuators themselves. The ankle is
+passive (no torque), so the pad's orientation on the surface (the foot
+angle phi of the experiments) is independent of the leg's joints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._typing import Leaf
+from .scene import Contact, Scene, from_robot
+from .validation import is_concrete
+
+__all__ = [
+    "Leg",
+    "LeggedRobot",
+    "zero_posture",
+    "leg_kinematics",
+    "foot_positions",
+    "jacobians",
+    "center_of_mass",
+    "total_mass",
+    "torque_rows",
+    "leg_scene",
+    "joint_torques",
+    "torque_distances",
+    "inverse_kinematics",
+    "check_posture",
+    "with_tau_max",
+]
+
+_JOINT_TYPES = ("revolute", "prismatic")
+
+
+def _arr(x):
+    if isinstance(x, (list, tuple, int, float)):
+        return np.asarray(x, dtype=float)
+    return x
+
+
+@dataclasses.dataclass(frozen=True)
+class Leg:
+    """A serial chain of ``n`` joints from the root link to one foot point.
+
+    Joint ``k``'s frame is its parent's frame moved by ``origin_xyz[k]`` and
+    turned by ``origin_rot[k]`` (URDF ``<origin>``, fixed joints folded in),
+    then moved by the joint itself: a turn of ``q_k`` about ``axis[k]``
+    (revolute) or a slide of ``q_k`` along it (prismatic). Joint 0's parent
+    is the root frame.
+
+    Attributes:
+        origin_xyz: ``(n, 3)`` m. origin_rot: ``(n, 3, 3)``. axis: ``(n, 3)`` unit, in the joint's frame.
+        foot_xyz: ``(3,)`` the foot point in the last joint's frame, m.
+        tau_max: ``(n,)`` effort limits, N m (N for a prismatic joint), > 0.
+        lower, upper: ``(n,)`` position limits, rad (m); +-inf for a continuous joint.
+        link_mass: ``(n,)`` kg moved by joint ``k`` and by no later joint (its child link and
+            the links fixed to it). link_com: ``(n, 3)`` their COM in joint ``k``'s frame, m.
+        joint_names, joint_types: static, one per joint (``"revolute"`` or ``"prismatic"``).
+        foot: static, the foot link's name.
+    """
+
+    origin_xyz: Leaf
+    origin_rot: Leaf
+    axis: Leaf
+    foot_xyz: Leaf
+    tau_max: Leaf
+    lower: Leaf
+    upper: Leaf
+    link_mass: Leaf
+    link_com: Leaf
+    joint_names: tuple = ()
+    joint_types: tuple = ()
+    foot: str = ""
+
+    def __post_init__(self):
+        for f in ("origin_xyz", "origin_rot", "axis", "foot_xyz", "tau_max", "lower", "upper", "link_mass", "link_com"):
+            object.__setattr__(self, f, _arr(getattr(self, f)))
+        object.__setattr__(self, "joint_names", tuple(str(n) for n in self.joint_names))
+        object.__setattr__(self, "joint_types", tuple(str(t) for t in self.joint_types))
+        bad = [t for t in self.joint_types if t not in _JOINT_TYPES]
+        if bad:
+            raise ValueError(f"Leg.joint_types must be {' or '.join(_JOINT_TYPES)}; got {bad[0]!r}")
+        if len(self.joint_types) != len(self.joint_names):
+            raise ValueError("Leg.joint_types needs one type per joint name")
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    def replace(self, **changes) -> Leg:
+        return dataclasses.replace(self, **changes)
+
+
+jax.tree_util.register_dataclass(
+    Leg,
+    data_fields=["origin_xyz", "origin_rot", "axis", "foot_xyz", "tau_max", "lower", "upper", "link_mass", "link_com"],
+    meta_fields=["joint_names", "joint_types", "foot"],
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class LeggedRobot:
+    """Legs, the body's mass and an optional passive tail, in the root frame.
+
+    Attributes:
+        legs: tuple of :class:`Leg`, one per foot (the feet's order is the scene's).
+        body_mass: kg carried by no joint (the root link and the links fixed to it), > 0.
+        body_com: ``(3,)`` its COM in the root frame, m.
+        tail_position: ``(3,)`` the tail's contact point in the root frame, m, or None.
+            The tail is passive: a frictionless contact with no torque rows.
+        name: static label.
+    """
+
+    legs: tuple
+    body_mass: Leaf
+    body_com: Leaf
+    tail_position: Leaf | None = None
+    name: str = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "legs", tuple(self.legs))
+        object.__setattr__(self, "body_mass", _arr(self.body_mass))
+        object.__setattr__(self, "body_com", _arr(self.body_com))
+        object.__setattr__(self, "tail_position", _arr(self.tail_position))
+
+    @property
+    def n_feet(self) -> int:
+        return len(self.legs)
+
+    @property
+    def joint_names(self) -> tuple:
+        return tuple(n for leg in self.legs for n in leg.joint_names)
+
+    def replace(self, **changes) -> LeggedRobot:
+        return dataclasses.replace(self, **changes)
+
+
+jax.tree_util.register_dataclass(
+    LeggedRobot, data_fields=["legs", "body_mass", "body_com", "tail_position"], meta_fields=["name"]
+)
+
+
+def zero_posture(robot: LeggedRobot) -> tuple:
+    """Every joint at 0 (the URDF's reference posture): one ``(n_i,)`` array per leg."""
+    return tuple(np.zeros(leg.n_joints) for leg in robot.legs)
+
+
+# ----------------------------------------------------------------------------
+# Kinematics: plain jnp on any leading batch axes of q (and of the leg's arrays).
+
+
+def _axis_rotation(axis, angle):
+    """Rodrigues: ``(..., 3, 3)`` turn by ``angle (...)`` about the unit ``axis (..., 3)``."""
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    C = 1.0 - c
+    return jnp.stack(
+        [
+            jnp.stack([c + x * x * C, x * y * C - z * s, x * z * C + y * s], -1),
+            jnp.stack([y * x * C + z * s, c + y * y * C, y * z * C - x * s], -1),
+            jnp.stack([z * x * C - y * s, z * y * C + x * s, c + z * z * C], -1),
+        ],
+        -2,
+    )
+
+
+def _mv(R, v):
+    return jnp.einsum("...ij,...j->...i", R, v)
+
+
+def leg_kinematics(leg: Leg, q):
+    """Forward kinematics of one leg at ``q (..., n)``, all in the root frame.
+
+    Returns ``(origins (..., n, 3) m, axes (..., n, 3) unit, rotations (..., n, 3, 3), foot (..., 3) m)``:
+    each joint's frame after its motion, its axis, and the foot point.
+    """
+    q = jnp.asarray(q)
+    origin_xyz, origin_rot, axis = (jnp.asarray(x) for x in (leg.origin_xyz, leg.origin_rot, leg.axis))
+    batch = q.shape[:-1]
+    R = jnp.broadcast_to(jnp.eye(3, dtype=q.dtype), batch + (3, 3))
+    t = jnp.zeros(batch + (3,), q.dtype)
+    os_, as_, Rs = [], [], []
+    for k, kind in enumerate(leg.joint_types):
+        t = t + _mv(R, origin_xyz[k])
+        R = jnp.einsum("...ij,jk->...ik", R, origin_rot[k])
+        a = _mv(R, axis[k])
+        if kind == "revolute":
+            R = jnp.einsum("...ij,...jk->...ik", R, _axis_rotation(axis[k], q[..., k]))
+        else:
+            t = t + a * q[..., k, None]
+        os_.append(t)
+        as_.append(a)
+        Rs.append(R)
+    foot = t + _mv(R, leg.foot_xyz)
+    return jnp.stack(os_, -2), jnp.stack(as_, -2), jnp.stack(Rs, -3), foot
+
+
+def _jacobian(leg: Leg, origins, axes, foot):
+    cols = []
+    for k, kind in enumerate(leg.joint_types):
+        a = axes[..., k, :]
+        # Revolute: the foot point moves by a x (p - o) per rad; prismatic: by a per m.
+        cols.append(jnp.cross(a, foot - origins[..., k, :]) if kind == "revolute" else a)
+    return jnp.stack(cols, -1)
+
+
+def _chains(robot: LeggedRobot, q):
+    """Feet ``(..., n_feet, 3)``, Jacobians (one ``(..., 3, n_i)`` per leg) and the COM ``(..., 3)``: one pass."""
+    feet, Js = [], []
+    s = robot.body_mass * jnp.asarray(robot.body_com)
+    for leg, qi in zip(robot.legs, q, strict=True):
+        o, a, R, p = leg_kinematics(leg, qi)
+        feet.append(p)
+        Js.append(_jacobian(leg, o, a, p))
+        c = o + jnp.einsum("...kij,kj->...ki", R, jnp.asarray(leg.link_com))
+        s = s + jnp.sum(jnp.asarray(leg.link_mass)[:, None] * c, -2)
+    return jnp.stack(feet, -2), tuple(Js), jnp.asarray(s / total_mass(robot))
+
+
+# One compilation per leg structure: eagerly, the few dozen small ops of the chains each compile on
+# first use (measured: 6 s for StickyBot's legs, 1.1 s jitted).
+_kinematics = jax.jit(_chains)
+
+
+def foot_positions(robot: LeggedRobot, q) -> jax.Array:
+    """``(..., n_feet, 3)`` foot points in the root frame, m."""
+    return _chains(robot, q)[0]
+
+
+def jacobians(robot: LeggedRobot, q) -> tuple:
+    """One ``(..., 3, n_i)`` Jacobian per leg, ``d p_foot / d q`` in the root (= body) axes, m/rad (m/m)."""
+    return _chains(robot, q)[1]
+
+
+def total_mass(robot: LeggedRobot):
+    """kg: the body's and every leg link's mass."""
+    return robot.body_mass + sum(jnp.sum(jnp.asarray(leg.link_mass)) for leg in robot.legs)
+
+
+def center_of_mass(robot: LeggedRobot, q) -> jax.Array:
+    """``(..., 3)`` the whole robot's COM in the root frame at posture ``q``, m."""
+    return _chains(robot, q)[2]
+
+
+# ----------------------------------------------------------------------------
+# Torque rows and the scene.
+
+
+def torque_rows(J, tau_max, rotation):
+    """The rows ``A f >= p`` of ``|J_k . F| <= tau_max_k`` over the contact-frame force ``f``.
+
+    ``J``: ``(..., 3, n)`` the foot's Jacobian, body axes; ``tau_max``: ``(..., n)``;
+    ``rotation``: ``(..., 3, 3)`` the contact frame (``F = R f``). Returns
+    ``A (..., 2n, 3)`` and ``p (..., 2n)``: row ``2k`` is ``tau_max_k - J_k . F >= 0``,
+    row ``2k + 1`` is ``tau_max_k + J_k . F >= 0``.
+    """
+    a = jnp.einsum("...ji,...jk->...ki", jnp.asarray(rotation), jnp.asarray(J))  # R^T J_k, (..., n, 3)
+    A = jnp.stack([-a, a], -2).reshape(a.shape[:-2] + (2 * a.shape[-2], 3))
+    tm = jnp.asarray(tau_max)
+    p = -jnp.stack([tm, tm], -1).reshape(tm.shape[:-1] + (2 * tm.shape[-1],))
+    return A, p
+
+
+def with_tau_max(robot: LeggedRobot, tau_max: Sequence) -> LeggedRobot:
+    """The robot with each leg's effort limits replaced: ``tau_max[i]`` ``(n_i,)`` N m."""
+    legs = tuple(leg.replace(tau_max=t) for leg, t in zip(robot.legs, tau_max, strict=True))
+    return robot.replace(legs=legs)
+
+
+def leg_scene(
+    robot: LeggedRobot,
+    q,
+    limit,
+    incline_deg,
+    foot_angles_deg,
+    *,
+    tail: str = "row",
+    lateral_internal: bool = True,
+    torque_margin: bool = True,
+) -> Scene:
+    """The scene of a legged robot on one plane at posture ``q``: today's model plus torque rows.
+
+    Each foot carries ``limit``'s rows (the pad's limit surface, foot angle
+    phi about the normal) followed by its leg's ``2 n_i`` torque rows
+    (:func:`torque_rows`); contact positions are the feet relative to the
+    COM at ``q``. ``torque_margin``: the torque rows count in the margin
+    (default) or are hard rows. ``incline_deg`` and ``foot_angles_deg``
+    broadcast as in :func:`gecko_jax.scene.from_robot`; ``q`` is one posture
+    (no batch axes: stack scenes of several postures).
+
+    Raises ``ValueError`` (before any solve) on a posture outside the joint
+    limits, NaN, or a joint whose Jacobian column vanishes (its torque does
+    not depend on the foot force, so its row has no direction).
+    """
+    from .robot import Robot
+
+    check_posture(robot, q)
+    feet, Js, com = _kinematics(robot, tuple(jnp.asarray(x) for x in q))
+    feet = feet - com
+    if is_concrete(Js):
+        for leg, J in zip(robot.legs, Js, strict=True):
+            norms = np.linalg.norm(np.asarray(J), axis=-2)
+            for k, nrm in enumerate(norms):
+                if not nrm > 1e-9:
+                    raise ValueError(
+                        f"q: joint {leg.joint_names[k]!r} has a zero Jacobian column at this posture "
+                        f"(|J_k| = {nrm:.1e} m/rad: the foot lies on its axis), so its torque row has no "
+                        f"direction; move the posture off the singularity"
+                    )
+    tail_p = None if robot.tail_position is None else jnp.asarray(robot.tail_position) - com
+    base = from_robot(
+        Robot(feet, total_mass(robot), tail_p, tail),
+        limit,
+        incline_deg,
+        foot_angles_deg,
+        lateral_internal=lateral_internal,
+        tail=tail,
+    )
+    contacts = list(base.contacts)
+    for i, (leg, J) in enumerate(zip(robot.legs, Js, strict=True)):
+        c: Contact = contacts[i]
+        At, pt = torque_rows(J, leg.tau_max, c.rotation)
+        A0, p0 = jnp.asarray(c.A), jnp.asarray(c.p)
+        # Rows and limits broadcast to one batch shape: scenes that differ only in which of them vary
+        # (inclines, or torque limits) then share one compilation of the solver.
+        batch = jnp.broadcast_shapes(A0.shape[:-2], At.shape[:-2], p0.shape[:-1], pt.shape[:-1])
+        A = jnp.concatenate(
+            [jnp.broadcast_to(A0, batch + A0.shape[-2:]), jnp.broadcast_to(At, batch + At.shape[-2:])], -2
+        )
+        p = jnp.concatenate(
+            [jnp.broadcast_to(p0, batch + p0.shape[-1:]), jnp.broadcast_to(pt, batch + pt.shape[-1:])], -1
+        )
+        flags = c.margin_rows + (bool(torque_margin),) * (2 * leg.n_joints)
+        contacts[i] = c.replace(A=A, p=p, margin_rows=flags, model=f"{c.model}+torque")
+    return base.replace(contacts=tuple(contacts))
+
+
+def joint_torques(robot: LeggedRobot, q, forces_body) -> tuple:
+    """``tau_i = J_i^T F_i`` per leg, ``(..., n_i)`` N m, from body-frame contact forces ``(..., n_contacts, 3)``."""
+    F = jnp.asarray(forces_body)
+    return tuple(jnp.einsum("...jk,...j->...k", J, F[..., i, :]) for i, J in enumerate(jacobians(robot, q)))
+
+
+def torque_distances(robot: LeggedRobot, q, forces_body) -> tuple:
+    """Each joint's distance to its torque limit as a foot force, ``(tau_max - |tau|) / |J_k|`` per leg, N."""
+    out = []
+    for leg, J, tau in zip(robot.legs, jacobians(robot, q), joint_torques(robot, q, forces_body), strict=True):
+        out.append((jnp.asarray(leg.tau_max) - jnp.abs(tau)) / jnp.linalg.norm(J, axis=-2))
+    return tuple(out)
+
+
+# ----------------------------------------------------------------------------
+# Postures.
+
+
+def check_posture(robot: LeggedRobot, q) -> None:
+    """Raise ``ValueError`` naming the joint when ``q`` has the wrong shape, NaN or lies outside a joint's limits."""
+    if len(q) != robot.n_feet:
+        raise ValueError(f"q needs one posture array per leg ({robot.n_feet}); got {len(q)}")
+    if not is_concrete(q, robot):
+        return
+    for leg, qi in zip(robot.legs, q, strict=True):
+        qi = np.asarray(qi, float)
+        if qi.shape[-1:] != (leg.n_joints,):
+            raise ValueError(
+                f"q for the leg of foot {leg.foot!r} needs {leg.n_joints} joint values; got shape {qi.shape}"
+            )
+        lo, hi = np.asarray(leg.lower, float), np.asarray(leg.upper, float)
+        for k, name in enumerate(leg.joint_names):
+            v = qi[..., k]
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"q: joint {name!r} must be finite; got {v.tolist()}")
+            if np.any(v < lo[k] - 1e-12) or np.any(v > hi[k] + 1e-12):
+                raise ValueError(
+                    f"q: joint {name!r} = {np.ravel(v).tolist()} lies outside its limits [{lo[k]:g}, {hi[k]:g}]"
+                )
+
+
+def inverse_kinematics(robot: LeggedRobot, targets, q0=None, *, tol: float = 1e-10, max_iter: int = 50) -> tuple:
+    """Joint values putting each foot at ``targets (n_feet, 3)`` (root frame, m), by damped Gauss-Newton.
+
+    Starts from ``q0`` (default the zero posture) and keeps the solution
+    branch nearest it. Raises ``ValueError`` naming the foot when a target is
+    out of reach (residual above ``tol`` m after ``max_iter`` steps) or its
+    solution breaks a joint limit.
+    """
+    targets = np.asarray(targets, float)
+    if targets.shape != (robot.n_feet, 3) or not np.all(np.isfinite(targets)):
+        raise ValueError(f"targets must be finite with shape ({robot.n_feet}, 3) in m; got shape {targets.shape}")
+    q0 = zero_posture(robot) if q0 is None else q0
+    out = []
+    for i, (leg, qi) in enumerate(zip(robot.legs, q0, strict=True)):
+        q = np.asarray(qi, float).copy()
+        for _ in range(max_iter):
+            o, a, _, p = leg_kinematics(leg, jnp.asarray(q))
+            r = targets[i] - np.asarray(p)
+            if np.linalg.norm(r) <= tol:
+                break
+            J = np.asarray(_jacobian(leg, o, a, p))
+            # Levenberg damping keeps the step bounded near a stretched-out (singular) leg.
+            lam = 1e-6
+            q = q + J.T @ np.linalg.solve(J @ J.T + lam * np.eye(3), r)
+        res = np.linalg.norm(targets[i] - np.asarray(leg_kinematics(leg, jnp.asarray(q))[3]))
+        if not res <= tol:
+            raise ValueError(
+                f"targets[{i}]: foot {leg.foot!r} cannot reach {targets[i].tolist()} m "
+                f"(residual {res:.2e} m after {max_iter} steps)"
+            )
+        out.append(q)
+    check_posture(robot, tuple(out))
+    return tuple(out)
