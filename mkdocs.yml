@@ -53,4 +53,5 @@ nav:
       - "The paper's two claims": claims.md
       - Limit surfaces: limit_surfaces.md
       - Regions and capacities: regions.md
+      - Actuated legs from URDF: actuation.md
   - API reference: api.md
