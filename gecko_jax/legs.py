@@ -36,7 +36,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._typing import Leaf
-from .scene import Contact, Scene, from_robot
+from .scene import (
+    Contact,
+    Scene,
+    _arr,  # lists to arrays; arrays and tracers untouched (pytree unflattening)
+    from_robot,
+)
 from .validation import is_concrete
 
 __all__ = [
@@ -50,6 +55,8 @@ __all__ = [
     "total_mass",
     "torque_rows",
     "leg_scene",
+    "actuate",
+    "posture_for",
     "joint_torques",
     "torque_distances",
     "inverse_kinematics",
@@ -58,12 +65,6 @@ __all__ = [
 ]
 
 _JOINT_TYPES = ("revolute", "prismatic")
-
-
-def _arr(x):
-    if isinstance(x, (list, tuple, int, float)):
-        return np.asarray(x, dtype=float)
-    return x
 
 
 @dataclasses.dataclass(frozen=True)
@@ -295,56 +296,51 @@ def with_tau_max(robot: LeggedRobot, tau_max: Sequence) -> LeggedRobot:
     return robot.replace(legs=legs)
 
 
-def leg_scene(
-    robot: LeggedRobot,
-    q,
-    limit,
-    incline_deg,
-    foot_angles_deg,
-    *,
-    tail: str = "row",
-    lateral_internal: bool = True,
-    torque_margin: bool = True,
-) -> Scene:
-    """The scene of a legged robot on one plane at posture ``q``: today's model plus torque rows.
+def _check_jacobians(robot: LeggedRobot, Js) -> None:
+    if not is_concrete(Js):
+        return
+    for leg, J in zip(robot.legs, Js, strict=True):
+        norms = np.linalg.norm(np.asarray(J), axis=-2)
+        for k in range(leg.n_joints):
+            nrm = float(np.min(norms[..., k]))
+            if not nrm > 1e-9:
+                raise ValueError(
+                    f"q: joint {leg.joint_names[k]!r} has a zero Jacobian column at this posture "
+                    f"(|J_k| = {nrm:.1e} m/rad: the foot lies on its axis), so its torque row has no "
+                    f"direction; move the posture off the singularity"
+                )
 
-    Each foot carries ``limit``'s rows (the pad's limit surface, foot angle
-    phi about the normal) followed by its leg's ``2 n_i`` torque rows
-    (:func:`torque_rows`); contact positions are the feet relative to the
-    COM at ``q``. ``torque_margin``: the torque rows count in the margin
-    (default) or are hard rows. ``incline_deg`` and ``foot_angles_deg``
-    broadcast as in :func:`gecko_jax.scene.from_robot`; ``q`` is one posture
-    (no batch axes: stack scenes of several postures).
+
+def actuate(scene: Scene, robot: LeggedRobot, q, *, torque_margin: bool = True, tol: float | None = 1e-6) -> Scene:
+    """Any scene with its first ``n_feet`` contacts carried by ``robot``'s legs at posture ``q``.
+
+    Contact ``i`` gets leg ``i``'s ``2 n_i`` torque rows (:func:`torque_rows`)
+    after its own rows, whatever its contact model and surface (a terrain
+    scene's corner or pole included); ``torque_margin``: they count in the
+    margin (default) or are hard rows. ``tol`` (m): each such contact must sit
+    where the leg puts its foot, relative to the COM at ``q``, to this distance
+    (None: not checked); :func:`posture_for` finds the posture that does.
 
     Raises ``ValueError`` (before any solve) on a posture outside the joint
-    limits, NaN, or a joint whose Jacobian column vanishes (its torque does
-    not depend on the foot force, so its row has no direction).
+    limits, NaN, a contact the leg's foot is not at, or a joint whose Jacobian
+    column vanishes (its torque does not depend on the foot force, so its row
+    has no direction).
     """
-    from .robot import Robot
-
     check_posture(robot, q)
+    if scene.n_contacts < robot.n_feet:
+        raise ValueError(f"scene has {scene.n_contacts} contacts; the robot's {robot.n_feet} legs need one each")
     feet, Js, com = _kinematics(robot, tuple(jnp.asarray(x) for x in q))
-    feet = feet - com
-    if is_concrete(Js):
-        for leg, J in zip(robot.legs, Js, strict=True):
-            norms = np.linalg.norm(np.asarray(J), axis=-2)
-            for k, nrm in enumerate(norms):
-                if not nrm > 1e-9:
-                    raise ValueError(
-                        f"q: joint {leg.joint_names[k]!r} has a zero Jacobian column at this posture "
-                        f"(|J_k| = {nrm:.1e} m/rad: the foot lies on its axis), so its torque row has no "
-                        f"direction; move the posture off the singularity"
-                    )
-    tail_p = None if robot.tail_position is None else jnp.asarray(robot.tail_position) - com
-    base = from_robot(
-        Robot(feet, total_mass(robot), tail_p, tail),
-        limit,
-        incline_deg,
-        foot_angles_deg,
-        lateral_internal=lateral_internal,
-        tail=tail,
-    )
-    contacts = list(base.contacts)
+    _check_jacobians(robot, Js)
+    if tol is not None and is_concrete(scene, feet, com):
+        for i, leg in enumerate(robot.legs):
+            c = scene.contacts[i]
+            miss = float(np.max(np.linalg.norm(np.asarray(c.position) - np.asarray(feet[i] - com), axis=-1)))
+            if not miss <= tol:
+                raise ValueError(
+                    f"scene.contacts[{i}] ({c.name!r}) lies {miss:.2e} m from where the leg puts foot "
+                    f"{leg.foot!r} at q (relative to the COM); accepted: {tol:g} m (legs.posture_for finds q)"
+                )
+    contacts = list(scene.contacts)
     for i, (leg, J) in enumerate(zip(robot.legs, Js, strict=True)):
         c: Contact = contacts[i]
         At, pt = torque_rows(J, leg.tau_max, c.rotation)
@@ -360,7 +356,63 @@ def leg_scene(
         )
         flags = c.margin_rows + (bool(torque_margin),) * (2 * leg.n_joints)
         contacts[i] = c.replace(A=A, p=p, margin_rows=flags, model=f"{c.model}+torque")
-    return base.replace(contacts=tuple(contacts))
+    return scene.replace(contacts=tuple(contacts))
+
+
+def leg_scene(
+    robot: LeggedRobot,
+    q,
+    limit,
+    incline_deg,
+    foot_angles_deg,
+    *,
+    tail: str = "row",
+    lateral_internal: bool = True,
+    torque_margin: bool = True,
+) -> Scene:
+    """The scene of a legged robot on one plane at posture ``q``: today's model plus torque rows.
+
+    Each foot carries ``limit``'s rows (the pad's limit surface, foot angle
+    phi about the normal) followed by its leg's ``2 n_i`` torque rows
+    (:func:`actuate`); contact positions are the feet relative to the COM at
+    ``q``, the mass the robot's total. ``incline_deg`` and ``foot_angles_deg``
+    broadcast as in :func:`gecko_jax.scene.from_robot`; ``q`` is one posture
+    (no batch axes: stack scenes of several postures). Raises as :func:`actuate`.
+    """
+    from .robot import Robot
+
+    check_posture(robot, q)
+    feet, _, com = _kinematics(robot, tuple(jnp.asarray(x) for x in q))
+    tail_p = None if robot.tail_position is None else jnp.asarray(robot.tail_position) - com
+    base = from_robot(
+        Robot(feet - com, total_mass(robot), tail_p, tail),
+        limit,
+        incline_deg,
+        foot_angles_deg,
+        lateral_internal=lateral_internal,
+        tail=tail,
+    )
+    return actuate(base, robot, q, torque_margin=torque_margin, tol=None)
+
+
+def posture_for(robot: LeggedRobot, positions, q0=None, *, tol: float = 1e-10, max_iter: int = 20) -> tuple:
+    """The posture putting each foot at ``positions (n_feet, 3)``, m, **relative to the COM** (a scene's).
+
+    The COM moves with the legs, so the root-frame targets are found by a
+    fixed point: ``targets = positions + com(q)``, inverse kinematics, repeat
+    until the COM moves by less than ``tol`` m. Raises as
+    :func:`inverse_kinematics`, or when the iteration does not settle.
+    """
+    positions = np.asarray(positions, float)
+    q = zero_posture(robot) if q0 is None else q0
+    com = np.asarray(center_of_mass(robot, q))
+    for _ in range(max_iter):
+        q = inverse_kinematics(robot, positions + com, q, tol=tol * 1e-1)
+        new = np.asarray(center_of_mass(robot, q))
+        if np.linalg.norm(new - com) <= tol:
+            return q
+        com = new
+    raise ValueError(f"positions: the COM did not settle within {tol:g} m in {max_iter} steps")
 
 
 def joint_torques(robot: LeggedRobot, q, forces_body) -> tuple:

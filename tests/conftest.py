@@ -139,6 +139,7 @@ FULL_TIER = (
     "test_legs.py::test_actuation_experiments_write_documented_files",
     "test_legs.py::test_huge_torque_limits_give_todays_margin",
     "test_legs.py::test_smoothed_margin_with_torque_rows_within_its_gap_of_highs",
+    "test_legs.py::test_torque_rows_on_a_terrain_scene_against_highs",
     "test_legs.py::test_gradients_wrt_posture_links_and_limits_match_finite_differences",
     "test_legs.py::test_exact_tau_gradient_is_highs_dual",
     "test_legs.py::test_motor_sizing_lp_is_the_least_budget",

@@ -437,3 +437,26 @@ def test_actuation_experiments_write_documented_files(tmp_path):
         assert abs(ref - case["margin"]) <= EXACT_TOL
     for name in ("actuation", "posture", "motor_sizing"):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+
+
+def test_torque_rows_on_a_terrain_scene_against_highs(sticky):
+    """Any scene takes torque rows (legs.actuate): StickyBot-like legs in a 150 deg inside corner
+    (terrain.corner_scene), the posture found by legs.posture_for (feet where the corner puts them,
+    to 1e-10 m), limits small enough to bind (0.05 N m). Reference: HiGHS with the rows from the
+    Jacobians, exact within 1e-7 N; the margin below the corner's without torque rows."""
+    from gecko_jax import terrain
+
+    q0 = legs.zero_posture(sticky)
+    com = np.asarray(legs.center_of_mass(sticky, q0))
+    plain = gj.Robot(np.asarray(legs.foot_positions(sticky, q0)) - com, 0.45, np.asarray(sticky.tail_position) - com)
+    corner = terrain.corner_scene(plain, PADS, 150.0)
+    with pytest.raises(ValueError, match=r"scene\.contacts\[0\] \('foot1'\) lies .* from where the leg puts"):
+        legs.actuate(corner, sticky, q0)
+    q = legs.posture_for(sticky, np.stack([np.asarray(c.position) for c in corner.contacts[:4]]))
+    weak = legs.with_tau_max(sticky, [np.full(3, 0.05)] * 4)
+    sol = gj.solve_scene(legs.actuate(corner, weak, q), settings=EXACT)
+    Js = legs.jacobians(weak, q)
+    rows = {i: reference.torque_body_rows(np.asarray(J), np.full(3, 0.05)) for i, J in enumerate(Js)}
+    ref = reference.lp_scene(corner, body_rows=rows).margin
+    assert abs(float(sol.margin) - ref) <= EXACT_TOL
+    assert ref < reference.lp_scene(corner).margin - 0.01
