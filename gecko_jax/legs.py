@@ -61,6 +61,7 @@ __all__ = [
     "torque_distances",
     "inverse_kinematics",
     "check_posture",
+    "check_legged",
     "with_tau_max",
 ]
 
@@ -433,12 +434,49 @@ def torque_distances(robot: LeggedRobot, q, forces_body) -> tuple:
 # Postures.
 
 
+def check_legged(robot: LeggedRobot) -> None:
+    """Raise ``ValueError`` naming the field for a hand-built robot the kinematics cannot take."""
+    if not is_concrete(robot):
+        return
+    if robot.n_feet < 3:
+        raise ValueError(f"LeggedRobot.legs must hold at least 3 legs; got {robot.n_feet}")
+    bm = np.asarray(robot.body_mass, float)
+    if not (bm.shape == () and np.isfinite(bm) and bm > 0):
+        raise ValueError(f"LeggedRobot.body_mass must be a finite scalar > 0 kg; got {bm.tolist()}")
+    for leg in robot.legs:
+        n, key = leg.n_joints, f"leg of foot {leg.foot!r}"
+        shapes = dict(
+            origin_xyz=(n, 3),
+            origin_rot=(n, 3, 3),
+            axis=(n, 3),
+            foot_xyz=(3,),
+            lower=(n,),
+            upper=(n,),
+            link_mass=(n,),
+            link_com=(n, 3),
+        )
+        for f, shp in shapes.items():
+            x = np.asarray(getattr(leg, f), float)
+            if x.shape != shp:
+                raise ValueError(f"{key}: {f} must have shape {shp}; got {x.shape}")
+            if f not in ("lower", "upper") and not np.all(np.isfinite(x)):
+                raise ValueError(f"{key}: {f} must be finite (no NaN or inf)")
+        tau = np.asarray(leg.tau_max, float)
+        if tau.shape[-1:] != (n,) or not np.all(np.isfinite(tau)) or not np.all(tau > 0):
+            raise ValueError(f"{key}: tau_max must be finite and > 0 N m, one per joint ({n}); got {tau.tolist()}")
+        if not np.allclose(np.linalg.norm(np.asarray(leg.axis, float), axis=-1), 1.0, atol=1e-9):
+            raise ValueError(f"{key}: axis must hold unit vectors (to 1e-9)")
+        if np.any(np.asarray(leg.link_mass, float) < 0):
+            raise ValueError(f"{key}: link_mass must be >= 0 kg")
+
+
 def check_posture(robot: LeggedRobot, q) -> None:
     """Raise ``ValueError`` naming the joint when ``q`` has the wrong shape, NaN or lies outside a joint's limits."""
     if len(q) != robot.n_feet:
         raise ValueError(f"q needs one posture array per leg ({robot.n_feet}); got {len(q)}")
     if not is_concrete(q, robot):
         return
+    check_legged(robot)
     for leg, qi in zip(robot.legs, q, strict=True):
         qi = np.asarray(qi, float)
         if qi.shape[-1:] != (leg.n_joints,):

@@ -332,6 +332,9 @@ def test_bad_posture_is_named_before_any_solve(sticky):
         _scene(sticky, q, 90.0, 0.0)
     with pytest.raises(ValueError, match=r"needs 3 joint values"):
         _scene(sticky, [np.zeros(2)] + [np.zeros(3)] * 3, 90.0, 0.0)
+    bad = legs.with_tau_max(sticky, [np.array([0.176, 0.0, 0.176])] + [np.full(3, 0.176)] * 3)
+    with pytest.raises(ValueError, match=r"leg of foot 'fr_foot': tau_max must be finite and > 0 N m"):
+        _scene(bad, legs.zero_posture(sticky), 90.0, 0.0)
     # The foot on a joint's axis: its torque row has no direction.
     leg = sticky.legs[0]
     onaxis = leg.replace(foot_xyz=np.zeros(3))
