@@ -55,6 +55,7 @@ __all__ = [
     "total_mass",
     "torque_rows",
     "leg_scene",
+    "robot_at",
     "actuate",
     "posture_for",
     "joint_torques",
@@ -247,19 +248,29 @@ def _chains(robot: LeggedRobot, q):
     return jnp.stack(feet, -2), tuple(Js), jnp.asarray(s / total_mass(robot))
 
 
+@jax.jit
+def _point_and_jacobian(leg: Leg, q):
+    o, a, _, p = leg_kinematics(leg, q)
+    return p, _jacobian(leg, o, a, p)
+
+
 # One compilation per leg structure: eagerly, the few dozen small ops of the chains each compile on
 # first use (measured: 6 s for StickyBot's legs, 1.1 s jitted).
 _kinematics = jax.jit(_chains)
 
 
+def _q(q):
+    return tuple(jnp.asarray(x) for x in q)
+
+
 def foot_positions(robot: LeggedRobot, q) -> jax.Array:
     """``(..., n_feet, 3)`` foot points in the root frame, m."""
-    return _chains(robot, q)[0]
+    return _kinematics(robot, _q(q))[0]
 
 
 def jacobians(robot: LeggedRobot, q) -> tuple:
     """One ``(..., 3, n_i)`` Jacobian per leg, ``d p_foot / d q`` in the root (= body) axes, m/rad (m/m)."""
-    return _chains(robot, q)[1]
+    return _kinematics(robot, _q(q))[1]
 
 
 def total_mass(robot: LeggedRobot):
@@ -269,7 +280,21 @@ def total_mass(robot: LeggedRobot):
 
 def center_of_mass(robot: LeggedRobot, q) -> jax.Array:
     """``(..., 3)`` the whole robot's COM in the root frame at posture ``q``, m."""
-    return _chains(robot, q)[2]
+    return _kinematics(robot, _q(q))[2]
+
+
+def robot_at(robot: LeggedRobot, q, tail: str = "row"):
+    """The point-contact :class:`gecko_jax.Robot` of the legs at posture ``q``: feet and tail relative
+    to the COM, the total mass (``tail``: its ``tail_formulation``)."""
+    feet, _, com = _kinematics(robot, _q(q))
+    return _point_robot(robot, feet, com, tail)
+
+
+def _point_robot(robot: LeggedRobot, feet, com, tail: str):
+    from .robot import Robot
+
+    tail_p = None if robot.tail_position is None else jnp.asarray(robot.tail_position) - com
+    return Robot(feet - com, total_mass(robot), tail_p, tail)
 
 
 # ----------------------------------------------------------------------------
@@ -330,8 +355,7 @@ def actuate(scene: Scene, robot: LeggedRobot, q, *, torque_margin: bool = True, 
     check_posture(robot, q)
     if scene.n_contacts < robot.n_feet:
         raise ValueError(f"scene has {scene.n_contacts} contacts; the robot's {robot.n_feet} legs need one each")
-    feet, Js, com = _kinematics(robot, tuple(jnp.asarray(x) for x in q))
-    _check_jacobians(robot, Js)
+    feet, Js, com = _kinematics(robot, _q(q))
     if tol is not None and is_concrete(scene, feet, com):
         for i, leg in enumerate(robot.legs):
             c = scene.contacts[i]
@@ -341,6 +365,11 @@ def actuate(scene: Scene, robot: LeggedRobot, q, *, torque_margin: bool = True, 
                     f"scene.contacts[{i}] ({c.name!r}) lies {miss:.2e} m from where the leg puts foot "
                     f"{leg.foot!r} at q (relative to the COM); accepted: {tol:g} m (legs.posture_for finds q)"
                 )
+    return _with_torque_rows(scene, robot, Js, torque_margin)
+
+
+def _with_torque_rows(scene: Scene, robot: LeggedRobot, Js, torque_margin: bool) -> Scene:
+    _check_jacobians(robot, Js)
     contacts = list(scene.contacts)
     for i, (leg, J) in enumerate(zip(robot.legs, Js, strict=True)):
         c: Contact = contacts[i]
@@ -376,24 +405,22 @@ def leg_scene(
     Each foot carries ``limit``'s rows (the pad's limit surface, foot angle
     phi about the normal) followed by its leg's ``2 n_i`` torque rows
     (:func:`actuate`); contact positions are the feet relative to the COM at
-    ``q``, the mass the robot's total. ``incline_deg`` and ``foot_angles_deg``
-    broadcast as in :func:`gecko_jax.scene.from_robot`; ``q`` is one posture
-    (no batch axes: stack scenes of several postures). Raises as :func:`actuate`.
+    ``q``, the mass the robot's total (:func:`robot_at`). ``incline_deg`` and
+    ``foot_angles_deg`` broadcast as in :func:`gecko_jax.scene.from_robot`;
+    ``q`` is one posture (no batch axes: stack scenes of several postures).
+    Raises as :func:`actuate`.
     """
-    from .robot import Robot
-
     check_posture(robot, q)
-    feet, _, com = _kinematics(robot, tuple(jnp.asarray(x) for x in q))
-    tail_p = None if robot.tail_position is None else jnp.asarray(robot.tail_position) - com
+    feet, Js, com = _kinematics(robot, _q(q))
     base = from_robot(
-        Robot(feet - com, total_mass(robot), tail_p, tail),
+        _point_robot(robot, feet, com, tail),
         limit,
         incline_deg,
         foot_angles_deg,
         lateral_internal=lateral_internal,
         tail=tail,
     )
-    return actuate(base, robot, q, torque_margin=torque_margin, tol=None)
+    return _with_torque_rows(base, robot, Js, torque_margin)
 
 
 def posture_for(robot: LeggedRobot, positions, q0=None, *, tol: float = 1e-10, max_iter: int = 20) -> tuple:
@@ -418,16 +445,21 @@ def posture_for(robot: LeggedRobot, positions, q0=None, *, tol: float = 1e-10, m
 
 def joint_torques(robot: LeggedRobot, q, forces_body) -> tuple:
     """``tau_i = J_i^T F_i`` per leg, ``(..., n_i)`` N m, from body-frame contact forces ``(..., n_contacts, 3)``."""
+    return _torques(jacobians(robot, q), forces_body)
+
+
+def _torques(Js, forces_body):
     F = jnp.asarray(forces_body)
-    return tuple(jnp.einsum("...jk,...j->...k", J, F[..., i, :]) for i, J in enumerate(jacobians(robot, q)))
+    return tuple(jnp.einsum("...jk,...j->...k", J, F[..., i, :]) for i, J in enumerate(Js))
 
 
 def torque_distances(robot: LeggedRobot, q, forces_body) -> tuple:
     """Each joint's distance to its torque limit as a foot force, ``(tau_max - |tau|) / |J_k|`` per leg, N."""
-    out = []
-    for leg, J, tau in zip(robot.legs, jacobians(robot, q), joint_torques(robot, q, forces_body), strict=True):
-        out.append((jnp.asarray(leg.tau_max) - jnp.abs(tau)) / jnp.linalg.norm(J, axis=-2))
-    return tuple(out)
+    Js = jacobians(robot, q)
+    return tuple(
+        (jnp.asarray(leg.tau_max) - jnp.abs(tau)) / jnp.linalg.norm(J, axis=-2)
+        for leg, J, tau in zip(robot.legs, Js, _torques(Js, forces_body), strict=True)
+    )
 
 
 # ----------------------------------------------------------------------------
@@ -510,15 +542,13 @@ def inverse_kinematics(robot: LeggedRobot, targets, q0=None, *, tol: float = 1e-
     for i, (leg, qi) in enumerate(zip(robot.legs, q0, strict=True)):
         q = np.asarray(qi, float).copy()
         for _ in range(max_iter):
-            o, a, _, p = leg_kinematics(leg, jnp.asarray(q))
-            r = targets[i] - np.asarray(p)
+            p, J = (np.asarray(x) for x in _point_and_jacobian(leg, jnp.asarray(q)))
+            r = targets[i] - p
             if np.linalg.norm(r) <= tol:
                 break
-            J = np.asarray(_jacobian(leg, o, a, p))
             # Levenberg damping keeps the step bounded near a stretched-out (singular) leg.
-            lam = 1e-6
-            q = q + J.T @ np.linalg.solve(J @ J.T + lam * np.eye(3), r)
-        res = np.linalg.norm(targets[i] - np.asarray(leg_kinematics(leg, jnp.asarray(q))[3]))
+            q = q + J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(3), r)
+        res = np.linalg.norm(targets[i] - np.asarray(_point_and_jacobian(leg, jnp.asarray(q))[0]))
         if not res <= tol:
             raise ValueError(
                 f"targets[{i}]: foot {leg.foot!r} cannot reach {targets[i].tolist()} m "

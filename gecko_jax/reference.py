@@ -25,6 +25,8 @@ __all__ = [
     "lp_scene",
     "lp_scene_margin",
     "torque_body_rows",
+    "strip_torque_rows",
+    "lp_actuated_scene",
     "TorqueLP",
     "lp_min_torques",
     "lp_step_margin",
@@ -283,7 +285,8 @@ def torque_body_rows(J, tau_max):
     return np.vstack([J.T, -J.T]), np.concatenate([t, t])
 
 
-def _body_rows(body_rows, n, nv, idx_d=None, floor=0.0):
+def _body_rows(body_rows, n, nv, idx_d):
+    """Rows ``d - (h_i - g_i . F) / |g_i| <= 0`` of :func:`lp_scene`'s ``body_rows``, in HiGHS' form."""
     rows, rhs = [], []
     for j, (G, h) in body_rows.items():
         if not 0 <= int(j) < n:
@@ -292,11 +295,36 @@ def _body_rows(body_rows, n, nv, idx_d=None, floor=0.0):
             nrm = np.linalg.norm(g)
             row = np.zeros(nv)
             row[3 * int(j) : 3 * int(j) + 3] = g / nrm
-            if idx_d is not None:
-                row[idx_d] = 1.0
+            row[idx_d] = 1.0
             rows.append(row)
-            rhs.append(hi / nrm - (floor if idx_d is None else 0.0))
+            rhs.append(hi / nrm)
     return np.array(rows), np.array(rhs)
+
+
+def strip_torque_rows(scene, n_joints):
+    """The scene without the torque rows :func:`gecko_jax.legs.actuate` put last on contacts ``0 .. len(n_joints)-1``.
+
+    ``n_joints``: each leg's joint count (``2 n_i`` rows dropped from contact ``i``).
+    """
+    cs = list(scene.contacts)
+    for i, n in enumerate(n_joints):
+        c, k = cs[i], cs[i].n_rows - 2 * int(n)
+        if k < 1:
+            raise ValueError(f"contact {i} ({c.name!r}) has {c.n_rows} rows: fewer than its {n} joints' 2 each + 1")
+        cs[i] = c.replace(A=np.asarray(c.A)[..., :k, :], p=np.asarray(c.p)[..., :k], margin_rows=c.margin_rows[:k])
+    return scene.replace(contacts=tuple(cs))
+
+
+def lp_actuated_scene(scene, jacobians, tau_max) -> SceneLP:
+    """HiGHS' margin of one legged scene, its torque rows rebuilt from the mechanics.
+
+    The scene's own torque rows (as :func:`gecko_jax.legs.actuate` writes them) are dropped and
+    ``|J_k . F| <= tau_max_k`` is added from each leg's ``jacobians[i] (3, n_i)`` and ``tau_max[i]``
+    on contact ``i`` (:func:`torque_body_rows`), so the reference shares no row with the solver's scene.
+    """
+    Js = [np.asarray(J, float) for J in jacobians]
+    rows = {i: torque_body_rows(J, t) for i, (J, t) in enumerate(zip(Js, tau_max, strict=True))}
+    return lp_scene(strip_torque_rows(scene, [J.shape[1] for J in Js]), body_rows=rows)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -331,42 +359,28 @@ def lp_min_torques(scenes, jacobians, weights, floor) -> TorqueLP:
     w = np.asarray(weights, float)
     if w.shape != (nj,):
         raise ValueError(f"weights needs one weight per joint ({nj}); got shape {w.shape}")
-    blocks = []
-    for s in scenes:
-        nc = len(s.contacts)
-        A_eq, b_eq, A_ub, b_ub = _scene_constraints(s, 3 * nc, None, floor)
-        rows, rhs = [], []
-        off = 0
-        for i, J in enumerate(Js):
-            for k in range(J.shape[1]):
-                g = J[:, k]
-                nrm = np.linalg.norm(g)
-                for sign in (1.0, -1.0):
-                    # sign * J_k . F - tau_k <= -floor |J_k|
-                    r = np.zeros(3 * nc + nj)
-                    r[3 * i : 3 * i + 3] = sign * g
-                    r[3 * nc + off + k] = -1.0
-                    rows.append(r)
-                    rhs.append(-floor * nrm)
-            off += J.shape[1]
-        blocks.append((A_eq, b_eq, A_ub, b_ub, np.array(rows), np.array(rhs), nc))
-    nF = sum(3 * b[6] for b in blocks)
+    nF = sum(3 * len(s.contacts) for s in scenes)
     nv = nF + nj
     eqs, eq_rhs, ubs, ub_rhs = [], [], [], []
     col = 0
-    for A_eq, b_eq, A_ub, b_ub, T, t, nc in blocks:
-        # This scene's forces occupy columns col .. col + 3 nc; the shared limits the last nj.
-        for M, rhs_, tau_cols, dest, dest_rhs in (
-            (A_eq, b_eq, None, eqs, eq_rhs),
-            (A_ub, b_ub, None, ubs, ub_rhs),
-            (T[:, : 3 * nc], t, T[:, 3 * nc :], ubs, ub_rhs),
-        ):
+    for s in scenes:
+        nc = len(s.contacts)
+        A_eq, b_eq, A_ub, b_ub = _scene_constraints(s, 3 * nc, None, floor)
+        for M, rhs, dest, dest_rhs in ((A_eq, b_eq, eqs, eq_rhs), (A_ub, b_ub, ubs, ub_rhs)):
             out = np.zeros((M.shape[0], nv))
-            out[:, col : col + 3 * nc] = M[:, : 3 * nc]
-            if tau_cols is not None:
-                out[:, nF:] = tau_cols
+            out[:, col : col + 3 * nc] = M  # this scene's forces; the shared limits are the last nj columns
             dest.append(out)
-            dest_rhs.append(rhs_)
+            dest_rhs.append(rhs)
+        off = nF
+        for i, J in enumerate(Js):
+            # +-J_k . F - tau_k <= -floor |J_k|: the rows of torque_body_rows with tau_max a variable.
+            G, _ = torque_body_rows(J, np.zeros(J.shape[1]))
+            T = np.zeros((G.shape[0], nv))
+            T[:, col + 3 * i : col + 3 * i + 3] = G
+            T[np.arange(G.shape[0]), off + np.tile(np.arange(J.shape[1]), 2)] = -1.0
+            ubs.append(T)
+            ub_rhs.append(-floor * np.linalg.norm(G, axis=1))
+            off += J.shape[1]
         col += 3 * nc
     cost = np.concatenate([np.zeros(nF), w])
     bounds = [(None, None)] * nF + [(0.0, None)] * nj

@@ -68,7 +68,7 @@ def load_urdf(
     Raises:
         ValueError: a file that does not parse, a foot or tail link that does not exist, two feet sharing
             a joint, a joint without a positive effort limit (and none in ``effort``), a floating or
-            planar joint on a leg, a non-positive total mass.
+            planar joint, a body without mass.
     """
     robot = _parse(path)
     effort = dict(effort or {})
@@ -147,12 +147,8 @@ def load_urdf(
         T = np.eye(4)
         for j in chain(f):
             T = T @ _origin(j)
-            if not (j.type in _MOVING and j.name in on_leg):
-                if j.type in _MOVING:
-                    raise ValueError(f"joint {j.name!r} is on the leg of {f!r} but assigned to another foot")
+            if j.type not in _MOVING:  # fixed (place() refused every other type): folded into the next origin
                 continue
-            if j.type not in _MOVING:
-                raise ValueError(f"joint {j.name!r}: type {j.type!r} is not supported on a leg")
             a = np.asarray(j.axis if j.axis is not None else [1.0, 0.0, 0.0], float)
             if not np.linalg.norm(a) > 0:
                 raise ValueError(f"joint {j.name!r}: axis must be non-zero")
@@ -200,13 +196,10 @@ def load_urdf(
                 f,
             )
         )
-    total = body_m + sum(mass_of.values())
     if not body_m > 0:
         raise ValueError(
             f"urdf: {path!r}: the body (root link and links fixed to it) needs a mass > 0 kg; got {body_m}"
         )
-    if not total > 0:
-        raise ValueError(f"urdf: {path!r} has total mass {total} kg; need > 0 (give <inertial><mass>)")
     tail_p = None
     if tail is not None:
         owner, T = placed[tail]

@@ -13,6 +13,9 @@ import os
 
 import numpy as np
 
+from gecko_jax.sweeps import grid_axis
+
+from .common import json_number, spread_indices, to_numpy
 from .schema import Config, ConfigError
 
 DATA_FILE = "actuation.json"
@@ -20,17 +23,6 @@ DATA_FILE = "actuation.json"
 _HIGHS_TOL = 1e-7
 # A joint limits the margin when raising its torque limit raises the margin by at least this (N per N m).
 _LIMITS = 1e-6
-
-
-def _np(tree):
-    import jax
-
-    return jax.tree_util.tree_map(np.asarray, tree)
-
-
-def _num(v):
-    v = float(v)
-    return v if np.isfinite(v) else None
 
 
 def _setup(cfg: Config):
@@ -74,32 +66,22 @@ def _solve_with_grad(cfg: Config, legged, q, pads, incline, angles):
         return jnp.sum(jnp.where(sol.converged, sol.margin, 0.0)), sol
 
     (_, sol), grads = jax.value_and_grad(margin, has_aux=True)(_flat_tau(legged, inc.shape[0]))
-    return scene, _np(sol), np.concatenate([np.asarray(g) for g in grads], -1)
+    return scene, to_numpy(sol), np.concatenate([np.asarray(g) for g in grads], -1)
 
 
-def _highs(legged, q, scene_flat_one, ids=None):
+def _highs(legged, q, scene_one):
     """HiGHS' margin of one unbatched leg scene with its torque rows rebuilt from the Jacobians."""
     from gecko_jax import legs, reference
 
-    n = legged.n_feet
-    cs = list(scene_flat_one.contacts)
-    Js = [np.asarray(J) for J in legs.jacobians(legged, q)]
-    pads_only = []
-    for i, c in enumerate(cs):
-        if i < n:
-            k = c.n_rows - 2 * legged.legs[i].n_joints
-            c = c.replace(A=np.asarray(c.A)[:k], p=np.asarray(c.p)[:k], margin_rows=c.margin_rows[:k])
-        pads_only.append(c)
-    base = scene_flat_one.replace(contacts=tuple(pads_only))
-    rows = {i: reference.torque_body_rows(Js[i], np.asarray(legged.legs[i].tau_max)) for i in range(n)}
-    return reference.lp_scene(base, body_rows=rows).margin
+    taus = [np.asarray(leg.tau_max) for leg in legged.legs]
+    return reference.lp_actuated_scene(scene_one, legs.jacobians(legged, q), taus).margin
 
 
 def _take(scene, i):
     from gecko_jax import scene as sc
 
     flat = sc.broadcast_flat(scene, sc.batch_shape(scene))
-    return _np(sc.take(flat, int(i)))
+    return to_numpy(sc.take(flat, int(i)))
 
 
 def _case(name, legged, q, scene_one, sol, i):
@@ -121,7 +103,7 @@ def _case(name, legged, q, scene_one, sol, i):
     return dict(
         name=name,
         scene=d,
-        margin=_num(np.ravel(sol.margin)[i]),
+        margin=json_number(np.ravel(sol.margin)[i]),
         gap_bound=float(np.ravel(sol.upper)[i] - np.ravel(sol.lower)[i]),
     )
 
@@ -193,10 +175,6 @@ def _negative(xs, m):
     return ", ".join(runs) or "none"
 
 
-def _pick(n, k):
-    return np.arange(n) if n <= k else np.unique(np.linspace(0, n - 1, k).astype(int))
-
-
 # ----------------------------------------------------------------------------
 # actuation: Fig. 10 with torque limits in place of F_max.
 
@@ -209,15 +187,10 @@ def run_actuation(cfg: Config, out_dirs):
     e, act = cfg.experiment, cfg.experiment.actuation
     legged, q, pads = _setup(cfg)
     g = act.inclines
-    xs = np.arange(g.start, g.stop + 0.5 * g.step, g.step)
+    xs = grid_axis(*g.astuple())
     names = list(legged.joint_names)
     groups = _groups(cfg, legged)
-    com = np.asarray(legs.center_of_mass(legged, q))
-    plain = gj.Robot(
-        np.asarray(legs.foot_positions(legged, q)) - com,
-        float(legs.total_mass(legged)),
-        None if legged.tail_position is None else np.asarray(legged.tail_position) - com,
-    )
+    plain = to_numpy(legs.robot_at(legged, q))
     curves = dict(incline_deg=xs.tolist(), joint_names=names, f_max_pads=act.pad_f_max, f_max_paper=cfg.adhesion.f_max)
     cases, worst, checked, flagged, limiting = [], 0.0, 0, 0, {}
     every = max(1, int(round(act.case_every_deg / g.step)))
@@ -236,16 +209,16 @@ def run_actuation(cfg: Config, out_dirs):
         lim = [groups[b][0] if G[i, b] >= _LIMITS else "pads" for i, b in enumerate(best)]
         limiting[label] = _runs(xs.tolist(), lim)
         curves[label] = dict(
-            margin=[_num(v) for v in m],
+            margin=[json_number(v) for v in m],
             paper_model=[
-                _num(v) if c else None
+                json_number(v) if c else None
                 for v, c in zip(np.asarray(paper.lower), np.asarray(paper.converged), strict=True)
             ],
             limiting_joint=lim,
             dmargin_dtau=np.round(grads, 9).tolist(),
             dmargin_dtau_roles={lab: np.round(G[:, b], 9).tolist() for b, (lab, _) in enumerate(groups)},
         )
-        for i in _pick(len(xs), act.highs_checks):
+        for i in spread_indices(len(xs), act.highs_checks):
             ref = _highs(legged, q, _take(scene, i))
             if np.isfinite(ref) and np.isfinite(m[i]):
                 worst, checked = max(worst, abs(ref - m[i])), checked + 1
@@ -300,7 +273,7 @@ def run_posture(cfg: Config, out_dirs):
     e, act = cfg.experiment, cfg.experiment.actuation
     legged, q0, pads = _setup(cfg)
     g = act.heights
-    hs = np.arange(g.start, g.stop + 0.5 * g.step, g.step)
+    hs = grid_axis(*g.astuple())
     feet0 = np.asarray(legs.foot_positions(legged, q0))
     h0 = float(-np.mean(feet0[:, 2]))
     # Continuation from the nominal height outwards: each IK starts from its neighbour's solution.
@@ -318,10 +291,12 @@ def run_posture(cfg: Config, out_dirs):
         tp = legged.tail_position
         # NOTE: the tail is taken as compliant: it keeps touching the surface at any body height.
         robots[i] = legged if tp is None else legged.replace(tail_position=np.array([tp[0], tp[1], -hs[i]]))
-    curves = dict(height_m=hs.tolist(), nominal_height_m=h0, joints={})
-    for j, name in enumerate(legged.joint_names):
-        flat = [np.concatenate([np.asarray(p) for p in postures[i]]) for i in range(len(hs))]
-        curves["joints"][name] = [float(f[j]) for f in flat]
+    flat = np.stack([np.concatenate([np.asarray(p) for p in postures[i]]) for i in range(len(hs))])
+    curves = dict(
+        height_m=hs.tolist(),
+        nominal_height_m=h0,
+        joints={name: flat[:, j].tolist() for j, name in enumerate(legged.joint_names)},
+    )
     cases, worst, checked, flagged, found = [], 0.0, 0, 0, []
     for inc in act.posture_inclines_deg:
         for label, rear in (("aligned", 0.0), ("reversed", 180.0)):
@@ -330,15 +305,15 @@ def run_posture(cfg: Config, out_dirs):
                 legs.leg_scene(robots[i], postures[i], pads, float(inc), ang, lateral_internal=e.lateral_internal)
                 for i in range(len(hs))
             ]
-            batch = sc.stack_scenes([_np(s) for s in scenes])
-            sol = _np(gj.solve_scene(batch, settings=gj.BarrierSettings.exact()))
+            batch = sc.stack_scenes([to_numpy(s) for s in scenes])
+            sol = to_numpy(gj.solve_scene(batch, settings=gj.BarrierSettings.exact()))
             ok = np.asarray(sol.converged)
             flagged += int(np.sum(~ok))
             m = np.where(ok, sol.lower, np.nan)
             key = f"{label}_{inc:g}"
-            curves[key] = [_num(v) for v in m]
-            for i in _pick(len(hs), act.highs_checks):
-                ref = _highs(robots[i], postures[i], _np(scenes[i]))
+            curves[key] = [json_number(v) for v in m]
+            for i in spread_indices(len(hs), act.highs_checks):
+                ref = _highs(robots[i], postures[i], to_numpy(scenes[i]))
                 if np.isfinite(ref) and np.isfinite(m[i]):
                     worst, checked = max(worst, abs(ref - m[i])), checked + 1
             k = int(np.nanargmax(m))
@@ -346,7 +321,7 @@ def run_posture(cfg: Config, out_dirs):
             found.append(f"{label} at {inc:g} deg: best {m[k]:.3f} N at {hs[k] * 1e3:.0f} mm (nominal {m[i0]:.3f} N)")
             for i in (0, i0, len(hs) - 1):
                 cases.append(
-                    _case(f"{e.name}_{key}_{hs[i] * 1e3:.0f}mm", robots[i], postures[i], _np(scenes[i]), sol, i)
+                    _case(f"{e.name}_{key}_{hs[i] * 1e3:.0f}mm", robots[i], postures[i], to_numpy(scenes[i]), sol, i)
                 )
     if worst > _HIGHS_TOL:
         raise RuntimeError(f"posture: the exact margins miss HiGHS by {worst:.2e} N (> {_HIGHS_TOL:g})")
@@ -375,6 +350,7 @@ def run_motor_sizing(cfg: Config, out_dirs):
 
     import gecko_jax as gj
     from gecko_jax import legs, plotting, reference
+    from gecko_jax import scene as sc
 
     e, act = cfg.experiment, cfg.experiment.actuation
     legged, q, pads = _setup(cfg)
@@ -388,14 +364,15 @@ def run_motor_sizing(cfg: Config, out_dirs):
     tau0 = np.concatenate([np.asarray(leg.tau_max, float) for leg in legged.legs])
     floor = act.sizing_floor
 
-    def scene_of(tau, settings_batch):
-        taus = [jnp.broadcast_to(t, (settings_batch,) + t.shape) for t in jnp.split(tau, splits)]
+    def scene_of(tau):
+        """The sizing inclines' scenes with the limits ``tau (n_joints,)``, one copy per incline."""
+        taus = [jnp.broadcast_to(t, incs.shape + t.shape) for t in jnp.split(tau, splits)]
         return legs.leg_scene(legs.with_tau_max(legged, taus), q, pads, incs, ang, lateral_internal=lat)
 
     smooth = gj.BarrierSettings()
 
     def margins(tau, settings):
-        return gj.solve_scene(scene_of(tau, incs.shape[0]), settings=settings)
+        return gj.solve_scene(scene_of(tau), settings=settings)
 
     opt = optax.adam(act.learning_rate)
 
@@ -443,18 +420,8 @@ def run_motor_sizing(cfg: Config, out_dirs):
     tau_cert = scale * tau_gd
     # HiGHS: the global optimum (the margin is concave in the limits: one LP) and the certified limits' margins.
     Js = [np.asarray(J) for J in legs.jacobians(legged, q)]
-    pad_scenes = [
-        _np(legs.leg_scene(legged, q, pads, float(x), ang, lateral_internal=lat)) for x in act.sizing_inclines_deg
-    ]
-    pad_only = []
-    for s_ in pad_scenes:
-        cs = []
-        for i, c in enumerate(s_.contacts):
-            if i < legged.n_feet:
-                k = c.n_rows - 2 * sizes[i]
-                c = c.replace(A=c.A[:k], p=c.p[:k], margin_rows=c.margin_rows[:k])
-            cs.append(c)
-        pad_only.append(s_.replace(contacts=tuple(cs)))
+    point = to_numpy(legs.robot_at(legged, q))
+    pad_only = [to_numpy(sc.from_robot(point, pads, x, ang, lateral_internal=lat)) for x in act.sizing_inclines_deg]
     opt_lp = reference.lp_min_torques(pad_only, Js, w, floor)
     if opt_lp.status != 0:
         raise RuntimeError(f"motor_sizing: HiGHS finds no torque limits for floor {floor} N: {opt_lp.message}")
@@ -469,10 +436,11 @@ def run_motor_sizing(cfg: Config, out_dirs):
     # Which motor to upgrade first: d margin / d tau_max at the URDF's limits, per incline (exact, envelope).
     def per_point(tau):
         sol = margins(tau, gj.BarrierSettings.exact())
-        return jnp.where(sol.converged, sol.margin, jnp.nan)
+        m = jnp.where(sol.converged, sol.margin, jnp.nan)
+        return m, m
 
-    m0 = np.asarray(per_point(jnp.asarray(tau0)))
-    jac = np.asarray(jax.jacrev(per_point)(jnp.asarray(tau0)))  # (inclines, joints)
+    jac, m0 = jax.jacrev(per_point, has_aux=True)(jnp.asarray(tau0))  # (inclines, joints), (inclines,)
+    jac, m0 = np.asarray(jac), np.asarray(m0)
     groups = _groups(cfg, legged)
     role_jac = np.stack([jac[:, idx].sum(-1) for _, idx in groups], -1)
     worst_i = int(np.nanargmin(m0))
@@ -493,15 +461,15 @@ def run_motor_sizing(cfg: Config, out_dirs):
         budget_urdf_kg=float(w @ tau0),
         budget_gradient_descent_kg=budget_gd,
         budget_highs_kg=budget_lp,
-        margins_urdf=[_num(v) for v in m0],
+        margins_urdf=[json_number(v) for v in m0],
         margins_certified_highs=[float(v) for v in highs_m],
         dmargin_dtau_urdf=np.round(jac, 9).tolist(),
         roles=[lab for lab, _ in groups],
         dmargin_dtau_roles_urdf=np.round(role_jac, 9).tolist(),
         history=history,
     )
-    final_scene = scene_of(jnp.asarray(tau_cert), incs.shape[0])
-    final_sol = _np(gj.solve_scene(final_scene, settings=gj.BarrierSettings.exact()))
+    final_scene = scene_of(jnp.asarray(tau_cert))
+    final_sol = to_numpy(gj.solve_scene(final_scene, settings=gj.BarrierSettings.exact()))
     sized = legs.with_tau_max(legged, tau_cert_legs)
     cases = [
         _case(f"{e.name}_{x:g}", sized, q, _take(final_scene, i), final_sol, i)

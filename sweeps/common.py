@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from .schema import Config
 
 
@@ -128,3 +130,23 @@ def write_dataset(cfg: Config, ds):
     path = store_path(cfg)
     shutil.rmtree(path, ignore_errors=True)
     ds.to_zarr(path, mode="w", consolidated=False)
+
+
+def to_numpy(tree):
+    """Every array leaf of a pytree (a scene, a solution) as a numpy array."""
+    import jax
+
+    return jax.tree_util.tree_map(np.asarray, tree)
+
+
+def json_number(v):
+    """A float for a JSON file, ``None`` where it is not finite (a flagged point)."""
+    v = float(v)
+    return v if np.isfinite(v) else None
+
+
+def spread_indices(n: int, k: int):
+    """At most ``k`` indices spread evenly over ``0 .. n - 1`` (both ends kept): the points checked against HiGHS."""
+    if n <= k:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, k).astype(int))

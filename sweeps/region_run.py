@@ -17,18 +17,12 @@ import numpy as np
 
 from gecko_jax.sweeps import grid_axis
 
-from .common import grid_of
+from .common import grid_of, to_numpy
 from .schema import Config, RobotConfig
 
 # A grid point counts as inside a polygon within this distance (m): HiGHS and the exact solve hold
 # rows to ~1e-9, so a point on the boundary may land either side by that much.
 _EDGE_TOL = 1e-9
-
-
-def _np(tree):
-    import jax
-
-    return jax.tree_util.tree_map(np.asarray, tree)
 
 
 def _robot_config(name: str) -> RobotConfig:
@@ -169,7 +163,7 @@ def run_region(cfg: Config, out_dirs):
             vals = dict(zip(am0.names, am0.defaults_deg, strict=False))
         am = dataclasses.replace(am0, defaults_deg=tuple(vals[k] for k in am0.names))
         robot, adh = c.robot.robot(), c.adhesion.limit()
-        scene = _np(sc.from_robot(robot, adh, incline, am.angles(), lateral_internal=e.lateral_internal))
+        scene = to_numpy(sc.from_robot(robot, adh, incline, am.angles(), lateral_internal=e.lateral_internal))
         add(
             scene,
             f"{label}_{incline:g}",
@@ -187,7 +181,7 @@ def run_region(cfg: Config, out_dirs):
         # A non-coplanar scene: the feet on the two walls of a vertical inside corner.
         am = cfg.angle_map()
         robot, adh = cfg.robot.robot(), cfg.adhesion.limit()
-        scene = _np(terrain.corner_scene(robot, adh, float(r.corner_deg), foot_angles_deg=am.angles()))
+        scene = to_numpy(terrain.corner_scene(robot, adh, float(r.corner_deg), foot_angles_deg=am.angles()))
         vals = dict(zip(am.names, am.defaults_deg, strict=False))
         add(
             scene,
@@ -230,20 +224,20 @@ def run_capacity(cfg: Config, out_dirs):
 
     def solve(label, scene, kind, x, x_name, **kw):
         nonlocal worst, checked, flagged
-        c = _np(regions.capacity(scene, kind, floor=k.floor, **kw))
-        flat = _np(sc.broadcast_flat(scene, (len(x),)))
+        c = to_numpy(regions.capacity(scene, kind, floor=k.floor, **kw))
+        flat = to_numpy(sc.broadcast_flat(scene, (len(x),)))
         vals = [None if not c.converged[i] else (None if c.unbounded[i] else float(c.value[i])) for i in range(len(x))]
         curves[label] = dict(x_name=x_name, x=[float(v) for v in x], value=vals, unit=regions.CAPACITY_KINDS[kind])
         flagged += int(np.sum(~c.converged))
         idx = np.unique(np.linspace(0, len(x) - 1, min(k.highs_checks, len(x))).astype(int)) if k.highs_checks else []
         for i in idx:
-            one = _np(sc.take(flat, int(i)))
+            one = to_numpy(sc.take(flat, int(i)))
             ref = reference.lp_capacity(one, kind, floor=k.floor, cap=regions.default_cap(one, kind), **kw)
             if c.converged[i] and not c.unbounded[i] and np.isfinite(ref.value):
                 worst = max(worst, abs(float(c.value[i]) - ref.value))
                 checked += 1
         for i in range(len(x)):
-            one = _np(sc.take(flat, i))
+            one = to_numpy(sc.take(flat, i))
             ci = int(c.limiting_contact[i])
             cases.append(
                 dict(
@@ -271,11 +265,11 @@ def run_capacity(cfg: Config, out_dirs):
     robots = [("tool_force_tail", robot)] if robot.tail_position is not None else []
     robots.append(("tool_force_no_tail", rb.Robot(robot.foot_positions, robot.mass, None)))
     for label, rob in robots:
-        s = _np(sc.from_robot(rob, adh, k.tool_incline_deg, phis, lateral_internal=e.lateral_internal))
+        s = to_numpy(sc.from_robot(rob, adh, k.tool_incline_deg, phis, lateral_internal=e.lateral_internal))
         solve(label, s, "force", angles, f"{k.tool_dof} angle (deg)", **tool)
     # Payload at a point, and the largest up-slope acceleration, against the incline (the DOF defaults).
     inc = grid_axis(*k.inclines.astuple())
-    s = _np(sc.from_robot(robot, adh, inc, am.angles(), lateral_internal=e.lateral_internal))
+    s = to_numpy(sc.from_robot(robot, adh, inc, am.angles(), lateral_internal=e.lateral_internal))
     solve("payload", s, "payload", inc, "incline (deg)", point=np.asarray(k.payload_point, float))
     solve("acceleration_upslope", s, "acceleration", inc, "incline (deg)", direction=np.array([0.0, 1.0, 0.0]))
 
@@ -352,7 +346,7 @@ def run_design_region(cfg: Config, out_dirs):
         else np.array([2 * i if i % 2 == 0 else 2 * i + 1 for i in range(space.n_free)])
     )
     start = dataclasses.replace(sb, angles=jnp.asarray(phi[free][None, :]))
-    s0 = _np(D.region_scene(space, start))
+    s0 = to_numpy(D.region_scene(space, start))
     box = regions.default_box(s0, margin_m=0.15)
     best, log = D.optimize_region(
         space,
@@ -365,7 +359,7 @@ def run_design_region(cfg: Config, out_dirs):
         progress=cfg.solver.progress,
     )
     R0 = regions.region(s0, box=box, floor=dr.floor)
-    s1 = _np(D.region_scene(space, best))
+    s1 = to_numpy(D.region_scene(space, best))
     R1 = regions.region(s1, box=box, floor=dr.floor)
     worst0, n0 = _highs_check(s0, R0, 24)
     worst1, n1 = _highs_check(s1, R1, 24)

@@ -247,9 +247,9 @@ class GridConfig:
     stop: float = 90.0
     step: float = 1.0
 
-    def check(self, key: str):
+    def check(self, key: str, unit: str = "deg"):
         if not self.step > 0:
-            raise ConfigError(f"{key}.step must be > 0 deg; got {self.step}")
+            raise ConfigError(f"{key}.step must be > 0 {unit}; got {self.step}")
         if not self.stop >= self.start:
             raise ConfigError(f"{key} is an empty grid: stop {self.stop} < start {self.start}")
 
@@ -718,9 +718,7 @@ class CapacityConfig:
         if not -180 <= self.tool_incline_deg <= 180:
             raise ConfigError(f"{key}.tool_incline_deg must lie in [-180, 180] deg; got {self.tool_incline_deg}")
         for name in ("tool_angles", "inclines"):
-            g = getattr(self, name)
-            if not (g.step > 0 and g.stop >= g.start):
-                raise ConfigError(f"{key}.{name} must be a non-empty grid with step > 0")
+            getattr(self, name).check(f"{key}.{name}")
         if not (-180 <= self.inclines.start and self.inclines.stop <= 180):
             raise ConfigError(f"{key}.inclines must lie in [-180, 180] deg")
         if self.highs_checks < 0:
@@ -777,10 +775,8 @@ class ActuationConfig:
     def check(self, key: str):
         if not self.pad_f_max > 0:
             raise ConfigError(f"{key}.pad_f_max must be > 0 N; got {self.pad_f_max}")
-        for name in ("inclines", "heights"):
-            g = getattr(self, name)
-            if not (g.step > 0 and g.stop >= g.start):
-                raise ConfigError(f"{key}.{name} must be a non-empty grid with step > 0")
+        self.inclines.check(f"{key}.inclines")
+        self.heights.check(f"{key}.heights", unit="m")
         if not (-180 <= self.inclines.start and self.inclines.stop <= 180):
             raise ConfigError(f"{key}.inclines must lie in [-180, 180] deg")
         if not self.heights.start > 0:

@@ -11,6 +11,7 @@ import os
 
 import numpy as np
 
+from .common import json_number, spread_indices
 from .schema import Config
 
 TERRAIN_FILE = "terrain.json"
@@ -69,23 +70,12 @@ def _cases(prefix, batch, sol, labels):
         d = scene.scene_to_dict(one, forces=np.asarray(sol.forces).reshape(-1, one.n_contacts, 3)[i])
         d = dict(
             name=f"{prefix}{label}",
-            margin=_num(np.asarray(sol.margin).reshape(-1)[i]),
+            margin=json_number(np.asarray(sol.margin).reshape(-1)[i]),
             gap_bound=float(np.asarray(sol.gap_bound).reshape(-1)[i]),
             **d,
         )
         out.append(d)
     return out
-
-
-def _num(v):
-    v = float(v)
-    return v if np.isfinite(v) else None
-
-
-def _pick(n, k):
-    if n <= k:
-        return np.arange(n)
-    return np.unique(np.linspace(0, n - 1, k).astype(int))
 
 
 def _summary(cfg: Config, checked, worst, flagged, **fields):
@@ -127,8 +117,8 @@ def _sweep_models(cfg: Config, build, xs, prefix, every=1, checks=None):
     for label, feet, tail in _models(cfg):
         batch = stack_scenes([build(feet, tail, float(x)) for x in xs])
         sol = _solve(cfg, batch)
-        series[label] = [_num(v) for v in np.asarray(sol.margin)]
-        w, n = _check_highs(batch, sol, _pick(len(xs), t.highs_checks if checks is None else checks))
+        series[label] = [json_number(v) for v in np.asarray(sol.margin)]
+        w, n = _check_highs(batch, sol, spread_indices(len(xs), t.highs_checks if checks is None else checks))
         worst, checked, flagged = max(worst, w), checked + n, flagged + int(np.sum(~np.asarray(sol.converged)))
         cases += _cases(f"{prefix}{label}_", batch, sol, [(i, f"{x:g}") for i, x in enumerate(xs)][::every])
     return series, cases, worst, checked, flagged
@@ -223,10 +213,10 @@ def run_pole(cfg: Config, out_dirs):
     for label in c_r["series"]:
         r, s = arr(c_r["series"][label]), arr(c_s["series"][label])
         summ[label] = dict(
-            margin_at_min_radius_N=_num(r[0]),
-            margin_at_max_radius_N=_num(r[-1]),
+            margin_at_min_radius_N=json_number(r[0]),
+            margin_at_max_radius_N=json_number(r[-1]),
             best_spread_deg=float(spreads[int(np.nanargmax(s))]) if np.any(np.isfinite(s)) else None,
-            best_spread_margin_N=_num(np.nanmax(s)) if np.any(np.isfinite(s)) else None,
+            best_spread_margin_N=json_number(np.nanmax(s)) if np.any(np.isfinite(s)) else None,
             holds_spread_deg=[
                 float(spreads[np.isfinite(s) & (s > 0)].min()),
                 float(spreads[np.isfinite(s) & (s > 0)].max()),
@@ -285,7 +275,7 @@ def run_wall_to_ceiling(cfg: Config, out_dirs):
         v = np.array(v, float)
         holds = np.isfinite(v) & (v > 0)
         summ[label] = dict(
-            min_N=_num(np.nanmin(v)),
+            min_N=json_number(np.nanmin(v)),
             min_at_deg=float(pitch[int(np.nanargmin(v))]),
             holds_through=bool(np.all(holds)),
             fails_deg=[float(pitch[~holds].min()), float(pitch[~holds].max())] if np.any(~holds) else None,
@@ -346,8 +336,8 @@ def run_rough(cfg: Config, out_dirs):
             m = np.asarray(sol.margin)
             conv = np.asarray(sol.converged)
             flagged += int(np.sum(~conv))
-            med.append(_num(np.nanmedian(m)))
-            p5.append(_num(np.nanpercentile(m, 5)))
+            med.append(json_number(np.nanmedian(m)))
+            p5.append(json_number(np.nanpercentile(m, 5)))
             frac.append(float(np.mean(conv & (m >= 0))))
             w, n = _check_highs(batch, sol, rng.choice(t.samples, min(t.highs_checks, t.samples), replace=False))
             worst, checked = max(worst, w), checked + n

@@ -48,24 +48,10 @@ def _split(robot, v):
     return tuple(np.split(np.asarray(v), np.cumsum([leg.n_joints for leg in robot.legs])[:-1]))
 
 
-def _pads_only(scene, robot):
-    """The scene without its torque rows (what HiGHS gets, with the rows rebuilt from the Jacobians)."""
-    cs = []
-    for i, c in enumerate(scene.contacts):
-        if i < robot.n_feet:
-            k = c.n_rows - 2 * robot.legs[i].n_joints
-            c = c.replace(A=np.asarray(c.A)[..., :k, :], p=np.asarray(c.p)[..., :k], margin_rows=c.margin_rows[:k])
-        cs.append(c)
-    return scene.replace(contacts=tuple(cs))
-
-
 def _highs(robot, q, scene):
-    Js = legs.jacobians(robot, q)
-    rows = {
-        i: reference.torque_body_rows(np.asarray(J), np.asarray(leg.tau_max))
-        for i, (leg, J) in enumerate(zip(robot.legs, Js, strict=False))
-    }
-    return reference.lp_scene(jax.tree_util.tree_map(np.asarray, _pads_only(scene, robot)), body_rows=rows).margin
+    """HiGHS with the scene's torque rows rebuilt from the Jacobians (reference.lp_actuated_scene)."""
+    one = jax.tree_util.tree_map(np.asarray, scene)
+    return reference.lp_actuated_scene(one, legs.jacobians(robot, q), [leg.tau_max for leg in robot.legs]).margin
 
 
 # ----------------------------------------------------------------------------
@@ -218,8 +204,7 @@ def test_a_shrinking_joint_limit_takes_the_margin_to_its_row(sticky):
 def test_huge_torque_limits_give_todays_margin(sticky):
     """Reference: today's scene (from_robot at the same contacts, no torque rows), exact mode to 1e-7 N."""
     q = legs.zero_posture(sticky)
-    com = np.asarray(legs.center_of_mass(sticky, q))
-    plain = gj.Robot(np.asarray(legs.foot_positions(sticky, q)) - com, 0.45, np.asarray(sticky.tail_position) - com)
+    plain = legs.robot_at(sticky, q)
     today = gj.solve_scene(sc.from_robot(plain, PADS, INCLINES, gj.stickybot_angles(0.0, 180.0)), settings=EXACT)
     big = legs.with_tau_max(sticky, [np.full(3, 1e3)] * 4)
     sol = gj.solve_scene(_scene(big, q, INCLINES, 180.0), settings=EXACT)
@@ -257,25 +242,28 @@ def test_gradients_wrt_posture_links_and_limits_match_finite_differences(sticky)
 
 
 def test_exact_tau_gradient_is_highs_dual(sticky):
-    """Reference: the envelope theorem on HiGHS' LP: a one-sided difference of HiGHS' margin in tau_max of
-    the limiting joints (h = 1e-4 N m; the LP value is piecewise linear, exact away from a kink), 1e-6."""
+    """Reference: the envelope theorem on HiGHS' LP. Each mirrored pair of joints (the same joint of the
+    two front, or the two rear, legs) is raised together by h = 1e-4 N m: HiGHS' one-sided difference
+    equals the sum of the exact margin's two gradient entries to 1e-6 (the LP value is piecewise
+    linear, so the difference is exact away from a kink; HiGHS' 1e-9 N over h is 1e-5 at worst, its
+    typical 1e-11 N is 1e-7). The pair, not one joint: at the symmetric optimum the dual may sit on
+    either leg, so raising one alone need not lift the margin."""
     q = legs.zero_posture(sticky)
 
     def m(t):
         return gj.scene_margin(_scene(legs.with_tau_max(sticky, list(jnp.split(t, 4))), q, 90.0, 180.0), settings=EXACT)
 
-    t0 = jnp.full(12, 0.176)
-    g = np.asarray(jax.grad(m)(t0))
+    t0 = np.full(12, 0.176)
+    g = np.asarray(jax.grad(m)(jnp.asarray(t0)))
+    assert np.all(g >= -1e-9) and g.max() > 0.1  # a motor limits here: the check is not of zeros
+    base = _highs(sticky, q, _scene(sticky, q, 90.0, 180.0))
     h = 1e-4
-    for k in range(12):
-        tp = np.asarray(t0).copy()
-        tp[k] += h
+    for k in (0, 1, 2, 6, 7, 8):  # front legs' joints 0-2 pair with 3-5, rear 6-8 with 9-11
+        tp = t0.copy()
+        tp[[k, k + 3]] += h
         r1 = legs.with_tau_max(sticky, _split(sticky, tp))
-        fd = (_highs(r1, q, _scene(r1, q, 90.0, 180.0)) - _highs(sticky, q, _scene(sticky, q, 90.0, 180.0))) / h
-        # A symmetric pair shares its dual at the optimum: raising one alone may not lift the margin.
-        pair = k + 3 if k % 6 < 3 else k - 3
-        assert fd - 1e-6 <= g[k] + g[pair] + 1e-6
-        assert g[k] >= -1e-9
+        fd = (_highs(r1, q, _scene(r1, q, 90.0, 180.0)) - base) / h
+        assert abs(fd - (g[k] + g[k + 3])) <= 1e-6
 
 
 def test_motor_sizing_lp_is_the_least_budget(sticky):
@@ -284,7 +272,10 @@ def test_motor_sizing_lp_is_the_least_budget(sticky):
     do not (the optimum is tight)."""
     q = legs.zero_posture(sticky)
     incs = [0.0, 90.0, 150.0]
-    scenes = [jax.tree_util.tree_map(np.asarray, _pads_only(_scene(sticky, q, x, 180.0), sticky)) for x in incs]
+    point = legs.robot_at(sticky, q)
+    scenes = [
+        jax.tree_util.tree_map(np.asarray, sc.from_robot(point, PADS, x, gj.stickybot_angles(0.0, 180.0))) for x in incs
+    ]
     Js = [np.asarray(J) for J in legs.jacobians(sticky, q)]
     opt = reference.lp_min_torques(scenes, Js, np.ones(12), 0.3)
     assert opt.status == 0
@@ -415,8 +406,8 @@ def test_actuation_experiments_write_documented_files(tmp_path):
     assert set(data["summaries"]) == {"actuation", "posture", "motor_sizing"}
     for case in data["cases"][::2]:
         one = sc.scene_from_dict(case["scene"])
-        rows, _Js, _taus = {}, [], []
-        for i, c in enumerate(case["scene"]["contacts"]):
+        Js, taus = [], []
+        for c in case["scene"]["contacts"]:
             if "jacobian" not in c:
                 continue
             J, tm, R = np.asarray(c["jacobian"]), np.asarray(c["tau_max"]), np.asarray(c["rotation"])
@@ -429,14 +420,9 @@ def test_actuation_experiments_write_documented_files(tmp_path):
             np.testing.assert_allclose(c["joint_torques"], J.T @ F, atol=1e-12)
             # Each torque row's distance (tau_max - |tau|) / |J_k| is at least the margin (negative where it fails).
             assert np.all(np.abs(c["joint_torques"]) <= tm - case["margin"] * np.linalg.norm(J, axis=0) + 1e-9)
-            rows[i] = reference.torque_body_rows(J, tm)
-        pads = []
-        for i, c in enumerate(one.contacts):
-            if i in rows:
-                k = c.n_rows - rows[i][0].shape[0]
-                c = c.replace(A=c.A[:k], p=c.p[:k], margin_rows=c.margin_rows[:k])
-            pads.append(c)
-        ref = reference.lp_scene(one.replace(contacts=tuple(pads)), body_rows=rows).margin
+            Js.append(J)
+            taus.append(tm)
+        ref = reference.lp_actuated_scene(one, Js, taus).margin
         assert abs(ref - case["margin"]) <= EXACT_TOL
     for name in ("actuation", "posture", "motor_sizing"):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
@@ -450,8 +436,7 @@ def test_torque_rows_on_a_terrain_scene_against_highs(sticky):
     from gecko_jax import terrain
 
     q0 = legs.zero_posture(sticky)
-    com = np.asarray(legs.center_of_mass(sticky, q0))
-    plain = gj.Robot(np.asarray(legs.foot_positions(sticky, q0)) - com, 0.45, np.asarray(sticky.tail_position) - com)
+    plain = jax.tree_util.tree_map(np.asarray, legs.robot_at(sticky, q0))
     corner = terrain.corner_scene(plain, PADS, 150.0)
     with pytest.raises(ValueError, match=r"scene\.contacts\[0\] \('foot1'\) lies .* from where the leg puts"):
         legs.actuate(corner, sticky, q0)
