@@ -39,16 +39,14 @@ import functools
 import jax
 import jax.numpy as jnp
 
+from . import dense, implicit
+
 __all__ = ["QP", "QPSettings", "QPSolution", "solve_qp", "residual", "affine_point", "matvec"]
 
 
-# Products as element-wise multiplies and sums, not dot_general: under vmap,
-# XLA's CPU backend runs batched dots on its Eigen thread pool, which was seen
-# to wedge (every worker parked, no progress) on this solver's graph in about
-# one run in six; element-wise reductions never enter that pool.
 def matvec(A, x):
-    """``A @ x`` for ``A (m, n)``, ``x (n,)``, as an element-wise multiply and sum."""
-    return jnp.sum(A * x[None, :], axis=1)
+    """``A @ x`` for ``A (m, n)``, ``x (n,)`` (element-wise: see :mod:`gecko_jax.dense`)."""
+    return dense.matvec(A, x)
 
 
 _mv = matvec
@@ -56,12 +54,10 @@ _mv = matvec
 
 def _rmv(A, v):
     """``A.T @ v`` for ``A (m, n)``, ``v (m,)``."""
-    return jnp.sum(A * v[:, None], axis=0)
+    return dense.rmatvec(A, v)
 
 
-def _mm(A, B):
-    """``A @ B`` for ``A (m, k)``, ``B (k, n)``."""
-    return jnp.sum(A[:, :, None] * B[None, :, :], axis=1)
+_mm = dense.matmul
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,94 +200,9 @@ def _hessian(qp: QP, x, t, reg):
     return H, g, s
 
 
-# Small dense linear algebra written in jnp operations. jaxlib's LAPACK kernels
-# (getrf, gesdd) split a vmapped batch over XLA's CPU thread pool and wait on it
-# from inside a pool thread; two such kernels running at once on a 2-thread
-# pool deadlocked this solver (gdb: both workers parked in ParallelBatchMap's
-# BlockingCounter::Wait, about one run in three). These loops never enter it.
-
-#: A Jacobi-scaled pivot below this (a direction nothing constrains, to
-#: rounding) is replaced by a huge one: the step along it is then zero.
-_PIVOT_FLOOR = 1e-13
-
-
-#: Largest Newton system factored with Python-unrolled loops (fused by XLA into
-#: a few kernels, 1.5x faster here); larger ones, and the equality rows'
-#: factorization (once per solve), loop over columns with ``fori_loop``
-#: (compile time stays flat, but each step is a separate small kernel).
-UNROLL_MAX = 16
-
-
-def _cholesky(M, unroll=False):
-    """Lower Cholesky factor of a symmetric positive (semi)definite ``M (n, n)``."""
-    n = M.shape[0]
-    if unroll and n <= UNROLL_MAX:
-        L = [[None] * n for _ in range(n)]
-        for j in range(n):
-            d = M[j, j]
-            for k in range(j):
-                d = d - L[j][k] * L[j][k]
-            L[j][j] = _pivot(d, M[j, j])
-            for i in range(j + 1, n):
-                acc = M[i, j]
-                for k in range(j):
-                    acc = acc - L[i][k] * L[j][k]
-                L[i][j] = acc / L[j][j]
-        zero = jnp.zeros_like(M[0, 0])
-        return jnp.stack([jnp.stack([L[i][j] if j <= i else zero for j in range(n)]) for i in range(n)])
-    idx = jnp.arange(n)
-
-    def column(j, L):
-        lj = jnp.where(idx < j, L[j], 0.0)
-        piv = _pivot(M[j, j] - jnp.sum(lj * lj), M[j, j])
-        col = (M[:, j] - jnp.sum(L * lj[None, :], axis=1)) / piv
-        return L.at[:, j].set(jnp.where(idx > j, col, jnp.where(idx == j, piv, 0.0)))
-
-    return jax.lax.fori_loop(0, n, column, jnp.zeros_like(M))
-
-
-def _pivot(d, diag):
-    return jnp.where(d > _PIVOT_FLOOR * diag, jnp.sqrt(jnp.where(d > 0, d, 1.0)), 1e100)
-
-
-def _chol_solve(L, b, unroll=False):
-    """Solve ``L L^T x = b``; ``b`` is ``(n,)`` or ``(n, m)``."""
-    n = b.shape[0]
-    if unroll and n <= UNROLL_MAX:
-        y = []
-        for i in range(n):
-            acc = b[i]
-            for k in range(i):
-                acc = acc - L[i, k] * y[k]
-            y.append(acc / L[i, i])
-        x = [None] * n
-        for i in reversed(range(n)):
-            acc = y[i]
-            for k in range(i + 1, n):
-                acc = acc - L[k, i] * x[k]
-            x[i] = acc / L[i, i]
-        return jnp.stack(x)
-    idx = jnp.arange(n)
-
-    def col(v):
-        return v.reshape(v.shape + (1,) * (b.ndim - 1))
-
-    def forward(i, y):
-        return y.at[i].set((b[i] - jnp.sum(col(jnp.where(idx < i, L[i], 0.0)) * y, axis=0)) / L[i, i])
-
-    y = jax.lax.fori_loop(0, n, forward, jnp.zeros_like(b))
-
-    def backward(k, x):
-        i = n - 1 - k
-        return x.at[i].set((y[i] - jnp.sum(col(jnp.where(idx > i, L[:, i], 0.0)) * x, axis=0)) / L[i, i])
-
-    return jax.lax.fori_loop(0, n, backward, jnp.zeros_like(b))
-
-
 def _spd_solve(M, b):
     """Solve ``M x = b`` for symmetric positive definite ``M``, Jacobi-scaled."""
-    d = jax.lax.rsqrt(jnp.maximum(jnp.diag(M), jnp.finfo(M.dtype).tiny))
-    return d * _chol_solve(_cholesky(M * d[:, None] * d[None, :], unroll=True), d * b, unroll=True)
+    return dense.spd_solve(M, b)
 
 
 def _equality_basis(qp: QP):
@@ -303,26 +214,22 @@ def _equality_basis(qp: QP):
     Ea = qp.E * qp.active[:, None]
     n = Ea.shape[1]
     EEt = _mm(Ea, Ea.T) + jnp.diag(1.0 - qp.active)
-    d = jax.lax.rsqrt(jnp.diag(EEt))
-    Lk = (_cholesky(EEt * d[:, None] * d[None, :]), d)
+    Lk = dense.cholesky(EEt)
     Einv_E = _row_solve(Lk, Ea)  # (k, n): (E E^T + D)^-1 E
     P = jnp.eye(n, dtype=Ea.dtype) - _mm(Ea.T, Einv_E)
     return P, Ea, Lk
 
 
 def _row_solve(Lk, b):
-    """Solve ``(Ea Ea^T + D) y = b`` with the scaled factor of :func:`_equality_basis`."""
-    L, d = Lk
-    dd = d.reshape(d.shape + (1,) * (b.ndim - 1))
-    return dd * _chol_solve(L, dd * b)
+    """Solve ``(Ea Ea^T + D) y = b`` with the factor of :func:`_equality_basis`."""
+    return dense.cho_solve(Lk, b)
 
 
 def affine_point(E, e, active, x):
     """The point nearest ``x`` with ``E_a x = e_a`` (active rows; independent)."""
     Ea = E * active[:, None]
     EEt = _mm(Ea, Ea.T) + jnp.diag(1.0 - active)
-    d = jax.lax.rsqrt(jnp.diag(EEt))
-    return x - _rmv(Ea, _row_solve((_cholesky(EEt * d[:, None] * d[None, :]), d), _mv(Ea, x) - e * active))
+    return x - _rmv(Ea, dense.spd_solve(EEt, _mv(Ea, x) - e * active))
 
 
 def _reduced_solve(P, H, b):
@@ -410,12 +317,16 @@ def _solve_bwd(settings, res, cot):
     t = jax.lax.stop_gradient(sol.t)
     H, _, _ = _hessian(qp, sol.x, t, settings.regularization)
     P, Ea, Lk = _equality_basis(qp)
-    # The adjoint of the KKT system [[H, E_a^T], [E_a, -D]] u = (x_bar, 0),
-    # solved in the nullspace like the forward steps.
-    u_x = _reduced_solve(P, H, cot.x)
-    u_nu = _row_solve(Lk, _mv(Ea, cot.x - _mv(H, u_x)))
-    _, vjp = jax.vjp(lambda p: residual((sol.x, sol.nu), p, t), qp)
-    (qp_bar,) = vjp((-u_x, -u_nu))
+
+    def solve(y_bar):
+        # The KKT system [[H, E_a^T], [E_a, -D]] (symmetric) against (x_bar, 0),
+        # solved in the nullspace like the forward steps.
+        x_bar, _ = y_bar
+        u_x = _reduced_solve(P, H, x_bar)
+        return u_x, _row_solve(Lk, _mv(Ea, x_bar - _mv(H, u_x)))
+
+    y_bar = (cot.x, jnp.zeros_like(sol.nu))
+    qp_bar = implicit.root_vjp(lambda y, p: residual(y, p, t), (sol.x, sol.nu), qp, y_bar, solve)
     ok = sol.converged
     qp_bar = jax.tree_util.tree_map(lambda g: jnp.where(ok & jnp.isfinite(g), g, 0.0), qp_bar)
     return qp_bar, jnp.zeros_like(x0)

@@ -51,8 +51,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike, DTypeLike
 
+from . import dense, implicit, statics
 from . import scene as sc
-from . import statics
 from ._typing import LimitSurface
 from .robot import Robot
 from .scene import Scene
@@ -69,6 +69,8 @@ __all__ = [
     "kkt_residual",
     "check_settings",
     "basis_np",
+    "solve_mixed_unchecked",
+    "PRECISIONS",
 ]
 
 
@@ -178,6 +180,9 @@ class MarginSolution:
             wider than ``bracket_tol`` and (smoothed) decrement below
             tolerance. Where False, ``margin`` is ``nan``; the other fields
             stay for inspection.
+        refined: ``(...)`` bool, ``precision="mixed"`` only: the point was
+            flagged in float32 and every field comes from its float64
+            re-solve (False everywhere otherwise).
     """
 
     margin: jax.Array
@@ -192,6 +197,7 @@ class MarginSolution:
     min_slack: jax.Array
     iterations: jax.Array
     converged: jax.Array
+    refined: jax.Array
 
 
 jax.tree_util.register_dataclass(
@@ -209,6 +215,7 @@ jax.tree_util.register_dataclass(
         "min_slack",
         "iterations",
         "converged",
+        "refined",
     ],
     meta_fields=[],
 )
@@ -310,164 +317,16 @@ def _block_rows(scene, basis, static: _Static):
 
 
 # ----------------------------------------------------------------------------
-# Small dense linear algebra over arrays ``(K, K, ...)``: every operation is
-# element-wise over the trailing batch axes. On XLA's CPU backend that is
-# several times faster than a batched LAPACK-style factorization of tiny
-# matrices.
+# The interior-point iteration, batch-minor: B (m, K, nb), c (m, nb); its
+# linear algebra is gecko_jax.dense (element-wise over the batch axis).
+
+_matvec = dense.matvec
+_rmatvec = dense.rmatvec
+_gram = dense.gram
 
 
-#: Largest system size factored fully unrolled; larger ones use a loop over
-#: columns (more flops, but compile time stays flat: an unrolled K = 20
-#: factorization took ~25 s to compile).
-UNROLL_MAX = 10
-
-
-def _cholesky(H, reg):
-    """Jacobi-scaled, regularized Cholesky factor of ``H (K, K, ...)``.
-
-    Returns ``(L, dinv)`` with ``L L^T = S H S + reg I``, ``S = diag(dinv)``.
-    The scaling keeps the factorization usable in float32 as slacks span many
-    decades. A pivot below ``PIVOT_FLOOR`` (a direction that no row, or
-    only rounding, constrains: a force the limit surfaces leave free) is
-    replaced by a huge one, which zeroes the step along it instead of
-    amplifying rounding into it (Wright's modified Cholesky for interior
-    points). ``L`` is a list of lists (unrolled, K <= :data:`UNROLL_MAX`) or
-    a ``(K, K, ...)`` array.
-    """
-    K = H.shape[0]
-    diag = jnp.stack([H[i, i] for i in range(K)])
-    # The floor (eps of the largest diagonal) keeps a column that no row
-    # touches -- zero up to rounding -- from being scaled up to unit size,
-    # which would amplify its rounding into a huge step along a free force.
-    # The last column (d's, all -1) has the largest diagonal, sum_i D_i: the
-    # other columns' entries are rows of norm <= 1 in an orthonormal basis.
-    floor = float(jnp.finfo(H.dtype).eps) * H[K - 1, K - 1] + jnp.finfo(H.dtype).tiny
-    dinv = jax.lax.rsqrt(jnp.maximum(diag, floor))
-    if K > UNROLL_MAX:
-        return _cholesky_loop(H * dinv[:, None] * dinv[None, :], reg), dinv
-    L = [[None] * K for _ in range(K)]
-    for j in range(K):
-        acc = H[j, j] * dinv[j] * dinv[j] + reg
-        for k in range(j):
-            acc = acc - L[j][k] * L[j][k]
-        L[j][j] = _pivot(acc)
-        inv = 1.0 / L[j][j]
-        for i in range(j + 1, K):
-            acc = H[i, j] * dinv[i] * dinv[j]
-            for k in range(j):
-                acc = acc - L[i][k] * L[j][k]
-            L[i][j] = acc * inv
-    return L, dinv
-
-
-def _pivot(acc):
-    small = acc <= _PIVOT_FLOOR[acc.dtype == jnp.float64]
-    return jnp.where(small, _HUGE[acc.dtype == jnp.float64], jnp.sqrt(jnp.where(small, 1.0, acc)))
-
-
-#: Pivot floor (relative to the unit scaled diagonal) and the pivot that
-#: replaces a smaller one, for (float32, float64).
-_PIVOT_FLOOR = (1e-5, 1e-11)
-_HUGE = (1e18, 1e100)
-
-
-def _cholesky_loop(Hs, reg):
-    """Right-looking Cholesky of ``Hs + reg I`` as a ``fori_loop`` over columns."""
-    K = Hs.shape[0]
-    idx = jnp.arange(K).reshape((K,) + (1,) * (Hs.ndim - 2))
-    Hs = Hs + reg * (idx == idx.reshape((1, K) + (1,) * (Hs.ndim - 2)))
-
-    def column(j, A):
-        ljj = _pivot(A[j, j])
-        below = jnp.where(idx > j, A[:, j] / ljj, 0.0)
-        A = A - below[:, None] * below[None, :]
-        return A.at[:, j].set(jnp.where(idx == j, ljj, below))
-
-    A = jax.lax.fori_loop(0, K, column, Hs)
-    return jnp.where(idx >= idx.reshape((1, K) + (1,) * (Hs.ndim - 2)), A, 0.0)
-
-
-def _chol_solve(factor, g, size=None):
-    """Solve ``H x = g`` with the factor of :func:`_cholesky`; ``size`` uses the
-    leading ``size x size`` block only (it factors the leading block of ``H``)."""
-    L, dinv = factor
-    K = len(L) if size is None else size
-    if not isinstance(L, list):
-        return _chol_solve_loop(L[:K, :K], g[:K] * dinv[:K]) * dinv[:K]
-    g = [g[i] * dinv[i] for i in range(K)]
-    y = [None] * K
-    for i in range(K):
-        acc = g[i]
-        for k in range(i):
-            acc = acc - L[i][k] * y[k]
-        y[i] = acc / L[i][i]
-    x = [None] * K
-    for i in reversed(range(K)):
-        acc = y[i]
-        for k in range(i + 1, K):
-            acc = acc - L[k][i] * x[k]
-        x[i] = acc / L[i][i]
-    return jnp.stack([x[i] * dinv[i] for i in range(K)])
-
-
-def _chol_solve_loop(L, g):
-    K = L.shape[0]
-
-    def forward(i, y):
-        return y.at[i].set((g[i] - jnp.sum(L[i] * y, axis=0)) / L[i, i])
-
-    def backward(k, x):
-        i = K - 1 - k
-        return x.at[i].set((y[i] - jnp.sum(L[:, i] * x, axis=0)) / L[i, i])
-
-    y = jax.lax.fori_loop(0, K, forward, jnp.zeros_like(g))
-    return jax.lax.fori_loop(0, K, backward, jnp.zeros_like(g))
-
-
-# ----------------------------------------------------------------------------
-# The interior-point iteration, batch-minor: B (m, K, nb), c (m, nb).
-
-
-# Reductions are written as unrolled folds over the small axis: XLA's CPU
-# backend then emits element-wise passes over the contiguous batch axis, which
-# measured 2-20x faster than jnp.sum over a leading or middle axis of the same
-# product (and far faster than a batched dot_general of tiny matrices).
-
-
-#: Most rows folded unrolled; beyond (e.g. 26-facet measured feet) the
-#: reductions are plain sums, which compile in constant time.
-FOLD_MAX = 48
-
-
-def _matvec(B, z):
-    """``(m, K, nb) x (K, nb) -> (m, nb)``."""
-    if B.shape[1] > FOLD_MAX:
-        return jnp.sum(B * z[None], axis=1)
-    acc = B[:, 0] * z[0]
-    for k in range(1, B.shape[1]):
-        acc = acc + B[:, k] * z[k]
-    return acc
-
-
-def _rmatvec(B, w):
-    """``(m, K, nb)^T x (m, nb) -> (K, nb)``."""
-    if B.shape[0] > FOLD_MAX:
-        return jnp.sum(B * w[:, None], axis=0)
-    acc = B[0] * w[0]
-    for r in range(1, B.shape[0]):
-        acc = acc + B[r] * w[r]
-    return acc
-
-
-def _gram(B, D):
-    """``B^T diag(D) B``: ``(m, K, nb), (m, nb) -> (K, K, nb)``."""
-    Bw = B * D[:, None]
-    if B.shape[0] > FOLD_MAX:
-        return jnp.sum(Bw[:, :, None] * B[:, None, :], axis=0)
-    acc = Bw[0][:, None] * B[0][None]
-    for r in range(1, B.shape[0]):
-        acc = acc + Bw[r][:, None] * B[r][None]
-    return acc
+def _factor(H, reg):
+    return dense.cholesky(H, reg)
 
 
 def _max_step(x, dx, eta):
@@ -547,14 +406,14 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
             s = _matvec(B, z) + c
         mu = jnp.sum(s * lam, axis=0) / m
         D = lam / s
-        factor = _cholesky(_gram(B, D), reg)
+        factor = _factor(_gram(B, D), reg)
         # Predictor: the affine-scaling direction (target mu = 0).
         if hard:
             Drp = _rmatvec(B, D * rp)
-            dz_a = _chol_solve(factor, e - Drp)
+            dz_a = dense.cho_solve(factor, e - Drp)
             ds_a = _matvec(B, dz_a) + rp
         else:
-            dz_a = _chol_solve(factor, e)
+            dz_a = dense.cho_solve(factor, e)
             ds_a = _matvec(B, dz_a)
         dl_a = -lam - D * ds_a
         ap = _max_step(s, ds_a, 1.0)
@@ -569,10 +428,10 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
         wc = (tau - cor) / s
         rhs = e + _rmatvec(B, wc)
         if hard:
-            dz = _chol_solve(factor, rhs - Drp)
+            dz = dense.cho_solve(factor, rhs - Drp)
             ds = _matvec(B, dz) + rp
         else:
-            dz = _chol_solve(factor, rhs)
+            dz = dense.cho_solve(factor, rhs)
             ds = _matvec(B, dz)
         dl = wc - lam - D * ds
         ap = _max_step(s, ds, eta)
@@ -687,13 +546,13 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
             lower = jnp.where(jnp.all(pos, axis=0), d, -jnp.inf)
     lam_c = lam
     D = lam / s_safe
-    factor = _cholesky(_gram(B, D), reg)
+    factor = _factor(_gram(B, D), reg)
     G = B[:, :-1]
     r = _rmatvec(G, lam_c)
-    lam_p = lam_c - D * _matvec(G, _chol_solve(factor, r, size=K - 1))
+    lam_p = lam_c - D * _matvec(G, dense.cho_solve(factor, r, size=K - 1))
     # One step of iterative refinement with the same factor: in float32 the
     # first projection leaves a residual that the certificate would reject.
-    lam_p = lam_p - D * _matvec(G, _chol_solve(factor, _rmatvec(G, lam_p), size=K - 1))
+    lam_p = lam_p - D * _matvec(G, dense.cho_solve(factor, _rmatvec(G, lam_p), size=K - 1))
     if generic:
         # The dual normalization g . lam = -1 for the objective column g.
         total = -jnp.sum(B[:, -1] * lam_p, axis=0)
@@ -713,7 +572,7 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
         dec = jnp.zeros_like(d)
     else:
         g = _e_last(K, d) + _rmatvec(B, mu_t / s_safe)
-        dec = jnp.sqrt(jnp.maximum(jnp.sum(g * _chol_solve(factor, g), axis=0), 0.0) / mu_t)
+        dec = jnp.sqrt(jnp.maximum(jnp.sum(g * dense.cho_solve(factor, g), axis=0), 0.0) / mu_t)
         dec = jnp.where(jnp.all(pos, axis=0), dec, jnp.inf)
     return lower, upper, dec, smin, lam_c
 
@@ -760,7 +619,7 @@ def _multiplier(A_hat, lam, pinv):
 
 
 def _adjoint_point(scene, basis, C, d, C_bar, d_bar, static: _Static):
-    """Cotangent ``-w`` for the KKT residual's theta-vjp, ``w = K^{-1} (C_bar, d_bar, 0)``.
+    """``w = K^{-1} (C_bar, d_bar, 0)`` for the KKT matrix ``K`` of one point.
 
     ``K = [[Hxx, J^T], [J, 0]]`` (symmetric) is solved in the nullspace of
     ``J = [W, 0]``: ``u = Z y`` with ``Z = blkdiag(N, 1)``, so
@@ -776,17 +635,24 @@ def _adjoint_point(scene, basis, C, d, C_bar, d_bar, static: _Static):
     s = jnp.where(s > 0, s, 1.0)
     D2 = 1.0 / (s * s)
     B = jnp.concatenate([A_hat @ N, -wm[:, None]], 1)
-    H = jnp.sum((B * D2[:, None])[:, :, None] * B[:, None, :], axis=0)
+    H = dense.gram(B, D2)
     r = jnp.concatenate([N.T @ C_bar, d_bar[None]])
     K = H.shape[0]
-    y = -_chol_solve(_cholesky(H, 4.0 * K * float(jnp.finfo(s.dtype).eps)), r)
+    y = -dense.cho_solve(_factor(H, 4.0 * K * float(jnp.finfo(s.dtype).eps)), r)
     u_C, u_d = N @ y[:-1], y[-1]
     v = pinv.T @ (C_bar + A_hat.T @ (D2 * (B @ y)))
-    nu = _multiplier(A_hat, 1.0 / s, pinv)
     w = jnp.concatenate([u_C, u_d[None], v])
     # A point without a strictly feasible iterate (flagged, margin NaN) gets
     # no gradient rather than a NaN one.
-    return jnp.where(pos, -w, 0.0), jnp.concatenate([C, d[None], nu])
+    return jnp.where(pos, w, 0.0)
+
+
+def _kkt_point(scene, basis, C, d, static: _Static):
+    """The barrier optimum as :func:`kkt_residual`'s ``x = (C, d, nu)``."""
+    A_hat, p_hat = _theta_rows(scene, static)
+    s = A_hat @ C - p_hat - _mask(static, A_hat.dtype) * d
+    nu = _multiplier(A_hat, 1.0 / jnp.where(s > 0, s, 1.0), basis[1])
+    return jnp.concatenate([C, d[None], nu])
 
 
 def _solve_chunk_bwd(static, res, cts):
@@ -810,16 +676,21 @@ def _solve_chunk_bwd(static, res, cts):
         (sc_bar,) = vjp(value_bar)
     else:
         t = settings.t_final
-        adj = jax.vmap(
-            lambda sc, bs, C1, d1, Cb, db: _adjoint_point(sc, bs, C1, d1, Cb, db, static), in_axes=(0, bax, 0, 0, 0, 0)
+        nC = C.shape[1]
+        x = jax.vmap(lambda sc, bs, C1, d1: _kkt_point(sc, bs, C1, d1, static), in_axes=(0, bax, 0, 0))(
+            scenes, basis, C, d
         )
-        ct, x = adj(scenes, basis, C, d, C_bar, value_bar)
+        adj = jax.vmap(
+            lambda sc, bs, C1, d1, xb: _adjoint_point(sc, bs, C1, d1, xb[:nC], xb[nC], static),
+            in_axes=(0, bax, 0, 0, 0),
+        )
 
-        def residual(sc):
-            return jax.vmap(lambda s1, xx: kkt_residual(xx, s1, t, static))(sc, x)
+        def residual(xx, sc):
+            return jax.vmap(lambda s1, x1: kkt_residual(x1, s1, t, static))(sc, xx)
 
-        _, vjp = jax.vjp(residual, scenes)
-        (sc_bar,) = vjp(ct)
+        # No cotangent reaches the multipliers nu (they are not an output).
+        x_bar = jnp.concatenate([C_bar, value_bar[:, None], jnp.zeros_like(x[:, nC + 1 :])], 1)
+        sc_bar = implicit.root_vjp(residual, x, scenes, x_bar, lambda xb: adj(scenes, basis, C, d, xb))
     return sc_bar, jax.tree_util.tree_map(jnp.zeros_like, basis)
 
 
@@ -840,7 +711,7 @@ class SceneSolution:
         forces: ``(..., n_contacts, 3)`` each contact's force of the surface on
             the robot in its own frame (F_L, F_T, F_N), N.
         forces_body: ``(..., n_contacts, 3)`` the same in the body frame, N.
-        gap_bound, eq_residual, decrement, min_slack, iterations, converged:
+        gap_bound, eq_residual, decrement, min_slack, iterations, converged, refined:
             as in :class:`MarginSolution`.
     """
 
@@ -855,6 +726,7 @@ class SceneSolution:
     min_slack: jax.Array
     iterations: jax.Array
     converged: jax.Array
+    refined: jax.Array
 
 
 jax.tree_util.register_dataclass(
@@ -871,6 +743,7 @@ jax.tree_util.register_dataclass(
         "min_slack",
         "iterations",
         "converged",
+        "refined",
     ],
     meta_fields=[],
 )
@@ -917,8 +790,8 @@ def scene_basis(scene: Scene, flat: Scene, dtype, basis=None):
             basis = _basis(statics.scene_equilibrium(sc.take(flat, 0))[0])
     else:
         basis = tuple(jax.lax.stop_gradient(jnp.asarray(b, dtype)) for b in basis)
-        if basis[0].ndim == 3:
-            per_point = True
+        per_point = basis[0].ndim == 3
+        if per_point:
             basis = tuple(jnp.broadcast_to(b, (size,) + b.shape[-2:]) if b.shape[0] != size else b for b in basis)
     return basis, per_point
 
@@ -994,6 +867,7 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
         min_slack=rs(smin),
         iterations=rs(it),
         converged=rs(converged),
+        refined=jnp.zeros(batch, bool),
     )
 
 
@@ -1001,7 +875,11 @@ _solve_scene = jax.jit(solve_scene_unchecked, static_argnames=("settings", "dtyp
 
 
 def solve_scene(
-    scene: Scene, *, settings: BarrierSettings | None = None, dtype: DTypeLike | None = None
+    scene: Scene,
+    *,
+    settings: BarrierSettings | None = None,
+    dtype: DTypeLike | None = None,
+    precision: str | None = None,
 ) -> SceneSolution:
     """Stability margin of a scene (or a batch of scenes of one structure), with its certified bracket.
 
@@ -1015,13 +893,21 @@ def solve_scene(
         scene: :class:`gecko_jax.scene.Scene`, validated by :func:`gecko_jax.scene.check_scene`.
         settings: :class:`BarrierSettings`; default by dtype (smoothed).
         dtype: float dtype; default float64 where enabled.
+        precision: ``"mixed"``: solve in float32, re-solve in float64 exactly
+            the points float32 flags (:func:`solve_mixed_unchecked`; returns
+            float64, ``refined`` marks them; default settings float32's).
 
     Raises:
         ValueError: on an invalid scene (named field), before any solve.
     """
     check_scene(scene)
+    _check_precision(precision, dtype, settings)
+    if precision == "mixed":
+        settings = _default_settings(settings, None, precision)
+        check_settings(settings, jnp.float32)
+        return solve_mixed_unchecked(scene, settings)
     dtype = _resolve_dtype(dtype, scene.gravity)
-    settings = BarrierSettings.for_dtype(dtype) if settings is None else settings
+    settings = _default_settings(settings, dtype, precision)
     check_settings(settings, dtype)
     return _solve_scene(scene, settings=settings, dtype=dtype)
 
@@ -1043,23 +929,19 @@ class _Rows:
         return self.A, self.p
 
 
-def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None):
-    """The batch solve behind :func:`solve_margin`, without input checks (callers validate).
-
-    Builds the robot's scene (:func:`gecko_jax.scene.from_robot`) and solves
-    it. ``basis``: optional ``(N, pinv)`` of the robot's equilibrium matrix
-    (see ``_basis``), computed by the caller; grids over robots pass it from
-    numpy so that no LAPACK call runs under ``vmap``.
-    """
+def _robot_scene(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, dtype):
+    """The robot's scene (:func:`gecko_jax.scene.from_robot`), every array in ``dtype``."""
 
     def cast(x):
         return None if x is None else jnp.asarray(x, dtype)
 
     robot = type(robot)(cast(robot.foot_positions), cast(robot.mass), cast(robot.tail_position), robot.tail_formulation)
-    scene = sc.from_robot(
+    return sc.from_robot(
         robot, _Rows(cast(A), cast(p)), cast(incline_deg), cast(foot_angles_deg), lateral_internal=lateral_internal
     )
-    sol = solve_scene_unchecked(scene, settings, dtype, basis)
+
+
+def _margin_solution(sol: SceneSolution, robot) -> MarginSolution:
     n = robot.n_feet
     has_tail = robot.tail_position is not None
     tail_force = sol.forces[..., n, 2] if has_tail else jnp.zeros_like(sol.margin)
@@ -1076,10 +958,104 @@ def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_int
         min_slack=sol.min_slack,
         iterations=sol.iterations,
         converged=sol.converged,
+        refined=sol.refined,
     )
 
 
+def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None):
+    """The batch solve behind :func:`solve_margin`, without input checks (callers validate).
+
+    Builds the robot's scene (:func:`gecko_jax.scene.from_robot`) and solves
+    it. ``basis``: optional ``(N, pinv)`` of the robot's equilibrium matrix
+    (see ``_basis``), computed by the caller; grids over robots pass it from
+    numpy so that no LAPACK call runs under ``vmap``.
+    """
+    scene = _robot_scene(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, dtype)
+    return _margin_solution(solve_scene_unchecked(scene, settings, dtype, basis), robot)
+
+
+# ----------------------------------------------------------------------------
+# Mixed precision: float32 everywhere, float64 where float32 flags a point.
+
+#: ``precision`` values: ``None`` (one dtype) or ``"mixed"``.
+PRECISIONS = (None, "mixed")
+
+#: Traced inputs (under ``jit``/``grad``) cannot size the re-solve from the
+#: flags: it then has room for this fraction of the batch (at least one
+#: point); flagged points beyond it stay flagged (``converged`` False).
+MIXED_CAPACITY = 0.0625
+
+
+def _bucket(n: int) -> int:
+    # Re-solves of a power-of-two size: a few compilations cover every count.
+    return 0 if n == 0 else 1 << (n - 1).bit_length()
+
+
+def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings) -> SceneSolution:
+    """Solve in float32; re-solve in float64 exactly the points float32 flags.
+
+    Every returned array is float64. At a refined point (``refined`` True)
+    every field is the float64 solve's, with the same settings, the same
+    equilibrium basis as a float64 solve of the whole scene and no other
+    difference; elsewhere the float32 solve's, cast.
+    """
+    f64 = jnp.float64
+    batch = sc.batch_shape(scene)
+    size = math.prod(batch)
+    sol32 = _solve_scene(scene, settings=settings, dtype=jnp.float32)
+    out = jax.tree_util.tree_map(lambda x: x.reshape((size,) + x.shape[len(batch) :]), sol32)
+    out = jax.tree_util.tree_map(lambda x: x.astype(f64) if jnp.issubdtype(x.dtype, jnp.floating) else x, out)
+    flagged = ~out.converged
+    if is_concrete(flagged):
+        found = np.flatnonzero(np.asarray(flagged))
+        cap = _bucket(found.size)
+        if cap == 0:
+            return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
+        # Pad with the first flagged point: its duplicates scatter the same values.
+        idx = jnp.asarray(np.concatenate([found, np.full(cap - found.size, found[0])]))
+    else:
+        cap = _bucket(max(1, math.ceil(MIXED_CAPACITY * size)))
+        idx = jnp.nonzero(flagged, size=cap, fill_value=jnp.argmax(flagged))[0]
+    flat = sc.broadcast_flat(scene, batch, f64)
+    basis, per_point = scene_basis(scene, flat, f64)
+    sub_basis = tuple(b[idx] for b in basis) if per_point else basis
+    sol64 = _solve_scene(sc.take(flat, idx), settings=settings, dtype=f64, basis=sub_basis)
+    take = flagged[idx]  # False only at a traced fill that points at an unflagged point
+
+    def merge(old, new):
+        keep = take.reshape(take.shape + (1,) * (new.ndim - 1))
+        return old.at[idx].set(jnp.where(keep, new, old[idx]))
+
+    out = jax.tree_util.tree_map(merge, out, sol64)
+    out = dataclasses.replace(out, refined=out.refined.at[idx].set(take))
+    return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
+
+
+def _check_precision(precision, dtype, settings) -> None:
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}; got {precision!r}")
+    if precision is None:
+        return
+    if not jax.config.read("jax_enable_x64"):
+        raise ValueError("precision='mixed' re-solves flagged points in float64: enable jax_enable_x64")
+    if dtype is not None and jnp.dtype(dtype) != jnp.float64:
+        raise ValueError(
+            "precision='mixed' solves in float32 and returns float64; dtype must be None or float64, "
+            f"got {jnp.dtype(dtype).name}"
+        )
+    if settings is not None and settings.is_exact:
+        raise ValueError("precision='mixed' needs a finite settings.t_final (exact LP mode runs in float64 only)")
+
+
+def _default_settings(settings, dtype, precision):
+    if settings is not None:
+        return settings
+    # Mixed: both passes smooth alike (float32's default), so a refined point means the same quantity.
+    return BarrierSettings.for_dtype(jnp.float32 if precision == "mixed" else dtype)
+
+
 _solve_batch = jax.jit(solve_batch_unchecked, static_argnames=("lateral_internal", "settings", "dtype"))
+_robot_scene_jit = jax.jit(_robot_scene, static_argnames=("lateral_internal", "dtype"))
 
 
 def solve_margin(
@@ -1091,6 +1067,7 @@ def solve_margin(
     lateral_internal: bool = True,
     settings: BarrierSettings | None = None,
     dtype: DTypeLike | None = None,
+    precision: str | None = None,
 ) -> MarginSolution:
     """Stability margin with its certified bracket, contact forces and diagnostics.
 
@@ -1108,6 +1085,9 @@ def solve_margin(
             (smoothed margin); ``BarrierSettings.exact()`` for the exact LP margin.
         dtype: float dtype of the solve; default inferred from the angle
             inputs (float64 needs ``jax_enable_x64``).
+        precision: ``"mixed"``: solve in float32 and re-solve in float64
+            exactly the points float32 flags; every field float64, the
+            re-solved points marked ``refined`` (see :func:`solve_scene`).
 
     Returns:
         :class:`MarginSolution` with leading batch shape
@@ -1119,10 +1099,18 @@ def solve_margin(
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
-    dtype = _resolve_dtype(dtype, incline_deg, foot_angles_deg)
-    settings = BarrierSettings.for_dtype(dtype) if settings is None else settings
-    check_settings(settings, dtype)
+    _check_precision(precision, dtype, settings)
     A, p = adhesion.rows()
+    if precision == "mixed":
+        settings = _default_settings(settings, None, precision)
+        check_settings(settings, jnp.float32)
+        scene = _robot_scene_jit(
+            robot, A, p, incline_deg, foot_angles_deg, lateral_internal=bool(lateral_internal), dtype=jnp.float64
+        )
+        return _margin_solution(solve_mixed_unchecked(scene, settings), robot)
+    dtype = _resolve_dtype(dtype, incline_deg, foot_angles_deg)
+    settings = _default_settings(settings, dtype, precision)
+    check_settings(settings, dtype)
     return _solve_batch(
         robot,
         A,

@@ -41,6 +41,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 _LONG_FIRST = (
     "test_solver.py::test_fuzz_float64_smoothed",
     "test_solver.py::test_fuzz_float32_smoothed",
+    "test_solver.py::test_hard_fuzz_against_highs_in_every_precision",
     "test_terrain.py::test_fuzz_noncoplanar_scenes_float64",
     "test_terrain.py::test_terrain_experiments_write_documented_cases",
     "test_regions.py::test_region_experiments_write_documented_files",
@@ -67,6 +68,7 @@ FULL_TIER = (
     "test_solver.py::test_fuzz_cases_cover_the_distribution",
     "test_solver.py::test_fuzz_float64_smoothed",
     "test_solver.py::test_fuzz_float32_smoothed",
+    "test_solver.py::test_hard_fuzz_against_highs_in_every_precision",
     "test_terrain.py::test_fuzz_noncoplanar",
     # experiments end to end (the default tier runs fig10's and composes every config)
     "test_claims.py::test_tail_study_outputs_and_claims",

@@ -89,6 +89,39 @@ def fuzz_cases(seed, count):
     return [fuzz_case(rng) for _ in range(count)]
 
 
+def hard_fuzz_case(rng) -> Case:
+    """:func:`fuzz_case` with the robot scaled 0.2x-5x about its COM (feet and tail,
+    log-uniform) and any incline in [-180, 180] (head-down included): issue 21's fuzz."""
+    c = fuzz_case(rng)
+    k = float(np.exp(rng.uniform(np.log(0.2), np.log(5.0))))
+    r = c.robot
+    robot = r.replace(
+        foot_positions=np.asarray(r.foot_positions) * k,
+        tail_position=None if r.tail_position is None else np.asarray(r.tail_position) * k,
+    )
+    return dataclasses.replace(c, robot=robot, incline_deg=float(rng.uniform(-180.0, 180.0)))
+
+
+def hard_fuzz_cases(seed, count):
+    rng = np.random.default_rng(seed)
+    return [hard_fuzz_case(rng) for _ in range(count)]
+
+
+def grouped_scenes(cases):
+    """``[(indices, scene)]``: the cases' scenes stacked into one batch per structure."""
+    from gecko_jax import scene as sc
+
+    groups = {}
+    for i, c in enumerate(cases):
+        groups.setdefault(structure(c), []).append(i)
+    out = []
+    for (_, _, lat), idx in sorted(groups.items()):
+        cs = [cases[i] for i in idx]
+        scenes = [sc.from_robot(c.robot, c.adhesion, c.incline_deg, c.angles_deg, lateral_internal=lat) for c in cs]
+        out.append((np.asarray(idx), sc.stack_scenes(scenes)))
+    return out
+
+
 def structure(case: Case):
     """Cases of one structure share one compiled solve (and can be vmapped over)."""
     return (case.robot.n_feet, case.robot.has_tail, case.lateral_internal)

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from problems import TABLE_I_25, fuzz_cases, random_cases, stack_cases, structure
+from problems import TABLE_I_25, fuzz_cases, grouped_scenes, hard_fuzz_cases, random_cases, stack_cases, structure
 
 import gecko_jax as gj
 from gecko_jax import statics
@@ -292,3 +292,119 @@ def test_fast_settings_trade_accuracy_for_iterations():
     assert np.all(np.asarray(fast.converged))
     err = exact - np.asarray(fast.margin)
     assert np.all(err >= -1e-12) and np.all(err <= 1.125 * np.asarray(fast.gap_bound) + 1e-9)
+
+
+# ----------------------------------------------------------------------------
+# Mixed precision (precision="mixed"): float32, then float64 at the flagged points.
+
+HARD = hard_fuzz_cases(seed=21, count=400)
+#: A structure of HARD in which float32 flags points (8 feet, tail, lateral forces): the
+#: default tier's mixed-precision tests run on it alone (one compilation per dtype).
+MIXED_STRUCTURE = (8, True, True)
+
+
+def _solve_three(scene):
+    st = gj.BarrierSettings.for_dtype(jnp.float32)  # the settings mixed precision defaults to
+    sols = {
+        "f32": gj.solve_scene(scene, settings=st, dtype=jnp.float32),
+        "f64": gj.solve_scene(scene, settings=st, dtype=jnp.float64),
+        "mixed": gj.solve_scene(scene, precision="mixed"),
+    }
+    return {k: jax.tree_util.tree_map(np.asarray, v) for k, v in sols.items()}
+
+
+@pytest.fixture(scope="module")
+def mixed_group():
+    cases = [c for c in HARD if structure(c) == MIXED_STRUCTURE]
+    ((idx, scene),) = grouped_scenes(cases)
+    return cases, scene, _solve_three(scene)
+
+
+def check_mixed(s):
+    """Mixed against its two references: a float64 solve of the whole scene with the same
+    settings at the refined points, the float32 solve (cast, exactly) elsewhere. The float64
+    points agree to rounding (1e-12 of the force scale, 1 + m g + F_max <= 400 N): the mixed
+    solve's equilibrium basis is computed outside jit, the whole-scene solve's inside."""
+    mx, f32, f64 = s["mixed"], s["f32"], s["f64"]
+    r = mx.refined
+    np.testing.assert_array_equal(r, ~f32.converged)
+    assert mx.margin.dtype == np.float64 and mx.forces.dtype == np.float64
+    for k in ("margin", "lower", "upper", "forces", "decrement", "min_slack", "eq_residual"):
+        a, b64, b32 = getattr(mx, k), getattr(f64, k), getattr(f32, k)
+        np.testing.assert_allclose(a[r], b64[r], rtol=1e-12, atol=4e-10, err_msg=k)
+        np.testing.assert_array_equal(a[~r], b32[~r].astype(np.float64), err_msg=k)
+    np.testing.assert_array_equal(mx.converged[r], f64.converged[r])
+    np.testing.assert_array_equal(mx.iterations[r], f64.iterations[r])
+    # No NaN where float64 converges.
+    assert not np.any(np.isnan(mx.margin) & f64.converged)
+    return int(r.sum())
+
+
+def test_mixed_is_float64_exactly_at_the_points_float32_flags(mixed_group):
+    assert check_mixed(mixed_group[2]) >= 1, "the group must exercise the re-solve (float32 flags a point)"
+
+
+def test_mixed_under_jit_and_grad(mixed_group):
+    # Traced inputs cannot size the re-solve from the flags: it has room for MIXED_CAPACITY of the
+    # batch. Reference: the eager mixed solve (the same points are refined: few flags).
+    _, scene, s = mixed_group
+    eager = s["mixed"]
+    jitted = jax.jit(lambda sc_: gj.solve_scene(sc_, precision="mixed"))(scene)
+    np.testing.assert_array_equal(np.asarray(jitted.refined), eager.refined)
+    np.testing.assert_allclose(np.asarray(jitted.margin), eager.margin, rtol=1e-12, atol=1e-12)
+
+    # Each point's margin depends on its own mass only, so the gradient of the sum is per point.
+    # Reference: the pure float64 gradient at the refined points, the pure float32 one elsewhere.
+    def grad_of(**kw):
+        def total(m):
+            return jnp.nansum(gj.solve_scene(dataclasses.replace(scene, mass=m), **kw).margin)
+
+        return np.asarray(jax.grad(total)(jnp.asarray(scene.mass)))
+
+    r = eager.refined
+    g_mx = grad_of(precision="mixed")
+    g_64 = grad_of(dtype=jnp.float64, settings=gj.BarrierSettings.for_dtype(jnp.float32))
+    g_32 = grad_of(dtype=jnp.float32)
+    assert r.any() and np.all(np.isfinite(g_mx))
+    np.testing.assert_allclose(g_mx[r], g_64[r], rtol=1e-9)
+    np.testing.assert_array_equal(g_mx[~r], g_32[~r].astype(np.float64))
+
+
+def test_hard_fuzz_against_highs_in_every_precision():
+    # Issue 21's harder fuzz (robots scaled 0.2x-5x, head-down inclines) against HiGHS, with
+    # the tolerances of check_fuzz: every converged point inside its certified bracket and
+    # within 1.125 (float64) or 2 (float32: its default bracket_tol) gap bounds of d*.
+    cases = hard_fuzz_cases(seed=21, count=1000)
+    ref = _reference(cases)
+    conv = {k: np.zeros(len(cases), bool) for k in ("f32", "f64", "mixed")}
+    for idx, scene in grouped_scenes(cases):
+        sols = _solve_three(scene)
+        check_mixed(sols)
+        group = [cases[i] for i in idx]
+        for key, sol in sols.items():
+            # Mixed: float64's tolerances at the refined points, float32's elsewhere.
+            in64 = np.full(len(idx), key == "f64") | (sol.refined if key == "mixed" else False)
+            allow = np.where(in64, allowance(group, jnp.float64), allowance(group, jnp.float32))
+            ok, r = sol.converged, ref[idx]
+            assert not np.any(ok & ((sol.lower > r + allow) | (sol.upper < r - allow))), key
+            err = sol.margin - r
+            tol = np.where(in64, 1.125, 2.0) * sol.gap_bound + allow
+            assert not np.any(ok & ((err > allow) | (-err > tol))), key
+            assert not np.any(np.isfinite(sol.margin[~ok])), key
+            conv[key][idx] = ok
+    flagged = {k: float(1 - v.mean()) for k, v in conv.items()}
+    print(f"harder fuzz, 1000 cases, flagged: {flagged}")
+    assert flagged["mixed"] == flagged["f64"] <= 0.005
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(precision="half"), "precision must be one of"),
+        (dict(precision="mixed", dtype=jnp.float32), "dtype must be None or float64"),
+        (dict(precision="mixed", settings=gj.BarrierSettings.exact()), "finite settings.t_final"),
+    ],
+)
+def test_bad_precision_names_the_field(kw, match):
+    with pytest.raises(ValueError, match=match):
+        gj.solve_margin(gj.stickybot(), TABLE_I_25, 90.0, np.zeros(4), **kw)

@@ -1,0 +1,216 @@
+"""Small dense linear algebra, batch-minor: the one kernel of both solvers.
+
+Every operand carries its batch in **trailing** axes: a matrix is ``(m, n, *batch)``,
+a vector ``(n, *batch)``, and every operation is element-wise over the batch.
+The single problem is the batch of no axes (``(m, n)``, ``(n,)``), which is how
+:mod:`gecko_jax.barrier_qp` calls it under ``vmap``; :mod:`gecko_jax.solver`
+calls it on whole chunks (``(K, K, nb)``).
+
+Why element-wise multiplies and unrolled folds, never ``dot_general`` or LAPACK:
+
+* XLA's CPU backend fuses them into passes over the contiguous batch axis,
+  2-20x faster on these tiny systems than a ``jnp.sum`` over a leading axis of
+  the same product, and far faster than a batched dot of tiny matrices;
+* jaxlib's batched LAPACK kernels (getrf, gesdd) and XLA's batched dots split
+  a ``vmap``-ed batch over the CPU thread pool and wait on it from inside a
+  pool thread: on a 2-thread pool this deadlocked the solvers (gdb: every worker
+  parked in ``ParallelBatchMap``'s ``BlockingCounter::Wait``, about one run in
+  three to six). Element-wise reductions never enter that pool.
+
+Sizes up to :data:`UNROLL_MAX` are factored with Python-unrolled loops (XLA
+fuses them into a few kernels); larger ones loop over columns with
+``fori_loop``, whose compile time stays flat (an unrolled 20 x 20 factorization
+inside the margin solver's iteration took ~25 s to compile).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+__all__ = [
+    "UNROLL_MAX",
+    "FOLD_MAX",
+    "Factor",
+    "matvec",
+    "rmatvec",
+    "matmul",
+    "gram",
+    "cholesky",
+    "cho_solve",
+    "spd_solve",
+    "pivot_floor",
+]
+
+#: Largest system factored fully unrolled (both solvers).
+UNROLL_MAX = 10
+
+#: Most terms folded unrolled in a reduction; beyond (e.g. 26-facet measured
+#: feet) the reductions are plain sums, which compile in constant time.
+FOLD_MAX = 48
+
+
+def pivot_floor(dtype) -> tuple[float, float]:
+    """``(floor, huge)``: a Jacobi-scaled pivot (the unit diagonal's) at or below
+    ``floor`` -- a direction nothing constrains, to rounding -- is replaced by
+    ``huge``, which zeroes the solution along it instead of amplifying rounding
+    into it (Wright's modified Cholesky for interior points)."""
+    return (1e-11, 1e100) if jnp.dtype(dtype) == jnp.float64 else (1e-5, 1e18)
+
+
+def _fold(terms):
+    acc = terms[0]
+    for t in terms[1:]:
+        acc = acc + t
+    return acc
+
+
+def matvec(B, z):
+    """``B z``: ``(m, K, *b) x (K, *b) -> (m, *b)``."""
+    if B.shape[1] > FOLD_MAX:
+        return jnp.sum(B * z[None], axis=1)
+    return _fold([B[:, k] * z[k] for k in range(B.shape[1])])
+
+
+def rmatvec(B, w):
+    """``B^T w``: ``(m, K, *b) x (m, *b) -> (K, *b)``."""
+    if B.shape[0] > FOLD_MAX:
+        return jnp.sum(B * w[:, None], axis=0)
+    return _fold([B[r] * w[r] for r in range(B.shape[0])])
+
+
+def matmul(A, B):
+    """``A B``: ``(m, k, *b) x (k, n, *b) -> (m, n, *b)``."""
+    if A.shape[1] > FOLD_MAX:
+        return jnp.sum(A[:, :, None] * B[None], axis=1)
+    return _fold([A[:, j, None] * B[j][None] for j in range(A.shape[1])])
+
+
+def gram(B, D):
+    """``B^T diag(D) B``: ``(m, K, *b), (m, *b) -> (K, K, *b)``."""
+    Bw = B * D[:, None]
+    if B.shape[0] > FOLD_MAX:
+        return jnp.sum(Bw[:, :, None] * B[:, None, :], axis=0)
+    return _fold([Bw[r][:, None] * B[r][None] for r in range(B.shape[0])])
+
+
+class Factor(NamedTuple):
+    """A Jacobi-scaled Cholesky factor: ``L L^T = S H S + reg I``, ``S = diag(dinv)``.
+
+    ``L`` is a list of lists of ``(*b)`` arrays (unrolled) or a ``(K, K, *b)``
+    array (loop path); ``dinv`` is ``(K, *b)``.
+    """
+
+    L: list | jax.Array
+    dinv: jax.Array
+
+
+def _pivot(acc):
+    floor, huge = pivot_floor(acc.dtype)
+    small = acc <= floor
+    return jnp.where(small, huge, jnp.sqrt(jnp.where(small, 1.0, acc)))
+
+
+def cholesky(H, reg=0.0, unroll: bool | None = None) -> Factor:
+    """Jacobi-scaled, regularized Cholesky factor of a symmetric positive
+    (semi)definite ``H (K, K, *b)``.
+
+    The scaling ``S = diag(H)^(-1/2)`` keeps the factor usable in float32 as
+    an interior point's slacks span many decades; a diagonal below ``eps``
+    of the largest (a column nothing touches, zero up to rounding) is scaled
+    as if it were that floor, so its rounding is not blown up to unit size.
+    ``reg`` (dimensionless) is added to the scaled diagonal. Pivots follow
+    :func:`pivot_floor`. ``unroll``: ``None`` unrolls for ``K <=`` :data:`UNROLL_MAX`.
+    """
+    K = H.shape[0]
+    unroll = K <= UNROLL_MAX if unroll is None else unroll
+    diag = jnp.stack([H[i, i] for i in range(K)])
+    floor = float(jnp.finfo(H.dtype).eps) * jnp.max(diag, axis=0) + jnp.finfo(H.dtype).tiny
+    dinv = jax.lax.rsqrt(jnp.maximum(diag, floor))
+    if not unroll:
+        return Factor(_cholesky_loop(H * dinv[:, None] * dinv[None, :], reg), dinv)
+    L = [[None] * K for _ in range(K)]
+    for j in range(K):
+        acc = H[j, j] * dinv[j] * dinv[j] + reg
+        for k in range(j):
+            acc = acc - L[j][k] * L[j][k]
+        L[j][j] = _pivot(acc)
+        inv = 1.0 / L[j][j]
+        for i in range(j + 1, K):
+            acc = H[i, j] * dinv[i] * dinv[j]
+            for k in range(j):
+                acc = acc - L[i][k] * L[j][k]
+            L[i][j] = acc * inv
+    return Factor(L, dinv)
+
+
+def _cholesky_loop(Hs, reg):
+    """Right-looking Cholesky of ``Hs + reg I`` as a ``fori_loop`` over columns."""
+    K = Hs.shape[0]
+    idx = jnp.arange(K).reshape((K,) + (1,) * (Hs.ndim - 2))
+    eye = idx == idx.reshape((1, K) + (1,) * (Hs.ndim - 2))
+    Hs = Hs + reg * eye
+
+    def column(j, A):
+        ljj = _pivot(A[j, j])
+        below = jnp.where(idx > j, A[:, j] / ljj, 0.0)
+        A = A - below[:, None] * below[None, :]
+        return A.at[:, j].set(jnp.where(idx == j, ljj, below))
+
+    A = jax.lax.fori_loop(0, K, column, Hs)
+    return jnp.where(idx >= idx.reshape((1, K) + (1,) * (Hs.ndim - 2)), A, 0.0)
+
+
+def cho_solve(factor: Factor, g, size: int | None = None):
+    """Solve ``H x = g`` with :func:`cholesky`'s factor of ``H``.
+
+    ``g`` is ``(K, *b, *extra)``: trailing ``extra`` axes (several right-hand
+    sides) broadcast against the factor. ``size`` uses the leading
+    ``size x size`` block only (the factor of ``H``'s leading block).
+    """
+    L, dinv = factor
+    K = (len(L) if isinstance(L, list) else L.shape[0]) if size is None else size
+    extra = g.ndim - dinv.ndim
+
+    def ex(v):
+        return v.reshape(v.shape + (1,) * extra)
+
+    if not isinstance(L, list):
+        d = ex(dinv[:K])
+        return _cho_solve_loop(ex(L[:K, :K]), g[:K] * d) * d
+    gs = [g[i] * ex(dinv[i]) for i in range(K)]
+    Lx: list[list[Any]] = [[ex(L[i][j]) if j <= i else None for j in range(K)] for i in range(K)]
+    y: list[Any] = [None] * K
+    for i in range(K):
+        acc = gs[i]
+        for k in range(i):
+            acc = acc - Lx[i][k] * y[k]
+        y[i] = acc / Lx[i][i]
+    x: list[Any] = [None] * K
+    for i in reversed(range(K)):
+        acc = y[i]
+        for k in range(i + 1, K):
+            acc = acc - Lx[k][i] * x[k]
+        x[i] = acc / Lx[i][i]
+    return jnp.stack([x[i] * ex(dinv[i]) for i in range(K)])
+
+
+def _cho_solve_loop(L, g):
+    K = L.shape[0]
+
+    def forward(i, y):
+        return y.at[i].set((g[i] - jnp.sum(L[i] * y, axis=0)) / L[i, i])
+
+    def backward(k, x):
+        i = K - 1 - k
+        return x.at[i].set((y[i] - jnp.sum(L[:, i] * x, axis=0)) / L[i, i])
+
+    y = jax.lax.fori_loop(0, K, forward, jnp.zeros_like(g))
+    return jax.lax.fori_loop(0, K, backward, jnp.zeros_like(g))
+
+
+def spd_solve(H, g, reg=0.0, unroll: bool | None = None):
+    """Solve ``H x = g`` for symmetric positive definite ``H (K, K, *b)`` (one factorization)."""
+    return cho_solve(cholesky(H, reg, unroll), g)

@@ -1,0 +1,45 @@
+"""The implicit-function adjoint shared by both solvers.
+
+A solver's output ``y*(theta)`` is defined by an optimality residual
+``F(y*, theta) = 0`` (:func:`gecko_jax.solver.kkt_residual`,
+:func:`gecko_jax.barrier_qp.residual`). Differentiating it,
+``dF/dy . dy* + dF/dtheta = 0``, so a cotangent ``y_bar`` pulls back to
+
+    theta_bar = -(dF/dtheta)^T u,    (dF/dy)^T u = y_bar.
+
+:func:`root_vjp` is that formula with the linear solve supplied by the caller
+(the shape of jaxopt's ``implicit_diff.root_vjp``): each solver solves its own
+KKT system in its own coordinates (the equalities' nullspace), and the
+residual's ``theta``-vjp is taken by JAX. Nothing is differentiated through
+the iterations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+
+__all__ = ["root_vjp"]
+
+
+def root_vjp(residual: Callable[[Any, Any], Any], y, theta, cotangent, solve: Callable[[Any], Any]):
+    """Cotangent of ``theta`` through ``y*(theta)`` with ``residual(y*, theta) = 0``.
+
+    Args:
+        residual: ``F(y, theta)``, a pytree the shape of ``y``.
+        y: the solution (treated as a constant).
+        theta: the differentiable inputs (any pytree).
+        cotangent: ``y_bar``, a pytree the shape of ``y``.
+        solve: ``v -> u`` with ``(dF/dy)^T u = v`` at ``(y, theta)``; a
+            point where the system cannot be trusted (an infeasible iterate)
+            should return ``u = 0``, giving it no gradient rather than a NaN one.
+
+    Returns:
+        ``theta_bar``, a pytree the shape of ``theta``.
+    """
+    u = solve(cotangent)
+    _, vjp = jax.vjp(lambda th: residual(y, th), theta)
+    (theta_bar,) = vjp(jax.tree_util.tree_map(lambda v: -v, u))
+    return theta_bar

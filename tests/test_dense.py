@@ -1,0 +1,134 @@
+"""The batch-minor dense kernel (gecko_jax.dense) against numpy's LAPACK, on random SPD,
+near-singular and rank-deficient matrices, on the unrolled and the loop path; and the
+shared implicit adjoint (gecko_jax.implicit) against jaxopt's root_vjp."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gecko_jax import dense, implicit
+
+
+def _spd(rng, K, nb, cond):
+    """``(K, K, nb)`` SPD matrices with condition number ``cond`` (eigenvalues log-spaced)."""
+    out = np.empty((K, K, nb))
+    for b in range(nb):
+        Q, _ = np.linalg.qr(rng.normal(size=(K, K)))
+        lam = np.logspace(0, -np.log10(cond), K) * rng.uniform(0.1, 10)
+        out[:, :, b] = (Q * lam) @ Q.T
+    return out
+
+
+def _batch_minor(x):
+    return np.moveaxis(x, -1, 0)
+
+
+@pytest.mark.parametrize("unroll", [True, False])
+@pytest.mark.parametrize("K", [3, 7, 12])
+def test_cholesky_and_solve_match_numpy(K, unroll):
+    rng = np.random.default_rng(K)
+    nb = 16
+    H = _spd(rng, K, nb, cond=1e6)
+    g = rng.normal(size=(K, nb))
+    f = dense.cholesky(jnp.asarray(H), unroll=unroll)
+    x = np.asarray(dense.cho_solve(f, jnp.asarray(g)))
+    x_np = np.stack([np.linalg.solve(H[:, :, b], g[:, b]) for b in range(nb)], 1)
+    # Backward-stable solves: relative error <= a few eps * cond (cond 1e6): 1e-8 leaves 45x headroom.
+    np.testing.assert_allclose(x, x_np, rtol=1e-8, atol=1e-8 * np.abs(x_np).max())
+    # The factor itself: L L^T = S H S with S = diag(H)^(-1/2), against numpy's Cholesky of S H S.
+    if unroll:
+        L = np.array([[np.asarray(f.L[i][j]) if j <= i else np.zeros(nb) for j in range(K)] for i in range(K)])
+    else:
+        L = np.asarray(f.L)
+    S = 1 / np.sqrt(np.einsum("iib->ib", H))
+    for b in range(nb):
+        L_np = np.linalg.cholesky(H[:, :, b] * S[:, b, None] * S[None, :, b])
+        np.testing.assert_allclose(L[:, :, b], L_np, atol=1e-12 * 1e3)
+
+
+def test_unrolled_and_loop_paths_agree():
+    rng = np.random.default_rng(5)
+    H = jnp.asarray(_spd(rng, 8, 32, cond=1e8))
+    g = jnp.asarray(rng.normal(size=(8, 32)))
+    a = dense.spd_solve(H, g, unroll=True)
+    b = dense.spd_solve(H, g, unroll=False)
+    # Same arithmetic in another order: agreement to rounding times cond (1e8): 1e-6 relative.
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6 * float(jnp.max(jnp.abs(a))))
+
+
+def test_several_right_hand_sides_broadcast_against_one_factor():
+    rng = np.random.default_rng(2)
+    H = _spd(rng, 5, 1, cond=1e3)[:, :, 0]
+    G = rng.normal(size=(5, 4))
+    for unroll in (True, False):
+        X = np.asarray(dense.cho_solve(dense.cholesky(jnp.asarray(H), unroll=unroll), jnp.asarray(G)))
+        np.testing.assert_allclose(X, np.linalg.solve(H, G), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("unroll", [True, False])
+def test_rank_deficient_direction_gets_a_zero_step(unroll):
+    # A direction no row constrains (an exactly singular H): the floored pivot zeroes the
+    # solution along it; on the range of H the solve is numpy's least-squares solution.
+    rng = np.random.default_rng(9)
+    A = rng.normal(size=(6, 4))
+    A[:, 3] = 0.0  # the fourth unknown appears in no row
+    H = A.T @ A
+    g = A.T @ rng.normal(size=6)
+    x = np.asarray(dense.spd_solve(jnp.asarray(H), jnp.asarray(g), unroll=unroll))
+    assert np.all(np.isfinite(x)) and abs(x[3]) < 1e-90
+    np.testing.assert_allclose(x, np.linalg.lstsq(H, g, rcond=None)[0], rtol=1e-10, atol=1e-12)
+
+
+def test_float32_accuracy_and_no_nan_when_near_singular():
+    # cond 1e4: float32 solves agree with numpy (float64) to K eps cond ~ 1e-2 relative.
+    # cond 1e9 is past float32's 1/eps: the floored pivots (1e-5) keep every solve finite.
+    rng = np.random.default_rng(4)
+    for cond, check in ((1e4, True), (1e9, False)):
+        H = _spd(rng, 6, 64, cond=cond)
+        g = rng.normal(size=(6, 64))
+        x = np.asarray(dense.spd_solve(jnp.asarray(H, jnp.float32), jnp.asarray(g, jnp.float32)))
+        assert x.dtype == np.float32 and np.all(np.isfinite(x))
+        if check:
+            x_np = np.stack([np.linalg.solve(H[:, :, b], g[:, b]) for b in range(64)], 1)
+            err = np.abs(x - x_np).max(0) / np.abs(x_np).max(0)
+            assert err.max() <= 6 * 1.2e-7 * cond * 10, err.max()
+
+
+@pytest.mark.parametrize("shape", [(5, 3), (60, 4)])
+def test_products_match_numpy(shape):
+    # Both the unrolled folds (<= FOLD_MAX terms) and the plain sums (60 > 48 rows).
+    rng = np.random.default_rng(1)
+    m, K = shape
+    B = rng.normal(size=(m, K, 7))
+    z, w, D = rng.normal(size=(K, 7)), rng.normal(size=(m, 7)), rng.uniform(0.1, 2, (m, 7))
+    C = rng.normal(size=(K, 3, 7))
+    Bb, zb, wb, Db, Cb = (_batch_minor(v) for v in (B, z, w, D, C))
+    tol = dict(rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(_batch_minor(np.asarray(dense.matvec(B, z))), np.einsum("bmk,bk->bm", Bb, zb), **tol)
+    np.testing.assert_allclose(_batch_minor(np.asarray(dense.rmatvec(B, w))), np.einsum("bmk,bm->bk", Bb, wb), **tol)
+    np.testing.assert_allclose(
+        _batch_minor(np.asarray(dense.gram(B, D))), np.einsum("bmk,bm,bml->bkl", Bb, Db, Bb), **tol
+    )
+    np.testing.assert_allclose(_batch_minor(np.asarray(dense.matmul(B, C))), np.einsum("bmk,bkn->bmn", Bb, Cb), **tol)
+
+
+def test_root_vjp_matches_jaxopt():
+    # y*(theta) solves y^3 + theta0 y - theta1 = 0 elementwise (theta0 > 0: one real root).
+    jaxopt = pytest.importorskip("jaxopt")
+    theta = (jnp.asarray([1.0, 2.0, 0.5]), jnp.asarray([0.3, -1.0, 2.0]))
+
+    def F(y, th):
+        return y**3 + th[0] * y - th[1]
+
+    y = jnp.asarray([np.roots([1, 0, float(a), -float(b)]).real.max() for a, b in zip(*theta, strict=True)])
+    for _ in range(30):  # polish the root to rounding
+        y = y - F(y, theta) / (3 * y**2 + theta[0])
+    ybar = jnp.asarray([1.0, -2.0, 0.7])
+    ours = implicit.root_vjp(F, y, theta, ybar, lambda v: v / (3 * y**2 + theta[0]))
+    theirs = jaxopt.implicit_diff.root_vjp(F, y, (theta,), ybar, solve=jaxopt.linear_solve.solve_normal_cg)[0]
+    for a, b in zip(ours, theirs, strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-8)
+    # And against the closed form dy/dth0 = -y/(3y^2+th0), dy/dth1 = 1/(3y^2+th0).
+    den = 3 * y**2 + theta[0]
+    np.testing.assert_allclose(np.asarray(ours[0]), np.asarray(-ybar * y / den), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(ours[1]), np.asarray(ybar / den), rtol=1e-12)
