@@ -282,12 +282,20 @@ def _lagrangian(scene, C, d, lam, nu, static: _Static):
 
 
 def _basis(W):
-    """Orthonormal nullspace ``N (nC, k)`` and pseudo-inverse ``(nC, r)`` of ``W`` (full row rank)."""
+    """Orthonormal nullspace ``N (nC, k)`` and a generalized inverse ``(nC, r)`` of ``W`` (full row rank).
+
+    NOTE: the SVD is of ``W`` with its rows scaled to unit norm (the moment
+    rows carry the robot's size, the force rows not): the same nullspace and
+    the same minimum-norm solution ``C_p = pinv b`` in exact arithmetic, but a
+    better-conditioned factorization for small or large robots, which float32
+    needs (the basis' error is ``eps cond(W)``, and cond(W) grows as 1/size).
+    """
     W = jax.lax.stop_gradient(W)
-    U, S, Vt = jnp.linalg.svd(W, full_matrices=True)
+    w = jnp.sqrt(jnp.sum(W * W, axis=-1))
+    U, S, Vt = jnp.linalg.svd(W / w[:, None], full_matrices=True)
     r = W.shape[0]
     N = Vt[r:].T
-    pinv = Vt[:r].T @ (U.T / S[:, None])
+    pinv = Vt[:r].T @ (U.T / S[:, None] / w[None, :])
     return N, pinv
 
 
@@ -295,13 +303,14 @@ def basis_np(W):
     """``(N, pinv)`` of a stack of full-row-rank matrices ``(b, r, nC)`` in numpy (as :func:`_basis`).
 
     The host computes it where the scenes are concrete: jaxlib's batched
-    LAPACK kernels can deadlock on a 2-thread pool (see gecko_jax.barrier_qp).
+    LAPACK kernels can deadlock on a 2-thread pool (see gecko_jax.dense).
     """
     W = np.asarray(W)
-    U, S, Vt = np.linalg.svd(W, full_matrices=True)
+    w = np.sqrt(np.sum(W * W, axis=-1))
+    U, S, Vt = np.linalg.svd(W / w[:, :, None], full_matrices=True)
     r = W.shape[1]
     N = np.swapaxes(Vt[:, r:], 1, 2)
-    pinv = np.swapaxes(Vt[:, :r], 1, 2) @ (np.swapaxes(U, 1, 2) / S[:, :, None])
+    pinv = np.swapaxes(Vt[:, :r], 1, 2) @ (np.swapaxes(U, 1, 2) / S[:, :, None] / w[:, None, :])
     return N, pinv
 
 
@@ -991,36 +1000,28 @@ def _bucket(n: int) -> int:
     return 0 if n == 0 else 1 << (n - 1).bit_length()
 
 
-def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings) -> SceneSolution:
-    """Solve in float32; re-solve in float64 exactly the points float32 flags.
+def _as_float64(x):
+    return x.astype(jnp.float64) if jnp.issubdtype(x.dtype, jnp.floating) else x
 
-    Every returned array is float64. At a refined point (``refined`` True)
-    every field is the float64 solve's, with the same settings, the same
-    equilibrium basis as a float64 solve of the whole scene and no other
-    difference; elsewhere the float32 solve's, cast.
-    """
+
+@jax.jit
+def _cast_solution(sol: SceneSolution) -> SceneSolution:
+    return jax.tree_util.tree_map(_as_float64, sol)
+
+
+@functools.partial(jax.jit, static_argnames=("settings",))
+def _refine(scene: Scene, sol32: SceneSolution, idx, settings: BarrierSettings) -> SceneSolution:
+    """``sol32`` (float32, the scene's batch shape) with the flat points ``idx`` re-solved in float64."""
     f64 = jnp.float64
     batch = sc.batch_shape(scene)
     size = math.prod(batch)
-    sol32 = _solve_scene(scene, settings=settings, dtype=jnp.float32)
-    out = jax.tree_util.tree_map(lambda x: x.reshape((size,) + x.shape[len(batch) :]), sol32)
-    out = jax.tree_util.tree_map(lambda x: x.astype(f64) if jnp.issubdtype(x.dtype, jnp.floating) else x, out)
-    flagged = ~out.converged
-    if is_concrete(flagged):
-        found = np.flatnonzero(np.asarray(flagged))
-        cap = _bucket(found.size)
-        if cap == 0:
-            return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
-        # Pad with the first flagged point: its duplicates scatter the same values.
-        idx = jnp.asarray(np.concatenate([found, np.full(cap - found.size, found[0])]))
-    else:
-        cap = _bucket(max(1, math.ceil(MIXED_CAPACITY * size)))
-        idx = jnp.nonzero(flagged, size=cap, fill_value=jnp.argmax(flagged))[0]
+    out = jax.tree_util.tree_map(lambda x: _as_float64(x.reshape((size,) + x.shape[len(batch) :])), sol32)
     flat = sc.broadcast_flat(scene, batch, f64)
-    basis, per_point = scene_basis(scene, flat, f64)
-    sub_basis = tuple(b[idx] for b in basis) if per_point else basis
-    sol64 = _solve_scene(sc.take(flat, idx), settings=settings, dtype=f64, basis=sub_basis)
-    take = flagged[idx]  # False only at a traced fill that points at an unflagged point
+    # The basis a float64 solve of the whole scene would use: its one SVD where the
+    # equilibrium is shared, else the points' own (computed for the re-solved points only).
+    basis = None if _equilibrium_batched(scene) else _basis(statics.scene_equilibrium(sc.take(flat, 0))[0])
+    sol64 = solve_scene_unchecked(sc.take(flat, idx), settings, f64, basis)
+    take = ~out.converged[idx]  # False only where a traced fill points at an unflagged point
 
     def merge(old, new):
         keep = take.reshape(take.shape + (1,) * (new.ndim - 1))
@@ -1029,6 +1030,30 @@ def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings) -> SceneSolut
     out = jax.tree_util.tree_map(merge, out, sol64)
     out = dataclasses.replace(out, refined=out.refined.at[idx].set(take))
     return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
+
+
+def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings) -> SceneSolution:
+    """Solve in float32; re-solve in float64 exactly the points float32 flags.
+
+    Every returned array is float64. At a refined point (``refined`` True)
+    every field is the float64 solve's, with the same settings and the same
+    equilibrium basis as a float64 solve of the whole scene; elsewhere the
+    float32 solve's, cast.
+    """
+    size = math.prod(sc.batch_shape(scene))
+    sol32 = _solve_scene(scene, settings=settings, dtype=jnp.float32)
+    flagged = ~sol32.converged.reshape(size)
+    if is_concrete(flagged):
+        found = np.flatnonzero(np.asarray(flagged))
+        cap = _bucket(found.size)
+        if cap == 0:
+            return _cast_solution(sol32)
+        # Pad with the first flagged point: its duplicates scatter the same values.
+        idx = jnp.asarray(np.concatenate([found, np.full(cap - found.size, found[0])]))
+    else:
+        cap = _bucket(max(1, math.ceil(MIXED_CAPACITY * size)))
+        idx = jnp.nonzero(flagged, size=cap, fill_value=jnp.argmax(flagged))[0]
+    return _refine(scene, sol32, idx, settings=settings)
 
 
 def _check_precision(precision, dtype, settings) -> None:

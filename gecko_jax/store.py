@@ -210,6 +210,7 @@ def _variables(n_feet, fields):
         decrement=("f8", (), (), "", np.nan),
         min_slack=("f8", (), (), "N", np.nan),
         iterations=("i4", (), (), "", 0),
+        refined=("bool", (), (), "", False),
     )
     v.update({f: extra[f] for f in fields})
     return v
@@ -282,12 +283,15 @@ def grid_to_store(
     devices: int | None = None,
     desc: str = "grid",
     attrs: dict | None = None,
+    precision: str | None = None,
 ) -> StoreStatus:
     """Evaluate :func:`gecko_jax.sweeps.grid` into the zarr store at ``path``, block by block.
 
     Complete blocks (from an earlier, possibly killed, run) are skipped.
     ``block_points`` (default: 32 solver chunks) bounds the memory. Returns a
     :class:`StoreStatus`; :func:`open_dataset` reads the result.
+    ``precision="mixed"`` (float32, float64 at the flagged points) is recorded
+    in the store's description, so a resume cannot mix it with a float64 run.
     """
     import jax.numpy as jnp
 
@@ -298,7 +302,8 @@ def grid_to_store(
     angle_map, ax = _sweeps.check_grid(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, fields)
     fields = tuple(f for f in _sweeps.POINT_FIELDS if f in fields)
     dt = jnp.dtype(dtype)
-    settings = BarrierSettings.for_dtype(dt) if settings is None else settings
+    if settings is None:
+        settings = BarrierSettings.for_dtype(jnp.float32 if precision == "mixed" else dt)
     chunk = int(chunk_size or settings.chunk_size)
     shape = tuple(len(v) for v in ax.values())
     block = block_shape(shape, block_points or 32 * chunk)
@@ -315,6 +320,8 @@ def grid_to_store(
         chunk_size=chunk,
         block=block,
     )
+    if precision is not None:
+        description["precision"] = precision
     variables = _variables(robot.n_feet, fields)
     if os.path.exists(path) and overwrite:
         shutil.rmtree(path)
@@ -372,6 +379,7 @@ def grid_to_store(
             progress=False,
             devices=devices,
             desc=desc,
+            precision=precision,
         )
         gap = res.gap_bound
         for name in variables:

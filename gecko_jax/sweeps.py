@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import solver as _solver
 from . import statics
 from .contact import DirectionalAdhesion
 from .reference import lp_margin
@@ -52,7 +53,16 @@ AXIS_UNITS = {
 _ROBOT_AXES = ("com_dx", "com_dy", "mass", "mu", "alpha_deg", "f_max")
 _STRUCTURE_AXES = ("tail", "lateral_internal")
 #: Per-point fields of :class:`gecko_jax.MarginSolution` a sweep can return (besides the defaults).
-POINT_FIELDS = ("forces_body", "forces_foot", "tail_force", "eq_residual", "decrement", "min_slack", "iterations")
+POINT_FIELDS = (
+    "forces_body",
+    "forces_foot",
+    "tail_force",
+    "eq_residual",
+    "decrement",
+    "min_slack",
+    "iterations",
+    "refined",
+)
 _DEFAULT_FIELDS = ("margin", "converged", "gap_bound", "lower", "upper")
 
 
@@ -77,8 +87,39 @@ class SweepResult:
         return int(np.sum(~self.converged))
 
 
+def _mixed(fn32, fn64, batched, fields, n_devices):
+    """A chunk run in float32, its flagged points re-run in float64 (``precision="mixed"``).
+
+    ``batched``: which arguments carry the chunk's points (gathered for the re-run).
+    The re-run's size is a power of two (a multiple of ``n_devices``): a few compilations.
+    """
+    ci = fields.index("converged")
+
+    def run(*args):
+        res = [np.asarray(v) for v in fn32(*args)]
+        res = [v.astype(np.float64) if v.dtype.kind == "f" else v.copy() for v in res]
+        found = np.flatnonzero(~res[ci])
+        if found.size:
+            cap = -(-_solver._bucket(found.size) // n_devices) * n_devices
+            idx = np.concatenate([found, np.full(cap - found.size, found[0])])
+            sub = [a[idx] if b else a for a, b in zip(args, batched, strict=True)]
+            for j, (f, v) in enumerate(zip(fields, fn64(*sub), strict=True)):
+                if f != "gap_bound":
+                    res[j][idx] = np.asarray(v)
+            if "refined" in fields:
+                res[fields.index("refined")][idx] = True
+        return tuple(res)
+
+    return run
+
+
 @functools.cache
-def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS):
+def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, precision=None):
+    if precision == "mixed":
+        f32 = _compiled(lateral_internal, settings, jnp.dtype(jnp.float32), n_devices, fields)
+        f64 = _compiled(lateral_internal, settings, jnp.dtype(jnp.float64), n_devices, fields)
+        return _mixed(f32, f64, (False, False, False, True, True), fields, n_devices)
+
     # jax.jit retraces by itself for a new robot structure (tail or not, feet count).
     def local(robot, A, p, inc, ang):
         sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
@@ -100,8 +141,22 @@ def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIEL
 
 @functools.cache
 def _compiled_robots(
-    has_tail, lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, tail_formulation="row"
+    has_tail,
+    lateral_internal,
+    settings,
+    dtype,
+    n_devices,
+    fields=_DEFAULT_FIELDS,
+    tail_formulation="row",
+    precision=None,
 ):
+    if precision == "mixed":
+        f32, f64 = (
+            _compiled_robots(has_tail, lateral_internal, settings, jnp.dtype(d), n_devices, fields, tail_formulation)
+            for d in (jnp.float32, jnp.float64)
+        )
+        return _mixed(f32, f64, (True,) * 9, fields, n_devices)
+
     # One robot (and contact surface) per point, vmapped: one compilation per
     # structure (feet count, tail, actuation mode) for any COM, mass or surface.
     def one(fp, tp, mass, A, p, inc, phi, N, pinv):
@@ -170,6 +225,7 @@ def evaluate(
     devices: int | None = None,
     desc: str = "margin",
     fields: Sequence[str] = (),
+    precision: str | None = None,
 ) -> SweepResult:
     """Evaluate the smoothed margin over a broadcast batch of points of one robot, chunk by chunk.
 
@@ -177,6 +233,8 @@ def evaluate(
     over ``devices`` JAX devices (default: all of ``jax.devices()``), and
     advances a tqdm progress bar. Returns numpy arrays of the batch shape;
     ``fields`` adds per-point solution fields (:data:`POINT_FIELDS`) to ``extra``.
+    ``precision="mixed"``: each chunk in float32, its flagged points again in
+    float64 (:func:`gecko_jax.solve_margin`; ``fields=("refined",)`` marks them).
     """
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
@@ -194,6 +252,7 @@ def evaluate(
         devices=devices,
         desc=desc,
         fields=fields,
+        precision=precision,
     )
 
 
@@ -211,12 +270,13 @@ def _evaluate_points(
     devices,
     desc,
     fields,
+    precision=None,
 ) -> SweepResult:
     """:func:`evaluate` after its input checks."""
     fields = _check_fields(fields)
-    dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices)
+    dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices, precision)
     inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
-    fn = _compiled(bool(lateral_internal), settings, dtype, n_dev, fields)
+    fn = _compiled(bool(lateral_internal), settings, dtype, n_dev, fields, precision)
     A, p = adhesion.rows()
 
     def inputs(start, stop, pad):
@@ -235,10 +295,12 @@ def _check_fields(extra):
     return _DEFAULT_FIELDS + tuple(f for f in POINT_FIELDS if f in extra)
 
 
-def _run_settings(settings, dtype, chunk_size, devices):
+def _run_settings(settings, dtype, chunk_size, devices, precision=None):
+    _solver._check_precision(precision, None if precision is None else dtype, settings)
     dtype = jnp.dtype(dtype)
-    settings = BarrierSettings.for_dtype(dtype) if settings is None else settings
-    check_settings(settings, dtype)
+    settings = _solver._default_settings(settings, dtype, precision)
+    # Mixed: inputs in float64, the first pass in float32 with these settings.
+    check_settings(settings, jnp.float32 if precision == "mixed" else dtype)
     chunk = int(chunk_size or settings.chunk_size)
     if chunk < 1:
         raise ValueError(f"chunk_size must be >= 1 point; got {chunk_size}")
@@ -377,6 +439,7 @@ def grid(
     progress: bool = True,
     devices: int | None = None,
     desc: str = "grid",
+    precision: str | None = None,
 ) -> GridResult:
     """The margin over the outer product of named axes (the grid's shape is the axes' lengths, in order).
 
@@ -411,6 +474,7 @@ def grid(
         progress=progress,
         devices=devices,
         desc=desc,
+        precision=precision,
     )
 
 
@@ -439,6 +503,7 @@ def grid_checked(
     progress,
     devices,
     desc,
+    precision=None,
 ) -> GridResult:
     """:func:`grid` on axes that :func:`check_axes` has already accepted (1-D float arrays): no checks
     here, so that a store's many blocks of one checked grid pay for the checks once."""
@@ -462,6 +527,7 @@ def grid_checked(
         lat = sv.get("lateral_internal", bool(lateral_internal))
         label = desc + "".join(f" {k}={int(v)}" for k, v in sv.items())
         kw = dict(settings=settings, dtype=dtype, chunk_size=chunk_size, progress=progress, devices=devices)
+        kw.update(precision=precision)
         if not rob:
             res = _evaluate_points(rb, adhesion, inc, ang, lateral_internal=lat, desc=label, fields=fields, **kw)
         else:
@@ -491,17 +557,33 @@ def grid_checked(
 
 
 def _evaluate_robots(
-    robot, adhesion, raxes, inc, ang, lateral_internal, fields, desc, *, settings, dtype, chunk_size, progress, devices
+    robot,
+    adhesion,
+    raxes,
+    inc,
+    ang,
+    lateral_internal,
+    fields,
+    desc,
+    *,
+    settings,
+    dtype,
+    chunk_size,
+    progress,
+    devices,
+    precision=None,
 ) -> SweepResult:
     """Points ``(robot axes..., point axes...)``: every point its own robot and surface (vmapped)."""
     fields = _check_fields(fields)
-    dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices)
+    dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices, precision)
     r_shape = tuple(len(v) for v in raxes.values())
     p_size = inc.size
     total = int(np.prod(r_shape, dtype=int)) * p_size
     inc_f, ang_f = inc.reshape(-1), ang.reshape(p_size, -1)
     has_tail = robot.has_tail
-    fn = _compiled_robots(has_tail, bool(lateral_internal), settings, dtype, n_dev, fields, robot.tail_formulation)
+    fn = _compiled_robots(
+        has_tail, bool(lateral_internal), settings, dtype, n_dev, fields, robot.tail_formulation, precision
+    )
     W_of = _equilibrium_matrices(has_tail, bool(lateral_internal))
     base = dict(mass=float(robot.mass), com_dx=0.0, com_dy=0.0)
     if isinstance(adhesion, DirectionalAdhesion):

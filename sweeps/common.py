@@ -17,7 +17,11 @@ def setup_jax(cfg: Config):
 def build(cfg: Config):
     robot, adhesion = cfg.robot.robot(), cfg.adhesion.limit()
     kw = dict(
-        settings=cfg.solver.settings(), dtype=cfg.solver.dtype, progress=cfg.solver.progress, devices=cfg.solver.devices
+        settings=cfg.solver.settings(),
+        dtype=cfg.solver.dtype,
+        progress=cfg.solver.progress,
+        devices=cfg.solver.devices,
+        precision=cfg.solver.precision,
     )
     return robot, adhesion, kw
 

@@ -216,10 +216,17 @@ class SolverConfig:
     chunk_size: int = 2048
     devices: int | None = None  # None: all jax.devices() (one host device per core)
     progress: bool = True
+    precision: str | None = None  # "mixed": float32, then float64 at the points float32 flags
 
     def __post_init__(self):
         if self.dtype not in ("float64", "float32"):
             raise ConfigError(f"solver.dtype must be 'float64' or 'float32'; got {self.dtype!r}")
+        if self.precision not in (None, "mixed"):
+            raise ConfigError(f"solver.precision must be null or 'mixed'; got {self.precision!r}")
+        if self.precision == "mixed" and self.dtype != "float64":
+            raise ConfigError(
+                "solver.precision='mixed' solves in float32 and returns float64: solver.dtype must be 'float64'"
+            )
         if self.devices is not None and self.devices < 1:
             raise ConfigError(f"solver.devices must be >= 1 or null (all); got {self.devices}")
         try:
@@ -231,13 +238,14 @@ class SolverConfig:
         import gecko_jax as gj
         from gecko_jax.solver import check_settings
 
-        base = gj.BarrierSettings.for_dtype(self.dtype)
+        first = "float32" if self.precision == "mixed" else self.dtype  # the dtype of the first pass
+        base = gj.BarrierSettings.for_dtype(first)
         settings = gj.BarrierSettings(
             t_final=base.t_final if self.t_final is None else float(self.t_final),
             max_iter=int(self.max_iter),
             chunk_size=int(self.chunk_size),
         )
-        check_settings(settings, self.dtype)
+        check_settings(settings, first)
         return settings
 
 

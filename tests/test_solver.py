@@ -297,7 +297,7 @@ def test_fast_settings_trade_accuracy_for_iterations():
 # ----------------------------------------------------------------------------
 # Mixed precision (precision="mixed"): float32, then float64 at the flagged points.
 
-HARD = hard_fuzz_cases(seed=21, count=400)
+HARD = hard_fuzz_cases(seed=21, count=1000)
 #: A structure of HARD in which float32 flags points (8 feet, tail, lateral forces): the
 #: default tier's mixed-precision tests run on it alone (one compilation per dtype).
 MIXED_STRUCTURE = (8, True, True)

@@ -83,6 +83,8 @@ def test_every_group_option_composes(group, option):
         ("solver.max_iter=0", r"solver\.max_iter must be >= 1"),
         ("solver.t_final=-5", r"solver\.t_final must be > 0"),
         ("solver=exact solver.dtype=float32", r"exact LP mode.*float64"),
+        ("solver.precision=half", r"solver\.precision must be null or 'mixed'"),
+        ("solver.precision=mixed solver.dtype=float32", r"solver\.precision='mixed' .* must be 'float64'"),
         ("experiment=fig11 experiment.gait.duty_factor=0.4", r"experiment\.gait\.duty_factor must lie in \(0\.5, 1\)"),
         ("experiment=fig11 experiment.gait.floor=-1", r"experiment\.gait\.floor must be >= 0"),
         ("experiment=fig11 experiment.gait.pairs=[[0,1],[1,3]]", r"experiment\.gait\.pairs must name distinct"),
@@ -317,3 +319,23 @@ print("ok")
 def test_use_host_devices_before_and_after_jax_starts():
     out = subprocess.run([sys.executable, "-c", DEVICES_SCRIPT], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+def test_mixed_precision_sweep_equals_the_solver():
+    # A hard-fuzz robot (8 feet, 0.04 m, 0.6 kg, F_max 148 N) whose float32 solves flag points
+    # near incline 149 deg. Reference: gj.solve_margin(precision="mixed") at the same points
+    # (refined flags identical, margins to 1e-12 N) and the float64 sweep at the refined points.
+    from problems import hard_fuzz_cases
+
+    c = hard_fuzz_cases(21, 430)[429]
+    inc = np.linspace(c.incline_deg - 2.0, c.incline_deg + 2.0, 9)
+    ang = np.broadcast_to(c.angles_deg, (inc.size, c.robot.n_feet))
+    kw = dict(lateral_internal=True, progress=False)
+    res = sweeps.evaluate(c.robot, c.adhesion, inc, ang, precision="mixed", fields=("refined",), chunk_size=4, **kw)
+    sol = gj.solve_margin(c.robot, c.adhesion, inc, ang, lateral_internal=True, precision="mixed")
+    f64 = sweeps.evaluate(c.robot, c.adhesion, inc, ang, settings=gj.BarrierSettings.for_dtype(np.float32), **kw)
+    r = res.extra["refined"]
+    assert r.any(), "the sweep must exercise the re-solve"
+    np.testing.assert_array_equal(r, np.asarray(sol.refined))
+    np.testing.assert_allclose(res.margin, np.asarray(sol.margin), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.margin[r], f64.margin[r], rtol=0, atol=1e-12)

@@ -5,3 +5,4 @@ max_iter: 40
 chunk_size: 2048
 devices: null   # null: all jax.devices() (the entry points start one host device per core)
 progress: true
+precision: null  # mixed: float32, then float64 at the points float32 flags (returns float64)
