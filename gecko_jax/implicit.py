@@ -24,7 +24,9 @@ import jax
 __all__ = ["root_vjp"]
 
 
-def root_vjp(residual: Callable[[Any, Any], Any], y, theta, cotangent, solve: Callable[[Any], Any]):
+def root_vjp(
+    residual: Callable[[Any, Any], Any], y: Any, theta: Any, cotangent: Any, solve: Callable[[Any], Any]
+) -> Any:
     """Cotangent of ``theta`` through ``y*(theta)`` with ``residual(y*, theta) = 0``.
 
     Args:
