@@ -91,7 +91,7 @@ def test_float32_accuracy_and_no_nan_when_near_singular():
         if check:
             x_np = np.stack([np.linalg.solve(H[:, :, b], g[:, b]) for b in range(64)], 1)
             err = np.abs(x - x_np).max(0) / np.abs(x_np).max(0)
-            assert err.max() <= 6 * 1.2e-7 * cond * 10, err.max()
+            assert err.max() <= 6 * 1.2e-7 * cond, err.max()  # K eps cond; measured 3.9e-4 at cond 1e4
 
 
 @pytest.mark.parametrize("shape", [(5, 3), (60, 4)])
