@@ -52,9 +52,7 @@ def matvec(A, x):
 _mv = matvec
 
 
-def _rmv(A, v):
-    """``A.T @ v`` for ``A (m, n)``, ``v (m,)``."""
-    return dense.rmatvec(A, v)
+_rmv = dense.rmatvec
 
 
 _mm = dense.matmul
@@ -200,11 +198,6 @@ def _hessian(qp: QP, x, t, reg):
     return H, g, s
 
 
-def _spd_solve(M, b):
-    """Solve ``M x = b`` for symmetric positive definite ``M``, Jacobi-scaled."""
-    return dense.spd_solve(M, b)
-
-
 def _equality_basis(qp: QP):
     """``(P, Ea, Lk)``: the orthogonal projector ``(n, n)`` onto the active
     equalities' nullspace, the active rows, and the Cholesky factor of
@@ -215,14 +208,9 @@ def _equality_basis(qp: QP):
     n = Ea.shape[1]
     EEt = _mm(Ea, Ea.T) + jnp.diag(1.0 - qp.active)
     Lk = dense.cholesky(EEt)
-    Einv_E = _row_solve(Lk, Ea)  # (k, n): (E E^T + D)^-1 E
+    Einv_E = dense.cho_solve(Lk, Ea)  # (k, n): (E E^T + D)^-1 E
     P = jnp.eye(n, dtype=Ea.dtype) - _mm(Ea.T, Einv_E)
     return P, Ea, Lk
-
-
-def _row_solve(Lk, b):
-    """Solve ``(Ea Ea^T + D) y = b`` with the factor of :func:`_equality_basis`."""
-    return dense.cho_solve(Lk, b)
 
 
 def affine_point(E, e, active, x):
@@ -237,7 +225,7 @@ def _reduced_solve(P, H, b):
     n = H.shape[0]
     eye = jnp.eye(n, dtype=H.dtype)
     Hr = _mm(P, _mm(H, P)) + (eye - P)
-    return _mv(P, _spd_solve(Hr, _mv(P, b)))
+    return _mv(P, dense.spd_solve(Hr, _mv(P, b)))
 
 
 def _iterate(qp: QP, x0, settings: QPSettings):
@@ -248,7 +236,7 @@ def _iterate(qp: QP, x0, settings: QPSettings):
     # Steps stay in the equalities' nullspace, so E x = e holds to rounding
     # throughout (a full KKT solve drifts off it: its matrix reaches cond ~1e24).
     P, Ea, Lk = _equality_basis(qp)
-    x0 = x0 - _rmv(Ea, _row_solve(Lk, _mv(Ea, x0) - qp.e * qp.active))
+    x0 = x0 - _rmv(Ea, dense.cho_solve(Lk, _mv(Ea, x0) - qp.e * qp.active))
 
     def step(state):
         x, t, it, dec, done = state
@@ -294,7 +282,7 @@ def _iterate(qp: QP, x0, settings: QPSettings):
     )
     x, t, it, dec, done = jax.lax.while_loop(cond, step, init)
     _, g, _ = _hessian(qp, x, t, reg)
-    nu = -_row_solve(Lk, _mv(Ea, g))
+    nu = -dense.cho_solve(Lk, _mv(Ea, g))
     s = _mv(qp.G, x) - qp.h
     min_slack = jnp.min(jnp.where(qp.w > 0, s, jnp.inf))
     eq = jnp.max(jnp.where(qp.active > 0, jnp.abs(_mv(qp.E, x) - qp.e), 0.0))
@@ -323,7 +311,7 @@ def _solve_bwd(settings, res, cot):
         # solved in the nullspace like the forward steps.
         x_bar, _ = y_bar
         u_x = _reduced_solve(P, H, x_bar)
-        return u_x, _row_solve(Lk, _mv(Ea, x_bar - _mv(H, u_x)))
+        return u_x, dense.cho_solve(Lk, _mv(Ea, x_bar - _mv(H, u_x)))
 
     y_bar = (cot.x, jnp.zeros_like(sol.nu))
     qp_bar = implicit.root_vjp(lambda y, p: residual(y, p, t), (sol.x, sol.nu), qp, y_bar, solve)

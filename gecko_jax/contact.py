@@ -44,6 +44,7 @@ __all__ = [
     "Microspine",
     "PreloadAdhesion",
     "model_name",
+    "limit_rows",
 ]
 
 
@@ -155,6 +156,27 @@ jax.tree_util.register_dataclass(PolyhedralLimit, data_fields=["A", "p"], meta_f
 def model_name(limit) -> str:
     """The scene files' ``model`` name of a limit (``polyhedral`` for any object without one)."""
     return str(getattr(limit, "model", "polyhedral"))
+
+
+@jax.jit
+def _rows_jit(limit):
+    return limit.rows()
+
+
+def limit_rows(limit):
+    """``limit.rows()``, as one compiled call where the limit is a pytree of concrete arrays.
+
+    Called eagerly, ``rows()`` compiles each of its jnp operations on its own
+    in a fresh process (about 25 ms each, a dozen per model); one jit per
+    model and shape compiles once. Anything else (tracers, a limit that is not
+    a registered pytree) calls ``rows()`` as it is.
+    """
+    leaves = jax.tree_util.tree_leaves(limit)
+    if leaves == [limit] or any(isinstance(x, Tracer) for x in leaves):
+        return limit.rows()
+    # Concrete values even while an outer jit traces (one cache entry either way).
+    with jax.ensure_compile_time_eval():
+        return _rows_jit(limit)
 
 
 def _check_positive(owner, **values):

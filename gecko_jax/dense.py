@@ -20,7 +20,10 @@ Why element-wise multiplies and unrolled folds, never ``dot_general`` or LAPACK:
 Sizes up to :data:`UNROLL_MAX` are factored with Python-unrolled loops (XLA
 fuses them into a few kernels); larger ones loop over columns with
 ``fori_loop``, whose compile time stays flat (an unrolled 20 x 20 factorization
-inside the margin solver's iteration took ~25 s to compile).
+inside the margin solver's iteration took ~25 s to compile). Unrolling pays on
+large batches only: a caller that solves a few points asks for the loops and
+plain sums (``unroll=False``, ``fold=False``), which compile in about half the
+time (the margin solver's latency path, :data:`gecko_jax.solver.LATENCY_BATCH`).
 """
 
 from __future__ import annotations
@@ -67,31 +70,36 @@ def _fold(terms):
     return acc
 
 
-def matvec(B, z):
-    """``B z``: ``(m, K, *b) x (K, *b) -> (m, *b)``."""
-    if B.shape[1] > FOLD_MAX:
+def _folds(n: int, fold: bool | None) -> bool:
+    return n <= FOLD_MAX if fold is None else fold
+
+
+def matvec(B, z, fold: bool | None = None):
+    """``B z``: ``(m, K, *b) x (K, *b) -> (m, *b)``. ``fold``: unroll the
+    reduction (``None``: up to :data:`FOLD_MAX` terms); else one sum."""
+    if not _folds(B.shape[1], fold):
         return jnp.sum(B * z[None], axis=1)
     return _fold([B[:, k] * z[k] for k in range(B.shape[1])])
 
 
-def rmatvec(B, w):
-    """``B^T w``: ``(m, K, *b) x (m, *b) -> (K, *b)``."""
-    if B.shape[0] > FOLD_MAX:
+def rmatvec(B, w, fold: bool | None = None):
+    """``B^T w``: ``(m, K, *b) x (m, *b) -> (K, *b)``; ``fold`` as in :func:`matvec`."""
+    if not _folds(B.shape[0], fold):
         return jnp.sum(B * w[:, None], axis=0)
     return _fold([B[r] * w[r] for r in range(B.shape[0])])
 
 
-def matmul(A, B):
-    """``A B``: ``(m, k, *b) x (k, n, *b) -> (m, n, *b)``."""
-    if A.shape[1] > FOLD_MAX:
+def matmul(A, B, fold: bool | None = None):
+    """``A B``: ``(m, k, *b) x (k, n, *b) -> (m, n, *b)``; ``fold`` as in :func:`matvec`."""
+    if not _folds(A.shape[1], fold):
         return jnp.sum(A[:, :, None] * B[None], axis=1)
     return _fold([A[:, j, None] * B[j][None] for j in range(A.shape[1])])
 
 
-def gram(B, D):
-    """``B^T diag(D) B``: ``(m, K, *b), (m, *b) -> (K, K, *b)``."""
+def gram(B, D, fold: bool | None = None):
+    """``B^T diag(D) B``: ``(m, K, *b), (m, *b) -> (K, K, *b)``; ``fold`` as in :func:`matvec`."""
     Bw = B * D[:, None]
-    if B.shape[0] > FOLD_MAX:
+    if not _folds(B.shape[0], fold):
         return jnp.sum(Bw[:, :, None] * B[:, None, :], axis=0)
     return _fold([Bw[r][:, None] * B[r][None] for r in range(B.shape[0])])
 

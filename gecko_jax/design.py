@@ -15,6 +15,8 @@ feet take the negated angle (phi -> -phi), as StickyBot's pairs do.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import typing
 
 import jax
 import jax.numpy as jnp
@@ -272,6 +274,36 @@ def random_design(space: DesignSpace, rng) -> Design:
     return Design(jnp.asarray(xy), jnp.asarray(angles), jnp.asarray(alpha), jnp.asarray(tail))
 
 
+def _scale(z: Design) -> Design:
+    # Angles (deg) scaled by 100 so that one learning rate moves them and positions (m) alike.
+    return Design(jnp.ones_like(z.xy), jnp.full_like(z.angles, 100.0), jnp.asarray(100.0), jnp.asarray(1.0))
+
+
+def _to_z(d: Design) -> Design:
+    return jax.tree_util.tree_map(lambda a, s: a / s, d, _scale(d))
+
+
+def _from_z(z: Design) -> Design:
+    return jax.tree_util.tree_map(lambda a, s: a * s, z, _scale(z))
+
+
+@functools.partial(jax.jit, static_argnames=("space", "settings", "fixed_geometry"))
+def _adam_step(z, state, learning_rate, *, space: DesignSpace, settings, fixed_geometry: bool):
+    """One projected Adam step of :func:`optimize`: one compilation per design space,
+    settings and ``fixed_geometry`` (the learning rate is traced)."""
+    import optax
+
+    opt = optax.adam(learning_rate)
+    free = 0.0 if fixed_geometry else 1.0
+    mask = Design(free, 1.0, free, free)
+    val, g = jax.value_and_grad(lambda zz: -objective(space, _from_z(zz), settings))(z)
+    g = jax.tree_util.tree_map(lambda a, m: a * m, g, mask)
+    upd, state = opt.update(g, state, z)
+    z = typing.cast(Design, optax.apply_updates(z, upd))
+    z = _to_z(project(space, _from_z(z)))
+    return z, state, -val
+
+
 def optimize(
     space: DesignSpace,
     start: Design,
@@ -294,40 +326,29 @@ def optimize(
 
     Returns ``(best_design, log)``; ``log`` has per logged step the
     objective (N), the exact worst-case margin (N) and the margin evaluations so far.
+    Every start in one design space with the same settings and ``fixed_geometry``
+    runs the same compiled step.
     """
     import optax
 
-    scale = Design(jnp.ones_like(start.xy), jnp.full_like(start.angles, 100.0), jnp.asarray(100.0), jnp.asarray(1.0))
+    # Strong dtypes throughout: the step's outputs are strong, and a weakly typed
+    # input (a Python float in the start) would compile the step a second time.
+    z = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.result_type(a)), _to_z(project(space, start)))
+    state = optax.adam(learning_rate).init(z)
+    lr = jnp.asarray(learning_rate, jnp.asarray(z.xy).dtype)
 
-    def to_z(d):
-        return jax.tree_util.tree_map(lambda a, s: a / s, d, scale)
-
-    def from_z(z):
-        return jax.tree_util.tree_map(lambda a, s: a * s, z, scale)
-
-    opt = optax.adam(learning_rate)
-    mask = Design(0.0 if fixed_geometry else 1.0, 1.0, 0.0 if fixed_geometry else 1.0, 0.0 if fixed_geometry else 1.0)
-
-    @jax.jit
     def step(z, state):
-        val, g = jax.value_and_grad(lambda zz: -objective(space, from_z(zz), settings))(z)
-        g = jax.tree_util.tree_map(lambda a, m: a * m, g, mask)
-        upd, state = opt.update(g, state, z)
-        z = optax.apply_updates(z, upd)
-        z = to_z(project(space, from_z(z)))
-        return z, state, -val
+        return _adam_step(z, state, lr, space=space, settings=settings, fixed_geometry=bool(fixed_geometry))
 
-    z = to_z(project(space, start))
-    state = opt.init(z)
     log = []
-    best, best_exact = from_z(z), -np.inf
+    best, best_exact = _from_z(z), -np.inf
     from tqdm.auto import tqdm
 
     bar = tqdm(total=steps, desc=desc, unit="step", disable=not progress)
     soft = float("nan")
     for k in range(steps + 1):
         if k % log_every == 0 or k == steps:
-            d = from_z(z)
+            d = _from_z(z)
             exact = exact_margins(space, d)
             obj = float(objective(space, d, settings))
             flagged = int(np.sum(~np.asarray(task_solutions(space, d, settings).converged)))

@@ -121,14 +121,14 @@ def stickybot_angles(front_deg, rear_deg):
 
     A front angle f gives phi_2 = f, phi_1 = -f; a rear angle r gives
     phi_3 = r, phi_4 = -r (docs/model.md). Broadcasts: output shape ``(..., 4)``.
-    Works on numpy and JAX arrays.
+    Works on numpy and JAX arrays: numpy in, numpy out (no compilation);
+    a JAX array or tracer in, a JAX array out.
     """
     import jax.numpy as jnp
 
-    f = jnp.asarray(front_deg)
-    r = jnp.asarray(rear_deg)
-    f, r = jnp.broadcast_arrays(f, r)
-    return jnp.stack([-f, f, r, -r], axis=-1)
+    xp = jnp if isinstance(front_deg, jax.Array) or isinstance(rear_deg, jax.Array) else np
+    f, r = xp.broadcast_arrays(xp.asarray(front_deg), xp.asarray(rear_deg))
+    return xp.stack([-f, f, r, -r], axis=-1)
 
 
 def shift_com(robot: Robot, dx, dy) -> Robot:

@@ -45,6 +45,9 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import typing
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -54,6 +57,7 @@ from jax.typing import ArrayLike, DTypeLike
 from . import dense, implicit, statics
 from . import scene as sc
 from ._typing import LimitSurface
+from .contact import limit_rows
 from .robot import Robot
 from .scene import Scene
 from .validation import check_limit, check_problem, check_robot, check_scene, is_concrete
@@ -329,13 +333,34 @@ def _block_rows(scene, basis, static: _Static):
 # The interior-point iteration, batch-minor: B (m, K, nb), c (m, nb); its
 # linear algebra is gecko_jax.dense (element-wise over the batch axis).
 
-_matvec = dense.matvec
-_rmatvec = dense.rmatvec
-_gram = dense.gram
+#: Chunks of at most this many points take the kernel's loops and plain sums,
+#: and the public calls a compilation for latency (:func:`_jit_by_size`):
+#: a researcher's few points wait on the compiler, a grid's many on the solve.
+LATENCY_BATCH = 256
 
 
-def _factor(H, reg):
-    return dense.cholesky(H, reg)
+class _Kernel(NamedTuple):
+    matvec: Callable
+    rmatvec: Callable
+    gram: Callable
+    factor: Callable
+
+
+def _kernel(nb: int, dtype) -> _Kernel:
+    """:mod:`gecko_jax.dense` for a chunk of ``nb`` points: unrolled folds and
+    Cholesky (fast to run) above :data:`LATENCY_BATCH`, else loops and sums
+    (about half the compile time, docs/solver.md "Latency"); the same
+    arithmetic to rounding. float32 keeps the unrolled kernel at every size:
+    with the loops its rounding flagged 1.4% of the harder fuzz, against 1.1%."""
+    if nb > LATENCY_BATCH or jnp.dtype(dtype) != jnp.float64:
+        return _Kernel(dense.matvec, dense.rmatvec, dense.gram, dense.cholesky)
+    part = functools.partial
+    return _Kernel(
+        part(dense.matvec, fold=False),
+        part(dense.rmatvec, fold=False),
+        part(dense.gram, fold=False),
+        part(dense.cholesky, unroll=False),
+    )
 
 
 def _max_step(x, dx, eta):
@@ -370,6 +395,7 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
     """
     m, K, nb = B.shape
     dtype = B.dtype
+    kern = _kernel(nb, dtype)
     f64 = dtype == jnp.float64
     mu_t = settings.mu_target
     exact = settings.is_exact
@@ -404,26 +430,26 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
         w0 = 1.0 / (c - d0)
         lam0 = w0 / jnp.sum(w0, axis=0)  # centred (s lam const) with sum lam = 1
     z0 = jnp.zeros((K, nb), dtype).at[-1].set(d0)
-    rd0 = jnp.max(jnp.abs(_rmatvec(B, lam0) + e), axis=0)
+    rd0 = jnp.max(jnp.abs(kern.rmatvec(B, lam0) + e), axis=0)
 
     def body(state):
         k, z, s_var, lam, rd, done, it = state
         if hard:
             s = s_var
-            rp = _matvec(B, z) + c - s
+            rp = kern.matvec(B, z) + c - s
         else:
-            s = _matvec(B, z) + c
+            s = kern.matvec(B, z) + c
         mu = jnp.sum(s * lam, axis=0) / m
         D = lam / s
-        factor = _factor(_gram(B, D), reg)
+        factor = kern.factor(kern.gram(B, D), reg)
         # Predictor: the affine-scaling direction (target mu = 0).
         if hard:
-            Drp = _rmatvec(B, D * rp)
+            Drp = kern.rmatvec(B, D * rp)
             dz_a = dense.cho_solve(factor, e - Drp)
-            ds_a = _matvec(B, dz_a) + rp
+            ds_a = kern.matvec(B, dz_a) + rp
         else:
             dz_a = dense.cho_solve(factor, e)
-            ds_a = _matvec(B, dz_a)
+            ds_a = kern.matvec(B, dz_a)
         dl_a = -lam - D * ds_a
         ap = _max_step(s, ds_a, 1.0)
         ad = _max_step(lam, dl_a, 1.0)
@@ -435,13 +461,13 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
         # Corrector: H dz = e + B^T w with w = (tau - ds_a dl_a) / s; the dual
         # residual drops out of the right-hand side (infeasible-start form).
         wc = (tau - cor) / s
-        rhs = e + _rmatvec(B, wc)
+        rhs = e + kern.rmatvec(B, wc)
         if hard:
             dz = dense.cho_solve(factor, rhs - Drp)
-            ds = _matvec(B, dz) + rp
+            ds = kern.matvec(B, dz) + rp
         else:
             dz = dense.cho_solve(factor, rhs)
-            ds = _matvec(B, dz)
+            ds = kern.matvec(B, dz)
         dl = wc - lam - D * ds
         ap = _max_step(s, ds, eta)
         ad = _max_step(lam, dl, eta)
@@ -451,7 +477,7 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
         if hard:
             # Snap to the true slacks as soon as they are all positive: the
             # iterate is then primal feasible (r_p = 0) and stays so.
-            s_true = _matvec(B, z_new) + c
+            s_true = kern.matvec(B, z_new) + c
             snap = jnp.all(s_true > 0, axis=0)
             s_new = jnp.where(snap, s_true, s + ap * ds)
         if exact:
@@ -529,9 +555,10 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
     """
     m, K, nb = B.shape
     dtype = B.dtype
+    kern = _kernel(nb, dtype)
     mu_t = settings.mu_target
     reg = 4.0 * K * float(jnp.finfo(dtype).eps)
-    s = _matvec(B, z) + c
+    s = kern.matvec(B, z) + c
     d = z[-1]
     smin = jnp.min(s, axis=0)
     generic = mask is not None and not np.any(np.asarray(mask) > 0)
@@ -555,13 +582,13 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
             lower = jnp.where(jnp.all(pos, axis=0), d, -jnp.inf)
     lam_c = lam
     D = lam / s_safe
-    factor = _factor(_gram(B, D), reg)
+    factor = kern.factor(kern.gram(B, D), reg)
     G = B[:, :-1]
-    r = _rmatvec(G, lam_c)
-    lam_p = lam_c - D * _matvec(G, dense.cho_solve(factor, r, size=K - 1))
+    r = kern.rmatvec(G, lam_c)
+    lam_p = lam_c - D * kern.matvec(G, dense.cho_solve(factor, r, size=K - 1))
     # One step of iterative refinement with the same factor: in float32 the
     # first projection leaves a residual that the certificate would reject.
-    lam_p = lam_p - D * _matvec(G, dense.cho_solve(factor, _rmatvec(G, lam_p), size=K - 1))
+    lam_p = lam_p - D * kern.matvec(G, dense.cho_solve(factor, kern.rmatvec(G, lam_p), size=K - 1))
     if generic:
         # The dual normalization g . lam = -1 for the objective column g.
         total = -jnp.sum(B[:, -1] * lam_p, axis=0)
@@ -573,14 +600,14 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
     # adds |r| . |z| at the primal point found (the optimum's z is not known;
     # near it the two agree), and a residual above sqrt(eps) of the force
     # scale is not accepted at all.
-    resid = jnp.sum(jnp.abs(_rmatvec(G, lam_p) * z[:-1]), axis=0)
+    resid = jnp.sum(jnp.abs(kern.rmatvec(G, lam_p) * z[:-1]), axis=0)
     resid_tol = math.sqrt(float(jnp.finfo(dtype).eps)) * (1.0 + jnp.max(jnp.abs(c), axis=0))
     dual_ok = jnp.all(lam_p >= 0, axis=0) & (total > 0) & jnp.all(pos, axis=0) & (resid <= resid_tol)
     upper = jnp.where(dual_ok, jnp.sum(lam_p * c, axis=0) + resid, jnp.inf)
     if settings.is_exact:
         dec = jnp.zeros_like(d)
     else:
-        g = _e_last(K, d) + _rmatvec(B, mu_t / s_safe)
+        g = _e_last(K, d) + kern.rmatvec(B, mu_t / s_safe)
         dec = jnp.sqrt(jnp.maximum(jnp.sum(g * dense.cho_solve(factor, g), axis=0), 0.0) / mu_t)
         dec = jnp.where(jnp.all(pos, axis=0), dec, jnp.inf)
     return lower, upper, dec, smin, lam_c
@@ -627,7 +654,7 @@ def _multiplier(A_hat, lam, pinv):
     return -pinv.T @ (A_hat.T @ lam)
 
 
-def _adjoint_point(scene, basis, C, d, C_bar, d_bar, static: _Static):
+def _adjoint_point(scene, basis, C, d, C_bar, d_bar, static: _Static, kern: _Kernel):
     """``w = K^{-1} (C_bar, d_bar, 0)`` for the KKT matrix ``K`` of one point.
 
     ``K = [[Hxx, J^T], [J, 0]]`` (symmetric) is solved in the nullspace of
@@ -644,10 +671,10 @@ def _adjoint_point(scene, basis, C, d, C_bar, d_bar, static: _Static):
     s = jnp.where(s > 0, s, 1.0)
     D2 = 1.0 / (s * s)
     B = jnp.concatenate([A_hat @ N, -wm[:, None]], 1)
-    H = dense.gram(B, D2)
+    H = kern.gram(B, D2)
     r = jnp.concatenate([N.T @ C_bar, d_bar[None]])
     K = H.shape[0]
-    y = -dense.cho_solve(_factor(H, 4.0 * K * float(jnp.finfo(s.dtype).eps)), r)
+    y = -dense.cho_solve(kern.factor(H, 4.0 * K * float(jnp.finfo(s.dtype).eps)), r)
     u_C, u_d = N @ y[:-1], y[-1]
     v = pinv.T @ (C_bar + A_hat.T @ (D2 * (B @ y)))
     w = jnp.concatenate([u_C, u_d[None], v])
@@ -686,11 +713,12 @@ def _solve_chunk_bwd(static, res, cts):
     else:
         t = settings.t_final
         nC = C.shape[1]
+        kern = _kernel(C.shape[0], C.dtype)
         x = jax.vmap(lambda sc, bs, C1, d1: _kkt_point(sc, bs, C1, d1, static), in_axes=(0, bax, 0, 0))(
             scenes, basis, C, d
         )
         adj = jax.vmap(
-            lambda sc, bs, C1, d1, xb: _adjoint_point(sc, bs, C1, d1, xb[:nC], xb[nC], static),
+            lambda sc, bs, C1, d1, xb: _adjoint_point(sc, bs, C1, d1, xb[:nC], xb[nC], static, kern),
             in_axes=(0, bax, 0, 0, 0),
         )
 
@@ -761,7 +789,8 @@ jax.tree_util.register_dataclass(
 def _resolve_dtype(dtype, *arrays):
     if dtype is not None:
         return jnp.dtype(dtype)
-    dt = jnp.result_type(*[jnp.asarray(a) for a in arrays])
+    # numpy's view of host values: jnp.asarray would stage (compile) each one.
+    dt = jnp.result_type(*[a if hasattr(a, "dtype") else np.asarray(a) for a in arrays])
     if not jnp.issubdtype(dt, jnp.floating):
         dt = jnp.result_type(float)
     return jnp.dtype(dt)
@@ -880,7 +909,89 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
     )
 
 
-_solve_scene = jax.jit(solve_scene_unchecked, static_argnames=("settings", "dtype"))
+# ----------------------------------------------------------------------------
+# Two compilations of one function: small batches for latency, large ones for throughput.
+
+#: XLA:CPU options of the latency path. XLA's loop emitters compile the solver's
+#: ~170 small fusions in about half the time of its (default) fusion emitters and
+#: run small batches as fast; from about a thousand points on, the default's kernels
+#: are up to 30% faster (docs/solver.md, "Latency").
+LATENCY_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+@functools.cache
+def _latency_options() -> dict:
+    """:data:`LATENCY_OPTIONS` where this backend and jaxlib accept them, else none."""
+    if jax.default_backend() != "cpu":
+        return {}
+    try:
+        jax.jit(lambda x: x + 1.0, compiler_options=LATENCY_OPTIONS).lower(1.0).compile()
+    except Exception:  # an XLA without the option: the default compilation serves every size
+        return {}
+    return dict(LATENCY_OPTIONS)
+
+
+def _jit_by_size(fn, static_argnames):
+    """``fn`` jitted twice, the latency compilation chosen for float64 batches of at most
+    :data:`LATENCY_BATCH` points.
+
+    Returns ``call(size, *args, **static_kwargs)`` (``dtype`` among them). XLA takes compiler options
+    on a top-level computation only, so the latency path serves concrete
+    arguments: a plain call, and ``jax.grad`` at the top level, whose forward
+    (``jax.vjp`` of ``fn``) and backward run as two top-level compilations of
+    their own (a ``custom_vjp`` whose rules see concrete values there). Under
+    an outer ``jit`` or ``vmap`` the default compilation serves, and the
+    gradient is ``jax.vjp`` of it: the same function either way.
+    """
+    throughput = jax.jit(fn, static_argnames=static_argnames)
+
+    def forward(args, static):
+        return jax.vjp(lambda *a: fn(*a, **dict(static)), *args)
+
+    @functools.cache
+    def latency():
+        opts = _latency_options()
+        if not opts:
+            return None
+        return (
+            jax.jit(fn, static_argnames=static_argnames, compiler_options=opts),
+            jax.jit(forward, static_argnums=1, compiler_options=opts),
+            jax.jit(lambda pullback, ct: pullback(ct), compiler_options=opts),
+        )
+
+    def route(small, *trees):
+        return latency() if small and is_concrete(trees) else None
+
+    @functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
+    def routed(small, static, *args):
+        lat = route(small, args)
+        return (lat[0] if lat else throughput)(*args, **dict(static))
+
+    def routed_fwd(small, static, *args):
+        lat = route(small, args)
+        if lat:
+            return lat[1](args, static)
+        return jax.vjp(lambda *a: throughput(*a, **dict(static)), *args)
+
+    def routed_bwd(small, static, pullback, ct):
+        lat = route(small, pullback, ct)
+        return lat[2](pullback, ct) if lat else pullback(ct)
+
+    routed.defvjp(routed_fwd, routed_bwd)
+
+    def call(size: int, *args, **static):
+        # float32 keeps one compilation at every size (as it keeps one kernel, see _kernel):
+        # jit and eager then agree bit for bit, which mixed precision's merge relies on.
+        small = size <= LATENCY_BATCH and jnp.dtype(static["dtype"]) == jnp.float64
+        lat = route(small, args)
+        if lat:  # concrete arguments: nothing differentiates them, no custom_vjp needed
+            return lat[0](*args, **static)
+        return routed(small, tuple(sorted(static.items())), *args)
+
+    return call
+
+
+_solve_scene = _jit_by_size(solve_scene_unchecked, static_argnames=("settings", "dtype"))
 
 
 def solve_scene(
@@ -918,7 +1029,7 @@ def solve_scene(
     dtype = _resolve_dtype(dtype, scene.gravity)
     settings = _default_settings(settings, dtype, precision)
     check_settings(settings, dtype)
-    return _solve_scene(scene, settings=settings, dtype=dtype)
+    return _solve_scene(math.prod(sc.batch_shape(scene)), scene, settings=settings, dtype=dtype)
 
 
 def scene_margin(scene: Scene, **kwargs):
@@ -1041,7 +1152,7 @@ def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings) -> SceneSolut
     float32 solve's, cast.
     """
     size = math.prod(sc.batch_shape(scene))
-    sol32 = _solve_scene(scene, settings=settings, dtype=jnp.float32)
+    sol32 = _solve_scene(size, scene, settings=settings, dtype=jnp.float32)
     flagged = ~sol32.converged.reshape(size)
     if is_concrete(flagged):
         found = np.flatnonzero(np.asarray(flagged))
@@ -1079,7 +1190,13 @@ def _default_settings(settings, dtype, precision):
     return BarrierSettings.for_dtype(jnp.float32 if precision == "mixed" else dtype)
 
 
-_solve_batch = jax.jit(solve_batch_unchecked, static_argnames=("lateral_internal", "settings", "dtype"))
+def _margin_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype):
+    # The margin alone: its compilations (and gradient's) drop the forces and diagnostics.
+    return solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype).margin
+
+
+_solve_batch = _jit_by_size(solve_batch_unchecked, static_argnames=("lateral_internal", "settings", "dtype"))
+_margin_batch = _jit_by_size(_margin_batch_unchecked, static_argnames=("lateral_internal", "settings", "dtype"))
 _robot_scene_jit = jax.jit(_robot_scene, static_argnames=("lateral_internal", "dtype"))
 
 
@@ -1121,22 +1238,33 @@ def solve_margin(
     Raises:
         ValueError: on invalid inputs (checked on concrete values, before any solve).
     """
+    sol = _solve_robot(robot, adhesion, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, precision)
+    return typing.cast(MarginSolution, sol)
+
+
+def _solve_robot(
+    robot, adhesion, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, precision, only=False
+):
+    """:func:`solve_margin`; ``only``: the margin array alone (:func:`margin`)."""
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
     _check_precision(precision, dtype, settings)
-    A, p = adhesion.rows()
+    A, p = limit_rows(adhesion)
     if precision == "mixed":
         settings = _default_settings(settings, None, precision)
         check_settings(settings, jnp.float32)
         scene = _robot_scene_jit(
             robot, A, p, incline_deg, foot_angles_deg, lateral_internal=bool(lateral_internal), dtype=jnp.float64
         )
-        return _margin_solution(solve_mixed_unchecked(scene, settings), robot)
+        sol = _margin_solution(solve_mixed_unchecked(scene, settings), robot)
+        return sol.margin if only else sol
     dtype = _resolve_dtype(dtype, incline_deg, foot_angles_deg)
     settings = _default_settings(settings, dtype, precision)
     check_settings(settings, dtype)
-    return _solve_batch(
+    size = math.prod(np.broadcast_shapes(np.shape(incline_deg), np.shape(foot_angles_deg)[:-1]))
+    return (_margin_batch if only else _solve_batch)(
+        size,
         robot,
         A,
         p,
@@ -1160,7 +1288,17 @@ def check_settings(settings: BarrierSettings, dtype) -> None:
         )
 
 
-def margin(robot, adhesion, incline_deg, foot_angles_deg, **kwargs):
+def margin(
+    robot: Robot,
+    adhesion: LimitSurface,
+    incline_deg: ArrayLike,
+    foot_angles_deg: ArrayLike,
+    *,
+    lateral_internal: bool = True,
+    settings: BarrierSettings | None = None,
+    dtype: DTypeLike | None = None,
+    precision: str | None = None,
+):
     """Stability margin, N, of the batch shape (see :func:`solve_margin`); ``nan``
     where the solve did not converge.
 
@@ -1168,4 +1306,6 @@ def margin(robot, adhesion, incline_deg, foot_angles_deg, **kwargs):
     ``adhesion``, ``incline_deg`` and ``foot_angles_deg``: the exact implicit
     gradient of the smoothed margin, or the dual gradient of d* in exact mode.
     """
-    return solve_margin(robot, adhesion, incline_deg, foot_angles_deg, **kwargs).margin
+    return _solve_robot(
+        robot, adhesion, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, precision, only=True
+    )

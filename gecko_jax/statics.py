@@ -52,33 +52,35 @@ def force_basis(lateral_internal: bool) -> np.ndarray:
     return np.eye(3)[:, 1:]
 
 
-def _skew(r):
+def _skew(r, xp=jnp):
     x, y, z = r[..., 0], r[..., 1], r[..., 2]
-    zero = jnp.zeros_like(x)
-    return jnp.stack(
-        [jnp.stack([zero, -z, y], -1), jnp.stack([z, zero, -x], -1), jnp.stack([-y, x, zero], -1)],
+    zero = xp.zeros_like(x)
+    return xp.stack(
+        [xp.stack([zero, -z, y], -1), xp.stack([z, zero, -x], -1), xp.stack([-y, x, zero], -1)],
         -2,
     )
 
 
-def equilibrium_matrix(foot_positions, tail_position, lateral_internal: bool):
+def equilibrium_matrix(foot_positions, tail_position, lateral_internal: bool, xp=jnp):
     """Equilibrium matrix ``W`` with ``W C = b`` (force and moment balance about the COM).
 
     ``foot_positions``: ``(n, 3)`` m; ``tail_position``: ``(3,)`` or None.
     Returns ``(6, nC)``, or ``(5, nC)`` without the X force row in fore-aft mode.
+    ``xp``: the array module (``numpy`` for the host-side input checks, which
+    then compile nothing).
     """
-    eye = jnp.eye(3, dtype=foot_positions.dtype)
+    eye = xp.eye(3, dtype=foot_positions.dtype)
     # Column selection rather than ``@ force_basis``: the same numbers, and no
     # dot for XLA's CPU thread pool (see gecko_jax.barrier_qp).
     keep = slice(0, 3) if lateral_internal else slice(1, 3)
     cols = []
     for n in range(foot_positions.shape[0]):
-        block = jnp.concatenate([eye, _skew(foot_positions[n])], 0)[:, keep]
+        block = xp.concatenate([eye, _skew(foot_positions[n], xp)], 0)[:, keep]
         cols.append(block)
     if tail_position is not None:
-        ez = jnp.asarray([0.0, 0.0, 1.0], dtype=foot_positions.dtype)
-        cols.append(jnp.concatenate([ez, jnp.cross(tail_position, ez)])[:, None])
-    W = jnp.concatenate(cols, 1)
+        ez = xp.asarray([0.0, 0.0, 1.0], dtype=foot_positions.dtype)
+        cols.append(xp.concatenate([ez, xp.cross(tail_position, ez)])[:, None])
+    W = xp.concatenate(cols, 1)
     return W if lateral_internal else W[1:]
 
 
@@ -141,38 +143,40 @@ def unpack_forces(C, n_feet: int, has_tail: bool, lateral_internal: bool):
 # Scenes (gecko_jax.scene): one unbatched scene; batch with vmap.
 
 
-def contact_unknowns(c: Contact):
+def contact_unknowns(c: Contact, xp=jnp):
     """Body-frame basis ``(3, q)`` of a contact's unknowns and its rows over them ``(k, q)`` (unnormalized).
 
     A full contact-frame basis (q = 3) is replaced by body-frame unknowns
     (the same span): the equilibrium matrix then does not depend on the
     contact's rotation, which enters its rows alone (``R a`` per row).
+    ``xp``: the array module, as in :func:`equilibrium_matrix`.
     """
-    R, basis, A = jnp.asarray(c.rotation), jnp.asarray(c.basis), jnp.asarray(c.A)
+    R, basis, A = xp.asarray(c.rotation), xp.asarray(c.basis), xp.asarray(c.A)
     if c.basis_frame == "body":
-        rows_body = jnp.einsum("ij,kj->ki", R, A)
+        rows_body = xp.einsum("ij,kj->ki", R, A)
         return basis, rows_body @ basis
     if c.q == 3:
-        eye = jnp.eye(3, dtype=R.dtype)
+        eye = xp.eye(3, dtype=R.dtype)
         # Selection by the identity rather than ``@ basis``: exact, and the
         # rows equal foot_rows_body's bit for bit.
-        return eye, jnp.einsum("ij,kj->ki", R, A) @ eye
+        return eye, xp.einsum("ij,kj->ki", R, A) @ eye
     return R @ basis, A @ basis
 
 
-def scene_equilibrium(scene: Scene):
+def scene_equilibrium(scene: Scene, xp=jnp):
     """``W (r, nC)`` and ``b (r,)`` with ``W C = b``: the contacts balance gravity, no moment about the COM.
 
     ``r = len(scene.wrench_rows)``; the unknowns ``C`` are stacked contact by contact.
+    ``xp``: the array module, as in :func:`equilibrium_matrix` (one unbatched scene with ``numpy``).
     """
     cols = []
     for c in scene.contacts:
-        Bb, _ = contact_unknowns(c)
-        cols.append(jnp.concatenate([Bb, _skew(c.position) @ Bb], 0))
-    W = jnp.concatenate(cols, 1)
+        Bb, _ = contact_unknowns(c, xp)
+        cols.append(xp.concatenate([Bb, _skew(c.position, xp) @ Bb], 0))
+    W = xp.concatenate(cols, 1)
     w = scene.mass * GRAVITY
     g = w * scene.gravity
-    b = jnp.concatenate([-g, jnp.zeros_like(g)], -1)
+    b = xp.concatenate([-g, xp.zeros_like(g)], -1)
     rows = np.asarray(scene.wrench_rows)
     if tuple(scene.wrench_rows) == (0, 1, 2, 3, 4, 5):
         return W, b

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.core import Tracer
 
-from .contact import DirectionalAdhesion
+from .contact import DirectionalAdhesion, limit_rows
 from .robot import Robot
 from .scene import GRAVITY, WRENCH_ROWS, Scene, batch_shape, broadcast_flat
 from .statics import equilibrium_matrix, scene_equilibrium
@@ -55,15 +55,8 @@ def check_robot(robot: Robot, lateral_internal: bool = True) -> None:
         if tp.shape != (3,):
             raise ValueError(f"tail_position must have shape (3,) in m or be None; got shape {tp.shape}")
         _finite("tail_position", tp)
-    # Concrete evaluation even when called while an outer jit is tracing.
-    with jax.ensure_compile_time_eval():
-        W = np.asarray(
-            equilibrium_matrix(
-                jnp.asarray(fp),
-                None if robot.tail_position is None else jnp.asarray(robot.tail_position),
-                lateral_internal,
-            )
-        )
+    tail = None if robot.tail_position is None else np.asarray(robot.tail_position, dtype=float)
+    W = equilibrium_matrix(fp, tail, lateral_internal, xp=np)
     sv = np.linalg.svd(W, compute_uv=False)
     tol = sv[0] * max(W.shape) * 1e-10
     rank = int(np.sum(sv > tol))
@@ -103,9 +96,7 @@ def check_limit(limit) -> None:
             fn = _finite("fn_max", limit.fn_max)
             if fn.shape != () or not fn > 0:
                 raise ValueError(f"fn_max must be a scalar > 0 N or None; got {fn.tolist()}")
-    with jax.ensure_compile_time_eval():
-        A, p = limit.rows()
-        A, p = np.asarray(A, dtype=float), np.asarray(p, dtype=float)
+    A, p = (np.asarray(x, dtype=float) for x in limit_rows(limit))
     name = type(limit).__name__
     if A.ndim != 2 or A.shape[1] != 3 or p.shape != (A.shape[0],):
         raise ValueError(f"{name} rows A, p must have shapes (k, 3) and (k,) with k >= 1; got {A.shape} and {p.shape}")
@@ -237,11 +228,11 @@ def _check_rank(scene: Scene, batch) -> None:
     with jax.ensure_compile_time_eval():
         dtype = jnp.float64 if jax.config.read("jax_enable_x64") else None
         if batch == ():
-            # One scene: the plain eager call. A vmap's tracing cost ~4x more (84 ms against 23 ms for
-            # StickyBot); a jit would be ~1 ms per call but 0.4 s more on a structure's first call.
-            one = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.replace(wrench_rows=WRENCH_ROWS))
-            W0, b0 = scene_equilibrium(one)
-            W, b = np.asarray(W0)[None], np.asarray(b0)[None]
+            # One scene: numpy on the host (no compilation; a jit would cost 0.4 s on a structure's
+            # first call, eager jnp a compilation per operation).
+            one = jax.tree_util.tree_map(lambda x: np.asarray(x, float), scene.replace(wrench_rows=WRENCH_ROWS))
+            W0, b0 = scene_equilibrium(one, xp=np)
+            W, b = W0[None], b0[None]
         else:
             flat_full = broadcast_flat(scene, batch, dtype).replace(wrench_rows=WRENCH_ROWS)
             W, b = (np.asarray(x) for x in jax.vmap(scene_equilibrium)(flat_full))

@@ -69,6 +69,17 @@ def test_small_study_end_to_end_improves_exact_worst_case():
     assert log[0]["exact_worst"] == pytest.approx(exact_start, abs=1e-9)
 
 
+def test_every_start_reuses_one_compiled_step():
+    """optimize's Adam step is compiled once per design space, settings and
+    fixed_geometry: a second start (with another learning rate) adds no compilation."""
+    rng = np.random.default_rng(5)
+    before = D._adam_step._cache_size()
+    D.optimize(SPACE, D.random_design(SPACE, rng), steps=2, log_every=2)
+    once = D._adam_step._cache_size()
+    D.optimize(SPACE, D.random_design(SPACE, rng), steps=2, log_every=2, learning_rate=0.03)
+    assert D._adam_step._cache_size() == once <= before + 1
+
+
 @pytest.mark.parametrize(
     "kw, match",
     [

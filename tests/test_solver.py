@@ -256,6 +256,56 @@ def test_chunked_equals_unchunked():
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-12)
 
 
+def test_latency_and_throughput_paths_agree():
+    """Batches up to LATENCY_BATCH points take the kernel's loops and sums and a
+    compilation for latency; larger ones the unrolled kernel. Reference: the
+    throughput path on the same points (padded past the threshold). Tolerance:
+    the same arithmetic in another order, so float64 rounding only: 1e-12 N on
+    margins below 1 N (measured 9e-15 N on 400 fuzz cases)."""
+    from gecko_jax import solver
+
+    rb = gj.stickybot()
+    rng = np.random.default_rng(21)
+    n = 40
+    inc, ang = rng.uniform(-180, 180, n), rng.uniform(-180, 180, (n, 4))
+    big = solver.LATENCY_BATCH + 1
+    pad_inc = np.concatenate([inc, np.full(big - n, 90.0)])
+    pad_ang = np.concatenate([ang, np.zeros((big - n, 4))])
+    for settings in (None, gj.BarrierSettings.exact()):
+        small = gj.solve_margin(rb, TABLE_I_25, inc, ang, settings=settings)
+        large = gj.solve_margin(rb, TABLE_I_25, pad_inc, pad_ang, settings=settings)
+        assert bool(np.all(small.converged)) and bool(np.all(large.converged[:n]))
+        np.testing.assert_allclose(np.asarray(small.margin), np.asarray(large.margin[:n]), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(small.upper), np.asarray(large.upper[:n]), rtol=0, atol=1e-10)
+        np.testing.assert_array_equal(np.asarray(small.iterations), np.asarray(large.iterations[:n]))
+
+
+def test_gradient_at_top_level_equals_gradient_under_jit():
+    """jax.grad at the top level runs the latency compilations (a custom_vjp whose
+    rules see concrete values); under an outer jit, jax.vjp of the default one.
+    References: the jitted gradient (the same arithmetic compiled with other XLA
+    options: rounding only, eps cond(reduced KKT) ~ 1e-12 on O(1) N/m entries;
+    measured 3.6e-14), and
+    central differences with h = 1e-6 m on a foot's height: their error scales as h^2
+    (1.0e-4, 1.1e-6, 1.1e-8 at h = 1e-4, 1e-5, 1e-6 m), so 1e-8 at this h; 1e-7 relative."""
+    fp0 = jnp.asarray(gj.robot.STICKYBOT_FOOT_POSITIONS)
+    ang = gj.stickybot_angles(30.0, 150.0)
+
+    def m(fp):
+        return gj.margin(gj.stickybot(foot_positions=fp), TABLE_I_25, 90.0, ang)
+
+    top = np.asarray(jax.grad(m)(fp0))
+    jitted = np.asarray(jax.jit(jax.grad(m))(fp0))
+    np.testing.assert_allclose(top, jitted, rtol=0, atol=1e-12)
+    h, e = 1e-6, np.zeros((4, 3))
+    e[0, 2] = h
+    fd = (float(m(fp0 + e)) - float(m(fp0 - e))) / (2 * h)
+    assert abs(top[0, 2]) > 0.5 and top[0, 2] == pytest.approx(fd, rel=1e-7)
+    # The full solution's margin (another compilation) has the same gradient.
+    full = jax.grad(lambda fp: gj.solve_margin(gj.stickybot(foot_positions=fp), TABLE_I_25, 90.0, ang).margin)(fp0)
+    np.testing.assert_allclose(np.asarray(full), top, rtol=0, atol=1e-12)
+
+
 def test_broadcasting_and_solution_shapes():
     rb = gj.stickybot()
     sol = gj.solve_margin(rb, TABLE_I_25, jnp.array([[0.0], [90.0], [180.0]]), gj.stickybot_angles(jnp.zeros(5), 0.0))

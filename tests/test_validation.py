@@ -1,5 +1,6 @@
 """Every bad input raises a ValueError naming the field and its accepted range, before any solve."""
 
+import jax
 import numpy as np
 import pytest
 from problems import TABLE_I_25
@@ -113,3 +114,40 @@ def test_wrong_types_are_named():
         gj.margin("robot", TABLE_I_25, 90.0, ANG)
     with pytest.raises(TypeError, match="rows\\(\\) method"):
         gj.margin(gj.stickybot(), (1.0, 25.0, 3.0), 90.0, ANG)
+
+
+def test_host_checks_compute_what_the_solver_computes():
+    """The checks run in numpy (no compilation): the equilibrium matrix and a scene's
+    equilibrium from statics with xp=numpy, and the limit rows from one jitted call,
+    against the jnp functions the solver traces. Tolerance: 1e-15 (the same
+    operations; a dot may sum in another order)."""
+    import jax.numpy as jnp
+
+    from gecko_jax import contact, statics
+    from gecko_jax.scene import from_robot
+
+    rb = gj.stickybot()
+    for lateral in (True, False):
+        W_np = statics.equilibrium_matrix(rb.foot_positions, rb.tail_position, lateral, xp=np)
+        W_j = statics.equilibrium_matrix(jnp.asarray(rb.foot_positions), jnp.asarray(rb.tail_position), lateral)
+        assert isinstance(W_np, np.ndarray)
+        np.testing.assert_allclose(W_np, np.asarray(W_j), rtol=0, atol=1e-15)
+    scene = from_robot(rb, TABLE_I_25, 120.0, gj.stickybot_angles(20.0, 160.0))
+    W_j, b_j = statics.scene_equilibrium(scene)
+    host = jax.tree_util.tree_map(np.asarray, scene)
+    W_np, b_np = statics.scene_equilibrium(host, xp=np)
+    np.testing.assert_allclose(W_np, np.asarray(W_j), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(b_np, np.asarray(b_j), rtol=0, atol=1e-12)
+    for limit in (TABLE_I_25, gj.DirectionalAdhesion(0.7, 30.0, 5.0, fn_max=9.0), gj.Coulomb(0.6), gj.Microspine()):
+        for got, want in zip(contact.limit_rows(limit), limit.rows(), strict=True):
+            np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-15, atol=0)
+
+
+def test_stickybot_angles_keeps_the_array_kind():
+    import jax.numpy as jnp
+
+    assert isinstance(gj.stickybot_angles(10.0, 170.0), np.ndarray)
+    out = gj.stickybot_angles(jnp.asarray(10.0), 170.0)
+    assert isinstance(out, jax.Array)
+    np.testing.assert_array_equal(np.asarray(out), [-10.0, 10.0, 170.0, -170.0])
+    assert jax.grad(lambda f: gj.stickybot_angles(f, 0.0)[1])(3.0) == 1.0
