@@ -15,7 +15,6 @@ feet take the negated angle (phi -> -phi), as StickyBot's pairs do.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import typing
 
 import jax
@@ -26,7 +25,7 @@ from ._typing import Leaf
 from .contact import DirectionalAdhesion
 from .reference import lp_margin
 from .robot import Robot
-from .solver import BarrierSettings, margin, solve_margin
+from .solver import BarrierSettings, latency_jit, margin, solve_margin
 
 __all__ = [
     "DesignSpace",
@@ -179,7 +178,10 @@ def task_margins(space: DesignSpace, design: Design, settings: BarrierSettings |
     """Smoothed margin per task, N. A task whose solve is flagged counts with
     its certified lower bound (and no gradient), so one hard point can
     neither poison the optimizer with NaN nor flatter the design."""
-    sol = task_solutions(space, design, settings)
+    return _counted(task_solutions(space, design, settings))
+
+
+def _counted(sol):
     return jnp.where(sol.converged, sol.margin, jax.lax.stop_gradient(sol.lower))
 
 
@@ -192,6 +194,11 @@ def exact_margins(space: DesignSpace, design: Design) -> np.ndarray:
     """Exact LP margins per task, N: the JAX solver's exact mode (certified to
     1e-7 N), with HiGHS for any task it flags."""
     out = np.asarray(task_solutions(space, design, BarrierSettings.exact()).margin, float)
+    return _highs_where_flagged(space, design, out)
+
+
+def _highs_where_flagged(space: DesignSpace, design: Design, exact) -> np.ndarray:
+    out = np.array(exact, float)
     bad = ~np.isfinite(out)
     if bad.any():
         robot, adh, ang = build(space, design)
@@ -287,10 +294,10 @@ def _from_z(z: Design) -> Design:
     return jax.tree_util.tree_map(lambda a, s: a * s, z, _scale(z))
 
 
-@functools.partial(jax.jit, static_argnames=("space", "settings", "fixed_geometry"))
-def _adam_step(z, state, learning_rate, *, space: DesignSpace, settings, fixed_geometry: bool):
+def _adam_step_fn(z, state, learning_rate, *, space: DesignSpace, settings, fixed_geometry: bool):
     """One projected Adam step of :func:`optimize`: one compilation per design space,
-    settings and ``fixed_geometry`` (the learning rate is traced)."""
+    settings and ``fixed_geometry`` (the learning rate is traced), for latency
+    (:func:`gecko_jax.solver.latency_jit`: the tasks are a few points)."""
     import optax
 
     opt = optax.adam(learning_rate)
@@ -302,6 +309,22 @@ def _adam_step(z, state, learning_rate, *, space: DesignSpace, settings, fixed_g
     z = typing.cast(Design, optax.apply_updates(z, upd))
     z = _to_z(project(space, _from_z(z)))
     return z, state, -val
+
+
+_adam_step = latency_jit(_adam_step_fn, static_argnames=("space", "settings", "fixed_geometry"))
+
+
+def _log_point_fn(z, *, space: DesignSpace, settings):
+    """What :func:`optimize` logs of the design ``z``, in one compilation (eagerly,
+    building and scoring the design compiled some 70 small operations one by one)."""
+    d = _from_z(z)
+    sol = task_solutions(space, d, settings)
+    soft = softmin(_counted(sol), space.temperature)
+    return d, soft, sol.converged, task_solutions(space, d, BarrierSettings.exact()).margin
+
+
+_log_point = latency_jit(_log_point_fn, static_argnames=("space", "settings"))
+_start_point = latency_jit(lambda d, *, space: _to_z(project(space, d)), static_argnames=("space",))
 
 
 def optimize(
@@ -333,7 +356,7 @@ def optimize(
 
     # Strong dtypes throughout: the step's outputs are strong, and a weakly typed
     # input (a Python float in the start) would compile the step a second time.
-    z = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.result_type(a)), _to_z(project(space, start)))
+    z = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.result_type(a)), _start_point(start, space=space))
     state = optax.adam(learning_rate).init(z)
     lr = jnp.asarray(learning_rate, jnp.asarray(z.xy).dtype)
 
@@ -348,10 +371,10 @@ def optimize(
     soft = float("nan")
     for k in range(steps + 1):
         if k % log_every == 0 or k == steps:
-            d = _from_z(z)
-            exact = exact_margins(space, d)
-            obj = float(objective(space, d, settings))
-            flagged = int(np.sum(~np.asarray(task_solutions(space, d, settings).converged)))
+            d, obj, converged, exact = _log_point(z, space=space, settings=settings)
+            exact = _highs_where_flagged(space, d, exact)
+            obj = float(obj)
+            flagged = int(np.sum(~np.asarray(converged)))
             log.append(
                 dict(
                     step=k,

@@ -931,6 +931,25 @@ def _latency_options() -> dict:
     return dict(LATENCY_OPTIONS)
 
 
+def latency_jit(fn, **jit_kwargs):
+    """``jax.jit(fn, **jit_kwargs)`` with :data:`LATENCY_OPTIONS`, built on the first call
+    (the options' probe needs the backend, which importing must not start).
+
+    For top-level computations over a few points that are compiled once and called
+    often (a design optimizer's step): XLA's loop emitters halve their compile time.
+    """
+    jitted: list = []
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        if not jitted:
+            jitted.append(jax.jit(fn, **jit_kwargs, compiler_options=_latency_options() or None))
+        return jitted[0](*args, **kwargs)
+
+    call._cache_size = lambda: jitted[0]._cache_size() if jitted else 0  # pyright: ignore[reportAttributeAccessIssue]
+    return call
+
+
 def _jit_by_size(fn, static_argnames):
     """``fn`` jitted twice, the latency compilation chosen for float64 batches of at most
     :data:`LATENCY_BATCH` points.
