@@ -55,10 +55,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
+from . import scene as sc
 from . import statics
 from ._typing import Leaf
 from .barrier_qp import QP, QPSettings, affine_point, solve_qp
 from .barrier_qp import matvec as _mv
+from .contact import PolyhedralLimit
 from .robot import Robot
 from .validation import check_limit, check_robot, is_concrete
 
@@ -276,51 +278,42 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     n, q, nc = lay.n_feet, lay.q, lay.n_c
     dt = A.dtype
     mode, pre, rel = sample["mode"], sample["preload"], sample["release"]
-    phi = jnp.deg2rad(sample["foot_angles_deg"])
-    # One surface for every foot (A (k, 3)) or one per foot (A (n, k, 3)): rows per foot either way.
-    A_n = A[None] if A.ndim == 2 else A
-    p_n = jnp.broadcast_to(p, (n,) + p.shape[-1:])
-    norms_n = jnp.broadcast_to(jnp.linalg.norm(A_n, axis=-1), (n, A_n.shape[-2]))
-    # Row a of foot n in the body frame is R(phi_n) a (element-wise: see barrier_qp on dots).
-    R = statics.foot_rotation(phi)
-    a_q = jnp.sum(R[:, None, :, :] * A_n[:, :, None, :], axis=-1)  # (n, k, 3)
-    a_q = a_q if lay.lateral_internal else a_q[..., 1:]  # (n, k, q)
+    # The sample's scene (every foot's rows and the equilibrium come from gecko_jax.statics);
+    # one surface for every foot (A (k, 3)) or one per foot (A (n, k, 3)).
+    limit = PolyhedralLimit(A, p) if A.ndim == 2 else [PolyhedralLimit(A[i], p[i]) for i in range(n)]
+    body = Robot(sample["foot_positions"], robot["mass"], robot["tail_position"])
+    scene = sc.from_robot(
+        body, limit, sample["incline_deg"], sample["foot_angles_deg"], lateral_internal=lay.lateral_internal, tail="row"
+    )
+    A_hat, p_hat = statics.scene_rows(scene)  # (n k [+ 1], nc): feet, then the tail's F_N >= 0
     k = A.shape[-2]
-    norms_flat, p_hat = norms_n.reshape(-1), (p_n / norms_n).reshape(-1)
-    eye_n = jnp.eye(n, dtype=dt)
-    blocks = (a_q[:, :, None, :] * eye_n[:, None, :, None]).reshape(n * k, n * q)
+    blocks = A_hat[: n * k, : n * q]
 
     def pad(M, width):
         return jnp.concatenate([M, jnp.zeros((M.shape[0], width), dt)], 1)
 
-    # Margin rows: normalized, with -d.
-    Gm = pad(blocks / norms_flat[:, None], int(lay.has_tail))
+    # Margin rows: normalized, with -d; the tail's always holds.
     hm = p_hat
     holding = (mode == STANCE) | (mode == PRELOAD)
     wm = jnp.repeat(holding, k).astype(dt)
     if lay.has_tail:
-        tail_row = jnp.zeros((1, nc), dt).at[0, -1].set(1.0)
-        Gm = jnp.concatenate([Gm, tail_row])
-        hm = jnp.concatenate([hm, jnp.zeros((1,), dt)])
         wm = jnp.concatenate([wm, jnp.ones((1,), dt)])
-    Gm = jnp.concatenate([Gm, -jnp.ones((Gm.shape[0], 1), dt)], 1)
+    Gm = jnp.concatenate([A_hat, -jnp.ones((A_hat.shape[0], 1), dt)], 1)
 
     # Release rows: the foot's force in release * (limit surface, F_N <= cap).
     zi = q - 1  # the body-frame z unknown of a foot
     cap_rows = jnp.zeros((n, n * q), dt).at[jnp.arange(n), jnp.arange(n) * q + zi].set(-1.0)
-    Gh = jnp.concatenate([blocks / norms_flat[:, None], cap_rows])
-    hh = jnp.concatenate([jnp.repeat(rel, k) * p_hat, -rel * sample["release_cap"]])
+    Gh = jnp.concatenate([blocks, cap_rows])
+    hh = jnp.concatenate([jnp.repeat(rel, k) * p_hat[: n * k], -rel * sample["release_cap"]])
     releasing = (mode == RELEASE) & (rel > 0)
     wh = jnp.concatenate([jnp.repeat(releasing, k), releasing]).astype(dt)
     Gh = jnp.concatenate([pad(Gh, int(lay.has_tail)), jnp.zeros((Gh.shape[0], 1), dt)], 1)
 
-    # Equalities: d'Alembert equilibrium, fixed foot unknowns, d = floor.
-    W = statics.equilibrium_matrix(robot["foot_positions"], robot["tail_position"], lay.lateral_internal)
-    grav = statics.gravity_body(robot["mass"], jnp.deg2rad(sample["incline_deg"]))
-    load = robot["mass"] * sample["com_accel"] - grav
-    b = jnp.concatenate([load, jnp.zeros(3, dt)])
-    if not lay.lateral_internal:
-        b = b[1:]
+    # Equalities: d'Alembert equilibrium (the scene balances gravity; the COM's
+    # acceleration adds m a to the force rows), fixed foot unknowns, d = floor.
+    W, b_grav = statics.scene_equilibrium(scene)
+    inertia = jnp.concatenate([robot["mass"] * sample["com_accel"], jnp.zeros(3, dt)])
+    b = inertia[np.asarray(scene.wrench_rows)] + b_grav
     zero_all = (mode == SWING) | ((mode == RELEASE) & (rel <= 0))
     fix = jnp.repeat(zero_all, q) | (jnp.repeat(mode == PRELOAD, q) & (jnp.arange(n * q) % q == zi))
     fix_val = jnp.where(jnp.arange(n * q) % q == zi, jnp.repeat(jnp.where(mode == PRELOAD, pre, 0.0), q), 0.0)

@@ -273,7 +273,7 @@ def from_robot(robot, limit, incline_deg, foot_angles_deg, *, lateral_internal: 
     """The scene of a robot on one plane: today's model (docs/model.md).
 
     ``robot``: :class:`gecko_jax.Robot`; ``limit``: the feet's contact model
-    (every foot the same); ``incline_deg`` ``(...)`` and ``foot_angles_deg``
+    (every foot the same), or a sequence of one per foot; ``incline_deg`` ``(...)`` and ``foot_angles_deg``
     ``(..., n_feet)`` in degrees broadcast to the scene's batch shape.
     ``tail``: ``"row"`` (the tail's ``F_N >= 0`` counts in the margin: the
     paper's numbers) or ``"support"`` (a hard row outside the margin);
@@ -286,13 +286,18 @@ def from_robot(robot, limit, incline_deg, foot_angles_deg, *, lateral_internal: 
     phi = jnp.deg2rad(jnp.asarray(foot_angles_deg))
     batch = jnp.broadcast_shapes(inc.shape, phi.shape[:-1])
     R = foot_rotation(jnp.broadcast_to(phi, batch + phi.shape[-1:]))
-    A, p = limit.rows()
+    per_foot = isinstance(limit, (list, tuple))
+    if per_foot and len(limit) != robot.n_feet:
+        raise ValueError(f"limit: give one contact limit, or one per foot ({robot.n_feet}); got {len(limit)}")
+    limits = list(limit) if per_foot else [limit] * robot.n_feet
+    rows = [lim.rows() for lim in limits] if per_foot else [limit.rows()] * robot.n_feet
     fp = robot.foot_positions
     basis, frame = (np.eye(3), "contact") if lateral_internal else (FORE_AFT_BASIS, "body")
-    k = int(np.shape(A)[-2])
     contacts = [
-        Contact(fp[i], R[..., i, :, :], A, p, basis, (True,) * k, frame, f"foot{i + 1}", model_name(limit))
-        for i in range(robot.n_feet)
+        Contact(
+            fp[i], R[..., i, :, :], A, p, basis, (True,) * int(np.shape(A)[-2]), frame, f"foot{i + 1}", model_name(lim)
+        )
+        for i, (lim, (A, p)) in enumerate(zip(limits, rows, strict=True))
     ]
     if robot.tail_position is not None:
         uA, up = Unilateral().rows()
