@@ -1,6 +1,6 @@
 """Throughput of the margin solvers, measured in one process on one machine.
 
-    python benchmarks/throughput.py [--batch 100000] [--lp 1000] [--devices N] [--million] [--no-peers]
+    python benchmarks/throughput.py [--batch 100000] [--lp 1000] [--devices N] [--cores K] [--million] [--no-peers]
 
 Every timed row -- the scipy baseline included -- gets a warm-up pass and
 then the best of ``--repeats`` timed passes over the same problems, so no
@@ -19,8 +19,11 @@ ratio is taken against a cold baseline. Rows:
 Problems: random StickyBot configurations (Table I, alpha* = 25 deg, lateral
 internal forces): incline in [0, 180], four independent foot angles in
 [-180, 180]. Errors are max |margin - HiGHS| over the first ``--check``
-problems. ``--devices`` (default: every core) sets the number of host
-devices before JAX starts.
+problems. ``--devices`` (default: one per core in use) sets the number of host
+devices before JAX starts. ``--cores K`` pins the process, baseline included,
+to K cores: one XLA device alone spreads its kernels over every core it may
+use (on this project's 2-core machine one unpinned device ran 1.55x faster
+than one pinned to a core), so a per-core figure needs ``--cores 1``.
 """
 
 from __future__ import annotations
@@ -40,7 +43,13 @@ def _args():
     ap.add_argument("--peers", type=int, default=2000, help="problems for qpax, at most --check (cvxpylayers: a tenth)")
     ap.add_argument("--no-peers", action="store_true", help="skip qpax and cvxpylayers")
     ap.add_argument("--check", type=int, default=500, help="problems checked against HiGHS")
-    ap.add_argument("--devices", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--devices", type=int, default=None, help="host devices (default: one per core in use)")
+    ap.add_argument(
+        "--cores",
+        type=int,
+        default=None,
+        help="pin the whole process (scipy loop included) to this many cores (default: all)",
+    )
     ap.add_argument("--million", action="store_true", help="also a 10^6 batch: time and peak memory")
     ap.add_argument("--repeats", type=int, default=5)
     return ap.parse_args()
@@ -51,7 +60,10 @@ if ARGS is not None:
     # Must precede the first JAX import: XLA reads it once.
     from gecko_jax.devices import use_host_devices
 
-    use_host_devices(ARGS.devices)
+    if ARGS.cores is not None:
+        # Threads inherit the mask: XLA's pool and the scipy loop then share these cores only.
+        os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[: ARGS.cores]))
+    use_host_devices(ARGS.devices or len(os.sched_getaffinity(0)))
 
 import jax  # noqa: E402
 
@@ -223,7 +235,8 @@ def main():
     args = ARGS
     n_dev = len(jax.devices())
     print(
-        f"machine: {platform.machine()}, {os.cpu_count()} CPU cores; jax {jax.__version__} on "
+        f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, this process on "
+        f"{len(os.sched_getaffinity(0))}; jax {jax.__version__} on "
         f"{jax.devices()[0].platform}, {n_dev} host device(s); repeats: warm-up + best of {args.repeats}"
     )
     lp = DenseLP()
