@@ -74,6 +74,7 @@ __all__ = [
     "check_settings",
     "basis_np",
     "solve_mixed_unchecked",
+    "refine_indices",
     "PRECISIONS",
 ]
 
@@ -1130,6 +1131,14 @@ def _bucket(n: int) -> int:
     return 0 if n == 0 else 1 << (n - 1).bit_length()
 
 
+def refine_indices(found, multiple: int = 1) -> np.ndarray:
+    """The flagged flat indices ``found`` (numpy, non-empty) padded to a power of two
+    (rounded up to a multiple of ``multiple``, e.g. the devices) with copies of the first:
+    its duplicates scatter the same values, and a few re-solve sizes cover every count."""
+    cap = -(-_bucket(found.size) // multiple) * multiple
+    return np.concatenate([found, np.full(cap - found.size, found[0])])
+
+
 def _as_float64(x):
     return x.astype(jnp.float64) if jnp.issubdtype(x.dtype, jnp.floating) else x
 
@@ -1175,11 +1184,9 @@ def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings) -> SceneSolut
     flagged = ~sol32.converged.reshape(size)
     if is_concrete(flagged):
         found = np.flatnonzero(np.asarray(flagged))
-        cap = _bucket(found.size)
-        if cap == 0:
+        if found.size == 0:
             return _cast_solution(sol32)
-        # Pad with the first flagged point: its duplicates scatter the same values.
-        idx = jnp.asarray(np.concatenate([found, np.full(cap - found.size, found[0])]))
+        idx = jnp.asarray(refine_indices(found))
     else:
         cap = _bucket(max(1, math.ceil(MIXED_CAPACITY * size)))
         idx = jnp.nonzero(flagged, size=cap, fill_value=jnp.argmax(flagged))[0]

@@ -71,7 +71,7 @@ def equilibrium_matrix(foot_positions, tail_position, lateral_internal: bool, xp
     """
     eye = xp.eye(3, dtype=foot_positions.dtype)
     # Column selection rather than ``@ force_basis``: the same numbers, and no
-    # dot for XLA's CPU thread pool (see gecko_jax.barrier_qp).
+    # dot for XLA's CPU thread pool (see gecko_jax.dense).
     keep = slice(0, 3) if lateral_internal else slice(1, 3)
     cols = []
     for n in range(foot_positions.shape[0]):

@@ -100,8 +100,7 @@ def _mixed(fn32, fn64, batched, fields, n_devices):
         res = [v.astype(np.float64) if v.dtype.kind == "f" else v.copy() for v in res]
         found = np.flatnonzero(~res[ci])
         if found.size:
-            cap = -(-_solver._bucket(found.size) // n_devices) * n_devices
-            idx = np.concatenate([found, np.full(cap - found.size, found[0])])
+            idx = _solver.refine_indices(found, n_devices)
             sub = [a[idx] if b else a for a, b in zip(args, batched, strict=True)]
             for j, (f, v) in enumerate(zip(fields, fn64(*sub), strict=True)):
                 if f != "gap_bound":

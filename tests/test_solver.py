@@ -261,7 +261,9 @@ def test_latency_and_throughput_paths_agree():
     compilation for latency; larger ones the unrolled kernel. Reference: the
     throughput path on the same points (padded past the threshold). Tolerance:
     the same arithmetic in another order, so float64 rounding only: 1e-12 N on
-    margins below 1 N (measured 9e-15 N on 400 fuzz cases)."""
+    margins below 1 N (measured 9e-15 N on 400 fuzz cases); 1e-10 N on uppers, a
+    dual point projected through the factor, whose rounding is cond(B^T D B) times
+    larger near an exact vertex (measured 2.4e-11 N on the same cases)."""
     from gecko_jax import solver
 
     rb = gj.stickybot()
