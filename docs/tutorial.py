@@ -72,20 +72,23 @@ print("d margin / d foot positions (N/m):\n", np.round(np.asarray(g.foot_positio
 #
 # `sweeps.grid` evaluates the margin over the outer product of named axes, here the incline and
 # the rear feet's angle (the `AngleMap` maps the degrees of freedom `front` and `rear` onto the
-# four feet, mirrored).
+# four feet, mirrored). What to compute is a `GridSpec`, checked when it is built; how to run it
+# (settings, precision, chunks, devices, progress bar) is `RunOptions`. The result is a labeled
+# `xarray.Dataset`.
 
 # %%
-res = sweeps.grid(
+quiet = sweeps.RunOptions(progress=False)
+spec = sweeps.GridSpec(
     robot,
     foot,
     {"incline_deg": np.arange(0.0, 181.0, 5.0), "rear": [0.0, 180.0]},
     angle_map=AngleMap.stickybot(),
-    progress=False,
 )
-print(res.dims, res.margin.shape, "flagged:", int((~res.converged).sum()))
+res = sweeps.grid(spec, quiet)
+print(res["margin"].dims, res["margin"].shape, "flagged:", sweeps.n_flagged(res))
 fig, ax = plt.subplots(figsize=(6, 3.5))
 for k, label in enumerate(["rear aligned (0 deg)", "rear reversed (180 deg)"]):
-    ax.plot(res.coords["incline_deg"], res.margin[:, k], label=label)
+    ax.plot(res["incline_deg"], res["margin"][:, k], label=label)
 ax.axhline(0.0, color="k", lw=0.8)
 ax.set(xlabel="incline (deg)", ylabel="margin (N)", title="margin against incline")
 ax.legend()
@@ -100,15 +103,9 @@ plt.show()
 # %%
 dx = np.linspace(-0.4, 0.4, 33)
 dy = np.linspace(-0.5, 0.5, 41)
-reg = sweeps.grid(
-    robot,
-    foot,
-    {"com_dx": dx, "com_dy": dy, "front": [20.0], "rear": [180.0]},  # the pose of section 2
-    angle_map=AngleMap.stickybot(),
-    incline_deg=90.0,
-    progress=False,
-)
-region = reg.margin[:, :, 0, 0]
+pose = {"com_dx": dx, "com_dy": dy, "front": [20.0], "rear": [180.0]}  # the pose of section 2
+reg = sweeps.grid(sweeps.GridSpec(robot, foot, pose, angle_map=AngleMap.stickybot(), incline_deg=90.0), quiet)
+region = reg["margin"].values[:, :, 0, 0]
 area = float((region > 0).sum()) * (dx[1] - dx[0]) * (dy[1] - dy[0])
 print(f"COM positions with a positive margin: {area * 1e4:.0f} cm^2 (grid cells of {(dx[1] - dx[0]) * 100:.1f} cm)")
 fig, ax = plt.subplots(figsize=(4.5, 5))

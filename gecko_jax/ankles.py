@@ -18,7 +18,6 @@ pose a frictionless caster would settle in under the max-margin forces.
 from __future__ import annotations
 
 import dataclasses
-import typing
 from collections.abc import Sequence
 
 import numpy as np
@@ -26,7 +25,7 @@ from jax.typing import ArrayLike
 
 from ._typing import LimitSurface
 from .robot import AngleMap, Robot
-from .sweeps import evaluate
+from .sweeps import RunOptions, evaluate
 
 __all__ = ["AnkleResult", "aligned_angles", "passive_fixed_point", "wrap_deg"]
 
@@ -127,27 +126,26 @@ def passive_fixed_point(
     # Each Newton iteration solves the point and its 2a central-difference neighbours in one batch.
     probes = np.concatenate([np.zeros((1, a)), np.eye(a) * fd_step_deg, -np.eye(a) * fd_step_deg])
     incs = np.broadcast_to(inc[None, :, None], (len(probes), k, s))
-    kw: dict[str, typing.Any] = dict(
-        lateral_internal=lateral_internal,
+    options = RunOptions(
         settings=settings,
+        dtype="float64" if dtype is None else dtype,
         devices=devices,
         progress=False,
         chunk_size=incs.size,
-        fields=("forces_body",),
     )
-    if dtype is not None:
-        kw["dtype"] = dtype
 
     def residual(phi):
         pts = wrap_deg(phi[None] + probes[:, None, None, :])
         ang = np.broadcast_to(base, pts.shape[:-1] + base.shape).copy()
         ang[..., feet] = pts
-        res = evaluate(robot, adhesion, incs, ang, **kw)
-        F = res.extra["forces_body"]
+        res = evaluate(
+            robot, adhesion, incs, ang, lateral_internal=lateral_internal, fields=("forces_body",), options=options
+        )
+        F = res["forces_body"].values
         g = wrap_deg(aligned_angles(F, feet) - pts)
         J = np.stack([(g[1 + j] - g[1 + a + j]) / (2 * fd_step_deg) for j in range(a)], -1)  # (k, s, a, a)
-        ok = res.converged.all(0)
-        return g[0], J, res.margin[0], ok, np.linalg.norm(F[0][..., feet, :2], axis=-1)
+        ok = res["converged"].values.all(0)
+        return g[0], J, res["margin"].values[0], ok, np.linalg.norm(F[0][..., feet, :2], axis=-1)
 
     try:
         from tqdm.auto import tqdm

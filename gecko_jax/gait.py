@@ -193,9 +193,11 @@ class StepSolution:
 
     Attributes:
         forces_body: ``(..., n_feet, 3)`` force of the surface on the robot at
-            each foot, body frame, N (zero for a swinging foot).
+            each foot, body frame, N (zero for a swinging foot; ``nan`` where
+            ``status`` is not 0).
         forces_foot: ``(..., n_feet, 3)`` the same as (F_L, F_T, F_N), N.
-        tail_force: ``(...)`` tail normal force, N (0 without a tail).
+        tail_force: ``(...)`` tail normal force, N (0 without a tail; ``nan``
+            where ``status`` is not 0).
         margin: ``(...)`` the margin these forces hold: the smallest normalized
             distance, N, from an attached (stance or preload) foot's force or
             the tail's to its limit rows; ``nan`` where not converged.
@@ -414,10 +416,11 @@ def _solve_unchecked(robot_arrays, A, p, samples, lay: _Layout, settings: GaitSe
         return jnp.where(ok, v, jnp.nan)
 
     eff = effort(feet)
+    # A failed sample's iterate is no force distribution (it reached 1e142 N): NaN, as its margin.
     return StepSolution(
-        forces_body=feet,
-        forces_foot=feet_foot,
-        tail_force=tail,
+        forces_body=jnp.where(ok[..., None, None], feet, jnp.nan),
+        forces_foot=jnp.where(ok[..., None, None], feet_foot, jnp.nan),
+        tail_force=nan(tail),
         margin=nan(out["margin"]),
         value=nan(out["value"]),
         effort=nan(eff),

@@ -72,6 +72,7 @@ __all__ = [
     "scene_margin",
     "kkt_residual",
     "check_settings",
+    "resolve_settings",
     "basis_np",
     "solve_mixed_unchecked",
     "refine_indices",
@@ -1041,14 +1042,10 @@ def solve_scene(
         ValueError: on an invalid scene (named field), before any solve.
     """
     check_scene(scene)
-    _check_precision(precision, dtype, settings)
     if precision == "mixed":
-        settings = _default_settings(settings, None, precision)
-        check_settings(settings, jnp.float32)
+        _, settings = resolve_settings(settings, dtype, precision)
         return solve_mixed_unchecked(scene, settings)
-    dtype = _resolve_dtype(dtype, scene.gravity)
-    settings = _default_settings(settings, dtype, precision)
-    check_settings(settings, dtype)
+    dtype, settings = resolve_settings(settings, _resolve_dtype(dtype, scene.gravity), precision)
     return _solve_scene(math.prod(sc.batch_shape(scene)), scene, settings=settings, dtype=dtype)
 
 
@@ -1209,11 +1206,21 @@ def _check_precision(precision, dtype, settings) -> None:
         raise ValueError("precision='mixed' needs a finite settings.t_final (exact LP mode runs in float64 only)")
 
 
-def _default_settings(settings, dtype, precision):
-    if settings is not None:
-        return settings
-    # Mixed: both passes smooth alike (float32's default), so a refined point means the same quantity.
-    return BarrierSettings.for_dtype(jnp.float32 if precision == "mixed" else dtype)
+def resolve_settings(settings: BarrierSettings | None, dtype, precision: str | None = None):
+    """The ``(dtype of the results, settings)`` a solve runs with, after every check of the three.
+
+    ``settings=None`` gives ``BarrierSettings.for_dtype`` of the first pass: float32's under
+    ``precision="mixed"``, so that both passes smooth alike and a refined point means the same
+    quantity. Mixed returns float64 (``dtype`` must be None or float64).
+
+    Raises:
+        ValueError: naming ``precision``, ``dtype`` or ``settings.t_final``.
+    """
+    _check_precision(precision, dtype, settings)
+    first = jnp.dtype(jnp.float32 if precision == "mixed" else dtype)
+    settings = BarrierSettings.for_dtype(first) if settings is None else settings
+    check_settings(settings, first)
+    return (jnp.dtype(jnp.float64) if precision == "mixed" else first), settings
 
 
 def _margin_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype):
@@ -1275,19 +1282,15 @@ def _solve_robot(
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
-    _check_precision(precision, dtype, settings)
     A, p = limit_rows(adhesion)
     if precision == "mixed":
-        settings = _default_settings(settings, None, precision)
-        check_settings(settings, jnp.float32)
+        _, settings = resolve_settings(settings, dtype, precision)
         scene = _robot_scene_jit(
             robot, A, p, incline_deg, foot_angles_deg, lateral_internal=bool(lateral_internal), dtype=jnp.float64
         )
         sol = _margin_solution(solve_mixed_unchecked(scene, settings), robot)
         return sol.margin if only else sol
-    dtype = _resolve_dtype(dtype, incline_deg, foot_angles_deg)
-    settings = _default_settings(settings, dtype, precision)
-    check_settings(settings, dtype)
+    dtype, settings = resolve_settings(settings, _resolve_dtype(dtype, incline_deg, foot_angles_deg), precision)
     size = math.prod(np.broadcast_shapes(np.shape(incline_deg), np.shape(foot_angles_deg)[:-1]))
     return (_margin_batch if only else _solve_batch)(
         size,

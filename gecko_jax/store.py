@@ -30,28 +30,24 @@ import json
 import os
 import shutil
 import typing
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from . import sweeps as _sweeps
-from .contact import DirectionalAdhesion
-from .robot import AngleMap, Robot
+from .sweeps import GridSpec, RunOptions, SceneGridSpec, grid, result_attrs
 
 __all__ = [
     "StoreStatus",
     "describe",
     "grid_to_store",
     "open_dataset",
-    "to_dataset",
     "block_shape",
-    "read_result",
     "version",
 ]
 
-FORMAT = 1
+FORMAT = 2
 #: Source files whose content decides the numbers in a store (a change there makes a new description).
-_SOURCES = ("solver.py", "statics.py", "contact.py", "robot.py", "sweeps.py", "store.py")
+_SOURCES = ("solver.py", "statics.py", "contact.py", "robot.py", "scene.py", "sweeps.py", "store.py")
 #: Per-block completion flags, one zarr chunk per block so that shards never write the same file.
 _DONE = "block_complete"
 
@@ -72,75 +68,20 @@ def _source_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def _plain(x):
-    if isinstance(x, np.ndarray) or hasattr(x, "__array__"):
-        return np.asarray(x).tolist()
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return x.item()
-    return x
-
-
-def describe(
-    robot: Robot,
-    adhesion,
-    axes: Mapping,
-    *,
-    angle_map: AngleMap,
-    incline_deg,
-    lateral_internal,
-    settings,
-    dtype,
-    fields=(),
-    chunk_size,
-    block,
-) -> dict:
-    """The JSON description a store records (and is refused against), as plain JSON types."""
+def describe(spec: GridSpec | SceneGridSpec, options: RunOptions, block: Sequence[int]) -> dict:
+    """The JSON description a store records (and is refused against): the spec, what of the options
+    decides the numbers, the block shape, the format, the package version and the solver's source digest."""
     return json.loads(
         json.dumps(
-            _describe(
-                robot,
-                adhesion,
-                axes,
-                angle_map,
-                incline_deg,
-                lateral_internal,
-                settings,
-                dtype,
-                fields,
-                chunk_size,
-                block,
+            dict(
+                format=FORMAT,
+                package_version=version(),
+                solver_source=_source_digest(),
+                **spec.describe(),
+                **options.describe(),
+                block=list(block),
             )
         )
-    )
-
-
-def _describe(
-    robot, adhesion, axes, angle_map, incline_deg, lateral_internal, settings, dtype, fields, chunk_size, block
-):
-    A, p = adhesion.rows()
-    surface = dict(type=type(adhesion).__name__, A=_plain(A), p=_plain(p))
-    if isinstance(adhesion, DirectionalAdhesion):
-        surface.update(mu=float(adhesion.mu), alpha_deg=float(adhesion.alpha_deg), f_max=float(adhesion.f_max))
-    return dict(
-        format=FORMAT,
-        package_version=version(),
-        solver_source=_source_digest(),
-        robot=dict(
-            foot_positions=_plain(robot.foot_positions),
-            mass=float(robot.mass),
-            tail_position=None if robot.tail_position is None else _plain(robot.tail_position),
-        ),
-        contact_surface=surface,
-        axes={k: _plain(v) for k, v in axes.items()},
-        dims=list(axes),
-        angle_map=dict((f.name, _plain(getattr(angle_map, f.name))) for f in dataclasses.fields(angle_map)),
-        incline_deg=float(incline_deg),
-        lateral_internal=bool(lateral_internal),
-        settings=dict((f.name, _plain(getattr(settings, f.name))) for f in dataclasses.fields(settings)),
-        dtype=str(np.dtype(dtype)),
-        fields=list(fields),
-        chunk_size=int(chunk_size),
-        block=list(block),
     )
 
 
@@ -194,28 +135,6 @@ def _block_slices(shape, block):
         yield b_id, tuple(slice(i * b, min((i + 1) * b, n)) for i, b, n in zip(idx, block, shape, strict=False))
 
 
-def _variables(n_feet, fields):
-    """``name -> (numpy dtype, extra dims, extra shape, units, fill)`` of the stored per-point variables."""
-    v = dict(
-        margin=("f8", (), (), "N", np.nan),
-        converged=("bool", (), (), "", False),
-        lower=("f8", (), (), "N", np.nan),
-        upper=("f8", (), (), "N", np.nan),
-    )
-    extra = dict(
-        forces_body=("f8", ("foot", "component"), (n_feet, 3), "N", np.nan),
-        forces_foot=("f8", ("foot", "component"), (n_feet, 3), "N", np.nan),
-        tail_force=("f8", (), (), "N", np.nan),
-        eq_residual=("f8", (), (), "N", np.nan),
-        decrement=("f8", (), (), "", np.nan),
-        min_slack=("f8", (), (), "N", np.nan),
-        iterations=("i4", (), (), "", 0),
-        refined=("bool", (), (), "", False),
-    )
-    v.update({f: extra[f] for f in fields})
-    return v
-
-
 def _create(path, desc, coords, units, variables, block, attrs):
     import zarr
 
@@ -264,81 +183,41 @@ def _check_existing(path, desc):
 
 def grid_to_store(
     path: str,
-    robot: Robot,
-    adhesion,
-    axes: Mapping[str, Sequence[float]],
+    spec: GridSpec | SceneGridSpec,
+    options: RunOptions | None = None,
     *,
-    angle_map: AngleMap | None = None,
-    incline_deg: float = 90.0,
-    lateral_internal: bool = True,
-    fields: Sequence[str] = (),
-    settings=None,
-    dtype="float64",
-    chunk_size: int | None = None,
     block_points: int | None = None,
     shard: int = 0,
     num_shards: int = 1,
     overwrite: bool = False,
-    progress: bool = True,
-    devices: int | None = None,
-    desc: str = "grid",
     attrs: dict | None = None,
-    precision: str | None = None,
 ) -> StoreStatus:
-    """Evaluate :func:`gecko_jax.sweeps.grid` into the zarr store at ``path``, block by block.
+    """Evaluate :func:`gecko_jax.sweeps.grid` of ``spec`` into the zarr store at ``path``, block by block.
 
     Complete blocks (from an earlier, possibly killed, run) are skipped.
-    ``block_points`` (default: 32 solver chunks) bounds the memory. Returns a
-    :class:`StoreStatus`; :func:`open_dataset` reads the result.
-    ``precision="mixed"`` (float32, float64 at the flagged points) is recorded
-    in the store's description, so a resume cannot mix it with a float64 run.
+    ``block_points`` (default: 32 solver chunks) bounds the memory; ``shard``
+    of ``num_shards`` takes blocks ``b % num_shards == shard``; ``attrs`` are
+    added to the store's attributes. Returns a :class:`StoreStatus`;
+    :func:`open_dataset` reads the result (the Dataset :func:`~gecko_jax.sweeps.grid` returns).
+    The options that decide the numbers (settings, dtype, precision, chunk size) are part of the
+    store's description, so a resume cannot mix, e.g., a mixed-precision run with a float64 one.
     """
-    import jax.numpy as jnp
-
-    from .solver import BarrierSettings
-
+    if not isinstance(spec, (GridSpec, SceneGridSpec)):
+        raise TypeError(f"grid_to_store takes a GridSpec or SceneGridSpec (and RunOptions); got {type(spec).__name__}")
     if not (isinstance(num_shards, int) and num_shards >= 1 and isinstance(shard, int) and 0 <= shard < num_shards):
         raise ValueError(f"shard must be an integer in [0, num_shards) and num_shards >= 1; got {shard}, {num_shards}")
-    angle_map, ax = _sweeps.check_grid(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, fields)
-    fields = tuple(f for f in _sweeps.POINT_FIELDS if f in fields)
-    dt = jnp.dtype(dtype)
-    if settings is None:
-        settings = BarrierSettings.for_dtype(jnp.float32 if precision == "mixed" else dt)
-    chunk = int(chunk_size or settings.chunk_size)
-    shape = tuple(len(v) for v in ax.values())
-    block = block_shape(shape, block_points or 32 * chunk)
-    description = describe(
-        robot,
-        adhesion,
-        ax,
-        angle_map=angle_map,
-        incline_deg=incline_deg,
-        lateral_internal=lateral_internal,
-        settings=settings,
-        dtype=dt,
-        fields=fields,
-        chunk_size=chunk,
-        block=block,
-    )
-    if precision is not None:
-        description["precision"] = precision
-    variables = _variables(robot.n_feet, fields)
+    if block_points is not None and not (isinstance(block_points, int) and block_points >= 1):
+        raise ValueError(f"block_points must be an integer >= 1 or None; got {block_points!r}")
+    options = RunOptions() if options is None else options
+    shape = spec.shape
+    block = block_shape(shape, block_points or 32 * typing.cast(int, options.chunk_size))
+    description = describe(spec, options, block)
+    variables = spec.variables()
     if os.path.exists(path) and overwrite:
         shutil.rmtree(path)
     if not os.path.exists(path):
-        extra = dict(
-            attrs or {},
-            gap_bound=None,
-            package_version=version(),
-            robot=json.dumps(description["robot"]),
-            contact_surface=json.dumps(description["contact_surface"]),
-            solver_settings=json.dumps(description["settings"]),
-            dtype=description["dtype"],
-            lateral_internal=int(bool(lateral_internal)),
-            incline_deg=float(incline_deg),
-            angle_dofs=json.dumps(list(angle_map.names)),
-        )
-        _create(path, description, ax, {k: _sweeps.AXIS_UNITS.get(k, "deg") for k in ax}, variables, block, extra)
+        extra = dict(attrs or {}, **result_attrs(spec, options), gap_bound=None)
+        _create(path, description, spec.axes, spec.units(), variables, block, extra)
     _check_existing(path, description)
     import zarr
 
@@ -352,42 +231,18 @@ def grid_to_store(
     except ImportError:  # pragma: no cover - tqdm is a dependency
         tqdm = None
     total = int(sum(np.prod([s.stop - s.start for s in sl]) for _, sl in mine))
-    bar = (
-        tqdm(
-            total=total,
-            desc=desc + (f" shard {shard}/{num_shards}" if num_shards > 1 else ""),
-            unit="pt",
-            disable=not progress,
-        )
-        if tqdm
-        else None
-    )
+    label = options.desc + (f" shard {shard}/{num_shards}" if num_shards > 1 else "")
+    bar = tqdm(total=total, desc=label, unit="pt", disable=not options.progress) if tqdm else None
     gap = None
+    quiet = dataclasses.replace(options, progress=False)
     for b, sl in mine:
-        sub = {k: v[s] for (k, v), s in zip(ax.items(), sl, strict=False)}
-        res = _sweeps.grid_checked(
-            robot,
-            adhesion,
-            sub,
-            angle_map=angle_map,
-            incline_deg=incline_deg,
-            lateral_internal=lateral_internal,
-            fields=fields,
-            settings=settings,
-            dtype=dt,
-            chunk_size=chunk,
-            progress=False,
-            devices=devices,
-            desc=desc,
-            precision=precision,
-        )
-        gap = res.gap_bound
+        part = grid(spec.block(sl), quiet)
+        gap = part.attrs["gap_bound"]
         for name in variables:
-            value = getattr(res, name) if name in ("margin", "converged", "lower", "upper") else res.extra[name]
-            arrays[name][sl] = value
+            arrays[name][sl] = part[name].values
         arrays[_DONE][b] = True
         if bar is not None:
-            bar.update(int(res.margin.size))
+            bar.update(int(part["margin"].size))
             bar.set_postfix(blocks=f"{b + 1}/{len(blocks)}", refresh=False)
     if bar is not None:
         bar.close()
@@ -408,7 +263,9 @@ def grid_to_store(
 
 
 def open_dataset(path: str):
-    """The store as an ``xarray.Dataset`` (lazy, backed by zarr); ``attrs["complete"]`` says whether every block is."""
+    """The store as an ``xarray.Dataset`` (lazy, backed by zarr): the variables, coordinates and
+    attributes of :func:`gecko_jax.sweeps.grid`'s result, plus ``attrs["complete"]`` (whether every
+    block is), ``blocks_done`` and ``blocks_total``. ``.load()`` reads it into memory."""
     import xarray as xr
     import zarr
 
@@ -416,46 +273,9 @@ def open_dataset(path: str):
     flag_array: typing.Any = root[_DONE]  # an Array (zarr types it Array | Group)
     flags = np.asarray(flag_array[:])
     n_done, n_blocks = int(flags.sum()), int(flags.size)
-    ds = xr.open_zarr(path, consolidated=n_done == n_blocks)
+    ds = xr.open_zarr(path, consolidated=n_done == n_blocks, drop_variables=[_DONE])
     ds.attrs["complete"] = int(n_done == n_blocks)
     ds.attrs["blocks_done"], ds.attrs["blocks_total"] = n_done, n_blocks
     ds.attrs.pop("gecko_description", None)
+    ds.attrs.pop("gecko_digest", None)
     return ds
-
-
-def read_result(path: str, angle_map: AngleMap):
-    """A complete store as an in-memory :class:`gecko_jax.sweeps.GridResult` (for grids that fit in memory)."""
-    ds = open_dataset(path)
-    if not ds.attrs["complete"]:
-        raise ValueError(f"store {path} is incomplete: {ds.attrs['blocks_done']} of {ds.attrs['blocks_total']} blocks")
-    dims = list(ds["margin"].dims)
-    coords = {d: np.asarray(ds[d].values) for d in dims}
-    extra = {
-        k: np.asarray(ds[k].values) for k in ds.data_vars if k not in ("margin", "converged", "lower", "upper", _DONE)
-    }
-    return _sweeps.GridResult(
-        coords,
-        np.asarray(ds["margin"].values),
-        np.asarray(ds["converged"].values),
-        np.asarray(ds["lower"].values),
-        np.asarray(ds["upper"].values),
-        float(ds.attrs["gap_bound"]),
-        angle_map,
-        extra,
-    )
-
-
-def to_dataset(result, attrs: dict | None = None):
-    """An in-memory :class:`gecko_jax.sweeps.GridResult` as a labeled ``xarray.Dataset``."""
-    import xarray as xr
-
-    dims = list(result.dims)
-    spec = _variables(result.angle_map.n_feet, tuple(result.extra))
-    values = dict(
-        result.extra, margin=result.margin, converged=result.converged, lower=result.lower, upper=result.upper
-    )
-    data = {k: (dims + list(edims), values[k], dict(units=unit)) for k, (_, edims, _, unit, _) in spec.items()}
-    coords = {k: (k, v, dict(units=_sweeps.AXIS_UNITS.get(k, "deg"))) for k, v in result.coords.items()}
-    return xr.Dataset(
-        data, coords=coords, attrs=dict(attrs or {}, gap_bound=result.gap_bound, package_version=version())
-    )

@@ -7,8 +7,11 @@ call these functions, and the paper's figures are configs over
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
+import json
+import math
 import typing
 from collections.abc import Mapping, Sequence
 
@@ -16,26 +19,36 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import solver as _solver
 from . import statics
-from .contact import DirectionalAdhesion
+from ._version import __version__
+from .contact import DirectionalAdhesion, limit_rows
 from .reference import lp_margin
 from .robot import AngleMap, Robot, shift_com
-from .solver import BarrierSettings, basis_np, check_settings, solve_batch_unchecked
-from .validation import check_limit, check_problem, check_robot, flatten_problem
+from .scene import Scene, batch_shape, map_leaves, scene_to_dict
+from .solver import (
+    BarrierSettings,
+    basis_np,
+    refine_indices,
+    resolve_settings,
+    solve_batch_unchecked,
+    solve_scene_unchecked,
+)
+from .validation import check_limit, check_problem, check_robot, check_scene, flatten_problem
 
 __all__ = [
-    "SweepResult",
-    "GridResult",
-    "evaluate",
+    "GridSpec",
+    "SceneGridSpec",
+    "RunOptions",
     "grid",
-    "grid_checked",
+    "evaluate",
     "grid_axis",
-    "check_axes",
-    "check_grid",
     "check_against_lp",
+    "n_flagged",
     "AXIS_UNITS",
     "POINT_FIELDS",
+    "SCENE_AXIS_UNITS",
+    "SCENE_FIELDS",
+    "result_attrs",
 ]
 
 #: Units of the grid axes; an angle DOF of the robot's :class:`AngleMap` is in deg.
@@ -64,27 +77,341 @@ POINT_FIELDS = (
     "refined",
 )
 _DEFAULT_FIELDS = ("margin", "converged", "gap_bound", "lower", "upper")
+#: ``name -> (numpy dtype, extra dims, units, fill)`` of every per-point variable a result can hold;
+#: an extra dim ``foot`` has the robot's feet count (``contact``, a scene's contacts, in a scene
+#: grid), ``component`` 3 (body frame X, Y, Z; a contact's L, T, N for ``forces``).
+_VARIABLES = dict(
+    margin=("f8", (), "N", np.nan),
+    converged=("bool", (), "", False),
+    lower=("f8", (), "N", np.nan),
+    upper=("f8", (), "N", np.nan),
+    forces=("f8", ("foot", "component"), "N", np.nan),
+    forces_body=("f8", ("foot", "component"), "N", np.nan),
+    forces_foot=("f8", ("foot", "component"), "N", np.nan),
+    tail_force=("f8", (), "N", np.nan),
+    eq_residual=("f8", (), "N", np.nan),
+    decrement=("f8", (), "", np.nan),
+    min_slack=("f8", (), "N", np.nan),
+    iterations=("i4", (), "", 0),
+    refined=("bool", (), "", False),
+)
+
+
+def _plain(x):
+    """A JSON-ready value (arrays as nested lists)."""
+    if isinstance(x, np.ndarray) or hasattr(x, "__array__"):
+        return np.asarray(x).tolist()
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    return x
+
+
+def _check_fields(fields, accepted=POINT_FIELDS, what="per-point solution fields") -> tuple:
+    """The requested per-point fields in ``accepted``'s order."""
+    if isinstance(fields, str):
+        fields = (fields,)
+    bad = sorted(set(fields) - set(accepted))
+    if bad:
+        raise ValueError(f"fields {bad} are not {what}; accepted: {list(accepted)}")
+    return tuple(f for f in accepted if f in fields)
+
+
+class _Spec:
+    """What :class:`GridSpec` and :class:`SceneGridSpec` share: named 1-D axes and a result's layout."""
+
+    axes: Mapping[str, typing.Any]
+    _UNITS: typing.ClassVar[dict] = {}
+
+    @property
+    def dims(self) -> tuple:
+        """The axis names, in grid order."""
+        return tuple(self.axes)
+
+    @property
+    def shape(self) -> tuple:
+        return tuple(len(v) for v in self.axes.values())
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+    def units(self) -> dict:
+        """Each axis' units (an angle DOF in deg)."""
+        return {k: self._UNITS.get(k, "deg") for k in self.axes}
+
+    def block(self, index: Sequence[slice]):
+        """The sub-grid ``axes[k][index[k]]`` (already checked: slices of checked axes are valid)."""
+        sub = copy.copy(self)
+        axes = {k: v[s] for (k, v), s in zip(self.axes.items(), index, strict=True)}
+        object.__setattr__(sub, "axes", axes)
+        return sub
+
+    def variables(self) -> dict:
+        """``name -> (numpy dtype, extra dims, extra shape, units, fill)`` of the result's per-point variables."""
+        raise NotImplementedError
+
+    def describe(self) -> dict:
+        """The specification as plain JSON types (what a store records)."""
+        raise NotImplementedError
+
+    def attrs(self) -> dict:
+        """The specification's part of a result's attributes (strings and numbers)."""
+        raise NotImplementedError
+
+
+def _layout(fields, n_contacts: int, contact_dim: str) -> dict:
+    extent = {contact_dim: n_contacts, "component": 3}
+    out = {}
+    for k in ("margin", "converged", "lower", "upper", *fields):
+        dt, edims, unit, fill = _VARIABLES[k]
+        edims = tuple(contact_dim if d == "foot" else d for d in edims)
+        out[k] = (dt, edims, tuple(extent[d] for d in edims), unit, fill)
+    return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class GridSpec(_Spec):
+    """What a grid computes: a robot on one contact surface over the outer product of named axes.
+
+    Validated once, on construction (each ``ValueError`` names ``axes.<name>``
+    or the robot's field and the accepted range); a run never checks it again.
+
+    Attributes:
+        robot: :class:`gecko_jax.Robot` (body frame, m, kg).
+        adhesion: the contact limit every foot shares (``DirectionalAdhesion``,
+            ``PolyhedralLimit``, ...; foot frame, N).
+        axes: ``{name: values}`` in grid order; after construction, 1-D float
+            arrays. Names and units: :data:`AXIS_UNITS`, plus every DOF of
+            ``angle_map`` (deg). ``incline_deg`` in [-180, 180]; ``com_dx``,
+            ``com_dy`` move the COM over fixed contacts (body frame);
+            ``mu``, ``alpha_deg``, ``f_max`` vary a ``DirectionalAdhesion``;
+            ``tail`` (1 engaged, 0 lifted) and ``lateral_internal`` (1 lateral
+            internal forces, 0 fore-aft only) take 0 or 1.
+        angle_map: foot angles from named DOFs; default :meth:`AngleMap.free`
+            (``phi_1 .. phi_n``). Its defaults fix the DOFs that are not axes.
+        incline_deg: the incline where it is not an axis, deg.
+        lateral_internal: the actuation mode where it is not an axis.
+        fields: per-point solution fields to return besides the margin, its
+            bracket and the converged flag (:data:`POINT_FIELDS`).
+    """
+
+    robot: Robot
+    adhesion: typing.Any
+    axes: Mapping[str, typing.Any]
+    angle_map: AngleMap | None = None
+    incline_deg: float = 90.0
+    lateral_internal: bool = True
+    fields: Sequence[str] = ()
+
+    def __post_init__(self):
+        check_robot(self.robot, self.lateral_internal)
+        check_limit(self.adhesion)
+        am = AngleMap.free(self.robot.n_feet) if self.angle_map is None else self.angle_map
+        object.__setattr__(self, "angle_map", am)
+        object.__setattr__(self, "fields", _check_fields(self.fields))
+        incline = np.asarray(self.incline_deg, dtype=float)
+        if incline.shape != ():
+            raise ValueError(f"incline_deg must be one number (deg) where it is not an axis; got {self.incline_deg!r}")
+        object.__setattr__(self, "incline_deg", float(incline))
+        object.__setattr__(self, "lateral_internal", bool(self.lateral_internal))
+        object.__setattr__(
+            self, "axes", _check_axes(self.robot, self.adhesion, self.axes, am, incline, self.lateral_internal)
+        )
+
+    _UNITS: typing.ClassVar[dict] = AXIS_UNITS
+
+    def variables(self) -> dict:
+        return _layout(self.fields, self.robot.n_feet, "foot")
+
+    def describe(self) -> dict:
+        """The specification as plain JSON types (what a store records)."""
+        A, p = limit_rows(self.adhesion)
+        surface = dict(type=type(self.adhesion).__name__, A=_plain(A), p=_plain(p))
+        if isinstance(self.adhesion, DirectionalAdhesion):
+            surface.update(
+                mu=float(self.adhesion.mu), alpha_deg=float(self.adhesion.alpha_deg), f_max=float(self.adhesion.f_max)
+            )
+        rb = self.robot
+        am = typing.cast(AngleMap, self.angle_map)  # resolved on construction
+        return dict(
+            robot=dict(
+                foot_positions=_plain(rb.foot_positions),
+                mass=float(rb.mass),
+                tail_position=None if rb.tail_position is None else _plain(rb.tail_position),
+                tail_formulation=rb.tail_formulation,
+            ),
+            contact_surface=surface,
+            axes={k: _plain(v) for k, v in self.axes.items()},
+            dims=list(self.axes),
+            angle_map={f.name: _plain(getattr(am, f.name)) for f in dataclasses.fields(am)},
+            incline_deg=self.incline_deg,
+            lateral_internal=self.lateral_internal,
+            fields=list(self.fields),
+        )
+
+    def attrs(self) -> dict:
+        d = self.describe()
+        return dict(
+            robot=json.dumps(d["robot"]),
+            contact_surface=json.dumps(d["contact_surface"]),
+            angle_map=json.dumps(d["angle_map"]),
+            angle_dofs=json.dumps(d["angle_map"]["names"]),
+            lateral_internal=int(self.lateral_internal),
+            incline_deg=self.incline_deg,
+        )
+
+
+#: Axes of a :class:`SceneGridSpec` and their units.
+SCENE_AXIS_UNITS = {"roll_deg": "deg", "pitch_deg": "deg", "mass": "kg"}
+#: Per-point fields of :class:`gecko_jax.SceneSolution` a scene grid can return (besides the defaults).
+SCENE_FIELDS = ("forces", "forces_body", "eq_residual", "decrement", "min_slack", "iterations", "refined")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SceneGridSpec(_Spec):
+    """What a scene grid computes: one scene (any contacts, contact models and terrain) over the
+    outer product of body orientations and masses.
+
+    Validated once, on construction (:func:`gecko_jax.scene.check_scene`, then each axis).
+
+    Attributes:
+        scene: one unbatched :class:`gecko_jax.Scene` (contacts in the body frame, m; its gravity
+            a unit direction in the body frame; mass, kg).
+        axes: ``{name: values}`` in grid order (1-D float arrays after construction):
+            ``roll_deg``, ``pitch_deg`` (deg, in [-180, 180]) turn the body, contacts with it, by
+            ``R = Ry(pitch) Rx(roll)`` in the world, so the body sees gravity ``R^T g`` (``g``
+            the scene's; for ``g = (0, 0, -1)`` this is :func:`gecko_jax.scene.gravity_from_rpy`,
+            and roll alone is the incline); ``mass`` (kg, > 0) replaces the scene's mass.
+        fields: per-point solution fields besides the margin, its bracket and the converged flag
+            (:data:`SCENE_FIELDS`; ``forces`` and ``forces_body`` have dims ``(contact, component)``).
+    """
+
+    scene: Scene
+    axes: Mapping[str, typing.Any]
+    fields: Sequence[str] = ()
+    _UNITS: typing.ClassVar[dict] = SCENE_AXIS_UNITS
+
+    def __post_init__(self):
+        check_scene(self.scene)
+        if batch_shape(self.scene) != ():
+            raise ValueError(
+                f"scene must be one problem (no batch); got batch shape {batch_shape(self.scene)}: "
+                f"a scene grid's axes make its batch"
+            )
+        object.__setattr__(
+            self, "fields", _check_fields(self.fields, SCENE_FIELDS, "per-point fields of a scene's solution")
+        )
+        if not isinstance(self.axes, Mapping):
+            raise TypeError(f"axes must be a mapping {{name: values}}; got {type(self.axes).__name__}")
+        out = {}
+        for name, values in self.axes.items():
+            if name not in SCENE_AXIS_UNITS:
+                raise ValueError(f"axes.{name} is not a scene grid axis; accepted: {', '.join(SCENE_AXIS_UNITS)}")
+            v = _axis_values(name, values)
+            if name in ("roll_deg", "pitch_deg") and (v.min() < -180 or v.max() > 180):
+                raise ValueError(f"axes.{name} must lie in [-180, 180] deg; got {v.min():g} .. {v.max():g}")
+            if name == "mass" and not v.min() > 0:
+                raise ValueError(f"axes.mass must be > 0 kg; got {v.min():g}")
+            out[name] = v
+        object.__setattr__(self, "axes", out)
+
+    def variables(self) -> dict:
+        return _layout(self.fields, self.scene.n_contacts, "contact")
+
+    def describe(self) -> dict:
+        return dict(
+            scene=scene_to_dict(self.scene),
+            axes={k: _plain(v) for k, v in self.axes.items()},
+            dims=list(self.axes),
+            fields=list(self.fields),
+        )
+
+    def attrs(self) -> dict:
+        return dict(scene=json.dumps(scene_to_dict(self.scene)), lateral_internal=int(self.scene.lateral_internal))
 
 
 @dataclasses.dataclass(frozen=True)
-class SweepResult:
-    """Margins over a grid; every array has the grid's shape.
+class RunOptions:
+    """How a sweep runs (never what it computes): solver settings, precision, chunks, devices, progress.
 
-    ``margin`` is ``nan`` where ``converged`` is False; ``lower``/``upper``
-    are the certified bracket on the exact margin at every point.
+    Validated and resolved on construction: ``settings`` and ``chunk_size``
+    hold the values used, ``devices`` the count of JAX devices.
+
+    Attributes:
+        settings: :class:`gecko_jax.BarrierSettings`; default by dtype
+            (float32's under ``precision="mixed"``).
+        dtype: float dtype of the solve (float64 needs ``jax_enable_x64``).
+        precision: ``"mixed"``: each chunk in float32, its flagged points again
+            in float64 (results float64; the field ``refined`` marks them).
+        chunk_size: points per solver call (default ``settings.chunk_size``);
+            every chunk has this padded size, so one compilation serves them all.
+        devices: JAX devices to split each chunk over (default: all).
+        progress: a tqdm progress bar.
+        desc: the progress bar's label.
     """
 
-    margin: np.ndarray
-    converged: np.ndarray
-    gap_bound: float
-    lower: np.ndarray
-    upper: np.ndarray
-    extra: dict = dataclasses.field(default_factory=dict)
+    settings: BarrierSettings | None = None
+    dtype: typing.Any = "float64"
+    precision: str | None = None
+    chunk_size: int | None = None
+    devices: int | None = None
+    progress: bool = True
+    desc: str = "grid"
+
+    def __post_init__(self):
+        dtype = None if self.precision == "mixed" and self.dtype is None else jnp.dtype(self.dtype)
+        dtype, settings = resolve_settings(self.settings, dtype, self.precision)
+        object.__setattr__(self, "dtype", dtype)
+        object.__setattr__(self, "settings", settings)
+        chunk = settings.chunk_size if self.chunk_size is None else self.chunk_size
+        if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+            raise ValueError(f"chunk_size must be an integer >= 1 point; got {self.chunk_size!r}")
+        object.__setattr__(self, "chunk_size", int(chunk))
+        n = len(jax.devices())
+        dev = n if self.devices is None else self.devices
+        if isinstance(dev, bool) or not isinstance(dev, (int, np.integer)) or not 1 <= dev <= n:
+            raise ValueError(
+                f"devices must be an integer in [1, {n}] (the JAX devices) or None (all); got {self.devices!r}"
+            )
+        object.__setattr__(self, "devices", int(dev))
 
     @property
-    def n_flagged(self) -> int:
-        """Points whose solve did not converge (their margin is ``nan``)."""
-        return int(np.sum(~self.converged))
+    def padded_chunk(self) -> int:
+        """Points per chunk, rounded up to a multiple of ``devices`` (each device gets the same share)."""
+        chunk, n = typing.cast(int, self.chunk_size), typing.cast(int, self.devices)  # resolved
+        return -(-chunk // n) * n
+
+    def describe(self) -> dict:
+        """What decides the numbers, as plain JSON types (what a store records)."""
+        s = typing.cast(BarrierSettings, self.settings)  # resolved on construction
+        return dict(
+            settings={f.name: _plain(getattr(s, f.name)) for f in dataclasses.fields(s)},
+            dtype=self.dtype.name,
+            precision=self.precision,
+            chunk_size=self.chunk_size,
+        )
+
+
+def result_attrs(spec: GridSpec | SceneGridSpec, options: RunOptions) -> dict:
+    """The attributes every grid result carries (in memory or in a store), as strings and numbers.
+
+    The spec's (:meth:`GridSpec.attrs`: ``robot``, ``contact_surface``, ``angle_map`` as JSON, ...;
+    :meth:`SceneGridSpec.attrs`: ``scene``), ``solver_settings`` (JSON), ``dtype``, ``precision``
+    (``"mixed"`` or the one dtype of the solve) and ``package_version``.
+    """
+    o = options.describe()
+    return dict(
+        package_version=__version__,
+        **spec.attrs(),
+        solver_settings=json.dumps(o["settings"]),
+        dtype=o["dtype"],
+        precision=options.precision or o["dtype"],
+    )
+
+
+def n_flagged(result) -> int:
+    """Points of a result (``xarray.Dataset``) whose solve did not converge (their margin is ``nan``)."""
+    return int((~result["converged"]).sum())
 
 
 def _mixed(fn32, fn64, batched, fields, n_devices):
@@ -100,7 +427,7 @@ def _mixed(fn32, fn64, batched, fields, n_devices):
         res = [v.astype(np.float64) if v.dtype.kind == "f" else v.copy() for v in res]
         found = np.flatnonzero(~res[ci])
         if found.size:
-            idx = _solver.refine_indices(found, n_devices)
+            idx = refine_indices(found, n_devices)
             sub = [a[idx] if b else a for a, b in zip(args, batched, strict=True)]
             for j, (f, v) in enumerate(zip(fields, fn64(*sub), strict=True)):
                 if f != "gap_bound":
@@ -210,148 +537,72 @@ def _chunks(total, chunk, fn, inputs, fields, desc, progress):
     return out, gap
 
 
+def _solve_fields(fields) -> tuple:
+    return _DEFAULT_FIELDS + tuple(fields)
+
+
 def evaluate(
-    robot,
+    robot: Robot,
     adhesion,
     incline_deg,
     foot_angles_deg,
     *,
     lateral_internal: bool = True,
-    settings: BarrierSettings | None = None,
-    dtype=jnp.float64,
-    chunk_size: int | None = None,
-    progress: bool = True,
-    devices: int | None = None,
-    desc: str = "margin",
     fields: Sequence[str] = (),
-    precision: str | None = None,
-) -> SweepResult:
-    """Evaluate the smoothed margin over a broadcast batch of points of one robot, chunk by chunk.
+    options: RunOptions | None = None,
+):
+    """The margin at a broadcast batch of points of one robot, chunk by chunk, as an ``xarray.Dataset``.
 
-    Every chunk has the same padded shape (one compilation), is split evenly
-    over ``devices`` JAX devices (default: all of ``jax.devices()``), and
-    advances a tqdm progress bar. Returns numpy arrays of the batch shape;
-    ``fields`` adds per-point solution fields (:data:`POINT_FIELDS`) to ``extra``.
-    ``precision="mixed"``: each chunk in float32, its flagged points again in
-    float64 (:func:`gecko_jax.solve_margin`; ``fields=("refined",)`` marks them).
+    The result has dims ``point_0 .. point_{k-1}`` (the broadcast batch shape
+    of ``incline_deg (...)`` and ``foot_angles_deg (..., n_feet)``, deg), the
+    inputs as coordinates ``incline_deg`` and ``foot_angles_deg``, and the
+    variables and attributes of :func:`grid`. Every chunk has the same padded
+    shape (one compilation), is split evenly over ``options.devices`` and
+    advances a progress bar. ``fields`` adds per-point solution fields (:data:`POINT_FIELDS`).
     """
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
     check_problem(incline_deg, foot_angles_deg, robot.n_feet)
-    return _evaluate_points(
-        robot,
-        adhesion,
-        incline_deg,
-        foot_angles_deg,
-        lateral_internal=lateral_internal,
-        settings=settings,
-        dtype=dtype,
-        chunk_size=chunk_size,
-        progress=progress,
-        devices=devices,
-        desc=desc,
-        fields=fields,
-        precision=precision,
-    )
-
-
-def _evaluate_points(
-    robot,
-    adhesion,
-    incline_deg,
-    foot_angles_deg,
-    *,
-    lateral_internal,
-    settings,
-    dtype,
-    chunk_size,
-    progress,
-    devices,
-    desc,
-    fields,
-    precision=None,
-) -> SweepResult:
-    """:func:`evaluate` after its input checks."""
     fields = _check_fields(fields)
-    dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices, precision)
+    options = RunOptions(desc="margin") if options is None else options
     inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
-    fn = _compiled(bool(lateral_internal), settings, dtype, n_dev, fields, precision)
-    A, p = adhesion.rows()
+    values, gap = _evaluate_points(robot, adhesion, inc, ang, bool(lateral_internal), fields, options, options.desc)
+    import xarray as xr
+
+    dims = [f"point_{i}" for i in range(len(batch))]
+    n_feet = robot.n_feet
+    data = {}
+    for k, v in values.items():
+        dt, edims, unit, _ = _VARIABLES[k]
+        data[k] = (dims + list(edims), v.reshape(batch + v.shape[1:]).astype(dt), dict(units=unit))
+    coords = dict(
+        incline_deg=(dims, inc.reshape(batch), dict(units="deg")),
+        foot_angles_deg=(dims + ["foot"], ang.reshape(batch + (n_feet,)), dict(units="deg")),
+    )
+    spec_attrs = dict(
+        package_version=__version__,
+        solver_settings=json.dumps(options.describe()["settings"]),
+        dtype=options.dtype.name,
+        precision=options.precision or options.dtype.name,
+        lateral_internal=int(bool(lateral_internal)),
+    )
+    return xr.Dataset(data, coords=coords, attrs=dict(spec_attrs, gap_bound=gap))
+
+
+def _evaluate_points(robot, adhesion, inc, ang, lateral_internal, fields, options: RunOptions, desc):
+    """Points ``inc (B,)``, ``ang (B, n)`` of one robot (checked); returns ``({name: (B, ...)}, gap bound)``."""
+    o = options
+    sfields = _solve_fields(fields)
+    fn = _compiled(lateral_internal, o.settings, o.dtype, o.devices, sfields, o.precision)
+    A, p = limit_rows(adhesion)
+    chunk = o.padded_chunk
 
     def inputs(start, stop, pad):
         ci = np.concatenate([inc[start:stop], np.repeat(inc[stop - 1 : stop], pad)])
         ca = np.concatenate([ang[start:stop], np.repeat(ang[stop - 1 : stop], pad, 0)])
-        return robot, A, p, jnp.asarray(ci, dtype), jnp.asarray(ca, dtype)
+        return robot, A, p, jnp.asarray(ci, o.dtype), jnp.asarray(ca, o.dtype)
 
-    out, gap = _chunks(inc.shape[0], chunk, fn, inputs, fields, desc, progress)
-    return _result(out, gap, batch)
-
-
-def _check_fields(extra):
-    bad = sorted(set(extra) - set(POINT_FIELDS))
-    if bad:
-        raise ValueError(f"fields {bad} are not per-point solution fields; accepted: {list(POINT_FIELDS)}")
-    return _DEFAULT_FIELDS + tuple(f for f in POINT_FIELDS if f in extra)
-
-
-def _run_settings(settings, dtype, chunk_size, devices, precision=None):
-    _solver._check_precision(precision, None if precision is None else dtype, settings)
-    dtype = jnp.dtype(dtype)
-    settings = _solver._default_settings(settings, dtype, precision)
-    # Mixed: inputs in float64, the first pass in float32 with these settings.
-    check_settings(settings, jnp.float32 if precision == "mixed" else dtype)
-    chunk = int(chunk_size or settings.chunk_size)
-    if chunk < 1:
-        raise ValueError(f"chunk_size must be >= 1 point; got {chunk_size}")
-    n_dev = len(jax.devices()) if devices is None else int(devices)
-    if not 1 <= n_dev <= len(jax.devices()):
-        raise ValueError(f"devices must be in [1, {len(jax.devices())}]; got {devices}")
-    return dtype, settings, -(-chunk // n_dev) * n_dev, n_dev
-
-
-def _result(out, gap, batch):
-    def rs(x):
-        return x.reshape(batch + x.shape[1:])
-
-    extra = {f: rs(v) for f, v in out.items() if f not in ("margin", "converged", "lower", "upper")}
-    return SweepResult(rs(out["margin"]), rs(out["converged"]), gap, rs(out["lower"]), rs(out["upper"]), extra)
-
-
-@dataclasses.dataclass(frozen=True)
-class GridResult:
-    """A margin over an N-D grid of named axes.
-
-    ``coords`` maps each axis name, in the grid's axis order, to its values
-    (units: :data:`AXIS_UNITS`; angle DOFs in deg). ``margin``, ``converged``,
-    ``lower`` and ``upper`` have the grid's shape (N; ``margin`` is ``nan``
-    where ``converged`` is False, ``lower <= d* <= upper`` is the certified
-    bracket); ``extra`` holds any requested per-point fields, each with the
-    grid's shape in front (e.g. ``forces_body (..., n_feet, 3)``).
-    """
-
-    coords: dict
-    margin: np.ndarray
-    converged: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    gap_bound: float
-    angle_map: AngleMap
-    extra: dict = dataclasses.field(default_factory=dict)
-
-    @property
-    def dims(self) -> tuple:
-        return tuple(self.coords)
-
-    @property
-    def shape(self) -> tuple:
-        return tuple(len(v) for v in self.coords.values())
-
-    @property
-    def n_flagged(self) -> int:
-        return int(np.sum(~self.converged))
-
-    def units(self) -> dict:
-        return {k: AXIS_UNITS.get(k, "deg") for k in self.coords}
+    return _chunks(inc.shape[0], chunk, fn, inputs, sfields, desc, o.progress)
 
 
 def grid_axis(start: float, stop: float, step: float) -> np.ndarray:
@@ -364,13 +615,26 @@ def grid_axis(start: float, stop: float, step: float) -> np.ndarray:
     return np.linspace(start, stop, count)
 
 
-def check_axes(
-    robot: Robot, adhesion, axes: Mapping, angle_map: AngleMap, incline_deg=None, lateral_internal: bool = True
-) -> dict:
-    """Validate grid axes before any solve; return them as 1-D float arrays.
+def _axis_values(name: str, values) -> np.ndarray:
+    """An axis as a non-empty, finite 1-D float array (errors name ``axes.<name>``)."""
+    try:
+        v = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v.ndim > 1:
+        raise ValueError(f"axes.{name} must be a 1-D list of numbers; got {values!r}")
+    v = v.reshape(-1)
+    if v.size == 0:
+        raise ValueError(f"axes.{name} must hold at least one value")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"axes.{name} must be finite (no NaN or inf); got {v.tolist()}")
+    return v
 
-    Each error names the axis (``axes.<name>``) and its accepted range.
-    """
+
+def _check_axes(robot: Robot, adhesion, axes: Mapping, angle_map: AngleMap, incline_deg, lateral_internal) -> dict:
+    """:class:`GridSpec`'s checks of its axes; returns them as 1-D float arrays."""
+    if not isinstance(axes, Mapping):
+        raise TypeError(f"axes must be a mapping {{name: values}}; got {type(axes).__name__}")
     angle_map.check_robot(robot)
     known = tuple(AXIS_UNITS) + angle_map.names
     out = {}
@@ -380,17 +644,7 @@ def check_axes(
                 f"axes.{name} is not a grid axis; accepted: {', '.join(known)} "
                 f"(angle DOFs of this robot: {', '.join(angle_map.names) or 'none'})"
             )
-        try:
-            v = np.asarray(values, dtype=float)
-        except (TypeError, ValueError):
-            v = None
-        if v is None or v.ndim > 1:
-            raise ValueError(f"axes.{name} must be a 1-D list of numbers; got {values!r}")
-        v = v.reshape(-1)
-        if v.size == 0:
-            raise ValueError(f"axes.{name} must hold at least one value")
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"axes.{name} must be finite (no NaN or inf); got {v.tolist()}")
+        v = _axis_values(name, values)
         if name == "incline_deg" and (v.min() < -180 or v.max() > 180):
             raise ValueError(f"axes.incline_deg must lie in [-180, 180] deg; got {v.min():g} .. {v.max():g}")
         if name == "mass" and not v.min() > 0:
@@ -411,7 +665,7 @@ def check_axes(
                 except ValueError as e:
                     raise ValueError(f"axes.{e}") from None
         out[name] = v
-    if incline_deg is not None and "incline_deg" not in out:
+    if "incline_deg" not in out:
         check_problem(incline_deg, np.zeros(robot.n_feet), robot.n_feet)
     # Translating the COM is a change of reference point for the moments: it
     # keeps the rank of the equilibrium matrix, so one check per structure holds for every COM.
@@ -423,89 +677,52 @@ def check_axes(
     return out
 
 
-def grid(
-    robot: Robot,
-    adhesion,
-    axes: Mapping[str, Sequence[float]],
-    *,
-    angle_map: AngleMap | None = None,
-    incline_deg: float = 90.0,
-    lateral_internal: bool = True,
-    fields: Sequence[str] = (),
-    settings: BarrierSettings | None = None,
-    dtype=jnp.float64,
-    chunk_size: int | None = None,
-    progress: bool = True,
-    devices: int | None = None,
-    desc: str = "grid",
-    precision: str | None = None,
-) -> GridResult:
-    """The margin over the outer product of named axes (the grid's shape is the axes' lengths, in order).
+def grid(spec: GridSpec | SceneGridSpec, options: RunOptions | None = None):
+    """The margin over the outer product of ``spec.axes``, as an ``xarray.Dataset``.
 
-    Axes (any subset, any order): ``incline_deg`` (deg, in [-180, 180]);
-    every DOF of ``angle_map`` (deg; default :meth:`AngleMap.free`, DOFs
-    ``phi_1 .. phi_n``); ``com_dx``, ``com_dy`` (m, body frame: the COM moves
-    over fixed contacts, so every contact moves by minus the offset);
-    ``mass`` (kg); ``mu``, ``alpha_deg``, ``f_max`` (of a
-    ``DirectionalAdhesion``); ``tail`` (1 engaged, 0 lifted) and
-    ``lateral_internal`` (1 lateral internal forces, 0 fore-aft only).
-    What is not an axis takes its value from ``robot``, ``adhesion``,
-    ``incline_deg``, ``lateral_internal`` and the map's DOF defaults.
+    The result has one dim per axis (in ``spec``'s order, coordinates with
+    their ``units``), the variables ``margin`` (N, ``nan`` where
+    ``converged`` is False), ``converged``, ``lower`` and ``upper`` (N; the
+    certified bracket ``lower <= d* <= upper``) and every requested field
+    (``forces_body`` has dims ``(..., foot, component)``; a scene's
+    ``(..., contact, component)``), and the attributes :func:`result_attrs`
+    plus ``gap_bound`` (N). A store (:func:`gecko_jax.store.grid_to_store`)
+    holds the same Dataset.
 
-    Points of one robot share one solve (:func:`evaluate`); axes that change
+    A :class:`GridSpec`: points of one robot share one solve; axes that change
     the robot or its surface batch over robots with ``vmap`` (one compilation
-    per structure: feet count, tail, actuation mode). Chunked, with a progress
-    bar, over ``devices`` JAX devices. Errors (``ValueError`` naming
-    ``axes.<name>``) are raised before any solve.
+    per structure: feet count, tail, actuation mode). A :class:`SceneGridSpec`:
+    one compilation per scene structure; its axes change gravity and mass only,
+    so every point shares one equilibrium basis. Chunked, with a progress bar,
+    over ``options.devices`` JAX devices.
     """
-    angle_map, ax = check_grid(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, fields)
-    return grid_checked(
-        robot,
-        adhesion,
-        ax,
-        angle_map=angle_map,
-        incline_deg=incline_deg,
-        lateral_internal=lateral_internal,
-        fields=fields,
-        settings=settings,
-        dtype=dtype,
-        chunk_size=chunk_size,
-        progress=progress,
-        devices=devices,
-        desc=desc,
-        precision=precision,
-    )
+    options = RunOptions() if options is None else options
+    if isinstance(spec, GridSpec):
+        values, gap = _grid_values(spec, options)
+    elif isinstance(spec, SceneGridSpec):
+        values, gap = _scene_values(spec, options)
+    else:
+        raise TypeError(f"grid takes a GridSpec or SceneGridSpec (and RunOptions); got {type(spec).__name__}")
+    return _dataset(spec, options, values, gap)
 
 
-def check_grid(robot, adhesion, axes, angle_map, incline_deg, lateral_internal, fields=()):
-    """Every check of :func:`grid`; returns ``(angle map, axes as 1-D float arrays)``."""
-    check_robot(robot, lateral_internal)
-    check_limit(adhesion)
-    angle_map = AngleMap.free(robot.n_feet) if angle_map is None else angle_map
-    ax = check_axes(robot, adhesion, axes, angle_map, incline_deg, lateral_internal)
-    _check_fields(fields)
-    return angle_map, ax
+def _dataset(spec: GridSpec | SceneGridSpec, options: RunOptions, values: dict, gap):
+    import xarray as xr
+
+    dims = list(spec.dims)
+    # The variables' declared dtypes (a store's too): a float32 solve's margins are held exactly in float64.
+    data = {
+        k: (dims + list(edims), values[k].astype(dt), dict(units=unit))
+        for k, (dt, edims, _, unit, _) in spec.variables().items()
+    }
+    units = spec.units()
+    coords = {k: (k, v, dict(units=units[k])) for k, v in spec.axes.items()}
+    return xr.Dataset(data, coords=coords, attrs=dict(result_attrs(spec, options), gap_bound=gap))
 
 
-def grid_checked(
-    robot,
-    adhesion,
-    ax,
-    *,
-    angle_map,
-    incline_deg,
-    lateral_internal,
-    fields,
-    settings,
-    dtype,
-    chunk_size,
-    progress,
-    devices,
-    desc,
-    precision=None,
-) -> GridResult:
-    """:func:`grid` on axes that :func:`check_axes` has already accepted (1-D float arrays): no checks
-    here, so that a store's many blocks of one checked grid pay for the checks once."""
+def _grid_values(spec: GridSpec, options: RunOptions):
+    """``({variable: array of the grid's shape (+ extra dims)}, gap bound)`` of a checked spec."""
+    ax = spec.axes
     dims = list(ax)
     struct = [k for k in dims if k in _STRUCTURE_AXES]
     rob = [k for k in dims if k in _ROBOT_AXES]
@@ -516,78 +733,112 @@ def grid_checked(
     p_shape = tuple(len(ax[k]) for k in point)
     # The point axes: inclines and foot angles, meshed in axis order.
     mesh = dict(zip(point, np.meshgrid(*[ax[k] for k in point], indexing="ij"), strict=False)) if point else {}
-    inc = mesh.get("incline_deg", np.full(p_shape, float(incline_deg)))
-    ang = angle_map.angles({k: v for k, v in mesh.items() if k != "incline_deg"})
-    ang = np.broadcast_to(ang, p_shape + (robot.n_feet,))
-    blocks = []
+    inc = mesh.get("incline_deg", np.full(p_shape, spec.incline_deg))
+    ang = typing.cast(AngleMap, spec.angle_map).angles({k: v for k, v in mesh.items() if k != "incline_deg"})
+    ang = np.broadcast_to(ang, p_shape + (spec.robot.n_feet,))
+    blocks, gaps = [], []
     for s_idx in np.ndindex(*s_shape):
         sv = {k: bool(ax[k][i]) for k, i in zip(struct, s_idx, strict=False)}
-        rb = robot if sv.get("tail", robot.has_tail) else robot.replace(tail_position=None)
-        lat = sv.get("lateral_internal", bool(lateral_internal))
-        label = desc + "".join(f" {k}={int(v)}" for k, v in sv.items())
-        kw = dict(settings=settings, dtype=dtype, chunk_size=chunk_size, progress=progress, devices=devices)
-        kw.update(precision=precision)
+        rb = spec.robot if sv.get("tail", spec.robot.has_tail) else spec.robot.replace(tail_position=None)
+        lat = sv.get("lateral_internal", spec.lateral_internal)
+        label = options.desc + "".join(f" {k}={int(v)}" for k, v in sv.items())
         if not rob:
-            res = _evaluate_points(rb, adhesion, inc, ang, lateral_internal=lat, desc=label, fields=fields, **kw)
+            flat_a = ang.reshape(-1, spec.robot.n_feet)
+            out, gap = _evaluate_points(rb, spec.adhesion, inc.reshape(-1), flat_a, lat, spec.fields, options, label)
         else:
-            res = _evaluate_robots(rb, adhesion, {k: ax[k] for k in rob}, inc, ang, lat, fields, label, **kw)
-        blocks.append(res)
+            out, gap = _evaluate_robots(
+                rb, spec.adhesion, {k: ax[k] for k in rob}, inc, ang, lat, spec.fields, options, label
+            )
+        blocks.append(out)
+        gaps.append(gap)
     shape = s_shape + r_shape + p_shape
-
-    def stack(get):
-        return np.stack([get(b) for b in blocks]).reshape(shape + get(blocks[0]).shape[len(r_shape + p_shape) :])
-
     perm = [order.index(k) for k in dims]
 
-    def put(x):
+    def assemble(f):
+        x = np.stack([b[f] for b in blocks])
+        x = x.reshape(shape + x.shape[2:])
         return np.transpose(x, perm + list(range(len(dims), x.ndim)))
 
-    extra = {f: put(stack(lambda b, f=f: b.extra[f])) for f in blocks[0].extra}
-    return GridResult(
-        coords={k: ax[k] for k in dims},
-        margin=put(stack(lambda b: b.margin)),
-        converged=put(stack(lambda b: b.converged)),
-        lower=put(stack(lambda b: b.lower)),
-        upper=put(stack(lambda b: b.upper)),
-        gap_bound=max(b.gap_bound for b in blocks),
-        angle_map=angle_map,
-        extra=extra,
-    )
+    return {f: assemble(f) for f in blocks[0]}, max(gaps)
 
 
-def _evaluate_robots(
-    robot,
-    adhesion,
-    raxes,
-    inc,
-    ang,
-    lateral_internal,
-    fields,
-    desc,
-    *,
-    settings,
-    dtype,
-    chunk_size,
-    progress,
-    devices,
-    precision=None,
-) -> SweepResult:
-    """Points ``(robot axes..., point axes...)``: every point its own robot and surface (vmapped)."""
-    fields = _check_fields(fields)
-    dtype, settings, chunk, n_dev = _run_settings(settings, dtype, chunk_size, devices, precision)
+def _rotated_gravity(g, roll_deg, pitch_deg):
+    """``R^T g`` for ``R = Ry(pitch) Rx(roll)``: gravity seen by a body turned by ``R``; ``(n, 3)``."""
+    r, p = np.radians(roll_deg), np.radians(pitch_deg)
+    cr, sr, cp, sp = np.cos(r), np.sin(r), np.cos(p), np.sin(p)
+    # Ry^T g, then Rx^T of that.
+    x = cp * g[0] - sp * g[2]
+    z1 = sp * g[0] + cp * g[2]
+    y = cr * g[1] + sr * z1
+    z = -sr * g[1] + cr * z1
+    return np.stack(np.broadcast_arrays(x, y, z), -1)
+
+
+@functools.cache
+def _compiled_scene(settings, dtype, n_devices, fields, precision=None):
+    if precision == "mixed":
+        f32, f64 = (_compiled_scene(settings, jnp.dtype(d), n_devices, fields) for d in (jnp.float32, jnp.float64))
+        return _mixed(f32, f64, (False, True, True), fields, n_devices)
+
+    # One compilation per scene structure (jax.jit retraces for a new one) for any gravity or mass.
+    def local(scene, gravity, mass):
+        sol = solve_scene_unchecked(scene.replace(gravity=gravity, mass=mass), settings, dtype)
+        return tuple(getattr(sol, f) for f in fields)
+
+    if n_devices > 1:
+        from jax.sharding import Mesh
+        from jax.sharding import PartitionSpec as P
+
+        mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
+        local = jax.shard_map(
+            local, mesh=mesh, in_specs=(P(), P("batch"), P("batch")), out_specs=(P("batch"),) * len(fields)
+        )
+    return jax.jit(local)
+
+
+def _scene_values(spec: SceneGridSpec, options: RunOptions):
+    """``({variable: array of the grid's shape (+ extra dims)}, gap bound)`` of a checked scene spec."""
+    o = options
+    sfields = _solve_fields(spec.fields)
+    ax = spec.axes
+    mesh = dict(zip(ax, np.meshgrid(*ax.values(), indexing="ij"), strict=True)) if ax else {}
+    shape = spec.shape
+    g0 = np.asarray(spec.scene.gravity, float)
+    roll = mesh.get("roll_deg", np.zeros(shape)).reshape(-1)
+    pitch = mesh.get("pitch_deg", np.zeros(shape)).reshape(-1)
+    gravity = _rotated_gravity(g0, roll, pitch) if {"roll_deg", "pitch_deg"} & set(ax) else np.tile(g0, (roll.size, 1))
+    mass = mesh.get("mass", np.full(shape, float(np.asarray(spec.scene.mass)))).reshape(-1)
+    fn = _compiled_scene(o.settings, o.dtype, o.devices, sfields, o.precision)
+    template = map_leaves(spec.scene, lambda x, core: np.asarray(x, float))
+
+    def inputs(start, stop, pad):
+        idx = np.arange(start, stop + pad).clip(max=gravity.shape[0] - 1)
+        return template, jnp.asarray(gravity[idx], o.dtype), jnp.asarray(mass[idx], o.dtype)
+
+    out, gap = _chunks(gravity.shape[0], o.padded_chunk, fn, inputs, sfields, o.desc, o.progress)
+    return {k: v.reshape(shape + v.shape[1:]) for k, v in out.items()}, gap
+
+
+def _evaluate_robots(robot, adhesion, raxes, inc, ang, lateral_internal, fields, options: RunOptions, desc):
+    """Points ``(robot axes..., point axes...)``: every point its own robot and surface (vmapped).
+
+    Returns ``({name: (points, ...)}, gap bound)``, points in C order of the robot then the point axes.
+    """
+    o = options
+    sfields = _solve_fields(fields)
     r_shape = tuple(len(v) for v in raxes.values())
     p_size = inc.size
-    total = int(np.prod(r_shape, dtype=int)) * p_size
+    total = math.prod(r_shape) * p_size
     inc_f, ang_f = inc.reshape(-1), ang.reshape(p_size, -1)
     has_tail = robot.has_tail
     fn = _compiled_robots(
-        has_tail, bool(lateral_internal), settings, dtype, n_dev, fields, robot.tail_formulation, precision
+        has_tail, lateral_internal, o.settings, o.dtype, o.devices, sfields, robot.tail_formulation, o.precision
     )
-    W_of = _equilibrium_matrices(has_tail, bool(lateral_internal))
+    W_of = _equilibrium_matrices(has_tail, lateral_internal)
     base = dict(mass=float(robot.mass), com_dx=0.0, com_dy=0.0)
     if isinstance(adhesion, DirectionalAdhesion):
         base.update(mu=float(adhesion.mu), alpha_deg=float(adhesion.alpha_deg), f_max=float(adhesion.f_max))
-    A0, p0 = (np.asarray(x, float) for x in adhesion.rows())
+    A0, p0 = (np.asarray(x, float) for x in limit_rows(adhesion))
     fp0 = np.asarray(robot.foot_positions, float)
     tp0 = np.zeros(3) if not has_tail else np.asarray(robot.tail_position, float)
 
@@ -608,12 +859,11 @@ def _evaluate_robots(
         N, pinv = basis_np(np.asarray(W_of(jnp.asarray(fp), jnp.asarray(tp)), float))
 
         def cast(x):
-            return jnp.asarray(x, dtype)
+            return jnp.asarray(x, o.dtype)
 
         return tuple(map(cast, (fp, tp, val["mass"], A, p, inc_f[p_idx], ang_f[p_idx], N, pinv)))
 
-    out, gap = _chunks(total, chunk, fn, inputs, fields, desc, progress)
-    return _result(out, gap, r_shape + inc.shape)
+    return _chunks(total, o.padded_chunk, fn, inputs, sfields, desc, o.progress)
 
 
 def check_against_lp(robot, adhesion, incline_deg, angles_deg, smoothed, *, lateral_internal=True, method="jax"):
@@ -625,16 +875,11 @@ def check_against_lp(robot, adhesion, incline_deg, angles_deg, smoothed, *, late
     if method == "highs":
         exact = lp_margin(robot, adhesion, incline_deg, angles_deg, lateral_internal=lateral_internal)
     elif method == "jax":
-        exact = np.asarray(
-            evaluate(
-                robot,
-                adhesion,
-                incline_deg,
-                angles_deg,
-                lateral_internal=lateral_internal,
-                settings=BarrierSettings.exact(),
-                progress=False,
-            ).margin
+        opts = RunOptions(settings=BarrierSettings.exact(), progress=False)
+        exact = np.array(
+            evaluate(robot, adhesion, incline_deg, angles_deg, lateral_internal=lateral_internal, options=opts)[
+                "margin"
+            ].values
         )
         bad = ~np.isfinite(exact)
         if bad.any():

@@ -15,15 +15,24 @@ def setup_jax(cfg: Config):
 
 
 def build(cfg: Config):
-    robot, adhesion = cfg.robot.robot(), cfg.adhesion.limit()
-    kw = dict(
+    """The config's ``(robot, contact surface)``."""
+    return cfg.robot.robot(), cfg.adhesion.limit()
+
+
+def run_options(cfg: Config, **overrides):
+    """The config's :class:`gecko_jax.sweeps.RunOptions` (``solver.*``), then ``overrides``."""
+    from gecko_jax.sweeps import RunOptions
+
+    args = dict(
         settings=cfg.solver.settings(),
         dtype=cfg.solver.dtype,
-        progress=cfg.solver.progress,
-        devices=cfg.solver.devices,
         precision=cfg.solver.precision,
+        chunk_size=cfg.solver.chunk_size,
+        devices=cfg.solver.devices,
+        progress=cfg.solver.progress,
+        desc=cfg.experiment.name,
     )
-    return robot, adhesion, kw
+    return RunOptions(**dict(args, **overrides))
 
 
 def dof_label(angle_map, name: str) -> str:
@@ -78,51 +87,63 @@ def store_path(cfg: Config) -> str:
     return os.path.join(cfg.sweep.store_dir, f"{cfg.experiment.name}.zarr")
 
 
-def _grid_args(cfg: Config, kw):
-    """``(robot, surface, keyword arguments)`` of a grid call: the config's, then ``kw``."""
-    robot, adh, skw = build(cfg)
+_SPEC_KEYS = ("angle_map", "incline_deg", "lateral_internal", "fields")
+
+
+def grid_spec(cfg: Config, axes, **overrides):
+    """The config's :class:`gecko_jax.sweeps.GridSpec` over ``axes``; ``overrides`` of its other fields."""
+    from gecko_jax.sweeps import GridSpec
+
+    robot, adh = build(cfg)
     e = cfg.experiment
-    args = dict(
-        angle_map=cfg.angle_map(), incline_deg=e.incline_deg, lateral_internal=e.lateral_internal, desc=e.name, **skw
-    )
-    args.update(kw)
-    return robot, adh, args
+    args = dict(angle_map=cfg.angle_map(), incline_deg=e.incline_deg, lateral_internal=e.lateral_internal)
+    return GridSpec(robot, adh, axes, **dict(args, **overrides))
+
+
+def _split(kw):
+    spec = {k: v for k, v in kw.items() if k in _SPEC_KEYS}
+    return spec, {k: v for k, v in kw.items() if k not in _SPEC_KEYS}
 
 
 def stored_grid(cfg: Config, axes, **kw):
     """Evaluate the experiment's main grid into its store (resuming, this job's shard); return the store's path.
 
+    ``kw``: :class:`~gecko_jax.sweeps.GridSpec` or :class:`~gecko_jax.sweeps.RunOptions` fields.
     Raises :class:`Incomplete` when other shards' blocks are still missing.
     """
     from gecko_jax import store
 
     e, sw = cfg.experiment, cfg.sweep
-    robot, adh, args = _grid_args(
-        cfg,
-        dict(
-            chunk_size=cfg.solver.chunk_size,
-            block_points=sw.block_points,
-            shard=sw.shard,
-            num_shards=sw.num_shards,
-            overwrite=sw.overwrite,
-            attrs=dict(experiment=e.name, robot_name=cfg.robot.name, kind=e.kind),
-            **kw,
-        ),
+    spec_kw, opt_kw = _split(kw)
+    status = store.grid_to_store(
+        store_path(cfg),
+        grid_spec(cfg, axes, **spec_kw),
+        run_options(cfg, **opt_kw),
+        block_points=sw.block_points,
+        shard=sw.shard,
+        num_shards=sw.num_shards,
+        overwrite=sw.overwrite,
+        attrs=dict(experiment=e.name, robot_name=cfg.robot.name, kind=e.kind),
     )
-    status = store.grid_to_store(store_path(cfg), robot, adh, axes, **args)
     if not status.complete:
         raise Incomplete(status)
     return status.path
 
 
 def grid_of(cfg: Config, axes, *, stored: bool = False, **kw):
-    """The config's grid over ``axes`` in memory; ``stored``: through the experiment's zarr store (if enabled)."""
+    """The config's grid over ``axes``, an ``xarray.Dataset`` in memory; ``stored``: computed through the
+    experiment's zarr store (if enabled) and read from it. ``kw`` as :func:`stored_grid`."""
     from gecko_jax import store, sweeps
 
     if stored and cfg.sweep.store:
-        return store.read_result(stored_grid(cfg, axes, **kw), kw.get("angle_map", cfg.angle_map()))
-    robot, adh, args = _grid_args(cfg, kw)
-    return sweeps.grid(robot, adh, axes, **args)
+        return store.open_dataset(stored_grid(cfg, axes, **kw)).load()
+    spec_kw, opt_kw = _split(kw)
+    return sweeps.grid(grid_spec(cfg, axes, **spec_kw), run_options(cfg, **opt_kw))
+
+
+def grid_coords(ds) -> dict:
+    """``{axis: values}`` of a grid result, in its axis order."""
+    return {d: np.asarray(ds[d].values) for d in ds["margin"].dims}
 
 
 def write_dataset(cfg: Config, ds):

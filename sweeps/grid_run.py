@@ -8,7 +8,9 @@ import os
 
 import numpy as np
 
-from .common import axis_label, build, grid_of, store_path, stored_grid, write_dataset
+from gecko_jax.sweeps import n_flagged
+
+from .common import axis_label, build, grid_coords, grid_of, run_options, store_path, stored_grid, write_dataset
 from .schema import Config
 
 FIG10_COLUMNS = ["incline_deg", "aligned", "reversed", "aligned_no_tail", "reversed_no_tail"]
@@ -17,11 +19,11 @@ FIG10_COLUMNS = ["incline_deg", "aligned", "reversed", "aligned_no_tail", "rever
 def _orientation_map(cfg: Config, out_dirs):
     from gecko_jax import plotting, sweeps
 
-    robot, adh, kw = build(cfg)
+    robot, adh = build(cfg)
     e = cfg.experiment
     res = grid_of(cfg, e.axis_arrays(), stored=True)
-    (ny, f), (nx, r) = res.coords.items()
-    m = res.margin
+    (ny, f), (nx, r) = grid_coords(res).items()
+    m = res["margin"].values
     F, R = np.meshgrid(f, r, indexing="ij")
     grid_angles = cfg.angle_map().angles({ny: F, nx: R})
     # The exact LP over the whole grid (the solver's exact mode), and HiGHS
@@ -62,9 +64,9 @@ def _orientation_map(cfg: Config, out_dirs):
         exact_over="every grid point (exact LP mode)",
         max_abs_exact_minus_highs_N=err_highs,
         checked_points=len(idx),
-        gap_bound_N=res.gap_bound,
-        all_converged=bool(res.converged.all()),
-        flagged_points=res.n_flagged,
+        gap_bound_N=res.attrs["gap_bound"],
+        all_converged=bool(res["converged"].values.all()),
+        flagged_points=n_flagged(res),
         incline_deg=e.incline_deg,
         alpha_deg=cfg.adhesion.alpha_deg,
         f_max_N=cfg.adhesion.f_max,
@@ -73,9 +75,11 @@ def _orientation_map(cfg: Config, out_dirs):
     for d in out_dirs:
 
         def key(n):
-            return f"{n}_deg" if n in res.angle_map.names else n
+            return f"{n}_deg" if n in cfg.angle_map().names else n
 
-        np.savez(os.path.join(d, f"{e.name}.npz"), **{key(ny): f, key(nx): r}, margin=m, converged=res.converged)
+        np.savez(
+            os.path.join(d, f"{e.name}.npz"), **{key(ny): f, key(nx): r}, margin=m, converged=res["converged"].values
+        )
         title = f"{e.name}: margin on a {e.incline_deg:.0f} deg incline (alpha* = {cfg.adhesion.alpha_deg:g})"
         if cfg.robot.name != "stickybot":
             title = f"{cfg.robot.name}, " + title
@@ -106,9 +110,9 @@ def incline_grid(cfg: Config, tails=(1, 0)):
         for ri, mode in enumerate(("aligned", "reversed")):
             names = (mode + ("" if tail else "_no_tail"),) if has_tail else (mode, mode + "_no_tail")
             for name in names:
-                cols[name] = res.margin[:, ri, ti]
-    cols["converged"] = res.converged.all(axis=(1, 2))
-    cols["n_flagged"] = res.n_flagged
+                cols[name] = res["margin"].values[:, ri, ti]
+    cols["converged"] = res["converged"].values.all(axis=(1, 2))
+    cols["n_flagged"] = n_flagged(res)
     return res, cols
 
 
@@ -116,7 +120,7 @@ def check_curves(cfg: Config, cols, names):
     """Exact LP (exact mode) at every incline of each curve, HiGHS at its maximum and random inclines."""
     from gecko_jax import sweeps
 
-    robot, adh, _ = build(cfg)
+    robot, adh = build(cfg)
     e = cfg.experiment
     inc = cols["incline_deg"]
     am = cfg.angle_map()
@@ -235,9 +239,9 @@ def highs_at_points(cfg: Config, coords: dict, margin_at, arg, n: int, fixed=Non
 
 def check_points_lp(cfg: Config, res, n: int, fixed=None):
     """:func:`highs_at_points` for an in-memory grid result, from its argmax."""
-    m = np.where(np.isfinite(res.margin), res.margin, -np.inf)
+    m = np.where(np.isfinite(res["margin"].values), res["margin"].values, -np.inf)
     arg = np.unravel_index(np.argmax(m), m.shape)
-    return highs_at_points(cfg, res.coords, lambda ix: res.margin[ix], arg, n, fixed)
+    return highs_at_points(cfg, grid_coords(res), lambda ix: res["margin"].values[ix], arg, n, fixed)
 
 
 def _slabs(ds, var, rows):
@@ -252,10 +256,8 @@ def _general_grid(cfg: Config, out_dirs):
 
     e = cfg.experiment
     axes = e.axis_arrays()
-    if cfg.sweep.store:
-        ds = store.open_dataset(stored_grid(cfg, axes))
-    else:
-        ds = store.to_dataset(grid_of(cfg, axes))
+    # A store is read lazily, slab by slab below: the grid may not fit in memory.
+    ds = store.open_dataset(stored_grid(cfg, axes)) if cfg.sweep.store else grid_of(cfg, axes)
     dims = list(ds["margin"].dims)
     shape = tuple(ds.sizes[d] for d in dims)
     rows = max(1, int(4_000_000 // max(1, int(np.prod(shape[1:])))))
@@ -354,11 +356,11 @@ def _active_tail(cfg: Config, out_dirs):
     res, cols = incline_grid(cfg)
     inc = cols["incline_deg"]
     out = {"incline_deg": inc}
-    summary = dict(figure=e.name, robot=cfg.robot.name, gap_bound_N=res.gap_bound)
+    summary = dict(figure=e.name, robot=cfg.robot.name, gap_bound_N=res.attrs["gap_bound"])
     for mode in ("aligned", "reversed"):
         tail, lifted = cols[mode], cols[mode + "_no_tail"]
         # Engaged only where the tail helps by more than the smoothing bias (a tie lifts it).
-        engaged = tail > lifted + res.gap_bound
+        engaged = tail > lifted + res.attrs["gap_bound"]
         out.update(
             {
                 f"{mode}_tail": tail,
@@ -373,7 +375,7 @@ def _active_tail(cfg: Config, out_dirs):
 
         summary[mode] = dict(
             tail_helps_deg=_intervals(inc, engaged),
-            tail_hinders_deg=_intervals(inc, lifted > tail + res.gap_bound),
+            tail_hinders_deg=_intervals(inc, lifted > tail + res.attrs["gap_bound"]),
             max_gain_N=float(np.max(np.where(engaged, tail - lifted, 0.0))),
             clings_up_to_deg=dict(tail=pos(tail), lifted=pos(lifted), active=pos(out[f"{mode}_active"])),
             margin_at_90_N=dict(tail=float(np.interp(90, inc, tail)), lifted=float(np.interp(90, inc, lifted))),
@@ -384,7 +386,7 @@ def _active_tail(cfg: Config, out_dirs):
         max_exact_minus_smoothed_N=hi,
         min_exact_minus_smoothed_N=lo,
         highs_checked=n,
-        flagged_points=res.n_flagged,
+        flagged_points=n_flagged(res),
         statement=(
             f"In this model the tail helps (rear aligned) on inclines {h} deg and hinders or does nothing "
             f"elsewhere; an active tail lifted where it hinders keeps the no-tail margin there."
@@ -419,12 +421,12 @@ def _head_down(cfg: Config, out_dirs):
     search = np.arange(-180.0, 180.0, e.best_step_deg)
     rear = np.concatenate([[0.0, 180.0], search])
     res = grid_of(cfg, {"incline_deg": inc, e.rear_dof: rear}, stored=True)
-    m = np.where(res.converged, res.margin, -np.inf)
+    m = np.where(res["converged"].values, res["margin"].values, -np.inf)
     k = np.argmax(m[:, 2:], axis=1)
     out = dict(
         incline_deg=inc,
-        aligned=res.margin[:, 0],
-        reversed=res.margin[:, 1],
+        aligned=res["margin"].values[:, 0],
+        reversed=res["margin"].values[:, 1],
         best=np.maximum(m[np.arange(len(inc)), 2 + k], np.maximum(m[:, 0], m[:, 1])),
     )
     best_rear = search[k]
@@ -454,8 +456,8 @@ def _head_down(cfg: Config, out_dirs):
         max_exact_minus_smoothed_N=hi,
         min_exact_minus_smoothed_N=lo,
         highs_checked=n,
-        gap_bound_N=res.gap_bound,
-        flagged_points=res.n_flagged,
+        gap_bound_N=res.attrs["gap_bound"],
+        flagged_points=n_flagged(res),
     )
     for d in out_dirs:
         _write_csv(os.path.join(d, f"{e.name}.csv"), HEAD_DOWN_COLUMNS, out)
@@ -480,7 +482,7 @@ def best_dofs(cfg: Config, incline_deg: float, step: float, **kw):
             f"{len(am.names)} DOFs; use a coarser step or angles=given"
         )
     res = grid_of(cfg, {k: search for k in am.names}, incline_deg=incline_deg, progress=False, **kw)
-    m = np.where(res.converged, res.margin, -np.inf)
+    m = np.where(res["converged"].values, res["margin"].values, -np.inf)
     i = np.unravel_index(np.argmax(m), m.shape)
     return {k: float(search[j]) for k, j in zip(am.names, i, strict=False)}, float(m[i])
 
@@ -506,29 +508,31 @@ def _support_region(cfg: Config, out_dirs):
         )
         am = dataclasses.replace(am0, defaults_deg=tuple(vals[k] for k in am0.names))
         res = grid_of(cfg, {"com_dx": dx, "com_dy": dy}, incline_deg=inc, angle_map=am, desc=f"{e.name} {inc:g} deg")
-        margins.append(res.margin)
+        margins.append(res["margin"].values)
         angles.append(am.angles())
         dofs.append(vals)
-        gap = max(gap, res.gap_bound)
+        gap = max(gap, res.attrs["gap_bound"])
         X, Y = np.meshgrid(dx, dy, indexing="ij")
         inside = inside_polygon(np.stack([X, Y], -1), eqs)
         cell = float((dx[1] - dx[0]) * (dy[1] - dy[0])) if len(dx) > 1 and len(dy) > 1 else 0.0
-        ok = np.isfinite(res.margin)
+        ok = np.isfinite(res["margin"].values)
         rows.append(
             dict(
                 incline_deg=float(inc),
                 dofs_deg=vals,
-                area_margin_ge_0_m2=cell * int(np.sum(res.margin[ok] >= 0)),
-                area_margin_ge_floor_m2=cell * int(np.sum(res.margin[ok] >= s.floor)),
-                min_margin_inside_polygon_N=float(np.nanmin(np.where(inside, res.margin, np.nan)))
+                area_margin_ge_0_m2=cell * int(np.sum(res["margin"].values[ok] >= 0)),
+                area_margin_ge_floor_m2=cell * int(np.sum(res["margin"].values[ok] >= s.floor)),
+                min_margin_inside_polygon_N=float(np.nanmin(np.where(inside, res["margin"].values, np.nan)))
                 if inside.any()
                 else None,
-                fraction_of_polygon_with_margin_ge_0=float(np.mean(res.margin[inside] >= -res.gap_bound))
+                fraction_of_polygon_with_margin_ge_0=float(
+                    np.mean(res["margin"].values[inside] >= -res.attrs["gap_bound"])
+                )
                 if inside.any()
                 else None,
-                area_ge_0_outside_polygon_m2=cell * int(np.sum((res.margin >= 0) & ~inside)),
-                margin_at_nominal_com_N=float(res.margin[np.argmin(np.abs(dx)), np.argmin(np.abs(dy))]),
-                flagged_points=res.n_flagged,
+                area_ge_0_outside_polygon_m2=cell * int(np.sum((res["margin"].values >= 0) & ~inside)),
+                margin_at_nominal_com_N=float(res["margin"].values[np.argmin(np.abs(dx)), np.argmin(np.abs(dy))]),
+                flagged_points=n_flagged(res),
             )
         )
         # HiGHS at random COM positions of this incline, with this incline's angles.
@@ -595,7 +599,8 @@ def _passive_ankle(cfg: Config, out_dirs):
 
     from gecko_jax import ankles, plotting
 
-    robot, adh, kw = build(cfg)
+    robot, adh = build(cfg)
+    opts = run_options(cfg)
     e = cfg.experiment
     pa = e.passive_ankle
     am = cfg.angle_map()
@@ -618,15 +623,15 @@ def _passive_ankle(cfg: Config, out_dirs):
         lateral_internal=e.lateral_internal,
         max_iter=pa.max_iter,
         tol_deg=pa.tol_deg,
-        settings=kw["settings"],
-        dtype=kw["dtype"],
-        devices=kw["devices"],
-        progress=kw["progress"],
+        settings=opts.settings,
+        dtype=opts.dtype,
+        devices=opts.devices,
+        progress=opts.progress,
     )
     search = np.arange(-180.0, 180.0, e.best_step_deg)
     opt = grid_of(cfg, {"incline_deg": inc, e.rear_dof: search}, progress=False)
-    om = np.where(opt.converged, opt.margin, -np.inf)
-    fixed_m = grid_of(cfg, {"incline_deg": inc}, progress=False).margin
+    om = np.where(opt["converged"].values, opt["margin"].values, -np.inf)
+    fixed_m = grid_of(cfg, {"incline_deg": inc}, progress=False)["margin"].values
     rows, csv_cols = [], {k: [] for k in PASSIVE_COLUMNS}
     for i, th in enumerate(inc):
         pts = []  # distinct fixed points of this incline
@@ -682,7 +687,7 @@ def _passive_ankle(cfg: Config, out_dirs):
         unique_at_every_incline=all(rw["fixed_points"] == 1 for rw in rows),
         stable_exists_at_inclines_deg=[rw["incline_deg"] for rw in rows if rw["stable_fixed_points"] > 0],
         inclines=rows,
-        gap_bound_N=opt.gap_bound,
+        gap_bound_N=opt.attrs["gap_bound"],
     )
     write_dataset(
         cfg,
@@ -701,7 +706,7 @@ def _passive_ankle(cfg: Config, out_dirs):
             ),
             dict(incline_deg=inc, ankle=np.asarray(feet)),
             cfg,
-            dict(tol_deg=pa.tol_deg, gap_bound=opt.gap_bound),
+            dict(tol_deg=pa.tol_deg, gap_bound=opt.attrs["gap_bound"]),
         ),
     )
     for d in out_dirs:

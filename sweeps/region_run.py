@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from gecko_jax.sweeps import grid_axis
+from gecko_jax.sweeps import grid_axis, n_flagged
 
 from .common import grid_of, to_numpy
 from .schema import Config, RobotConfig
@@ -66,7 +66,7 @@ def _grid_check(cfg: Config, R, incline, am, floor):
     res = grid_of(cfg, {"com_dx": dx, "com_dy": dy}, incline_deg=incline, angle_map=am, progress=False)
     X, Y = np.meshgrid(dx, dy, indexing="ij")
     pts = np.stack([X.ravel(), Y.ravel()], 1)
-    m = np.asarray(res.margin).ravel()
+    m = np.asarray(res["margin"].values).ravel()
     ok = np.isfinite(m)
     held = ok & (m >= floor)
     if len(R.outer) >= 3:
@@ -74,9 +74,9 @@ def _grid_check(cfg: Config, R, incline, am, floor):
     else:
         outside_outer = held
     in_inner = _inside(R.inner, pts, -_EDGE_TOL) if len(R.inner) >= 3 else np.zeros(len(pts), bool)
-    short = in_inner & ok & (m < floor - res.gap_bound - 1e-7)
+    short = in_inner & ok & (m < floor - res.attrs["gap_bound"] - 1e-7)
     return (
-        dict(dx=dx, dy=dy, margin=np.asarray(res.margin), gap=float(res.gap_bound)),
+        dict(dx=dx, dy=dy, margin=np.asarray(res["margin"].values), gap=float(res.attrs["gap_bound"])),
         dict(
             grid_cells=int(len(pts)),
             grid_cells_ge_floor=int(held.sum()),
@@ -84,7 +84,7 @@ def _grid_check(cfg: Config, R, incline, am, floor):
             grid_cells_inside_inner=int(in_inner.sum()),
             grid_cells_inside_inner_below_floor=int(short.sum()),
             grid_area_ge_floor_m2=float(held.sum() * step * step),
-            grid_flagged=int(res.n_flagged),
+            grid_flagged=int(n_flagged(res)),
             grid_agrees=bool(outside_outer.sum() == 0 and short.sum() == 0),
         ),
     )

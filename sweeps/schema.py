@@ -967,7 +967,7 @@ class Config:
         return dc.replace(am, defaults_deg=defaults)
 
     def _check_grid(self):
-        from gecko_jax.sweeps import check_axes
+        from gecko_jax.sweeps import GridSpec
 
         e = self.experiment
         am = self.angle_map()
@@ -977,8 +977,13 @@ class Config:
                 f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}"
             )
         try:
-            check_axes(
-                self.robot.robot(), self.adhesion.limit(), e.axis_arrays(), am, e.incline_deg, e.lateral_internal
+            GridSpec(
+                self.robot.robot(),
+                self.adhesion.limit(),
+                e.axis_arrays(),
+                angle_map=am,
+                incline_deg=e.incline_deg,
+                lateral_internal=e.lateral_internal,
             )
         except ValueError as err:
             raise ConfigError(f"experiment.{err}") from None

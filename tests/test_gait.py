@@ -128,6 +128,7 @@ def test_random_cases_against_highs_and_trust_constr():
     # A flagged sample is one whose release bounds admit no force at all: HiGHS agrees it is infeasible.
     for i in np.nonzero(~mm.converged)[0]:
         assert mm.status[i] == 1 and np.isnan(mm.margin[i])
+        assert np.all(np.isnan(mm.forces_body[i])) and np.isnan(mm.tail_force[i])  # no force is reported
         assert np.isnan(ref.lp_step_margin(robot, ADH15, step, int(i))[0])
     keep = np.nonzero(mm.converged)[0]
     assert len(keep) >= 6
@@ -185,6 +186,7 @@ def test_unreachable_floor_is_flagged_not_wrong(trot):
     le = gait.least_effort(ROBOT, ADH15, step, mm.margin + 0.05, lateral_internal=False)
     assert np.all(np.asarray(le.status) == 2)
     assert np.all(np.isnan(np.asarray(le.effort))) and not np.any(np.asarray(le.converged))
+    assert np.all(np.isnan(np.asarray(le.forces_foot)))
 
 
 @pytest.mark.parametrize(

@@ -16,12 +16,14 @@ from problems import TABLE_I_25
 import gecko_jax as gj
 from gecko_jax import sweeps
 from gecko_jax.robot import AngleMap, inside_polygon, shift_com, support_polygon
+from gecko_sweeps.common import grid_coords
 from gecko_sweeps.run import run_experiment
 from gecko_sweeps.schema import validate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIGS = os.path.join(ROOT, "configs")
 SMALL = ["solver.progress=false", "experiment.check_points=4"]
+QUIET = sweeps.RunOptions(progress=False)
 # Rounding slack on top of the gap bound when comparing with HiGHS (its own tolerance is 1e-9).
 SLACK = 1e-6
 
@@ -63,15 +65,15 @@ def test_grid_equals_direct_margin_calls():
     rb = gj.stickybot()
     am = AngleMap.stickybot()
     axes = {"rear": [0.0, 75.0, 180.0], "incline_deg": [0.0, 90.0, 150.0], "tail": [1, 0], "front": [10.0, 40.0]}
-    res = sweeps.grid(rb, TABLE_I_25, axes, angle_map=am, progress=False)
-    assert res.dims == tuple(axes) and res.margin.shape == (3, 3, 2, 2)
+    res = sweeps.grid(sweeps.GridSpec(rb, TABLE_I_25, axes, angle_map=am), QUIET)
+    assert res["margin"].dims == tuple(axes) and res["margin"].shape == (3, 3, 2, 2)
     rng = np.random.default_rng(3)
     for _ in range(8):
-        i = tuple(rng.integers(0, n) for n in res.shape)
-        v = {k: c[j] for (k, c), j in zip(res.coords.items(), i, strict=False)}
+        i = tuple(rng.integers(0, n) for n in res["margin"].shape)
+        v = {k: c[j] for (k, c), j in zip(grid_coords(res).items(), i, strict=False)}
         r2 = rb if v["tail"] else rb.replace(tail_position=None)
         d = float(gj.margin(r2, TABLE_I_25, v["incline_deg"], am.angles(dict(rear=v["rear"], front=v["front"]))))
-        assert res.margin[i] == pytest.approx(d, abs=1e-9)
+        assert res["margin"].values[i] == pytest.approx(d, abs=1e-9)
 
 
 def test_geometry_axes_equal_per_robot_loops():
@@ -86,9 +88,9 @@ def test_geometry_axes_equal_per_robot_loops():
         "mu": [0.6, 1.0],
         "lateral_internal": [1, 0],
     }
-    res = sweeps.grid(rb, TABLE_I_25, axes, angle_map=am, fields=["forces_body"], progress=False)
-    for i in np.ndindex(*res.shape):
-        v = {k: c[j] for (k, c), j in zip(res.coords.items(), i, strict=False)}
+    res = sweeps.grid(sweeps.GridSpec(rb, TABLE_I_25, axes, angle_map=am, fields=["forces_body"]), QUIET)
+    for i in np.ndindex(*res["margin"].shape):
+        v = {k: c[j] for (k, c), j in zip(grid_coords(res).items(), i, strict=False)}
         moved = shift_com(rb, v["com_dx"], v["com_dy"])
         r2 = gj.Robot(np.asarray(moved.foot_positions), v["mass"], None)
         sol = gj.solve_margin(
@@ -98,8 +100,8 @@ def test_geometry_axes_equal_per_robot_loops():
             am.angles(),
             lateral_internal=bool(v["lateral_internal"]),
         )
-        assert res.margin[i] == pytest.approx(float(sol.margin), abs=1e-9, nan_ok=True)
-        np.testing.assert_allclose(res.extra["forces_body"][i], sol.forces_body, atol=1e-8)
+        assert res["margin"].values[i] == pytest.approx(float(sol.margin), abs=1e-9, nan_ok=True)
+        np.testing.assert_allclose(res["forces_body"].values[i], sol.forces_body, atol=1e-8)
 
 
 @pytest.mark.parametrize("name", ["hexapod", "tripod"])
@@ -109,12 +111,14 @@ def test_flat_ground_law_and_highs(name):
     cfg = _robot(name)
     rb, am = cfg.robot(), cfg.angle_map()
     dx, dy = np.linspace(-0.2, 0.2, 9), np.linspace(-0.25, 0.25, 11)
-    res = sweeps.grid(rb, TABLE_I_25, {"com_dx": dx, "com_dy": dy}, angle_map=am, incline_deg=0.0, progress=False)
+    spec = sweeps.GridSpec(rb, TABLE_I_25, {"com_dx": dx, "com_dy": dy}, angle_map=am, incline_deg=0.0)
+    res = sweeps.grid(spec, QUIET)
+    margin, gap = res["margin"].values, res.attrs["gap_bound"]
     _, eqs = support_polygon(rb)
     X, Y = np.meshgrid(dx, dy, indexing="ij")
     inside = inside_polygon(np.stack([X, Y], -1), eqs)
     assert inside.sum() >= 10 and (~inside).sum() >= 10
-    assert np.all(res.margin[inside] >= -res.gap_bound)
+    assert np.all(margin[inside] >= -gap)
     rng = np.random.default_rng(0)
     for i, j in zip(rng.integers(0, 9, 4), rng.integers(0, 11, 4), strict=False):
         moved = shift_com(rb, dx[i], dy[j])
@@ -124,21 +128,21 @@ def test_flat_ground_law_and_highs(name):
             None if rb.tail_position is None else np.asarray(moved.tail_position),
         )
         exact = gj.lp_margin(r2, TABLE_I_25, 0.0, am.angles())
-        assert -SLACK <= exact - res.margin[i, j] <= res.gap_bound + SLACK
+        assert -SLACK <= exact - margin[i, j] <= gap + SLACK
 
 
 def test_bad_axes_fail_before_any_solve():
     rb = gj.stickybot()
     with pytest.raises(ValueError, match=r"axes\.knee is not a grid axis"):
-        sweeps.grid(rb, TABLE_I_25, {"knee": [1.0]}, angle_map=AngleMap.stickybot())
+        sweeps.GridSpec(rb, TABLE_I_25, {"knee": [1.0]}, angle_map=AngleMap.stickybot())
     with pytest.raises(ValueError, match=r"axes\.incline_deg must lie in \[-180, 180\]"):
-        sweeps.grid(rb, TABLE_I_25, {"incline_deg": [0.0, 200.0]})
+        sweeps.GridSpec(rb, TABLE_I_25, {"incline_deg": [0.0, 200.0]})
     with pytest.raises(ValueError, match=r"axes\.alpha_deg .*\(0, 90\)"):
-        sweeps.grid(rb, TABLE_I_25, {"alpha_deg": [10.0, 90.0]})
+        sweeps.GridSpec(rb, TABLE_I_25, {"alpha_deg": [10.0, 90.0]})
     with pytest.raises(ValueError, match=r"axes\.com_dx must be finite"):
-        sweeps.grid(rb, TABLE_I_25, {"com_dx": [0.0, np.nan]})
+        sweeps.GridSpec(rb, TABLE_I_25, {"com_dx": [0.0, np.nan]})
     with pytest.raises(ValueError, match=r"angle map covers 4 feet but the robot has 3"):
-        sweeps.grid(_robot("tripod").robot(), TABLE_I_25, {"rear": [0.0]}, angle_map=AngleMap.stickybot())
+        sweeps.GridSpec(_robot("tripod").robot(), TABLE_I_25, {"rear": [0.0]}, angle_map=AngleMap.stickybot())
 
 
 def test_issue_overrides_now_run():
@@ -266,3 +270,72 @@ def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
             turn = wrap_deg(aligned_angles(np.asarray(sol.forces_body), feet) - np.asarray(doc["angles_deg"][i][j]))
             assert np.max(np.abs(turn)) <= 1e-5  # 10x the Newton stop (tol_deg = 1e-6); batching moves it ~1e-13
             assert float(sol.margin) == pytest.approx(doc["margin"][i][j], abs=1e-9)
+
+
+def _wall_scene():
+    from gecko_jax import scene as sc
+
+    # StickyBot on level ground with its rear feet reversed: a scene whose body the grid then turns.
+    return sc.from_robot(gj.stickybot(), TABLE_I_25, 0.0, np.asarray(gj.stickybot_angles(0.0, 180.0)))
+
+
+def test_scene_grid_roll_is_the_incline_and_mass_the_robots():
+    # Reference: the robot path (gj.margin at the same inclines and masses): roll about the body's X
+    # is the incline (docs/model.md), so the two agree to rounding (1e-12 N).
+    inc, masses = np.arange(-150.0, 181.0, 30.0), [0.3, 0.7]
+    spec = sweeps.SceneGridSpec(_wall_scene(), {"roll_deg": inc, "mass": masses}, fields=("forces_body",))
+    res = sweeps.grid(spec, QUIET)
+    assert res["margin"].dims == ("roll_deg", "mass") and res["forces_body"].dims[-2:] == ("contact", "component")
+    for j, m in enumerate(masses):
+        sol = gj.solve_margin(gj.stickybot(mass=m), TABLE_I_25, inc, gj.stickybot_angles(0.0, 180.0))
+        np.testing.assert_allclose(res["margin"].values[:, j], sol.margin, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res["forces_body"].values[:, j, :4], sol.forces_body, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(res["forces_body"].values[:, j, 4, 2], sol.tail_force, rtol=0, atol=1e-8)
+
+
+def test_scene_grid_turns_gravity_and_agrees_with_highs():
+    # References: scipy's Rotation for R = Ry(pitch) Rx(roll) (the body sees R^T g), and HiGHS
+    # (lp_scene) at every point: 0 <= d* - smoothed <= gap_bound, plus HiGHS's 1e-9 and rounding (SLACK).
+    from scipy.spatial.transform import Rotation
+
+    from gecko_jax import scene as sc
+
+    base = _wall_scene()
+    roll, pitch = [20.0, 95.0, -160.0], [-50.0, 0.0, 35.0]
+    res = sweeps.grid(sweeps.SceneGridSpec(base, {"pitch_deg": pitch, "roll_deg": roll}), QUIET)
+    gap = res.attrs["gap_bound"]
+    for i, p in enumerate(pitch):
+        for j, r in enumerate(roll):
+            R = Rotation.from_euler("xy", [r, p], degrees=True)  # extrinsic x then y: Ry Rx
+            g = R.inv().apply([0.0, 0.0, -1.0])
+            np.testing.assert_allclose(np.asarray(sc.gravity_from_rpy(np.radians(r), np.radians(p))), g, atol=1e-15)
+            exact = gj.lp_scene(base.replace(gravity=g)).margin
+            m = float(res["margin"].values[i, j])
+            assert -SLACK <= exact - m <= gap + SLACK, (p, r, exact, m)
+
+
+def test_scene_grid_checks_before_any_solve(tmp_path):
+    from gecko_jax import scene as sc
+    from gecko_jax import store
+
+    base = _wall_scene()
+    with pytest.raises(ValueError, match=r"axes\.incline_deg is not a scene grid axis; accepted: roll_deg"):
+        sweeps.SceneGridSpec(base, {"incline_deg": [0.0]})
+    with pytest.raises(ValueError, match=r"axes\.pitch_deg must lie in \[-180, 180\]"):
+        sweeps.SceneGridSpec(base, {"pitch_deg": [0.0, 190.0]})
+    with pytest.raises(ValueError, match=r"axes\.mass must be > 0 kg"):
+        sweeps.SceneGridSpec(base, {"mass": [-1.0]})
+    with pytest.raises(ValueError, match=r"fields \['tail_force'\] are not per-point fields of a scene"):
+        sweeps.SceneGridSpec(base, {"mass": [1.0]}, fields=("tail_force",))
+    batched = sc.from_robot(gj.stickybot(), TABLE_I_25, np.array([0.0, 90.0]), np.zeros(4))
+    with pytest.raises(ValueError, match=r"scene must be one problem \(no batch\)"):
+        sweeps.SceneGridSpec(batched, {"mass": [1.0]})
+    with pytest.raises(ValueError, match=r"scene\.mass must be > 0 kg"):
+        sweeps.SceneGridSpec(base.replace(mass=0.0), {"roll_deg": [0.0]})
+    # The store holds what the in-memory grid returns, for scenes too.
+    spec = sweeps.SceneGridSpec(base, {"roll_deg": [0.0, 60.0, 120.0], "mass": [0.4, 0.8]})
+    st = store.grid_to_store(str(tmp_path / "s.zarr"), spec, QUIET, block_points=2)
+    assert st.complete and st.blocks_total == 3
+    ds, mem = store.open_dataset(st.path), sweeps.grid(spec, QUIET)
+    np.testing.assert_allclose(ds["margin"].values, mem["margin"].values, rtol=0, atol=1e-14)
+    assert ds.attrs["scene"] == mem.attrs["scene"] and "robot" not in ds.attrs

@@ -36,34 +36,61 @@ def _same(a, b):
         assert np.array_equal(x.view(np.uint8), y.view(np.uint8)), v
 
 
-def test_store_equals_in_memory_grid_and_labels(tmp_path):
-    rb, am = gj.stickybot(), AngleMap.stickybot()
+def _spec(rb=None, adhesion=TABLE_I_25, axes=None, **kw):
+    axes = {"incline_deg": [0.0, 90.0]} if axes is None else axes
+    return sweeps.GridSpec(gj.stickybot() if rb is None else rb, adhesion, axes, angle_map=AngleMap.stickybot(), **kw)
+
+
+QUIET = sweeps.RunOptions(progress=False)
+
+
+def test_store_holds_the_in_memory_dataset(tmp_path):
+    """One result type: a store read back is the Dataset ``sweeps.grid`` returns (variables, coordinates,
+    units and attributes), plus the store's block counts."""
+    import xarray as xr
+
     axes = {"incline_deg": np.arange(0.0, 181.0, 30.0), "rear": [0.0, 90.0, 180.0], "tail": [1, 0]}
-    mem = sweeps.grid(rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False, progress=False)
-    st = store.grid_to_store(
-        str(tmp_path / "g.zarr"), rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False, progress=False
-    )
+    spec = _spec(axes=axes, lateral_internal=False, fields=("forces_body", "iterations"))
+    mem = sweeps.grid(spec, QUIET)
+    st = store.grid_to_store(str(tmp_path / "g.zarr"), spec, QUIET)
     assert st.complete and st.blocks_total == 1
     ds = store.open_dataset(st.path)
     assert list(ds["margin"].dims) == ["incline_deg", "rear", "tail"]
     assert ds["incline_deg"].attrs["units"] == "deg" and ds["margin"].attrs["units"] == "N"
-    for k in ("robot", "contact_surface", "solver_settings", "package_version", "gap_bound"):
-        assert k in ds.attrs
-    for v in VARS:  # one block is one in-memory solve: the same bits
-        np.testing.assert_array_equal(ds[v].values, getattr(mem, v))
+    assert ds["forces_body"].dims == ("incline_deg", "rear", "tail", "foot", "component")
+    assert (ds.attrs["complete"], ds.attrs["blocks_done"], ds.attrs["blocks_total"]) == (1, 1, 1)
+    loaded = ds.load()
+    for k in ("complete", "blocks_done", "blocks_total"):
+        del loaded.attrs[k]
+    xr.testing.assert_identical(loaded, mem)  # one block is one in-memory solve: the same bits
     # Many blocks: each block is its own batch, so points may differ by rounding only.
-    st2 = store.grid_to_store(
-        str(tmp_path / "g2.zarr"),
-        rb,
-        TABLE_I_25,
-        axes,
-        angle_map=am,
-        lateral_internal=False,
-        progress=False,
-        block_points=5,
-    )
+    st2 = store.grid_to_store(str(tmp_path / "g2.zarr"), spec, QUIET, block_points=5)
     assert st2.blocks_total > 5
-    np.testing.assert_allclose(store.open_dataset(st2.path)["margin"].values, mem.margin, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(store.open_dataset(st2.path)["margin"].values, mem["margin"].values, rtol=0, atol=1e-14)
+
+
+def test_spec_and_options_are_checked_on_construction():
+    with pytest.raises(ValueError, match=r"axes\.mass must be > 0 kg"):
+        _spec(axes={"mass": [0.0, 1.0]})
+    with pytest.raises(ValueError, match=r"fields \['bogus'\] are not per-point solution fields"):
+        _spec(fields=("bogus",))
+    with pytest.raises(ValueError, match=r"incline_deg must be one number"):
+        _spec(incline_deg=[0.0, 90.0])
+    with pytest.raises(ValueError, match=r"chunk_size must be an integer >= 1"):
+        sweeps.RunOptions(chunk_size=0)
+    with pytest.raises(ValueError, match=r"devices must be an integer in \[1, "):
+        sweeps.RunOptions(devices=99)
+    with pytest.raises(ValueError, match=r"precision must be one of"):
+        sweeps.RunOptions(precision="half")
+    with pytest.raises(ValueError, match=r"dtype must be None or float64"):
+        sweeps.RunOptions(precision="mixed", dtype="float32")
+    with pytest.raises(ValueError, match=r"exact LP mode\) needs dtype float64"):
+        sweeps.RunOptions(settings=gj.BarrierSettings.exact(), dtype="float32")
+    with pytest.raises(TypeError, match="grid takes a GridSpec"):
+        sweeps.grid(gj.stickybot())
+    o = sweeps.RunOptions(precision="mixed")  # resolved: float64 results, float32's settings
+    assert o.dtype == np.float64 and o.settings == gj.BarrierSettings.for_dtype(np.float32)
+    assert o.chunk_size == o.settings.chunk_size
 
 
 def test_complete_store_opens_with_plain_xarray_silently(tmp_path):
@@ -76,19 +103,10 @@ def test_complete_store_opens_with_plain_xarray_silently(tmp_path):
     axes = {"incline_deg": [0.0, 90.0, 180.0], "rear": [0.0, 180.0]}
     path = str(tmp_path / "c.zarr")
 
+    spec = sweeps.GridSpec(rb, TABLE_I_25, axes, angle_map=am, lateral_internal=False)
+
     def shard(k):
-        return store.grid_to_store(
-            path,
-            rb,
-            TABLE_I_25,
-            axes,
-            angle_map=am,
-            lateral_internal=False,
-            progress=False,
-            block_points=2,
-            shard=k,
-            num_shards=2,
-        )
+        return store.grid_to_store(path, spec, QUIET, block_points=2, shard=k, num_shards=2)
 
     # Half the blocks first (shard 0 of 2): incomplete, so no consolidated copy may exist yet.
     assert not shard(0).complete
@@ -105,21 +123,21 @@ def test_complete_store_opens_with_plain_xarray_silently(tmp_path):
 
 
 def test_changed_config_never_mixes_into_an_old_store(tmp_path):
-    rb, am = gj.stickybot(), AngleMap.stickybot()
+    rb = gj.stickybot()
     path = str(tmp_path / "g.zarr")
-    axes = {"incline_deg": [0.0, 90.0]}
-    store.grid_to_store(path, rb, TABLE_I_25, axes, angle_map=am, progress=False)
+    store.grid_to_store(path, _spec(), QUIET)
     before = store.open_dataset(path)["margin"].values.copy()
-    for kw, what in (
-        (dict(robot=rb.replace(mass=0.5)), "robot.mass"),
-        (dict(axes={"incline_deg": [0.0, 45.0]}), "axes.incline_deg"),
-        (dict(adhesion=TABLE_I_25.replace(alpha_deg=15.0)), "contact_surface"),
+    for spec, opts, what in (
+        (_spec(rb.replace(mass=0.5)), QUIET, "robot.mass"),
+        (_spec(axes={"incline_deg": [0.0, 45.0]}), QUIET, "axes.incline_deg"),
+        (_spec(adhesion=TABLE_I_25.replace(alpha_deg=15.0)), QUIET, "contact_surface"),
+        (_spec(), sweeps.RunOptions(precision="mixed", progress=False), "precision"),
+        (_spec(), sweeps.RunOptions(chunk_size=7, progress=False), "chunk_size"),
     ):
-        args = dict(robot=rb, adhesion=TABLE_I_25, axes=axes) | kw
         with pytest.raises(ValueError, match=rf"holds another grid or config \(differs in: .*{what}"):
-            store.grid_to_store(path, args["robot"], args["adhesion"], args["axes"], angle_map=am, progress=False)
+            store.grid_to_store(path, spec, opts)
     np.testing.assert_array_equal(store.open_dataset(path)["margin"].values, before)  # left untouched
-    st = store.grid_to_store(path, rb.replace(mass=0.5), TABLE_I_25, axes, angle_map=am, progress=False, overwrite=True)
+    st = store.grid_to_store(path, _spec(rb.replace(mass=0.5)), QUIET, overwrite=True)
     assert st.complete and st.blocks_computed == 1
     heavier = store.open_dataset(path)["margin"].values
     np.testing.assert_allclose(

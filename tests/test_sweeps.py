@@ -211,9 +211,16 @@ def test_fig11_outputs_and_checks(tmp_path):
         assert (tmp_path / f).stat().st_size > 10_000
 
 
-def test_evaluate_validates_devices():
-    with pytest.raises(ValueError, match="devices must be in"):
-        sweeps.evaluate(gj.stickybot(), TABLE_I_25, 90.0, np.zeros(4), devices=99, progress=False)
+def test_evaluate_labels_its_points():
+    # Reference: gj.solve_margin on the same broadcast batch (one solve: the same numbers to rounding).
+    inc, ang = np.array([[30.0], [120.0]]), gj.stickybot_angles(np.array([0.0, 40.0, 80.0]), 180.0)
+    res = sweeps.evaluate(gj.stickybot(), TABLE_I_25, inc, ang, options=sweeps.RunOptions(progress=False))
+    sol = gj.solve_margin(gj.stickybot(), TABLE_I_25, inc, ang)
+    assert res["margin"].dims == ("point_0", "point_1") and res["margin"].shape == (2, 3)
+    np.testing.assert_array_equal(res["incline_deg"].values, np.broadcast_to(inc, (2, 3)))
+    np.testing.assert_array_equal(res["foot_angles_deg"].values, np.broadcast_to(ang, (2, 3, 4)))
+    np.testing.assert_allclose(res["margin"].values, sol.margin, rtol=0, atol=1e-12)
+    assert res.attrs["gap_bound"] == pytest.approx(float(np.max(sol.gap_bound)))
 
 
 SHARD_SCRIPT = """
@@ -225,14 +232,15 @@ assert len(jax.devices()) == 2, jax.devices()
 rb = gj.stickybot(); ad = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
 rng = np.random.default_rng(0)
 inc = rng.uniform(0, 180, 301); ang = rng.uniform(-180, 180, (301, 4))
-one = sweeps.evaluate(rb, ad, inc, ang, devices=1, chunk_size=64, progress=False)
-two = sweeps.evaluate(rb, ad, inc, ang, devices=2, chunk_size=64, progress=False)
-print(float(np.max(np.abs(one.margin - two.margin))), bool(np.all(one.converged == two.converged)))
+def opts(n, chunk):
+    return sweeps.RunOptions(devices=n, chunk_size=chunk, progress=False)
+def diff(one, two):
+    d = np.max(np.abs(one["margin"].values - two["margin"].values))
+    print(float(d), bool(np.all(one["converged"].values == two["converged"].values)))
+diff(sweeps.evaluate(rb, ad, inc, ang, options=opts(1, 64)), sweeps.evaluate(rb, ad, inc, ang, options=opts(2, 64)))
 # The robot-per-point path (grid axes that move the COM or change the surface).
-axes = {"com_dx": np.linspace(-0.1, 0.1, 7), "incline_deg": [30.0, 160.0], "f_max": [2.0, 3.0]}
-one = sweeps.grid(rb, ad, axes, devices=1, chunk_size=8, progress=False)
-two = sweeps.grid(rb, ad, axes, devices=2, chunk_size=8, progress=False)
-print(float(np.max(np.abs(one.margin - two.margin))), bool(np.all(one.converged == two.converged)))
+spec = sweeps.GridSpec(rb, ad, {"com_dx": np.linspace(-0.1, 0.1, 7), "incline_deg": [30.0, 160.0], "f_max": [2.0, 3.0]})
+diff(sweeps.grid(spec, opts(1, 8)), sweeps.grid(spec, opts(2, 8)))
 """
 
 
@@ -330,12 +338,15 @@ def test_mixed_precision_sweep_equals_the_solver():
     c = hard_fuzz_cases(21, 430)[429]
     inc = np.linspace(c.incline_deg - 2.0, c.incline_deg + 2.0, 9)
     ang = np.broadcast_to(c.angles_deg, (inc.size, c.robot.n_feet))
-    kw = dict(lateral_internal=True, progress=False)
-    res = sweeps.evaluate(c.robot, c.adhesion, inc, ang, precision="mixed", fields=("refined",), chunk_size=4, **kw)
+    mixed = sweeps.RunOptions(precision="mixed", chunk_size=4, progress=False)
+    res = sweeps.evaluate(c.robot, c.adhesion, inc, ang, fields=("refined",), options=mixed)
     sol = gj.solve_margin(c.robot, c.adhesion, inc, ang, lateral_internal=True, precision="mixed")
-    f64 = sweeps.evaluate(c.robot, c.adhesion, inc, ang, settings=gj.BarrierSettings.for_dtype(np.float32), **kw)
-    r = res.extra["refined"]
+    f32_settings = sweeps.RunOptions(settings=gj.BarrierSettings.for_dtype(np.float32), progress=False)
+    f64 = sweeps.evaluate(c.robot, c.adhesion, inc, ang, options=f32_settings)
+    r = res["refined"].values
     assert r.any(), "the sweep must exercise the re-solve"
+    assert res.attrs["precision"] == "mixed" and res["margin"].dtype == np.float64
     np.testing.assert_array_equal(r, np.asarray(sol.refined))
-    np.testing.assert_allclose(res.margin, np.asarray(sol.margin), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(res.margin[r], f64.margin[r], rtol=0, atol=1e-12)
+    m = res["margin"].values
+    np.testing.assert_allclose(m, np.asarray(sol.margin), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m[r], f64["margin"].values[r], rtol=0, atol=1e-12)
