@@ -254,22 +254,29 @@ jax.tree_util.register_dataclass(
 # One sample as a switchable-row QP over x = (C, d).
 
 
-@dataclasses.dataclass(frozen=True)
-class _Layout:
-    n_feet: int
-    has_tail: bool
-    lateral_internal: bool
-
-    @property
-    def q(self) -> int:
-        return 3 if self.lateral_internal else 2
-
-    @property
-    def n_c(self) -> int:
-        return self.n_feet * self.q + int(self.has_tail)
+def _structure(robot: Robot, A, p, lateral_internal: bool) -> sc.Structure:
+    """The structure of every sample's scene (:func:`gecko_jax.scene.from_robot`): one compilation each."""
+    n = robot.n_feet
+    limit = PolyhedralLimit(A, p) if np.ndim(A) == 2 else [PolyhedralLimit(A[i], p[i]) for i in range(n)]
+    tail = None if robot.tail_position is None else np.zeros(3)
+    template = Robot(np.zeros((n, 3)), 1.0, tail)
+    return sc.from_robot(template, limit, 0.0, np.zeros(n), lateral_internal=lateral_internal, tail="row").structure()
 
 
-def _sample_rows(sample, robot, A, p, lay: _Layout):
+def _has_tail(st: sc.Structure) -> bool:
+    return st.names[-1] == "tail"
+
+
+def _n_feet(st: sc.Structure) -> int:
+    return st.n_contacts - int(_has_tail(st))
+
+
+def _q(st: sc.Structure) -> int:
+    """Force unknowns per foot (3, or 2 fore-aft only)."""
+    return st.contacts[0][1]
+
+
+def _sample_rows(sample, robot, A, p, lay: sc.Structure):
     """Rows of one sample: margin rows, hard (release) rows, equalities.
 
     Returns a dict of arrays over ``x = (C, d)``: ``Gm, hm, wm`` (margin rows,
@@ -277,7 +284,7 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     ``E, e, act`` (equilibrium, then one row per foot unknown fixing it, then
     ``d = floor``).
     """
-    n, q, nc = lay.n_feet, lay.q, lay.n_c
+    n, q, nc = _n_feet(lay), _q(lay), lay.n_unknowns
     dt = A.dtype
     mode, pre, rel = sample["mode"], sample["preload"], sample["release"]
     # The sample's scene (every foot's rows and the equilibrium come from gecko_jax.statics);
@@ -298,7 +305,7 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     hm = p_hat
     holding = (mode == STANCE) | (mode == PRELOAD)
     wm = jnp.repeat(holding, k).astype(dt)
-    if lay.has_tail:
+    if _has_tail(lay):
         wm = jnp.concatenate([wm, jnp.ones((1,), dt)])
     Gm = jnp.concatenate([A_hat, -jnp.ones((A_hat.shape[0], 1), dt)], 1)
 
@@ -309,7 +316,7 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     hh = jnp.concatenate([jnp.repeat(rel, k) * p_hat[: n * k], -rel * sample["release_cap"]])
     releasing = (mode == RELEASE) & (rel > 0)
     wh = jnp.concatenate([jnp.repeat(releasing, k), releasing]).astype(dt)
-    Gh = jnp.concatenate([pad(Gh, int(lay.has_tail)), jnp.zeros((Gh.shape[0], 1), dt)], 1)
+    Gh = jnp.concatenate([pad(Gh, int(_has_tail(lay))), jnp.zeros((Gh.shape[0], 1), dt)], 1)
 
     # Equalities: d'Alembert equilibrium (the scene balances gravity; the COM's
     # acceleration adds m a to the force rows), fixed foot unknowns, d = floor.
@@ -319,7 +326,7 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     zero_all = (mode == SWING) | ((mode == RELEASE) & (rel <= 0))
     fix = jnp.repeat(zero_all, q) | (jnp.repeat(mode == PRELOAD, q) & (jnp.arange(n * q) % q == zi))
     fix_val = jnp.where(jnp.arange(n * q) % q == zi, jnp.repeat(jnp.where(mode == PRELOAD, pre, 0.0), q), 0.0)
-    Efix = pad(jnp.eye(n * q, dtype=dt), int(lay.has_tail))
+    Efix = pad(jnp.eye(n * q, dtype=dt), int(_has_tail(lay)))
     E = jnp.concatenate([W, Efix], 0)
     E = jnp.concatenate([pad(E, 1), jnp.zeros((1, nc + 1), dt).at[0, -1].set(1.0)], 0)
     e = jnp.concatenate([b, fix_val, sample["floor"][None]])
@@ -327,11 +334,11 @@ def _sample_rows(sample, robot, A, p, lay: _Layout):
     return dict(Gm=Gm, hm=hm, wm=wm, Gh=Gh, hh=hh, wh=wh, E=E, e=e, act=act)
 
 
-def _solve_sample(sample, robot, A, p, lay: _Layout, settings: GaitSettings, prior=None):
+def _solve_sample(sample, robot, A, p, lay: sc.Structure, settings: GaitSettings, prior=None):
     """Phases I-II (max margin) when ``prior`` is None, else phase III (least
     effort) from ``prior``, the max-margin phases' output for the same sample."""
     r = _sample_rows(sample, robot, A, p, lay)
-    nc = lay.n_c
+    nc = lay.n_unknowns
     dt = A.dtype
     qs = settings.qp()
     ed = jnp.zeros(nc + 1, dt).at[-1].set(1.0)
@@ -379,8 +386,8 @@ def _solve_sample(sample, robot, A, p, lay: _Layout, settings: GaitSettings, pri
     x3 = C2.at[-1].set(sample["floor"])
     inplane = (
         jnp.zeros(nc + 1, dt)
-        .at[: lay.n_feet * lay.q]
-        .set(jnp.tile(jnp.asarray([1.0] * (lay.q - 1) + [0.0], dt), lay.n_feet))
+        .at[: _n_feet(lay) * _q(lay)]
+        .set(jnp.tile(jnp.asarray([1.0] * (_q(lay) - 1) + [0.0], dt), _n_feet(lay)))
     )
     sol = solve_qp(QP(zeros, 2.0 * inplane, Gmh, hmh, wmh, r["E"], r["e"], r["act"]), x3, qs)
     status = jnp.where(prior["status"] != 0, prior["status"], jnp.where(~reachable, 2, jnp.where(sol.converged, 0, 3)))
@@ -396,14 +403,14 @@ def _solve_sample(sample, robot, A, p, lay: _Layout, settings: GaitSettings, pri
     ), prior
 
 
-def _unpack(x, phi_deg, lay: _Layout):
-    C = x[..., : lay.n_c]
-    feet, tail = statics.unpack_forces(C, lay.n_feet, lay.has_tail, lay.lateral_internal)
+def _unpack(x, phi_deg, lay: sc.Structure):
+    C = x[..., : lay.n_unknowns]
+    feet, tail = statics.unpack_forces(C, _n_feet(lay), _has_tail(lay), lay.lateral_internal)
     R = statics.foot_rotation(jnp.deg2rad(phi_deg))
     return feet, jnp.sum(R * feet[..., :, None], axis=-2), tail
 
 
-def _solve_unchecked(robot_arrays, A, p, samples, lay: _Layout, settings: GaitSettings, prior=None):
+def _solve_unchecked(robot_arrays, A, p, samples, lay: sc.Structure, settings: GaitSettings, prior=None):
     def one(sample, pr):
         rob = dict(robot_arrays, foot_positions=sample["foot_positions"])
         return _solve_sample(sample, rob, A, p, lay, settings, pr)
@@ -585,7 +592,7 @@ def _prepare(robot, limit, step, lateral_internal, floor, least):
     robot_arrays = dict(
         mass=cast(robot.mass), tail_position=None if robot.tail_position is None else cast(robot.tail_position)
     )
-    lay = _Layout(robot.n_feet, robot.has_tail, bool(lateral_internal))
+    lay = _structure(robot, A, p, bool(lateral_internal))
     return robot_arrays, cast(A), cast(p), samples, lay
 
 

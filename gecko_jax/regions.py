@@ -48,7 +48,7 @@ from jax.typing import DTypeLike
 
 from . import scene as sc
 from . import statics
-from .scene import GRAVITY, Scene
+from .scene import GRAVITY, Scene, Structure
 from .solver import (
     BarrierSettings,
     _certificate,
@@ -187,9 +187,14 @@ def _rows(scene, basis, beta, u, E, e, y0, floor, mask):
 
 @dataclasses.dataclass(frozen=True)
 class _LoadStatic:
-    structure: tuple
-    mask: tuple
+    """What one compilation of the load LP covers: the scene's structure and a shared basis or not."""
+
+    structure: Structure
     shared_basis: bool
+
+    @property
+    def mask(self) -> tuple:
+        return self.structure.mask
 
 
 def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: _LoadStatic):
@@ -326,7 +331,7 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
 
     beta, u, E, e, y0, floor = fl(beta, 2), fl(u, 1), fl(E, 2), fl(e, 1), fl(y0, 1), fl(floor, 0)
     u, E, e, y0 = (jax.lax.stop_gradient(x) for x in (u, E, e, y0))
-    static = _LoadStatic(scene.structure(), tuple(float(v) for v in scene.margin_mask), not per_point)
+    static = _LoadStatic(scene.structure(), not per_point)
     out = _solve_loads(flat, basis, beta, u, E, e, y0, floor, static)
     value, lower, upper, y, C, lam_n, width_t, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 9-tuple)
     W, b0 = jax.vmap(statics.scene_equilibrium)(flat)

@@ -45,6 +45,7 @@ __all__ = [
     "GRAVITY",
     "Contact",
     "Scene",
+    "Structure",
     "contact",
     "frame_from_normal",
     "foot_rotation",
@@ -136,6 +137,55 @@ jax.tree_util.register_dataclass(
 
 
 @dataclasses.dataclass(frozen=True)
+class Structure:
+    """A scene's static structure: what one compilation of a solver covers (hashable, never traced).
+
+    Every solver and the step's planner key their compilations on it (with
+    their settings); :meth:`Scene.structure` gives it.
+
+    Attributes:
+        wrench_rows: the equilibrium rows kept (of force x, y, z, moment x, y, z).
+        contacts: per contact ``(n_rows, q, basis_frame, margin_rows, name)``:
+            its limit rows, force unknowns, basis frame, margin flags (one per
+            row) and label (:func:`from_robot` names its tail ``"tail"``).
+    """
+
+    wrench_rows: tuple
+    contacts: tuple
+
+    @property
+    def n_contacts(self) -> int:
+        return len(self.contacts)
+
+    @property
+    def n_rows(self) -> int:
+        return sum(c[0] for c in self.contacts)
+
+    @property
+    def n_unknowns(self) -> int:
+        """Force unknowns over all contacts (the length of ``C``)."""
+        return sum(c[1] for c in self.contacts)
+
+    @property
+    def mask(self) -> tuple:
+        """One float per row, contact by contact: 1.0 for a margin row, 0.0 for a hard row."""
+        return tuple(float(f) for c in self.contacts for f in c[3])
+
+    @property
+    def has_hard(self) -> bool:
+        return not all(self.mask)
+
+    @property
+    def lateral_internal(self) -> bool:
+        """False when some contact's force is confined by a body-frame (actuation) basis."""
+        return not any(c[2] == "body" for c in self.contacts)
+
+    @property
+    def names(self) -> tuple:
+        return tuple(c[4] for c in self.contacts)
+
+
+@dataclasses.dataclass(frozen=True)
 class Scene:
     """Contacts, gravity and mass: one margin problem (or a batch of one structure).
 
@@ -171,16 +221,18 @@ class Scene:
     @property
     def margin_mask(self) -> np.ndarray:
         """``(m,)`` float: 1 for a margin row, 0 for a hard row, contact by contact."""
-        return np.concatenate([np.asarray(c.margin_rows, float) for c in self.contacts])
+        return np.asarray(self.structure().mask, float)
 
     @property
     def lateral_internal(self) -> bool:
         """False when some contact's force is confined by a body-frame (actuation) basis."""
-        return not any(c.basis_frame == "body" for c in self.contacts)
+        return self.structure().lateral_internal
 
-    def structure(self) -> tuple:
+    def structure(self) -> Structure:
         """Static structure (hashable): what one compilation of the solver covers."""
-        return (self.wrench_rows,) + tuple((c.n_rows, c.q, c.basis_frame, c.margin_rows) for c in self.contacts)
+        return Structure(
+            self.wrench_rows, tuple((c.n_rows, c.q, c.basis_frame, c.margin_rows, c.name) for c in self.contacts)
+        )
 
     def replace(self, **changes) -> Scene:
         return dataclasses.replace(self, **changes)

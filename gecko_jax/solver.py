@@ -59,7 +59,7 @@ from . import scene as sc
 from ._typing import LimitSurface
 from .contact import limit_rows
 from .robot import Robot
-from .scene import Scene
+from .scene import Scene, Structure
 from .validation import check_limit, check_problem, check_robot, check_scene, is_concrete
 
 __all__ = [
@@ -229,20 +229,20 @@ jax.tree_util.register_dataclass(
 
 @dataclasses.dataclass(frozen=True)
 class _Static:
-    """What one compilation covers: the scene's structure, its margin flags and the settings."""
+    """What one compilation covers: the scene's structure, the settings, and whether the batch
+    shares one equilibrium basis."""
 
-    structure: tuple
-    mask: tuple
+    structure: Structure
     settings: BarrierSettings
     shared_basis: bool = True
 
     @property
-    def has_hard(self) -> bool:
-        return not all(self.mask)
+    def mask(self) -> tuple:
+        return self.structure.mask
 
 
 def _static_of(scene: Scene, settings: BarrierSettings, shared_basis: bool = True) -> _Static:
-    return _Static(scene.structure(), tuple(float(v) for v in scene.margin_mask), settings, shared_basis)
+    return _Static(scene.structure(), settings, shared_basis)
 
 
 def _mask(static: _Static, dtype):

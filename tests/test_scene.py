@@ -265,3 +265,26 @@ def test_scene_file_round_trip():
     assert abs(float(gj.scene_margin(back)) - float(gj.scene_margin(sc))) <= 1e-12
     assert d["lateral_internal"] is False and d["contacts"][-1]["model"] == "unilateral"
     assert np.asarray(d["contacts"][0]["force_basis"]).shape == (3, 2)
+
+
+def test_one_structure_type_keys_the_solvers_and_the_step():
+    """``Scene.structure()`` is what every compilation keys on: equal for two problems of one
+    shape (other numbers, batches), different where a row flag or a basis differs, and the same
+    object the step's planner (``gait``) builds for its samples' scenes."""
+    from gecko_jax import gait, statics
+
+    angles = np.asarray(gj.stickybot_angles(0.0, 180.0))
+    s1 = scene.from_robot(gj.stickybot(), TABLE_I_25, 30.0, angles)
+    big = gj.stickybot(mass=2.0, foot_positions=2.0 * np.asarray(gj.stickybot().foot_positions))
+    s2 = scene.from_robot(big, TABLE_I_25.replace(alpha_deg=10.0), np.array([0.0, 120.0]), np.zeros(4))
+    st = s1.structure()
+    assert st == s2.structure() and hash(st) == hash(s2.structure())
+    assert st.n_rows == s1.n_rows and st.mask == tuple(s1.margin_mask) and st.names[-1] == "tail"
+    assert st.n_unknowns == sum(statics.contact_unknowns(c, np)[0].shape[1] for c in s1.contacts)
+    support = scene.from_robot(gj.stickybot(tail_formulation="support"), TABLE_I_25, 30.0, angles)
+    assert support.structure() != st and support.structure().has_hard and not st.has_hard
+    fore_aft = scene.from_robot(gj.stickybot(), TABLE_I_25, 30.0, angles, lateral_internal=False).structure()
+    assert fore_aft != st and not fore_aft.lateral_internal and fore_aft.n_unknowns == 4 * 2 + 1
+    A, p = C.limit_rows(TABLE_I_25)
+    for lat, want in ((True, st), (False, fore_aft)):
+        assert gait._structure(gj.stickybot(), np.asarray(A), np.asarray(p), lat) == want
