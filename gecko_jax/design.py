@@ -25,7 +25,8 @@ from ._typing import Leaf
 from .contact import DirectionalAdhesion
 from .reference import lp_margin
 from .robot import Robot
-from .solver import BarrierSettings, latency_jit, margin, solve_margin
+from .solver import LATENCY_BATCH, BarrierSettings, latency_jit, margin, solve_margin
+from .sweeps import best_index
 
 __all__ = [
     "DesignSpace",
@@ -411,11 +412,19 @@ def grid_angles(space: DesignSpace, design: Design, grid_step=15.0):
     pair = np.stack([F.ravel(), R.ravel()], 1)
     full = np.asarray(full_angles(space, jnp.asarray(pair)))
     inc = np.repeat(np.asarray(space.inclines_deg, float), len(pair))
-    m = np.asarray(
-        margin(robot, adh, inc, np.tile(full, (space.n_tasks, 1)), lateral_internal=space.lateral_internal)
-    ).reshape(space.n_tasks, len(pair))
+    ang = np.tile(full, (space.n_tasks, 1))
+    # In padded calls of LATENCY_BATCH points: every grid step shares one latency compilation,
+    # where one call per grid size compiled the throughput path anew (5-6 s each, 2 cores).
+    size = LATENCY_BATCH
+    pad = -len(inc) % size
+    inc, ang = np.concatenate([inc, np.repeat(inc[-1:], pad)]), np.concatenate([ang, np.repeat(ang[-1:], pad, 0)])
+    m = [
+        np.asarray(margin(robot, adh, inc[i : i + size], ang[i : i + size], lateral_internal=space.lateral_internal))
+        for i in range(0, len(inc), size)
+    ]
+    m = np.concatenate(m)[: space.n_tasks * len(pair)].reshape(space.n_tasks, len(pair))
     m = np.where(np.isnan(m), -np.inf, m)  # a flagged grid point never wins
-    k = np.argmax(m, axis=1)
+    k = best_index(m, axis=1)  # ties (to 1e-9 N) go to the first pair, not to rounding
     return pair[k], m[np.arange(space.n_tasks), k], m.size
 
 
@@ -475,18 +484,27 @@ def best_angles(
     return dataclasses.replace(design, angles=jnp.asarray(best)), info
 
 
+# A random search runs once per study over a few thousand points: its compile time outweighs
+# the loop emitters' slower large batches (solver.latency_jit).
+_objectives = latency_jit(
+    lambda designs, *, space, settings: jax.vmap(lambda d: objective(space, d, settings))(designs),
+    static_argnames=("space", "settings"),
+)
+
+
 def random_search(space: DesignSpace, evaluations: int, *, seed=0, batch=256, settings: BarrierSettings | None = None):
     """Best of random feasible designs using ``evaluations`` margin evaluations (one per task per design)."""
     rng = np.random.default_rng(seed)
     n_designs = max(1, evaluations // space.n_tasks)
     designs = [random_design(space, rng) for _ in range(n_designs)]
-    stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *designs)
-    f = jax.jit(jax.vmap(lambda d: objective(space, d, settings)))
+    # Every chunk padded to ``batch`` designs (copies of the last): one compilation for the search.
+    padded = designs + designs[-1:] * (-n_designs % batch)
+    stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *padded)
     vals = []
-    for i in range(0, n_designs, batch):
+    for i in range(0, len(padded), batch):
         chunk = jax.tree_util.tree_map(lambda a, i=i: a[i : i + batch], stacked)
-        vals.append(np.asarray(f(chunk)))
-    vals = np.concatenate(vals)
+        vals.append(np.asarray(_objectives(chunk, space=space, settings=settings)))
+    vals = np.concatenate(vals)[:n_designs]
     best = designs[int(np.argmax(vals))]
     return best, dict(designs=n_designs, evaluations=n_designs * space.n_tasks, best_objective=float(vals.max()))
 

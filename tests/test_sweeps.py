@@ -350,3 +350,15 @@ def test_mixed_precision_sweep_equals_the_solver():
     m = res["margin"].values
     np.testing.assert_allclose(m, np.asarray(sol.margin), rtol=0, atol=1e-12)
     np.testing.assert_allclose(m[r], f64["margin"].values[r], rtol=0, atol=1e-12)
+
+
+def test_best_index_gives_ties_to_the_first_not_to_rounding():
+    # Two poses tying to rounding (1e-15 N apart, either order) pick the first; a real difference
+    # (above TIE_N = 1e-9 N) wins wherever it is; NaN (a flagged point) never wins.
+    for eps in (1e-15, -1e-15):
+        assert sweeps.best_index(np.array([0.1, 0.3, 0.3 + eps, 0.2])) == (1,)
+    assert sweeps.best_index(np.array([0.3, 0.3 + 2e-9])) == (1,)
+    assert sweeps.best_index(np.array([np.nan, 0.1, np.nan])) == (1,)
+    m = np.array([[0.2, 0.5, 0.5 + 1e-14], [0.7 + 1e-13, 0.7, 0.1]])
+    np.testing.assert_array_equal(sweeps.best_index(m, axis=1), [1, 0])
+    assert sweeps.best_index(m) == (1, 0)
