@@ -174,7 +174,11 @@ def limit_rows(limit):
     leaves = jax.tree_util.tree_leaves(limit)
     if leaves == [limit] or any(isinstance(x, Tracer) for x in leaves):
         return limit.rows()
-    # Concrete values even while an outer jit traces (one cache entry either way).
+    rows = _rows_jit(limit)
+    if not any(isinstance(x, Tracer) for x in rows):
+        return rows
+    # Inside an outer trace the call was staged: concrete values all the same. Not the first
+    # choice, because compile-time evaluation runs rows()'s constant operations one by one.
     with jax.ensure_compile_time_eval():
         return _rows_jit(limit)
 

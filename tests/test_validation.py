@@ -141,6 +141,16 @@ def test_host_checks_compute_what_the_solver_computes():
     for limit in (TABLE_I_25, gj.DirectionalAdhesion(0.7, 30.0, 5.0, fn_max=9.0), gj.Coulomb(0.6), gj.Microspine()):
         for got, want in zip(contact.limit_rows(limit), limit.rows(), strict=True):
             np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-15, atol=0)
+    # Inside an outer trace a concrete limit's rows stay concrete (the host checks read them).
+    seen = []
+
+    def traced(x):
+        A, p = contact.limit_rows(TABLE_I_25)
+        seen.append(np.asarray(A))  # raises on a tracer
+        return x + p[-1]
+
+    jax.jit(traced)(1.0)
+    np.testing.assert_array_equal(seen[0], np.asarray(TABLE_I_25.rows()[0]))
 
 
 def test_stickybot_angles_keeps_the_array_kind():
