@@ -1,5 +1,11 @@
 """Grid sweeps of the margin: N-D grids of named axes, chunked, with a progress bar, over all JAX devices.
 
+What a grid computes is a specification, checked once when it is built:
+:class:`GridSpec` (a robot on one contact surface) or :class:`SceneGridSpec`
+(any scene). How it runs is :class:`RunOptions` (settings, precision, chunks,
+devices, progress). :func:`grid` returns one result type, an
+``xarray.Dataset``, which :mod:`gecko_jax.store` also writes and reads.
+
 Library code only (no Hydra, no plotting): the entry points in ``sweeps/``
 call these functions, and the paper's figures are configs over
 :func:`grid` (``configs/experiment/``). Angles in degrees, margins in N.
