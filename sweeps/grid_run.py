@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from gecko_jax.sweeps import n_flagged
+from gecko_jax.sweeps import best_index, n_flagged
 
 from .common import axis_label, build, grid_coords, grid_of, run_options, store_path, stored_grid, write_dataset
 from .schema import Config
@@ -483,7 +483,7 @@ def best_dofs(cfg: Config, incline_deg: float, step: float, **kw):
         )
     res = grid_of(cfg, {k: search for k in am.names}, incline_deg=incline_deg, progress=False, **kw)
     m = np.where(res["converged"].values, res["margin"].values, -np.inf)
-    i = np.unravel_index(np.argmax(m), m.shape)
+    i = best_index(m)  # exact ties (mirrored poses) go to the first, not to rounding
     return {k: float(search[j]) for k, j in zip(am.names, i, strict=False)}, float(m[i])
 
 
