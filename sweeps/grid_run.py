@@ -30,7 +30,7 @@ def _orientation_map(cfg: Config, out_dirs):
     # at the optimum plus random points as the independent check of both.
     exact, err = sweeps.check_against_lp(robot, adh, e.incline_deg, grid_angles, m, lateral_internal=e.lateral_internal)
     rng = np.random.default_rng(cfg.seed)
-    i_max = np.unravel_index(np.nanargmax(m), m.shape)
+    i_max = best_index(m)  # mirrored poses tie: the first in grid order, not rounding, reports
     idx = [i_max] + [(rng.integers(len(f)), rng.integers(len(r))) for _ in range(e.check_points)]
 
     def pick(a):
