@@ -48,7 +48,7 @@ from jax.typing import DTypeLike
 
 from . import scene as sc
 from . import statics
-from .scene import GRAVITY, Scene, Structure
+from .scene import GRAVITY, Scene
 from .solver import (
     BarrierSettings,
     _certificate,
@@ -56,6 +56,7 @@ from .solver import (
     _feasibility_tol,
     _interior_point,
     _resolve_dtype,
+    _Static,
     check_settings,
     scene_basis,
 )
@@ -185,20 +186,8 @@ def _rows(scene, basis, beta, u, E, e, y0, floor, mask):
     return jnp.concatenate([B_f, B_e], 0), jnp.concatenate([c_f, c_e]), sigma, T, Cp
 
 
-@dataclasses.dataclass(frozen=True)
-class _LoadStatic:
-    """What one compilation of the load LP covers: the scene's structure and a shared basis or not."""
-
-    structure: Structure
-    shared_basis: bool
-
-    @property
-    def mask(self) -> tuple:
-        return self.structure.mask
-
-
-def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: _LoadStatic):
-    settings = BarrierSettings.exact()
+def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: _Static):
+    settings = static.settings
     mask_np = np.asarray(static.mask)
     bax = None if static.shared_basis else 0
     mask = jnp.asarray(mask_np, beta.dtype)
@@ -244,7 +233,7 @@ def _lagrangian(scene, beta, floor, C, y, lam_f, pinv, mask):
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(8,))
-def _solve_loads(scenes, basis, beta, u, E, e, y0, floor, static: _LoadStatic):
+def _solve_loads(scenes, basis, beta, u, E, e, y0, floor, static: _Static):
     return _load_forward(scenes, basis, beta, u, E, e, y0, floor, static)[0]
 
 
@@ -331,7 +320,8 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
 
     beta, u, E, e, y0, floor = fl(beta, 2), fl(u, 1), fl(E, 2), fl(e, 1), fl(y0, 1), fl(floor, 0)
     u, E, e, y0 = (jax.lax.stop_gradient(x) for x in (u, E, e, y0))
-    static = _LoadStatic(scene.structure(), not per_point)
+    # The margin solver's compilation key: the load LP is solved exactly.
+    static = _Static(scene.structure(), BarrierSettings.exact(), not per_point)
     out = _solve_loads(flat, basis, beta, u, E, e, y0, floor, static)
     value, lower, upper, y, C, lam_n, width_t, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 9-tuple)
     W, b0 = jax.vmap(statics.scene_equilibrium)(flat)

@@ -407,14 +407,12 @@ def result_attrs(spec: GridSpec | SceneGridSpec, options: RunOptions) -> dict:
     :meth:`SceneGridSpec.attrs`: ``scene``), ``solver_settings`` (JSON), ``dtype``, ``precision``
     (``"mixed"`` or the one dtype of the solve) and ``package_version``.
     """
+    return dict(package_version=__version__, **spec.attrs(), **_run_attrs(options))
+
+
+def _run_attrs(options: RunOptions) -> dict:
     o = options.describe()
-    return dict(
-        package_version=__version__,
-        **spec.attrs(),
-        solver_settings=json.dumps(o["settings"]),
-        dtype=o["dtype"],
-        precision=options.precision or o["dtype"],
-    )
+    return dict(solver_settings=json.dumps(o["settings"]), dtype=o["dtype"], precision=options.precision or o["dtype"])
 
 
 #: Margins within this of a maximum tie (N): far below any margin difference that means
@@ -467,30 +465,41 @@ def _mixed(fn32, fn64, batched, fields, n_devices):
     return run
 
 
+# Which arguments of each compiled chunk carry its points: (robot, A, p, incline, angles);
+# per-point (feet, tail, mass, A, p, incline, angles, N, pinv); (scene, gravity, mass).
+_POINT_ARGS = (False, False, False, True, True)
+_ROBOT_ARGS = (True,) * 9
+_SCENE_ARGS = (False, True, True)
+
+
+def _jit_on_devices(local, batched, n_out, n_devices):
+    """``jax.jit(local)``, each chunk split over ``n_devices`` (``shard_map``) when there are several.
+
+    ``batched``: per argument, whether it carries the chunk's points (split) or is shared (replicated).
+    """
+    if n_devices > 1:
+        from jax.sharding import Mesh
+        from jax.sharding import PartitionSpec as P
+
+        mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
+        in_specs = tuple(P("batch") if b else P() for b in batched)
+        local = jax.shard_map(local, mesh=mesh, in_specs=in_specs, out_specs=(P("batch"),) * n_out)
+    return jax.jit(local)
+
+
 @functools.cache
 def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, precision=None):
     if precision == "mixed":
         f32 = _compiled(lateral_internal, settings, jnp.dtype(jnp.float32), n_devices, fields)
         f64 = _compiled(lateral_internal, settings, jnp.dtype(jnp.float64), n_devices, fields)
-        return _mixed(f32, f64, (False, False, False, True, True), fields, n_devices)
+        return _mixed(f32, f64, _POINT_ARGS, fields, n_devices)
 
     # jax.jit retraces by itself for a new robot structure (tail or not, feet count).
     def local(robot, A, p, inc, ang):
         sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
         return tuple(getattr(sol, f) for f in fields)
 
-    if n_devices > 1:
-        from jax.sharding import Mesh
-        from jax.sharding import PartitionSpec as P
-
-        mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
-        local = jax.shard_map(
-            local,
-            mesh=mesh,
-            in_specs=(P(), P(), P(), P("batch"), P("batch")),
-            out_specs=(P("batch"),) * len(fields),
-        )
-    return jax.jit(local)
+    return _jit_on_devices(local, _POINT_ARGS, len(fields), n_devices)
 
 
 @functools.cache
@@ -509,7 +518,7 @@ def _compiled_robots(
             _compiled_robots(has_tail, lateral_internal, settings, jnp.dtype(d), n_devices, fields, tail_formulation)
             for d in (jnp.float32, jnp.float64)
         )
-        return _mixed(f32, f64, (True,) * 9, fields, n_devices)
+        return _mixed(f32, f64, _ROBOT_ARGS, fields, n_devices)
 
     # One robot (and contact surface) per point, vmapped: one compilation per
     # structure (feet count, tail, actuation mode) for any COM, mass or surface.
@@ -518,14 +527,7 @@ def _compiled_robots(
         sol = solve_batch_unchecked(robot, A, p, inc, phi, lateral_internal, settings, dtype, basis=(N, pinv))
         return tuple(getattr(sol, f) for f in fields)
 
-    local = jax.vmap(one)
-    if n_devices > 1:
-        from jax.sharding import Mesh
-        from jax.sharding import PartitionSpec as P
-
-        mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
-        local = jax.shard_map(local, mesh=mesh, in_specs=(P("batch"),) * 9, out_specs=(P("batch"),) * len(fields))
-    return jax.jit(local)
+    return _jit_on_devices(jax.vmap(one), _ROBOT_ARGS, len(fields), n_devices)
 
 
 @functools.cache
@@ -609,9 +611,7 @@ def evaluate(
     )
     spec_attrs = dict(
         package_version=__version__,
-        solver_settings=json.dumps(options.describe()["settings"]),
-        dtype=options.dtype.name,
-        precision=options.precision or options.dtype.name,
+        **_run_attrs(options),
         lateral_internal=int(bool(lateral_internal)),
     )
     return xr.Dataset(data, coords=coords, attrs=dict(spec_attrs, gap_bound=gap))
@@ -806,22 +806,14 @@ def _rotated_gravity(g, roll_deg, pitch_deg):
 def _compiled_scene(settings, dtype, n_devices, fields, precision=None):
     if precision == "mixed":
         f32, f64 = (_compiled_scene(settings, jnp.dtype(d), n_devices, fields) for d in (jnp.float32, jnp.float64))
-        return _mixed(f32, f64, (False, True, True), fields, n_devices)
+        return _mixed(f32, f64, _SCENE_ARGS, fields, n_devices)
 
     # One compilation per scene structure (jax.jit retraces for a new one) for any gravity or mass.
     def local(scene, gravity, mass):
         sol = solve_scene_unchecked(scene.replace(gravity=gravity, mass=mass), settings, dtype)
         return tuple(getattr(sol, f) for f in fields)
 
-    if n_devices > 1:
-        from jax.sharding import Mesh
-        from jax.sharding import PartitionSpec as P
-
-        mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
-        local = jax.shard_map(
-            local, mesh=mesh, in_specs=(P(), P("batch"), P("batch")), out_specs=(P("batch"),) * len(fields)
-        )
-    return jax.jit(local)
+    return _jit_on_devices(local, _SCENE_ARGS, len(fields), n_devices)
 
 
 def _scene_values(spec: SceneGridSpec, options: RunOptions):
