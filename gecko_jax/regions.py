@@ -55,6 +55,7 @@ from .solver import (
     _exact_tol,
     _feasibility_tol,
     _interior_point,
+    _is_small,
     _resolve_dtype,
     _Static,
     check_settings,
@@ -199,8 +200,9 @@ def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: _Static):
     B, c, sigma, T, Cp = jax.lax.stop_gradient(rows(scenes, basis, beta, u, E, e, y0, floor))
     generic = np.zeros(B.shape[1])
     Bt, ct = B.transpose(1, 2, 0), c.T
-    z, lam, it = _interior_point(Bt, ct, settings, generic)
-    lower_t, upper_t, _, smin, lam_c = _certificate(Bt, ct, z, lam, settings, generic)
+    small = _is_small(Bt.shape[-1], Bt.dtype)  # one chunk: the call
+    z, lam, it = _interior_point(Bt, ct, settings, generic, small)
+    lower_t, upper_t, _, smin, lam_c = _certificate(Bt, ct, z, lam, settings, generic, small)
     n_y = u.shape[-1]
     zy = z[-n_y:].T  # (nb, n_y)
     y = y0 + sigma[:, None] * jnp.einsum("bij,bj->bi", T, zy)

@@ -74,6 +74,7 @@ __all__ = [
     "check_settings",
     "resolve_settings",
     "basis_np",
+    "chunk_points",
     "solve_mixed_unchecked",
     "refine_indices",
     "PRECISIONS",
@@ -106,21 +107,28 @@ class BarrierSettings:
             in float32 the LP's own conditioning leaves its last digits to
             rounding.
         chunk_size: points solved together (one ``while_loop``); bounds
-            memory and keeps each pass over the chunk in cache.
+            memory and keeps each pass over the chunk in cache. ``None``
+            (default) sizes it by the problem (:func:`chunk_points`): on CPU
+            the chunk's row matrix within :data:`CHUNK_ELEMENTS`, the batch
+            cut into equal chunks.
     """
 
     t_final: float = 2.0e4
     max_iter: int = 40
     decrement_tol: float | None = None
     bracket_tol: float | None = None
-    chunk_size: int = 2048
+    chunk_size: int | None = None
 
     def __post_init__(self):
         if not (self.t_final > 0):
             raise ValueError(f"BarrierSettings.t_final must be > 0 (1/N) or math.inf (exact LP); got {self.t_final}")
         for name in ("max_iter", "chunk_size"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"BarrierSettings.{name} must be >= 1; got {getattr(self, name)}")
+            v = getattr(self, name)
+            if v is None and name == "chunk_size":
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                accepted = "an integer >= 1" + (" or None" if name == "chunk_size" else "")
+                raise ValueError(f"BarrierSettings.{name} must be {accepted}; got {v!r}")
         for name in ("decrement_tol", "bracket_tol"):
             v = getattr(self, name)
             if v is not None and not v > 0:
@@ -235,14 +243,16 @@ class _Static:
     structure: Structure
     settings: BarrierSettings
     shared_basis: bool = True
+    #: A call of at most LATENCY_BATCH float64 points: the kernel's loops (:func:`_kernel`).
+    small: bool = False
 
     @property
     def mask(self) -> tuple:
         return self.structure.mask
 
 
-def _static_of(scene: Scene, settings: BarrierSettings, shared_basis: bool = True) -> _Static:
-    return _Static(scene.structure(), settings, shared_basis)
+def _static_of(scene: Scene, settings: BarrierSettings, shared_basis: bool = True, small: bool = False) -> _Static:
+    return _Static(scene.structure(), settings, shared_basis, small)
 
 
 def _mask(static: _Static, dtype):
@@ -341,6 +351,32 @@ def _block_rows(scene, basis, static: _Static):
 LATENCY_BATCH = 256
 
 
+#: Elements of a chunk's row matrix ``B`` (rows x unknowns x points) when
+#: ``BarrierSettings.chunk_size`` is None, on CPU: every iteration passes over
+#: ``B`` several times, and a chunk whose arrays stay in a core's L2 cache ran
+#: StickyBot's float64 solve 1.8x faster than the old fixed 2,048 points
+#: (docs/solver.md, "Chunks"). 65,536 elements: 481 StickyBot points, 187 of the hexapod.
+CHUNK_ELEMENTS = 65536
+
+#: Points per chunk where the backend is not a CPU (unmeasured: no accelerator was lent).
+CHUNK_POINTS_ACCELERATOR = 2048
+
+
+def chunk_points(size: int, n_rows: int, n_unknowns: int, settings: BarrierSettings) -> int:
+    """Points per ``while_loop`` for a batch of ``size`` points of ``n_rows`` rows and
+    ``n_unknowns`` nullspace unknowns (with the margin): ``settings.chunk_size`` if set,
+    else by :data:`CHUNK_ELEMENTS` (CPU), the batch cut into equal chunks (a multiple of
+    8 points), so padding stays under 8 points a chunk."""
+    if settings.chunk_size is not None:
+        return int(settings.chunk_size)
+    if jax.default_backend() == "cpu":
+        target = max(8, CHUNK_ELEMENTS // max(1, n_rows * n_unknowns))
+    else:
+        target = CHUNK_POINTS_ACCELERATOR
+    n_chunks = -(-size // target)
+    return 8 * -(-size // (8 * n_chunks)) if n_chunks > 1 else size
+
+
 class _Kernel(NamedTuple):
     matvec: Callable
     rmatvec: Callable
@@ -348,13 +384,21 @@ class _Kernel(NamedTuple):
     factor: Callable
 
 
-def _kernel(nb: int, dtype) -> _Kernel:
-    """:mod:`gecko_jax.dense` for a chunk of ``nb`` points: unrolled folds and
-    Cholesky (fast to run) above :data:`LATENCY_BATCH`, else loops and sums
-    (about half the compile time, docs/solver.md "Latency"); the same
-    arithmetic to rounding. float32 keeps the unrolled kernel at every size:
-    with the loops its rounding flagged 1.4% of the harder fuzz, against 1.1%."""
-    if nb > LATENCY_BATCH or jnp.dtype(dtype) != jnp.float64:
+def _is_small(size: int, dtype) -> bool:
+    """Whether a call of ``size`` points takes the latency path: float64, at most :data:`LATENCY_BATCH`.
+
+    float32 keeps the unrolled kernel and one compilation at every size: with the
+    loops its rounding flagged 1.4% of the harder fuzz, against 1.1%, and one
+    compilation keeps jit and eager float32 bit for bit equal (mixed precision's merge).
+    """
+    return size <= LATENCY_BATCH and jnp.dtype(dtype) == jnp.float64
+
+
+def _kernel(small: bool) -> _Kernel:
+    """:mod:`gecko_jax.dense` for a call: unrolled folds and Cholesky (fast to
+    run), or for a small call (:func:`_is_small`) loops and sums (about half
+    the compile time, docs/solver.md "Latency"); the same arithmetic to rounding."""
+    if not small:
         return _Kernel(dense.matvec, dense.rmatvec, dense.gram, dense.cholesky)
     part = functools.partial
     return _Kernel(
@@ -376,7 +420,7 @@ def _e_last(K, like):
     return jnp.zeros((K,) + like.shape, like.dtype).at[-1].set(1.0)
 
 
-def _interior_point(B, c, settings: BarrierSettings, mask=None):
+def _interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = False):
     """Mehrotra predictor-corrector on ``max d s.t. s = B z + c >= 0`` (``d = z[-1]``).
 
     Dual: ``min lam . c`` s.t. ``B^T lam = -e_d``, ``lam >= 0``. The centering
@@ -397,7 +441,7 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None):
     """
     m, K, nb = B.shape
     dtype = B.dtype
-    kern = _kernel(nb, dtype)
+    kern = _kernel(small)
     f64 = dtype == jnp.float64
     mu_t = settings.mu_target
     exact = settings.is_exact
@@ -541,7 +585,7 @@ def _rounding(dtype, scale):
     return 256.0 * float(jnp.finfo(dtype).eps) * scale
 
 
-def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
+def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None, small: bool = False):
     """Certified bracket and barrier decrement at the returned point.
 
     ``lower = d + min s`` over the margin rows (a feasible primal point's
@@ -557,7 +601,7 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None):
     """
     m, K, nb = B.shape
     dtype = B.dtype
-    kern = _kernel(nb, dtype)
+    kern = _kernel(small)
     mu_t = settings.mu_target
     reg = 4.0 * K * float(jnp.finfo(dtype).eps)
     s = kern.matvec(B, z) + c
@@ -632,8 +676,8 @@ def _chunk_forward(scenes, basis, static: _Static):
     B = jnp.concatenate([G, jnp.broadcast_to(-w[None, :, None], (nb, m, 1))], -1).transpose(1, 2, 0)
     ct = c.T
     mask = np.asarray(static.mask)
-    z, lam, it = _interior_point(B, ct, settings, mask)
-    lower, upper, dec, smin, lam_c = _certificate(B, ct, z, lam, settings, mask)
+    z, lam, it = _interior_point(B, ct, settings, mask, static.small)
+    lower, upper, dec, smin, lam_c = _certificate(B, ct, z, lam, settings, mask, static.small)
     N, _ = basis
     Nz = (N @ z[:-1]).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
     C = Cp + Nz
@@ -715,7 +759,7 @@ def _solve_chunk_bwd(static, res, cts):
     else:
         t = settings.t_final
         nC = C.shape[1]
-        kern = _kernel(C.shape[0], C.dtype)
+        kern = _kernel(static.small)
         x = jax.vmap(lambda sc, bs, C1, d1: _kkt_point(sc, bs, C1, d1, static), in_axes=(0, bax, 0, 0))(
             scenes, basis, C, d
         )
@@ -847,8 +891,9 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
     size = math.prod(batch)
     flat = sc.broadcast_flat(scene, batch, dtype)
     basis, per_point = scene_basis(scene, flat, dtype, basis)
-    static = _static_of(scene, settings, shared_basis=not per_point)
-    chunk = settings.chunk_size
+    static = _static_of(scene, settings, shared_basis=not per_point, small=_is_small(size, dtype))
+    structure = static.structure
+    chunk = chunk_points(size, structure.n_rows, structure.n_unknowns - len(structure.wrench_rows) + 1, settings)
     if size <= chunk:
         out = _solve_chunk(flat, basis, static)
     else:
@@ -1001,9 +1046,7 @@ def _jit_by_size(fn, static_argnames):
     routed.defvjp(routed_fwd, routed_bwd)
 
     def call(size: int, *args, **static):
-        # float32 keeps one compilation at every size (as it keeps one kernel, see _kernel):
-        # jit and eager then agree bit for bit, which mixed precision's merge relies on.
-        small = size <= LATENCY_BATCH and jnp.dtype(static["dtype"]) == jnp.float64
+        small = _is_small(size, static["dtype"])
         lat = route(small, args)
         if lat:  # concrete arguments: nothing differentiates them, no custom_vjp needed
             return lat[0](*args, **static)

@@ -45,6 +45,7 @@ __all__ = [
     "GridSpec",
     "SceneGridSpec",
     "RunOptions",
+    "CALL_POINTS",
     "grid",
     "evaluate",
     "grid_axis",
@@ -338,6 +339,11 @@ class SceneGridSpec(_Spec):
         return dict(scene=json.dumps(scene_to_dict(self.scene)), lateral_internal=int(self.scene.lateral_internal))
 
 
+#: Points per solver call of a sweep by default: a progress-bar step of tens of
+#: milliseconds, and few enough calls that their dispatch is noise.
+CALL_POINTS = 2048
+
+
 @dataclasses.dataclass(frozen=True)
 class RunOptions:
     """How a sweep runs (never what it computes): solver settings, precision, chunks, devices, progress.
@@ -351,8 +357,10 @@ class RunOptions:
         dtype: float dtype of the solve (float64 needs ``jax_enable_x64``).
         precision: ``"mixed"``: each chunk in float32, its flagged points again
             in float64 (results float64; the field ``refined`` marks them).
-        chunk_size: points per solver call (default ``settings.chunk_size``);
-            every chunk has this padded size, so one compilation serves them all.
+        chunk_size: points per solver call (default ``settings.chunk_size``
+            if set, else :data:`CALL_POINTS`); every chunk has this padded
+            size, so one compilation serves them all. The solver cuts each
+            call into its own cache-sized chunks (:func:`gecko_jax.solver.chunk_points`).
         devices: JAX devices to split each chunk over (default: all).
         progress: a tqdm progress bar.
         desc: the progress bar's label.
@@ -371,7 +379,9 @@ class RunOptions:
         dtype, settings = resolve_settings(self.settings, dtype, self.precision)
         object.__setattr__(self, "dtype", dtype)
         object.__setattr__(self, "settings", settings)
-        chunk = settings.chunk_size if self.chunk_size is None else self.chunk_size
+        chunk = self.chunk_size
+        if chunk is None:
+            chunk = CALL_POINTS if settings.chunk_size is None else settings.chunk_size
         if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
             raise ValueError(f"chunk_size must be an integer >= 1 point; got {self.chunk_size!r}")
         object.__setattr__(self, "chunk_size", int(chunk))

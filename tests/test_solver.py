@@ -256,6 +256,25 @@ def test_chunked_equals_unchunked():
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-12)
 
 
+@pytest.mark.parametrize("size", [1, 200, 481, 482, 2048, 40_000, 100_003])
+def test_cache_sized_chunks_cover_the_batch_evenly(size):
+    """``chunk_points`` with ``chunk_size=None`` (CPU): chunks of at most CHUNK_ELEMENTS
+    elements of B (StickyBot: 17 rows x 8 unknowns = 481 points, plus the rounding to 8),
+    equal, covering the batch, and padded by fewer than 8 points a chunk; one chunk
+    (unpadded) when the batch fits; a set chunk_size is taken as it is."""
+    from gecko_jax import solver
+
+    rows, unknowns = 17, 8
+    target = solver.CHUNK_ELEMENTS // (rows * unknowns)
+    chunk = solver.chunk_points(size, rows, unknowns, gj.BarrierSettings())
+    n_chunks = -(-size // chunk)
+    if size <= target:
+        assert chunk == size
+    else:
+        assert chunk % 8 == 0 and chunk <= target + 8 and n_chunks * chunk - size < 8 * n_chunks
+    assert solver.chunk_points(size, rows, unknowns, gj.BarrierSettings(chunk_size=300)) == 300
+
+
 def test_latency_and_throughput_paths_agree():
     """Batches up to LATENCY_BATCH points take the kernel's loops and sums and a
     compilation for latency; larger ones the unrolled kernel. Reference: the

@@ -80,7 +80,7 @@ def test_every_group_option_composes(group, option):
         ("+experiment.angles_deg.knee=3", r"experiment\.angles_deg\.knee is not an angle DOF"),
         ("solver.dtype=float16", r"solver\.dtype must be"),
         ("robot.mass=heavy", r"robot\.mass"),
-        ("solver.max_iter=0", r"solver\.max_iter must be >= 1"),
+        ("solver.max_iter=0", r"solver\.max_iter must be an integer >= 1"),
         ("solver.t_final=-5", r"solver\.t_final must be > 0"),
         ("solver=exact solver.dtype=float32", r"exact LP mode.*float64"),
         ("solver.precision=half", r"solver\.precision must be null or 'mixed'"),

@@ -89,7 +89,7 @@ def test_fore_aft_layout_singularity_is_mode_specific():
 def test_settings_are_validated():
     with pytest.raises(ValueError, match=r"t_final must be > 0"):
         gj.BarrierSettings(t_final=-1.0)
-    with pytest.raises(ValueError, match="max_iter must be >= 1"):
+    with pytest.raises(ValueError, match="max_iter must be an integer >= 1"):
         gj.BarrierSettings(max_iter=0)
     with pytest.raises(ValueError, match="bracket_tol must be > 0"):
         gj.BarrierSettings(bracket_tol=0.0)
