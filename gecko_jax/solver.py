@@ -333,12 +333,15 @@ def basis_np(W):
 def _block_rows(scene, basis, static: _Static):
     """Rows in nullspace coordinates: ``s = G lam + c - w d``. ``G (m, k)``, ``c (m,)``, ``C_p (nC,)``."""
     N, pinv = basis
-    A_hat, p_hat = _theta_rows(scene, static)
     _, b = _equilibrium(scene, static)
     Cp = pinv @ b
-    G = A_hat @ N
-    c = A_hat @ Cp - p_hat
-    return G, c, Cp
+    Gs, cs, off = [], [], 0
+    for a, p in statics.scene_row_blocks(scene):
+        q = a.shape[1]
+        Gs.append(a @ N[off : off + q])
+        cs.append(a @ Cp[off : off + q] - p)
+        off += q
+    return jnp.concatenate(Gs, 0), jnp.concatenate(cs), Cp
 
 
 # ----------------------------------------------------------------------------
@@ -913,7 +916,14 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
         out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks * chunk,) + x.shape[2:])[:size], out)
     value, C, lower, upper, dec, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 7-tuple pytree)
     W, b = jax.vmap(statics.scene_equilibrium)(flat)
-    eq = jnp.max(jnp.abs(jnp.einsum("bij,bj->bi", W, jax.lax.stop_gradient(C)) - b), axis=-1)
+    Cs = jax.lax.stop_gradient(C)
+    # A shared equilibrium matrix is one product for the batch, not one per point.
+    WC = (
+        Cs @ statics.scene_equilibrium(sc.take(flat, 0))[0].T
+        if not _equilibrium_batched(scene)
+        else jnp.einsum("bij,bj->bi", W, Cs)
+    )
+    eq = jnp.max(jnp.abs(WC - b), axis=-1)
     f_contact, f_body = jax.vmap(statics.scene_forces)(flat, C)
     m = scene.n_rows
     pmax = jnp.max(jnp.stack([jnp.max(jnp.abs(c.p), axis=-1) for c in flat.contacts]), axis=0)
