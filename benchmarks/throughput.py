@@ -72,7 +72,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gecko_jax as gj  # noqa: E402
-from gecko_jax import statics  # noqa: E402
+from gecko_jax import scene, solver, statics  # noqa: E402
 
 ROBOT = gj.stickybot()
 ADH = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
@@ -327,12 +327,15 @@ def main():
         n = 1_000_000
         i, a = problems(n, seed=2)
         f, _ = jax_fns(jnp.float64, gj.BarrierSettings(), n_dev)
+        structure = scene.from_robot(ROBOT, ADH, 0.0, np.zeros(4)).structure()
+        unknowns = structure.n_unknowns - len(structure.wrench_rows) + 1
+        chunk = solver.chunk_points(n // n_dev, structure.n_rows, unknowns, gj.BarrierSettings())
         t = time.perf_counter()
         out = np.asarray(f(jnp.asarray(i), jnp.asarray(a)))
         el = time.perf_counter() - t
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(
-            f"\n10^6 batch (float64, {n_dev} device(s), chunks of {gj.BarrierSettings().chunk_size}): "
+            f"\n10^6 batch (float64, {n_dev} device(s), chunks of {chunk} points, solver.chunk_points): "
             f"{el:.1f} s incl. compile, flagged {np.mean(np.isnan(out)):.3%}, peak RSS of this process {peak:.0f} MiB"
         )
 
