@@ -333,15 +333,12 @@ def basis_np(W):
 def _block_rows(scene, basis, static: _Static):
     """Rows in nullspace coordinates: ``s = G lam + c - w d``. ``G (m, k)``, ``c (m,)``, ``C_p (nC,)``."""
     N, pinv = basis
+    A_hat, p_hat = _theta_rows(scene, static)
     _, b = _equilibrium(scene, static)
     Cp = pinv @ b
-    Gs, cs, off = [], [], 0
-    for a, p in statics.scene_row_blocks(scene):
-        q = a.shape[1]
-        Gs.append(a @ N[off : off + q])
-        cs.append(a @ Cp[off : off + q] - p)
-        off += q
-    return jnp.concatenate(Gs, 0), jnp.concatenate(cs), Cp
+    G = A_hat @ N
+    c = A_hat @ Cp - p_hat
+    return G, c, Cp
 
 
 # ----------------------------------------------------------------------------

@@ -27,7 +27,6 @@ __all__ = [
     "foot_rotation",
     "scene_equilibrium",
     "scene_rows",
-    "scene_row_blocks",
     "scene_forces",
     "contact_unknowns",
     "gravity_body",
@@ -184,37 +183,28 @@ def scene_equilibrium(scene: Scene, xp=jnp):
     return W[rows], b[rows]
 
 
-def scene_row_blocks(scene: Scene):
-    """Each contact's normalized rows over its own unknowns: a list of ``(a_hat (k, q), p_hat (k,))``.
-
-    ``a_hat u - p_hat`` is each row's distance, N, for the contact's unknowns
-    ``u`` (its slice of ``C``). :func:`scene_rows` is the same rows over all of
-    ``C``; the solver multiplies the blocks (3 of every 13 columns in StickyBot's
-    rows are not zero), not the assembled matrix.
-    """
-    blocks = []
-    for c in scene.contacts:
-        _, a = contact_unknowns(c)
-        norms = jnp.linalg.norm(c.A, axis=-1)
-        blocks.append((a / norms[:, None], c.p / norms))
-    return blocks
-
-
 def scene_rows(scene: Scene):
     """Normalized rows ``(A_hat (m, nC), p_hat (m,))``: ``A_hat C - p_hat`` is each row's distance, N.
 
     Rows are stacked contact by contact in each contact's row order; the
     margin flags are ``scene.margin_mask`` in the same order.
     """
-    rows, ps = [], []
-    nC = sum(c.q for c in scene.contacts)
+    blocks, ps = [], []
+    qs = [c.q for c in scene.contacts]
+    nC = sum(qs)
     off = 0
-    for a, p in scene_row_blocks(scene):
-        k, q = a.shape
-        rows.append(jnp.concatenate([jnp.zeros((k, off), a.dtype), a, jnp.zeros((k, nC - off - q), a.dtype)], 1))
-        ps.append(p)
+    for c, q in zip(scene.contacts, qs, strict=False):
+        _, a = contact_unknowns(c)
+        norms = jnp.linalg.norm(c.A, axis=-1)
+        a = a / norms[:, None]
+        blocks.append(
+            jnp.concatenate(
+                [jnp.zeros((a.shape[0], off), a.dtype), a, jnp.zeros((a.shape[0], nC - off - q), a.dtype)], 1
+            )
+        )
+        ps.append(c.p / norms)
         off += q
-    return jnp.concatenate(rows, 0), jnp.concatenate(ps)
+    return jnp.concatenate(blocks, 0), jnp.concatenate(ps)
 
 
 def scene_forces(scene: Scene, C):
