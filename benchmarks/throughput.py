@@ -328,8 +328,7 @@ def main():
         i, a = problems(n, seed=2)
         f, _ = jax_fns(jnp.float64, gj.BarrierSettings(), n_dev)
         structure = scene.from_robot(ROBOT, ADH, 0.0, np.zeros(4)).structure()
-        unknowns = structure.n_unknowns - len(structure.wrench_rows) + 1
-        chunk = solver.chunk_points(n // n_dev, structure.n_rows, unknowns, gj.BarrierSettings())
+        chunk = solver.chunk_points(n // n_dev, structure, gj.BarrierSettings())
         t = time.perf_counter()
         out = np.asarray(f(jnp.asarray(i), jnp.asarray(a)))
         el = time.perf_counter() - t

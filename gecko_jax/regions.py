@@ -200,9 +200,8 @@ def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: _Static):
     B, c, sigma, T, Cp = jax.lax.stop_gradient(rows(scenes, basis, beta, u, E, e, y0, floor))
     generic = np.zeros(B.shape[1])
     Bt, ct = B.transpose(1, 2, 0), c.T
-    small = _is_small(Bt.shape[-1], Bt.dtype)  # one chunk: the call
-    z, lam, it = _interior_point(Bt, ct, settings, generic, small)
-    lower_t, upper_t, _, smin, lam_c = _certificate(Bt, ct, z, lam, settings, generic, small)
+    z, lam, it = _interior_point(Bt, ct, settings, generic, static.small)
+    lower_t, upper_t, _, smin, lam_c = _certificate(Bt, ct, z, lam, settings, generic, static.small)
     n_y = u.shape[-1]
     zy = z[-n_y:].T  # (nb, n_y)
     y = y0 + sigma[:, None] * jnp.einsum("bij,bj->bi", T, zy)
@@ -323,7 +322,7 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
     beta, u, E, e, y0, floor = fl(beta, 2), fl(u, 1), fl(E, 2), fl(e, 1), fl(y0, 1), fl(floor, 0)
     u, E, e, y0 = (jax.lax.stop_gradient(x) for x in (u, E, e, y0))
     # The margin solver's compilation key: the load LP is solved exactly.
-    static = _Static(scene.structure(), BarrierSettings.exact(), not per_point)
+    static = _Static(scene.structure(), BarrierSettings.exact(), not per_point, _is_small(size, dtype))
     out = _solve_loads(flat, basis, beta, u, E, e, y0, floor, static)
     value, lower, upper, y, C, lam_n, width_t, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 9-tuple)
     W, b0 = jax.vmap(statics.scene_equilibrium)(flat)

@@ -362,15 +362,16 @@ CHUNK_ELEMENTS = 65536
 CHUNK_POINTS_ACCELERATOR = 2048
 
 
-def chunk_points(size: int, n_rows: int, n_unknowns: int, settings: BarrierSettings) -> int:
-    """Points per ``while_loop`` for a batch of ``size`` points of ``n_rows`` rows and
-    ``n_unknowns`` nullspace unknowns (with the margin): ``settings.chunk_size`` if set,
-    else by :data:`CHUNK_ELEMENTS` (CPU), the batch cut into equal chunks (a multiple of
-    8 points), so padding stays under 8 points a chunk."""
+def chunk_points(size: int, structure: Structure, settings: BarrierSettings) -> int:
+    """Points per ``while_loop`` for a batch of ``size`` points of one ``structure``:
+    ``settings.chunk_size`` if set, else by :data:`CHUNK_ELEMENTS` (CPU) over the rows
+    matrix ``B`` (rows x nullspace unknowns and the margin), the batch cut into equal
+    chunks (a multiple of 8 points), so padding stays under 8 points a chunk."""
     if settings.chunk_size is not None:
         return int(settings.chunk_size)
     if jax.default_backend() == "cpu":
-        target = max(8, CHUNK_ELEMENTS // max(1, n_rows * n_unknowns))
+        unknowns = structure.n_unknowns - len(structure.wrench_rows) + 1
+        target = max(8, CHUNK_ELEMENTS // max(1, structure.n_rows * unknowns))
     else:
         target = CHUNK_POINTS_ACCELERATOR
     n_chunks = -(-size // target)
@@ -892,8 +893,7 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
     flat = sc.broadcast_flat(scene, batch, dtype)
     basis, per_point = scene_basis(scene, flat, dtype, basis)
     static = _static_of(scene, settings, shared_basis=not per_point, small=_is_small(size, dtype))
-    structure = static.structure
-    chunk = chunk_points(size, structure.n_rows, structure.n_unknowns - len(structure.wrench_rows) + 1, settings)
+    chunk = chunk_points(size, static.structure, settings)
     if size <= chunk:
         out = _solve_chunk(flat, basis, static)
     else:

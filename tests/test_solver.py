@@ -262,17 +262,18 @@ def test_cache_sized_chunks_cover_the_batch_evenly(size):
     elements of B (StickyBot: 17 rows x 8 unknowns = 481 points, plus the rounding to 8),
     equal, covering the batch, and padded by fewer than 8 points a chunk; one chunk
     (unpadded) when the batch fits; a set chunk_size is taken as it is."""
-    from gecko_jax import solver
+    from gecko_jax import scene, solver
 
-    rows, unknowns = 17, 8
-    target = solver.CHUNK_ELEMENTS // (rows * unknowns)
-    chunk = solver.chunk_points(size, rows, unknowns, gj.BarrierSettings())
+    structure = scene.from_robot(gj.stickybot(), TABLE_I_25, 90.0, np.zeros(4)).structure()
+    assert (structure.n_rows, structure.n_unknowns - len(structure.wrench_rows) + 1) == (17, 8)
+    target = solver.CHUNK_ELEMENTS // (17 * 8)
+    chunk = solver.chunk_points(size, structure, gj.BarrierSettings())
     n_chunks = -(-size // chunk)
     if size <= target:
         assert chunk == size
     else:
         assert chunk % 8 == 0 and chunk <= target + 8 and n_chunks * chunk - size < 8 * n_chunks
-    assert solver.chunk_points(size, rows, unknowns, gj.BarrierSettings(chunk_size=300)) == 300
+    assert solver.chunk_points(size, structure, gj.BarrierSettings(chunk_size=300)) == 300
 
 
 def test_latency_and_throughput_paths_agree():
