@@ -7,10 +7,11 @@ tail, masses 0.05-20 kg, mu 0.1-2, alpha* 3-80 deg, F_max 0.5-200 N, either
 actuation mode, robots scaled 0.2x-5x, any incline in [-180, 180] (head-down
 included) and any foot angles. Cases are grouped by structure; each group is
 one batch of scenes solved by ``solve_scene`` with the default smoothed
-settings of float32 (``t_final = 5e3``) in every row, so the rows differ only
-in precision. Rows: flagged % (``converged`` False), refined % (mixed only),
-max |margin - HiGHS| over the converged points (the smoothing bias is at most
-``m / t_final``), and the rate (cases/s, warm-up pass then the best of
+settings of float32 (``BarrierSettings.for_dtype(float32)``: ``t_final = 5e3``,
+at most 80 iterations) in every row, so the rows differ only in precision.
+Rows: flagged % (``converged`` False), refined % (mixed only), max |margin -
+HiGHS| over the converged points (the smoothing bias is at most ``m /
+t_final``), and the rate (cases/s, warm-up pass then the best of
 ``--repeats``). The HiGHS loop (scipy ``linprog``) is timed the same way for
 the ratio.
 """
@@ -35,12 +36,14 @@ from throughput import best_time  # noqa: E402  (warm-up pass, then the best of 
 
 import gecko_jax as gj  # noqa: E402
 
+SETTINGS = gj.BarrierSettings.for_dtype(jnp.float32)
+
 
 def solve_all(groups, n, **kw):
     """Every group solved; fields ``margin``, ``converged``, ``refined`` as numpy arrays of ``n``."""
     out = {k: np.zeros(n, float if k == "margin" else bool) for k in ("margin", "converged", "refined")}
     for idx, scene in groups:
-        sol = gj.solve_scene(scene, settings=gj.BarrierSettings(t_final=5.0e3), **kw)
+        sol = gj.solve_scene(scene, settings=SETTINGS, **kw)
         for k in out:
             out[k][idx] = np.asarray(getattr(sol, k))
     return out
@@ -71,7 +74,8 @@ def main():
     t_lp = best_time(lambda: reference(lp_cases), args.repeats) / len(lp_cases)
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}; "
-        f"{len(groups)} structures; gap bound m/t_final with t_final = 5e3"
+        f"{len(groups)} structures; gap bound m/t_final with t_final = {SETTINGS.t_final:g}, "
+        f"max_iter = {SETTINGS.max_iter}"
     )
     print(f"{'row':<10} {'flagged %':>10} {'refined %':>10} {'max |err| N':>12} {'cases/s':>10} {'x HiGHS':>8}")
     print(f"{'HiGHS':<10} {'':>10} {'':>10} {'':>12} {1 / t_lp:>10.0f} {1.0:>8.1f}")

@@ -81,6 +81,10 @@ __all__ = [
 ]
 
 
+#: float32's default iteration cap (:meth:`BarrierSettings.for_dtype`); float64's is 40.
+FLOAT32_MAX_ITER = 80
+
+
 @dataclasses.dataclass(frozen=True)
 class BarrierSettings:
     """Static settings of the margin solve (hashable; never traced).
@@ -89,7 +93,8 @@ class BarrierSettings:
         t_final: barrier parameter of the returned point, 1/N; the smoothing
             bias is at most ``m / t_final`` N (the gap bound). ``math.inf``
             asks for the exact LP margin (:meth:`exact`).
-        max_iter: iteration cap; a point not stopped by then is flagged.
+        max_iter: iteration cap; a point not stopped by then is flagged
+            (:meth:`for_dtype`: 40 in float64, 80 in float32).
         decrement_tol: smoothed mode: the barrier Newton decrement
             (dimensionless) at the returned point above which it is flagged;
             ``None`` picks by dtype (1e-3 float64; 0.25 float32, whose
@@ -136,11 +141,15 @@ class BarrierSettings:
 
     @classmethod
     def for_dtype(cls, dtype) -> BarrierSettings:
-        """Defaults: float64 smooths at ``t_final = 2e4`` (gap m/2e4 N); float32
-        at ``t_final = 5e3``, where its Newton systems stay well conditioned."""
+        """Defaults: float64 smooths at ``t_final = 2e4`` (gap m/2e4 N) in at most
+        40 iterations; float32 at ``t_final = 5e3``, where its Newton systems stay
+        well conditioned, in at most 80: on heavy robots (forces of 100-300 N
+        against slacks of ~1e-3 N) its full Newton steps near the barrier point
+        are accurate to only a few ulps of the force scale and cut the decrement
+        linearly, not quadratically (docs/solver.md, "Mixed precision")."""
         if jnp.dtype(dtype) == jnp.float64:
             return cls()
-        return cls(t_final=5.0e3)
+        return cls(t_final=5.0e3, max_iter=FLOAT32_MAX_ITER)
 
     @classmethod
     def fast(cls) -> BarrierSettings:
@@ -586,6 +595,10 @@ def _rounding(dtype, scale):
     return 256.0 * float(jnp.finfo(dtype).eps) * scale
 
 
+#: float32 certificate: the second projection's metric saturates at this share of the largest.
+SATURATION = 1e-2
+
+
 def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None, small: bool = False):
     """Certified bracket and barrier decrement at the returned point.
 
@@ -631,26 +644,42 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None, small: bool
     D = lam / s_safe
     factor = kern.factor(kern.gram(B, D), reg)
     G = B[:, :-1]
-    r = kern.rmatvec(G, lam_c)
-    lam_p = lam_c - D * kern.matvec(G, dense.cho_solve(factor, r, size=K - 1))
-    # One step of iterative refinement with the same factor: in float32 the
-    # first projection leaves a residual that the certificate would reject.
-    lam_p = lam_p - D * kern.matvec(G, dense.cho_solve(factor, kern.rmatvec(G, lam_p), size=K - 1))
-    if generic:
-        # The dual normalization g . lam = -1 for the objective column g.
-        total = -jnp.sum(B[:, -1] * lam_p, axis=0)
-    else:
-        total = jnp.sum(lam_p if w is None else w * lam_p, axis=0)
-    lam_p = lam_p / jnp.where(total > 0, total, 1.0)
-    # Weak duality for the rounded multipliers: d <= lam . c + r . z for any
-    # feasible z, with r = G^T lam the residual that rounding leaves. ``upper``
-    # adds |r| . |z| at the primal point found (the optimum's z is not known;
-    # near it the two agree), and a residual above sqrt(eps) of the force
-    # scale is not accepted at all.
-    resid = jnp.sum(jnp.abs(kern.rmatvec(G, lam_p) * z[:-1]), axis=0)
     resid_tol = math.sqrt(float(jnp.finfo(dtype).eps)) * (1.0 + jnp.max(jnp.abs(c), axis=0))
-    dual_ok = jnp.all(lam_p >= 0, axis=0) & (total > 0) & jnp.all(pos, axis=0) & (resid <= resid_tol)
-    upper = jnp.where(dual_ok, jnp.sum(lam_p * c, axis=0) + resid, jnp.inf)
+
+    def bound(M, fac):
+        """Weak duality's ``upper`` from lam projected onto ``G^T lam = 0`` in the metric ``M``."""
+        # Two steps with one factor (the second is iterative refinement): in
+        # float32 the first leaves a residual that the certificate would reject.
+        lam_p = lam_c
+        for _ in range(2):
+            lam_p = lam_p - M * kern.matvec(G, dense.cho_solve(fac, kern.rmatvec(G, lam_p), size=K - 1))
+        if generic:
+            # The dual normalization g . lam = -1 for the objective column g.
+            total = -jnp.sum(B[:, -1] * lam_p, axis=0)
+        else:
+            total = jnp.sum(lam_p if w is None else w * lam_p, axis=0)
+        lam_p = lam_p / jnp.where(total > 0, total, 1.0)
+        # Weak duality for the rounded multipliers: d <= lam . c + r . z for any
+        # feasible z, with r = G^T lam the residual that rounding leaves. ``upper``
+        # adds |r| . |z| at the primal point found (the optimum's z is not known;
+        # near it the two agree), and a residual above sqrt(eps) of the force
+        # scale is not accepted at all.
+        resid = jnp.sum(jnp.abs(kern.rmatvec(G, lam_p) * z[:-1]), axis=0)
+        dual_ok = jnp.all(lam_p >= 0, axis=0) & (total > 0) & jnp.all(pos, axis=0) & (resid <= resid_tol)
+        return jnp.where(dual_ok, jnp.sum(lam_p * c, axis=0) + resid, jnp.inf)
+
+    upper = bound(D, factor)
+    if dtype != jnp.float64:
+        # In float32 the metric D = lam / s spans ~1e10 near the optimum (lam^2/mu
+        # on the active rows, mu/s^2 off them): its Gram matrix is beyond float32,
+        # the pivot floor drops directions, and the residual r stays ~1e-4. The
+        # saturated metric min(D, kappa max D) weighs the active rows alike, so
+        # its Gram has the active rows' conditioning, and still moves every
+        # inactive multiplier by a fraction of itself. Both bounds are valid:
+        # the smaller is kept. Its factor takes the column loop: once per solve,
+        # the unrolled factor's compile time would not pay.
+        M = jnp.minimum(D, SATURATION * jnp.max(D, axis=0))
+        upper = jnp.minimum(upper, bound(M, dense.cholesky(kern.gram(G, M), reg, unroll=False)))
     if settings.is_exact:
         dec = jnp.zeros_like(d)
     else:

@@ -754,7 +754,8 @@ def _dataset(variables, coords, cfg: Config, attrs):
         tail_position=cfg.robot.tail_position,
     )
     surface = dict(mu=cfg.adhesion.mu, alpha_deg=cfg.adhesion.alpha_deg, f_max=cfg.adhesion.f_max)
-    solver = dict(dtype=cfg.solver.dtype, t_final=cfg.solver.settings().t_final, max_iter=cfg.solver.max_iter)
+    settings = cfg.solver.settings()
+    solver = dict(dtype=cfg.solver.dtype, t_final=settings.t_final, max_iter=settings.max_iter)
     from gecko_jax.store import version
 
     return xr.Dataset(

@@ -212,7 +212,7 @@ class SolverConfig:
 
     dtype: str = "float64"
     t_final: float | None = None  # None: the dtype's default (2e4 float64, 5e3 float32); .inf: exact LP
-    max_iter: int = 40
+    max_iter: int | None = None  # None: the dtype's default (40 float64, 80 float32)
     chunk_size: int = 2048  # points per solver call
     loop_chunk: int | None = None  # points per while_loop (BarrierSettings.chunk_size); None: cache-sized
     devices: int | None = None  # None: all jax.devices() (one host device per core)
@@ -243,7 +243,7 @@ class SolverConfig:
         base = gj.BarrierSettings.for_dtype(first)
         settings = gj.BarrierSettings(
             t_final=base.t_final if self.t_final is None else float(self.t_final),
-            max_iter=int(self.max_iter),
+            max_iter=base.max_iter if self.max_iter is None else self.max_iter,
             chunk_size=None if self.loop_chunk is None else int(self.loop_chunk),
         )
         check_settings(settings, first)

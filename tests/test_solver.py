@@ -128,8 +128,9 @@ def test_fuzz_float64_smoothed(fuzz_reference):
 
 
 def test_fuzz_float32_smoothed(fuzz_reference):
-    # Measured 0.80% flagged (heavy robots: forces ~200 N against slacks
-    # ~1e-3 N leave float32 a few ulps).
+    # Measured 0.50% flagged (0.80% before the saturated certificate and the
+    # 80-iteration cap; heavy robots: forces ~200 N against slacks ~1e-3 N
+    # leave float32 a few ulps).
     check_fuzz(FUZZ, fuzz_reference, jnp.float32, max_flagged=0.01)
 
 
@@ -467,6 +468,8 @@ def test_hard_fuzz_against_highs_in_every_precision():
     flagged = {k: float(1 - v.mean()) for k, v in conv.items()}
     print(f"harder fuzz, 1000 cases, flagged: {flagged}")
     assert flagged["mixed"] == flagged["f64"] <= 0.005
+    # Issue 21's goal for pure float32 on this fuzz (measured 0.60% on these 1,000 cases, 0.70% on 4,000).
+    assert flagged["f32"] <= 0.01
 
 
 @pytest.mark.parametrize(

@@ -1,7 +1,7 @@
 # Interior-point solve (gecko_jax.BarrierSettings). t_final null: 2e4 (float64) / 5e3 (float32); .inf: exact LP.
 dtype: float64
 t_final: null
-max_iter: 40
+max_iter: null  # null: 40 (float64) / 80 (float32)
 chunk_size: 2048  # points per solver call (a progress-bar step)
 loop_chunk: null  # points per interior-point while_loop; null: cache-sized (gecko_jax.solver.chunk_points)
 devices: null   # null: all jax.devices() (the entry points start one host device per core)
