@@ -55,6 +55,19 @@ def test_every_group_option_composes(group, option):
 
 
 @pytest.mark.parametrize(
+    "overrides, dtype",
+    [([], "float64"), (["solver=float32"], "float32"), (["solver.precision=mixed"], "float32")],
+)
+def test_solver_config_defaults_to_the_dtypes_settings(overrides, dtype):
+    # max_iter and t_final null: BarrierSettings.for_dtype of the first pass (40 / 2e4 in
+    # float64, 80 / 5e3 in float32); a set value wins.
+    want = gj.BarrierSettings.for_dtype(dtype)
+    got = _cfg(overrides).solver.settings()
+    assert (got.max_iter, got.t_final) == (want.max_iter, want.t_final)
+    assert _cfg([*overrides, "solver.max_iter=12"]).solver.settings().max_iter == 12
+
+
+@pytest.mark.parametrize(
     "override, match",
     [
         ("robot.mass=-1", r"robot\.mass must be > 0"),
