@@ -230,15 +230,11 @@ def test_flat_ground_region_contains_the_support_polygon(xy, mu):
     pts = np.asarray(xy).reshape(4, 2)
     hull = regions._hull(pts)
     assume(regions._area(hull) >= 4e-3)  # a sliver stance: its region is a sliver too, and ill-posed
-    # Two feet within 1 mm of each other (hypothesis found (0, 0) and (0, 1e-7)): the refinement
-    # then runs out of edges to split with the gap at 0.2% > tol and reports "max_rounds"
-    # (measured at this commit and the one before it); a known limitation, not this law's domain.
-    gaps = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(4)
-    assume(gaps.min() >= 1e-3)
-    # A foot within 1 mm of the segment between two others (three nearly collinear feet;
-    # hypothesis found (6e-8, 0), (0, 0.133), (0.125, 0), (0, 0.1875) in .ci/run): the refinement
-    # likewise stops at "max_rounds" with the gap at 0.15% (reproduced at d8c9daa, before the
-    # float32 change of that stop); the same known limitation.
+    # Two feet within 1 mm of each other (hypothesis found (0, 0) and (0, 1e-7)), or a foot within
+    # 1 mm of the segment between two others (three nearly collinear feet; found in .ci/run:
+    # (6e-8, 0), (0, 0.133), (0.125, 0), (0, 0.1875)): the refinement runs out of edges to split
+    # with the gap at 0.15-0.2% > tol and reports "max_rounds" (reproduced at d8c9daa); a known
+    # limitation, not this law's domain. The clearance covers both (a foot by another is by its segments).
     assume(_edge_clearance(pts) >= 1e-3)
     cs = tuple(sc.contact(gj.Coulomb(mu=mu), np.array([x, y, -0.05])) for x, y in pts)
     s = _np(sc.Scene(cs, np.array([0.0, 0.0, -1.0]), 0.5))
