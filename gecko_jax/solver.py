@@ -116,6 +116,15 @@ class BarrierSettings:
             (default) sizes it by the problem (:func:`chunk_points`): on CPU
             the chunk's row matrix within :data:`CHUNK_ELEMENTS`, the batch
             cut into equal chunks.
+        warm_start: ``False`` (default): every point starts cold. ``True``:
+            the batch is solved along its last axis, each point started
+            from its predecessor's barrier point on that axis (continuation;
+            the other axes side by side, in chunks sized as ``chunk_size =
+            None`` would size them). It pays where the last axis is a fine
+            grid axis (docs/solver.md, "Warm starts"). Smoothed mode only; a
+            structure with hard rows, or a batch with no axis, starts every
+            point cold. It changes where the iteration starts, not what is
+            certified.
     """
 
     t_final: float = 2.0e4
@@ -123,6 +132,7 @@ class BarrierSettings:
     decrement_tol: float | None = None
     bracket_tol: float | None = None
     chunk_size: int | None = None
+    warm_start: bool = False
 
     def __post_init__(self):
         if not (self.t_final > 0):
@@ -134,6 +144,14 @@ class BarrierSettings:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 accepted = "an integer >= 1" + (" or None" if name == "chunk_size" else "")
                 raise ValueError(f"BarrierSettings.{name} must be {accepted}; got {v!r}")
+        if not isinstance(self.warm_start, (bool, np.bool_)):
+            raise ValueError(f"BarrierSettings.warm_start must be True or False; got {self.warm_start!r}")
+        if self.warm_start and self.is_exact:
+            raise ValueError(
+                "BarrierSettings.warm_start needs smoothed mode (a finite t_final): the exact LP's "
+                "iterations from a neighbour's point, which lies near a vertex, stop on points the "
+                f"certificate rejects (docs/solver.md, 'Warm starts'); got t_final inf, warm_start {self.warm_start}"
+            )
         for name in ("decrement_tol", "bracket_tol"):
             v = getattr(self, name)
             if v is not None and not v > 0:
@@ -430,7 +448,42 @@ def _e_last(K, like):
     return jnp.zeros((K,) + like.shape, like.dtype).at[-1].set(1.0)
 
 
-def _interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = False):
+#: A neighbour's barrier point seeds a warm start only this near the new one's: its duality
+#: measure within this factor of ``mu_target`` ...
+WARM_MU_RATIO = 1e3
+#: ... and its multipliers' dual residual ``max |B^T lam + e_d|`` (``lam`` sums to one over
+#: rows of unit norm) within this. Measured (docs/solver.md, "Warm starts"): neighbours on
+#: 1-15 deg grids of StickyBot stay within 300-700 mu_t and 0.035, and take 3-6 iterations
+#: against 7-8 cold; random configurations lie at 1,000-5,000 mu_t and 0.07-0.25, and took
+#: 16 iterations, twice the cold start's.
+WARM_DUAL_RESIDUAL = 0.05
+
+
+def _warm(B, c, z0, lam0, start, mu_t, kern):
+    """The start ``(z, lam)`` from a neighbour's barrier point ``start = (z (K, nb), lam (m, nb), warm (nb,))``.
+
+    Every row a margin row: lowering ``d`` lifts every slack alike, so the
+    neighbour's point is made strictly feasible by the least lowering that
+    leaves the smallest slack at ``mu_t / max lam``, the central path's
+    smallest slack at the neighbour. Its multipliers are kept. A point whose
+    neighbour is far (:data:`WARM_MU_RATIO`, :data:`WARM_DUAL_RESIDUAL`), not
+    converged (``warm`` False) or not finite keeps the cold start ``(z0, lam0)``:
+    from a far neighbour the iteration takes more steps than from cold.
+    """
+    zp, lp, warm = start
+    m, K, _ = B.shape
+    sp = kern.matvec(B, zp) + c
+    floor = mu_t / jnp.max(lp, axis=0)
+    zw = zp.at[-1].add(jnp.minimum(0.0, jnp.min(sp, axis=0) - floor))
+    sw = kern.matvec(B, zw) + c
+    mu_w = jnp.sum(sw * lp, axis=0) / m
+    rd_w = jnp.max(jnp.abs(kern.rmatvec(B, lp) + _e_last(K, c[0])), axis=0)
+    near = (mu_w <= WARM_MU_RATIO * mu_t) & (rd_w <= WARM_DUAL_RESIDUAL)
+    ok = warm & near & jnp.all(jnp.isfinite(zw), axis=0) & jnp.all(jnp.isfinite(lp) & (lp > 0), axis=0)
+    return jnp.where(ok, zw, z0), jnp.where(ok, lp, lam0)
+
+
+def _interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = False, start=None):
     """Mehrotra predictor-corrector on ``max d s.t. s = B z + c >= 0`` (``d = z[-1]``).
 
     Dual: ``min lam . c`` s.t. ``B^T lam = -e_d``, ``lam >= 0``. The centering
@@ -446,6 +499,9 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = Fa
     system (infeasible-start form); a full step removes it. With no margin
     row at all (every flag 0) the problem is a general LP ``max z[-1]`` with
     an arbitrary last column, started at ``z = 0`` in the same form.
+
+    ``start``: optional ``(z, lam, warm)`` of neighbouring points (:func:`_warm`);
+    a structure with hard rows starts cold.
 
     Returns ``(z (K, nb), lam (m, nb), iterations (nb,))``.
     """
@@ -486,6 +542,8 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = Fa
         w0 = 1.0 / (c - d0)
         lam0 = w0 / jnp.sum(w0, axis=0)  # centred (s lam const) with sum lam = 1
     z0 = jnp.zeros((K, nb), dtype).at[-1].set(d0)
+    if start is not None and not hard:
+        z0, lam0 = _warm(B, c, z0, lam0, start, mu_t, kern)
     rd0 = jnp.max(jnp.abs(kern.rmatvec(B, lam0) + e), axis=0)
 
     def body(state):
@@ -697,7 +755,7 @@ def _basis_axes(static: _Static):
     return None if static.shared_basis else 0
 
 
-def _chunk_forward(scenes, basis, static: _Static):
+def _chunk_forward(scenes, basis, start, static: _Static):
     settings = static.settings
     rows = jax.vmap(lambda sc, bs: _block_rows(sc, bs, static), in_axes=(0, _basis_axes(static)))
     G, c, Cp = jax.lax.stop_gradient(rows(scenes, basis))  # (nb, m, K-1), (nb, m), (nb, nC)
@@ -706,23 +764,28 @@ def _chunk_forward(scenes, basis, static: _Static):
     B = jnp.concatenate([G, jnp.broadcast_to(-w[None, :, None], (nb, m, 1))], -1).transpose(1, 2, 0)
     ct = c.T
     mask = np.asarray(static.mask)
-    z, lam, it = _interior_point(B, ct, settings, mask, static.small)
+    z, lam, it = _interior_point(B, ct, settings, mask, static.small, start)
     lower, upper, dec, smin, lam_c = _certificate(B, ct, z, lam, settings, mask, static.small)
     N, _ = basis
     Nz = (N @ z[:-1]).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
     C = Cp + Nz
     value = lower if settings.is_exact else z[-1]
     out = (value, C, lower, upper, dec, smin, it)
-    return out, (scenes, basis, C, z[-1], lam_c.T)
+    if start is not None:
+        # The next points' start (no cotangent: the barrier point does not depend on its start).
+        out = out + (jax.lax.stop_gradient(z), jax.lax.stop_gradient(lam))
+    return out, (scenes, basis, C, z[-1], lam_c.T, start)
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(2,))
-def _solve_chunk(scenes, basis, static: _Static):
-    return _chunk_forward(scenes, basis, static)[0]
+@functools.partial(jax.custom_vjp, nondiff_argnums=(3,))
+def _solve_chunk(scenes, basis, start, static: _Static):
+    """``(value, C, lower, upper, decrement, min_slack, iterations)`` of a chunk, and with a
+    ``start`` (:func:`_warm`) its iterate ``(z, lam)`` for the next points."""
+    return _chunk_forward(scenes, basis, start, static)[0]
 
 
-def _solve_chunk_fwd(scenes, basis, static):
-    return _chunk_forward(scenes, basis, static)
+def _solve_chunk_fwd(scenes, basis, start, static):
+    return _chunk_forward(scenes, basis, start, static)
 
 
 def _multiplier(A_hat, lam, pinv):
@@ -768,7 +831,7 @@ def _kkt_point(scene, basis, C, d, static: _Static):
 
 
 def _solve_chunk_bwd(static, res, cts):
-    scenes, basis, C, d, lam = res
+    scenes, basis, C, d, lam, start = res
     value_bar, C_bar = cts[0], cts[1]
     settings = static.settings
     bax = _basis_axes(static)
@@ -804,7 +867,8 @@ def _solve_chunk_bwd(static, res, cts):
         # No cotangent reaches the multipliers nu (they are not an output).
         x_bar = jnp.concatenate([C_bar, value_bar[:, None], jnp.zeros_like(x[:, nC + 1 :])], 1)
         sc_bar = implicit.root_vjp(residual, x, scenes, x_bar, lambda xb: adj(scenes, basis, C, d, xb))
-    return sc_bar, jax.tree_util.tree_map(jnp.zeros_like, basis)
+    zeros = functools.partial(jax.tree_util.tree_map, jnp.zeros_like)
+    return sc_bar, zeros(basis), None if start is None else zeros(start)
 
 
 _solve_chunk.defvjp(_solve_chunk_fwd, _solve_chunk_bwd)
@@ -910,6 +974,58 @@ def scene_basis(scene: Scene, flat: Scene, dtype, basis=None):
     return basis, per_point
 
 
+def _solve_runs(flat: Scene, basis, per_point: bool, static: _Static, batch: tuple):
+    """The chunk's outputs for a batch solved along its last axis (``BarrierSettings.warm_start``).
+
+    The ``lanes = prod(batch[:-1])`` runs (C order: run ``l`` holds the flat
+    points ``l * steps ... (l + 1) * steps - 1``) are solved side by side,
+    in groups of at most :func:`chunk_points` lanes; step ``j`` solves the
+    ``j``-th point of every run of a group, started from its run's point ``j - 1``.
+    """
+    steps = batch[-1]
+    lanes = math.prod(batch[:-1])
+    group = chunk_points(lanes, static.structure, dataclasses.replace(static.settings, chunk_size=None))
+    n_groups = -(-lanes // group)
+    pad = n_groups * group - lanes
+
+    def runs(x):
+        # (lanes * steps, ...) -> (groups, steps, group, ...), the last lane copied into the padding.
+        x = x.reshape((lanes, steps) + x.shape[1:])
+        x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, 0)]).reshape((n_groups, group, steps) + x.shape[2:])
+        return jnp.swapaxes(x, 1, 2)
+
+    xs = jax.tree_util.tree_map(runs, flat)
+    bs = jax.tree_util.tree_map(runs, basis) if per_point else None
+    K = basis[0].shape[-1] + 1
+    m = static.structure.n_rows
+    tol = static.settings.tolerance(basis[0].dtype)
+
+    def one_group(x):
+        scenes, bases = x
+        # Carries derived from the data (not fresh constants) stay valid under shard_map,
+        # which needs them to vary over the mesh as the points do (a shared leaf does not).
+        zero = sum(0.0 * jnp.sum(x[0].reshape(group, -1), -1) for x in jax.tree_util.tree_leaves(scenes))
+        start = (jnp.zeros((K, group), zero.dtype) + zero, jnp.ones((m, group), zero.dtype) + zero, zero > 1.0)
+
+        def step(carry, y):
+            out = typing.cast(tuple, _solve_chunk(y[0], basis if y[1] is None else y[1], carry, static))
+            value, dec = out[0], out[4]
+            # Only a converged point seeds its successor: a stalled one would pass its stall on.
+            seed = jnp.isfinite(value) & (dec <= tol)
+            return (out[7], out[8], seed), out[:7]
+
+        return jax.lax.scan(step, start, (scenes, bases))[1]
+
+    out = jax.lax.map(one_group, (xs, bs))
+
+    def back(x):
+        # (groups, steps, group, ...) -> (lanes * steps, ...)
+        x = jnp.swapaxes(x, 1, 2).reshape((n_groups * group, steps) + x.shape[3:])[:lanes]
+        return x.reshape((lanes * steps,) + x.shape[2:])
+
+    return jax.tree_util.tree_map(back, out)
+
+
 def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=None) -> SceneSolution:
     """The batch solve behind :func:`solve_scene`, without input checks (callers validate).
 
@@ -923,8 +1039,10 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
     basis, per_point = scene_basis(scene, flat, dtype, basis)
     static = _static_of(scene, settings, shared_basis=not per_point, small=_is_small(size, dtype))
     chunk = chunk_points(size, static.structure, settings)
-    if size <= chunk:
-        out = _solve_chunk(flat, basis, static)
+    if settings.warm_start and len(batch) > 0 and batch[-1] > 1 and all(static.mask):
+        out = _solve_runs(flat, basis, per_point, static, batch)
+    elif size <= chunk:
+        out = _solve_chunk(flat, basis, None, static)
     else:
         # Pad with copies of the last point to whole chunks; one while_loop per chunk.
         n_chunks = -(-size // chunk)
@@ -936,9 +1054,9 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
         xs = jax.tree_util.tree_map(grow, flat)
         if per_point:
             bs = jax.tree_util.tree_map(grow, basis)
-            out = jax.lax.map(lambda a: _solve_chunk(a[0], a[1], static), (xs, bs))
+            out = jax.lax.map(lambda a: _solve_chunk(a[0], a[1], None, static), (xs, bs))
         else:
-            out = jax.lax.map(lambda b: _solve_chunk(b, basis, static), xs)
+            out = jax.lax.map(lambda b: _solve_chunk(b, basis, None, static), xs)
         out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks * chunk,) + x.shape[2:])[:size], out)
     value, C, lower, upper, dec, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 7-tuple pytree)
     W, b = jax.vmap(statics.scene_equilibrium)(flat)
@@ -1235,7 +1353,9 @@ def _refine(scene: Scene, sol32: SceneSolution, idx, settings: BarrierSettings) 
     # The basis a float64 solve of the whole scene would use: its one SVD where the
     # equilibrium is shared, else the points' own (computed for the re-solved points only).
     basis = None if _equilibrium_batched(scene) else _basis(statics.scene_equilibrium(sc.take(flat, 0))[0])
-    sol64 = solve_scene_unchecked(sc.take(flat, idx), settings, f64, basis)
+    # The gathered points are not neighbours: each starts cold.
+    cold = dataclasses.replace(settings, warm_start=False)
+    sol64 = solve_scene_unchecked(sc.take(flat, idx), cold, f64, basis)
     take = ~out.converged[idx]  # False only where a traced fill points at an unflagged point
 
     def merge(old, new):
@@ -1252,8 +1372,8 @@ def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings) -> SceneSolut
 
     Every returned array is float64. At a refined point (``refined`` True)
     every field is the float64 solve's, with the same settings and the same
-    equilibrium basis as a float64 solve of the whole scene; elsewhere the
-    float32 solve's, cast.
+    equilibrium basis as a float64 solve of the whole scene (started cold,
+    whatever ``settings.warm_start`` says); elsewhere the float32 solve's, cast.
     """
     size = math.prod(sc.batch_shape(scene))
     sol32 = _solve_scene(size, scene, settings=settings, dtype=jnp.float32)

@@ -498,16 +498,21 @@ def _jit_on_devices(local, batched, n_out, n_devices):
 
 
 @functools.cache
-def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, precision=None):
+def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, precision=None, run=1):
+    """A chunk's solve; ``run > 1``: its points are runs of ``run`` along the grid's last axis
+    (``settings.warm_start``: each point started from its predecessor in the run)."""
     if precision == "mixed":
-        f32 = _compiled(lateral_internal, settings, jnp.dtype(jnp.float32), n_devices, fields)
+        f32 = _compiled(lateral_internal, settings, jnp.dtype(jnp.float32), n_devices, fields, run=run)
+        # The re-run's gathered points are not neighbours: one run each (cold).
         f64 = _compiled(lateral_internal, settings, jnp.dtype(jnp.float64), n_devices, fields)
         return _mixed(f32, f64, _POINT_ARGS, fields, n_devices)
 
     # jax.jit retraces by itself for a new robot structure (tail or not, feet count).
     def local(robot, A, p, inc, ang):
+        n = inc.shape[0]
+        inc, ang = inc.reshape(-1, run), ang.reshape((-1, run) + ang.shape[1:])
         sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
-        return tuple(getattr(sol, f) for f in fields)
+        return tuple(getattr(sol, f).reshape((n,) + getattr(sol, f).shape[2:]) for f in fields)
 
     return _jit_on_devices(local, _POINT_ARGS, len(fields), n_devices)
 
@@ -606,7 +611,10 @@ def evaluate(
     fields = _check_fields(fields)
     options = RunOptions(desc="margin") if options is None else options
     inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
-    values, gap = _evaluate_points(robot, adhesion, inc, ang, bool(lateral_internal), fields, options, options.desc)
+    run = batch[-1] if batch else 1
+    values, gap = _evaluate_points(
+        robot, adhesion, inc, ang, bool(lateral_internal), fields, options, options.desc, run
+    )
     import xarray as xr
 
     dims = [f"point_{i}" for i in range(len(batch))]
@@ -627,13 +635,29 @@ def evaluate(
     return xr.Dataset(data, coords=coords, attrs=dict(spec_attrs, gap_bound=gap))
 
 
-def _evaluate_points(robot, adhesion, inc, ang, lateral_internal, fields, options: RunOptions, desc):
-    """Points ``inc (B,)``, ``ang (B, n)`` of one robot (checked); returns ``({name: (B, ...)}, gap bound)``."""
+#: Runs per solver call of a warm-started sweep (``settings.warm_start``): the solver
+#: steps through a call's runs side by side, so a call holds at least a cache-sized chunk of them.
+WARM_LANES = 512
+
+
+def _evaluate_points(robot, adhesion, inc, ang, lateral_internal, fields, options: RunOptions, desc, run=1):
+    """Points ``inc (B,)``, ``ang (B, n)`` of one robot (checked); returns ``({name: (B, ...)}, gap bound)``.
+
+    ``run``: the length of the grid's last axis (``B`` a multiple of it, C order). With
+    ``settings.warm_start`` every call holds whole runs, solved along them.
+    """
     o = options
     sfields = _solve_fields(fields)
-    fn = _compiled(lateral_internal, o.settings, o.dtype, o.devices, sfields, o.precision)
+    settings = typing.cast(BarrierSettings, o.settings)  # resolved on construction
+    warm = settings.warm_start and run > 1 and inc.shape[0] % run == 0
+    run = run if warm else 1
+    fn = _compiled(lateral_internal, o.settings, o.dtype, o.devices, sfields, o.precision, run)
     A, p = limit_rows(adhesion)
     chunk = o.padded_chunk
+    if warm:
+        lanes = min(WARM_LANES, inc.shape[0] // run)
+        devices = typing.cast(int, o.devices)  # resolved on construction
+        chunk = run * devices * -(-lanes // devices)
 
     def inputs(start, stop, pad):
         ci = np.concatenate([inc[start:stop], np.repeat(inc[stop - 1 : stop], pad)])
@@ -782,7 +806,9 @@ def _grid_values(spec: GridSpec, options: RunOptions):
         label = options.desc + "".join(f" {k}={int(v)}" for k, v in sv.items())
         if not rob:
             flat_a = ang.reshape(-1, spec.robot.n_feet)
-            out, gap = _evaluate_points(rb, spec.adhesion, inc.reshape(-1), flat_a, lat, spec.fields, options, label)
+            run = p_shape[-1] if p_shape else 1
+            flat_i = inc.reshape(-1)
+            out, gap = _evaluate_points(rb, spec.adhesion, flat_i, flat_a, lat, spec.fields, options, label, run)
         else:
             out, gap = _evaluate_robots(
                 rb, spec.adhesion, {k: ax[k] for k in rob}, inc, ang, lat, spec.fields, options, label

@@ -218,6 +218,7 @@ class SolverConfig:
     devices: int | None = None  # None: all jax.devices() (one host device per core)
     progress: bool = True
     precision: str | None = None  # "mixed": float32, then float64 at the points float32 flags
+    warm_start: bool = False  # each point from its predecessor on the grid's last axis (smoothed mode)
 
     def __post_init__(self):
         if self.dtype not in ("float64", "float32"):
@@ -245,6 +246,7 @@ class SolverConfig:
             t_final=base.t_final if self.t_final is None else float(self.t_final),
             max_iter=base.max_iter if self.max_iter is None else self.max_iter,
             chunk_size=None if self.loop_chunk is None else int(self.loop_chunk),
+            warm_start=bool(self.warm_start),
         )
         check_settings(settings, first)
         return settings

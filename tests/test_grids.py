@@ -76,6 +76,24 @@ def test_grid_equals_direct_margin_calls():
         assert res["margin"].values[i] == pytest.approx(d, abs=1e-9)
 
 
+def test_warm_started_grid_equals_the_cold_one():
+    # settings.warm_start: each call holds whole runs of the last axis (rear), solved along
+    # it; structure axes (tail) run apart. Reference: the cold grid and direct margin calls.
+    rb, am = gj.stickybot(), AngleMap.stickybot()
+    axes = {"tail": [1, 0], "front": np.arange(0.0, 91.0, 30.0), "rear": np.arange(0.0, 181.0, 10.0)}
+    spec = sweeps.GridSpec(rb, TABLE_I_25, axes, angle_map=am, incline_deg=90.0, fields=["iterations"])
+    cold = sweeps.grid(spec, QUIET)
+    warm = sweeps.grid(spec, sweeps.RunOptions(settings=gj.BarrierSettings(warm_start=True), progress=False))
+    assert bool(warm["converged"].all()) and bool(cold["converged"].all())
+    # The same barrier point (rounding: measured 5e-15 N on Fig. 8's map).
+    np.testing.assert_allclose(warm["margin"].values, cold["margin"].values, rtol=0, atol=1e-9)
+    it_w, it_c = warm["iterations"].values, cold["iterations"].values
+    np.testing.assert_array_equal(it_w[..., 0], it_c[..., 0])  # each run's first point starts cold
+    assert it_w[..., 1:].mean() <= 0.8 * it_c[..., 1:].mean()
+    d = float(gj.margin(rb, TABLE_I_25, 90.0, am.angles(dict(front=60.0, rear=170.0))))
+    assert float(warm["margin"].sel(tail=1, front=60.0, rear=170.0)) == pytest.approx(d, abs=1e-9)
+
+
 def test_geometry_axes_equal_per_robot_loops():
     # Three-contact robot: COM offsets, mass, friction and actuation mode vary the robot per point (vmap).
     cfg = _robot("tripod")

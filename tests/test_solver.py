@@ -483,3 +483,72 @@ def test_hard_fuzz_against_highs_in_every_precision():
 def test_bad_precision_names_the_field(kw, match):
     with pytest.raises(ValueError, match=match):
         gj.solve_margin(gj.stickybot(), TABLE_I_25, 90.0, np.zeros(4), **kw)
+
+
+# ----------------------------------------------------------------------------
+# Warm starts along the batch's last axis (BarrierSettings.warm_start).
+
+WARM = gj.BarrierSettings(warm_start=True)
+
+
+def _orientation_map(step_front=10.0, step_rear=5.0):
+    # Fig. 8's map (vertical wall), coarser: front 0..90 x rear 0..180, the rear the warm axis.
+    front, rear = np.arange(0, 91.0, step_front), np.arange(0, 181.0, step_rear)
+    return gj.stickybot_angles(front[:, None], rear[None, :])
+
+
+def test_warm_start_solves_the_same_barrier_point_in_fewer_iterations():
+    rb, ang = gj.stickybot(), _orientation_map()
+    cold = gj.solve_margin(rb, TABLE_I_25, 90.0, ang)
+    warm = gj.solve_margin(rb, TABLE_I_25, 90.0, ang, settings=WARM)
+    assert np.all(np.asarray(warm.converged)) and np.all(np.asarray(cold.converged))
+    # Both stop a full Newton step after a decrement of 1e-5 at the same barrier point: their
+    # margins differ by rounding (measured 5e-15 N on Fig. 8's full map), far below 1e-9 N.
+    np.testing.assert_allclose(np.asarray(warm.margin), np.asarray(cold.margin), rtol=0, atol=1e-9)
+    # HiGHS: the smoothed margin lies within its certified 1.125 m / t_final below d*.
+    ref = gj.lp_margin(rb, TABLE_I_25, np.full(ang.shape[:-1], 90.0), ang)
+    err = ref - np.asarray(warm.margin)
+    assert np.all(err >= -1e-9) and np.all(err <= 1.125 * np.asarray(warm.gap_bound) + 1e-9)
+    # The start is used: 3.9 iterations a point against 7.3 cold on this map (measured); the
+    # first point of each run starts cold.
+    it_w, it_c = np.asarray(warm.iterations), np.asarray(cold.iterations)
+    np.testing.assert_array_equal(it_w[:, 0], it_c[:, 0])
+    assert it_w[:, 1:].mean() <= 0.7 * it_c[:, 1:].mean()
+
+
+def test_warm_start_gradient_equals_the_cold_one():
+    # The implicit gradient is taken at the barrier point, wherever the iteration started:
+    # the two agree to the points' rounding (measured 6.6e-13 of a gradient of 160).
+    ang = jnp.asarray(_orientation_map(30.0, 15.0))
+
+    def total(fp, settings):
+        return jnp.sum(gj.margin(gj.stickybot(foot_positions=fp), TABLE_I_25, 90.0, ang, settings=settings))
+
+    fp = jnp.asarray(gj.robot.STICKYBOT_FOOT_POSITIONS)
+    g_cold = np.asarray(jax.grad(total)(fp, gj.BarrierSettings()))
+    g_warm = np.asarray(jax.jit(jax.grad(total), static_argnums=1)(fp, WARM))
+    np.testing.assert_allclose(g_warm, g_cold, rtol=0, atol=1e-8 * np.abs(g_cold).max())
+
+
+def test_warm_start_from_far_neighbours_falls_back_to_cold():
+    # Random configurations side by side: no neighbour is near (measured 1,000-5,000 mu_t, dual
+    # residual 0.07-0.25), so every point keeps the cold start and its iterations.
+    rng = np.random.default_rng(21)
+    inc, ang = rng.uniform(0, 180, (4, 40)), rng.uniform(-180, 180, (4, 40, 4))
+    cold = gj.solve_margin(gj.stickybot(), TABLE_I_25, inc, ang)
+    warm = gj.solve_margin(gj.stickybot(), TABLE_I_25, inc, ang, settings=WARM)
+    np.testing.assert_array_equal(np.asarray(warm.converged), np.asarray(cold.converged))
+    np.testing.assert_array_equal(np.asarray(warm.iterations), np.asarray(cold.iterations))
+    np.testing.assert_allclose(np.asarray(warm.margin), np.asarray(cold.margin), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(t_final=float("inf"), warm_start=True), r"warm_start needs smoothed mode"),
+        (dict(warm_start=1), r"warm_start must be True or False"),
+    ],
+)
+def test_bad_warm_start_names_the_field(kw, match):
+    with pytest.raises(ValueError, match=match):
+        gj.BarrierSettings(**kw)

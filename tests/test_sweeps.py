@@ -243,6 +243,7 @@ import gecko_jax as gj
 from gecko_jax import sweeps
 assert len(jax.devices()) == 2, jax.devices()
 rb = gj.stickybot(); ad = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
+import dataclasses
 rng = np.random.default_rng(0)
 inc = rng.uniform(0, 180, 301); ang = rng.uniform(-180, 180, (301, 4))
 def opts(n, chunk):
@@ -254,6 +255,12 @@ diff(sweeps.evaluate(rb, ad, inc, ang, options=opts(1, 64)), sweeps.evaluate(rb,
 # The robot-per-point path (grid axes that move the COM or change the surface).
 spec = sweeps.GridSpec(rb, ad, {"com_dx": np.linspace(-0.1, 0.1, 7), "incline_deg": [30.0, 160.0], "f_max": [2.0, 3.0]})
 diff(sweeps.grid(spec, opts(1, 8)), sweeps.grid(spec, opts(2, 8)))
+# Warm starts along an orientation map's last axis (the scan's carries under shard_map).
+warm = gj.BarrierSettings(warm_start=True)
+am = gj.AngleMap.stickybot()
+axes = {"front": [0.0, 30.0], "rear": np.arange(0.0, 181.0, 20.0)}
+spec = sweeps.GridSpec(rb, ad, axes, angle_map=am, incline_deg=90.0)
+diff(sweeps.grid(spec, opts(1, 64)), sweeps.grid(spec, dataclasses.replace(opts(2, 64), settings=warm)))
 """
 
 
@@ -264,7 +271,7 @@ def test_two_device_sharded_sweep_equals_one_device():
     for line in out.stdout.strip().splitlines():  # points of one robot, then robots per point
         diff, same = line.split()
         assert float(diff) <= 1e-12 and same == "True"
-    assert len(out.stdout.strip().splitlines()) == 2
+    assert len(out.stdout.strip().splitlines()) == 3
 
 
 def test_gecko_sweep_cli_end_to_end(tmp_path):

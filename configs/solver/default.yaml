@@ -7,3 +7,4 @@ loop_chunk: null  # points per interior-point while_loop; null: cache-sized (gec
 devices: null   # null: all jax.devices() (the entry points start one host device per core)
 progress: true
 precision: null  # mixed: float32, then float64 at the points float32 flags (returns float64)
+warm_start: false  # true: each point from its predecessor on the last grid axis (smoothed only; pays on fine 2-D maps)
