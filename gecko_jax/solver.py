@@ -1004,7 +1004,8 @@ def _solve_runs(flat: Scene, basis, per_point: bool, static: _Static, batch: tup
         scenes, bases = x
         # Carries derived from the data (not fresh constants) stay valid under shard_map,
         # which needs them to vary over the mesh as the points do (a shared leaf does not).
-        zero = sum(0.0 * jnp.sum(x[0].reshape(group, -1), -1) for x in jax.tree_util.tree_leaves(scenes))
+        leaves = jax.tree_util.tree_leaves(scenes)
+        zero = functools.reduce(jnp.add, [0.0 * jnp.sum(x[0].reshape(group, -1), -1) for x in leaves])
         start = (jnp.zeros((K, group), zero.dtype) + zero, jnp.ones((m, group), zero.dtype) + zero, zero > 1.0)
 
         def step(carry, y):
