@@ -509,6 +509,9 @@ def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIEL
 
     # jax.jit retraces by itself for a new robot structure (tail or not, feet count).
     def local(robot, A, p, inc, ang):
+        if run == 1:  # the cold chunk: one flat batch
+            sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
+            return tuple(getattr(sol, f) for f in fields)
         n = inc.shape[0]
         inc, ang = inc.reshape(-1, run), ang.reshape((-1, run) + ang.shape[1:])
         sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)

@@ -134,7 +134,7 @@ def test_grad_matches_jaxopt_adjoint():
     @jaxopt.implicit_diff.custom_root(residual, solve=jaxopt.linear_solve.solve_lu)
     def barrier_point(_init, theta):
         sc = scene_of(theta)
-        out, _ = S._chunk_forward(one(sc), basis(sc), static)
+        out, _ = S._chunk_forward(one(sc), basis(sc), None, static)
         d, C = out[0][0], out[1][0]
         A_hat, p_hat = S._theta_rows(sc, static)
         nu = S._multiplier(A_hat, 1.0 / (A_hat @ C - p_hat - d), basis(sc)[1])
@@ -145,7 +145,7 @@ def test_grad_matches_jaxopt_adjoint():
 
     def ours(th):
         sc = scene_of(th)
-        return S._solve_chunk(one(sc), basis(sc), static)[0][0]
+        return S._solve_chunk(one(sc), basis(sc), None, static)[0][0]
 
     g_ours = jax.grad(ours)(theta)
     for k in theta:
