@@ -474,8 +474,9 @@ def _warm(B, c, z0, lam0, start, mu_t, kern):
     m, K, _ = B.shape
     sp = kern.matvec(B, zp) + c
     floor = mu_t / jnp.max(lp, axis=0)
-    zw = zp.at[-1].add(jnp.minimum(0.0, jnp.min(sp, axis=0) - floor))
-    sw = kern.matvec(B, zw) + c
+    lower = jnp.minimum(0.0, jnp.min(sp, axis=0) - floor)
+    zw = zp.at[-1].add(lower)
+    sw = sp - lower  # every row's last column is -1: lowering d lifts each slack by as much
     mu_w = jnp.sum(sw * lp, axis=0) / m
     rd_w = jnp.max(jnp.abs(kern.rmatvec(B, lp) + _e_last(K, c[0])), axis=0)
     near = (mu_w <= WARM_MU_RATIO * mu_t) & (rd_w <= WARM_DUAL_RESIDUAL)
