@@ -108,11 +108,16 @@ class Factor(NamedTuple):
     """A Jacobi-scaled Cholesky factor: ``L L^T = S H S + reg I``, ``S = diag(dinv)``.
 
     ``L`` is a list of lists of ``(*b)`` arrays (unrolled) or a ``(K, K, *b)``
-    array (loop path); ``dinv`` is ``(K, *b)``.
+    array (loop path); ``dinv`` is ``(K, *b)``. The loop path also carries
+    ``Linv = L^(-1) (K, K, *b)``, built in the factorization's own loop, so that
+    its solves are two plain sums each, not two more loops: a solver's
+    iteration solves with one factor two or three times, and every loop is a
+    compilation of its own (docs/solver.md, "Latency").
     """
 
     L: list | jax.Array
     dinv: jax.Array
+    Linv: jax.Array | None = None
 
 
 def _pivot(acc):
@@ -138,7 +143,8 @@ def cholesky(H, reg=0.0, unroll: bool | None = None) -> Factor:
     floor = float(jnp.finfo(H.dtype).eps) * jnp.max(diag, axis=0) + jnp.finfo(H.dtype).tiny
     dinv = jax.lax.rsqrt(jnp.maximum(diag, floor))
     if not unroll:
-        return Factor(_cholesky_loop(H * dinv[:, None] * dinv[None, :], reg), dinv)
+        L, Linv = _cholesky_loop(H * dinv[:, None] * dinv[None, :], reg)
+        return Factor(L, dinv, Linv)
     L = [[None] * K for _ in range(K)]
     for j in range(K):
         acc = H[j, j] * dinv[j] * dinv[j] + reg
@@ -155,20 +161,27 @@ def cholesky(H, reg=0.0, unroll: bool | None = None) -> Factor:
 
 
 def _cholesky_loop(Hs, reg):
-    """Right-looking Cholesky of ``Hs + reg I`` as a ``fori_loop`` over columns."""
+    """``(L, L^(-1))`` of ``Hs + reg I``: a right-looking Cholesky as one ``fori_loop`` over
+    columns, which applies each column's elementary inverse to ``L^(-1)`` as it goes
+    (``L = M_1 ... M_K``, ``M_j`` the identity with ``L``'s column ``j``)."""
     K = Hs.shape[0]
-    idx = jnp.arange(K).reshape((K,) + (1,) * (Hs.ndim - 2))
-    eye = idx == idx.reshape((1, K) + (1,) * (Hs.ndim - 2))
+    idx = jnp.arange(K).reshape((K,) + (1,) * (Hs.ndim - 2))  # row index of a column (K, *b)
+    eye = jnp.arange(K).reshape((K, 1) + (1,) * (Hs.ndim - 2)) == jnp.arange(K).reshape((1, K) + (1,) * (Hs.ndim - 2))
     Hs = Hs + reg * eye
+    X0 = jnp.zeros_like(Hs) + eye
 
-    def column(j, A):
+    def column(j, carry):
+        A, X = carry
         ljj = _pivot(A[j, j])
         below = jnp.where(idx > j, A[:, j] / ljj, 0.0)
         A = A - below[:, None] * below[None, :]
-        return A.at[:, j].set(jnp.where(idx == j, ljj, below))
+        A = A.at[:, j].set(jnp.where(idx == j, ljj, below))
+        # X <- M_j^(-1) X: row j divided by the pivot, then taken out of the rows below.
+        xj = X[j] / ljj
+        X = (X - below[:, None] * xj[None]).at[j].set(xj)
+        return A, X
 
-    A = jax.lax.fori_loop(0, K, column, Hs)
-    return jnp.where(idx >= idx.reshape((1, K) + (1,) * (Hs.ndim - 2)), A, 0.0)
+    return jax.lax.fori_loop(0, K, column, (Hs, X0))
 
 
 def cho_solve(factor: Factor, g, size: int | None = None):
@@ -178,7 +191,7 @@ def cho_solve(factor: Factor, g, size: int | None = None):
     sides) broadcast against the factor. ``size`` uses the leading
     ``size x size`` block only (the factor of ``H``'s leading block).
     """
-    L, dinv = factor
+    L, dinv = factor.L, factor.dinv
     K = (len(L) if isinstance(L, list) else L.shape[0]) if size is None else size
     extra = g.ndim - dinv.ndim
 
@@ -186,8 +199,11 @@ def cho_solve(factor: Factor, g, size: int | None = None):
         return v.reshape(v.shape + (1,) * extra)
 
     if not isinstance(L, list):
-        d = ex(dinv[:K])
-        return _cho_solve_loop(ex(L[:K, :K]), g[:K] * d) * d
+        # The loop path's inverse: its leading block is the leading block's inverse (L is lower triangular).
+        assert factor.Linv is not None
+        X, d = ex(factor.Linv[:K, :K]), ex(dinv[:K])
+        v = jnp.sum(X * (g[:K] * d)[None], axis=1)
+        return jnp.sum(X * v[:, None], axis=0) * d
     gs = [g[i] * ex(dinv[i]) for i in range(K)]
     Lx: list[list[Any]] = [[ex(L[i][j]) if j <= i else None for j in range(K)] for i in range(K)]
     y: list[Any] = [None] * K
@@ -203,20 +219,6 @@ def cho_solve(factor: Factor, g, size: int | None = None):
             acc = acc - Lx[k][i] * x[k]
         x[i] = acc / Lx[i][i]
     return jnp.stack([x[i] * ex(dinv[i]) for i in range(K)])
-
-
-def _cho_solve_loop(L, g):
-    K = L.shape[0]
-
-    def forward(i, y):
-        return y.at[i].set((g[i] - jnp.sum(L[i] * y, axis=0)) / L[i, i])
-
-    def backward(k, x):
-        i = K - 1 - k
-        return x.at[i].set((y[i] - jnp.sum(L[:, i] * x, axis=0)) / L[i, i])
-
-    y = jax.lax.fori_loop(0, K, forward, jnp.zeros_like(g))
-    return jax.lax.fori_loop(0, K, backward, jnp.zeros_like(g))
 
 
 def spd_solve(H, g, reg=0.0, unroll: bool | None = None):

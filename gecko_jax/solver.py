@@ -361,8 +361,7 @@ def _block_rows(scene, basis, static: _Static):
     """Rows in nullspace coordinates: ``s = G lam + c - w d``. ``G (m, k)``, ``c (m,)``, ``C_p (nC,)``."""
     N, pinv = basis
     A_hat, p_hat = _theta_rows(scene, static)
-    _, b = _equilibrium(scene, static)
-    Cp = pinv @ b
+    Cp = pinv @ statics.scene_load(scene)
     G = A_hat @ N
     c = A_hat @ Cp - p_hat
     return G, c, Cp
@@ -949,12 +948,13 @@ def _equilibrium_batched(scene: Scene) -> bool:
     return False
 
 
-def scene_basis(scene: Scene, flat: Scene, dtype, basis=None):
+def scene_basis(scene: Scene, flat: Scene, dtype, basis=None, W0=None):
     """``((N, pinv), per_point)``: the equilibrium nullspace basis of a flat batch of scenes.
 
     Shared (one SVD) where the equilibrium matrix does not vary over the batch,
     else one per point (on the host where the scenes are concrete). A given
     ``basis`` is taken as it is (broadcast to the batch if it is per point).
+    ``W0``: the shared equilibrium matrix where the caller has it already.
     """
     size = int(np.prod(sc.batch_shape(scene), dtype=int))
     per_point = _equilibrium_batched(scene)
@@ -966,7 +966,7 @@ def scene_basis(scene: Scene, flat: Scene, dtype, basis=None):
             else:
                 basis = jax.vmap(_basis)(Ws)
         else:
-            basis = _basis(statics.scene_equilibrium(sc.take(flat, 0))[0])
+            basis = _basis(statics.scene_equilibrium(sc.take(flat, 0))[0] if W0 is None else W0)
     else:
         basis = tuple(jax.lax.stop_gradient(jnp.asarray(b, dtype)) for b in basis)
         per_point = basis[0].ndim == 3
@@ -1038,7 +1038,9 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
     batch = sc.batch_shape(scene)
     size = math.prod(batch)
     flat = sc.broadcast_flat(scene, batch, dtype)
-    basis, per_point = scene_basis(scene, flat, dtype, basis)
+    # A shared equilibrium matrix is traced once: for the basis and for the residual below.
+    W0 = None if _equilibrium_batched(scene) else statics.scene_equilibrium(sc.take(flat, 0))[0]
+    basis, per_point = scene_basis(scene, flat, dtype, basis, W0)
     static = _static_of(scene, settings, shared_basis=not per_point, small=_is_small(size, dtype))
     chunk = chunk_points(size, static.structure, settings)
     if settings.warm_start and len(batch) > 0 and batch[-1] > 1 and all(static.mask):
@@ -1061,14 +1063,10 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
             out = jax.lax.map(lambda b: _solve_chunk(b, basis, None, static), xs)
         out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks * chunk,) + x.shape[2:])[:size], out)
     value, C, lower, upper, dec, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 7-tuple pytree)
-    W, b = jax.vmap(statics.scene_equilibrium)(flat)
     Cs = jax.lax.stop_gradient(C)
+    b = jax.vmap(statics.scene_load)(flat)
     # A shared equilibrium matrix is one product for the batch, not one per point.
-    WC = (
-        Cs @ statics.scene_equilibrium(sc.take(flat, 0))[0].T
-        if not _equilibrium_batched(scene)
-        else jnp.einsum("bij,bj->bi", W, Cs)
-    )
+    WC = Cs @ W0.T if W0 is not None else jnp.einsum("bij,bj->bi", jax.vmap(statics.scene_equilibrium)(flat)[0], Cs)
     eq = jnp.max(jnp.abs(WC - b), axis=-1)
     f_contact, f_body = jax.vmap(statics.scene_forces)(flat, C)
     m = scene.n_rows
@@ -1153,9 +1151,14 @@ def latency_jit(fn, **jit_kwargs):
     return call
 
 
-def _jit_by_size(fn, static_argnames):
+def _jit_by_size(fn, static_argnames, prepare=None):
     """``fn`` jitted twice, the latency compilation chosen for float64 batches of at most
     :data:`LATENCY_BATCH` points.
+
+    ``prepare(*args, **static) -> dict``: keyword arrays for ``fn`` computed on the host from
+    the concrete arguments of a latency call (the equilibrium basis: numpy's SVD, where a
+    traced one would cost its LAPACK call's lowering and jaxlib's import of scipy.linalg,
+    a third of a fresh process's first margin).
 
     Returns ``call(size, *args, **static_kwargs)`` (``dtype`` among them). XLA takes compiler options
     on a top-level computation only, so the latency path serves concrete
@@ -1167,8 +1170,11 @@ def _jit_by_size(fn, static_argnames):
     """
     throughput = jax.jit(fn, static_argnames=static_argnames)
 
-    def forward(args, static):
-        return jax.vjp(lambda *a: fn(*a, **dict(static)), *args)
+    def forward(args, extra, static):
+        return jax.vjp(lambda *a: fn(*a, **extra, **dict(static)), *args)
+
+    def extra_of(args, static):
+        return prepare(*args, **dict(static)) if prepare is not None else {}
 
     @functools.cache
     def latency():
@@ -1177,7 +1183,7 @@ def _jit_by_size(fn, static_argnames):
             return None
         return (
             jax.jit(fn, static_argnames=static_argnames, compiler_options=opts),
-            jax.jit(forward, static_argnums=1, compiler_options=opts),
+            jax.jit(forward, static_argnums=2, compiler_options=opts),
             jax.jit(lambda pullback, ct: pullback(ct), compiler_options=opts),
         )
 
@@ -1187,12 +1193,14 @@ def _jit_by_size(fn, static_argnames):
     @functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
     def routed(small, static, *args):
         lat = route(small, args)
-        return (lat[0] if lat else throughput)(*args, **dict(static))
+        if lat:
+            return lat[0](*args, **extra_of(args, static), **dict(static))
+        return throughput(*args, **dict(static))
 
     def routed_fwd(small, static, *args):
         lat = route(small, args)
         if lat:
-            return lat[1](args, static)
+            return lat[1](args, extra_of(args, static), static)
         return jax.vjp(lambda *a: throughput(*a, **dict(static)), *args)
 
     def routed_bwd(small, static, pullback, ct):
@@ -1205,13 +1213,41 @@ def _jit_by_size(fn, static_argnames):
         small = _is_small(size, static["dtype"])
         lat = route(small, args)
         if lat:  # concrete arguments: nothing differentiates them, no custom_vjp needed
-            return lat[0](*args, **static)
+            return lat[0](*args, **extra_of(args, static), **static)
         return routed(small, tuple(sorted(static.items())), *args)
 
     return call
 
 
-_solve_scene = _jit_by_size(solve_scene_unchecked, static_argnames=("settings", "dtype"))
+def host_basis(W, dtype) -> tuple:
+    """``(N, pinv)`` of one full-row-rank ``W (r, nC)`` on the host (:func:`basis_np`), in ``dtype``.
+
+    Remembered by value (the last :data:`HOST_BASES`): a researcher's repeated calls on one
+    robot pay neither the SVD nor the transfer again (0.5 ms of a 1 ms warm point).
+    """
+    W = np.ascontiguousarray(W, float)
+    return _host_basis(W.tobytes(), W.shape, jnp.dtype(dtype).name)
+
+
+#: Host bases :func:`host_basis` remembers.
+HOST_BASES = 64
+
+
+@functools.lru_cache(maxsize=HOST_BASES)
+def _host_basis(data: bytes, shape: tuple, dtype: str) -> tuple:
+    N, pinv = basis_np(np.frombuffer(data, float).reshape((1,) + shape))
+    return jnp.asarray(N[0], dtype), jnp.asarray(pinv[0], dtype)
+
+
+def _prepare_scene(scene: Scene, settings, dtype) -> dict:
+    """The latency call's host basis of a concrete scene whose equilibrium the batch shares."""
+    if _equilibrium_batched(scene):
+        return {}
+    one = sc.map_leaves(scene, lambda x, core: np.asarray(x, float)[(0,) * (np.ndim(x) - core)])
+    return {"basis": host_basis(statics.scene_equilibrium(one, xp=np)[0], dtype)}
+
+
+_solve_scene = _jit_by_size(solve_scene_unchecked, static_argnames=("settings", "dtype"), prepare=_prepare_scene)
 
 
 def solve_scene(
@@ -1424,13 +1460,29 @@ def resolve_settings(settings: BarrierSettings | None, dtype, precision: str | N
     return (jnp.dtype(jnp.float64) if precision == "mixed" else first), settings
 
 
-def _margin_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype):
+def _margin_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None):
     # The margin alone: its compilations (and gradient's) drop the forces and diagnostics.
-    return solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype).margin
+    sol = solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis)
+    return sol.margin
 
 
-_solve_batch = _jit_by_size(solve_batch_unchecked, static_argnames=("lateral_internal", "settings", "dtype"))
-_margin_batch = _jit_by_size(_margin_batch_unchecked, static_argnames=("lateral_internal", "settings", "dtype"))
+def _prepare_robot(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype) -> dict:
+    """The latency call's host basis of a concrete robot (its equilibrium is the batch's)."""
+    fp = np.ascontiguousarray(robot.foot_positions, float)
+    tail = None if robot.tail_position is None else np.ascontiguousarray(robot.tail_position, float).tobytes()
+    return {"basis": _robot_basis(fp.tobytes(), fp.shape, tail, bool(lateral_internal), jnp.dtype(dtype).name)}
+
+
+@functools.lru_cache(maxsize=HOST_BASES)
+def _robot_basis(fp: bytes, shape: tuple, tail: bytes | None, lateral_internal: bool, dtype: str) -> tuple:
+    tp = None if tail is None else np.frombuffer(tail, float)
+    W = statics.equilibrium_matrix(np.frombuffer(fp, float).reshape(shape), tp, lateral_internal, xp=np)
+    return host_basis(W, dtype)
+
+
+_robot_statics = ("lateral_internal", "settings", "dtype")
+_solve_batch = _jit_by_size(solve_batch_unchecked, static_argnames=_robot_statics, prepare=_prepare_robot)
+_margin_batch = _jit_by_size(_margin_batch_unchecked, static_argnames=_robot_statics, prepare=_prepare_robot)
 _robot_scene_jit = jax.jit(_robot_scene, static_argnames=("lateral_internal", "dtype"))
 
 

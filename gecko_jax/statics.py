@@ -26,6 +26,7 @@ __all__ = [
     "GRAVITY",
     "foot_rotation",
     "scene_equilibrium",
+    "scene_load",
     "scene_rows",
     "scene_forces",
     "contact_unknowns",
@@ -52,13 +53,19 @@ def force_basis(lateral_internal: bool) -> np.ndarray:
     return np.eye(3)[:, 1:]
 
 
+#: ``-eps_ijk``: ``skew(r)_ij = sum_k _LEVI_CIVITA[i, j, k] r_k``, so that ``skew(r) f = r x f``.
+_LEVI_CIVITA = -np.array(
+    [[[0, 0, 0], [0, 0, 1], [0, -1, 0]], [[0, 0, -1], [0, 0, 0], [1, 0, 0]], [[0, 1, 0], [-1, 0, 0], [0, 0, 0]]],
+    dtype=float,
+)
+
+
 def _skew(r, xp=jnp):
-    x, y, z = r[..., 0], r[..., 1], r[..., 2]
-    zero = xp.zeros_like(x)
-    return xp.stack(
-        [xp.stack([zero, -z, y], -1), xp.stack([z, zero, -x], -1), xp.stack([-y, x, zero], -1)],
-        -2,
-    )
+    """``(..., 3) -> (..., 3, 3)``: the cross-product matrix of ``r``."""
+    # One product and one sum with exact 0/+-1 weights (the same numbers as placing
+    # the components one by one): the equilibrium is traced in every solve, and
+    # fourteen slices and stacks per contact were a fifth of its compiled program.
+    return xp.sum(xp.asarray(_LEVI_CIVITA, dtype=r.dtype) * r[..., None, None, :], -1)
 
 
 def equilibrium_matrix(foot_positions, tail_position, lateral_internal: bool, xp=jnp):
@@ -174,13 +181,19 @@ def scene_equilibrium(scene: Scene, xp=jnp):
         Bb, _ = contact_unknowns(c, xp)
         cols.append(xp.concatenate([Bb, _skew(c.position, xp) @ Bb], 0))
     W = xp.concatenate(cols, 1)
-    w = scene.mass * GRAVITY
-    g = w * scene.gravity
-    b = xp.concatenate([-g, xp.zeros_like(g)], -1)
-    rows = np.asarray(scene.wrench_rows)
+    b = scene_load(scene, xp)
     if tuple(scene.wrench_rows) == (0, 1, 2, 3, 4, 5):
         return W, b
-    return W[rows], b[rows]
+    return W[np.asarray(scene.wrench_rows)], b
+
+
+def scene_load(scene: Scene, xp=jnp):
+    """``b (r,)`` of :func:`scene_equilibrium` alone: minus gravity's wrench on the COM (its moment vanishes)."""
+    g = scene.mass * GRAVITY * scene.gravity
+    b = xp.concatenate([-g, xp.zeros_like(g)], -1)
+    if tuple(scene.wrench_rows) == (0, 1, 2, 3, 4, 5):
+        return b
+    return b[np.asarray(scene.wrench_rows)]
 
 
 def scene_rows(scene: Scene):

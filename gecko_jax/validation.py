@@ -7,6 +7,8 @@ are the safeguard there.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -55,19 +57,28 @@ def check_robot(robot: Robot, lateral_internal: bool = True) -> None:
         if tp.shape != (3,):
             raise ValueError(f"tail_position must have shape (3,) in m or be None; got shape {tp.shape}")
         _finite("tail_position", tp)
-    tail = None if robot.tail_position is None else np.asarray(robot.tail_position, dtype=float)
-    W = equilibrium_matrix(fp, tail, lateral_internal, xp=np)
-    sv = np.linalg.svd(W, compute_uv=False)
-    tol = sv[0] * max(W.shape) * 1e-10
-    rank = int(np.sum(sv > tol))
-    if rank < W.shape[0]:
+    tail = None if robot.tail_position is None else np.ascontiguousarray(robot.tail_position, dtype=float).tobytes()
+    fp = np.ascontiguousarray(fp)
+    rank, rows = _layout_rank(fp.tobytes(), fp.shape, tail, bool(lateral_internal))
+    if rank < rows:
         mode = "lateral" if lateral_internal else "fore-aft-only"
         raise ValueError(
             f"foot_positions (with tail_position) give a singular contact layout: the "
-            f"equilibrium matrix has rank {rank} < {W.shape[0]} ({mode} internal forces), so "
+            f"equilibrium matrix has rank {rank} < {rows} ({mode} internal forces), so "
             f"some load cannot be balanced. Accepted: contacts not all on one line, with "
             f"feet spread in both x and y."
         )
+
+
+@functools.lru_cache(maxsize=64)
+def _layout_rank(fp: bytes, shape: tuple, tail: bytes | None, lateral_internal: bool) -> tuple[int, int]:
+    """``(rank, rows)`` of a robot's equilibrium matrix, remembered by value: a researcher's
+    repeated calls on one robot skip the SVD (a tenth of a warm point)."""
+    tp = None if tail is None else np.frombuffer(tail, float)
+    W = equilibrium_matrix(np.frombuffer(fp, float).reshape(shape), tp, lateral_internal, xp=np)
+    sv = np.linalg.svd(W, compute_uv=False)
+    tol = sv[0] * max(W.shape) * 1e-10
+    return int(np.sum(sv > tol)), W.shape[0]
 
 
 def check_limit(limit) -> None:
