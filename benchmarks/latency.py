@@ -14,7 +14,12 @@ the same subprocess:
 * the first gradient (``jax.grad`` of StickyBot's margin in its foot positions);
 * the first exact margin of the StickyBot-like URDF robot with torque rows
   (``gj.leg_scene``, a structure of its own: 4 contacts of 16 rows and a tail);
-* one warm point: StickyBot's margin again, the best of 50 calls after a warm-up.
+* one warm point: StickyBot's margin again, the best of 50 calls after a warm-up;
+* the first gradient as a process's first call (a subprocess of its own: no margin before it).
+
+The first gradient after a margin of the same structure reuses that margin's
+compilation for its forward and compiles the adjoint alone (``solver._jit_by_size``);
+as a first call it compiles both.
 
 The issue's targets (issue 21): first margin <= 1.0 s after import, a new
 structure <= 1.0 s, the first gradient <= 1.5 s, one warm point <= 1 ms.
@@ -71,6 +76,20 @@ out["warm_point"] = best
 print("RESULT" + json.dumps(out))
 """
 
+CHILD_GRADIENT = r"""
+import json, time
+t0 = time.perf_counter()
+import jax
+jax.config.update("jax_enable_x64", True)
+import gecko_jax as gj
+adh = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
+ang = gj.stickybot_angles(0.0, 180.0)
+fp = jax.numpy.asarray(gj.robot.STICKYBOT_FOOT_POSITIONS)
+t = time.perf_counter()
+jax.block_until_ready(jax.grad(lambda x: gj.margin(gj.stickybot(foot_positions=x), adh, 90.0, ang))(fp))
+print("RESULT" + json.dumps({"gradient_first_call": time.perf_counter() - t}))
+"""
+
 ROWS = [
     ("import", "import gecko_jax", None),
     ("first_margin", "first margin (StickyBot, smoothed)", 1.0),
@@ -78,6 +97,7 @@ ROWS = [
     ("first_gradient", "first gradient (d margin / d foot positions)", 1.5),
     ("first_legs_exact", "first exact margin, URDF legs (torque rows)", None),
     ("warm_point", "one warm point (best of 50)", 1e-3),
+    ("gradient_first_call", "first gradient as the first call (own process)", None),
 ]
 
 
@@ -89,17 +109,20 @@ def main():
     urdf = os.path.join(root, "configs", "robot", "stickybot_legs.urdf")
     runs = []
     for _ in range(args.repeats):
-        with tempfile.TemporaryDirectory() as cache:
-            env = dict(os.environ, XDG_CACHE_HOME=cache, JAX_COMPILATION_CACHE_DIR="")
-            res = subprocess.run(
-                [sys.executable, "-c", f"URDF = {urdf!r}\n" + CHILD],
-                capture_output=True,
-                text=True,
-                env=env,
-                check=True,
-            )
-            line = [ln for ln in res.stdout.splitlines() if ln.startswith("RESULT")][-1]
-            runs.append(json.loads(line[len("RESULT") :]))
+        run: dict = {}
+        for child in (CHILD, CHILD_GRADIENT):
+            with tempfile.TemporaryDirectory() as cache:
+                env = dict(os.environ, XDG_CACHE_HOME=cache, JAX_COMPILATION_CACHE_DIR="")
+                res = subprocess.run(
+                    [sys.executable, "-c", f"URDF = {urdf!r}\n" + child],
+                    capture_output=True,
+                    text=True,
+                    env=env,
+                    check=True,
+                )
+                line = [ln for ln in res.stdout.splitlines() if ln.startswith("RESULT")][-1]
+                run.update(json.loads(line[len("RESULT") :]))
+        runs.append(run)
     import jax
 
     print(

@@ -793,7 +793,7 @@ def _multiplier(A_hat, lam, pinv):
     return -pinv.T @ (A_hat.T @ lam)
 
 
-def _adjoint_point(scene, basis, C, d, C_bar, d_bar, static: _Static, kern: _Kernel):
+def _adjoint_point(rows, basis, C, d, C_bar, d_bar, static: _Static, kern: _Kernel):
     """``w = K^{-1} (C_bar, d_bar, 0)`` for the KKT matrix ``K`` of one point.
 
     ``K = [[Hxx, J^T], [J, 0]]`` (symmetric) is solved in the nullspace of
@@ -801,9 +801,10 @@ def _adjoint_point(scene, basis, C, d, C_bar, d_bar, static: _Static, kern: _Ker
     ``(Z^T Hxx Z) y = Z^T r``, where ``Z^T Hxx Z = -B^T diag(1/s^2) B`` is
     the reduced barrier Hessian; then ``W^T v = r_C - (Hxx u)_C``. The basis
     is only a device to solve this linear system: the result is basis-free.
+    ``rows``: the point's ``(A_hat, p_hat)`` (:func:`_theta_rows`).
     """
     N, pinv = basis
-    A_hat, p_hat = _theta_rows(scene, static)
+    A_hat, p_hat = rows
     wm = _mask(static, A_hat.dtype)
     s = A_hat @ C - p_hat - wm * d
     pos = jnp.all(s > 0)
@@ -822,9 +823,9 @@ def _adjoint_point(scene, basis, C, d, C_bar, d_bar, static: _Static, kern: _Ker
     return jnp.where(pos, w, 0.0)
 
 
-def _kkt_point(scene, basis, C, d, static: _Static):
-    """The barrier optimum as :func:`kkt_residual`'s ``x = (C, d, nu)``."""
-    A_hat, p_hat = _theta_rows(scene, static)
+def _kkt_point(rows, basis, C, d, static: _Static):
+    """The barrier optimum as :func:`kkt_residual`'s ``x = (C, d, nu)``; ``rows`` as in :func:`_adjoint_point`."""
+    A_hat, p_hat = rows
     s = A_hat @ C - p_hat - _mask(static, A_hat.dtype) * d
     nu = _multiplier(A_hat, 1.0 / jnp.where(s > 0, s, 1.0), basis[1])
     return jnp.concatenate([C, d[None], nu])
@@ -853,11 +854,11 @@ def _solve_chunk_bwd(static, res, cts):
         t = settings.t_final
         nC = C.shape[1]
         kern = _kernel(static.small)
-        x = jax.vmap(lambda sc, bs, C1, d1: _kkt_point(sc, bs, C1, d1, static), in_axes=(0, bax, 0, 0))(
-            scenes, basis, C, d
-        )
+        # The rows once for both: the adjoint's compilation is the first gradient's wait.
+        rows = jax.vmap(lambda sc: _theta_rows(sc, static))(scenes)
+        x = jax.vmap(lambda r, bs, C1, d1: _kkt_point(r, bs, C1, d1, static), in_axes=(0, bax, 0, 0))(rows, basis, C, d)
         adj = jax.vmap(
-            lambda sc, bs, C1, d1, xb: _adjoint_point(sc, bs, C1, d1, xb[:nC], xb[nC], static, kern),
+            lambda r, bs, C1, d1, xb: _adjoint_point(r, bs, C1, d1, xb[:nC], xb[nC], static, kern),
             in_axes=(0, bax, 0, 0, 0),
         )
 
@@ -866,12 +867,37 @@ def _solve_chunk_bwd(static, res, cts):
 
         # No cotangent reaches the multipliers nu (they are not an output).
         x_bar = jnp.concatenate([C_bar, value_bar[:, None], jnp.zeros_like(x[:, nC + 1 :])], 1)
-        sc_bar = implicit.root_vjp(residual, x, scenes, x_bar, lambda xb: adj(scenes, basis, C, d, xb))
+        sc_bar = implicit.root_vjp(residual, x, scenes, x_bar, lambda xb: adj(rows, basis, C, d, xb))
     zeros = functools.partial(jax.tree_util.tree_map, jnp.zeros_like)
     return sc_bar, zeros(basis), None if start is None else zeros(start)
 
 
 _solve_chunk.defvjp(_solve_chunk_fwd, _solve_chunk_bwd)
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(3,))
+def _replay_chunk(scenes, basis, given, static: _Static):
+    """A smoothed chunk's outputs ``given`` (a solve's, :func:`_solve_chunk`), with its implicit gradient.
+
+    The gradient of a solve that has run already: the barrier point, where the
+    adjoint is taken, is the solve's output, so its pullback (a top-level
+    ``jax.grad`` on the latency path, :func:`_jit_by_size`) compiles the adjoint alone,
+    not the interior point and its certificate again.
+    """
+    return given
+
+
+def _replay_chunk_fwd(scenes, basis, given, static):
+    # Smoothed mode: the value is the barrier point's d; no multipliers enter the adjoint.
+    return given, (scenes, basis, given[1], given[0], None, None, given)
+
+
+def _replay_chunk_bwd(static, res, cts):
+    sc_bar, basis_bar, _ = _solve_chunk_bwd(static, res[:6], cts)
+    return sc_bar, basis_bar, jax.tree_util.tree_map(jnp.zeros_like, res[6])
+
+
+_replay_chunk.defvjp(_replay_chunk_fwd, _replay_chunk_bwd)
 
 
 # ----------------------------------------------------------------------------
@@ -1028,12 +1054,17 @@ def _solve_runs(flat: Scene, basis, per_point: bool, static: _Static, batch: tup
     return jax.tree_util.tree_map(back, out)
 
 
-def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=None) -> SceneSolution:
+def solve_scene_unchecked(
+    scene: Scene, settings: BarrierSettings, dtype, basis=None, given=None, aux: bool = False
+) -> SceneSolution:
     """The batch solve behind :func:`solve_scene`, without input checks (callers validate).
 
     ``basis``: optional ``(N, pinv)`` of the equilibrium matrix (shared,
     ``(nC, K)``/``(nC, r)``, or per point with the batch in front), computed
-    by the caller (e.g. :func:`basis_np` on the host).
+    by the caller (e.g. :func:`basis_np` on the host). ``aux``: also return the
+    flat chunk outputs ``(value, C, lower, upper, decrement, min_slack, iterations)``;
+    ``given``: those of an earlier solve of the same scene (smoothed mode), taken
+    instead of solving (:func:`_replay_chunk`: its gradient without the solve).
     """
     batch = sc.batch_shape(scene)
     size = math.prod(batch)
@@ -1043,7 +1074,11 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
     basis, per_point = scene_basis(scene, flat, dtype, basis, W0)
     static = _static_of(scene, settings, shared_basis=not per_point, small=_is_small(size, dtype))
     chunk = chunk_points(size, static.structure, settings)
-    if settings.warm_start and len(batch) > 0 and batch[-1] > 1 and all(static.mask):
+    if given is not None:
+        if settings.is_exact:
+            raise ValueError("given (a replayed solve) serves smoothed settings only: exact mode needs multipliers")
+        out = _replay_chunk(flat, basis, tuple(given), static)
+    elif settings.warm_start and len(batch) > 0 and batch[-1] > 1 and all(static.mask):
         out = _solve_runs(flat, basis, per_point, static, batch)
     elif size <= chunk:
         out = _solve_chunk(flat, basis, None, static)
@@ -1094,7 +1129,7 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
 
     gap = 0.0 if settings.is_exact else m / settings.t_final
     n = scene.n_contacts
-    return SceneSolution(
+    sol = SceneSolution(
         margin=rs(jnp.where(converged, value, jnp.nan)),
         lower=rs(lower),
         upper=rs(upper),
@@ -1108,6 +1143,7 @@ def solve_scene_unchecked(scene: Scene, settings: BarrierSettings, dtype, basis=
         converged=rs(converged),
         refined=jnp.zeros(batch, bool),
     )
+    return (sol, out) if aux else sol
 
 
 # ----------------------------------------------------------------------------
@@ -1160,11 +1196,16 @@ def _jit_by_size(fn, static_argnames, prepare=None):
     traced one would cost its LAPACK call's lowering and jaxlib's import of scipy.linalg,
     a third of a fresh process's first margin).
 
+    ``fn`` takes ``given`` and ``aux`` as :func:`solve_scene_unchecked` does.
+
     Returns ``call(size, *args, **static_kwargs)`` (``dtype`` among them). XLA takes compiler options
     on a top-level computation only, so the latency path serves concrete
-    arguments: a plain call, and ``jax.grad`` at the top level, whose forward
-    (``jax.vjp`` of ``fn``) and backward run as two top-level compilations of
-    their own (a ``custom_vjp`` whose rules see concrete values there). Under
+    arguments: a plain call, and ``jax.grad`` at the top level (a ``custom_vjp``
+    whose rules see concrete values there). Its forward is the plain call's own
+    compilation, which also returns the solve's chunk outputs; its backward
+    replays them (``given``, :func:`_replay_chunk`): one compilation of the
+    adjoint, without the solve. Exact mode's envelope needs the multipliers:
+    its forward is ``jax.vjp`` of ``fn``, and its backward that pullback. Under
     an outer ``jit`` or ``vmap`` the default compilation serves, and the
     gradient is ``jax.vjp`` of it: the same function either way.
     """
@@ -1173,8 +1214,14 @@ def _jit_by_size(fn, static_argnames, prepare=None):
     def forward(args, extra, static):
         return jax.vjp(lambda *a: fn(*a, **extra, **dict(static)), *args)
 
+    def replay(args, extra, given, static, ct):
+        return jax.vjp(lambda *a: fn(*a, **extra, **dict(static), given=given), *args)[1](ct)
+
     def extra_of(args, static):
         return prepare(*args, **dict(static)) if prepare is not None else {}
+
+    def replays(static) -> bool:
+        return not dict(static)["settings"].is_exact
 
     @functools.cache
     def latency():
@@ -1182,30 +1229,40 @@ def _jit_by_size(fn, static_argnames, prepare=None):
         if not opts:
             return None
         return (
-            jax.jit(fn, static_argnames=static_argnames, compiler_options=opts),
+            jax.jit(functools.partial(fn, aux=True), static_argnames=static_argnames, compiler_options=opts),
             jax.jit(forward, static_argnums=2, compiler_options=opts),
             jax.jit(lambda pullback, ct: pullback(ct), compiler_options=opts),
+            jax.jit(replay, static_argnums=3, compiler_options=opts),
         )
 
     def route(small, *trees):
         return latency() if small and is_concrete(trees) else None
 
+    def solved(lat, args, static):
+        extra = extra_of(args, static)
+        return lat[0](*args, **extra, **dict(static)), extra
+
     @functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
     def routed(small, static, *args):
         lat = route(small, args)
         if lat:
-            return lat[0](*args, **extra_of(args, static), **dict(static))
+            return solved(lat, args, static)[0][0]
         return throughput(*args, **dict(static))
 
     def routed_fwd(small, static, *args):
         lat = route(small, args)
+        if lat and replays(static):
+            (value, out), extra = solved(lat, args, static)
+            return value, (args, extra, out)
         if lat:
             return lat[1](args, extra_of(args, static), static)
         return jax.vjp(lambda *a: throughput(*a, **dict(static)), *args)
 
-    def routed_bwd(small, static, pullback, ct):
-        lat = route(small, pullback, ct)
-        return lat[2](pullback, ct) if lat else pullback(ct)
+    def routed_bwd(small, static, res, ct):
+        lat = route(small, res, ct)
+        if lat and replays(static):
+            return lat[3](*res, static, ct)
+        return lat[2](res, ct) if lat else res(ct)
 
     routed.defvjp(routed_fwd, routed_bwd)
 
@@ -1213,7 +1270,7 @@ def _jit_by_size(fn, static_argnames, prepare=None):
         small = _is_small(size, static["dtype"])
         lat = route(small, args)
         if lat:  # concrete arguments: nothing differentiates them, no custom_vjp needed
-            return lat[0](*args, **extra_of(args, static), **static)
+            return solved(lat, args, static)[0][0]
         return routed(small, tuple(sorted(static.items())), *args)
 
     return call
@@ -1334,7 +1391,9 @@ def _margin_solution(sol: SceneSolution, robot) -> MarginSolution:
     )
 
 
-def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None):
+def solve_batch_unchecked(
+    robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None, given=None, aux=False
+):
     """The batch solve behind :func:`solve_margin`, without input checks (callers validate).
 
     Builds the robot's scene (:func:`gecko_jax.scene.from_robot`) and solves
@@ -1343,7 +1402,10 @@ def solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_int
     numpy so that no LAPACK call runs under ``vmap``.
     """
     scene = _robot_scene(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, dtype)
-    return _margin_solution(solve_scene_unchecked(scene, settings, dtype, basis), robot)
+    sol = solve_scene_unchecked(scene, settings, dtype, basis, given, aux)
+    if aux:
+        return _margin_solution(sol[0], robot), sol[1]
+    return _margin_solution(sol, robot)
 
 
 # ----------------------------------------------------------------------------
@@ -1460,10 +1522,14 @@ def resolve_settings(settings: BarrierSettings | None, dtype, precision: str | N
     return (jnp.dtype(jnp.float64) if precision == "mixed" else first), settings
 
 
-def _margin_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None):
+def _margin_batch_unchecked(
+    robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None, given=None, aux=False
+):
     # The margin alone: its compilations (and gradient's) drop the forces and diagnostics.
-    sol = solve_batch_unchecked(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis)
-    return sol.margin
+    sol = solve_batch_unchecked(
+        robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis, given, aux
+    )
+    return (sol[0].margin, sol[1]) if aux else sol.margin
 
 
 def _prepare_robot(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype) -> dict:
