@@ -1056,7 +1056,7 @@ def _solve_runs(flat: Scene, basis, per_point: bool, static: _Static, batch: tup
 
 def solve_scene_unchecked(
     scene: Scene, settings: BarrierSettings, dtype, basis=None, given=None, aux: bool = False
-) -> SceneSolution:
+) -> typing.Any:
     """The batch solve behind :func:`solve_scene`, without input checks (callers validate).
 
     ``basis``: optional ``(N, pinv)`` of the equilibrium matrix (shared,
@@ -1393,7 +1393,7 @@ def _margin_solution(sol: SceneSolution, robot) -> MarginSolution:
 
 def solve_batch_unchecked(
     robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None, given=None, aux=False
-):
+) -> typing.Any:
     """The batch solve behind :func:`solve_margin`, without input checks (callers validate).
 
     Builds the robot's scene (:func:`gecko_jax.scene.from_robot`) and solves
