@@ -46,6 +46,28 @@ def test_cholesky_and_solve_match_numpy(K, unroll):
         np.testing.assert_allclose(L[:, :, b], L_np, atol=1e-12 * 1e3)
 
 
+@pytest.mark.parametrize("unroll", [True, False])
+def test_regularization_goes_on_the_diagonal_and_the_loop_factor_carries_its_inverse(unroll):
+    # Reference: numpy's Cholesky of S H S + reg I (reg = 1e-2, large enough that adding it
+    # anywhere but the diagonal would show: the loop path once added it to every entry).
+    # Tolerance: L's entries are O(1) and rounding is eps sqrt(cond) ~ 1e-13 at cond 1e6; 1e-9
+    # as above. L^-1 L = I to eps ||L|| ||L^-1|| (||L^-1|| <= 1 / sqrt(reg) = 10): 1e-12.
+    rng = np.random.default_rng(11)
+    K, nb, reg = 7, 8, 1e-2
+    H = _spd(rng, K, nb, cond=1e6)
+    f = dense.cholesky(jnp.asarray(H), reg, unroll=unroll)
+    if unroll:
+        L = np.array([[np.asarray(f.L[i][j]) if j <= i else np.zeros(nb) for j in range(K)] for i in range(K)])
+    else:
+        L = np.asarray(f.L)
+    S = 1 / np.sqrt(np.einsum("iib->ib", H))
+    for b in range(nb):
+        L_np = np.linalg.cholesky(H[:, :, b] * S[:, b, None] * S[None, :, b] + reg * np.eye(K))
+        np.testing.assert_allclose(L[:, :, b], L_np, atol=1e-9)
+        if not unroll:
+            np.testing.assert_allclose(np.asarray(f.Linv)[:, :, b] @ L_np, np.eye(K), atol=1e-12)
+
+
 def test_unrolled_and_loop_paths_agree():
     rng = np.random.default_rng(5)
     H = jnp.asarray(_spd(rng, 8, 32, cond=1e8))

@@ -303,9 +303,42 @@ def test_latency_and_throughput_paths_agree():
         np.testing.assert_array_equal(np.asarray(small.iterations), np.asarray(large.iterations[:n]))
 
 
+@pytest.mark.parametrize("lateral", [True, False])
+@pytest.mark.parametrize("tail", [True, False])
+def test_latency_host_basis_spans_the_scenes_equilibrium_nullspace(lateral, tail):
+    """A latency call takes its basis from numpy on the host (solver._prepare_robot, from
+    statics.equilibrium_matrix); the solve uses it on the scene's own equilibrium matrix
+    (statics.scene_equilibrium of scene.from_robot). Reference: that matrix, traced. Tolerance:
+    an SVD's orthogonality and W pinv = I hold to a few eps times cond(W) (~10 for StickyBot): 1e-12."""
+    from gecko_jax import scene as sc
+    from gecko_jax import solver, statics
+
+    rb = gj.stickybot() if tail else gj.Robot(gj.robot.STICKYBOT_FOOT_POSITIONS, 0.45, None)
+    settings, dtype = gj.BarrierSettings(), jnp.float64
+    A, p = gj.contact.limit_rows(TABLE_I_25)
+    ang = gj.stickybot_angles(30.0, 150.0)
+    N, pinv = (np.asarray(x) for x in solver._prepare_robot(rb, A, p, 90.0, ang, lateral, settings, dtype)["basis"])
+    W = np.asarray(statics.scene_equilibrium(sc.from_robot(rb, TABLE_I_25, 90.0, ang, lateral_internal=lateral))[0])
+    assert N.shape == (W.shape[1], W.shape[1] - W.shape[0])
+    np.testing.assert_allclose(W @ N, 0.0, atol=1e-12)
+    np.testing.assert_allclose(N.T @ N, np.eye(N.shape[1]), atol=1e-12)
+    np.testing.assert_allclose(W @ pinv, np.eye(W.shape[0]), atol=1e-12)
+
+
+def test_replayed_solve_refuses_exact_settings():
+    from gecko_jax import scene as sc
+    from gecko_jax import solver
+
+    scene = sc.from_robot(gj.stickybot(), TABLE_I_25, 90.0, gj.stickybot_angles(30.0, 150.0))
+    _, out = solver.solve_scene_unchecked(scene, gj.BarrierSettings(), jnp.float64, aux=True)
+    with pytest.raises(ValueError, match="smoothed settings only"):
+        solver.solve_scene_unchecked(scene, gj.BarrierSettings.exact(), jnp.float64, given=out)
+
+
 def test_gradient_at_top_level_equals_gradient_under_jit():
     """jax.grad at the top level runs the latency compilations (a custom_vjp whose
-    rules see concrete values); under an outer jit, jax.vjp of the default one.
+    rules see concrete values: the plain call's compilation as the forward, and the
+    adjoint replayed on its outputs); under an outer jit, jax.vjp of the default one.
     References: the jitted gradient (the same arithmetic compiled with other XLA
     options: rounding only, eps cond(reduced KKT) ~ 1e-12 on O(1) N/m entries;
     measured 3.6e-14), and
