@@ -19,6 +19,13 @@ def _spd(rng, K, nb, cond):
     return out
 
 
+def _factor_array(f, K, nb):
+    """A factor's ``L`` as one ``(K, K, nb)`` array (the unrolled path keeps a list of lists)."""
+    if isinstance(f.L, list):
+        return np.array([[np.asarray(f.L[i][j]) if j <= i else np.zeros(nb) for j in range(K)] for i in range(K)])
+    return np.asarray(f.L)
+
+
 def _batch_minor(x):
     return np.moveaxis(x, -1, 0)
 
@@ -36,10 +43,7 @@ def test_cholesky_and_solve_match_numpy(K, unroll):
     # Backward-stable solves: relative error <= a few eps * cond (cond 1e6): 1e-8 leaves 45x headroom.
     np.testing.assert_allclose(x, x_np, rtol=1e-8, atol=1e-8 * np.abs(x_np).max())
     # The factor itself: L L^T = S H S with S = diag(H)^(-1/2), against numpy's Cholesky of S H S.
-    if unroll:
-        L = np.array([[np.asarray(f.L[i][j]) if j <= i else np.zeros(nb) for j in range(K)] for i in range(K)])
-    else:
-        L = np.asarray(f.L)
+    L = _factor_array(f, K, nb)
     S = 1 / np.sqrt(np.einsum("iib->ib", H))
     for b in range(nb):
         L_np = np.linalg.cholesky(H[:, :, b] * S[:, b, None] * S[None, :, b])
@@ -56,10 +60,7 @@ def test_regularization_goes_on_the_diagonal_and_the_loop_factor_carries_its_inv
     K, nb, reg = 7, 8, 1e-2
     H = _spd(rng, K, nb, cond=1e6)
     f = dense.cholesky(jnp.asarray(H), reg, unroll=unroll)
-    if unroll:
-        L = np.array([[np.asarray(f.L[i][j]) if j <= i else np.zeros(nb) for j in range(K)] for i in range(K)])
-    else:
-        L = np.asarray(f.L)
+    L = _factor_array(f, K, nb)
     S = 1 / np.sqrt(np.einsum("iib->ib", H))
     for b in range(nb):
         L_np = np.linalg.cholesky(H[:, :, b] * S[:, b, None] * S[None, :, b] + reg * np.eye(K))
