@@ -350,12 +350,14 @@ def test_use_host_devices_before_and_after_jax_starts():
 
 
 def test_mixed_precision_sweep_equals_the_solver():
-    # A hard-fuzz robot (8 feet, 0.04 m, 0.6 kg, F_max 148 N) whose float32 solves flag points
-    # near incline 149 deg. Reference: gj.solve_margin(precision="mixed") at the same points
-    # (refined flags identical, margins to 1e-12 N) and the float64 sweep at the refined points.
+    # A hard-fuzz robot (6 feet within 0.05 x 0.10 m, 18 kg, mu 0.10, F_max 52 N) whose float32
+    # solves flag every point near incline -59 deg, head-down. (The robot this test used before,
+    # case 429, stopped flagging when the loop Cholesky's regularization moved onto the diagonal.)
+    # Reference: gj.solve_margin(precision="mixed") at the same points (refined flags identical,
+    # margins to 1e-12 N) and the float64 sweep at the refined points.
     from problems import hard_fuzz_cases
 
-    c = hard_fuzz_cases(21, 430)[429]
+    c = hard_fuzz_cases(21, 430)[413]
     inc = np.linspace(c.incline_deg - 2.0, c.incline_deg + 2.0, 9)
     ang = np.broadcast_to(c.angles_deg, (inc.size, c.robot.n_feet))
     mixed = sweeps.RunOptions(precision="mixed", chunk_size=4, progress=False)
