@@ -60,7 +60,15 @@ from ._typing import LimitSurface
 from .contact import limit_rows
 from .robot import Robot
 from .scene import Scene, Structure
-from .validation import check_limit, check_problem, check_robot, check_scene, is_concrete
+from .validation import (
+    check_limit,
+    check_problem,
+    check_robot,
+    check_scene,
+    is_concrete,
+    robot_equilibrium,
+    robot_key,
+)
 
 __all__ = [
     "BarrierSettings",
@@ -1535,16 +1543,7 @@ def _margin_batch_unchecked(
 
 def _prepare_robot(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype) -> dict:
     """The latency call's host basis of a concrete robot (its equilibrium is the batch's)."""
-    fp = np.ascontiguousarray(robot.foot_positions, float)
-    tail = None if robot.tail_position is None else np.ascontiguousarray(robot.tail_position, float).tobytes()
-    return {"basis": _robot_basis(fp.tobytes(), fp.shape, tail, bool(lateral_internal), jnp.dtype(dtype).name)}
-
-
-@functools.lru_cache(maxsize=HOST_BASES)
-def _robot_basis(fp: bytes, shape: tuple, tail: bytes | None, lateral_internal: bool, dtype: str) -> tuple:
-    tp = None if tail is None else np.frombuffer(tail, float)
-    W = statics.equilibrium_matrix(np.frombuffer(fp, float).reshape(shape), tp, lateral_internal, xp=np)
-    return host_basis(W, dtype)
+    return {"basis": host_basis(robot_equilibrium(robot_key(robot, lateral_internal)), dtype)}
 
 
 _robot_statics = ("lateral_internal", "settings", "dtype")

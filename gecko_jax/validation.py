@@ -19,7 +19,16 @@ from .robot import Robot
 from .scene import GRAVITY, WRENCH_ROWS, Scene, batch_shape, broadcast_flat
 from .statics import equilibrium_matrix, scene_equilibrium
 
-__all__ = ["is_concrete", "check_robot", "check_limit", "check_problem", "flatten_problem", "check_scene"]
+__all__ = [
+    "is_concrete",
+    "robot_key",
+    "robot_equilibrium",
+    "check_robot",
+    "check_limit",
+    "check_problem",
+    "flatten_problem",
+    "check_scene",
+]
 
 
 def is_concrete(*trees) -> bool:
@@ -57,9 +66,7 @@ def check_robot(robot: Robot, lateral_internal: bool = True) -> None:
         if tp.shape != (3,):
             raise ValueError(f"tail_position must have shape (3,) in m or be None; got shape {tp.shape}")
         _finite("tail_position", tp)
-    tail = None if robot.tail_position is None else np.ascontiguousarray(robot.tail_position, dtype=float).tobytes()
-    fp = np.ascontiguousarray(fp)
-    rank, rows = _layout_rank(fp.tobytes(), fp.shape, tail, bool(lateral_internal))
+    rank, rows = _layout_rank(robot_key(robot, lateral_internal))
     if rank < rows:
         mode = "lateral" if lateral_internal else "fore-aft-only"
         raise ValueError(
@@ -70,12 +77,29 @@ def check_robot(robot: Robot, lateral_internal: bool = True) -> None:
         )
 
 
+def robot_key(robot: Robot, lateral_internal: bool) -> tuple:
+    """A concrete robot's geometry by value (a hashable key): foot positions, tail, actuation."""
+    fp = np.ascontiguousarray(robot.foot_positions, dtype=float)
+    tail = None if robot.tail_position is None else np.ascontiguousarray(robot.tail_position, dtype=float).tobytes()
+    return fp.tobytes(), fp.shape, tail, bool(lateral_internal)
+
+
 @functools.lru_cache(maxsize=64)
-def _layout_rank(fp: bytes, shape: tuple, tail: bytes | None, lateral_internal: bool) -> tuple[int, int]:
-    """``(rank, rows)`` of a robot's equilibrium matrix, remembered by value: a researcher's
-    repeated calls on one robot skip the SVD (a tenth of a warm point)."""
+def robot_equilibrium(key: tuple) -> np.ndarray:
+    """The equilibrium matrix of :func:`robot_key`'s robot (numpy, read-only), remembered by value:
+    a researcher's repeated calls on one robot build it once, for the layout check and the basis."""
+    fp, shape, tail, lateral_internal = key
     tp = None if tail is None else np.frombuffer(tail, float)
     W = equilibrium_matrix(np.frombuffer(fp, float).reshape(shape), tp, lateral_internal, xp=np)
+    W.setflags(write=False)
+    return W
+
+
+@functools.lru_cache(maxsize=64)
+def _layout_rank(key: tuple) -> tuple[int, int]:
+    """``(rank, rows)`` of a robot's equilibrium matrix, remembered by value (its SVD was a
+    tenth of a warm point)."""
+    W = robot_equilibrium(key)
     sv = np.linalg.svd(W, compute_uv=False)
     tol = sv[0] * max(W.shape) * 1e-10
     return int(np.sum(sv > tol)), W.shape[0]
