@@ -133,6 +133,14 @@ class BarrierSettings:
             structure with hard rows, or a batch with no axis, starts every
             point cold. It changes where the iteration starts, not what is
             certified.
+        refill: ``True`` (default): a batch of several chunks is solved in
+            one pool of ``chunk_size`` slots, a slot whose point has stopped
+            taking the batch's next point (:func:`_pool`), rather than chunk
+            by chunk, each chunk waiting on its slowest point. Every point
+            takes the same steps from the same start either way (the same
+            numbers, bit for bit); only the time differs (docs/solver.md,
+            "Chunks"). A call on the latency path (:data:`LATENCY_BATCH`)
+            keeps its chunks: its wait is the compiler's.
     """
 
     t_final: float = 2.0e4
@@ -141,6 +149,7 @@ class BarrierSettings:
     bracket_tol: float | None = None
     chunk_size: int | None = None
     warm_start: bool = False
+    refill: bool = True
 
     def __post_init__(self):
         if not (self.t_final > 0):
@@ -152,8 +161,9 @@ class BarrierSettings:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 accepted = "an integer >= 1" + (" or None" if name == "chunk_size" else "")
                 raise ValueError(f"BarrierSettings.{name} must be {accepted}; got {v!r}")
-        if not isinstance(self.warm_start, (bool, np.bool_)):
-            raise ValueError(f"BarrierSettings.warm_start must be True or False; got {self.warm_start!r}")
+        for name in ("warm_start", "refill"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"BarrierSettings.{name} must be True or False; got {getattr(self, name)!r}")
         if self.warm_start and self.is_exact:
             raise ValueError(
                 "BarrierSettings.warm_start needs smoothed mode (a finite t_final): the exact LP's "
@@ -491,45 +501,55 @@ def _warm(B, c, z0, lam0, start, mu_t, kern):
     return jnp.where(ok, zw, z0), jnp.where(ok, lp, lam0)
 
 
-def _interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = False, start=None):
-    """Mehrotra predictor-corrector on ``max d s.t. s = B z + c >= 0`` (``d = z[-1]``).
+class _Constants(NamedTuple):
+    """The iteration's constants (:func:`_constants`); the tolerances are ``(nb,)``."""
 
-    Dual: ``min lam . c`` s.t. ``B^T lam = -e_d``, ``lam >= 0``. The centering
-    target ``sigma mu`` is floored at ``mu_t = 1/t_final``: where the floor
-    binds, the corrector's second-order term is dropped and the step is the
-    Newton step to the central point at ``mu_t`` -- the barrier optimum.
+    m: int
+    K: int
+    nb: int
+    dtype: typing.Any
+    mu_t: float
+    exact: bool
+    reg: float
+    eta: float
+    stop_dec: float
+    gap_tol: jax.Array
+    dual_tol: float
+    e: jax.Array
+    hard: bool
+    generic: bool
+    rp_tol: jax.Array
 
-    ``mask``: ``(m,)`` margin flags (numpy). With only margin rows every row
-    has ``-d`` in it, so ``z = (0, min c - 1)`` is strictly feasible and the
-    slacks stay ``B z + c`` exactly. A hard row (flag 0) has no ``d``, so no
-    such start exists: the slacks become variables of their own, started
-    positive, and the primal residual ``r_p = B z + c - s`` enters the Newton
-    system (infeasible-start form); a full step removes it. With no margin
-    row at all (every flag 0) the problem is a general LP ``max z[-1]`` with
-    an arbitrary last column, started at ``z = 0`` in the same form.
 
-    ``start``: optional ``(z, lam, warm)`` of neighbouring points (:func:`_warm`);
-    a structure with hard rows starts cold.
-
-    Returns ``(z (K, nb), lam (m, nb), iterations (nb,))``.
-    """
+def _constants(B, c, settings: BarrierSettings, mask) -> _Constants:
+    """The iteration's constants for rows ``B (m, K, nb)``, ``c (m, nb)`` and margin flags ``mask``."""
     m, K, nb = B.shape
     dtype = B.dtype
-    kern = _kernel(small)
     f64 = dtype == jnp.float64
-    mu_t = settings.mu_target
-    exact = settings.is_exact
-    reg = 4.0 * K * float(jnp.finfo(dtype).eps)
-    eta = 0.99 if f64 else 0.95
-    stop_dec = 1e-5 if f64 else 0.1
     scale = 1.0 + jnp.max(jnp.abs(c), axis=0)
-    gap_tol = 0.1 * _exact_tol(dtype, scale)
-    dual_tol = 1e-10 if f64 else 1e-5
-    e = _e_last(K, c[0])
-    hard = mask is not None and not np.all(np.asarray(mask) > 0)
-    generic = mask is not None and not np.any(np.asarray(mask) > 0)
-    rp_tol = 0.1 * _feasibility_tol(dtype) * scale
+    return _Constants(
+        m=m,
+        K=K,
+        nb=nb,
+        dtype=dtype,
+        mu_t=settings.mu_target,
+        exact=settings.is_exact,
+        reg=4.0 * K * float(jnp.finfo(dtype).eps),
+        eta=0.99 if f64 else 0.95,
+        stop_dec=1e-5 if f64 else 0.1,
+        gap_tol=0.1 * _exact_tol(dtype, scale),
+        dual_tol=1e-10 if f64 else 1e-5,
+        e=_e_last(K, c[0]),
+        hard=mask is not None and not np.all(np.asarray(mask) > 0),
+        generic=mask is not None and not np.any(np.asarray(mask) > 0),
+        rp_tol=0.1 * _feasibility_tol(dtype) * scale,
+    )
 
+
+def _ip_start(B, c, settings: BarrierSettings, mask, kern: _Kernel, start=None):
+    """The iteration's first state ``(z, s, lam, rd, done, it)`` (:func:`_interior_point`)."""
+    p = _constants(B, c, settings, mask)
+    K, nb, dtype, mu_t, hard, generic = p.K, p.nb, p.dtype, p.mu_t, p.hard, p.generic
     if generic:
         # No margin rows: a general LP ``max z[-1] s.t. B z + c >= 0`` (the
         # load LPs of gecko_jax.regions). Start at z = 0 with positive slacks.
@@ -552,92 +572,129 @@ def _interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = Fa
     z0 = jnp.zeros((K, nb), dtype).at[-1].set(d0)
     if start is not None and not hard:
         z0, lam0 = _warm(B, c, z0, lam0, start, mu_t, kern)
-    rd0 = jnp.max(jnp.abs(kern.rmatvec(B, lam0) + e), axis=0)
-
-    def body(state):
-        k, z, s_var, lam, rd, done, it = state
-        if hard:
-            s = s_var
-            rp = kern.matvec(B, z) + c - s
-        else:
-            s = kern.matvec(B, z) + c
-        mu = jnp.sum(s * lam, axis=0) / m
-        D = lam / s
-        factor = kern.factor(kern.gram(B, D), reg)
-        # Predictor: the affine-scaling direction (target mu = 0).
-        if hard:
-            Drp = kern.rmatvec(B, D * rp)
-            dz_a = dense.cho_solve(factor, e - Drp)
-            ds_a = kern.matvec(B, dz_a) + rp
-        else:
-            dz_a = dense.cho_solve(factor, e)
-            ds_a = kern.matvec(B, dz_a)
-        dl_a = -lam - D * ds_a
-        ap = _max_step(s, ds_a, 1.0)
-        ad = _max_step(lam, dl_a, 1.0)
-        mu_a = jnp.sum((s + ap * ds_a) * (lam + ad * dl_a), axis=0) / m
-        target = (mu_a / mu) ** 3 * mu
-        floor = target <= mu_t
-        tau = jnp.maximum(target, mu_t)
-        cor = jnp.where(floor, 0.0, ds_a * dl_a)
-        # Corrector: H dz = e + B^T w with w = (tau - ds_a dl_a) / s; the dual
-        # residual drops out of the right-hand side (infeasible-start form).
-        wc = (tau - cor) / s
-        rhs = e + kern.rmatvec(B, wc)
-        if hard:
-            dz = dense.cho_solve(factor, rhs - Drp)
-            ds = kern.matvec(B, dz) + rp
-        else:
-            dz = dense.cho_solve(factor, rhs)
-            ds = kern.matvec(B, dz)
-        dl = wc - lam - D * ds
-        ap = _max_step(s, ds, eta)
-        ad = _max_step(lam, dl, eta)
-        z_new = z + ap * dz
-        lam_new = lam + ad * dl
-        rd_new = rd * (1.0 - ad)
-        if hard:
-            # Snap to the true slacks as soon as they are all positive: the
-            # iterate is then primal feasible (r_p = 0) and stays so.
-            s_true = kern.matvec(B, z_new) + c
-            snap = jnp.all(s_true > 0, axis=0)
-            s_new = jnp.where(snap, s_true, s + ap * ds)
-        if exact:
-            gap = jnp.sum((s + ap * ds) * lam_new, axis=0)
-            stop = (gap <= gap_tol) & (rd_new <= dual_tol)
-            if hard:
-                stop = stop & ((1.0 - ap) * jnp.max(jnp.abs(rp), axis=0) <= rp_tol)
-        else:
-            # Barrier Newton decrement (dimensionless) of the point before
-            # the step; after a full step the error is of its square.
-            dec = jnp.sqrt(jnp.maximum(jnp.sum(rhs * dz, axis=0), 0.0) / mu_t)
-            stop = floor & (ap >= 1.0) & (dec <= stop_dec)
-            if hard:
-                # The decrement measures a Newton step only from a primal-feasible point.
-                stop = stop & (jnp.max(jnp.abs(rp), axis=0) <= rp_tol) & snap
-        ok = jnp.all(jnp.isfinite(z_new), axis=0) & jnp.all(jnp.isfinite(lam_new), axis=0)
-        move = ~done & ok
-        z = jnp.where(move, z_new, z)
-        lam = jnp.where(move, lam_new, lam)
-        rd = jnp.where(move, rd_new, rd)
-        if hard:
-            s_var = jnp.where(move, s_new, s_var)
-        it = it + (~done).astype(it.dtype)
-        # A point whose step is not finite stops where it is; the certificate
-        # then reports it (flagged, never NaN-poisoned).
-        done = done | stop | ~ok
-        return k + 1, z, s_var, lam, rd, done, it
-
-    def cond(state):
-        k, *_, done, _ = state
-        return (k < settings.max_iter) & ~jnp.all(done)
+    rd0 = jnp.max(jnp.abs(kern.rmatvec(B, lam0) + p.e), axis=0)
 
     # Carries derived from the data (not fresh constants) stay valid under
     # shard_map, where every carry must vary over the mesh like the data.
     done0 = ~jnp.isfinite(d0)
     s_init = s0 if hard else jnp.zeros((1, nb), dtype) + 0.0 * d0
-    state = (0, z0, s_init, lam0, rd0, done0, done0.astype(jnp.int32) * 0)
-    _, z, _, lam, _, _, it = jax.lax.while_loop(cond, body, state)
+    return z0, s_init, lam0, rd0, done0, done0.astype(jnp.int32) * 0
+
+
+def _ip_step(B, c, state, settings: BarrierSettings, mask, kern: _Kernel):
+    """One predictor-corrector step of every point not done (:func:`_interior_point`).
+
+    A point is done once it stops on its test, takes a step that is not
+    finite, or has taken ``settings.max_iter`` steps; its state then stays.
+    """
+    p = _constants(B, c, settings, mask)
+    m, mu_t, reg, eta, e, hard = p.m, p.mu_t, p.reg, p.eta, p.e, p.hard
+    z, s_var, lam, rd, done, it = state
+    if hard:
+        s = s_var
+        rp = kern.matvec(B, z) + c - s
+    else:
+        s = kern.matvec(B, z) + c
+    mu = jnp.sum(s * lam, axis=0) / m
+    D = lam / s
+    factor = kern.factor(kern.gram(B, D), reg)
+    # Predictor: the affine-scaling direction (target mu = 0).
+    if hard:
+        Drp = kern.rmatvec(B, D * rp)
+        dz_a = dense.cho_solve(factor, e - Drp)
+        ds_a = kern.matvec(B, dz_a) + rp
+    else:
+        dz_a = dense.cho_solve(factor, e)
+        ds_a = kern.matvec(B, dz_a)
+    dl_a = -lam - D * ds_a
+    ap = _max_step(s, ds_a, 1.0)
+    ad = _max_step(lam, dl_a, 1.0)
+    mu_a = jnp.sum((s + ap * ds_a) * (lam + ad * dl_a), axis=0) / m
+    target = (mu_a / mu) ** 3 * mu
+    floor = target <= mu_t
+    tau = jnp.maximum(target, mu_t)
+    cor = jnp.where(floor, 0.0, ds_a * dl_a)
+    # Corrector: H dz = e + B^T w with w = (tau - ds_a dl_a) / s; the dual
+    # residual drops out of the right-hand side (infeasible-start form).
+    wc = (tau - cor) / s
+    rhs = e + kern.rmatvec(B, wc)
+    if hard:
+        dz = dense.cho_solve(factor, rhs - Drp)
+        ds = kern.matvec(B, dz) + rp
+    else:
+        dz = dense.cho_solve(factor, rhs)
+        ds = kern.matvec(B, dz)
+    dl = wc - lam - D * ds
+    ap = _max_step(s, ds, eta)
+    ad = _max_step(lam, dl, eta)
+    z_new = z + ap * dz
+    lam_new = lam + ad * dl
+    rd_new = rd * (1.0 - ad)
+    if hard:
+        # Snap to the true slacks as soon as they are all positive: the
+        # iterate is then primal feasible (r_p = 0) and stays so.
+        s_true = kern.matvec(B, z_new) + c
+        snap = jnp.all(s_true > 0, axis=0)
+        s_new = jnp.where(snap, s_true, s + ap * ds)
+    if p.exact:
+        gap = jnp.sum((s + ap * ds) * lam_new, axis=0)
+        stop = (gap <= p.gap_tol) & (rd_new <= p.dual_tol)
+        if hard:
+            stop = stop & ((1.0 - ap) * jnp.max(jnp.abs(rp), axis=0) <= p.rp_tol)
+    else:
+        # Barrier Newton decrement (dimensionless) of the point before
+        # the step; after a full step the error is of its square.
+        dec = jnp.sqrt(jnp.maximum(jnp.sum(rhs * dz, axis=0), 0.0) / mu_t)
+        stop = floor & (ap >= 1.0) & (dec <= p.stop_dec)
+        if hard:
+            # The decrement measures a Newton step only from a primal-feasible point.
+            stop = stop & (jnp.max(jnp.abs(rp), axis=0) <= p.rp_tol) & snap
+    ok = jnp.all(jnp.isfinite(z_new), axis=0) & jnp.all(jnp.isfinite(lam_new), axis=0)
+    move = ~done & ok
+    z = jnp.where(move, z_new, z)
+    lam = jnp.where(move, lam_new, lam)
+    rd = jnp.where(move, rd_new, rd)
+    if hard:
+        s_var = jnp.where(move, s_new, s_var)
+    it = it + (~done).astype(it.dtype)
+    # A point whose step is not finite stops where it is; the certificate
+    # then reports it (flagged, never NaN-poisoned).
+    done = done | stop | ~ok | (it >= settings.max_iter)
+    return z, s_var, lam, rd, done, it
+
+
+def _interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = False, start=None):
+    """Mehrotra predictor-corrector on ``max d s.t. s = B z + c >= 0`` (``d = z[-1]``).
+
+    Dual: ``min lam . c`` s.t. ``B^T lam = -e_d``, ``lam >= 0``. The centering
+    target ``sigma mu`` is floored at ``mu_t = 1/t_final``: where the floor
+    binds, the corrector's second-order term is dropped and the step is the
+    Newton step to the central point at ``mu_t`` -- the barrier optimum.
+
+    ``mask``: ``(m,)`` margin flags (numpy). With only margin rows every row
+    has ``-d`` in it, so ``z = (0, min c - 1)`` is strictly feasible and the
+    slacks stay ``B z + c`` exactly. A hard row (flag 0) has no ``d``, so no
+    such start exists: the slacks become variables of their own, started
+    positive, and the primal residual ``r_p = B z + c - s`` enters the Newton
+    system (infeasible-start form); a full step removes it. With no margin
+    row at all (every flag 0) the problem is a general LP ``max z[-1]`` with
+    an arbitrary last column, started at ``z = 0`` in the same form.
+
+    ``start``: optional ``(z, lam, warm)`` of neighbouring points (:func:`_warm`);
+    a structure with hard rows starts cold.
+
+    Returns ``(z (K, nb), lam (m, nb), iterations (nb,))``.
+    """
+    kern = _kernel(small)
+    state = _ip_start(B, c, settings, mask, kern, start)
+
+    def body(state):
+        return (state[0] + 1,) + _ip_step(B, c, state[1:], settings, mask, kern)
+
+    def cond(state):
+        return (state[0] < settings.max_iter) & ~jnp.all(state[5])
+
+    _, z, _, lam, _, _, it = jax.lax.while_loop(cond, body, (0,) + state)
     return z, lam, it
 
 
@@ -763,26 +820,36 @@ def _basis_axes(static: _Static):
     return None if static.shared_basis else 0
 
 
-def _chunk_forward(scenes, basis, start, static: _Static):
-    settings = static.settings
+def _chunk_rows(scenes, basis, static: _Static):
+    """A chunk's rows, batch-minor: ``B (m, K, nb)``, ``c (m, nb)`` and ``C_p (nb, nC)``."""
     rows = jax.vmap(lambda sc, bs: _block_rows(sc, bs, static), in_axes=(0, _basis_axes(static)))
     G, c, Cp = jax.lax.stop_gradient(rows(scenes, basis))  # (nb, m, K-1), (nb, m), (nb, nC)
     nb, m, _ = G.shape
     w = _mask(static, G.dtype)
     B = jnp.concatenate([G, jnp.broadcast_to(-w[None, :, None], (nb, m, 1))], -1).transpose(1, 2, 0)
-    ct = c.T
-    mask = np.asarray(static.mask)
-    z, lam, it = _interior_point(B, ct, settings, mask, static.small, start)
-    lower, upper, dec, smin, lam_c = _certificate(B, ct, z, lam, settings, mask, static.small)
+    return B, c.T, Cp
+
+
+def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: _Static):
+    """A chunk's outputs ``(value, C, lower, upper, decrement, min_slack, iterations)`` from its
+    iterate, and the adjoint's residuals ``(C, d, lam)``."""
+    settings = static.settings
+    lower, upper, dec, smin, lam_c = _certificate(B, c, z, lam, settings, np.asarray(static.mask), static.small)
     N, _ = basis
     Nz = (N @ z[:-1]).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
     C = Cp + Nz
     value = lower if settings.is_exact else z[-1]
-    out = (value, C, lower, upper, dec, smin, it)
+    return (value, C, lower, upper, dec, smin, it), (C, z[-1], lam_c.T)
+
+
+def _chunk_forward(scenes, basis, start, static: _Static):
+    B, ct, Cp = _chunk_rows(scenes, basis, static)
+    z, lam, it = _interior_point(B, ct, static.settings, np.asarray(static.mask), static.small, start)
+    out, (C, d, lam_c) = _chunk_outputs(B, ct, Cp, basis, z, lam, it, static)
     if start is not None:
         # The next points' start (no cotangent: the barrier point does not depend on its start).
         out = out + (jax.lax.stop_gradient(z), jax.lax.stop_gradient(lam))
-    return out, (scenes, basis, C, z[-1], lam_c.T, start)
+    return out, (scenes, basis, C, d, lam_c, start)
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(3,))
@@ -906,6 +973,118 @@ def _replay_chunk_bwd(static, res, cts):
 
 
 _replay_chunk.defvjp(_replay_chunk_fwd, _replay_chunk_bwd)
+
+
+#: A pool refills its slots once this share of them (1 / POOL_REFILL) has stopped.
+POOL_REFILL = 8
+
+
+def _pool(B, c, start, settings: BarrierSettings, mask, kern: _Kernel):
+    """The interior point of ``n`` chunks of ``ch`` points over one pool of ``ch`` slots.
+
+    A chunk's ``while_loop`` runs until its slowest point stops (8 iterations on
+    average, 11-13 for the slowest of a cache-sized chunk of StickyBot). Here a
+    slot whose point has stopped takes the next point of the batch as soon as
+    ``ch / POOL_REFILL`` slots have stopped, so every step works on about as
+    many points as there are slots, and one compiled step serves the batch.
+    Each point takes the same steps from the same start as in its chunk.
+
+    ``B (n, m, K, ch)``, ``c (n, m, ch)``, ``start``: :func:`_ip_start`'s state
+    of every chunk stacked the same way. Returns ``z (n, K, ch)``,
+    ``lam (n, m, ch)`` and ``iterations (n, ch)``.
+    """
+    n, _, _, ch = B.shape
+    total = n * ch
+    refill = max(1, ch // POOL_REFILL)
+
+    def take(x, i):
+        return jnp.moveaxis(x[i // ch, ..., i % ch], 0, -1)
+
+    def put(x, i, v):
+        # The index ``total`` marks an empty slot: its write is dropped.
+        return x.at[i // ch, ..., i % ch].set(jnp.moveaxis(v, -1, 0), mode="drop")
+
+    def write(outs, i, state):
+        return tuple(put(o, i, state[k]) for o, k in zip(outs, (0, 2, 5), strict=True))
+
+    def load(carry):
+        Bs, cs, state, idx, ptr, outs = carry
+        q = jnp.nonzero(state[4], size=refill, fill_value=ch)[0]
+        outs = write(outs, idx[q], tuple(x[..., q] for x in state))
+        new = ptr + jnp.arange(refill, dtype=ptr.dtype)
+        valid = new < total
+        src = jnp.minimum(new, total - 1)
+        fresh = [take(x, src) for x in start]
+        fresh[4] = fresh[4] | ~valid
+        state = tuple(x.at[..., q].set(f) for x, f in zip(state, fresh, strict=True))
+        Bs = Bs.at[..., q].set(take(B, src))
+        cs = cs.at[..., q].set(take(c, src))
+        idx = idx.at[q].set(jnp.where(valid, new, total))
+        return Bs, cs, state, idx, jnp.minimum(ptr + refill, total), outs
+
+    def body(carry):
+        more = (carry[4] < total) & (jnp.sum(carry[2][4]) >= refill)
+        Bs, cs, state, idx, ptr, outs = jax.lax.cond(more, load, lambda x: x, carry)
+        return Bs, cs, _ip_step(Bs, cs, state, settings, mask, kern), idx, ptr, outs
+
+    def cond(carry):
+        return (carry[4] < total) | ~jnp.all(carry[2][4])
+
+    # Carries derived from the data (not fresh constants) stay valid under shard_map.
+    zero = start[5][0, 0]
+    idx = jnp.arange(ch, dtype=zero.dtype) + zero
+    first = (take(B, idx), take(c, idx), tuple(take(x, idx) for x in start), idx, zero + ch)
+    outs = (start[0], start[2], start[5])
+    _, _, state, idx, _, outs = jax.lax.while_loop(cond, body, first + (outs,))
+    return write(outs, idx, state)
+
+
+def _pool_forward(xs, basis, static: _Static):
+    """The chunk outputs of chunks ``xs`` (scenes ``(n, ch, ...)``; ``basis`` shared, or per
+    point ``(n, ch, ...)``) solved in one pool (:func:`_pool`), and the adjoint's residuals."""
+    settings, mask, kern = static.settings, np.asarray(static.mask), _kernel(static.small)
+    per_point = not static.shared_basis
+
+    def rows(a):
+        B, c, Cp = _chunk_rows(a[0], a[1] if per_point else basis, static)
+        return B, c, Cp, _ip_start(B, c, settings, mask, kern)
+
+    B, c, Cp, start = jax.lax.map(rows, (xs, basis if per_point else None))
+    z, lam, it = _pool(B, c, start, settings, mask, kern)
+
+    def outputs(a):
+        B1, c1, Cp1, bs, z1, lam1, it1 = a
+        return _chunk_outputs(B1, c1, Cp1, bs if per_point else basis, z1, lam1, it1, static)
+
+    out, (C, d, lam_c) = jax.lax.map(outputs, (B, c, Cp, basis if per_point else None, z, lam, it))
+    return out, (xs, basis, C, d, lam_c)
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(2,))
+def _solve_pool(xs, basis, static: _Static):
+    """The chunk outputs of chunks ``xs``, stacked ``(n, ch, ...)``, solved in one pool
+    (:func:`_pool`), with the implicit gradient of :func:`_solve_chunk`, chunk by chunk."""
+    return _pool_forward(xs, basis, static)[0]
+
+
+def _solve_pool_fwd(xs, basis, static):
+    return _pool_forward(xs, basis, static)
+
+
+def _solve_pool_bwd(static, res, cts):
+    xs, basis, C, d, lam = res
+    per_point = not static.shared_basis
+
+    def chunk(a):
+        x, bs, C1, d1, lam1, value_bar, C_bar = a
+        res1 = (x, bs if per_point else basis, C1, d1, lam1, None)
+        return _solve_chunk_bwd(static, res1, (value_bar, C_bar))[0]
+
+    sc_bar = jax.lax.map(chunk, (xs, basis if per_point else None, C, d, lam, cts[0], cts[1]))
+    return sc_bar, jax.tree_util.tree_map(jnp.zeros_like, basis)
+
+
+_solve_pool.defvjp(_solve_pool_fwd, _solve_pool_bwd)
 
 
 # ----------------------------------------------------------------------------
@@ -1099,8 +1278,10 @@ def solve_scene_unchecked(
             return jnp.concatenate([x, jnp.repeat(x[-1:], pad, 0)]).reshape((n_chunks, chunk) + x.shape[1:])
 
         xs = jax.tree_util.tree_map(grow, flat)
-        if per_point:
-            bs = jax.tree_util.tree_map(grow, basis)
+        bs = jax.tree_util.tree_map(grow, basis) if per_point else basis
+        if settings.refill and not static.small:
+            out = _solve_pool(xs, bs, static)
+        elif per_point:
             out = jax.lax.map(lambda a: _solve_chunk(a[0], a[1], None, static), (xs, bs))
         else:
             out = jax.lax.map(lambda b: _solve_chunk(b, basis, None, static), xs)

@@ -101,6 +101,9 @@ FULL_TIER = (
     # solver: loops, chunking and settings (the default tier keeps HiGHS, exact mode, the paper)
     "test_solver.py::test_vmap_and_jit_equal_loop",
     "test_solver.py::test_chunked_equals_unchunked",
+    "test_solver.py::test_pool_refill_equals_the_chunk_by_chunk_solve[exact]",
+    "test_solver.py::test_pool_refill_equals_the_chunk_by_chunk_solve[hard rows]",
+    "test_solver.py::test_pool_refill_equals_the_chunk_by_chunk_solve[per-point basis]",
     "test_solver.py::test_free_force_directions_solve_to_highs",
     "test_solver.py::test_bracket_holds_before_convergence",
     "test_solver.py::test_warm_start_solves_the_same_barrier_point_in_fewer_iterations",

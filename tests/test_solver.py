@@ -257,6 +257,49 @@ def test_chunked_equals_unchunked():
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-12)
 
 
+def _solutions_equal(a, b):
+    for f in dataclasses.fields(a):
+        x, y = np.asarray(getattr(a, f.name)), np.asarray(getattr(b, f.name))
+        assert np.array_equal(x, y, equal_nan=True), f.name
+
+
+@pytest.mark.parametrize("kind", ["margin rows", "exact", "hard rows", "per-point basis"])
+def test_pool_refill_equals_the_chunk_by_chunk_solve(kind):
+    """A batch of several chunks runs in one pool of ``chunk_size`` slots (``refill=True``,
+    the default), a stopped point's slot taking the next point. Law: every point takes the
+    same steps from the same start as in its own chunk, so the pool equals the chunk-by-chunk
+    solve (``refill=False``, each chunk's ``while_loop`` on its own) bit for bit: margins,
+    brackets, forces, iterations and flags, and the implicit gradient. Chunks of 16 points
+    (2 slots refilled at a time) over 300 points (past LATENCY_BATCH, whose calls keep their
+    chunks) cover refills, a padded last chunk and slots left empty at the end."""
+    from gecko_jax import solver
+
+    rng = np.random.default_rng(5)
+    n = solver.LATENCY_BATCH + 44
+    inc, ang = rng.uniform(0, 180, n), rng.uniform(-180, 180, (n, 4))
+    base = gj.BarrierSettings.exact() if kind == "exact" else gj.BarrierSettings()
+    pool, chunks = (dataclasses.replace(base, chunk_size=16, refill=r) for r in (True, False))
+    if kind == "per-point basis":
+        cases = [c for c in random_cases(seed=12, count=4000) if structure(c) == (4, True, True)]
+        _, batch = grouped_scenes(cases[:n])[0]
+        assert gj.scene.batch_shape(batch)[0] > solver.LATENCY_BATCH
+        a, b = (gj.solve_scene(batch, settings=s) for s in (pool, chunks))
+        _solutions_equal(a, b)
+        assert int(np.max(np.asarray(a.iterations))) > int(np.min(np.asarray(a.iterations)))
+        return
+    rb = gj.stickybot(tail_formulation="support") if kind == "hard rows" else gj.stickybot()
+    a, b = (gj.solve_margin(rb, TABLE_I_25, inc, ang, settings=s) for s in (pool, chunks))
+    _solutions_equal(a, b)
+    assert int(np.sum(np.asarray(a.converged))) > 0.9 * n
+
+    def total(angles, settings):
+        return jnp.sum(jnp.nan_to_num(gj.margin(rb, TABLE_I_25, inc, angles, settings=settings)))
+
+    grads = [np.asarray(jax.jit(jax.grad(total), static_argnums=1)(jnp.asarray(ang), s)) for s in (pool, chunks)]
+    assert np.any(grads[0] != 0.0)
+    np.testing.assert_array_equal(grads[0], grads[1])
+
+
 @pytest.mark.parametrize("size", [1, 200, 481, 482, 2048, 40_000, 100_003])
 def test_cache_sized_chunks_cover_the_batch_evenly(size):
     """``chunk_points`` with ``chunk_size=None`` (CPU): chunks of at most CHUNK_ELEMENTS
@@ -580,6 +623,7 @@ def test_warm_start_from_far_neighbours_falls_back_to_cold():
     [
         (dict(t_final=float("inf"), warm_start=True), r"warm_start needs smoothed mode"),
         (dict(warm_start=1), r"warm_start must be True or False"),
+        (dict(refill="yes"), r"refill must be True or False"),
     ],
 )
 def test_bad_warm_start_names_the_field(kw, match):
