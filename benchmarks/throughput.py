@@ -4,14 +4,18 @@
 
 Every timed row -- the scipy baseline included -- gets a warm-up pass and
 then the best of ``--repeats`` timed passes over the same problems, so no
-ratio is taken against a cold baseline. Rows:
+ratio is taken against a cold baseline. The passes are interleaved: each
+round times every row once (:class:`Rounds`), so a drift in the machine's
+speed reaches every row alike. Rows:
 
 * scipy ``linprog(method="highs")`` loop (the baseline of every ratio);
 * HiGHS through ``highspy`` with the model built once and only coefficients
   and bounds changed between solves;
 * ``jit(margin)`` and ``jit(grad of sum margin)`` in float64 and float32, the
   smoothed margin (default settings) and the exact LP mode, on one host
-  device and split over all host devices (one per core);
+  device and split over all host devices (one per core); float64 smoothed
+  also chunk by chunk (``BarrierSettings(refill=False)``: the solver before
+  its pool of slots, for the pool's ratio in the same run);
 * published peers, where installed (``pip install -e ".[bench]"``): qpax
   (batched differentiable JAX interior point, the LP as a QP with ``Q = 0``)
   and cvxpylayers (exact LP gradients through diffcp: the differentiable anchor).
@@ -81,6 +85,32 @@ ADH = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
 def problems(count, seed=0):
     rng = np.random.default_rng(seed)
     return rng.uniform(0, 180, count), rng.uniform(-180, 180, (count, 4))
+
+
+class Rounds:
+    """Timed rows measured in interleaved rounds: each row's warm-up pass when it is
+    added, then ``repeats`` rounds that time every row once, best of the rounds.
+
+    This machine's speed drifts up to 1.5x within minutes; rows timed one after the
+    other (each its best of N) then carry the drift into their ratios, rows timed in
+    the same rounds do not.
+    """
+
+    def __init__(self):
+        self.fns, self.best = [], []
+
+    def add(self, fn) -> int:
+        fn()
+        self.fns.append(fn)
+        self.best.append(float("inf"))
+        return len(self.fns) - 1
+
+    def run(self, repeats):
+        for _ in range(repeats):
+            for k, fn in enumerate(self.fns):
+                t = time.perf_counter()
+                fn()
+                self.best[k] = min(self.best[k], time.perf_counter() - t)
 
 
 def best_time(fn, repeats):
@@ -237,47 +267,53 @@ def main():
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, this process on "
         f"{len(os.sched_getaffinity(0))}; jax {jax.__version__} on "
-        f"{jax.devices()[0].platform}, {n_dev} host device(s); repeats: warm-up + best of {args.repeats}"
+        f"{jax.devices()[0].platform}, {n_dev} host device(s); "
+        f"repeats: warm-up + best of {args.repeats} interleaved rounds"
     )
     lp = DenseLP()
     inc, ang = problems(max(args.lp, args.highspy, args.check))
     ref = np.array([gj.lp_solve(ROBOT, ADH, inc[i], ang[i]).margin for i in range(args.check)])
     assert np.allclose(ref, scipy_loop(lp, inc[: args.check], ang[: args.check]), atol=1e-7), "scipy loop != lp_solve"
 
-    rows = []  # (name, unit, rate, max error N, note)
-    t = best_time(lambda: scipy_loop(lp, inc[: args.lp], ang[: args.lp]), args.repeats)
-    base = args.lp / t
-    rows.append(("scipy linprog(highs) loop", "margins/s", base, 0.0, f"{args.lp} LPs"))
+    rounds = Rounds()
+    rows = []  # (name, unit, count, timed row, max error N, note)
+    base_row = rounds.add(lambda: scipy_loop(lp, inc[: args.lp], ang[: args.lp]))
+    rows.append(("scipy linprog(highs) loop", "margins/s", args.lp, base_row, 0.0, f"{args.lp} LPs"))
     try:
         hs = highspy_loop(lp, inc[: args.check], ang[: args.check])
         err = float(np.max(np.abs(hs - ref)))
-        t = best_time(lambda: highspy_loop(lp, inc[: args.highspy], ang[: args.highspy]), args.repeats)
-        rows.append(("highspy, model built once", "margins/s", args.highspy / t, err, f"{args.highspy} LPs"))
+        k = rounds.add(lambda: highspy_loop(lp, inc[: args.highspy], ang[: args.highspy]))
+        rows.append(("highspy, model built once", "margins/s", args.highspy, k, err, f"{args.highspy} LPs"))
     except ImportError:
         print("highspy not installed (pip install -e '.[bench]'): row skipped")
 
     binc, bang = problems(args.batch, seed=1)
     binc[: args.check], bang[: args.check] = inc[: args.check], ang[: args.check]
-    modes = [("smoothed", None), ("exact LP", gj.BarrierSettings.exact())]
+    # "chunk by chunk": BarrierSettings.refill off, each chunk's loop waiting on its slowest
+    # point (the solver before its pool; float64 only), for the pool's ratio in the same run.
+    chunks = ("smoothed chunk by chunk", gj.BarrierSettings(refill=False))
+    modes = [("smoothed", None), chunks, ("exact LP", gj.BarrierSettings.exact())]
     device_counts = sorted({1, n_dev})
+    pairs = []  # (forward row, gradient row): the note's grad/fwd
     for dtype in (jnp.float64, jnp.float32):
         name = jnp.dtype(dtype).name
         i, a = jnp.asarray(binc, dtype), jnp.asarray(bang, dtype)
         for mode, settings in modes:
-            if settings is not None and settings.is_exact and dtype != jnp.float64:
-                continue  # the exact mode is float64 only
+            if settings is not None and (settings.is_exact or not settings.refill) and dtype != jnp.float64:
+                continue  # the exact mode is float64 only; so is the chunk-by-chunk row
             st = gj.BarrierSettings.for_dtype(dtype) if settings is None else settings
             for dev in device_counts:
                 f, g = jax_fns(dtype, st, dev)
                 out = np.asarray(f(i, a), float)
                 err = float(np.nanmax(np.abs(out[: args.check] - ref)))
                 flagged = float(np.mean(np.isnan(out)))
-                tf = best_time(lambda: f(i, a).block_until_ready(), args.repeats)  # noqa: B023 (timed in this iteration)
-                tg = best_time(lambda: jax.block_until_ready(g(i, a)), args.repeats)  # noqa: B023
+                kf = rounds.add(lambda f=f, i=i, a=a: f(i, a).block_until_ready())
+                kg = rounds.add(lambda g=g, i=i, a=a: jax.block_until_ready(g(i, a)))
+                pairs.append((kf, kg))
                 where = f"{dev} device" + ("s" if dev > 1 else "")
-                note = f"batch {args.batch}, {where}, flagged {flagged:.3%}, grad/fwd {tg / tf:.2f}"
-                rows.append((f"gecko_jax margin {name} {mode}, {where}", "margins/s", args.batch / tf, err, note))
-                rows.append((f"gecko_jax grad {name} {mode}, {where}", "grads/s", args.batch / tg, err, ""))
+                note = f"batch {args.batch}, {where}, flagged {flagged:.3%}"
+                rows.append((f"gecko_jax margin {name} {mode}, {where}", "margins/s", args.batch, kf, err, note))
+                rows.append((f"gecko_jax grad {name} {mode}, {where}", "grads/s", args.batch, kg, err, ""))
 
     if not args.no_peers:
         n_peer = min(args.peers, args.check)
@@ -289,19 +325,12 @@ def main():
                 out = np.asarray(f(G_, b_), float)
                 nan = float(np.mean(~np.isfinite(out)))
                 err = float(np.nanmax(np.abs(out - ref[:n_peer])))
-                tf = best_time(lambda: f(G_, b_).block_until_ready(), args.repeats)  # noqa: B023
-                tg = best_time(lambda: jax.block_until_ready(g(G_, b_)), args.repeats)  # noqa: B023
+                kf = rounds.add(lambda f=f, G_=G_, b_=b_: f(G_, b_).block_until_ready())
+                kg = rounds.add(lambda g=g, G_=G_, b_=b_: jax.block_until_ready(g(G_, b_)))
                 name = jnp.dtype(dtype).name
-                rows.append(
-                    (
-                        f"qpax solve_qp_primal {name} (vmap, jit)",
-                        "margins/s",
-                        n_peer / tf,
-                        err,
-                        f"{n_peer} LPs, NaN {nan:.2%}",
-                    )
-                )
-                rows.append((f"qpax grad {name}", "grads/s", n_peer / tg, err, ""))
+                note = f"{n_peer} LPs, NaN {nan:.2%}"
+                rows.append((f"qpax solve_qp_primal {name} (vmap, jit)", "margins/s", n_peer, kf, err, note))
+                rows.append((f"qpax grad {name}", "grads/s", n_peer, kg, err, ""))
         except ImportError:
             print("qpax not installed (pip install -e '.[bench]'): rows skipped")
         try:
@@ -310,18 +339,23 @@ def main():
             G_, b_ = jnp.asarray(Gs[:n_cv]), jnp.asarray(bs[:n_cv])
             out = np.asarray(val(G_, b_), float)
             err = float(np.max(np.abs(out - ref[:n_cv])))
-            tf = best_time(lambda: jax.block_until_ready(val(G_, b_)), max(2, args.repeats // 2))
-            tg = best_time(lambda: jax.block_until_ready(grad(G_, b_)), max(2, args.repeats // 2))
-            rows.append(("cvxpylayers (diffcp) float64", "margins/s", n_cv / tf, err, f"{n_cv} LPs, batched call"))
-            rows.append(("cvxpylayers grad float64", "grads/s", n_cv / tg, err, "exact LP gradient"))
+            kf = rounds.add(lambda: jax.block_until_ready(val(G_, b_)))
+            kg = rounds.add(lambda: jax.block_until_ready(grad(G_, b_)))
+            rows.append(("cvxpylayers (diffcp) float64", "margins/s", n_cv, kf, err, f"{n_cv} LPs, batched call"))
+            rows.append(("cvxpylayers grad float64", "grads/s", n_cv, kg, err, "exact LP gradient"))
         except ImportError:
             print("cvxpylayers not installed (pip install -e '.[bench]'): rows skipped")
 
+    rounds.run(args.repeats)
+    best = rounds.best
+    ratio = {kf: f", grad/fwd {best[kg] / best[kf]:.2f}" for kf, kg in pairs}
+    base = args.lp / best[base_row]
     print()
     print("| solver | rate | vs warm scipy loop | max error vs HiGHS (N) | notes |")
     print("|---|---:|---:|---:|---|")
-    for name, unit, rate, err, note in rows:
-        print(f"| {name} | {rate:,.0f} {unit} | {rate / base:.1f}x | {err:.1e} | {note} |")
+    for name, unit, count, k, err, note in rows:
+        rate = count / best[k]
+        print(f"| {name} | {rate:,.0f} {unit} | {rate / base:.1f}x | {err:.1e} | {note}{ratio.get(k, '')} |")
 
     if args.million:
         n = 1_000_000
