@@ -978,6 +978,13 @@ _replay_chunk.defvjp(_replay_chunk_fwd, _replay_chunk_bwd)
 #: A pool refills its slots once this share of them (1 / POOL_REFILL) has stopped.
 POOL_REFILL = 8
 
+#: Chunks one pool serves at most; a larger batch is cut into equal groups, one pool
+#: each, one after the other. A pool holds its points' rows and starts at once (its
+#: chunks' ``B``), so this bounds its memory (64 chunks of StickyBot: 33 MB in float64;
+#: 10^6 points in one pool raised a process's peak from 1.7 to 3.2 GB), while its
+#: drain (the last steps, with slots left empty) stays a small part of its steps.
+POOL_CHUNKS = 64
+
 
 def _pool(B, c, start, settings: BarrierSettings, mask, kern: _Kernel):
     """The interior point of ``n`` chunks of ``ch`` points over one pool of ``ch`` slots.
@@ -1270,8 +1277,12 @@ def solve_scene_unchecked(
     elif size <= chunk:
         out = _solve_chunk(flat, basis, None, static)
     else:
-        # Pad with copies of the last point to whole chunks; one while_loop per chunk.
+        # Pad with copies of the last point to whole chunks; one while_loop per chunk,
+        # or one per group of chunks in a pool (in equal groups of whole chunks).
         n_chunks = -(-size // chunk)
+        pool = settings.refill and not static.small
+        groups = -(-n_chunks // POOL_CHUNKS) if pool else 1
+        n_chunks = groups * -(-n_chunks // groups)
         pad = n_chunks * chunk - size
 
         def grow(x):
@@ -1279,7 +1290,15 @@ def solve_scene_unchecked(
 
         xs = jax.tree_util.tree_map(grow, flat)
         bs = jax.tree_util.tree_map(grow, basis) if per_point else basis
-        if settings.refill and not static.small:
+        if pool and groups > 1:
+
+            def group(x):
+                return x.reshape((groups, n_chunks // groups) + x.shape[1:])
+
+            gs = jax.tree_util.tree_map(group, (xs, bs if per_point else None))
+            out = jax.lax.map(lambda a: _solve_pool(a[0], a[1] if per_point else basis, static), gs)
+            out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks,) + x.shape[2:]), out)
+        elif pool:
             out = _solve_pool(xs, bs, static)
         elif per_point:
             out = jax.lax.map(lambda a: _solve_chunk(a[0], a[1], None, static), (xs, bs))

@@ -263,22 +263,29 @@ def _solutions_equal(a, b):
         assert np.array_equal(x, y, equal_nan=True), f.name
 
 
-@pytest.mark.parametrize("kind", ["margin rows", "exact", "hard rows", "per-point basis"])
-def test_pool_refill_equals_the_chunk_by_chunk_solve(kind):
+@pytest.mark.parametrize("kind", ["margin rows", "exact", "hard rows", "per-point basis", "groups"])
+def test_pool_refill_equals_the_chunk_by_chunk_solve(kind, monkeypatch):
     """A batch of several chunks runs in one pool of ``chunk_size`` slots (``refill=True``,
     the default), a stopped point's slot taking the next point. Law: every point takes the
     same steps from the same start as in its own chunk, so the pool equals the chunk-by-chunk
     solve (``refill=False``, each chunk's ``while_loop`` on its own) bit for bit: margins,
     brackets, forces, iterations and flags, and the implicit gradient. Chunks of 16 points
     (2 slots refilled at a time) over 300 points (past LATENCY_BATCH, whose calls keep their
-    chunks) cover refills, a padded last chunk and slots left empty at the end."""
+    chunks) cover refills, a padded last chunk and slots left empty at the end. "groups":
+    chunks of 8 points (38 of them) in pools of at most 16 chunks (``POOL_CHUNKS``), so three
+    groups of 13, the last chunk padded whole; its chunk size is this test's alone, so its
+    compilation sees the patched constant."""
     from gecko_jax import solver
 
     rng = np.random.default_rng(5)
     n = solver.LATENCY_BATCH + 44
     inc, ang = rng.uniform(0, 180, n), rng.uniform(-180, 180, (n, 4))
     base = gj.BarrierSettings.exact() if kind == "exact" else gj.BarrierSettings()
-    pool, chunks = (dataclasses.replace(base, chunk_size=16, refill=r) for r in (True, False))
+    size = 16
+    if kind == "groups":
+        monkeypatch.setattr(solver, "POOL_CHUNKS", 16)
+        size = 8
+    pool, chunks = (dataclasses.replace(base, chunk_size=size, refill=r) for r in (True, False))
     if kind == "per-point basis":
         cases = [c for c in random_cases(seed=12, count=4000) if structure(c) == (4, True, True)]
         _, batch = grouped_scenes(cases[:n])[0]
