@@ -13,9 +13,9 @@ speed reaches every row alike. Rows:
   and bounds changed between solves;
 * ``jit(margin)`` and ``jit(grad of sum margin)`` in float64 and float32, the
   smoothed margin (default settings) and the exact LP mode, on one host
-  device and split over all host devices (one per core); float64 smoothed
-  also chunk by chunk (``BarrierSettings(refill=False)``: the solver before
-  its pool of slots, for the pool's ratio in the same run);
+  device and split over all host devices (one per core); float64 and float32
+  smoothed also in a pool of slots (``BarrierSettings(refill=True)``, opt-in:
+  it adds compile time), for the pool's ratio over chunks in the same run;
 * published peers, where installed (``pip install -e ".[bench]"``): qpax
   (batched differentiable JAX interior point, the LP as a QP with ``Q = 0``)
   and cvxpylayers (exact LP gradients through diffcp: the differentiable anchor).
@@ -33,6 +33,7 @@ than one pinned to a core), so a per-core figure needs ``--cores 1``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import resource
@@ -289,19 +290,21 @@ def main():
 
     binc, bang = problems(args.batch, seed=1)
     binc[: args.check], bang[: args.check] = inc[: args.check], ang[: args.check]
-    # "chunk by chunk": BarrierSettings.refill off, each chunk's loop waiting on its slowest
-    # point (the solver before its pool; float64 only), for the pool's ratio in the same run.
-    chunks = ("smoothed chunk by chunk", gj.BarrierSettings(refill=False))
-    modes = [("smoothed", None), chunks, ("exact LP", gj.BarrierSettings.exact())]
+    # "pool": BarrierSettings.refill on, a stopped point's slot taking the batch's next point,
+    # for the pool's ratio over the default's chunks in the same run.
+    modes = [("smoothed", None), ("smoothed pool", True), ("exact LP", gj.BarrierSettings.exact())]
     device_counts = sorted({1, n_dev})
     pairs = []  # (forward row, gradient row): the note's grad/fwd
     for dtype in (jnp.float64, jnp.float32):
         name = jnp.dtype(dtype).name
         i, a = jnp.asarray(binc, dtype), jnp.asarray(bang, dtype)
         for mode, settings in modes:
-            if settings is not None and (settings.is_exact or not settings.refill) and dtype != jnp.float64:
-                continue  # the exact mode is float64 only; so is the chunk-by-chunk row
-            st = gj.BarrierSettings.for_dtype(dtype) if settings is None else settings
+            if isinstance(settings, gj.BarrierSettings) and dtype != jnp.float64:
+                continue  # the exact mode is float64 only
+            if isinstance(settings, gj.BarrierSettings):
+                st = settings
+            else:
+                st = dataclasses.replace(gj.BarrierSettings.for_dtype(dtype), refill=bool(settings))
             for dev in device_counts:
                 f, g = jax_fns(dtype, st, dev)
                 out = np.asarray(f(i, a), float)

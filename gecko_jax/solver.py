@@ -133,14 +133,16 @@ class BarrierSettings:
             structure with hard rows, or a batch with no axis, starts every
             point cold. It changes where the iteration starts, not what is
             certified.
-        refill: ``True`` (default): a batch of several chunks is solved in
-            one pool of ``chunk_size`` slots, a slot whose point has stopped
-            taking the batch's next point (:func:`_pool`), rather than chunk
-            by chunk, each chunk waiting on its slowest point. Every point
-            takes the same steps from the same start either way (the same
-            numbers, bit for bit); only the time differs (docs/solver.md,
-            "Chunks"). A call on the latency path (:data:`LATENCY_BATCH`)
-            keeps its chunks: its wait is the compiler's.
+        refill: ``False`` (default): a batch of several chunks is solved
+            chunk by chunk, each chunk's loop waiting on its slowest point.
+            ``True``: in one pool of ``chunk_size`` slots, a slot whose point
+            has stopped taking the batch's next point (:func:`_pool`; groups
+            of at most :data:`POOL_CHUNKS` chunks). Every point takes the same
+            steps from the same start either way (the same numbers, bit for
+            bit); the pool runs 1.2-1.3x faster but adds about 1.2 s to the
+            compilation, so it pays where one compilation serves upwards of a
+            million points (docs/solver.md, "A pool of slots"). A call on the
+            latency path (:data:`LATENCY_BATCH`) keeps its chunks.
     """
 
     t_final: float = 2.0e4
@@ -149,7 +151,7 @@ class BarrierSettings:
     bracket_tol: float | None = None
     chunk_size: int | None = None
     warm_start: bool = False
-    refill: bool = True
+    refill: bool = False
 
     def __post_init__(self):
         if not (self.t_final > 0):

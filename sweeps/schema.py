@@ -219,6 +219,7 @@ class SolverConfig:
     progress: bool = True
     precision: str | None = None  # "mixed": float32, then float64 at the points float32 flags
     warm_start: bool = False  # each point from its predecessor on the grid's last axis (smoothed mode)
+    refill: bool = False  # one pool of slots per call (BarrierSettings.refill): pays past ~10^6 points
 
     def __post_init__(self):
         if self.dtype not in ("float64", "float32"):
@@ -247,6 +248,7 @@ class SolverConfig:
             max_iter=base.max_iter if self.max_iter is None else self.max_iter,
             chunk_size=None if self.loop_chunk is None else int(self.loop_chunk),
             warm_start=bool(self.warm_start),
+            refill=bool(self.refill),
         )
         check_settings(settings, first)
         return settings

@@ -266,9 +266,9 @@ def _solutions_equal(a, b):
 @pytest.mark.parametrize("kind", ["margin rows", "exact", "hard rows", "per-point basis", "groups"])
 def test_pool_refill_equals_the_chunk_by_chunk_solve(kind, monkeypatch):
     """A batch of several chunks runs in one pool of ``chunk_size`` slots (``refill=True``,
-    the default), a stopped point's slot taking the next point. Law: every point takes the
+    opt-in), a stopped point's slot taking the next point. Law: every point takes the
     same steps from the same start as in its own chunk, so the pool equals the chunk-by-chunk
-    solve (``refill=False``, each chunk's ``while_loop`` on its own) bit for bit: margins,
+    solve (``refill=False``, the default, each chunk's ``while_loop`` on its own) bit for bit: margins,
     brackets, forces, iterations and flags, and the implicit gradient. Chunks of 16 points
     (2 slots refilled at a time) over 300 points (past LATENCY_BATCH, whose calls keep their
     chunks) cover refills, a padded last chunk and slots left empty at the end. "groups":

@@ -65,6 +65,9 @@ def test_solver_config_defaults_to_the_dtypes_settings(overrides, dtype):
     got = _cfg(overrides).solver.settings()
     assert (got.max_iter, got.t_final) == (want.max_iter, want.t_final)
     assert _cfg([*overrides, "solver.max_iter=12"]).solver.settings().max_iter == 12
+    # The booleans reach the settings as given (defaults off).
+    assert (got.warm_start, got.refill) == (False, False)
+    assert _cfg([*overrides, "solver.refill=true"]).solver.settings().refill is True
 
 
 @pytest.mark.parametrize(

@@ -8,3 +8,4 @@ devices: null   # null: all jax.devices() (the entry points start one host devic
 progress: true
 precision: null  # mixed: float32, then float64 at the points float32 flags (returns float64)
 warm_start: false  # true: each point from its predecessor on the last grid axis (smoothed only; pays on fine 2-D maps)
+refill: false  # true: one pool of slots per call, a stopped point's slot taking the next (pays past ~10^6 points per run, with a larger chunk_size)
