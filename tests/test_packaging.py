@@ -17,7 +17,10 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-pytestmark = pytest.mark.full
+# One worker for the module: its wheel fixture is per module, so tests spread over two
+# workers built two wheels at once in the checkout's one build/ folder (a CI run failed
+# on "File exists: build/bdist.linux-x86_64/wheel/gecko_jax-0.2.0.dist-info").
+pytestmark = [pytest.mark.full, pytest.mark.xdist_group("wheel")]
 
 
 def _run(cmd, **kw):
