@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import os
 import platform
 import resource
@@ -115,14 +116,11 @@ class Rounds:
 
 
 def best_time(fn, repeats):
-    """Warm-up pass, then the best of ``repeats`` timed passes."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
+    """Warm-up pass, then the best of ``repeats`` timed passes (one row of :class:`Rounds`)."""
+    rounds = Rounds()
+    k = rounds.add(fn)
+    rounds.run(repeats)
+    return rounds.best[k]
 
 
 class DenseLP:
@@ -290,21 +288,26 @@ def main():
 
     binc, bang = problems(args.batch, seed=1)
     binc[: args.check], bang[: args.check] = inc[: args.check], ang[: args.check]
+
     # "pool": BarrierSettings.refill on, a stopped point's slot taking the batch's next point,
     # for the pool's ratio over the default's chunks in the same run.
-    modes = [("smoothed", None), ("smoothed pool", True), ("exact LP", gj.BarrierSettings.exact())]
+    def smoothed(dtype, refill=False):
+        return dataclasses.replace(gj.BarrierSettings.for_dtype(dtype), refill=refill)
+
+    modes = [  # (row name, the settings of a dtype; None: no row, the exact mode is float64 only)
+        ("smoothed", smoothed),
+        ("smoothed pool", functools.partial(smoothed, refill=True)),
+        ("exact LP", lambda dtype: gj.BarrierSettings.exact() if dtype == jnp.float64 else None),
+    ]
     device_counts = sorted({1, n_dev})
     pairs = []  # (forward row, gradient row): the note's grad/fwd
     for dtype in (jnp.float64, jnp.float32):
         name = jnp.dtype(dtype).name
         i, a = jnp.asarray(binc, dtype), jnp.asarray(bang, dtype)
-        for mode, settings in modes:
-            if isinstance(settings, gj.BarrierSettings) and dtype != jnp.float64:
-                continue  # the exact mode is float64 only
-            if isinstance(settings, gj.BarrierSettings):
-                st = settings
-            else:
-                st = dataclasses.replace(gj.BarrierSettings.for_dtype(dtype), refill=bool(settings))
+        for mode, settings_of in modes:
+            st = settings_of(dtype)
+            if st is None:
+                continue
             for dev in device_counts:
                 f, g = jax_fns(dtype, st, dev)
                 out = np.asarray(f(i, a), float)

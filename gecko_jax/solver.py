@@ -1292,7 +1292,7 @@ def solve_scene_unchecked(
 
         xs = jax.tree_util.tree_map(grow, flat)
         bs = jax.tree_util.tree_map(grow, basis) if per_point else basis
-        if pool and groups > 1:
+        if pool:
 
             def group(x):
                 return x.reshape((groups, n_chunks // groups) + x.shape[1:])
@@ -1300,8 +1300,6 @@ def solve_scene_unchecked(
             gs = jax.tree_util.tree_map(group, (xs, bs if per_point else None))
             out = jax.lax.map(lambda a: _solve_pool(a[0], a[1] if per_point else basis, static), gs)
             out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks,) + x.shape[2:]), out)
-        elif pool:
-            out = _solve_pool(xs, bs, static)
         elif per_point:
             out = jax.lax.map(lambda a: _solve_chunk(a[0], a[1], None, static), (xs, bs))
         else:
