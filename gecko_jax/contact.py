@@ -11,7 +11,9 @@ direction.
 Any object with a ``rows()`` method returning ``(A, p)`` -- ``A`` of shape
 ``(k, 3)`` and ``p`` of shape ``(k,)``, in the contact frame -- is a contact
 limit and can be passed to :func:`gecko_jax.margin`, :func:`gecko_jax.lp_margin`
-and :func:`gecko_jax.scene.contact`. A model may also define
+and :func:`gecko_jax.scene.contact`. A ``rows`` that takes an array module
+``xp`` (``rows(xp=numpy)``, as every model here does) lets a call on concrete
+values compute the rows on the host, compiling nothing. A model may also define
 ``force_basis() -> (3, q)`` (the force it can carry, contact frame; default
 all three components) and a ``model`` name (the scene files' ``model`` field).
 
@@ -28,6 +30,8 @@ Models and the source of their shape:
 from __future__ import annotations
 
 import dataclasses
+import functools
+import inspect
 
 import jax
 import jax.numpy as jnp
@@ -89,25 +93,25 @@ class DirectionalAdhesion:
         for name in ("mu", "alpha_deg", "f_max", "fn_max"):
             object.__setattr__(self, name, _as_float_array(getattr(self, name)))
 
-    def rows(self):
+    def rows(self, xp=jnp):
         """Return ``(A, p)``: ``A`` is ``(4, 3)`` (5 with ``fn_max``) over (F_L, F_T, F_N), ``p`` likewise."""
-        mu = jnp.asarray(self.mu)
-        ta = jnp.tan(jnp.deg2rad(jnp.asarray(self.alpha_deg)))
-        fmax = jnp.asarray(self.f_max)
-        zero = jnp.zeros_like(mu * ta * fmax)
+        mu = xp.asarray(self.mu)
+        ta = xp.tan(xp.deg2rad(xp.asarray(self.alpha_deg)))
+        fmax = xp.asarray(self.f_max)
+        zero = xp.zeros_like(mu * ta * fmax)
         one = zero + 1.0
-        A = jnp.stack(
+        A = xp.stack(
             [
-                jnp.stack([zero, one, mu + zero]),
-                jnp.stack([-1.0 / mu + zero, ta + zero, one]),
-                jnp.stack([1.0 / mu + zero, ta + zero, one]),
-                jnp.stack([zero, -one, zero]),
+                xp.stack([zero, one, mu + zero]),
+                xp.stack([-1.0 / mu + zero, ta + zero, one]),
+                xp.stack([1.0 / mu + zero, ta + zero, one]),
+                xp.stack([zero, -one, zero]),
             ]
         )
-        p = jnp.stack([zero, zero, zero, -fmax + zero])
+        p = xp.stack([zero, zero, zero, -fmax + zero])
         if self.fn_max is not None:
-            A = jnp.concatenate([A, jnp.stack([zero, zero, -one])[None]])
-            p = jnp.concatenate([p, (-jnp.asarray(self.fn_max) + zero)[None]])
+            A = xp.concatenate([A, xp.stack([zero, zero, -one])[None]])
+            p = xp.concatenate([p, (-xp.asarray(self.fn_max) + zero)[None]])
         return A, p
 
     def replace(self, **changes) -> DirectionalAdhesion:
@@ -141,8 +145,8 @@ class PolyhedralLimit:
         object.__setattr__(self, "A", _as_float_array(self.A))
         object.__setattr__(self, "p", _as_float_array(self.p))
 
-    def rows(self):
-        return jnp.asarray(self.A), jnp.asarray(self.p)
+    def rows(self, xp=jnp):
+        return xp.asarray(self.A), xp.asarray(self.p)
 
     @classmethod
     def from_adhesion(cls, adhesion: DirectionalAdhesion) -> PolyhedralLimit:
@@ -163,17 +167,29 @@ def _rows_jit(limit):
     return limit.rows()
 
 
+@functools.cache
+def _takes_xp(cls) -> bool:
+    try:
+        return "xp" in inspect.signature(cls.rows).parameters
+    except (AttributeError, TypeError, ValueError):
+        return False
+
+
 def limit_rows(limit):
-    """``limit.rows()``, as one compiled call where the limit is a pytree of concrete arrays.
+    """``limit.rows()``, computed on the host where the limit's leaves are concrete.
 
     Called eagerly, ``rows()`` compiles each of its jnp operations on its own
-    in a fresh process (about 25 ms each, a dozen per model); one jit per
-    model and shape compiles once. Anything else (tracers, a limit that is not
-    a registered pytree) calls ``rows()`` as it is.
+    in a fresh process (about 25 ms each, a dozen per model). A model whose
+    ``rows`` takes ``xp`` (every model here) computes them in numpy instead
+    (``rows(xp=numpy)``: nothing compiles); any other pytree of concrete arrays
+    takes one jitted call per model and shape. Tracers, and a limit that is not
+    a registered pytree, call ``rows()`` as it is.
     """
     leaves = jax.tree_util.tree_leaves(limit)
     if leaves == [limit] or any(isinstance(x, Tracer) for x in leaves):
         return limit.rows()
+    if _takes_xp(type(limit)):
+        return limit.rows(xp=np)
     rows = _rows_jit(limit)
     if not any(isinstance(x, Tracer) for x in rows):
         return rows
@@ -233,18 +249,18 @@ class Coulomb:
         if self.fn_max is not None:
             _check_positive("Coulomb", fn_max=self.fn_max)
 
-    def rows(self):
+    def rows(self, xp=jnp):
         k = int(self.facets)
-        mu = jnp.asarray(self.mu)
+        mu = xp.asarray(self.mu)
         th = 2.0 * np.pi * np.arange(k) / k
-        one = jnp.ones_like(mu)
-        faces = jnp.stack([jnp.stack([-np.cos(t) * one, -np.sin(t) * one, mu * np.cos(np.pi / k)]) for t in th])
-        A = [faces, jnp.stack([0.0 * one, 0.0 * one, one])[None]]
-        p = [jnp.zeros(k, faces.dtype), jnp.zeros(1, faces.dtype)]
+        one = xp.ones_like(mu)
+        faces = xp.stack([xp.stack([-np.cos(t) * one, -np.sin(t) * one, mu * np.cos(np.pi / k)]) for t in th])
+        A = [faces, xp.stack([0.0 * one, 0.0 * one, one])[None]]
+        p = [xp.zeros(k, faces.dtype), xp.zeros(1, faces.dtype)]
         if self.fn_max is not None:
-            A.append(jnp.stack([0.0 * one, 0.0 * one, -one])[None])
-            p.append(-jnp.asarray(self.fn_max, faces.dtype)[None])
-        return jnp.concatenate(A), jnp.concatenate(p)
+            A.append(xp.stack([0.0 * one, 0.0 * one, -one])[None])
+            p.append(-xp.asarray(self.fn_max, faces.dtype)[None])
+        return xp.concatenate(A), xp.concatenate(p)
 
 
 jax.tree_util.register_dataclass(Coulomb, data_fields=["mu", "fn_max"], meta_fields=["facets"])
@@ -270,13 +286,13 @@ class Unilateral:
         if self.fn_max is not None:
             _check_positive("Unilateral", fn_max=self.fn_max)
 
-    def rows(self):
+    def rows(self, xp=jnp):
         A = np.array([[0.0, 0.0, 1.0]])
         p = np.zeros(1)
         if self.fn_max is None:
-            return jnp.asarray(A), jnp.asarray(p)
-        fn = jnp.asarray(self.fn_max)
-        return jnp.asarray([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]), jnp.stack([0.0 * fn, -fn])
+            return xp.asarray(A), xp.asarray(p)
+        fn = xp.asarray(self.fn_max)
+        return xp.asarray([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]), xp.stack([0.0 * fn, -fn])
 
     def force_basis(self):
         return np.array([[0.0], [0.0], [1.0]])
@@ -335,24 +351,24 @@ class Microspine:
         if self.fn_max is not None:
             _check_positive("Microspine", fn_max=self.fn_max)
 
-    def rows(self):
-        tb = jnp.tan(jnp.deg2rad(jnp.asarray(self.beta_deg)))
-        tg = jnp.tan(jnp.deg2rad(jnp.asarray(self.gamma_deg)))
-        fmax = jnp.asarray(self.f_max)
-        z = jnp.zeros_like(tb * tg * fmax)
+    def rows(self, xp=jnp):
+        tb = xp.tan(xp.deg2rad(xp.asarray(self.beta_deg)))
+        tg = xp.tan(xp.deg2rad(xp.asarray(self.gamma_deg)))
+        fmax = xp.asarray(self.f_max)
+        z = xp.zeros_like(tb * tg * fmax)
         o = z + 1.0
         A = [
-            jnp.stack([z, o, z]),
-            jnp.stack([z, tb + z, o]),
-            jnp.stack([-o, tg + z, z]),
-            jnp.stack([o, tg + z, z]),
-            jnp.stack([z, -o, z]),
+            xp.stack([z, o, z]),
+            xp.stack([z, tb + z, o]),
+            xp.stack([-o, tg + z, z]),
+            xp.stack([o, tg + z, z]),
+            xp.stack([z, -o, z]),
         ]
         p = [z, z, z, z, -fmax + z]
         if self.fn_max is not None:
-            A.append(jnp.stack([z, z, -o]))
-            p.append(-jnp.asarray(self.fn_max) + z)
-        return jnp.stack(A), jnp.stack(p)
+            A.append(xp.stack([z, z, -o]))
+            p.append(-xp.asarray(self.fn_max) + z)
+        return xp.stack(A), xp.stack(p)
 
 
 jax.tree_util.register_dataclass(Microspine, data_fields=["beta_deg", "gamma_deg", "f_max", "fn_max"], meta_fields=[])

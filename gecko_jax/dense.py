@@ -17,6 +17,13 @@ Why element-wise multiplies and unrolled folds, never ``dot_general`` or LAPACK:
   parked in ``ParallelBatchMap``'s ``BlockingCounter::Wait``, about one run in
   three to six). Element-wise reductions never enter that pool.
 
+The same holds for a single problem's small products in straight-line code (a
+scene's rows, its basis products, the certificate's forces): every ``dot`` is a
+kernel of its own, a few KB of LLVM IR even for 3 x 3, that fuses with
+nothing, so :func:`product` writes them as a multiply and a sum, which fuse with
+their neighbours (a dozen such dots were a sixth of a first margin's compile
+time, docs/solver.md "Latency").
+
 Sizes up to :data:`UNROLL_MAX` are factored with Python-unrolled loops (XLA
 fuses them into a few kernels); larger ones loop over columns with
 ``fori_loop``, whose compile time stays flat (an unrolled 20 x 20 factorization
@@ -40,6 +47,7 @@ __all__ = [
     "matvec",
     "rmatvec",
     "matmul",
+    "product",
     "gram",
     "cholesky",
     "cho_solve",
@@ -94,6 +102,18 @@ def matmul(A, B, fold: bool | None = None):
     if not _folds(A.shape[1], fold):
         return jnp.sum(A[:, :, None] * B[None], axis=1)
     return _fold([A[:, j, None] * B[j][None] for j in range(A.shape[1])])
+
+
+def product(a, b, xp=jnp):
+    """``a @ b`` with the batch in **leading** axes (one problem's products, and under ``vmap``):
+    ``(..., m, k) x (k, n) -> (..., m, n)`` or ``(..., m, k) x (k,) -> (..., m)``, as one
+    multiply and one sum (never a ``dot``). ``xp``: ``jax.numpy`` or ``numpy`` (host checks).
+
+    Equal to ``a @ b`` to rounding: XLA sums the ``k`` terms in its own order.
+    """
+    if xp.ndim(b) == 1:
+        return xp.sum(a * b, -1)
+    return xp.sum(a[..., :, :, None] * b, -2)
 
 
 def gram(B, D, fold: bool | None = None):

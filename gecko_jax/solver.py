@@ -381,9 +381,9 @@ def _block_rows(scene, basis, static: _Static):
     """Rows in nullspace coordinates: ``s = G lam + c - w d``. ``G (m, k)``, ``c (m,)``, ``C_p (nC,)``."""
     N, pinv = basis
     A_hat, p_hat = _theta_rows(scene, static)
-    Cp = pinv @ statics.scene_load(scene)
-    G = A_hat @ N
-    c = A_hat @ Cp - p_hat
+    Cp = dense.product(pinv, statics.scene_load(scene))
+    G = dense.product(A_hat, N)
+    c = dense.product(A_hat, Cp) - p_hat
     return G, c, Cp
 
 
@@ -838,7 +838,7 @@ def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: _Static):
     settings = static.settings
     lower, upper, dec, smin, lam_c = _certificate(B, c, z, lam, settings, np.asarray(static.mask), static.small)
     N, _ = basis
-    Nz = (N @ z[:-1]).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
+    Nz = dense.product(N, z[:-1]).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
     C = Cp + Nz
     value = lower if settings.is_exact else z[-1]
     return (value, C, lower, upper, dec, smin, it), (C, z[-1], lam_c.T)
@@ -1309,7 +1309,11 @@ def solve_scene_unchecked(
     Cs = jax.lax.stop_gradient(C)
     b = jax.vmap(statics.scene_load)(flat)
     # A shared equilibrium matrix is one product for the batch, not one per point.
-    WC = Cs @ W0.T if W0 is not None else jnp.einsum("bij,bj->bi", jax.vmap(statics.scene_equilibrium)(flat)[0], Cs)
+    WC = (
+        dense.product(Cs, W0.T)
+        if W0 is not None
+        else jnp.einsum("bij,bj->bi", jax.vmap(statics.scene_equilibrium)(flat)[0], Cs)
+    )
     eq = jnp.max(jnp.abs(WC - b), axis=-1)
     f_contact, f_body = jax.vmap(statics.scene_forces)(flat, C)
     m = scene.n_rows
@@ -1365,21 +1369,48 @@ def solve_scene_unchecked(
 LATENCY_OPTIONS = {"xla_cpu_use_fusion_emitters": False, "xla_backend_optimization_level": 1}
 
 
-@functools.cache
+#: The error of an XLA that refused :data:`LATENCY_OPTIONS` (its first latency
+#: compilation said so); from then on every compilation takes XLA's defaults.
+_OPTIONS_REFUSED: list = []
+
+
 def _latency_options() -> dict:
-    """:data:`LATENCY_OPTIONS` where this backend and jaxlib accept them, else none."""
-    if jax.default_backend() != "cpu":
-        return {}
-    try:
-        jax.jit(lambda x: x + 1.0, compiler_options=LATENCY_OPTIONS).lower(1.0).compile()
-    except Exception:  # an XLA without the option: the default compilation serves every size
+    """:data:`LATENCY_OPTIONS` on the CPU backend, unless this XLA refused them."""
+    if _OPTIONS_REFUSED or jax.default_backend() != "cpu":
         return {}
     return dict(LATENCY_OPTIONS)
 
 
+def _options_jit(fn, **jit_kwargs):
+    """``jax.jit`` with :func:`_latency_options`, compiled again without them where XLA refuses
+    them (an older jaxlib without the option). Asking XLA on the first real compilation
+    rather than probing it in advance saves a fresh process a compilation (20 ms)."""
+    opts = _latency_options()
+    jitted = [jax.jit(fn, **jit_kwargs, compiler_options=opts or None)]
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        try:
+            return jitted[-1](*args, **kwargs)
+        except jax.errors.JaxRuntimeError as err:
+            refused = (
+                len(jitted) == 1
+                and opts
+                and any(f"option {k}" in str(err) or f"option: '{k}'" in str(err) for k in opts)
+            )
+            if not refused:
+                raise
+            _OPTIONS_REFUSED.append(str(err))
+            jitted.append(jax.jit(fn, **jit_kwargs))
+            return jitted[-1](*args, **kwargs)
+
+    call._cache_size = lambda: jitted[-1]._cache_size()  # pyright: ignore[reportAttributeAccessIssue]
+    return call
+
+
 def latency_jit(fn, **jit_kwargs):
     """``jax.jit(fn, **jit_kwargs)`` with :data:`LATENCY_OPTIONS`, built on the first call
-    (the options' probe needs the backend, which importing must not start).
+    (the options need the backend, which importing must not start).
 
     For top-level computations over a few points that are compiled once and called
     often (a design optimizer's step): XLA's loop emitters halve their compile time.
@@ -1389,7 +1420,7 @@ def latency_jit(fn, **jit_kwargs):
     @functools.wraps(fn)
     def call(*args, **kwargs):
         if not jitted:
-            jitted.append(jax.jit(fn, **jit_kwargs, compiler_options=_latency_options() or None))
+            jitted.append(_options_jit(fn, **jit_kwargs))
         return jitted[0](*args, **kwargs)
 
     call._cache_size = lambda: jitted[0]._cache_size() if jitted else 0  # pyright: ignore[reportAttributeAccessIssue]
@@ -1434,14 +1465,13 @@ def _jit_by_size(fn, static_argnames, prepare=None):
 
     @functools.cache
     def latency():
-        opts = _latency_options()
-        if not opts:
+        if not _latency_options():
             return None
         return (
-            jax.jit(functools.partial(fn, aux=True), static_argnames=static_argnames, compiler_options=opts),
-            jax.jit(forward, static_argnums=2, compiler_options=opts),
-            jax.jit(lambda pullback, ct: pullback(ct), compiler_options=opts),
-            jax.jit(replay, static_argnums=3, compiler_options=opts),
+            _options_jit(functools.partial(fn, aux=True), static_argnames=static_argnames),
+            _options_jit(forward, static_argnums=2),
+            _options_jit(lambda pullback, ct: pullback(ct)),
+            _options_jit(replay, static_argnums=3),
         )
 
     def route(small, *trees):

@@ -20,6 +20,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from . import dense
 from .scene import GRAVITY, Contact, Scene, foot_rotation, gravity_from_incline
 
 __all__ = [
@@ -106,7 +107,12 @@ def foot_rows_body(A_foot, phi_rad):
     ``a . f_foot = (R a) . f_body``.
     """
     R = foot_rotation(phi_rad)
-    return jnp.einsum("nij,kj->nki", R, A_foot)
+    return _rotate_rows(R, A_foot)
+
+
+def _rotate_rows(R, A, xp=jnp):
+    """``R (..., 3, 3)`` applied to every row of ``A (k, 3)``: ``(..., k, 3)``, rows ``R a``."""
+    return xp.sum(R[..., None, :, :] * A[:, None, :], -1)
 
 
 def dense_rows(A_foot, p_foot, phi_rad, has_tail: bool, lateral_internal: bool):
@@ -160,14 +166,11 @@ def contact_unknowns(c: Contact, xp=jnp):
     """
     R, basis, A = xp.asarray(c.rotation), xp.asarray(c.basis), xp.asarray(c.A)
     if c.basis_frame == "body":
-        rows_body = xp.einsum("ij,kj->ki", R, A)
-        return basis, rows_body @ basis
+        return basis, dense.product(_rotate_rows(R, A, xp), basis, xp)
     if c.q == 3:
-        eye = xp.eye(3, dtype=R.dtype)
-        # Selection by the identity rather than ``@ basis``: exact, and the
-        # rows equal foot_rows_body's bit for bit.
-        return eye, xp.einsum("ij,kj->ki", R, A) @ eye
-    return R @ basis, A @ basis
+        # The identity rather than ``@ basis``: exact, and the rows equal foot_rows_body's bit for bit.
+        return xp.eye(3, dtype=R.dtype), _rotate_rows(R, A, xp)
+    return dense.product(R, basis, xp), dense.product(A, basis, xp)
 
 
 def scene_equilibrium(scene: Scene, xp=jnp):
@@ -179,7 +182,9 @@ def scene_equilibrium(scene: Scene, xp=jnp):
     cols = []
     for c in scene.contacts:
         Bb, _ = contact_unknowns(c, xp)
-        cols.append(xp.concatenate([Bb, _skew(c.position, xp) @ Bb], 0))
+        S = _skew(c.position, xp)
+        moment = S if c.q == 3 and c.basis_frame == "contact" else dense.product(S, Bb, xp)  # Bb the identity
+        cols.append(xp.concatenate([Bb, moment], 0))
     W = xp.concatenate(cols, 1)
     b = scene_load(scene, xp)
     if tuple(scene.wrench_rows) == (0, 1, 2, 3, 4, 5):
@@ -229,10 +234,10 @@ def scene_forces(scene: Scene, C):
         u = C[off : off + c.q]
         off += c.q
         if c.basis_frame == "contact" and c.q < 3:
-            fc.append(c.basis @ u)
-            fb.append(Bb @ u)
+            fc.append(dense.product(c.basis, u))
+            fb.append(dense.product(Bb, u))
         else:
-            f = u if (c.basis_frame == "contact") else Bb @ u
+            f = u if (c.basis_frame == "contact") else dense.product(Bb, u)
             fb.append(f)
-            fc.append(jnp.einsum("ji,j->i", c.rotation, f))
+            fc.append(dense.product(jnp.swapaxes(c.rotation, -1, -2), f))
     return jnp.stack(fc), jnp.stack(fb)

@@ -135,6 +135,20 @@ def test_products_match_numpy(shape):
     np.testing.assert_allclose(_batch_minor(np.asarray(dense.matmul(B, C))), np.einsum("bmk,bkn->bmn", Bb, Cb), **tol)
 
 
+@pytest.mark.parametrize("xp", [jnp, np], ids=["jax", "numpy"])
+def test_leading_batch_product_matches_numpy_matmul(xp):
+    # Reference: numpy's matmul. Tolerance 1e-13: the k <= 13 terms summed in another order.
+    rng = np.random.default_rng(4)
+    a, a_b = rng.normal(size=(17, 13)), rng.normal(size=(5, 4, 3))
+    b, v, r = rng.normal(size=(13, 7)), rng.normal(size=13), rng.normal(size=(3, 3))
+    tol = dict(rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(np.asarray(dense.product(xp.asarray(a), xp.asarray(b), xp)), a @ b, **tol)
+    np.testing.assert_allclose(np.asarray(dense.product(xp.asarray(a), xp.asarray(v), xp)), a @ v, **tol)
+    np.testing.assert_allclose(np.asarray(dense.product(xp.asarray(a_b), xp.asarray(r), xp)), a_b @ r, **tol)
+    if xp is np:  # the host checks' path stays in numpy (it compiles nothing)
+        assert isinstance(dense.product(a, b, np), np.ndarray)
+
+
 def test_root_vjp_matches_jaxopt():
     # y*(theta) solves y^3 + theta0 y - theta1 = 0 elementwise (theta0 > 0: one real root).
     jaxopt = pytest.importorskip("jaxopt")

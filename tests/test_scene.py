@@ -202,6 +202,32 @@ def test_unilateral_and_microspine():
         C.Microspine(beta_deg=95.0)
 
 
+@pytest.mark.parametrize(
+    "limit",
+    [
+        gj.DirectionalAdhesion(0.8, 17.0, 2.5),
+        gj.DirectionalAdhesion(1.0, 25.0, 3.0, fn_max=6.0),
+        gj.Coulomb(0.6, facets=6),
+        gj.Coulomb(0.5, fn_max=4.0),
+        gj.Unilateral(),
+        gj.Unilateral(3.0),
+        gj.Microspine(),
+        gj.Microspine(fn_max=2.0),
+        gj.PolyhedralLimit(np.array([[0.0, 1.0, 0.5], [0.0, 0.0, 1.0]]), np.array([0.0, -1.0])),
+    ],
+    ids=lambda lim: type(lim).__name__,
+)
+def test_host_rows_equal_the_traced_rows(limit):
+    # limit_rows computes a concrete model's rows in numpy (rows(xp=numpy)); reference: the same
+    # rows() traced under jit, as every solve under grad computes them. Tolerance: one ulp of
+    # the rows (XLA's tan against numpy's).
+    host = C.limit_rows(limit)
+    assert all(isinstance(x, np.ndarray) for x in host)
+    traced = jax.jit(lambda lim: lim.rows())(limit)
+    for h, t in zip(host, traced, strict=True):
+        np.testing.assert_allclose(h, np.asarray(t), rtol=2.3e-16, atol=0)
+
+
 def test_mixed_models_scene_against_highs():
     # Two adhesive front feet, two microspine rear toes, a Coulomb pad and a unilateral tail on a wall.
     g = np.array([0.0, -1.0, 0.0])

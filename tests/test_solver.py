@@ -353,6 +353,29 @@ def test_latency_and_throughput_paths_agree():
         np.testing.assert_array_equal(np.asarray(small.iterations), np.asarray(large.iterations[:n]))
 
 
+def test_an_xla_that_refuses_the_latency_options_compiles_without_them(monkeypatch):
+    """The latency options are not probed in advance: an XLA without one (an older jaxlib)
+    refuses it on the first compilation, which is then compiled again with the defaults and
+    every later one takes them. Reference: the same function jitted plainly (bit for bit)."""
+    from gecko_jax import solver
+
+    monkeypatch.setattr(solver, "LATENCY_OPTIONS", dict(solver.LATENCY_OPTIONS, xla_cpu_no_such_option=True))
+    monkeypatch.setattr(solver, "_OPTIONS_REFUSED", [])
+
+    def f(x):
+        return jnp.sin(x) * 3.0 + 1.0
+
+    x = np.linspace(0.0, 1.0, 5)
+    fast = solver.latency_jit(f)
+    np.testing.assert_array_equal(np.asarray(fast(x)), np.asarray(jax.jit(f)(x)))
+    if jax.default_backend() == "cpu":
+        assert solver._OPTIONS_REFUSED and "xla_cpu_no_such_option" in solver._OPTIONS_REFUSED[0]
+    assert solver._latency_options() == {}
+    # A genuine error is not taken for a refusal.
+    with pytest.raises(TypeError):
+        solver.latency_jit(lambda x: x + "a")(x)
+
+
 @pytest.mark.parametrize("lateral", [True, False])
 @pytest.mark.parametrize("tail", [True, False])
 def test_latency_host_basis_spans_the_scenes_equilibrium_nullspace(lateral, tail):
@@ -454,9 +477,9 @@ def test_fast_settings_trade_accuracy_for_iterations():
 # Mixed precision (precision="mixed"): float32, then float64 at the flagged points.
 
 HARD = hard_fuzz_cases(seed=21, count=1000)
-#: A structure of HARD in which float32 flags points (8 feet, tail, lateral forces): the
+#: A structure of HARD in which float32 flags points (6 feet, tail, lateral forces): the
 #: default tier's mixed-precision tests run on it alone (one compilation per dtype).
-MIXED_STRUCTURE = (8, True, True)
+MIXED_STRUCTURE = (6, True, True)
 
 
 def _solve_three(scene):
