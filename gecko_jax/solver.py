@@ -382,7 +382,9 @@ def _block_rows(scene, basis, static: _Static):
     N, pinv = basis
     A_hat, p_hat = _theta_rows(scene, static)
     Cp = dense.product(pinv, statics.scene_load(scene))
-    G = dense.product(A_hat, N)
+    # Under vmap with a shared basis this is one dot, (nb m, nC) x (nC, K): a 20k-point solve ran
+    # 10% slower with the products, which pay in a small call's compile time alone.
+    G = dense.product(A_hat, N) if static.small else A_hat @ N
     c = dense.product(A_hat, Cp) - p_hat
     return G, c, Cp
 
