@@ -327,11 +327,11 @@ def kkt_residual(x, scene, t, static: _Static):
     w = _mask(static, A_hat.dtype)
     nC = W.shape[1]
     C, d, nu = x[:nC], x[nC], x[nC + 1 :]
-    s = A_hat @ C - p_hat - w * d
+    s = dense.product(A_hat, C) - p_hat - w * d
     inv = 1.0 / s
-    r_C = A_hat.T @ inv + W.T @ nu
+    r_C = dense.product(A_hat.T, inv) + dense.product(W.T, nu)
     r_d = t - jnp.sum(w * inv)
-    r_nu = W @ C - b
+    r_nu = dense.product(W, C) - b
     return jnp.concatenate([r_C, r_d[None], r_nu])
 
 
@@ -340,8 +340,8 @@ def _lagrangian(scene, C, d, lam, nu, static: _Static):
     primal-dual optimum is the gradient of d* (envelope theorem)."""
     W, b = _equilibrium(scene, static)
     A_hat, p_hat = _theta_rows(scene, static)
-    s = A_hat @ C - p_hat - _mask(static, A_hat.dtype) * d
-    return d + lam @ s + nu @ (W @ C - b)
+    s = dense.product(A_hat, C) - p_hat - _mask(static, A_hat.dtype) * d
+    return d + jnp.sum(lam * s) + jnp.sum(nu * (dense.product(W, C) - b))
 
 
 def _basis(W):
@@ -377,14 +377,19 @@ def basis_np(W):
     return N, pinv
 
 
+def _basis_product(a, b, static: _Static):
+    """``a @ b`` for a matrix ``a`` of the equilibrium basis, shared by a batch: under ``vmap``
+    one dot over the batch, which a large batch runs faster (a 20k-point solve ran 10% slower
+    with the products); a small call's products compile faster (:func:`dense.product`)."""
+    return dense.product(a, b) if static.small else a @ b
+
+
 def _block_rows(scene, basis, static: _Static):
     """Rows in nullspace coordinates: ``s = G lam + c - w d``. ``G (m, k)``, ``c (m,)``, ``C_p (nC,)``."""
     N, pinv = basis
     A_hat, p_hat = _theta_rows(scene, static)
-    Cp = dense.product(pinv, statics.scene_load(scene))
-    # Under vmap with a shared basis this is one dot, (nb m, nC) x (nC, K): a 20k-point solve ran
-    # 10% slower with the products, which pay in a small call's compile time alone.
-    G = dense.product(A_hat, N) if static.small else A_hat @ N
+    Cp = _basis_product(pinv, statics.scene_load(scene), static)
+    G = _basis_product(A_hat, N, static)
     c = dense.product(A_hat, Cp) - p_hat
     return G, c, Cp
 
@@ -867,9 +872,9 @@ def _solve_chunk_fwd(scenes, basis, start, static):
     return _chunk_forward(scenes, basis, start, static)
 
 
-def _multiplier(A_hat, lam, pinv):
+def _multiplier(A_hat, lam, pinv, static: _Static):
     """Equality multiplier from ``A_hat^T lam + W^T nu = 0`` (W full row rank)."""
-    return -pinv.T @ (A_hat.T @ lam)
+    return -_basis_product(pinv.T, dense.product(A_hat.T, lam), static)
 
 
 def _adjoint_point(rows, basis, C, d, C_bar, d_bar, static: _Static, kern: _Kernel):
@@ -885,17 +890,17 @@ def _adjoint_point(rows, basis, C, d, C_bar, d_bar, static: _Static, kern: _Kern
     N, pinv = basis
     A_hat, p_hat = rows
     wm = _mask(static, A_hat.dtype)
-    s = A_hat @ C - p_hat - wm * d
+    s = dense.product(A_hat, C) - p_hat - wm * d
     pos = jnp.all(s > 0)
     s = jnp.where(s > 0, s, 1.0)
     D2 = 1.0 / (s * s)
-    B = jnp.concatenate([A_hat @ N, -wm[:, None]], 1)
+    B = jnp.concatenate([_basis_product(A_hat, N, static), -wm[:, None]], 1)
     H = kern.gram(B, D2)
-    r = jnp.concatenate([N.T @ C_bar, d_bar[None]])
+    r = jnp.concatenate([_basis_product(N.T, C_bar, static), d_bar[None]])
     K = H.shape[0]
     y = -dense.cho_solve(kern.factor(H, 4.0 * K * float(jnp.finfo(s.dtype).eps)), r)
-    u_C, u_d = N @ y[:-1], y[-1]
-    v = pinv.T @ (C_bar + A_hat.T @ (D2 * (B @ y)))
+    u_C, u_d = _basis_product(N, y[:-1], static), y[-1]
+    v = _basis_product(pinv.T, C_bar + dense.product(A_hat.T, D2 * dense.product(B, y)), static)
     w = jnp.concatenate([u_C, u_d[None], v])
     # A point without a strictly feasible iterate (flagged, margin NaN) gets
     # no gradient rather than a NaN one.
@@ -905,8 +910,8 @@ def _adjoint_point(rows, basis, C, d, C_bar, d_bar, static: _Static, kern: _Kern
 def _kkt_point(rows, basis, C, d, static: _Static):
     """The barrier optimum as :func:`kkt_residual`'s ``x = (C, d, nu)``; ``rows`` as in :func:`_adjoint_point`."""
     A_hat, p_hat = rows
-    s = A_hat @ C - p_hat - _mask(static, A_hat.dtype) * d
-    nu = _multiplier(A_hat, 1.0 / jnp.where(s > 0, s, 1.0), basis[1])
+    s = dense.product(A_hat, C) - p_hat - _mask(static, A_hat.dtype) * d
+    nu = _multiplier(A_hat, 1.0 / jnp.where(s > 0, s, 1.0), basis[1], static)
     return jnp.concatenate([C, d[None], nu])
 
 
@@ -921,7 +926,7 @@ def _solve_chunk_bwd(static, res, cts):
 
         def lag(sc, bs, C1, d1, lam1):
             A_hat, _ = _theta_rows(sc, static)
-            nu = jax.lax.stop_gradient(_multiplier(A_hat, lam1, bs[1]))
+            nu = jax.lax.stop_gradient(_multiplier(A_hat, lam1, bs[1], static))
             return _lagrangian(sc, C1, d1, lam1, nu, static)
 
         def envelope(sc):
