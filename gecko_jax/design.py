@@ -295,14 +295,14 @@ def _from_z(z: Design) -> Design:
     return jax.tree_util.tree_map(lambda a, s: a * s, z, _scale(z))
 
 
-def _adam_step_fn(z, state, learning_rate, *, space: DesignSpace, settings, fixed_geometry: bool):
-    """One projected Adam step of :func:`optimize`: one compilation per design space,
-    settings and ``fixed_geometry`` (the learning rate is traced), for latency
-    (:func:`gecko_jax.solver.latency_jit`: the tasks are a few points)."""
+def _adam_step_fn(z, state, learning_rate, free, *, space: DesignSpace, settings):
+    """One projected Adam step of :func:`optimize`: one compilation per design space and
+    settings, for latency (:func:`gecko_jax.solver.latency_jit`: the tasks are a few points).
+    The learning rate and ``free`` (1: every variable moves, 0: the angles alone, a fixed
+    geometry) are traced, so an optimized design and its fixed-geometry baseline share it."""
     import optax
 
     opt = optax.adam(learning_rate)
-    free = 0.0 if fixed_geometry else 1.0
     mask = Design(free, 1.0, free, free)
     val, g = jax.value_and_grad(lambda zz: -objective(space, _from_z(zz), settings))(z)
     g = jax.tree_util.tree_map(lambda a, m: a * m, g, mask)
@@ -312,7 +312,7 @@ def _adam_step_fn(z, state, learning_rate, *, space: DesignSpace, settings, fixe
     return z, state, -val
 
 
-_adam_step = latency_jit(_adam_step_fn, static_argnames=("space", "settings", "fixed_geometry"))
+_adam_step = latency_jit(_adam_step_fn, static_argnames=("space", "settings"))
 
 
 def _log_point_fn(z, *, space: DesignSpace, settings):
@@ -350,8 +350,8 @@ def optimize(
 
     Returns ``(best_design, log)``; ``log`` has per logged step the
     objective (N), the exact worst-case margin (N) and the margin evaluations so far.
-    Every start in one design space with the same settings and ``fixed_geometry``
-    runs the same compiled step.
+    Every start in one design space with the same settings runs the same compiled
+    step, ``fixed_geometry`` or not.
     """
     import optax
 
@@ -360,9 +360,10 @@ def optimize(
     z = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.result_type(a)), _start_point(start, space=space))
     state = optax.adam(learning_rate).init(z)
     lr = jnp.asarray(learning_rate, jnp.asarray(z.xy).dtype)
+    free = jnp.asarray(0.0 if fixed_geometry else 1.0, lr.dtype)
 
     def step(z, state):
-        return _adam_step(z, state, lr, space=space, settings=settings, fixed_geometry=bool(fixed_geometry))
+        return _adam_step(z, state, lr, free, space=space, settings=settings)
 
     log = []
     best, best_exact = _from_z(z), -np.inf

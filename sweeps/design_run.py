@@ -23,7 +23,13 @@ def baseline(cfg: Config, space):
 
     fp = np.asarray(cfg.robot.foot_positions, float)
     tail_y = jnp.asarray(0.0 if cfg.robot.tail_position is None else float(cfg.robot.tail_position[1]))
-    fixed = dict(alpha_range=(cfg.adhesion.alpha_deg,) * 2)
+    # A fixed geometry moves neither alpha* nor the tail, but the projection would clip them into
+    # the space's ranges: only a value outside its range narrows the range (a space of its own,
+    # compiled anew); otherwise the baseline shares the optimized space's compiled step.
+    alpha = float(cfg.adhesion.alpha_deg)
+    fixed = {} if space.alpha_range[0] <= alpha <= space.alpha_range[1] else dict(alpha_range=(alpha, alpha))
+    if space.tail_range is not None and not space.tail_range[0] <= float(tail_y) <= space.tail_range[1]:
+        fixed["tail_range"] = (float(tail_y), float(tail_y))
     if space.mirror:
         free = [2 * k if k % 2 == 0 else 2 * k + 1 for k in range(space.n_free)]
         if np.allclose(np.asarray(D.full_feet(space, jnp.asarray(fp[free, :2]))), fp):

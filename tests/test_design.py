@@ -70,14 +70,22 @@ def test_small_study_end_to_end_improves_exact_worst_case():
 
 
 def test_every_start_reuses_one_compiled_step():
-    """optimize's Adam step is compiled once per design space, settings and
-    fixed_geometry: a second start (with another learning rate) adds no compilation."""
+    """optimize's Adam step is compiled once per design space and settings: a second start
+    (with another learning rate) and a fixed-geometry run (the baseline's angles) add no
+    compilation, and the fixed geometry stays put."""
     rng = np.random.default_rng(5)
     before = D._adam_step._cache_size()
     D.optimize(SPACE, D.random_design(SPACE, rng), steps=2, log_every=2)
     once = D._adam_step._cache_size()
     D.optimize(SPACE, D.random_design(SPACE, rng), steps=2, log_every=2, learning_rate=0.03)
+    start = D.project(SPACE, D.random_design(SPACE, rng))
+    fixed, _ = D.optimize(SPACE, start, steps=3, log_every=3, fixed_geometry=True)
     assert D._adam_step._cache_size() == once <= before + 1
+    for field in ("xy", "tail_y"):  # the optimizer's scale is 1 for these: bit for bit
+        np.testing.assert_array_equal(np.asarray(getattr(fixed, field)), np.asarray(getattr(start, field)))
+    # alpha* goes through the optimizer's scale of 1/100 and back: two roundings.
+    np.testing.assert_allclose(np.asarray(fixed.alpha), np.asarray(start.alpha), rtol=4.5e-16)
+    assert not np.array_equal(np.asarray(fixed.angles), np.asarray(start.angles))
 
 
 @pytest.mark.parametrize(
