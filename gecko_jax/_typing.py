@@ -17,5 +17,9 @@ class LimitSurface(Protocol):
     """
 
     def rows(self) -> tuple[Any, Any]:
-        """``A (k, 3)`` and ``p (k,)`` in the contact frame."""
+        """``A (k, 3)`` and ``p (k,)`` in the contact frame.
+
+        A model may also take ``xp`` (``rows(xp=numpy)``, as the models of
+        :mod:`gecko_jax.contact` do): concrete inputs then get their rows on the host.
+        """
         ...
