@@ -168,7 +168,8 @@ def contact_unknowns(c: Contact, xp=jnp):
     if c.basis_frame == "body":
         return basis, dense.product(_rotate_rows(R, A, xp), basis, xp)
     if c.q == 3:
-        # The identity rather than ``@ basis``: exact, and the rows equal foot_rows_body's bit for bit.
+        # Its unknowns are the body-frame force itself (the identity, never a product with it),
+        # and its rows R a equal foot_rows_body's bit for bit.
         return xp.eye(3, dtype=R.dtype), _rotate_rows(R, A, xp)
     return dense.product(R, basis, xp), dense.product(A, basis, xp)
 
@@ -183,7 +184,8 @@ def scene_equilibrium(scene: Scene, xp=jnp):
     for c in scene.contacts:
         Bb, _ = contact_unknowns(c, xp)
         S = _skew(c.position, xp)
-        moment = S if c.q == 3 and c.basis_frame == "contact" else dense.product(S, Bb, xp)  # Bb the identity
+        # A full contact-frame basis has the identity for Bb (contact_unknowns): its moment block is S.
+        moment = S if c.q == 3 and c.basis_frame == "contact" else dense.product(S, Bb, xp)
         cols.append(xp.concatenate([Bb, moment], 0))
     W = xp.concatenate(cols, 1)
     b = scene_load(scene, xp)
