@@ -159,7 +159,8 @@ def cholesky(H, reg=0.0, unroll: bool | None = None) -> Factor:
     """
     K = H.shape[0]
     unroll = K <= UNROLL_MAX if unroll is None else unroll
-    diag = jnp.stack([H[i, i] for i in range(K)])
+    # One strided slice of the flattened matrix: K slices and a stack compiled a kernel each from K ~ 14.
+    diag = H.reshape((K * K,) + H.shape[2:])[:: K + 1]
     floor = float(jnp.finfo(H.dtype).eps) * jnp.max(diag, axis=0) + jnp.finfo(H.dtype).tiny
     dinv = jax.lax.rsqrt(jnp.maximum(diag, floor))
     if not unroll:
