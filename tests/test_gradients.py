@@ -137,7 +137,7 @@ def test_grad_matches_jaxopt_adjoint():
         out, _ = S._chunk_forward(one(sc), basis(sc), None, static)
         d, C = out[0][0], out[1][0]
         A_hat, p_hat = S._theta_rows(sc, static)
-        nu = S._multiplier(A_hat, 1.0 / (A_hat @ C - p_hat - d), basis(sc)[1])
+        nu = S._multiplier(A_hat, 1.0 / (A_hat @ C - p_hat - d), basis(sc)[1], static)
         return jnp.concatenate([C, d[None], nu])
 
     nC = 13
