@@ -106,14 +106,15 @@ def matmul(A, B, fold: bool | None = None):
 
 def product(a, b, xp=jnp):
     """``a @ b`` with the batch in **leading** axes (one problem's products, and under ``vmap``):
-    ``(..., m, k) x (k, n) -> (..., m, n)`` or ``(..., m, k) x (k,) -> (..., m)``, as one
-    multiply and one sum (never a ``dot``). ``xp``: ``jax.numpy`` or ``numpy`` (host checks).
+    ``(..., m, k) x (..., k, n) -> (..., m, n)`` (leading axes broadcast) or
+    ``(..., m, k) x (k,) -> (..., m)``, as one multiply and one sum (never a ``dot``).
+    ``xp``: ``jax.numpy`` or ``numpy`` (host checks).
 
     Equal to ``a @ b`` to rounding: XLA sums the ``k`` terms in its own order.
     """
     if xp.ndim(b) == 1:
         return xp.sum(a * b, -1)
-    return xp.sum(a[..., :, :, None] * b, -2)
+    return xp.sum(a[..., :, :, None] * b[..., None, :, :], -2)
 
 
 def gram(B, D, fold: bool | None = None):

@@ -377,10 +377,10 @@ def basis_np(W):
     return N, pinv
 
 
-def _basis_product(a, b, static: _Static):
-    """``a @ b`` for a matrix ``a`` of the equilibrium basis, shared by a batch: under ``vmap``
-    one dot over the batch, which a large batch runs faster (a 20k-point solve ran 10% slower
-    with the products); a small call's products compile faster (:func:`dense.product`)."""
+def _shared_product(a, b, static: _Static):
+    """``a @ b`` where one operand (the equilibrium basis or matrix) is shared by the batch:
+    one dot over the whole batch, which a large batch runs faster (a 20k-point solve ran 10%
+    slower with the products); a small call's products compile faster (:func:`dense.product`)."""
     return dense.product(a, b) if static.small else a @ b
 
 
@@ -388,8 +388,8 @@ def _block_rows(scene, basis, static: _Static):
     """Rows in nullspace coordinates: ``s = G lam + c - w d``. ``G (m, k)``, ``c (m,)``, ``C_p (nC,)``."""
     N, pinv = basis
     A_hat, p_hat = _theta_rows(scene, static)
-    Cp = _basis_product(pinv, statics.scene_load(scene), static)
-    G = _basis_product(A_hat, N, static)
+    Cp = _shared_product(pinv, statics.scene_load(scene), static)
+    G = _shared_product(A_hat, N, static)
     c = dense.product(A_hat, Cp) - p_hat
     return G, c, Cp
 
@@ -845,7 +845,7 @@ def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: _Static):
     settings = static.settings
     lower, upper, dec, smin, lam_c = _certificate(B, c, z, lam, settings, np.asarray(static.mask), static.small)
     N, _ = basis
-    Nz = dense.product(N, z[:-1]).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
+    Nz = _shared_product(N, z[:-1], static).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
     C = Cp + Nz
     value = lower if settings.is_exact else z[-1]
     return (value, C, lower, upper, dec, smin, it), (C, z[-1], lam_c.T)
@@ -874,7 +874,7 @@ def _solve_chunk_fwd(scenes, basis, start, static):
 
 def _multiplier(A_hat, lam, pinv, static: _Static):
     """Equality multiplier from ``A_hat^T lam + W^T nu = 0`` (W full row rank)."""
-    return -_basis_product(pinv.T, dense.product(A_hat.T, lam), static)
+    return -_shared_product(pinv.T, dense.product(A_hat.T, lam), static)
 
 
 def _adjoint_point(rows, basis, C, d, C_bar, d_bar, static: _Static, kern: _Kernel):
@@ -894,13 +894,13 @@ def _adjoint_point(rows, basis, C, d, C_bar, d_bar, static: _Static, kern: _Kern
     pos = jnp.all(s > 0)
     s = jnp.where(s > 0, s, 1.0)
     D2 = 1.0 / (s * s)
-    B = jnp.concatenate([_basis_product(A_hat, N, static), -wm[:, None]], 1)
+    B = jnp.concatenate([_shared_product(A_hat, N, static), -wm[:, None]], 1)
     H = kern.gram(B, D2)
-    r = jnp.concatenate([_basis_product(N.T, C_bar, static), d_bar[None]])
+    r = jnp.concatenate([_shared_product(N.T, C_bar, static), d_bar[None]])
     K = H.shape[0]
     y = -dense.cho_solve(kern.factor(H, 4.0 * K * float(jnp.finfo(s.dtype).eps)), r)
-    u_C, u_d = _basis_product(N, y[:-1], static), y[-1]
-    v = _basis_product(pinv.T, C_bar + dense.product(A_hat.T, D2 * dense.product(B, y)), static)
+    u_C, u_d = _shared_product(N, y[:-1], static), y[-1]
+    v = _shared_product(pinv.T, C_bar + dense.product(A_hat.T, D2 * dense.product(B, y)), static)
     w = jnp.concatenate([u_C, u_d[None], v])
     # A point without a strictly feasible iterate (flagged, margin NaN) gets
     # no gradient rather than a NaN one.
@@ -1317,7 +1317,7 @@ def solve_scene_unchecked(
     b = jax.vmap(statics.scene_load)(flat)
     # A shared equilibrium matrix is one product for the batch, not one per point.
     WC = (
-        dense.product(Cs, W0.T)
+        _shared_product(Cs, W0.T, static)
         if W0 is not None
         else jnp.einsum("bij,bj->bi", jax.vmap(statics.scene_equilibrium)(flat)[0], Cs)
     )

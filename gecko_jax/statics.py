@@ -106,13 +106,12 @@ def foot_rows_body(A_foot, phi_rad):
     Returns ``(n, k, 3)``: row ``a`` becomes ``R(phi) a`` so that
     ``a . f_foot = (R a) . f_body``.
     """
-    R = foot_rotation(phi_rad)
-    return _rotate_rows(R, A_foot)
+    return _rotate_rows(foot_rotation(phi_rad), A_foot)
 
 
 def _rotate_rows(R, A, xp=jnp):
-    """``R (..., 3, 3)`` applied to every row of ``A (k, 3)``: ``(..., k, 3)``, rows ``R a``."""
-    return xp.sum(R[..., None, :, :] * A[:, None, :], -1)
+    """``R (..., 3, 3)`` applied to every row of ``A (k, 3)``: ``(..., k, 3)``, rows ``R a`` (``A R^T``)."""
+    return dense.product(A, xp.swapaxes(R, -1, -2), xp)
 
 
 def dense_rows(A_foot, p_foot, phi_rad, has_tail: bool, lateral_internal: bool):

@@ -145,6 +145,8 @@ def test_leading_batch_product_matches_numpy_matmul(xp):
     np.testing.assert_allclose(np.asarray(dense.product(xp.asarray(a), xp.asarray(b), xp)), a @ b, **tol)
     np.testing.assert_allclose(np.asarray(dense.product(xp.asarray(a), xp.asarray(v), xp)), a @ v, **tol)
     np.testing.assert_allclose(np.asarray(dense.product(xp.asarray(a_b), xp.asarray(r), xp)), a_b @ r, **tol)
+    r_b = rng.normal(size=(5, 3, 2))  # leading axes of both operands broadcast
+    np.testing.assert_allclose(np.asarray(dense.product(xp.asarray(a_b), xp.asarray(r_b), xp)), a_b @ r_b, **tol)
     if xp is np:  # the host checks' path stays in numpy (it compiles nothing)
         assert isinstance(dense.product(a, b, np), np.ndarray)
 
