@@ -39,6 +39,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = [
     "UNROLL_MAX",
@@ -118,11 +119,28 @@ def product(a, b, xp=jnp):
 
 
 def gram(B, D, fold: bool | None = None):
-    """``B^T diag(D) B``: ``(m, K, *b), (m, *b) -> (K, K, *b)``; ``fold`` as in :func:`matvec`."""
+    """The lower triangle of ``B^T diag(D) B``: ``(m, K, *b), (m, *b) -> (K, K, *b)``, zero
+    above the diagonal (:func:`cholesky` reads the lower triangle alone); ``fold`` as in
+    :func:`matvec`.
+
+    Folded, it is built column by column, ``H[j:, j] = sum_r D_r B[r, j:] B[r, j]``: the
+    fold of whole ``K x K`` outer products computed the upper triangle too, and XLA fused
+    it into the factor's many consumers; StickyBot's float64 solve ran 1.35-1.5x slower
+    (docs/solver.md, "Where an iteration goes"). The lower entries are the same sums in
+    the same order either way.
+    """
     Bw = B * D[:, None]
+    K = B.shape[1]
     if not _folds(B.shape[0], fold):
-        return jnp.sum(Bw[:, :, None] * B[:, None, :], axis=0)
-    return _fold([Bw[r][:, None] * B[r][None] for r in range(B.shape[0])])
+        lower = np.tril(np.ones((K, K), bool)).reshape((K, K) + (1,) * (B.ndim - 2))
+        return jnp.where(lower, jnp.sum(Bw[:, :, None] * B[:, None, :], axis=0), 0.0)
+    cols = []
+    for j in range(K):
+        col = _fold([Bw[r, j:] * B[r, j] for r in range(B.shape[0])])
+        if j:
+            col = jnp.concatenate([jnp.zeros((j,) + col.shape[1:], col.dtype), col])
+        cols.append(col)
+    return jnp.stack(cols, 1)
 
 
 class Factor(NamedTuple):

@@ -51,6 +51,24 @@ def test_cholesky_and_solve_match_numpy(K, unroll):
 
 
 @pytest.mark.parametrize("unroll", [True, False])
+def test_cholesky_reads_the_lower_triangle_alone(unroll):
+    # The solvers factor dense.gram's lower triangle (zeros above). Law: the factor and its
+    # solves are those of the full symmetric matrix, bit for bit (no tolerance), on both paths;
+    # garbage above the diagonal changes nothing either.
+    rng = np.random.default_rng(12)
+    K, nb = 7, 16
+    H = _spd(rng, K, nb, cond=1e6)
+    g = jnp.asarray(rng.normal(size=(K, nb)))
+    lower = np.tril(np.ones((K, K)))[:, :, None]
+    solves = []
+    for upper in (H, 0.0 * H, rng.normal(size=H.shape)):
+        f = dense.cholesky(jnp.asarray(H * lower + upper * (1 - lower)), 1e-12, unroll=unroll)
+        solves.append((_factor_array(f, K, nb), np.asarray(dense.cho_solve(f, g))))
+    for L, x in solves[1:]:
+        assert np.array_equal(L, solves[0][0]) and np.array_equal(x, solves[0][1])
+
+
+@pytest.mark.parametrize("unroll", [True, False])
 def test_regularization_goes_on_the_diagonal_and_the_loop_factor_carries_its_inverse(unroll):
     # Reference: numpy's Cholesky of S H S + reg I (reg = 1e-2, large enough that adding it
     # anywhere but the diagonal would show: the loop path once added it to every entry).
@@ -129,9 +147,10 @@ def test_products_match_numpy(shape):
     tol = dict(rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(_batch_minor(np.asarray(dense.matvec(B, z))), np.einsum("bmk,bk->bm", Bb, zb), **tol)
     np.testing.assert_allclose(_batch_minor(np.asarray(dense.rmatvec(B, w))), np.einsum("bmk,bm->bk", Bb, wb), **tol)
-    np.testing.assert_allclose(
-        _batch_minor(np.asarray(dense.gram(B, D))), np.einsum("bmk,bm,bml->bkl", Bb, Db, Bb), **tol
-    )
+    # gram: the lower triangle, exact zeros above it (cholesky reads the lower triangle alone).
+    H = _batch_minor(np.asarray(dense.gram(B, D)))
+    np.testing.assert_allclose(H, np.tril(np.einsum("bmk,bm,bml->bkl", Bb, Db, Bb)), **tol)
+    assert np.all(np.triu(H, 1) == 0.0)
     np.testing.assert_allclose(_batch_minor(np.asarray(dense.matmul(B, C))), np.einsum("bmk,bkn->bmn", Bb, Cb), **tol)
 
 
