@@ -125,7 +125,7 @@ def gram(B, D, fold: bool | None = None):
 
     Folded, it is built column by column, ``H[j:, j] = sum_r D_r B[r, j:] B[r, j]``: the
     fold of whole ``K x K`` outer products computed the upper triangle too, and XLA fused
-    it into the factor's many consumers; StickyBot's float64 solve ran 1.35-1.5x slower
+    it into the factor's many consumers; StickyBot's float64 solve ran 1.33-1.54x slower
     (docs/solver.md, "Where an iteration goes"). The lower entries are the same sums in
     the same order either way.
     """
