@@ -147,11 +147,12 @@ class Factor(NamedTuple):
     """A Jacobi-scaled Cholesky factor: ``L L^T = S H S + reg I``, ``S = diag(dinv)``.
 
     ``L`` is a list of lists of ``(*b)`` arrays (unrolled) or a ``(K, K, *b)``
-    array (loop path); ``dinv`` is ``(K, *b)``. The loop path also carries
-    ``Linv = L^(-1) (K, K, *b)``, built in the factorization's own loop, so that
-    its solves are two plain sums each, not two more loops: a solver's
-    iteration solves with one factor two or three times, and every loop is a
-    compilation of its own (docs/solver.md, "Latency").
+    array (loop path); ``dinv`` is ``(K, *b)``. The loop path carries, unless asked not to
+    (:func:`cholesky`'s ``inverse``), ``Linv = L^(-1) (K, K, *b)``, built in the
+    factorization's own loop, so that its solves are two plain sums each, not two more
+    loops: a solver's iteration solves with one factor two or three times, and every loop
+    is a compilation of its own (docs/solver.md, "Latency"). Without it (``Linv`` None)
+    the solves substitute.
     """
 
     L: list | jax.Array
@@ -165,7 +166,7 @@ def _pivot(acc):
     return jnp.where(small, huge, jnp.sqrt(jnp.where(small, 1.0, acc)))
 
 
-def cholesky(H, reg=0.0, unroll: bool | None = None) -> Factor:
+def cholesky(H, reg=0.0, unroll: bool | None = None, inverse: bool = True) -> Factor:
     """Jacobi-scaled, regularized Cholesky factor of a symmetric positive
     (semi)definite ``H (K, K, *b)``.
 
@@ -175,6 +176,10 @@ def cholesky(H, reg=0.0, unroll: bool | None = None) -> Factor:
     as if it were that floor, so its rounding is not blown up to unit size.
     ``reg`` (dimensionless) is added to the scaled diagonal. Pivots follow
     :func:`pivot_floor`. ``unroll``: ``None`` unrolls for ``K <=`` :data:`UNROLL_MAX`.
+    ``inverse`` (loop path): carry ``L^(-1)``, so that each solve is two plain sums (fewer
+    loops to compile: the latency path); ``False`` solves by substitution, two loops a solve,
+    which run faster (a 14 x 14 factor and two solves 2x faster; docs/solver.md, "Where an
+    iteration goes").
     """
     K = H.shape[0]
     unroll = K <= UNROLL_MAX if unroll is None else unroll
@@ -183,7 +188,7 @@ def cholesky(H, reg=0.0, unroll: bool | None = None) -> Factor:
     floor = float(jnp.finfo(H.dtype).eps) * jnp.max(diag, axis=0) + jnp.finfo(H.dtype).tiny
     dinv = jax.lax.rsqrt(jnp.maximum(diag, floor))
     if not unroll:
-        L, Linv = _cholesky_loop(H * dinv[:, None] * dinv[None, :], reg)
+        L, Linv = _cholesky_loop(H * dinv[:, None] * dinv[None, :], reg, inverse)
         return Factor(L, dinv, Linv)
     L = [[None] * K for _ in range(K)]
     for j in range(K):
@@ -200,28 +205,38 @@ def cholesky(H, reg=0.0, unroll: bool | None = None) -> Factor:
     return Factor(L, dinv)
 
 
-def _cholesky_loop(Hs, reg):
-    """``(L, L^(-1))`` of ``Hs + reg I``: a right-looking Cholesky as one ``fori_loop`` over
-    columns, which applies each column's elementary inverse to ``L^(-1)`` as it goes
-    (``L = M_1 ... M_K``, ``M_j`` the identity with ``L``'s column ``j``)."""
+def _cholesky_loop(Hs, reg, inverse: bool = True):
+    """``(L, L^(-1))`` of ``Hs + reg I`` (``L^(-1)`` None unless ``inverse``): a left-looking
+    Cholesky as one ``fori_loop`` over columns. Step ``j`` computes ``L``'s column ``j`` from
+    the columns before it, which completes ``L``'s row ``j``, and then ``L^(-1)``'s row ``j``
+    by forward substitution on ``e_j`` from the rows before it.
+
+    Each step reads ``L`` (or ``L^(-1)``) once and writes one column (row). The right-looking
+    form it replaced rewrote the whole trailing matrix and inverse every step, and XLA
+    recomputed the pivot's square root and division in every element of that update: the
+    factor and solve of a 14 x 14 system ran 2.0-2.3x slower (docs/solver.md, "Where an
+    iteration goes").
+    """
     K = Hs.shape[0]
     idx = jnp.arange(K).reshape((K,) + (1,) * (Hs.ndim - 2))  # row index of a column (K, *b)
     eye = jnp.arange(K).reshape((K, 1) + (1,) * (Hs.ndim - 2)) == jnp.arange(K).reshape((1, K) + (1,) * (Hs.ndim - 2))
     Hs = Hs + reg * eye
-    X0 = jnp.zeros_like(Hs) + eye
 
     def column(j, carry):
-        A, X = carry
-        ljj = _pivot(A[j, j])
-        below = jnp.where(idx > j, A[:, j] / ljj, 0.0)
-        A = A - below[:, None] * below[None, :]
-        A = A.at[:, j].set(jnp.where(idx == j, ljj, below))
-        # X <- M_j^(-1) X: row j divided by the pivot, then taken out of the rows below.
-        xj = X[j] / ljj
-        X = (X - below[:, None] * xj[None]).at[j].set(xj)
-        return A, X
+        L, X = carry
+        row = jax.lax.dynamic_index_in_dim(L, j, 0, keepdims=False)  # L[j, :j], zeros from j on
+        col = jax.lax.dynamic_index_in_dim(Hs, j, 1, keepdims=False) - jnp.sum(L * row[None], axis=1)
+        ljj = _pivot(jax.lax.dynamic_index_in_dim(col, j, 0, keepdims=False))
+        col = jnp.where(idx > j, col / ljj, jnp.where(idx == j, ljj, 0.0))
+        L = jax.lax.dynamic_update_index_in_dim(L, col, j, 1)
+        if X is None:
+            return L, X
+        # X's rows from j on are still zero, so the sum runs over k < j alone.
+        xj = (jnp.where(idx == j, 1.0, 0.0) - jnp.sum(row[:, None] * X, axis=0)) / ljj
+        return L, jax.lax.dynamic_update_index_in_dim(X, xj, j, 0)
 
-    return jax.lax.fori_loop(0, K, column, (Hs, X0))
+    zero = jnp.zeros_like(Hs)
+    return jax.lax.fori_loop(0, K, column, (zero, zero if inverse else None))
 
 
 def cho_solve(factor: Factor, g, size: int | None = None):
@@ -238,12 +253,13 @@ def cho_solve(factor: Factor, g, size: int | None = None):
     def ex(v):
         return v.reshape(v.shape + (1,) * extra)
 
-    if not isinstance(L, list):
+    if not isinstance(L, list) and factor.Linv is not None:
         # The loop path's inverse: its leading block is the leading block's inverse (L is lower triangular).
-        assert factor.Linv is not None
         X, d = ex(factor.Linv[:K, :K]), ex(dinv[:K])
         v = jnp.sum(X * (g[:K] * d)[None], axis=1)
         return jnp.sum(X * v[:, None], axis=0) * d
+    if not isinstance(L, list):
+        return _substitute(ex(L[:K, :K]), g[:K] * ex(dinv[:K])) * ex(dinv[:K])
     gs = [g[i] * ex(dinv[i]) for i in range(K)]
     Lx: list[list[Any]] = [[ex(L[i][j]) if j <= i else None for j in range(K)] for i in range(K)]
     y: list[Any] = [None] * K
@@ -259,6 +275,31 @@ def cho_solve(factor: Factor, g, size: int | None = None):
             acc = acc - Lx[k][i] * x[k]
         x[i] = acc / Lx[i][i]
     return jnp.stack([x[i] * ex(dinv[i]) for i in range(K)])
+
+
+def _substitute(L, g):
+    """``L^(-T) L^(-1) g`` for the loop path's lower-triangular ``L (K, K, ...)`` (zeros above),
+    ``g (K, ...)``: forward, then backward substitution, one ``fori_loop`` each. An entry not
+    yet computed is zero, so each step's sum over all ``K`` terms is its sum over the solved ones."""
+    K = L.shape[0]
+
+    def forward(i, y):
+        row = jax.lax.dynamic_index_in_dim(L, i, 0, keepdims=False)
+        yi = (jax.lax.dynamic_index_in_dim(g, i, 0, keepdims=False) - jnp.sum(row * y, axis=0)) / (
+            jax.lax.dynamic_index_in_dim(row, i, 0, keepdims=False)
+        )
+        return jax.lax.dynamic_update_index_in_dim(y, yi, i, 0)
+
+    def backward(t, x):
+        i = K - 1 - t
+        col = jax.lax.dynamic_index_in_dim(L, i, 1, keepdims=False)
+        y = jax.lax.dynamic_index_in_dim(yv, i, 0, keepdims=False)
+        xi = (y - jnp.sum(col * x, axis=0)) / jax.lax.dynamic_index_in_dim(col, i, 0, keepdims=False)
+        return jax.lax.dynamic_update_index_in_dim(x, xi, i, 0)
+
+    zero = jnp.zeros(jnp.broadcast_shapes(g.shape, L.shape[1:]), jnp.result_type(L, g))
+    yv = jax.lax.fori_loop(0, K, forward, zero)
+    return jax.lax.fori_loop(0, K, backward, zero)
 
 
 def spd_solve(H, g, reg=0.0, unroll: bool | None = None):

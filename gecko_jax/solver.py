@@ -453,7 +453,8 @@ def _kernel(small: bool) -> _Kernel:
     run), or for a small call (:func:`_is_small`) loops and sums (about half
     the compile time, docs/solver.md "Latency"); the same arithmetic to rounding."""
     if not small:
-        return _Kernel(dense.matvec, dense.rmatvec, dense.gram, dense.cholesky)
+        # Past UNROLL_MAX the loop factor solves by substitution: faster to run, more loops to compile.
+        return _Kernel(dense.matvec, dense.rmatvec, dense.gram, functools.partial(dense.cholesky, inverse=False))
     part = functools.partial
     return _Kernel(
         part(dense.matvec, fold=False),

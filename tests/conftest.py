@@ -126,6 +126,8 @@ FULL_TIER = (
     "test_demand.py::test_tail_formulations_against_highs[support]",
     "test_demand.py::test_preload_gradient_matches_finite_differences",
     "test_solver.py::test_per_point_convergence_freezes_finished_points",
+    # two large structures' programs on both paths (~10-20 s of compilation each)
+    "test_solver.py::test_a_structure_past_unroll_max_against_highs_on_both_paths",
     "test_sweeps.py::test_fig9_paper_value",
     "test_gait.py::test_least_effort_gradients_match_finite_differences",
     "test_gait.py::test_trot_conditions_and_equilibrium",

@@ -1,5 +1,5 @@
 """The batch-minor dense kernel (gecko_jax.dense) against numpy's LAPACK, on random SPD,
-near-singular and rank-deficient matrices, on the unrolled and the loop path; and the
+near-singular and rank-deficient matrices, on the unrolled path and both loop paths; and the
 shared implicit adjoint (gecko_jax.implicit) against jaxopt's root_vjp."""
 
 import jax.numpy as jnp
@@ -30,18 +30,31 @@ def _batch_minor(x):
     return np.moveaxis(x, -1, 0)
 
 
-@pytest.mark.parametrize("unroll", [True, False])
+#: The factor's three paths: unrolled; the column loop carrying L^-1 (the latency path's
+#: plain-sum solves); the column loop with substitution solves (past UNROLL_MAX, large batches).
+PATHS = {
+    "unrolled": dict(unroll=True),
+    "loop-inverse": dict(unroll=False, inverse=True),
+    "loop-substitution": dict(unroll=False, inverse=False),
+}
+
+
+@pytest.mark.parametrize("path", PATHS)
 @pytest.mark.parametrize("K", [3, 7, 12])
-def test_cholesky_and_solve_match_numpy(K, unroll):
+def test_cholesky_and_solve_match_numpy(K, path):
     rng = np.random.default_rng(K)
     nb = 16
     H = _spd(rng, K, nb, cond=1e6)
     g = rng.normal(size=(K, nb))
-    f = dense.cholesky(jnp.asarray(H), unroll=unroll)
+    f = dense.cholesky(jnp.asarray(H), **PATHS[path])
     x = np.asarray(dense.cho_solve(f, jnp.asarray(g)))
     x_np = np.stack([np.linalg.solve(H[:, :, b], g[:, b]) for b in range(nb)], 1)
     # Backward-stable solves: relative error <= a few eps * cond (cond 1e6): 1e-8 leaves 45x headroom.
     np.testing.assert_allclose(x, x_np, rtol=1e-8, atol=1e-8 * np.abs(x_np).max())
+    # The leading block's solve (the certificate's size=K-1) with the same factor, against numpy.
+    x_lead = np.asarray(dense.cho_solve(f, jnp.asarray(g[: K - 1]), size=K - 1))
+    x_lead_np = np.stack([np.linalg.solve(H[: K - 1, : K - 1, b], g[: K - 1, b]) for b in range(nb)], 1)
+    np.testing.assert_allclose(x_lead, x_lead_np, rtol=1e-8, atol=1e-8 * np.abs(x_lead_np).max())
     # The factor itself: L L^T = S H S with S = diag(H)^(-1/2), against numpy's Cholesky of S H S.
     L = _factor_array(f, K, nb)
     S = 1 / np.sqrt(np.einsum("iib->ib", H))
@@ -50,8 +63,8 @@ def test_cholesky_and_solve_match_numpy(K, unroll):
         np.testing.assert_allclose(L[:, :, b], L_np, atol=1e-12 * 1e3)
 
 
-@pytest.mark.parametrize("unroll", [True, False])
-def test_cholesky_reads_the_lower_triangle_alone(unroll):
+@pytest.mark.parametrize("path", PATHS)
+def test_cholesky_reads_the_lower_triangle_alone(path):
     # The solvers factor dense.gram's lower triangle (zeros above). Law: the factor and its
     # solves are those of the full symmetric matrix, bit for bit (no tolerance), on both paths;
     # garbage above the diagonal changes nothing either.
@@ -62,14 +75,14 @@ def test_cholesky_reads_the_lower_triangle_alone(unroll):
     lower = np.tril(np.ones((K, K)))[:, :, None]
     solves = []
     for upper in (H, 0.0 * H, rng.normal(size=H.shape)):
-        f = dense.cholesky(jnp.asarray(H * lower + upper * (1 - lower)), 1e-12, unroll=unroll)
+        f = dense.cholesky(jnp.asarray(H * lower + upper * (1 - lower)), 1e-12, **PATHS[path])
         solves.append((_factor_array(f, K, nb), np.asarray(dense.cho_solve(f, g))))
     for L, x in solves[1:]:
         assert np.array_equal(L, solves[0][0]) and np.array_equal(x, solves[0][1])
 
 
-@pytest.mark.parametrize("unroll", [True, False])
-def test_regularization_goes_on_the_diagonal_and_the_loop_factor_carries_its_inverse(unroll):
+@pytest.mark.parametrize("path", PATHS)
+def test_regularization_goes_on_the_diagonal_and_the_loop_factor_carries_its_inverse(path):
     # Reference: numpy's Cholesky of S H S + reg I (reg = 1e-2, large enough that adding it
     # anywhere but the diagonal would show: the loop path once added it to every entry).
     # Tolerance: L's entries are O(1) and rounding is eps sqrt(cond) ~ 1e-13 at cond 1e6; 1e-9
@@ -77,14 +90,15 @@ def test_regularization_goes_on_the_diagonal_and_the_loop_factor_carries_its_inv
     rng = np.random.default_rng(11)
     K, nb, reg = 7, 8, 1e-2
     H = _spd(rng, K, nb, cond=1e6)
-    f = dense.cholesky(jnp.asarray(H), reg, unroll=unroll)
+    f = dense.cholesky(jnp.asarray(H), reg, **PATHS[path])
     L = _factor_array(f, K, nb)
     S = 1 / np.sqrt(np.einsum("iib->ib", H))
     for b in range(nb):
         L_np = np.linalg.cholesky(H[:, :, b] * S[:, b, None] * S[None, :, b] + reg * np.eye(K))
         np.testing.assert_allclose(L[:, :, b], L_np, atol=1e-9)
-        if not unroll:
+        if path == "loop-inverse":
             np.testing.assert_allclose(np.asarray(f.Linv)[:, :, b] @ L_np, np.eye(K), atol=1e-12)
+    assert (f.Linv is None) == (path != "loop-inverse")
 
 
 def test_unrolled_and_loop_paths_agree():
@@ -92,22 +106,23 @@ def test_unrolled_and_loop_paths_agree():
     H = jnp.asarray(_spd(rng, 8, 32, cond=1e8))
     g = jnp.asarray(rng.normal(size=(8, 32)))
     a = dense.spd_solve(H, g, unroll=True)
-    b = dense.spd_solve(H, g, unroll=False)
     # Same arithmetic in another order: agreement to rounding times cond (1e8): 1e-6 relative.
-    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6 * float(jnp.max(jnp.abs(a))))
+    for inverse in (True, False):
+        b = dense.cho_solve(dense.cholesky(H, unroll=False, inverse=inverse), g)
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6 * float(jnp.max(jnp.abs(a))))
 
 
 def test_several_right_hand_sides_broadcast_against_one_factor():
     rng = np.random.default_rng(2)
     H = _spd(rng, 5, 1, cond=1e3)[:, :, 0]
     G = rng.normal(size=(5, 4))
-    for unroll in (True, False):
-        X = np.asarray(dense.cho_solve(dense.cholesky(jnp.asarray(H), unroll=unroll), jnp.asarray(G)))
+    for kwargs in PATHS.values():
+        X = np.asarray(dense.cho_solve(dense.cholesky(jnp.asarray(H), **kwargs), jnp.asarray(G)))
         np.testing.assert_allclose(X, np.linalg.solve(H, G), rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.parametrize("unroll", [True, False])
-def test_rank_deficient_direction_gets_a_zero_step(unroll):
+@pytest.mark.parametrize("path", PATHS)
+def test_rank_deficient_direction_gets_a_zero_step(path):
     # A direction no row constrains (an exactly singular H): the floored pivot zeroes the
     # solution along it; on the range of H the solve is numpy's least-squares solution.
     rng = np.random.default_rng(9)
@@ -115,7 +130,7 @@ def test_rank_deficient_direction_gets_a_zero_step(unroll):
     A[:, 3] = 0.0  # the fourth unknown appears in no row
     H = A.T @ A
     g = A.T @ rng.normal(size=6)
-    x = np.asarray(dense.spd_solve(jnp.asarray(H), jnp.asarray(g), unroll=unroll))
+    x = np.asarray(dense.cho_solve(dense.cholesky(jnp.asarray(H), **PATHS[path]), jnp.asarray(g)))
     assert np.all(np.isfinite(x)) and abs(x[3]) < 1e-90
     np.testing.assert_allclose(x, np.linalg.lstsq(H, g, rcond=None)[0], rtol=1e-10, atol=1e-12)
 

@@ -353,6 +353,48 @@ def test_latency_and_throughput_paths_agree():
         np.testing.assert_array_equal(np.asarray(small.iterations), np.asarray(large.iterations[:n]))
 
 
+#: Feet (x, y) on an ellipse, 2 cm below the body: 6 and 8 feet with a tail.
+_RING = {
+    n: np.stack([0.11 * np.cos(a), 0.14 * np.sin(a), np.full(n, -0.02)], 1)
+    for n, a in ((n, np.linspace(0, 2 * np.pi, n, endpoint=False) + 0.3) for n in (6, 8))
+}
+
+
+@pytest.mark.parametrize(("n_feet", "lateral"), [(6, True), (8, False)])
+def test_a_structure_past_unroll_max_against_highs_on_both_paths(n_feet, lateral):
+    """A robot whose Newton system is larger than ``dense.UNROLL_MAX`` (6 feet and a tail with
+    lateral internal forces: 14 unknowns; 8 feet and a tail without: 13) takes the column-loop
+    factor: on a large batch with substitution solves, on the latency path with its inverse.
+    Reference: HiGHS on every one of 300 random poses (past ``LATENCY_BATCH``), and the latency
+    path on 40 of them. Tolerances: exact mode 1e-7 N plus :func:`allowance` (as the fuzz);
+    smoothed mode below HiGHS by at most its duality-gap bound (1.125x for the stopping rule)
+    plus the allowance, above by the allowance alone; the two paths 1e-12 N (one arithmetic
+    in another order, float64 rounding; measured 2.8e-16 N on the hexapod)."""
+    from problems import Case
+
+    from gecko_jax import dense, scene, solver
+
+    rng = np.random.default_rng(33)
+    rb = gj.Robot(_RING[n_feet], 0.65, np.array([0.0, -0.45, -0.02]))
+    n = solver.LATENCY_BATCH + 44
+    inc, ang = rng.uniform(0, 180, n), rng.uniform(-180, 180, (n, n_feet))
+    st = scene.from_robot(rb, TABLE_I_25, 90.0, ang[0], lateral_internal=lateral).structure()
+    assert st.n_unknowns - len(st.wrench_rows) + 1 > dense.UNROLL_MAX
+    ref = gj.lp_margin(rb, TABLE_I_25, inc, ang, lateral_internal=lateral)
+    allow = float(allowance([Case(rb, TABLE_I_25, 0.0, ang[0], lateral)], jnp.float64)[0])
+    for settings in (None, gj.BarrierSettings.exact()):
+        sol = gj.solve_margin(rb, TABLE_I_25, inc, ang, lateral_internal=lateral, settings=settings)
+        margin = np.asarray(sol.margin)
+        assert np.all(np.asarray(sol.converged))
+        assert np.all(np.asarray(sol.lower) <= ref + allow) and np.all(np.asarray(sol.upper) >= ref - allow)
+        err = margin - ref
+        below = 1e-7 + allow if settings is not None else 1.125 * np.asarray(sol.gap_bound) + allow
+        assert np.all(err <= allow) and np.all(-err <= below), np.abs(err).max()
+        small = gj.solve_margin(rb, TABLE_I_25, inc[:40], ang[:40], lateral_internal=lateral, settings=settings)
+        np.testing.assert_allclose(np.asarray(small.margin), margin[:40], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(np.asarray(small.iterations), np.asarray(sol.iterations[:40]))
+
+
 def test_an_xla_that_refuses_the_latency_options_compiles_without_them(monkeypatch):
     """The latency options are not probed in advance: an XLA without one (an older jaxlib)
     refuses it on the first compilation, which is then compiled again with the defaults and
