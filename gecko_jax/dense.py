@@ -213,8 +213,8 @@ def _cholesky_loop(Hs, reg, inverse: bool = True):
 
     Each step reads ``L`` (or ``L^(-1)``) once and writes one column (row). The right-looking
     form it replaced rewrote the whole trailing matrix and inverse every step, and XLA
-    recomputed the pivot's square root and division in every element of that update: the
-    factor and solve of a 14 x 14 system ran 2.0-2.3x slower (docs/solver.md, "Where an
+    recomputed the pivot's square root and division in every element of that update: a
+    factor and one solve ran 2.3x slower at 14 x 14 (187 points), 1.95x at 8 x 8 (256) (docs/solver.md, "Where an
     iteration goes").
     """
     K = Hs.shape[0]
@@ -253,13 +253,14 @@ def cho_solve(factor: Factor, g, size: int | None = None):
     def ex(v):
         return v.reshape(v.shape + (1,) * extra)
 
-    if not isinstance(L, list) and factor.Linv is not None:
-        # The loop path's inverse: its leading block is the leading block's inverse (L is lower triangular).
-        X, d = ex(factor.Linv[:K, :K]), ex(dinv[:K])
+    if not isinstance(L, list):
+        # Leading blocks: L's is the leading block's factor, and L^-1's its inverse (L is lower triangular).
+        d = ex(dinv[:K])
+        if factor.Linv is None:
+            return _substitute(ex(L[:K, :K]), g[:K] * d) * d
+        X = ex(factor.Linv[:K, :K])
         v = jnp.sum(X * (g[:K] * d)[None], axis=1)
         return jnp.sum(X * v[:, None], axis=0) * d
-    if not isinstance(L, list):
-        return _substitute(ex(L[:K, :K]), g[:K] * ex(dinv[:K])) * ex(dinv[:K])
     gs = [g[i] * ex(dinv[i]) for i in range(K)]
     Lx: list[list[Any]] = [[ex(L[i][j]) if j <= i else None for j in range(K)] for i in range(K)]
     y: list[Any] = [None] * K
@@ -290,15 +291,16 @@ def _substitute(L, g):
         )
         return jax.lax.dynamic_update_index_in_dim(y, yi, i, 0)
 
+    zero = jnp.zeros(jnp.broadcast_shapes(g.shape, L.shape[1:]), jnp.result_type(L, g))
+    y = jax.lax.fori_loop(0, K, forward, zero)
+
     def backward(t, x):
         i = K - 1 - t
         col = jax.lax.dynamic_index_in_dim(L, i, 1, keepdims=False)
-        y = jax.lax.dynamic_index_in_dim(yv, i, 0, keepdims=False)
-        xi = (y - jnp.sum(col * x, axis=0)) / jax.lax.dynamic_index_in_dim(col, i, 0, keepdims=False)
+        yi = jax.lax.dynamic_index_in_dim(y, i, 0, keepdims=False)
+        xi = (yi - jnp.sum(col * x, axis=0)) / jax.lax.dynamic_index_in_dim(col, i, 0, keepdims=False)
         return jax.lax.dynamic_update_index_in_dim(x, xi, i, 0)
 
-    zero = jnp.zeros(jnp.broadcast_shapes(g.shape, L.shape[1:]), jnp.result_type(L, g))
-    yv = jax.lax.fori_loop(0, K, forward, zero)
     return jax.lax.fori_loop(0, K, backward, zero)
 
 
