@@ -35,6 +35,7 @@ time (the margin solver's latency path, :data:`gecko_jax.solver.LATENCY_BATCH`).
 
 from __future__ import annotations
 
+import itertools
 from typing import Any, NamedTuple
 
 import jax
@@ -205,38 +206,68 @@ def cholesky(H, reg=0.0, unroll: bool | None = None, inverse: bool = True) -> Fa
     return Factor(L, dinv)
 
 
+#: Columns a phase of the loop factor computes at most, when it carries no inverse
+#: (:func:`_cholesky_loop`): ``ceil(K / PHASE_COLUMNS)`` phases of equal width.
+PHASE_COLUMNS = 7
+
+
+def _phases(K: int, inverse: bool) -> list[int]:
+    """The loop factor's phase bounds ``[0, ..., K]``: one phase with the inverse (one loop to compile)."""
+    n = 1 if inverse else -(-K // PHASE_COLUMNS)
+    return [round(i * K / n) for i in range(n + 1)]
+
+
 def _cholesky_loop(Hs, reg, inverse: bool = True):
     """``(L, L^(-1))`` of ``Hs + reg I`` (``L^(-1)`` None unless ``inverse``): a left-looking
-    Cholesky as one ``fori_loop`` over columns. Step ``j`` computes ``L``'s column ``j`` from
-    the columns before it, which completes ``L``'s row ``j``, and then ``L^(-1)``'s row ``j``
-    by forward substitution on ``e_j`` from the rows before it.
+    Cholesky, column by column. Step ``j`` computes ``L``'s column ``j`` from the columns
+    before it, which completes ``L``'s row ``j``, and then ``L^(-1)``'s row ``j`` by forward
+    substitution on ``e_j`` from the rows before it.
 
-    Each step reads ``L`` (or ``L^(-1)``) once and writes one column (row). The right-looking
-    form it replaced rewrote the whole trailing matrix and inverse every step, and XLA
-    recomputed the pivot's square root and division in every element of that update: a
-    factor and one solve ran 2.3x slower at 14 x 14 (187 points), 1.95x at 8 x 8 (256) (docs/solver.md, "Where an
-    iteration goes").
+    With the inverse (the latency path), one ``fori_loop`` over all columns, each step
+    reading all of ``L`` and ``L^(-1)``: one loop to compile. Without it, the columns run in
+    phases (:func:`_phases`): the phase of columns ``[a, b)`` carries only the block
+    ``L[a:, :b]`` (the rows above ``a`` are done, the columns from ``b`` on still zero), so a
+    step reads the ``(K - a) x b`` entries it needs, not ``K x K``, and sums its ``b`` terms as
+    an unrolled fold (one fused loop over the points, not a reduction over the middle axis):
+    the hexapod's solve 1.3x faster for one more loop per factor (docs/solver.md, "Where an
+    iteration goes"). The right-looking form before rewrote the whole trailing matrix and
+    inverse every step, and XLA recomputed the pivot's square root and division in every
+    element of that update: a factor and one solve ran 2.3x slower at 14 x 14 (187 points),
+    1.95x at 8 x 8 (256).
     """
     K = Hs.shape[0]
-    idx = jnp.arange(K).reshape((K,) + (1,) * (Hs.ndim - 2))  # row index of a column (K, *b)
-    eye = jnp.arange(K).reshape((K, 1) + (1,) * (Hs.ndim - 2)) == jnp.arange(K).reshape((1, K) + (1,) * (Hs.ndim - 2))
+    tail = (1,) * (Hs.ndim - 2)
+    eye = jnp.arange(K).reshape((K, 1) + tail) == jnp.arange(K).reshape((1, K) + tail)
     Hs = Hs + reg * eye
+    L = jnp.zeros_like(Hs)
+    if inverse:
+        idx = jnp.arange(K).reshape((K,) + tail)  # row index of a column (K, *b)
 
-    def column(j, carry):
-        L, X = carry
-        row = jax.lax.dynamic_index_in_dim(L, j, 0, keepdims=False)  # L[j, :j], zeros from j on
-        col = jax.lax.dynamic_index_in_dim(Hs, j, 1, keepdims=False) - jnp.sum(L * row[None], axis=1)
-        ljj = _pivot(jax.lax.dynamic_index_in_dim(col, j, 0, keepdims=False))
-        col = jnp.where(idx > j, col / ljj, jnp.where(idx == j, ljj, 0.0))
-        L = jax.lax.dynamic_update_index_in_dim(L, col, j, 1)
-        if X is None:
-            return L, X
-        # X's rows from j on are still zero, so the sum runs over k < j alone.
-        xj = (jnp.where(idx == j, 1.0, 0.0) - jnp.sum(row[:, None] * X, axis=0)) / ljj
-        return L, jax.lax.dynamic_update_index_in_dim(X, xj, j, 0)
+        def column(j, carry):
+            L, X = carry
+            row = jax.lax.dynamic_index_in_dim(L, j, 0, keepdims=False)  # L[j, :j], zeros from j on
+            col = jax.lax.dynamic_index_in_dim(Hs, j, 1, keepdims=False) - jnp.sum(L * row[None], axis=1)
+            ljj = _pivot(jax.lax.dynamic_index_in_dim(col, j, 0, keepdims=False))
+            col = jnp.where(idx > j, col / ljj, jnp.where(idx == j, ljj, 0.0))
+            # X's rows from j on are still zero, so the sum runs over k < j alone.
+            xj = (jnp.where(idx == j, 1.0, 0.0) - jnp.sum(row[:, None] * X, axis=0)) / ljj
+            L = jax.lax.dynamic_update_index_in_dim(L, col, j, 1)
+            return L, jax.lax.dynamic_update_index_in_dim(X, xj, j, 0)
 
-    zero = jnp.zeros_like(Hs)
-    return jax.lax.fori_loop(0, K, column, (zero, zero if inverse else None))
+        return jax.lax.fori_loop(0, K, column, (L, jnp.zeros_like(Hs)))
+    bounds = _phases(K, inverse)
+    for a, b in itertools.pairwise(bounds):
+        idx = jnp.arange(a, K).reshape((K - a,) + tail)  # row index of a column's block (K - a, *b)
+
+        def phase(j, Lb, a=a, b=b, idx=idx, Hb=Hs[a:]):
+            row = jax.lax.dynamic_index_in_dim(Lb, j - a, 0, keepdims=False)  # L[j, :b], zeros from j on
+            col = jax.lax.dynamic_index_in_dim(Hb, j, 1, keepdims=False) - _fold([Lb[:, k] * row[k] for k in range(b)])
+            ljj = _pivot(jax.lax.dynamic_index_in_dim(col, j - a, 0, keepdims=False))
+            col = jnp.where(idx > j, col / ljj, jnp.where(idx == j, ljj, 0.0))
+            return jax.lax.dynamic_update_index_in_dim(Lb, col, j, 1)
+
+        L = L.at[a:, :b].set(jax.lax.fori_loop(a, b, phase, L[a:, :b]))
+    return L, None
 
 
 def cho_solve(factor: Factor, g, size: int | None = None):

@@ -2,6 +2,8 @@
 near-singular and rank-deficient matrices, on the unrolled path and both loop paths; and the
 shared implicit adjoint (gecko_jax.implicit) against jaxopt's root_vjp."""
 
+import itertools
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -31,7 +33,8 @@ def _batch_minor(x):
 
 
 #: The factor's three paths: unrolled; the column loop carrying L^-1 (the latency path's
-#: plain-sum solves); the column loop with substitution solves (past UNROLL_MAX, large batches).
+#: plain-sum solves); the column loop with substitution solves (past UNROLL_MAX, large batches),
+#: in phases of at most dense.PHASE_COLUMNS columns (two from K = 8, three from K = 15).
 PATHS = {
     "unrolled": dict(unroll=True),
     "loop-inverse": dict(unroll=False, inverse=True),
@@ -40,7 +43,7 @@ PATHS = {
 
 
 @pytest.mark.parametrize("path", PATHS)
-@pytest.mark.parametrize("K", [3, 7, 12])
+@pytest.mark.parametrize("K", [3, 7, 12, 15])
 def test_cholesky_and_solve_match_numpy(K, path):
     rng = np.random.default_rng(K)
     nb = 16
@@ -64,12 +67,13 @@ def test_cholesky_and_solve_match_numpy(K, path):
 
 
 @pytest.mark.parametrize("path", PATHS)
-def test_cholesky_reads_the_lower_triangle_alone(path):
+@pytest.mark.parametrize("K", [7, 15])
+def test_cholesky_reads_the_lower_triangle_alone(path, K):
     # The solvers factor dense.gram's lower triangle (zeros above). Law: the factor and its
-    # solves are those of the full symmetric matrix, bit for bit (no tolerance), on both paths;
-    # garbage above the diagonal changes nothing either.
+    # solves are those of the full symmetric matrix, bit for bit (no tolerance), on every path
+    # (K = 15: the substitution path's three phases); garbage above the diagonal changes nothing either.
     rng = np.random.default_rng(12)
-    K, nb = 7, 16
+    nb = 16
     H = _spd(rng, K, nb, cond=1e6)
     g = jnp.asarray(rng.normal(size=(K, nb)))
     lower = np.tril(np.ones((K, K)))[:, :, None]
@@ -101,6 +105,25 @@ def test_regularization_goes_on_the_diagonal_and_the_loop_factor_carries_its_inv
     assert (f.Linv is None) == (path != "loop-inverse")
 
 
+@pytest.mark.parametrize("K", [8, 14, 22])
+def test_the_loop_factors_phases_cover_the_columns_and_equal_one_loop(K):
+    # The substitution path's phases (dense._phases): contiguous, covering 0..K, at most
+    # PHASE_COLUMNS wide. Its factor is the one loop's (the inverse path's) with the zero terms
+    # of each column's sum dropped and the rest summed in another order: equal to rounding,
+    # whose effect on a Cholesky factor's O(1) entries is at most about K eps cond(H)
+    # (cond 1e4, K = 22: 4.9e-11): 1e-10.
+    bounds = dense._phases(K, inverse=False)
+    assert bounds[0] == 0 and bounds[-1] == K and len(bounds) > 2
+    assert all(0 < b - a <= dense.PHASE_COLUMNS for a, b in itertools.pairwise(bounds))
+    assert dense._phases(K, inverse=True) == [0, K]
+    rng = np.random.default_rng(K)
+    H = jnp.asarray(_spd(rng, K, 16, cond=1e4))
+    phased = dense.cholesky(H, unroll=False, inverse=False)
+    one = dense.cholesky(H, unroll=False, inverse=True)
+    np.testing.assert_allclose(np.asarray(phased.L), np.asarray(one.L), rtol=0, atol=1e-10)
+    assert np.array_equal(np.triu(np.ones((K, K)), 1)[:, :, None] * np.asarray(phased.L), np.zeros((K, K, 16)))
+
+
 def test_unrolled_and_loop_paths_agree():
     rng = np.random.default_rng(5)
     H = jnp.asarray(_spd(rng, 8, 32, cond=1e8))
@@ -122,16 +145,18 @@ def test_several_right_hand_sides_broadcast_against_one_factor():
 
 
 @pytest.mark.parametrize("path", PATHS)
-def test_rank_deficient_direction_gets_a_zero_step(path):
+@pytest.mark.parametrize("K", [4, 9])
+def test_rank_deficient_direction_gets_a_zero_step(path, K):
     # A direction no row constrains (an exactly singular H): the floored pivot zeroes the
     # solution along it; on the range of H the solve is numpy's least-squares solution.
+    # K = 9: the free unknown in the substitution path's second phase.
     rng = np.random.default_rng(9)
-    A = rng.normal(size=(6, 4))
-    A[:, 3] = 0.0  # the fourth unknown appears in no row
+    A = rng.normal(size=(K + 2, K))
+    A[:, K - 2] = 0.0  # this unknown appears in no row
     H = A.T @ A
-    g = A.T @ rng.normal(size=6)
+    g = A.T @ rng.normal(size=K + 2)
     x = np.asarray(dense.cho_solve(dense.cholesky(jnp.asarray(H), **PATHS[path]), jnp.asarray(g)))
-    assert np.all(np.isfinite(x)) and abs(x[3]) < 1e-90
+    assert np.all(np.isfinite(x)) and abs(x[K - 2]) < 1e-90
     np.testing.assert_allclose(x, np.linalg.lstsq(H, g, rcond=None)[0], rtol=1e-10, atol=1e-12)
 
 
