@@ -240,34 +240,28 @@ def _cholesky_loop(Hs, reg, inverse: bool = True):
     eye = jnp.arange(K).reshape((K, 1) + tail) == jnp.arange(K).reshape((1, K) + tail)
     Hs = Hs + reg * eye
     L = jnp.zeros_like(Hs)
-    if inverse:
-        idx = jnp.arange(K).reshape((K,) + tail)  # row index of a column (K, *b)
-
-        def column(j, carry):
-            L, X = carry
-            row = jax.lax.dynamic_index_in_dim(L, j, 0, keepdims=False)  # L[j, :j], zeros from j on
-            col = jax.lax.dynamic_index_in_dim(Hs, j, 1, keepdims=False) - jnp.sum(L * row[None], axis=1)
-            ljj = _pivot(jax.lax.dynamic_index_in_dim(col, j, 0, keepdims=False))
-            col = jnp.where(idx > j, col / ljj, jnp.where(idx == j, ljj, 0.0))
-            # X's rows from j on are still zero, so the sum runs over k < j alone.
-            xj = (jnp.where(idx == j, 1.0, 0.0) - jnp.sum(row[:, None] * X, axis=0)) / ljj
-            L = jax.lax.dynamic_update_index_in_dim(L, col, j, 1)
-            return L, jax.lax.dynamic_update_index_in_dim(X, xj, j, 0)
-
-        return jax.lax.fori_loop(0, K, column, (L, jnp.zeros_like(Hs)))
-    bounds = _phases(K, inverse)
-    for a, b in itertools.pairwise(bounds):
+    X = jnp.zeros_like(Hs) if inverse else None
+    for a, b in itertools.pairwise(_phases(K, inverse)):
         idx = jnp.arange(a, K).reshape((K - a,) + tail)  # row index of a column's block (K - a, *b)
 
-        def phase(j, Lb, a=a, b=b, idx=idx, Hb=Hs[a:]):
+        def column(j, carry, a=a, b=b, idx=idx, Hb=Hs[a:]):
+            Lb, X = carry  # Lb = L[a:, :b]
             row = jax.lax.dynamic_index_in_dim(Lb, j - a, 0, keepdims=False)  # L[j, :b], zeros from j on
-            col = jax.lax.dynamic_index_in_dim(Hb, j, 1, keepdims=False) - _fold([Lb[:, k] * row[k] for k in range(b)])
+            # One phase (the latency path) keeps its plain sum: its numbers stay those of before.
+            dot = jnp.sum(Lb * row[None], axis=1) if X is not None else _fold([Lb[:, k] * row[k] for k in range(b)])
+            col = jax.lax.dynamic_index_in_dim(Hb, j, 1, keepdims=False) - dot
             ljj = _pivot(jax.lax.dynamic_index_in_dim(col, j - a, 0, keepdims=False))
             col = jnp.where(idx > j, col / ljj, jnp.where(idx == j, ljj, 0.0))
-            return jax.lax.dynamic_update_index_in_dim(Lb, col, j, 1)
+            Lb = jax.lax.dynamic_update_index_in_dim(Lb, col, j, 1)
+            if X is None:
+                return Lb, X
+            # X's rows from j on are still zero, so the sum runs over k < j alone.
+            xj = (jnp.where(idx == j, 1.0, 0.0) - jnp.sum(row[:, None] * X, axis=0)) / ljj
+            return Lb, jax.lax.dynamic_update_index_in_dim(X, xj, j, 0)
 
-        L = L.at[a:, :b].set(jax.lax.fori_loop(a, b, phase, L[a:, :b]))
-    return L, None
+        Lb, X = jax.lax.fori_loop(a, b, column, (L[a:, :b], X))
+        L = Lb if (a, b) == (0, K) else L.at[a:, :b].set(Lb)
+    return L, X
 
 
 def cho_solve(factor: Factor, g, size: int | None = None):
