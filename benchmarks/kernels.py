@@ -28,10 +28,12 @@ import os
 import platform
 import tempfile
 
+import robots  # benchmarks/robots.py (this script's folder is on sys.path)
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--robot", choices=["stickybot", "hexapod"], default="stickybot")
+    ap.add_argument("--robot", choices=robots.NAMES, default="stickybot")
     ap.add_argument("--batch", type=int, default=40000)
     ap.add_argument("--dtype", choices=["float64", "float32"], default="float64")
     ap.add_argument("--exact", action="store_true", help="the exact LP mode (default: smoothed)")
@@ -49,12 +51,7 @@ def main() -> None:
     import gecko_jax as gj
 
     rng = np.random.default_rng(0)
-    if args.robot == "hexapod":
-        feet = [[0.09, 0.13, -0.02], [-0.09, 0.13, -0.02], [-0.11, 0.0, -0.02], [0.11, 0.0, -0.02]]
-        feet += [[0.09, -0.13, -0.02], [-0.09, -0.13, -0.02]]
-        robot = gj.Robot(np.array(feet), 0.65, np.array([0.0, -0.45, -0.02]))
-    else:
-        robot = gj.stickybot()
+    robot = robots.load(args.robot)
     dtype = np.dtype(args.dtype)
     inc = rng.uniform(0, 180, args.batch).astype(dtype)
     ang = rng.uniform(-180, 180, (args.batch, robot.n_feet)).astype(dtype)

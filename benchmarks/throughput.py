@@ -1,6 +1,7 @@
 """Throughput of the margin solvers, measured in one process on one machine.
 
     python benchmarks/throughput.py [--batch 100000] [--lp 1000] [--devices N] [--cores K] [--million] [--no-peers]
+                                    [--robot stickybot|hexapod]
 
 Every timed row -- the scipy baseline included -- gets a warm-up pass and
 then the best of ``--repeats`` timed passes over the same problems, so no
@@ -22,12 +23,14 @@ speed reaches every row alike. Rows:
 
 Problems: random StickyBot configurations (Table I, alpha* = 25 deg, lateral
 internal forces): incline in [0, 180], four independent foot angles in
-[-180, 180]. Errors are max |margin - HiGHS| over the first ``--check``
-problems. ``--devices`` (default: one per core in use) sets the number of host
-devices before JAX starts. ``--cores K`` pins the process, baseline included,
-to K cores: one XLA device alone spreads its kernels over every core it may
-use (on this project's 2-core machine one unpinned device ran 1.55x faster
-than one pinned to a core), so a per-core figure needs ``--cores 1``.
+[-180, 180]; ``--robot hexapod`` the same for ``configs/robot/hexapod.yaml``
+(six feet and a tail: 25 rows, 14 unknowns, past ``dense.UNROLL_MAX``).
+Errors are max |margin - HiGHS| over the first ``--check`` problems.
+``--devices`` (default: one per core in use) sets the number of host devices
+before JAX starts. ``--cores K`` pins the process, baseline included, to K
+cores: one XLA device alone spreads its kernels over every core it may use
+(on this project's 2-core machine one unpinned device ran 1.55x faster than
+one pinned to a core), so a per-core figure needs ``--cores 1``.
 """
 
 from __future__ import annotations
@@ -39,6 +42,8 @@ import os
 import platform
 import resource
 import time
+
+import robots  # benchmarks/robots.py (this script's folder is on sys.path)
 
 
 def _args():
@@ -58,6 +63,7 @@ def _args():
     )
     ap.add_argument("--million", action="store_true", help="also a 10^6 batch: time and peak memory")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--robot", default="stickybot", choices=robots.NAMES, help="the robot (default: StickyBot)")
     return ap.parse_args()
 
 
@@ -80,13 +86,13 @@ import numpy as np  # noqa: E402
 import gecko_jax as gj  # noqa: E402
 from gecko_jax import scene, solver, statics  # noqa: E402
 
-ROBOT = gj.stickybot()
+ROBOT = robots.load(ARGS.robot if ARGS is not None else "stickybot")
 ADH = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
 
 
 def problems(count, seed=0):
     rng = np.random.default_rng(seed)
-    return rng.uniform(0, 180, count), rng.uniform(-180, 180, (count, 4))
+    return rng.uniform(0, 180, count), rng.uniform(-180, 180, (count, ROBOT.n_feet))
 
 
 class Rounds:
@@ -124,7 +130,7 @@ def best_time(fn, repeats):
 
 
 class DenseLP:
-    """StickyBot's margin LP over ``x = (C (13), d)`` as dense arrays, for the peers.
+    """The robot's margin LP over ``x = (C (3 n + 1), d)`` as dense arrays, for the peers.
 
     ``max d`` s.t. ``W C = b_eq(incline)`` and ``G(angles) x <= h``, with the
     rows ``d - (a_i . C - p_i)/|a_i| <= 0`` (feet, then the tail's F_N >= d).
@@ -134,7 +140,7 @@ class DenseLP:
         A_f, p_f = (np.asarray(x) for x in ADH.rows())
         self.norms = np.linalg.norm(A_f, axis=1)
         self.A_f, self.p_f = A_f / self.norms[:, None], p_f / self.norms
-        self.n, self.k = 4, A_f.shape[0]
+        self.n, self.k = ROBOT.n_feet, A_f.shape[0]
         self.nv = 3 * self.n + 2
         W = np.asarray(
             statics.equilibrium_matrix(jnp.asarray(ROBOT.foot_positions), jnp.asarray(ROBOT.tail_position), True)
@@ -150,7 +156,7 @@ class DenseLP:
         return np.stack([z, self.weight * np.sin(th), self.weight * np.cos(th), z, z, z], -1)
 
     def G(self, ang):
-        """``(..., m, nv)`` inequality matrices for angles ``(..., 4)`` in degrees."""
+        """``(..., m, nv)`` inequality matrices for angles ``(..., n)`` in degrees."""
         phi = np.deg2rad(ang)
         c, s = np.cos(phi), np.sin(phi)
         R = np.zeros(phi.shape + (3, 3))
@@ -195,7 +201,7 @@ def highspy_loop(lp, inc, ang):
     for r in range(6):
         idx = np.nonzero(lp.A_eq[r])[0].astype(np.int32)
         h.addRow(0.0, 0.0, len(idx), idx, lp.A_eq[r, idx])
-    G0 = lp.G(np.zeros(4))
+    G0 = lp.G(np.zeros(lp.n))
     for r in range(G0.shape[0]):
         cols = [3 * lp.n] if r == lp.n * lp.k else [3 * (r // lp.k) + q for q in range(3)]
         idx = np.array(cols + [nv - 1], dtype=np.int32)
@@ -266,7 +272,7 @@ def main():
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, this process on "
         f"{len(os.sched_getaffinity(0))}; jax {jax.__version__} on "
-        f"{jax.devices()[0].platform}, {n_dev} host device(s); "
+        f"{jax.devices()[0].platform}, {n_dev} host device(s); robot {args.robot}; "
         f"repeats: warm-up + best of {args.repeats} interleaved rounds"
     )
     lp = DenseLP()
@@ -367,7 +373,7 @@ def main():
         n = 1_000_000
         i, a = problems(n, seed=2)
         f, _ = jax_fns(jnp.float64, gj.BarrierSettings(), n_dev)
-        structure = scene.from_robot(ROBOT, ADH, 0.0, np.zeros(4)).structure()
+        structure = scene.from_robot(ROBOT, ADH, 0.0, np.zeros(ROBOT.n_feet)).structure()
         chunk = solver.chunk_points(n // n_dev, structure, gj.BarrierSettings())
         t = time.perf_counter()
         out = np.asarray(f(jnp.asarray(i), jnp.asarray(a)))
