@@ -178,9 +178,9 @@ def cholesky(H, reg=0.0, unroll: bool | None = None, inverse: bool = True) -> Fa
     ``reg`` (dimensionless) is added to the scaled diagonal. Pivots follow
     :func:`pivot_floor`. ``unroll``: ``None`` unrolls for ``K <=`` :data:`UNROLL_MAX`.
     ``inverse`` (loop path): carry ``L^(-1)``, so that each solve is two plain sums (fewer
-    loops to compile: the latency path); ``False`` solves by substitution, two loops a solve,
-    which run faster (a 14 x 14 factor and two solves 2x faster; docs/solver.md, "Where an
-    iteration goes").
+    loops to compile: the latency path); ``False`` factors in phases (:func:`_cholesky_loop`)
+    and solves by substitution, two loops a solve, which run faster (a 14 x 14 factor and two
+    solves 2x faster; docs/solver.md, "Where an iteration goes").
     """
     K = H.shape[0]
     unroll = K <= UNROLL_MAX if unroll is None else unroll
@@ -247,7 +247,7 @@ def _cholesky_loop(Hs, reg, inverse: bool = True):
         def column(j, carry, a=a, b=b, idx=idx, Hb=Hs[a:]):
             Lb, X = carry  # Lb = L[a:, :b]
             row = jax.lax.dynamic_index_in_dim(Lb, j - a, 0, keepdims=False)  # L[j, :b], zeros from j on
-            # One phase (the latency path) keeps its plain sum: its numbers stay those of before.
+            # With the inverse (the latency path) the plain sum: its numbers stay those of before.
             dot = jnp.sum(Lb * row[None], axis=1) if X is not None else _fold([Lb[:, k] * row[k] for k in range(b)])
             col = jax.lax.dynamic_index_in_dim(Hb, j, 1, keepdims=False) - dot
             ljj = _pivot(jax.lax.dynamic_index_in_dim(col, j - a, 0, keepdims=False))
