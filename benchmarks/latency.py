@@ -35,6 +35,8 @@ import subprocess
 import sys
 import tempfile
 
+import robots  # benchmarks/robots.py (this script's folder is on sys.path)
+
 CHILD = r"""
 import json, time
 t0 = time.perf_counter()
@@ -52,9 +54,7 @@ def timed(key, f):
     out[key] = time.perf_counter() - t
 
 timed("first_margin", lambda: gj.margin(gj.stickybot(), adh, 90.0, ang))
-hexa = gj.Robot(
-    np.array([[0.09, 0.13, -0.02], [-0.09, 0.13, -0.02], [-0.11, 0.0, -0.02], [0.11, 0.0, -0.02],
-              [0.09, -0.13, -0.02], [-0.09, -0.13, -0.02]]), 0.65, np.array([0.0, -0.45, -0.02]))
+hexa = gj.Robot(np.array(HEXAPOD["feet"]), HEXAPOD["mass"], np.array(HEXAPOD["tail"]))
 timed("new_structure", lambda: gj.margin(hexa, adh, 90.0, np.array([0.0, 0.0, 0.0, 0.0, 180.0, -180.0])))
 
 def m_of(fp):
@@ -107,6 +107,13 @@ def main():
     args = ap.parse_args()
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     urdf = os.path.join(root, "configs", "robot", "stickybot_legs.urdf")
+    # The hexapod of configs/robot/hexapod.yaml, read here so that the child imports nothing more.
+    hexapod = robots.load("hexapod")
+    hexa = {
+        "feet": hexapod.foot_positions.tolist(),
+        "mass": float(hexapod.mass),
+        "tail": hexapod.tail_position.tolist(),  # pyright: ignore[reportOptionalMemberAccess]
+    }
     runs = []
     for _ in range(args.repeats):
         run: dict = {}
@@ -114,7 +121,7 @@ def main():
             with tempfile.TemporaryDirectory() as cache:
                 env = dict(os.environ, XDG_CACHE_HOME=cache, JAX_COMPILATION_CACHE_DIR="")
                 res = subprocess.run(
-                    [sys.executable, "-c", f"URDF = {urdf!r}\n" + child],
+                    [sys.executable, "-c", f"URDF = {urdf!r}\nHEXAPOD = {hexa!r}\n" + child],
                     capture_output=True,
                     text=True,
                     env=env,
