@@ -1,12 +1,10 @@
 """The benchmarks' robots: StickyBot (Table I) or one shipped in ``configs/robot/<name>.yaml``.
 
-A YAML robot goes through the sweeps' validated schema (``gecko_sweeps.schema.RobotConfig``),
+A YAML robot goes through the sweeps' validated schema (``gecko_sweeps.schema.shipped_robot``),
 so a benchmark runs the robot an experiment would.
 """
 
 from __future__ import annotations
-
-import os
 
 #: Robots with a tail that the benchmarks' dense LPs model (``throughput.py``'s scipy loop).
 NAMES = ("stickybot", "hexapod")
@@ -20,10 +18,6 @@ def load(name: str):
         return gj.stickybot()
     if name not in NAMES:
         raise ValueError(f"robot must be one of {', '.join(NAMES)}; got {name!r}")
-    from omegaconf import OmegaConf
+    from gecko_sweeps.schema import shipped_robot
 
-    from gecko_sweeps.schema import RobotConfig
-
-    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "configs", "robot", f"{name}.yaml")
-    config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(RobotConfig), OmegaConf.load(path)))
-    return config.robot()  # pyright: ignore[reportAttributeAccessIssue]
+    return shipped_robot(name).robot()

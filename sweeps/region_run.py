@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.resources
 import json
 import os
 
@@ -18,24 +17,11 @@ import numpy as np
 from gecko_jax.sweeps import grid_axis, n_flagged
 
 from .common import grid_of, to_numpy
-from .schema import Config, RobotConfig
+from .schema import Config, shipped_robot
 
 # A grid point counts as inside a polygon within this distance (m): HiGHS and the exact solve hold
 # rows to ~1e-9, so a point on the boundary may land either side by that much.
 _EDGE_TOL = 1e-9
-
-
-def _robot_config(name: str) -> RobotConfig:
-    """A robot shipped in ``configs/robot/<name>.yaml``, validated."""
-    from omegaconf import OmegaConf
-
-    path = importlib.resources.files("gecko_sweeps.configs") / "robot" / f"{name}.yaml"
-    if not path.is_file():
-        from .schema import ConfigError
-
-        raise ConfigError(f"experiment.region.other_robots: no robot config {name!r} in configs/robot")
-    merged = OmegaConf.merge(OmegaConf.structured(RobotConfig), OmegaConf.load(str(path)))
-    return OmegaConf.to_object(merged)  # pyright: ignore[reportReturnType]
 
 
 def _best_angles(cfg: Config, incline: float, step: float):
@@ -176,7 +162,11 @@ def run_region(cfg: Config, out_dirs):
     for inc in r.inclines_deg:
         robot_case(cfg, cfg.robot.name, float(inc))
     for name in r.other_robots:
-        robot_case(dataclasses.replace(cfg, robot=_robot_config(name)), name, float(r.other_incline_deg))
+        robot_case(
+            dataclasses.replace(cfg, robot=shipped_robot(name, key="experiment.region.other_robots")),
+            name,
+            float(r.other_incline_deg),
+        )
     if r.corner_deg is not None:
         # A non-coplanar scene: the feet on the two walls of a vertical inside corner.
         am = cfg.angle_map()

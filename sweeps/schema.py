@@ -185,6 +185,20 @@ class RobotConfig:
             raise ConfigError(f"robot.angle_dofs: {e}") from None
 
 
+def shipped_robot(name: str, key: str = "robot") -> RobotConfig:
+    """The robot of ``configs/robot/<name>.yaml`` (shipped with the package), validated.
+
+    ``key`` is the config key that named it, for the error when no such file ships.
+    """
+    import importlib.resources
+
+    path = importlib.resources.files("gecko_sweeps.configs") / "robot" / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"{key}: no robot config {name!r} in configs/robot")
+    merged = OmegaConf.merge(OmegaConf.structured(RobotConfig), OmegaConf.load(str(path)))
+    return OmegaConf.to_object(merged)  # pyright: ignore[reportReturnType]
+
+
 @dataclass
 class AdhesionConfig:
     mu: float = 1.0

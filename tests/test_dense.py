@@ -149,14 +149,14 @@ def test_several_right_hand_sides_broadcast_against_one_factor():
 def test_rank_deficient_direction_gets_a_zero_step(path, K):
     # A direction no row constrains (an exactly singular H): the floored pivot zeroes the
     # solution along it; on the range of H the solve is numpy's least-squares solution.
-    # K = 9: the free unknown in the substitution path's second phase.
+    # K = 9: the free (last) unknown in the substitution path's second phase.
     rng = np.random.default_rng(9)
     A = rng.normal(size=(K + 2, K))
-    A[:, K - 2] = 0.0  # this unknown appears in no row
+    A[:, K - 1] = 0.0  # the last unknown appears in no row
     H = A.T @ A
     g = A.T @ rng.normal(size=K + 2)
     x = np.asarray(dense.cho_solve(dense.cholesky(jnp.asarray(H), **PATHS[path]), jnp.asarray(g)))
-    assert np.all(np.isfinite(x)) and abs(x[K - 2]) < 1e-90
+    assert np.all(np.isfinite(x)) and abs(x[K - 1]) < 1e-90
     np.testing.assert_allclose(x, np.linalg.lstsq(H, g, rcond=None)[0], rtol=1e-10, atol=1e-12)
 
 
