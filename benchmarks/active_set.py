@@ -18,7 +18,7 @@ and makes one KKT solve of it:
 It is **certified** when ``z`` is feasible (every slack >= -1e-9 N), ``lam`` solves its
 equations (residual <= 1e-9) and the duality gap ``lam . s_a`` is at most 1e-9 N: then
 ``z[-1]`` is d* within about 1e-9 N, by weak duality (``d = lam . c - lam . s``), and the
-script checks it against the exact solve's bracket and against HiGHS (``--lp`` points of
+script checks it against the bracket the exact solve certifies and against HiGHS (``--lp`` points of
 the certified ones, evenly spaced, ``gecko_jax.reference.lp_margin``).
 
 Columns: the exact solve's mean iterations; the share certified by the point's own active
@@ -63,10 +63,14 @@ def exact_lp(inc, ang, lateral):
     static = solver._static_of(scene, settings, shared_basis=not per_point)
     B, c, _ = jax.jit(lambda f, b: solver._chunk_rows(f, b, static))(flat, basis)
     mask = np.asarray(static.mask)
-    z, lam, it = jax.jit(lambda B, c: solver._interior_point(B, c, settings, mask))(B, c)
-    sol = gj.solve_margin(ROBOT, ADH, inc, ang, lateral_internal=lateral, settings=settings)
-    out = (B, c, z, lam, it, sol.lower, sol.upper)
-    return tuple(np.asarray(x) for x in out)
+
+    def solve(B, c):
+        z, lam, it = solver._interior_point(B, c, settings, mask)
+        # The bracket the solve certifies at its iterate (solve_margin's, before its equilibrium check).
+        lower, upper = solver._certificate(B, c, z, lam, settings, mask)[:2]
+        return z, lam, it, lower, upper
+
+    return tuple(np.asarray(x) for x in (B, c) + jax.jit(solve)(B, c))
 
 
 def certify(B, c, active):
@@ -123,9 +127,8 @@ def main():
         own, _ = certify(B, c, active.reshape(m, n))
         pred, d = certify(B, c, neighbours(active, 1))
         succ, _ = certify(B, c, neighbours(active, -1))
-        ok = pred.reshape(shape)
         either = (pred | succ).reshape(shape)[..., 1::2]
-        steps = np.all(ok.reshape(-1, shape[-1]), axis=0)
+        steps = np.all(pred.reshape(-1, shape[-1]), axis=0)
         lo, up = lower.reshape(-1)[pred], upper.reshape(-1)[pred]
         inside = np.all((d[pred] >= lo - TOL) & (d[pred] <= up + TOL))
         pick = np.flatnonzero(pred)[np.linspace(0, pred.sum() - 1, min(args.lp, int(pred.sum()))).astype(int)]
