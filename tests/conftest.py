@@ -105,6 +105,7 @@ FULL_TIER = (
     "test_solver.py::test_pool_refill_equals_the_chunk_by_chunk_solve[hard rows]",
     "test_solver.py::test_pool_refill_equals_the_chunk_by_chunk_solve[per-point basis]",
     "test_solver.py::test_pool_refill_equals_the_chunk_by_chunk_solve[groups]",
+    "test_solver.py::test_pool_refill_gradient_equals_the_chunk_by_chunk_gradient",
     "test_solver.py::test_free_force_directions_solve_to_highs",
     "test_solver.py::test_bracket_holds_before_convergence",
     "test_solver.py::test_warm_start_solves_the_same_barrier_point_in_fewer_iterations",

@@ -112,7 +112,7 @@ def test_gradient_matches_finite_differences_and_jaxopt():
         x = point(None, p)[:n]
         return jnp.sum(p.c * x) + 0.5 * jnp.sum(p.q * x * x)
 
-    g2 = jax.grad(value_jaxopt)(qp)
+    g2 = jax.jit(jax.grad(value_jaxopt))(qp)  # one compilation, not one per eager op
     for name in ("c", "q", "G", "h", "E", "e"):
         np.testing.assert_allclose(
             np.asarray(getattr(g, name)), np.asarray(getattr(g2, name)), rtol=1e-6, atol=1e-8, err_msg=name

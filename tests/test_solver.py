@@ -269,7 +269,9 @@ def test_pool_refill_equals_the_chunk_by_chunk_solve(kind, monkeypatch):
     opt-in), a stopped point's slot taking the next point. Law: every point takes the
     same steps from the same start as in its own chunk, so the pool equals the chunk-by-chunk
     solve (``refill=False``, the default, each chunk's ``while_loop`` on its own) bit for bit: margins,
-    brackets, forces, iterations and flags, and the implicit gradient. Chunks of 16 points
+    brackets, forces, iterations and flags, and the implicit gradient (for the default tier's
+    kind, margin rows, in :func:`test_pool_refill_gradient_equals_the_chunk_by_chunk_gradient`,
+    full tier: two gradient programs). Chunks of 16 points
     (2 slots refilled at a time) over 300 points (past LATENCY_BATCH, whose calls keep their
     chunks) cover refills, a padded last chunk and slots left empty at the end. "groups":
     chunks of 8 points (38 of them) in pools of at most 16 chunks (``POOL_CHUNKS``), so three
@@ -298,13 +300,32 @@ def test_pool_refill_equals_the_chunk_by_chunk_solve(kind, monkeypatch):
     a, b = (gj.solve_margin(rb, TABLE_I_25, inc, ang, settings=s) for s in (pool, chunks))
     _solutions_equal(a, b)
     assert int(np.sum(np.asarray(a.converged))) > 0.9 * n
+    if kind != "margin rows":
+        _pool_gradient_equals_the_chunks(rb, inc, ang, pool, chunks)
 
+
+def _pool_gradient_equals_the_chunks(rb, inc, ang, pool, chunks):
     def total(angles, settings):
         return jnp.sum(jnp.nan_to_num(gj.margin(rb, TABLE_I_25, inc, angles, settings=settings)))
 
     grads = [np.asarray(jax.jit(jax.grad(total), static_argnums=1)(jnp.asarray(ang), s)) for s in (pool, chunks)]
     assert np.any(grads[0] != 0.0)
     np.testing.assert_array_equal(grads[0], grads[1])
+
+
+def test_pool_refill_gradient_equals_the_chunk_by_chunk_gradient():
+    """The implicit gradient through a pool (``refill=True``) equals the chunk-by-chunk one bit
+    for bit (the law of :func:`test_pool_refill_equals_the_chunk_by_chunk_solve`, whose other
+    kinds check it too; all in the full tier). Two gradient programs of 300 StickyBot points
+    (15-20 s of compilation each in a slow hour), so the default tier checks the pool's values
+    and leaves its gradient here."""
+    from gecko_jax import solver
+
+    rng = np.random.default_rng(5)
+    n = solver.LATENCY_BATCH + 44
+    inc, ang = rng.uniform(0, 180, n), rng.uniform(-180, 180, (n, 4))
+    pool, chunks = (dataclasses.replace(gj.BarrierSettings(), chunk_size=16, refill=r) for r in (True, False))
+    _pool_gradient_equals_the_chunks(gj.stickybot(), inc, ang, pool, chunks)
 
 
 @pytest.mark.parametrize("size", [1, 200, 481, 482, 2048, 40_000, 100_003])
@@ -445,9 +466,14 @@ def test_replayed_solve_refuses_exact_settings():
     from gecko_jax import solver
 
     scene = sc.from_robot(gj.stickybot(), TABLE_I_25, 90.0, gj.stickybot_angles(30.0, 150.0))
-    _, out = solver.solve_scene_unchecked(scene, gj.BarrierSettings(), jnp.float64, aux=True)
+    # Traced, not run: the refusal comes before any solve, and an eager solve compiles ~200 ops.
+    _, out = jax.eval_shape(
+        lambda s: solver.solve_scene_unchecked(s, gj.BarrierSettings(), jnp.float64, aux=True), scene
+    )
     with pytest.raises(ValueError, match="smoothed settings only"):
-        solver.solve_scene_unchecked(scene, gj.BarrierSettings.exact(), jnp.float64, given=out)
+        jax.eval_shape(
+            lambda s, g: solver.solve_scene_unchecked(s, gj.BarrierSettings.exact(), jnp.float64, given=g), scene, out
+        )
 
 
 def test_gradient_at_top_level_equals_gradient_under_jit():
