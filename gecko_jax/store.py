@@ -34,7 +34,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .sweeps import GridSpec, RunOptions, SceneGridSpec, grid, result_attrs
+from .sweeps import GridSpec, RunOptions, SceneGridSpec, grid_as_run, result_attrs
 
 __all__ = [
     "StoreStatus",
@@ -208,7 +208,9 @@ def grid_to_store(
         raise ValueError(f"shard must be an integer in [0, num_shards) and num_shards >= 1; got {shard}, {num_shards}")
     if block_points is not None and not (isinstance(block_points, int) and block_points >= 1):
         raise ValueError(f"block_points must be an integer >= 1 or None; got {block_points!r}")
-    options = RunOptions() if options is None else options
+    # The whole grid's options (RunOptions.for_points), every block run with them: a block of a
+    # few points computes what the in-memory grid computes there, and the description records them.
+    options = (RunOptions() if options is None else options).for_points(spec.size)
     shape = spec.shape
     block = block_shape(shape, block_points or 32 * typing.cast(int, options.chunk_size))
     description = describe(spec, options, block)
@@ -236,7 +238,7 @@ def grid_to_store(
     gap = None
     quiet = dataclasses.replace(options, progress=False)
     for b, sl in mine:
-        part = grid(spec.block(sl), quiet)
+        part = grid_as_run(spec.block(sl), quiet)
         gap = part.attrs["gap_bound"]
         for name in variables:
             arrays[name][sl] = part[name].values

@@ -32,8 +32,11 @@ from .reference import lp_margin
 from .robot import AngleMap, Robot, shift_com
 from .scene import Scene, batch_shape, map_leaves, scene_to_dict
 from .solver import (
+    LATENCY_BATCH,
     BarrierSettings,
+    _is_small,
     basis_np,
+    latency_jit,
     refine_indices,
     resolve_settings,
     solve_batch_unchecked,
@@ -47,6 +50,7 @@ __all__ = [
     "RunOptions",
     "CALL_POINTS",
     "grid",
+    "grid_as_run",
     "evaluate",
     "grid_axis",
     "check_against_lp",
@@ -361,6 +365,9 @@ class RunOptions:
             if set, else :data:`CALL_POINTS`); every chunk has this padded
             size, so one compilation serves them all. The solver cuts each
             call into its own cache-sized chunks (:func:`gecko_jax.solver.chunk_points`).
+            A float64 sweep that fits in one call of at most
+            :data:`gecko_jax.solver.LATENCY_BATCH` points runs in one call of
+            its own size (:meth:`for_points`), compiled for latency.
         devices: JAX devices to split each chunk over (default: all).
         progress: a tqdm progress bar.
         desc: the progress bar's label.
@@ -392,6 +399,32 @@ class RunOptions:
                 f"devices must be an integer in [1, {n}] (the JAX devices) or None (all); got {self.devices!r}"
             )
         object.__setattr__(self, "devices", int(dev))
+
+    def for_points(self, points: int) -> RunOptions:
+        """These options for a sweep of ``points`` points (what it records and runs with).
+
+        A float64 sweep (not ``precision="mixed"``) whose points all fit in one call of at
+        most :data:`gecko_jax.solver.LATENCY_BATCH` takes a call of the next power of two
+        (at least 8 points, a multiple of ``devices``) instead of ``chunk_size``: a few
+        points padded to :data:`CALL_POINTS` compiled the batched program (5-15 s of XLA
+        for StickyBot), where the solver's latency compilation (its loops, XLA's loop
+        emitters: :data:`gecko_jax.solver.LATENCY_OPTIONS`) takes 1-2 s and runs them as
+        fast. A few power-of-two sizes serve every small sweep. Other options are returned
+        as they are (float32's compilation is the batched one at every size).
+        """
+        n = typing.cast(int, self.devices)  # resolved
+        call = max(8, 1 << max(0, int(points) - 1).bit_length())
+        call = -(-call // n) * n
+        fits = call <= min(self.padded_chunk, LATENCY_BATCH)
+        if self.precision is not None or not fits or not _is_small(call, self.dtype):
+            return self
+        return dataclasses.replace(self, chunk_size=call)
+
+    @property
+    def latency(self) -> bool:
+        """Whether each call compiles for latency: float64 calls of at most
+        :data:`gecko_jax.solver.LATENCY_BATCH` points, not mixed precision."""
+        return self.precision is None and _is_small(self.padded_chunk, self.dtype)
 
     @property
     def padded_chunk(self) -> int:
@@ -482,10 +515,12 @@ _ROBOT_ARGS = (True,) * 9
 _SCENE_ARGS = (False, True, True)
 
 
-def _jit_on_devices(local, batched, n_out, n_devices):
+def _jit_on_devices(local, batched, n_out, n_devices, latency=False):
     """``jax.jit(local)``, each chunk split over ``n_devices`` (``shard_map``) when there are several.
 
     ``batched``: per argument, whether it carries the chunk's points (split) or is shared (replicated).
+    ``latency``: compiled with the solver's latency options (:func:`gecko_jax.solver.latency_jit`;
+    :attr:`RunOptions.latency`).
     """
     if n_devices > 1:
         from jax.sharding import Mesh
@@ -494,11 +529,13 @@ def _jit_on_devices(local, batched, n_out, n_devices):
         mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
         in_specs = tuple(P("batch") if b else P() for b in batched)
         local = jax.shard_map(local, mesh=mesh, in_specs=in_specs, out_specs=(P("batch"),) * n_out)
-    return jax.jit(local)
+    return latency_jit(local) if latency else jax.jit(local)
 
 
 @functools.cache
-def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, precision=None, run=1):
+def _compiled(
+    lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, precision=None, run=1, latency=False
+):
     """A chunk's solve; ``run > 1``: its points are runs of ``run`` along the grid's last axis
     (``settings.warm_start``: each point started from its predecessor in the run)."""
     if precision == "mixed":
@@ -517,7 +554,7 @@ def _compiled(lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIEL
         sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
         return tuple(getattr(sol, f).reshape((n,) + getattr(sol, f).shape[2:]) for f in fields)
 
-    return _jit_on_devices(local, _POINT_ARGS, len(fields), n_devices)
+    return _jit_on_devices(local, _POINT_ARGS, len(fields), n_devices, latency)
 
 
 @functools.cache
@@ -530,6 +567,7 @@ def _compiled_robots(
     fields=_DEFAULT_FIELDS,
     tail_formulation="row",
     precision=None,
+    latency=False,
 ):
     if precision == "mixed":
         f32, f64 = (
@@ -545,7 +583,7 @@ def _compiled_robots(
         sol = solve_batch_unchecked(robot, A, p, inc, phi, lateral_internal, settings, dtype, basis=(N, pinv))
         return tuple(getattr(sol, f) for f in fields)
 
-    return _jit_on_devices(jax.vmap(one), _ROBOT_ARGS, len(fields), n_devices)
+    return _jit_on_devices(jax.vmap(one), _ROBOT_ARGS, len(fields), n_devices, latency)
 
 
 @functools.cache
@@ -614,6 +652,7 @@ def evaluate(
     fields = _check_fields(fields)
     options = RunOptions(desc="margin") if options is None else options
     inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
+    options = options.for_points(inc.shape[0])
     run = batch[-1] if batch else 1
     values, gap = _evaluate_points(
         robot, adhesion, inc, ang, bool(lateral_internal), fields, options, options.desc, run
@@ -654,13 +693,14 @@ def _evaluate_points(robot, adhesion, inc, ang, lateral_internal, fields, option
     settings = typing.cast(BarrierSettings, o.settings)  # resolved on construction
     warm = settings.warm_start and run > 1 and inc.shape[0] % run == 0
     run = run if warm else 1
-    fn = _compiled(lateral_internal, o.settings, o.dtype, o.devices, sfields, o.precision, run)
     A, p = limit_rows(adhesion)
     chunk = o.padded_chunk
     if warm:
         lanes = min(WARM_LANES, inc.shape[0] // run)
         devices = typing.cast(int, o.devices)  # resolved on construction
         chunk = run * devices * -(-lanes // devices)
+    latency = o.precision is None and _is_small(chunk, o.dtype)
+    fn = _compiled(lateral_internal, o.settings, o.dtype, o.devices, sfields, o.precision, run, latency)
 
     def inputs(start, stop, pad):
         ci = np.concatenate([inc[start:stop], np.repeat(inc[stop - 1 : stop], pad)])
@@ -761,13 +801,20 @@ def grid(spec: GridSpec | SceneGridSpec, options: RunOptions | None = None):
     so every point shares one equilibrium basis. Chunked, with a progress bar,
     over ``options.devices`` JAX devices.
     """
+    if not isinstance(spec, (GridSpec, SceneGridSpec)):
+        raise TypeError(f"grid takes a GridSpec or SceneGridSpec (and RunOptions); got {type(spec).__name__}")
     options = RunOptions() if options is None else options
+    return grid_as_run(spec, options.for_points(spec.size))
+
+
+def grid_as_run(spec: GridSpec | SceneGridSpec, options: RunOptions):
+    """:func:`grid` with ``options`` taken as they are, not :meth:`RunOptions.for_points` of
+    ``spec``: a store's blocks run with the options of the whole grid, so that a block of a few
+    points computes what the in-memory grid computes there."""
     if isinstance(spec, GridSpec):
         values, gap = _grid_values(spec, options)
-    elif isinstance(spec, SceneGridSpec):
-        values, gap = _scene_values(spec, options)
     else:
-        raise TypeError(f"grid takes a GridSpec or SceneGridSpec (and RunOptions); got {type(spec).__name__}")
+        values, gap = _scene_values(spec, options)
     return _dataset(spec, options, values, gap)
 
 
@@ -842,7 +889,7 @@ def _rotated_gravity(g, roll_deg, pitch_deg):
 
 
 @functools.cache
-def _compiled_scene(settings, dtype, n_devices, fields, precision=None):
+def _compiled_scene(settings, dtype, n_devices, fields, precision=None, latency=False):
     if precision == "mixed":
         f32, f64 = (_compiled_scene(settings, jnp.dtype(d), n_devices, fields) for d in (jnp.float32, jnp.float64))
         return _mixed(f32, f64, _SCENE_ARGS, fields, n_devices)
@@ -852,7 +899,7 @@ def _compiled_scene(settings, dtype, n_devices, fields, precision=None):
         sol = solve_scene_unchecked(scene.replace(gravity=gravity, mass=mass), settings, dtype)
         return tuple(getattr(sol, f) for f in fields)
 
-    return _jit_on_devices(local, _SCENE_ARGS, len(fields), n_devices)
+    return _jit_on_devices(local, _SCENE_ARGS, len(fields), n_devices, latency)
 
 
 def _scene_values(spec: SceneGridSpec, options: RunOptions):
@@ -867,7 +914,7 @@ def _scene_values(spec: SceneGridSpec, options: RunOptions):
     pitch = mesh.get("pitch_deg", np.zeros(shape)).reshape(-1)
     gravity = _rotated_gravity(g0, roll, pitch) if {"roll_deg", "pitch_deg"} & set(ax) else np.tile(g0, (roll.size, 1))
     mass = mesh.get("mass", np.full(shape, float(np.asarray(spec.scene.mass)))).reshape(-1)
-    fn = _compiled_scene(o.settings, o.dtype, o.devices, sfields, o.precision)
+    fn = _compiled_scene(o.settings, o.dtype, o.devices, sfields, o.precision, o.latency)
     template = map_leaves(spec.scene, lambda x, core: np.asarray(x, float))
 
     def inputs(start, stop, pad):
@@ -891,7 +938,15 @@ def _evaluate_robots(robot, adhesion, raxes, inc, ang, lateral_internal, fields,
     inc_f, ang_f = inc.reshape(-1), ang.reshape(p_size, -1)
     has_tail = robot.has_tail
     fn = _compiled_robots(
-        has_tail, lateral_internal, o.settings, o.dtype, o.devices, sfields, robot.tail_formulation, o.precision
+        has_tail,
+        lateral_internal,
+        o.settings,
+        o.dtype,
+        o.devices,
+        sfields,
+        robot.tail_formulation,
+        o.precision,
+        o.latency,
     )
     W_of = _equilibrium_matrices(has_tail, lateral_internal)
     base = dict(mass=float(robot.mass), com_dx=0.0, com_dy=0.0)
