@@ -44,18 +44,27 @@ from . import dense, implicit
 __all__ = ["QP", "QPSettings", "QPSolution", "solve_qp", "residual", "affine_point", "matvec"]
 
 
+# The kernel's loops and plain sums (``fold=False``, ``unroll=False``), not its unrolled folds:
+# vmapped over a step's samples (gecko_jax.gait) they compiled StickyBot's trot in half the XLA
+# time and ran 1.1x faster, at chunks of 64 and of 512 samples (docs/step.md, "Compilation").
+
+
 def matvec(A, x):
     """``A @ x`` for ``A (m, n)``, ``x (n,)`` (element-wise: see :mod:`gecko_jax.dense`)."""
-    return dense.matvec(A, x)
+    return dense.matvec(A, x, fold=False)
 
 
 _mv = matvec
 
 
-_rmv = dense.rmatvec
+_rmv = functools.partial(dense.rmatvec, fold=False)
 
 
-_mm = dense.matmul
+_mm = functools.partial(dense.matmul, fold=False)
+
+
+def _factor(H):
+    return dense.cholesky(H, unroll=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -207,7 +216,7 @@ def _equality_basis(qp: QP):
     Ea = qp.E * qp.active[:, None]
     n = Ea.shape[1]
     EEt = _mm(Ea, Ea.T) + jnp.diag(1.0 - qp.active)
-    Lk = dense.cholesky(EEt)
+    Lk = _factor(EEt)
     Einv_E = dense.cho_solve(Lk, Ea)  # (k, n): (E E^T + D)^-1 E
     P = jnp.eye(n, dtype=Ea.dtype) - _mm(Ea.T, Einv_E)
     return P, Ea, Lk
@@ -217,7 +226,7 @@ def affine_point(E, e, active, x):
     """The point nearest ``x`` with ``E_a x = e_a`` (active rows; independent)."""
     Ea = E * active[:, None]
     EEt = _mm(Ea, Ea.T) + jnp.diag(1.0 - active)
-    return x - _rmv(Ea, dense.spd_solve(EEt, _mv(Ea, x) - e * active))
+    return x - _rmv(Ea, dense.spd_solve(EEt, _mv(Ea, x) - e * active, unroll=False))
 
 
 def _reduced_solve(P, H, b):
@@ -225,7 +234,7 @@ def _reduced_solve(P, H, b):
     n = H.shape[0]
     eye = jnp.eye(n, dtype=H.dtype)
     Hr = _mm(P, _mm(H, P)) + (eye - P)
-    return _mv(P, dense.spd_solve(Hr, _mv(P, b)))
+    return _mv(P, dense.spd_solve(Hr, _mv(P, b), unroll=False))
 
 
 def _iterate(qp: QP, x0, settings: QPSettings):
