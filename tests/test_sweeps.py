@@ -387,3 +387,31 @@ def test_best_index_gives_ties_to_the_first_not_to_rounding():
     m = np.array([[0.2, 0.5, 0.5 + 1e-14], [0.7 + 1e-13, 0.7, 0.1]])
     np.testing.assert_array_equal(sweeps.best_index(m, axis=1), [1, 0])
     assert sweeps.best_index(m) == (1, 0)
+
+
+def test_a_small_grid_runs_in_one_call_of_its_own_size_compiled_for_latency():
+    """RunOptions.for_points: a float64 grid that fits in one call of at most LATENCY_BATCH points
+    takes one call of the next power of two (>= 8, a multiple of the devices), compiled for
+    latency; anything else keeps its options. Reference for the numbers: gecko_jax.margin on the
+    same 37 points, itself a latency call (the same loops and options, another padding), so
+    equal to float64 rounding: 1e-12 N on margins of at most 1.4 N."""
+    from gecko_jax.solver import LATENCY_BATCH
+
+    o = sweeps.RunOptions(progress=False)
+    n = o.devices
+    small = o.for_points(37)
+    assert small.chunk_size == -(-64 // n) * n and small.latency and not o.latency
+    assert small.describe()["chunk_size"] == small.chunk_size  # a store records the call it ran
+    assert o.for_points(LATENCY_BATCH + 1) == o and o.for_points(3).chunk_size == -(-8 // n) * n
+    for other in (
+        sweeps.RunOptions(dtype="float32"),
+        sweeps.RunOptions(precision="mixed"),
+        sweeps.RunOptions(chunk_size=16),
+    ):
+        assert other.for_points(37) == other
+    spec = sweeps.GridSpec(gj.stickybot(), TABLE_I_25, {"incline_deg": np.arange(0.0, 181.0, 5.0)})
+    ds = sweeps.grid(spec, o)
+    ang = np.broadcast_to(spec.angle_map.angles({}), (37, 4))  # the grid's foot angles (no angle axis)
+    direct = np.asarray(gj.margin(gj.stickybot(), TABLE_I_25, spec.axes["incline_deg"], ang))
+    assert np.all(np.isfinite(direct))
+    np.testing.assert_allclose(ds["margin"].values, direct, rtol=0, atol=1e-12)
