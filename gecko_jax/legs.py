@@ -412,6 +412,15 @@ def leg_scene(
     """
     check_posture(robot, q)
     feet, Js, com = _kinematics(robot, _q(q))
+    _check_jacobians(robot, Js)
+    args = (robot, feet, Js, com, limit, incline_deg, foot_angles_deg, tail, lateral_internal, torque_margin)
+    # A limit that is not a registered pytree (any object with rows()) cannot enter jit.
+    if any(jax.tree_util.tree_leaves(x) == [x] for x in (limit if isinstance(limit, (list, tuple)) else [limit])):
+        return _leg_scene(*args)
+    return _leg_scene_jit(*args)
+
+
+def _leg_scene(robot, feet, Js, com, limit, incline_deg, foot_angles_deg, tail, lateral_internal, torque_margin):
     base = from_robot(
         _point_robot(robot, feet, com, tail),
         limit,
@@ -421,6 +430,12 @@ def leg_scene(
         tail=tail,
     )
     return _with_torque_rows(base, robot, Js, torque_margin)
+
+
+# One compilation per leg structure and batch shape, as the kinematics': eagerly, the scene's
+# rotations, rows and broadcasts compiled 48 small programs on a first call (measured: 4.2 s
+# for StickyBot's legs in a loaded hour, docs/actuation.md).
+_leg_scene_jit = jax.jit(_leg_scene, static_argnums=(7, 8, 9))
 
 
 def posture_for(robot: LeggedRobot, positions, q0=None, *, tol: float = 1e-10, max_iter: int = 20) -> tuple:
