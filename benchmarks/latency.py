@@ -15,6 +15,10 @@ the same subprocess:
 * the first exact margin of the StickyBot-like URDF robot with torque rows
   (``gj.leg_scene``, a structure of its own: 4 contacts of 16 rows and a tail);
 * one warm point: StickyBot's margin again, the best of 50 calls after a warm-up;
+* the first small grid: ``gecko_jax.sweeps.grid`` of StickyBot over 37 inclines (0-180 deg,
+  5 deg apart: one call of 64 points, compiled for latency, ``RunOptions.for_points``);
+* the first climbing step: ``gecko_jax.gait.max_margin`` over StickyBot's trot (30 samples)
+  and ``least_effort`` after it (two programs, the barrier QP's);
 * the first gradient as a process's first call (a subprocess of its own: no margin before it).
 
 The first gradient after a margin of the same structure reuses that margin's
@@ -73,6 +77,13 @@ for _ in range(50):
     jax.block_until_ready(gj.margin(gj.stickybot(), adh, 90.0, ang))
     best = min(best, time.perf_counter() - t)
 out["warm_point"] = best
+from gecko_jax import gait, sweeps
+spec = sweeps.GridSpec(gj.stickybot(), adh, {"incline_deg": np.arange(0.0, 181.0, 5.0)})
+timed("first_small_grid", lambda: sweeps.grid(spec, sweeps.RunOptions(progress=False))["margin"].values)
+step = gait.trot_step(gj.stickybot(), stride_hz=1.0, samples_per_phase=4)
+adh15 = gj.DirectionalAdhesion(1.0, 15.0, 3.0)
+timed("first_step", lambda: (gait.max_margin(gj.stickybot(), adh15, step, lateral_internal=False).value,
+                             gait.least_effort(gj.stickybot(), adh15, step, 0.08, lateral_internal=False).value))
 print("RESULT" + json.dumps(out))
 """
 
@@ -98,6 +109,8 @@ ROWS = [
     ("first_legs_exact", "first exact margin, URDF legs (torque rows)", None),
     ("warm_point", "one warm point (best of 50)", 1e-3),
     ("gradient_first_call", "first gradient as the first call (own process)", None),
+    ("first_small_grid", "first small grid (37 inclines, sweeps.grid)", None),
+    ("first_step", "first climbing step (trot: max margin, least effort)", None),
 ]
 
 

@@ -406,11 +406,12 @@ class RunOptions:
         A float64 sweep (not ``precision="mixed"``) whose points all fit in one call of at
         most :data:`gecko_jax.solver.LATENCY_BATCH` takes a call of the next power of two
         (at least 8 points, a multiple of ``devices``) instead of ``chunk_size``: a few
-        points padded to :data:`CALL_POINTS` compiled the batched program (5-15 s of XLA
-        for StickyBot), where the solver's latency compilation (its loops, XLA's loop
-        emitters: :data:`gecko_jax.solver.LATENCY_OPTIONS`) takes 1-2 s and runs them as
-        fast. A few power-of-two sizes serve every small sweep. Other options are returned
-        as they are (float32's compilation is the batched one at every size).
+        points padded to :data:`CALL_POINTS` compiled the batched program, where the solver's
+        latency compilation (its loops, XLA's loop emitters:
+        :data:`gecko_jax.solver.LATENCY_OPTIONS`) serves them (StickyBot over 37 inclines,
+        a fresh process's first grid: 6.6 s before, 1.4 s; docs/solver.md, "Latency"). A few
+        power-of-two sizes serve every small sweep. Other options are returned as they are
+        (float32's compilation is the batched one at every size).
         """
         n = typing.cast(int, self.devices)  # resolved
         call = max(8, 1 << max(0, int(points) - 1).bit_length())
