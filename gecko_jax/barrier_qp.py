@@ -46,7 +46,7 @@ __all__ = ["QP", "QPSettings", "QPSolution", "solve_qp", "residual", "affine_poi
 
 # The kernel's loops and plain sums (``fold=False``, ``unroll=False``), not its unrolled folds:
 # vmapped over a step's samples (gecko_jax.gait) they compiled StickyBot's trot in half the XLA
-# time and ran 1.1x faster, at chunks of 64 and of 512 samples (docs/step.md, "Compilation").
+# time and ran as fast in chunks of 64 samples, 1.1x faster in chunks of 512 (docs/step.md, "Compilation").
 
 
 def matvec(A, x):
