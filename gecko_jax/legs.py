@@ -365,11 +365,12 @@ def actuate(scene: Scene, robot: LeggedRobot, q, *, torque_margin: bool = True, 
                     f"scene.contacts[{i}] ({c.name!r}) lies {miss:.2e} m from where the leg puts foot "
                     f"{leg.foot!r} at q (relative to the COM); accepted: {tol:g} m (legs.posture_for finds q)"
                 )
+    _check_jacobians(robot, Js)
     return _with_torque_rows(scene, robot, Js, torque_margin)
 
 
 def _with_torque_rows(scene: Scene, robot: LeggedRobot, Js, torque_margin: bool) -> Scene:
-    _check_jacobians(robot, Js)
+    """The scene with leg ``i``'s torque rows after contact ``i``'s own (``Js`` checked by the caller)."""
     contacts = list(scene.contacts)
     for i, (leg, J) in enumerate(zip(robot.legs, Js, strict=True)):
         c: Contact = contacts[i]

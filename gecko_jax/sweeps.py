@@ -32,7 +32,6 @@ from .reference import lp_margin
 from .robot import AngleMap, Robot, shift_com
 from .scene import Scene, batch_shape, map_leaves, scene_to_dict
 from .solver import (
-    LATENCY_BATCH,
     BarrierSettings,
     _is_small,
     basis_np,
@@ -416,16 +415,19 @@ class RunOptions:
         n = typing.cast(int, self.devices)  # resolved
         call = max(8, 1 << max(0, int(points) - 1).bit_length())
         call = -(-call // n) * n
-        fits = call <= min(self.padded_chunk, LATENCY_BATCH)
-        if self.precision is not None or not fits or not _is_small(call, self.dtype):
+        if call > self.padded_chunk or not self.latency_at(call):
             return self
         return dataclasses.replace(self, chunk_size=call)
 
+    def latency_at(self, call: int) -> bool:
+        """Whether calls of ``call`` points compile for latency: float64 calls of at most
+        :data:`gecko_jax.solver.LATENCY_BATCH` points, not mixed precision."""
+        return self.precision is None and _is_small(call, self.dtype)
+
     @property
     def latency(self) -> bool:
-        """Whether each call compiles for latency: float64 calls of at most
-        :data:`gecko_jax.solver.LATENCY_BATCH` points, not mixed precision."""
-        return self.precision is None and _is_small(self.padded_chunk, self.dtype)
+        """:meth:`latency_at` of this options' own call size."""
+        return self.latency_at(self.padded_chunk)
 
     @property
     def padded_chunk(self) -> int:
@@ -700,8 +702,7 @@ def _evaluate_points(robot, adhesion, inc, ang, lateral_internal, fields, option
         lanes = min(WARM_LANES, inc.shape[0] // run)
         devices = typing.cast(int, o.devices)  # resolved on construction
         chunk = run * devices * -(-lanes // devices)
-    latency = o.precision is None and _is_small(chunk, o.dtype)
-    fn = _compiled(lateral_internal, o.settings, o.dtype, o.devices, sfields, o.precision, run, latency)
+    fn = _compiled(lateral_internal, o.settings, o.dtype, o.devices, sfields, o.precision, run, o.latency_at(chunk))
 
     def inputs(start, stop, pad):
         ci = np.concatenate([inc[start:stop], np.repeat(inc[stop - 1 : stop], pad)])

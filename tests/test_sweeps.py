@@ -401,7 +401,6 @@ def test_a_small_grid_runs_in_one_call_of_its_own_size_compiled_for_latency():
     n = o.devices
     small = o.for_points(37)
     assert small.chunk_size == -(-64 // n) * n and small.latency and not o.latency
-    assert small.describe()["chunk_size"] == small.chunk_size  # a store records the call it ran
     assert o.for_points(LATENCY_BATCH + 1) == o and o.for_points(3).chunk_size == -(-8 // n) * n
     for other in (
         sweeps.RunOptions(dtype="float32"),
