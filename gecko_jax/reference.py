@@ -70,8 +70,14 @@ def _rot(phi):
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def lp_solve(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal=True, validate=True) -> LPSolution:
-    """Solve one margin LP exactly. ``incline_deg`` scalar, ``foot_angles_deg`` ``(n_feet,)``."""
+def lp_solve(
+    robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal=True, validate=True, feasibility_tol=None
+) -> LPSolution:
+    """Solve one margin LP exactly. ``incline_deg`` scalar, ``foot_angles_deg`` ``(n_feet,)``.
+
+    ``feasibility_tol``: HiGHS's primal and dual feasibility tolerances (None: HiGHS's own
+    1e-7, whose optimal point may violate a row by up to about that much and move d* by
+    up to ~1e-9 N on this LP; 1e-10 puts it on the exact vertex to rounding)."""
     if validate:
         check_robot(robot, lateral_internal)
         check_limit(adhesion)
@@ -135,6 +141,9 @@ def lp_solve(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal=
         b_eq=b_eq,
         bounds=[(None, None)] * nv,
         method="highs",
+        options=None
+        if feasibility_tol is None
+        else {"primal_feasibility_tolerance": feasibility_tol, "dual_feasibility_tolerance": feasibility_tol},
     )
     if res.status != 0:
         nanv = np.full(3, np.nan)
@@ -163,12 +172,14 @@ def lp_solve(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal=
     )
 
 
-def lp_margin(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal=True) -> np.ndarray:
+def lp_margin(
+    robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal=True, feasibility_tol=None
+) -> np.ndarray:
     """Exact margin d* (N), looping HiGHS over the broadcast batch shape.
 
     ``incline_deg`` ``(...)`` and ``foot_angles_deg`` ``(..., n_feet)`` in
     degrees broadcast as in :func:`gecko_jax.margin`. Entries where HiGHS
-    does not report optimality are ``nan``.
+    does not report optimality are ``nan``. ``feasibility_tol`` as in :func:`lp_solve`.
     """
     check_robot(robot, lateral_internal)
     check_limit(adhesion)
@@ -176,7 +187,15 @@ def lp_margin(robot, adhesion, incline_deg, foot_angles_deg, *, lateral_internal
     inc, ang, batch = flatten_problem(incline_deg, foot_angles_deg)
     out = np.array(
         [
-            lp_solve(robot, adhesion, inc[i], ang[i], lateral_internal=lateral_internal, validate=False).margin
+            lp_solve(
+                robot,
+                adhesion,
+                inc[i],
+                ang[i],
+                lateral_internal=lateral_internal,
+                validate=False,
+                feasibility_tol=feasibility_tol,
+            ).margin
             for i in range(inc.shape[0])
         ]
     )
