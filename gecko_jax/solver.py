@@ -54,7 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike, DTypeLike
 
-from . import dense, implicit, statics
+from . import dense, implicit, simplex, statics
 from . import scene as sc
 from ._typing import LimitSurface
 from .contact import limit_rows
@@ -88,6 +88,9 @@ __all__ = [
     "PRECISIONS",
 ]
 
+
+#: The exact LP's solvers (:attr:`BarrierSettings.method`).
+METHODS = ("interior", "simplex")
 
 #: float32's default iteration cap (:meth:`BarrierSettings.for_dtype`); float64's is 40.
 FLOAT32_MAX_ITER = 80
@@ -143,6 +146,16 @@ class BarrierSettings:
             compilation, so it pays where one compilation serves upwards of a
             million points (docs/solver.md, "A pool of slots"). A call on the
             latency path (:data:`LATENCY_BATCH`) keeps its chunks.
+        method: the exact LP's solver. ``"interior"`` (default): the interior
+            point, driven to the LP optimum. ``"simplex"``: a batched primal
+            simplex (:mod:`gecko_jax.simplex`), exact mode only, for structures
+            whose rows are all margin rows (a hard row raises); its vertex is the
+            optimum to rounding, about 2x the interior point's rate on StickyBot and
+            1.7x on the hexapod, one core (docs/solver.md, "The simplex"), in its
+            own small chunks (:func:`chunk_points`); a point that does not reach
+            the optimum within ``K + max_iter``
+            pivots (``K`` unknowns; a degenerate vertex can cycle) is flagged.
+            No pool (``refill``).
     """
 
     t_final: float = 2.0e4
@@ -152,6 +165,7 @@ class BarrierSettings:
     chunk_size: int | None = None
     warm_start: bool = False
     refill: bool = False
+    method: str = "interior"
 
     def __post_init__(self):
         if not (self.t_final > 0):
@@ -176,6 +190,15 @@ class BarrierSettings:
             v = getattr(self, name)
             if v is not None and not v > 0:
                 raise ValueError(f"BarrierSettings.{name} must be > 0 or None; got {v}")
+        if self.method not in METHODS:
+            raise ValueError(f"BarrierSettings.method must be one of {METHODS}; got {self.method!r}")
+        if self.method == "simplex" and not self.is_exact:
+            raise ValueError(
+                "BarrierSettings.method 'simplex' solves the exact LP: it needs t_final = inf "
+                f"(BarrierSettings.exact(method='simplex')); got t_final {self.t_final}"
+            )
+        if self.method == "simplex" and self.refill:
+            raise ValueError("BarrierSettings.refill serves the interior point; got refill True with method 'simplex'")
 
     @classmethod
     def for_dtype(cls, dtype) -> BarrierSettings:
@@ -299,7 +322,14 @@ class _Static:
 
 
 def _static_of(scene: Scene, settings: BarrierSettings, shared_basis: bool = True, small: bool = False) -> _Static:
-    return _Static(scene.structure(), settings, shared_basis, small)
+    structure = scene.structure()
+    if settings.method == "simplex" and not all(structure.mask):
+        hard = [i for i, flag in enumerate(structure.mask) if not flag]
+        raise ValueError(
+            "BarrierSettings.method 'simplex' needs every row a margin row (its start is the point "
+            f"z = (0, min c - 1)); this scene's rows {hard} are hard rows. Accepted: method 'interior'"
+        )
+    return _Static(structure, settings, shared_basis, small)
 
 
 def _mask(static: _Static, dtype):
@@ -417,14 +447,16 @@ CHUNK_POINTS_ACCELERATOR = 2048
 
 def chunk_points(size: int, structure: Structure, settings: BarrierSettings) -> int:
     """Points per ``while_loop`` for a batch of ``size`` points of one ``structure``:
-    ``settings.chunk_size`` if set, else by :data:`CHUNK_ELEMENTS` (CPU) over the rows
+    ``settings.chunk_size`` if set, else by :data:`CHUNK_ELEMENTS` (CPU; the simplex's
+    :data:`gecko_jax.simplex.CHUNK_ELEMENTS`) over the rows
     matrix ``B`` (rows x nullspace unknowns and the margin), the batch cut into equal
     chunks (a multiple of 8 points), so padding stays under 8 points a chunk."""
     if settings.chunk_size is not None:
         return int(settings.chunk_size)
     if jax.default_backend() == "cpu":
         unknowns = structure.n_unknowns - len(structure.wrench_rows) + 1
-        target = max(8, CHUNK_ELEMENTS // max(1, structure.n_rows * unknowns))
+        elements = simplex.CHUNK_ELEMENTS if settings.method == "simplex" else CHUNK_ELEMENTS
+        target = max(8, elements // max(1, structure.n_rows * unknowns))
     else:
         target = CHUNK_POINTS_ACCELERATOR
     n_chunks = -(-size // target)
@@ -728,6 +760,46 @@ def _rounding(dtype, scale):
     return 256.0 * float(jnp.finfo(dtype).eps) * scale
 
 
+def _weak_duality(B, c, z, lam_p, w, generic: bool, feasible, kern: _Kernel):
+    """``upper``: the dual objective of multipliers ``lam_p (m, nb)`` that balance in the nullspace
+    (``G^T lam = 0`` to rounding, ``G = B[:, :-1]``), normalized here; ``inf`` where they are not
+    dual feasible. ``w``: ``(m, 1)`` margin flags or None (all); ``feasible``: ``(nb,)`` the primal
+    point ``z`` holds every row (to the caller's tolerance)."""
+    G = B[:, :-1]
+    if generic:
+        # The dual normalization g . lam = -1 for the objective column g.
+        total = -jnp.sum(B[:, -1] * lam_p, axis=0)
+    else:
+        total = jnp.sum(lam_p if w is None else w * lam_p, axis=0)
+    lam_p = lam_p / jnp.where(total > 0, total, 1.0)
+    # Weak duality for the rounded multipliers: d <= lam . c + r . z for any
+    # feasible z, with r = G^T lam the residual that rounding leaves. ``upper``
+    # adds |r| . |z| at the primal point found (the optimum's z is not known;
+    # near it the two agree), and a residual above sqrt(eps) of the force
+    # scale is not accepted at all.
+    resid_tol = math.sqrt(float(jnp.finfo(B.dtype).eps)) * (1.0 + jnp.max(jnp.abs(c), axis=0))
+    resid = jnp.sum(jnp.abs(kern.rmatvec(G, lam_p) * z[:-1]), axis=0)
+    dual_ok = jnp.all(lam_p >= 0, axis=0) & (total > 0) & feasible & (resid <= resid_tol)
+    return jnp.where(dual_ok, jnp.sum(lam_p * c, axis=0) + resid, jnp.inf)
+
+
+def _vertex_certificate(B, c, z, lam, optimal, kern: _Kernel):
+    """:func:`_certificate`'s ``(lower, upper, decrement, min_slack, lam)`` at a simplex vertex
+    (every row a margin row). ``lower = d + min s`` (the primal point with ``d`` lowered to its
+    smallest slack holds every row); ``upper`` by weak duality from the vertex's own
+    multipliers, which balance without a projection (``B_W^T lam = -e``); a multiplier the
+    optimality test let pass at ``-TOL`` counts as zero, its share left in the residual term.
+    A vertex's slacks are zero on its working set: ``min_slack`` is the smallest, zero to
+    rounding, and the primal point counts as feasible down to the rounding allowance. A point
+    not ``optimal`` (``(nb,)``, at the pivot cap or unbounded) gets no ``upper``: flagged."""
+    s = kern.matvec(B, z) + c
+    smin = jnp.min(s, axis=0)
+    scale = 1.0 + jnp.max(jnp.abs(c), axis=0)
+    feasible = optimal & (smin >= -_rounding(B.dtype, scale))
+    upper = _weak_duality(B, c, z, jnp.maximum(lam, 0.0), None, False, feasible, kern)
+    return z[-1] + smin, upper, jnp.zeros_like(smin), smin, lam
+
+
 #: float32 certificate: the second projection's metric saturates at this share of the largest.
 SATURATION = 1e-2
 
@@ -777,7 +849,6 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None, small: bool
     D = lam / s_safe
     factor = kern.factor(kern.gram(B, D), reg)
     G = B[:, :-1]
-    resid_tol = math.sqrt(float(jnp.finfo(dtype).eps)) * (1.0 + jnp.max(jnp.abs(c), axis=0))
 
     def bound(M, fac):
         """Weak duality's ``upper`` from lam projected onto ``G^T lam = 0`` in the metric ``M``."""
@@ -786,20 +857,7 @@ def _certificate(B, c, z, lam, settings: BarrierSettings, mask=None, small: bool
         lam_p = lam_c
         for _ in range(2):
             lam_p = lam_p - M * kern.matvec(G, dense.cho_solve(fac, kern.rmatvec(G, lam_p), size=K - 1))
-        if generic:
-            # The dual normalization g . lam = -1 for the objective column g.
-            total = -jnp.sum(B[:, -1] * lam_p, axis=0)
-        else:
-            total = jnp.sum(lam_p if w is None else w * lam_p, axis=0)
-        lam_p = lam_p / jnp.where(total > 0, total, 1.0)
-        # Weak duality for the rounded multipliers: d <= lam . c + r . z for any
-        # feasible z, with r = G^T lam the residual that rounding leaves. ``upper``
-        # adds |r| . |z| at the primal point found (the optimum's z is not known;
-        # near it the two agree), and a residual above sqrt(eps) of the force
-        # scale is not accepted at all.
-        resid = jnp.sum(jnp.abs(kern.rmatvec(G, lam_p) * z[:-1]), axis=0)
-        dual_ok = jnp.all(lam_p >= 0, axis=0) & (total > 0) & jnp.all(pos, axis=0) & (resid <= resid_tol)
-        return jnp.where(dual_ok, jnp.sum(lam_p * c, axis=0) + resid, jnp.inf)
+        return _weak_duality(B, c, z, lam_p, w, generic, jnp.all(pos, axis=0), kern)
 
     upper = bound(D, factor)
     if dtype != jnp.float64:
@@ -840,11 +898,14 @@ def _chunk_rows(scenes, basis, static: _Static):
     return B, c.T, Cp
 
 
-def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: _Static):
+def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: _Static, optimal=None):
     """A chunk's outputs ``(value, C, lower, upper, decrement, min_slack, iterations)`` from its
-    iterate, and the adjoint's residuals ``(C, d, lam)``."""
+    iterate, and the adjoint's residuals ``(C, d, lam)``; ``optimal``: the simplex's flags."""
     settings = static.settings
-    lower, upper, dec, smin, lam_c = _certificate(B, c, z, lam, settings, np.asarray(static.mask), static.small)
+    if settings.method == "simplex":
+        lower, upper, dec, smin, lam_c = _vertex_certificate(B, c, z, lam, optimal, _kernel(static.small))
+    else:
+        lower, upper, dec, smin, lam_c = _certificate(B, c, z, lam, settings, np.asarray(static.mask), static.small)
     N, _ = basis
     Nz = _shared_product(N, z[:-1], static).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
     C = Cp + Nz
@@ -854,8 +915,13 @@ def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: _Static):
 
 def _chunk_forward(scenes, basis, start, static: _Static):
     B, ct, Cp = _chunk_rows(scenes, basis, static)
-    z, lam, it = _interior_point(B, ct, static.settings, np.asarray(static.mask), static.small, start)
-    out, (C, d, lam_c) = _chunk_outputs(B, ct, Cp, basis, z, lam, it, static)
+    if static.settings.method == "simplex":
+        K = B.shape[1]
+        z, lam, it, optimal = simplex.vertex(B, ct, K + static.settings.max_iter)
+    else:
+        z, lam, it = _interior_point(B, ct, static.settings, np.asarray(static.mask), static.small, start)
+        optimal = None
+    out, (C, d, lam_c) = _chunk_outputs(B, ct, Cp, basis, z, lam, it, static, optimal)
     if start is not None:
         # The next points' start (no cotangent: the barrier point does not depend on its start).
         out = out + (jax.lax.stop_gradient(z), jax.lax.stop_gradient(lam))
@@ -1340,7 +1406,9 @@ def solve_scene_unchecked(
     width = upper - (lower if settings.is_exact else value)
     # The primal point certifies ``lower`` only if it holds equilibrium.
     lower = jnp.where(eq <= eq_tol, lower, -jnp.inf)
-    converged = jnp.isfinite(value) & jnp.isfinite(upper) & (width <= width_tol) & (smin > 0) & (eq <= eq_tol)
+    # A simplex vertex has zero slacks on its working set (to rounding); an interior point none.
+    held = smin >= -allowance if settings.method == "simplex" else smin > 0
+    converged = jnp.isfinite(value) & jnp.isfinite(upper) & (width <= width_tol) & held & (eq <= eq_tol)
     if not settings.is_exact:
         converged = converged & (dec <= settings.tolerance(dtype))
 

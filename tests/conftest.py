@@ -69,6 +69,7 @@ FULL_TIER = (
     "test_solver.py::test_fuzz_float64_smoothed",
     "test_solver.py::test_fuzz_float32_smoothed",
     "test_solver.py::test_hard_fuzz_against_highs_in_every_precision",
+    "test_simplex.py::test_fuzz_against_tight_highs",
     # mixed precision under jit/grad and through the sweeps (the default tier checks it eagerly)
     "test_solver.py::test_mixed_under_jit_and_grad",
     "test_sweeps.py::test_mixed_precision_sweep_equals_the_solver",
