@@ -234,6 +234,7 @@ class SolverConfig:
     precision: str | None = None  # "mixed": float32, then float64 at the points float32 flags
     warm_start: bool = False  # each point from its predecessor on the grid's last axis (smoothed mode)
     refill: bool = False  # one pool of slots per call (BarrierSettings.refill): pays past ~10^6 points
+    method: str = "interior"  # the exact LP's solver: "interior" or "simplex" (BarrierSettings.method)
 
     def __post_init__(self):
         if self.dtype not in ("float64", "float32"):
@@ -263,6 +264,7 @@ class SolverConfig:
             chunk_size=None if self.loop_chunk is None else int(self.loop_chunk),
             warm_start=bool(self.warm_start),
             refill=bool(self.refill),
+            method=str(self.method),
         )
         check_settings(settings, first)
         return settings

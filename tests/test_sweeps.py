@@ -99,6 +99,8 @@ def test_solver_config_defaults_to_the_dtypes_settings(overrides, dtype):
         ("solver.max_iter=0", r"solver\.max_iter must be an integer >= 1"),
         ("solver.t_final=-5", r"solver\.t_final must be > 0"),
         ("solver=exact solver.dtype=float32", r"exact LP mode.*float64"),
+        ("solver.method=dual", r"solver\.method must be one of"),
+        ("solver=simplex solver.t_final=2e4", r"solver\.method 'simplex' solves the exact LP"),
         ("solver.precision=half", r"solver\.precision must be null or 'mixed'"),
         ("solver.precision=mixed solver.dtype=float32", r"solver\.precision='mixed' .* must be 'float64'"),
         ("experiment=fig11 experiment.gait.duty_factor=0.4", r"experiment\.gait\.duty_factor must lie in \(0\.5, 1\)"),

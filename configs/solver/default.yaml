@@ -9,3 +9,4 @@ progress: true
 precision: null  # mixed: float32, then float64 at the points float32 flags (returns float64)
 warm_start: false  # true: each point from its predecessor on the last grid axis (smoothed only; pays on fine 2-D maps)
 refill: false  # true: one pool of slots per call, a stopped point's slot taking the next (pays past ~10^6 points per run, with a larger chunk_size)
+method: interior  # the exact LP's solver: interior or simplex (exact mode, every row a margin row; gecko_jax.BarrierSettings.method)
