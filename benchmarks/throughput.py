@@ -13,7 +13,8 @@ speed reaches every row alike. Rows:
 * HiGHS through ``highspy`` with the model built once and only coefficients
   and bounds changed between solves;
 * ``jit(margin)`` and ``jit(grad of sum margin)`` in float64 and float32, the
-  smoothed margin (default settings) and the exact LP mode, on one host
+  smoothed margin (default settings) and the exact LP mode (the interior point,
+  and float64 also the simplex: ``BarrierSettings.exact(method="simplex")``), on one host
   device and split over all host devices (one per core); float64 and float32
   smoothed also in a pool of slots (``BarrierSettings(refill=True)``, opt-in:
   it adds compile time), for the pool's ratio over chunks in the same run;
@@ -88,6 +89,7 @@ from gecko_jax import scene, solver, statics  # noqa: E402
 
 ROBOT = robots.load(ARGS.robot if ARGS is not None else "stickybot")
 ADH = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
+SIMPLEX = gj.BarrierSettings.exact(method="simplex")
 
 
 def problems(count, seed=0):
@@ -304,6 +306,7 @@ def main():
         ("smoothed", smoothed),
         ("smoothed pool", functools.partial(smoothed, refill=True)),
         ("exact LP", lambda dtype: gj.BarrierSettings.exact() if dtype == jnp.float64 else None),
+        ("exact LP simplex", lambda dtype: SIMPLEX if dtype == jnp.float64 else None),
     ]
     device_counts = sorted({1, n_dev})
     pairs = []  # (forward row, gradient row): the note's grad/fwd
