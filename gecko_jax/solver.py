@@ -153,9 +153,10 @@ class BarrierSettings:
             optimum to rounding, about 2x the interior point's rate on StickyBot and
             1.7x on the hexapod, one core (docs/solver.md, "The simplex"), in its
             own small chunks (:func:`chunk_points`); a point that does not reach
-            the optimum within ``K + max_iter``
-            pivots (``K`` unknowns; a degenerate vertex can cycle) is flagged.
-            No pool (``refill``).
+            the optimum within ``K + max_iter`` pivots (``K`` unknowns; a
+            degenerate vertex can cycle) is flagged. No pool (``refill``). Its
+            forces are the vertex's: one optimal distribution where the optimum
+            is a face (the interior point's lie inside that face).
     """
 
     t_final: float = 2.0e4
@@ -258,8 +259,10 @@ class MarginSolution:
         eq_residual: ``max |W C - b|``, N (and N m for moments).
         decrement: barrier Newton decrement at the returned point
             (dimensionless; 0 in exact mode).
-        min_slack: smallest slack ``s_i`` (N) at the returned point.
-        iterations: ``(...)`` interior-point iterations taken by each point.
+        min_slack: smallest slack ``s_i`` (N) at the returned point (a simplex
+            vertex: zero to rounding, its working rows' slack).
+        iterations: ``(...)`` interior-point iterations taken by each point
+            (``method="simplex"``: pivots).
         converged: finite, strictly feasible, equilibrium held, bracket no
             wider than ``bracket_tol`` and (smoothed) decrement below
             tolerance. Where False, ``margin`` is ``nan``; the other fields
@@ -326,8 +329,9 @@ def _static_of(scene: Scene, settings: BarrierSettings, shared_basis: bool = Tru
     if settings.method == "simplex" and not all(structure.mask):
         hard = [i for i, flag in enumerate(structure.mask) if not flag]
         raise ValueError(
-            "BarrierSettings.method 'simplex' needs every row a margin row (its start is the point "
-            f"z = (0, min c - 1)); this scene's rows {hard} are hard rows. Accepted: method 'interior'"
+            "BarrierSettings.method 'simplex' needs every row a margin row (its start, every internal "
+            f"force zero and d = min c, holds no hard row); this scene's rows {hard} are hard rows. "
+            "Accepted: method 'interior'"
         )
     return _Static(structure, settings, shared_basis, small)
 
