@@ -66,7 +66,7 @@ def main():
         f"best of {ARGS.repeats} interleaved rounds after a warm-up"
     )
     print(f"{'row':<44}{'us a point':>11}{'steps a point':>14}{'a chunk':>9}{'flagged':>9}{'max |d - interior|':>20}")
-    for (name, settings), f, k in zip(rows, fns, range(len(rows)), strict=True):
+    for k, ((name, settings), f) in enumerate(zip(rows, fns, strict=True)):
         sol = f(inc, ang)
         it = np.asarray(sol.iterations)
         chunk = solver.chunk_points(n, structure, settings)

@@ -46,13 +46,20 @@ def test_vertex_against_highs_on_random_lps():
     e[-1] = 1.0
     for k in range(nb):
         # linprog: min -z_K s.t. -B z <= c.
-        res = linprog(-e, A_ub=-B[:, :, k], b_ub=c[:, k], bounds=[(None, None)] * K, method="highs")
+        res = linprog(
+            -e,
+            A_ub=-B[:, :, k],
+            b_ub=c[:, k],
+            bounds=[(None, None)] * K,
+            method="highs",
+            options={"primal_feasibility_tolerance": TIGHT, "dual_feasibility_tolerance": TIGHT},
+        )
         if res.status == 3:  # unbounded: the simplex must say so
             assert not optimal[k]
             continue
         assert res.status == 0
         assert optimal[k]
-        # Both are vertices of the same LP in float64: 1e-9 covers HiGHS's feasibility tolerance.
+        # Both are vertices of the same LP in float64; 1e-9 as in the module docstring (HiGHS at 1e-10).
         assert abs(z[-1, k] + res.fun) <= 1e-9
     assert optimal.mean() > 0.9, "random LPs of 4x as many rows as unknowns are bounded far more often"
     s = np.einsum("mkn,kn->mn", B, z) + c
