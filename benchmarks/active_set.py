@@ -5,7 +5,7 @@
 Issue 21 asked whether, on a smooth grid, a point's neighbour's active set is a good guess
 for the exact LP, certified by one KKT solve. This measures how often it is, on the grids
 of ``warm_start.py`` (StickyBot, Table I's foot). It reads the solver's own LP (private
-names of :mod:`gecko_jax.solver`: ``max d s.t. s = B z + c >= 0`` over the nullspace
+names of :mod:`gecko_jax.solve`: ``max d s.t. s = B z + c >= 0`` over the nullspace
 unknowns ``z``, ``d = z[-1]``), solves it at every point with the exact interior point
 (``BarrierSettings.exact()``) and takes a point's **active set** as its rows with slack
 below 1e-7 N. Each point then takes its predecessor's active set on the grid's last axis
@@ -19,7 +19,7 @@ It is **certified** when ``z`` is feasible (every slack >= -1e-9 N), ``lam`` sol
 equations (residual <= 1e-9) and the duality gap ``lam . s_a`` is at most 1e-9 N: then
 ``z[-1]`` is d* within about 1e-9 N, by weak duality (``d = lam . c - lam . s``), and the
 script checks it against the bracket the exact solve certifies and against HiGHS (``--lp`` points of
-the certified ones, evenly spaced, ``gecko_jax.reference.lp_margin``).
+the certified ones, evenly spaced, ``gecko_jax.solve.reference.lp_margin``).
 
 Columns: the exact solve's mean iterations; the share certified by the point's own active
 set (what any guess can reach), by its predecessor's, and, for every other point along
@@ -45,8 +45,11 @@ from scipy.optimize import nnls  # noqa: E402
 from warm_start import ADH, ROBOT, grids  # noqa: E402
 
 import gecko_jax as gj  # noqa: E402
-from gecko_jax import reference, solver  # noqa: E402
-from gecko_jax import scene as sc  # noqa: E402
+from gecko_jax import solve as engine  # noqa: E402
+from gecko_jax.analyses import margin  # noqa: E402
+from gecko_jax.model import scene as sc  # noqa: E402
+from gecko_jax.model.contact import limit_rows  # noqa: E402
+from gecko_jax.solve import _form, reference  # noqa: E402
 
 ACTIVE = 1e-7  # N: a row of the exact solution whose slack is below this is active
 TOL = 1e-9  # N: feasibility, multiplier residual and duality gap of a certified vertex
@@ -55,19 +58,19 @@ TOL = 1e-9  # N: feasibility, multiplier residual and duality gap of a certified
 def exact_lp(inc, ang, lateral):
     """The grid's LP rows ``B (m, K, n)``, ``c (m, n)`` and its exact solution ``(z, lam, it, lower, upper)``."""
     settings = gj.BarrierSettings.exact()
-    A, p = solver.limit_rows(ADH)
-    scene = solver._robot_scene(ROBOT, A, p, inc, ang, bool(lateral), jnp.float64)
+    A, p = limit_rows(ADH)
+    scene = margin._robot_scene(ROBOT, A, p, inc, ang, bool(lateral), jnp.float64)
     batch = sc.batch_shape(scene)
     flat = sc.broadcast_flat(scene, batch, jnp.float64)
-    basis, per_point = solver.scene_basis(scene, flat, jnp.float64)
-    static = solver._static_of(scene, settings, shared_basis=not per_point)
-    B, c, _ = jax.jit(lambda f, b: solver._chunk_rows(f, b, static))(flat, basis)
+    basis, per_point = engine.scene_basis(scene, flat, jnp.float64)
+    static = engine.static_of(scene, settings, shared_basis=not per_point)
+    B, c, _ = jax.jit(lambda f, b: _form._chunk_rows(f, b, static))(flat, basis)
     mask = np.asarray(static.mask)
 
     def solve(B, c):
-        z, lam, it = solver._interior_point(B, c, settings, mask)
+        z, lam, it = engine.interior_point(B, c, settings, mask)
         # The bracket the solve certifies at its iterate (solve_margin's, before its equilibrium check).
-        lower, upper = solver._certificate(B, c, z, lam, settings, mask)[:2]
+        lower, upper = engine.certificate(B, c, z, lam, settings, mask)[:2]
         return z, lam, it, lower, upper
 
     return tuple(np.asarray(x) for x in (B, c) + jax.jit(solve)(B, c))

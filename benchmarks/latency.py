@@ -15,14 +15,14 @@ the same subprocess:
 * the first exact margin of the StickyBot-like URDF robot with torque rows
   (``gj.leg_scene``, a structure of its own: 4 contacts of 16 rows and a tail);
 * one warm point: StickyBot's margin again, the best of 50 calls after a warm-up;
-* the first small grid: ``gecko_jax.sweeps.grid`` of StickyBot over 37 inclines (0-180 deg,
+* the first small grid: ``gecko_jax.workflows.sweeps.grid`` of StickyBot over 37 inclines (0-180 deg,
   5 deg apart: one call of 64 points, compiled for latency, ``RunOptions.for_points``);
-* the first climbing step: ``gecko_jax.gait.max_margin`` over StickyBot's trot (30 samples)
+* the first climbing step: ``gecko_jax.analyses.gait.max_margin`` over StickyBot's trot (30 samples)
   and ``least_effort`` after it (two programs, the barrier QP's);
 * the first gradient as a process's first call (a subprocess of its own: no margin before it).
 
 The first gradient after a margin of the same structure reuses that margin's
-compilation for its forward and compiles the adjoint alone (``solver._jit_by_size``);
+compilation for its forward and compiles the adjoint alone (``gecko_jax.solve.jit_by_size``);
 as a first call it compiles both.
 
 The issue's targets (issue 21): first margin <= 1.0 s after import, a new
@@ -64,9 +64,9 @@ timed("new_structure", lambda: gj.margin(hexa, adh, 90.0, np.array([0.0, 0.0, 0.
 def m_of(fp):
     return gj.margin(gj.stickybot(foot_positions=fp), adh, 90.0, ang)
 
-timed("first_gradient", lambda: jax.grad(m_of)(jax.numpy.asarray(gj.robot.STICKYBOT_FOOT_POSITIONS)))
+timed("first_gradient", lambda: jax.grad(m_of)(jax.numpy.asarray(gj.model.robot.STICKYBOT_FOOT_POSITIONS)))
 robot = gj.load_urdf(URDF, ["fr_foot", "fl_foot", "rl_foot", "rr_foot"], tail="tail_tip")
-q = gj.legs.zero_posture(robot)
+q = gj.model.legs.zero_posture(robot)
 pads = gj.DirectionalAdhesion(1.0, 25.0, 15.0)
 timed("first_legs_exact", lambda: gj.solve_scene(gj.leg_scene(robot, q, pads, 90.0, ang),
                                                  settings=gj.BarrierSettings.exact()).margin)
@@ -77,7 +77,8 @@ for _ in range(50):
     jax.block_until_ready(gj.margin(gj.stickybot(), adh, 90.0, ang))
     best = min(best, time.perf_counter() - t)
 out["warm_point"] = best
-from gecko_jax import gait, sweeps
+from gecko_jax.analyses import gait
+from gecko_jax.workflows import sweeps
 spec = sweeps.GridSpec(gj.stickybot(), adh, {"incline_deg": np.arange(0.0, 181.0, 5.0)})
 timed("first_small_grid", lambda: sweeps.grid(spec, sweeps.RunOptions(progress=False))["margin"].values)
 step = gait.trot_step(gj.stickybot(), stride_hz=1.0, samples_per_phase=4)
@@ -95,7 +96,7 @@ jax.config.update("jax_enable_x64", True)
 import gecko_jax as gj
 adh = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
 ang = gj.stickybot_angles(0.0, 180.0)
-fp = jax.numpy.asarray(gj.robot.STICKYBOT_FOOT_POSITIONS)
+fp = jax.numpy.asarray(gj.model.robot.STICKYBOT_FOOT_POSITIONS)
 t = time.perf_counter()
 jax.block_until_ready(jax.grad(lambda x: gj.margin(gj.stickybot(foot_positions=x), adh, 90.0, ang))(fp))
 print("RESULT" + json.dumps({"gradient_first_call": time.perf_counter() - t}))

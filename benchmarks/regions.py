@@ -1,4 +1,4 @@
-"""Exact support regions per second: gecko_jax.regions against pypoman's projection, one process, one machine.
+"""Exact support regions per second: gecko_jax.analyses.regions against pypoman's projection, one process, one machine.
 
     python benchmarks/regions.py [--repeats 5]
 
@@ -35,8 +35,9 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import gecko_jax as gj  # noqa: E402
-from gecko_jax import reference, regions  # noqa: E402
-from gecko_jax import scene as sc  # noqa: E402
+from gecko_jax.analyses import regions  # noqa: E402
+from gecko_jax.model import scene as sc  # noqa: E402
+from gecko_jax.solve import reference  # noqa: E402
 
 
 def _np(tree):

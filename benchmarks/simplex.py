@@ -1,10 +1,10 @@
-"""The simplex's chunk size: why :data:`gecko_jax.simplex.CHUNK_ELEMENTS` is small.
+"""The simplex's chunk size: why :data:`gecko_jax.solve._simplex.CHUNK_ELEMENTS` is small.
 
     python benchmarks/simplex.py [--batch 40960] [--robot stickybot|hexapod] [--repeats 5]
 
 ``gecko_jax.margin`` with ``BarrierSettings.exact(method="simplex")`` at several
 ``chunk_size`` values (points a ``while_loop``), the solver's own choice
-(``chunk_size=None``: :func:`gecko_jax.solver.chunk_points`) and the exact interior point at
+(``chunk_size=None``: :func:`gecko_jax.solve.chunk_points`) and the exact interior point at
 its own choice beside it, on ``throughput.py``'s random configurations; one process pinned to
 ``--cores`` cores, each row compiled once, then timed in interleaved rounds after a warm-up
 pass, best of ``--repeats``. Also the pivots a point takes and a chunk takes (its slowest
@@ -37,7 +37,8 @@ import robots  # noqa: E402
 from throughput import ADH, Rounds  # noqa: E402
 
 import gecko_jax as gj  # noqa: E402
-from gecko_jax import scene, solver  # noqa: E402
+from gecko_jax import solve as solver  # noqa: E402
+from gecko_jax.model import scene  # noqa: E402
 
 
 def main():

@@ -71,7 +71,7 @@ def _args():
 ARGS = _args() if __name__ == "__main__" else None
 if ARGS is not None:
     # Must precede the first JAX import: XLA reads it once.
-    from gecko_jax.devices import use_host_devices
+    from gecko_jax.workflows.devices import use_host_devices
 
     if ARGS.cores is not None:
         # Threads inherit the mask: XLA's pool and the scipy loop then share these cores only.
@@ -85,7 +85,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gecko_jax as gj  # noqa: E402
-from gecko_jax import scene, solver, statics  # noqa: E402
+from gecko_jax import solve as solver  # noqa: E402
+from gecko_jax.model import scene, statics  # noqa: E402
 
 ROBOT = robots.load(ARGS.robot if ARGS is not None else "stickybot")
 ADH = gj.DirectionalAdhesion(1.0, 25.0, 3.0)

@@ -54,7 +54,7 @@ import numpy as np  # noqa: E402
 from throughput import ADH, ROBOT, DenseLP, problems, scipy_loop  # noqa: E402
 
 import gecko_jax as gj  # noqa: E402
-from gecko_jax import reference  # noqa: E402
+from gecko_jax.solve import reference  # noqa: E402
 
 COLD = gj.BarrierSettings()
 WARM = gj.BarrierSettings(warm_start=True)
@@ -122,7 +122,7 @@ def main():
             lp_rate = pick.size / t_lp
         else:
             # The dense LP of throughput.py has lateral internal forces; this grid's reference is
-            # gecko_jax.reference (HiGHS, fore-aft only), not timed.
+            # gecko_jax.solve.reference (HiGHS, fore-aft only), not timed.
             ref = np.asarray(reference.lp_margin(ROBOT, ADH, fi, fa, lateral_internal=False))
             lp_rate = np.nan
         w, c = sols["warm"], sols["cold"]

@@ -24,8 +24,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import gecko_jax as gj
-from gecko_jax import gait, sweeps
-from gecko_jax.robot import AngleMap
+from gecko_jax.analyses import gait
+from gecko_jax.model.robot import AngleMap
+from gecko_jax.workflows import sweeps
 
 # %% [markdown]
 # ## 1. Describe a robot
@@ -146,7 +147,7 @@ plt.show()
 # %%
 import jax.numpy as jnp
 
-from gecko_jax import design
+from gecko_jax.analyses import design
 
 space = design.DesignSpace(inclines_deg=(90.0, 135.0), body_height=0.015, mass=0.30)
 feet = np.asarray(robot.foot_positions)

@@ -3,23 +3,38 @@
 Implements and extends Santos et al., *Gecko-Inspired Climbing Behaviors on
 Vertical and Overhanging Surfaces* (StickyBot). Units: N, m, kg; angles in
 degrees at the interface. Frames and signs: ``docs/model.md``.
+
+The package is four layers, each importing only those below it (``.ci/run`` checks the order
+with import-linter): :mod:`gecko_jax.model` (robots, contacts, scenes, statics, legs),
+:mod:`gecko_jax.solve` (the one LP engine and the HiGHS reference), :mod:`gecko_jax.analyses`
+(margin, regions and capacities, demand, the step, design) and :mod:`gecko_jax.workflows`
+(grids, stores, devices, plotting), over :mod:`gecko_jax.numerics` (dense kernels, the
+implicit adjoint). The names below are the public API.
 """
 
 from typing import TYPE_CHECKING
 
+from . import analyses, model, numerics, solve, workflows
 from ._version import __version__
-from .contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
-from .demand import FrontAdhesion, front_adhesion
-from .devices import use_host_devices
-from .legs import Leg, LeggedRobot, leg_scene
-from .regions import CapacitySolution, Region, capacity, region
-from .robot import AngleMap, Robot, stickybot, stickybot_angles
-from .scene import Contact, Scene
-from .solver import BarrierSettings, MarginSolution, SceneSolution, margin, scene_margin, solve_margin, solve_scene
-from .urdf import load_urdf
+from .analyses.demand import FrontAdhesion, front_adhesion
+from .analyses.margin import MarginSolution, margin, scene_margin, solve_margin, solve_scene
+from .analyses.regions import CapacitySolution, Region, capacity, region
+from .model.contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
+from .model.legs import Leg, LeggedRobot, leg_scene
+from .model.robot import AngleMap, Robot, stickybot, stickybot_angles
+from .model.scene import Contact, Scene
+from .model.urdf import load_urdf
+from .solve.settings import BarrierSettings
+from .solve.solution import SceneSolution
+from .workflows.devices import use_host_devices
 
 __all__ = [
     "__version__",
+    "model",
+    "solve",
+    "analyses",
+    "workflows",
+    "numerics",
     "Robot",
     "AngleMap",
     "stickybot",
@@ -63,12 +78,12 @@ __all__ = [
 _LAZY = ("LPSolution", "lp_capacity", "lp_margin", "lp_scene", "lp_solve", "lp_support")
 
 if TYPE_CHECKING:
-    from .reference import LPSolution, lp_capacity, lp_margin, lp_scene, lp_solve, lp_support
+    from .solve.reference import LPSolution, lp_capacity, lp_margin, lp_scene, lp_solve, lp_support
 
 
 def __getattr__(name):
     if name in _LAZY:
-        from . import reference
+        from .solve import reference
 
         return getattr(reference, name)
     raise AttributeError(f"module 'gecko_jax' has no attribute {name!r}")

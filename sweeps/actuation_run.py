@@ -1,7 +1,7 @@
-"""Experiment kinds 'actuation', 'posture' and 'motor_sizing' (gecko_jax.legs): torque-limited legs.
+"""Experiment kinds 'actuation', 'posture' and 'motor_sizing' (gecko_jax.model.legs): torque-limited legs.
 
 Each needs a robot with legs (``robot=stickybot_legs``), solves its scenes with the exact margin
-(the torque rows of :func:`gecko_jax.legs.leg_scene`), checks them against HiGHS with the torque rows
+(the torque rows of :func:`gecko_jax.model.legs.leg_scene`), checks them against HiGHS with the torque rows
 written from the Jacobians (``reference.torque_body_rows``), merges its cases (prefixed with its name)
 into ``actuation.json`` and writes ``<name>.png``.
 """
@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from gecko_jax.sweeps import grid_axis
+from gecko_jax.workflows.sweeps import grid_axis
 
 from .common import json_number, spread_indices, to_numpy
 from .schema import Config, ConfigError
@@ -51,8 +51,8 @@ def _solve_with_grad(cfg: Config, legged, q, pads, incline, angles):
     import jax.numpy as jnp
 
     import gecko_jax as gj
-    from gecko_jax import legs
-    from gecko_jax.validation import check_scene
+    from gecko_jax.model import legs
+    from gecko_jax.model.validation import check_scene
 
     inc = jnp.atleast_1d(jnp.asarray(incline, float))
     lat = cfg.experiment.lateral_internal
@@ -71,14 +71,15 @@ def _solve_with_grad(cfg: Config, legged, q, pads, incline, angles):
 
 def _highs(legged, q, scene_one):
     """HiGHS' margin of one unbatched leg scene with its torque rows rebuilt from the Jacobians."""
-    from gecko_jax import legs, reference
+    from gecko_jax.model import legs
+    from gecko_jax.solve import reference
 
     taus = [np.asarray(leg.tau_max) for leg in legged.legs]
     return reference.lp_actuated_scene(scene_one, legs.jacobians(legged, q), taus).margin
 
 
 def _take(scene, i):
-    from gecko_jax import scene as sc
+    from gecko_jax.model import scene as sc
 
     flat = sc.broadcast_flat(scene, sc.batch_shape(scene))
     return to_numpy(sc.take(flat, int(i)))
@@ -86,8 +87,8 @@ def _take(scene, i):
 
 def _case(name, legged, q, scene_one, sol, i):
     """One case of actuation.json: the scene's fields, each leg contact with its Jacobian, limits and torques."""
-    from gecko_jax import legs
-    from gecko_jax import scene as sc
+    from gecko_jax.model import legs
+    from gecko_jax.model import scene as sc
 
     forces = np.asarray(sol.forces).reshape((-1,) + np.shape(sol.forces)[-2:])[i]
     fb = np.asarray(sol.forces_body).reshape((-1,) + np.shape(sol.forces_body)[-2:])[i]
@@ -181,8 +182,9 @@ def _negative(xs, m):
 
 def run_actuation(cfg: Config, out_dirs):
     import gecko_jax as gj
-    from gecko_jax import legs, plotting
-    from gecko_jax import scene as sc
+    from gecko_jax.model import legs
+    from gecko_jax.model import scene as sc
+    from gecko_jax.workflows import plotting
 
     e, act = cfg.experiment, cfg.experiment.actuation
     legged, q, pads = _setup(cfg)
@@ -267,8 +269,9 @@ def run_actuation(cfg: Config, out_dirs):
 
 def run_posture(cfg: Config, out_dirs):
     import gecko_jax as gj
-    from gecko_jax import legs, plotting
-    from gecko_jax import scene as sc
+    from gecko_jax.model import legs
+    from gecko_jax.model import scene as sc
+    from gecko_jax.workflows import plotting
 
     e, act = cfg.experiment, cfg.experiment.actuation
     legged, q0, pads = _setup(cfg)
@@ -349,8 +352,10 @@ def run_motor_sizing(cfg: Config, out_dirs):
     import optax
 
     import gecko_jax as gj
-    from gecko_jax import legs, plotting, reference
-    from gecko_jax import scene as sc
+    from gecko_jax.model import legs
+    from gecko_jax.model import scene as sc
+    from gecko_jax.solve import reference
+    from gecko_jax.workflows import plotting
 
     e, act = cfg.experiment, cfg.experiment.actuation
     legged, q, pads = _setup(cfg)

@@ -46,7 +46,8 @@ def run_tail_study(cfg: Config, out_dirs):
     """Fig. 10's setting: margin with the tail as a margin row, as a support and without it, and the
     least adhesion the front feet must supply with and without the tail, against incline."""
     import gecko_jax as gj
-    from gecko_jax import demand, plotting
+    from gecko_jax.analyses import demand
+    from gecko_jax.workflows import plotting
 
     e = cfg.experiment
     ts = e.tail_study
@@ -79,8 +80,9 @@ def run_tail_study(cfg: Config, out_dirs):
         infeasible_uncertified += int(np.sum(flagged & ~infeasible))
         cols[f"front_adhesion_{k}"] = np.where(infeasible, np.nan, v)
 
-    # HiGHS (gecko_jax.reference, built apart from the solver) at every incline and column.
-    from gecko_jax import reference, scene
+    # HiGHS (gecko_jax.solve.reference, built apart from the solver) at every incline and column.
+    from gecko_jax.model import scene
+    from gecko_jax.solve import reference
 
     worst = 0.0
     n_checked = 0
@@ -167,7 +169,9 @@ def run_preload(cfg: Config, out_dirs):
     import jax
     import jax.numpy as jnp
 
-    from gecko_jax import gait, plotting, reference
+    from gecko_jax.analyses import gait
+    from gecko_jax.solve import reference
+    from gecko_jax.workflows import plotting
 
     e = cfg.experiment
     pc, g = e.preload, e.gait

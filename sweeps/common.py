@@ -20,8 +20,8 @@ def build(cfg: Config):
 
 
 def run_options(cfg: Config, **overrides):
-    """The config's :class:`gecko_jax.sweeps.RunOptions` (``solver.*``), then ``overrides``."""
-    from gecko_jax.sweeps import RunOptions
+    """The config's :class:`gecko_jax.workflows.sweeps.RunOptions` (``solver.*``), then ``overrides``."""
+    from gecko_jax.workflows.sweeps import RunOptions
 
     args = dict(
         settings=cfg.solver.settings(),
@@ -47,7 +47,7 @@ def dof_label(angle_map, name: str) -> str:
 
 
 def axis_label(cfg: Config, name: str) -> str:
-    from gecko_jax.sweeps import AXIS_UNITS
+    from gecko_jax.workflows.sweeps import AXIS_UNITS
 
     am = cfg.angle_map()
     return dof_label(am, name) if name in am.names else f"{name} ({AXIS_UNITS[name]})"
@@ -91,8 +91,8 @@ _SPEC_KEYS = ("angle_map", "incline_deg", "lateral_internal", "fields")
 
 
 def grid_spec(cfg: Config, axes, **overrides):
-    """The config's :class:`gecko_jax.sweeps.GridSpec` over ``axes``; ``overrides`` of its other fields."""
-    from gecko_jax.sweeps import GridSpec
+    """The config's :class:`gecko_jax.workflows.sweeps.GridSpec` over ``axes``; ``overrides`` of its other fields."""
+    from gecko_jax.workflows.sweeps import GridSpec
 
     robot, adh = build(cfg)
     e = cfg.experiment
@@ -108,10 +108,10 @@ def _split(kw):
 def stored_grid(cfg: Config, axes, **kw):
     """Evaluate the experiment's main grid into its store (resuming, this job's shard); return the store's path.
 
-    ``kw``: :class:`~gecko_jax.sweeps.GridSpec` or :class:`~gecko_jax.sweeps.RunOptions` fields.
+    ``kw``: :class:`~gecko_jax.workflows.sweeps.GridSpec` or :class:`~gecko_jax.workflows.sweeps.RunOptions` fields.
     Raises :class:`Incomplete` when other shards' blocks are still missing.
     """
-    from gecko_jax import store
+    from gecko_jax.workflows import store
 
     e, sw = cfg.experiment, cfg.sweep
     spec_kw, opt_kw = _split(kw)
@@ -133,7 +133,7 @@ def stored_grid(cfg: Config, axes, **kw):
 def grid_of(cfg: Config, axes, *, stored: bool = False, **kw):
     """The config's grid over ``axes``, an ``xarray.Dataset`` in memory; ``stored``: computed through the
     experiment's zarr store (if enabled) and read from it. ``kw`` as :func:`stored_grid`."""
-    from gecko_jax import store, sweeps
+    from gecko_jax.workflows import store, sweeps
 
     if stored and cfg.sweep.store:
         return store.open_dataset(stored_grid(cfg, axes, **kw)).load()

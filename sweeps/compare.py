@@ -40,7 +40,7 @@ def main(argv=None):
     ap.add_argument("multirun_dir")
     ap.add_argument("--column", default="aligned", help="fig10 column to overlay")
     args = ap.parse_args(argv)
-    from gecko_jax import plotting
+    from gecko_jax.workflows import plotting
 
     runs = sorted(d for d in glob.glob(os.path.join(args.multirun_dir, "*")) if os.path.isdir(d))
     runs = [r for r in runs if glob.glob(os.path.join(r, "*.csv"))]

@@ -19,7 +19,7 @@ def baseline(cfg: Config, space):
     space's mirrored order (StickyBot's are); otherwise, and for an odd
     foot count, every foot is free (its angles are searched one by one).
     """
-    from gecko_jax import design as D
+    from gecko_jax.analyses import design as D
 
     fp = np.asarray(cfg.robot.foot_positions, float)
     tail_y = jnp.asarray(0.0 if cfg.robot.tail_position is None else float(cfg.robot.tail_position[1]))
@@ -47,8 +47,8 @@ def baseline(cfg: Config, space):
 
 
 def run_design(cfg: Config, out_dirs):
-    from gecko_jax import design as D
-    from gecko_jax import plotting
+    from gecko_jax.analyses import design as D
+    from gecko_jax.workflows import plotting
 
     dc = cfg.experiment.design
     space = design_space(cfg)

@@ -28,7 +28,7 @@ def _zero_crossing(freq, margin):
 def _records(case, strategy, step, sol, robot, adh, lat, floor, max_margin):
     import jax
 
-    from gecko_jax import gait
+    from gecko_jax.analyses import gait
 
     sol = jax.tree_util.tree_map(np.asarray, sol)  # one transfer, not one per element
     out = []
@@ -68,8 +68,9 @@ def _records(case, strategy, step, sol, robot, adh, lat, floor, max_margin):
 
 
 def run_climbing_step(cfg: Config, out_dirs):
-    from gecko_jax import gait, plotting
-    from gecko_jax import reference as ref
+    from gecko_jax.analyses import gait
+    from gecko_jax.solve import reference as ref
+    from gecko_jax.workflows import plotting
 
     e = cfg.experiment
     g = e.gait

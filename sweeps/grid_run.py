@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from gecko_jax.sweeps import best_index, n_flagged
+from gecko_jax.workflows.sweeps import best_index, n_flagged
 
 from .common import axis_label, build, grid_coords, grid_of, run_options, store_path, stored_grid, write_dataset
 from .schema import Config
@@ -17,7 +17,7 @@ FIG10_COLUMNS = ["incline_deg", "aligned", "reversed", "aligned_no_tail", "rever
 
 
 def _orientation_map(cfg: Config, out_dirs):
-    from gecko_jax import plotting, sweeps
+    from gecko_jax.workflows import plotting, sweeps
 
     robot, adh = build(cfg)
     e = cfg.experiment
@@ -118,7 +118,7 @@ def incline_grid(cfg: Config, tails=(1, 0)):
 
 def check_curves(cfg: Config, cols, names):
     """Exact LP (exact mode) at every incline of each curve, HiGHS at its maximum and random inclines."""
-    from gecko_jax import sweeps
+    from gecko_jax.workflows import sweeps
 
     robot, adh = build(cfg)
     e = cfg.experiment
@@ -141,7 +141,7 @@ def check_curves(cfg: Config, cols, names):
 
 
 def _incline_curves(cfg: Config, out_dirs):
-    from gecko_jax import plotting
+    from gecko_jax.workflows import plotting
 
     e = cfg.experiment
     _, cols = incline_grid(cfg)
@@ -199,7 +199,7 @@ def _incline_curves(cfg: Config, out_dirs):
 def lp_at(cfg: Config, values: dict) -> float:
     """HiGHS's exact margin (N) at one grid point, built independently of the grid's batching."""
     import gecko_jax as gj
-    from gecko_jax.robot import shift_com
+    from gecko_jax.model.robot import shift_com
 
     e = cfg.experiment
     robot, adh = cfg.robot.robot(), cfg.adhesion.limit()
@@ -252,7 +252,7 @@ def _slabs(ds, var, rows):
 
 
 def _general_grid(cfg: Config, out_dirs):
-    from gecko_jax import plotting, store
+    from gecko_jax.workflows import plotting, store
 
     e = cfg.experiment
     axes = e.axis_arrays()
@@ -346,7 +346,7 @@ ACTIVE_TAIL_COLUMNS = [
 
 
 def _active_tail(cfg: Config, out_dirs):
-    from gecko_jax import plotting
+    from gecko_jax.workflows import plotting
 
     e = cfg.experiment
     if cfg.robot.tail_position is None:
@@ -414,7 +414,7 @@ HEAD_DOWN_COLUMNS = ["incline_deg", "aligned", "reversed", "best", "best_rear_de
 
 
 def _head_down(cfg: Config, out_dirs):
-    from gecko_jax import plotting
+    from gecko_jax.workflows import plotting
 
     e = cfg.experiment
     inc = e.axis_arrays()["incline_deg"]
@@ -490,8 +490,8 @@ def best_dofs(cfg: Config, incline_deg: float, step: float, **kw):
 def _support_region(cfg: Config, out_dirs):
     import dataclasses
 
-    from gecko_jax import plotting
-    from gecko_jax.robot import inside_polygon, support_polygon
+    from gecko_jax.model.robot import inside_polygon, support_polygon
+    from gecko_jax.workflows import plotting
 
     e = cfg.experiment
     s = e.support_region
@@ -597,7 +597,7 @@ def _support_region(cfg: Config, out_dirs):
 def _passive_ankle(cfg: Config, out_dirs):
     import json
 
-    from gecko_jax import ankles, plotting
+    from gecko_jax.workflows import ankles, plotting
 
     robot, adh = build(cfg)
     opts = run_options(cfg)
@@ -740,7 +740,7 @@ def _dataset(variables, coords, cfg: Config, attrs):
 
     import xarray as xr
 
-    from gecko_jax import sweeps
+    from gecko_jax.workflows import sweeps
 
     data = {k: (dims, np.asarray(v), dict(units=u)) for k, (dims, v, u) in variables.items()}
     co = {
@@ -756,7 +756,7 @@ def _dataset(variables, coords, cfg: Config, attrs):
     surface = dict(mu=cfg.adhesion.mu, alpha_deg=cfg.adhesion.alpha_deg, f_max=cfg.adhesion.f_max)
     settings = cfg.solver.settings()
     solver = dict(dtype=cfg.solver.dtype, t_final=settings.t_final, max_iter=settings.max_iter)
-    from gecko_jax.store import version
+    from gecko_jax.workflows.store import version
 
     return xr.Dataset(
         data,

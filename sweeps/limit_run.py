@@ -11,8 +11,8 @@ from .schema import Config
 
 
 def run_limit_surface(cfg: Config, out_dirs):
-    from gecko_jax import limit_surface as L
-    from gecko_jax import plotting
+    from gecko_jax.model import limit_surface as L
+    from gecko_jax.workflows import plotting
 
     lc = cfg.experiment.limit_surface
     if lc.csv:

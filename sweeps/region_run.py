@@ -1,4 +1,4 @@
-"""Experiment kinds 'region', 'capacity' and 'design_region' (gecko_jax.regions).
+"""Experiment kinds 'region', 'capacity' and 'design_region' (gecko_jax.analyses.regions).
 
 'region' writes ``region.json`` (every case's scene, plane, box, floor, inner and outer polygons),
 ``region.png`` (the polygons over today's grid-based support region, which they are checked against);
@@ -14,7 +14,7 @@ import os
 
 import numpy as np
 
-from gecko_jax.sweeps import grid_axis, n_flagged
+from gecko_jax.workflows.sweeps import grid_axis, n_flagged
 
 from .common import grid_of, to_numpy
 from .schema import Config, shipped_robot
@@ -78,7 +78,7 @@ def _grid_check(cfg: Config, R, incline, am, floor):
 
 def _highs_check(scene, R, n):
     """Max distance (m) by which the polygons miss HiGHS' support function in ``n`` directions."""
-    from gecko_jax import reference
+    from gecko_jax.solve import reference
 
     worst = 0.0
     if n == 0 or len(R.inner) < 3:
@@ -91,7 +91,7 @@ def _highs_check(scene, R, n):
 
 
 def _case(name, scene, R, **extra):
-    from gecko_jax import scene as sc
+    from gecko_jax.model import scene as sc
 
     return dict(
         name=name,
@@ -112,8 +112,10 @@ def _case(name, scene, R, **extra):
 
 
 def run_region(cfg: Config, out_dirs):
-    from gecko_jax import plotting, regions, terrain
-    from gecko_jax import scene as sc
+    from gecko_jax.analyses import regions
+    from gecko_jax.model import scene as sc
+    from gecko_jax.model import terrain
+    from gecko_jax.workflows import plotting
 
     e = cfg.experiment
     r = e.region
@@ -202,9 +204,11 @@ def run_region(cfg: Config, out_dirs):
 
 
 def run_capacity(cfg: Config, out_dirs):
-    from gecko_jax import plotting, reference, regions
-    from gecko_jax import robot as rb
-    from gecko_jax import scene as sc
+    from gecko_jax.analyses import regions
+    from gecko_jax.model import robot as rb
+    from gecko_jax.model import scene as sc
+    from gecko_jax.solve import reference
+    from gecko_jax.workflows import plotting
 
     e = cfg.experiment
     k = e.capacity
@@ -309,9 +313,10 @@ def run_capacity(cfg: Config, out_dirs):
 def run_design_region(cfg: Config, out_dirs):
     import jax.numpy as jnp
 
-    from gecko_jax import design as D
-    from gecko_jax import plotting, regions
-    from gecko_jax import scene as sc
+    from gecko_jax.analyses import design as D
+    from gecko_jax.analyses import regions
+    from gecko_jax.model import scene as sc
+    from gecko_jax.workflows import plotting
 
     from .design_run import baseline
     from .schema import design_space

@@ -12,7 +12,7 @@ import time
 
 from hydra import compose, initialize_config_module
 
-from gecko_jax.devices import use_host_devices
+from gecko_jax.workflows.devices import use_host_devices
 
 # One host device per core, before anything starts JAX (the config schema's
 # range checks do, on import); solver.devices picks how many a sweep uses.

@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from gecko_jax.design import DesignSpace
-from gecko_jax.limit_surface import PatchModel
+from gecko_jax.analyses.design import DesignSpace
+from gecko_jax.model.limit_surface import PatchModel
 
 # Defaults live in the library; the schema reads them rather than copying them.
 _SPACE = {f.name: f.default for f in dataclasses.fields(DesignSpace)}
@@ -55,7 +55,7 @@ class RobotConfig:
     angle_offsets_deg: list[float] | None = None  # per foot, deg; null: 0
     # row: the tail's F_N >= 0 counts in the margin (the paper's numbers); support: a hard row.
     tail_formulation: str = "row"
-    # A robot from URDF (gecko_jax.urdf): foot_positions, mass and tail_position are then computed from
+    # A robot from URDF (gecko_jax.model.urdf): foot_positions, mass and tail_position are then computed from
     # the file at posture_rad (feet and tail relative to the COM) and replace the fields above.
     urdf: str | None = None  # a path; a bare file name is looked up in configs/robot/
     feet_links: list[str] | None = None  # the foot links, in foot order (needed with urdf)
@@ -64,7 +64,7 @@ class RobotConfig:
     effort: dict[str, float] = field(default_factory=dict)  # joint -> effort limit, N m, replacing the URDF's
 
     def __post_init__(self):
-        from gecko_jax.validation import check_robot
+        from gecko_jax.model.validation import check_robot
 
         if self.urdf is not None:
             self._from_urdf()
@@ -101,8 +101,8 @@ class RobotConfig:
         return str(importlib.resources.files("gecko_sweeps.configs") / "robot" / p)
 
     def legged(self):
-        """The :class:`gecko_jax.legs.LeggedRobot` of ``robot.urdf``; raises ConfigError naming the key."""
-        from gecko_jax.urdf import load_urdf
+        """The :class:`gecko_jax.model.legs.LeggedRobot` of ``robot.urdf``; raises ConfigError naming the key."""
+        from gecko_jax.model.urdf import load_urdf
 
         if self.urdf is None:
             raise ConfigError(f"robot {self.name!r} has no legs: give robot.urdf and robot.feet_links")
@@ -115,7 +115,7 @@ class RobotConfig:
 
     def posture(self, legged=None):
         """One ``(n_i,)`` array per leg (rad) from ``robot.posture_rad``; raises ConfigError naming the joint."""
-        from gecko_jax import legs
+        from gecko_jax.model import legs
 
         legged = self.legged() if legged is None else legged
         unknown = sorted(set(self.posture_rad) - set(legged.joint_names))
@@ -132,7 +132,7 @@ class RobotConfig:
         return q
 
     def _from_urdf(self):
-        from gecko_jax import legs
+        from gecko_jax.model import legs
 
         legged = self.legged()
         q = self.posture(legged)
@@ -154,7 +154,7 @@ class RobotConfig:
 
     def angle_map(self):
         """The robot's :class:`gecko_jax.AngleMap`; raises ConfigError naming the key."""
-        from gecko_jax.robot import AngleMap
+        from gecko_jax.model.robot import AngleMap
 
         n = len(self.foot_positions)
         offsets = self.angle_offsets_deg
@@ -207,7 +207,7 @@ class AdhesionConfig:
 
     def __post_init__(self):
         import gecko_jax as gj
-        from gecko_jax.validation import check_limit
+        from gecko_jax.model.validation import check_limit
 
         try:
             check_limit(gj.DirectionalAdhesion(float(self.mu), float(self.alpha_deg), float(self.f_max)))
@@ -254,7 +254,7 @@ class SolverConfig:
 
     def settings(self):
         import gecko_jax as gj
-        from gecko_jax.solver import check_settings
+        from gecko_jax.solve import check_settings
 
         first = "float32" if self.precision == "mixed" else self.dtype  # the dtype of the first pass
         base = gj.BarrierSettings.for_dtype(first)
@@ -288,7 +288,7 @@ class GridConfig:
 
 @dataclass
 class DesignConfig:
-    """Design-study settings (gecko_jax.design); used by experiments of kind 'design'."""
+    """Design-study settings (gecko_jax.analyses.design); used by experiments of kind 'design'."""
 
     inclines_deg: list[float] = field(default_factory=lambda: [90.0, 110.0, 135.0, 180.0])
     lateral_internal: bool = _SPACE["lateral_internal"]
@@ -306,7 +306,7 @@ class DesignConfig:
     log_every: int = 5
 
     def check(self, key: str):
-        # Ranges of the design space are checked by gecko_jax.design.DesignSpace (Config.__post_init__).
+        # Ranges of the design space are checked by gecko_jax.analyses.design.DesignSpace (Config.__post_init__).
         for k in ("steps", "starts", "angle_starts", "log_every"):
             if getattr(self, k) < 1:
                 raise ConfigError(f"{key}.{k} must be >= 1; got {getattr(self, k)}")
@@ -316,7 +316,7 @@ class DesignConfig:
 
 @dataclass
 class LimitSurfaceConfig:
-    """Limit-surface experiment (gecko_jax.limit_surface); used by experiments of kind 'limit_surface'."""
+    """Limit-surface experiment (gecko_jax.model.limit_surface); used by experiments of kind 'limit_surface'."""
 
     csv: str | None = None  # measured F_L,F_T,F_N (N) [,trial,path]; null: the synthetic patch
     patch_mu: float = _PATCH.mu
@@ -346,7 +346,7 @@ class LimitSurfaceConfig:
 
 @dataclass
 class GaitConfig:
-    """A climbing step (gecko_jax.gait); used by experiments of kind 'climbing_step'."""
+    """A climbing step (gecko_jax.analyses.gait); used by experiments of kind 'climbing_step'."""
 
     pairs: list[list[int]] = field(default_factory=lambda: [[1, 3], [0, 2]])  # 0-based; pairs[0][0] is plotted
     stride_hz: float = 0.5
@@ -398,7 +398,7 @@ class AxisConfig:
     values: list[float] | None = None
 
     def array(self, key: str) -> np.ndarray:
-        from gecko_jax.sweeps import grid_axis
+        from gecko_jax.workflows.sweeps import grid_axis
 
         ranged = [v is not None for v in (self.start, self.stop, self.step)]
         if self.values is not None:
@@ -532,7 +532,7 @@ CONTACT_MODELS = ("directional_adhesion", "coulomb", "microspine", "unilateral")
 
 @dataclass
 class ContactModelConfig:
-    """A contact model (gecko_jax.contact); fields a model does not use are ignored."""
+    """A contact model (gecko_jax.model.contact); fields a model does not use are ignored."""
 
     model: str = "directional_adhesion"  # one of CONTACT_MODELS
     mu: float = 1.0  # directional_adhesion, coulomb
@@ -545,7 +545,7 @@ class ContactModelConfig:
 
     def limit(self, key: str):
         import gecko_jax as gj
-        from gecko_jax.validation import check_limit
+        from gecko_jax.model.validation import check_limit
 
         try:
             if self.model == "directional_adhesion":
@@ -653,7 +653,7 @@ class TailStudyConfig:
 
 @dataclass
 class PreloadConfig:
-    """Preload-dependent adhesion (gecko_jax.contact.PreloadAdhesion) through the step (kind 'preload')."""
+    """Preload-dependent adhesion (gecko_jax.model.contact.PreloadAdhesion) through the step (kind 'preload')."""
 
     alpha_full_deg: float = 25.0  # saturated alpha* (Sec. II: 700 um, full preload)
     alpha_light_deg: float = 15.0  # alpha* at preload_light (Sec. VI: StickyBot's light preload)
@@ -677,7 +677,7 @@ class PreloadConfig:
                 raise ConfigError(f"{key}.{k} must be >= 0; got {getattr(self, k)}")
 
     def model(self, mu, f_max):
-        from gecko_jax.contact import PreloadAdhesion
+        from gecko_jax.model.contact import PreloadAdhesion
 
         return PreloadAdhesion(
             float(mu), float(f_max), float(self.alpha_full_deg), float(self.alpha_light_deg), float(self.preload_light)
@@ -686,7 +686,7 @@ class PreloadConfig:
 
 @dataclass
 class RegionConfig:
-    """Exact robust support regions (gecko_jax.regions; kind 'region')."""
+    """Exact robust support regions (gecko_jax.analyses.regions; kind 'region')."""
 
     inclines_deg: list[float] = field(default_factory=lambda: [0.0, 90.0, 135.0, 180.0])
     floor: float = 0.1  # N
@@ -726,7 +726,7 @@ class RegionConfig:
 
 @dataclass
 class CapacityConfig:
-    """Load capacities (gecko_jax.regions.capacity; kind 'capacity')."""
+    """Load capacities (gecko_jax.analyses.regions.capacity; kind 'capacity')."""
 
     floor: float = 0.1  # N
     tool_point: list[float] = field(default_factory=lambda: [0.0, 0.10, 0.0])  # body frame, m (10 cm ahead)
@@ -778,7 +778,7 @@ class DesignRegionConfig:
 
 @dataclass
 class ActuationConfig:
-    """Torque-limited legs (gecko_jax.legs; kinds 'actuation', 'posture', 'motor_sizing').
+    """Torque-limited legs (gecko_jax.model.legs; kinds 'actuation', 'posture', 'motor_sizing').
 
     Every kind needs a robot with legs (robot.urdf), e.g. ``robot=stickybot_legs``.
     """
@@ -886,7 +886,7 @@ class ExperimentConfig:
 
 @dataclass
 class SweepConfig:
-    """Where and how a grid experiment's labeled result is written (``gecko_jax.store``)."""
+    """Where and how a grid experiment's labeled result is written (``gecko_jax.workflows.store``)."""
 
     store: bool = True  # write <name>.zarr block by block (resumable); false: in memory only
     # Folder of <name>.zarr. null: out_dir if set, else (shards of a multirun) the sweep dir
@@ -988,7 +988,7 @@ class Config:
         return dc.replace(am, defaults_deg=defaults)
 
     def _check_grid(self):
-        from gecko_jax.sweeps import GridSpec
+        from gecko_jax.workflows.sweeps import GridSpec
 
         e = self.experiment
         am = self.angle_map()
@@ -1022,7 +1022,7 @@ class Config:
                 raise ConfigError(f"experiment.support_region.inclines_deg must lie in [-180, 180]; got {bad[0]}")
 
     def _check_gait(self):
-        from gecko_jax import gait
+        from gecko_jax.analyses import gait
 
         g = self.experiment.gait
         # The library checks every number of the step (and names it); the prefix makes it a config key.
@@ -1035,8 +1035,9 @@ class Config:
 
 
 def design_space(cfg: Config):
-    """The :class:`gecko_jax.design.DesignSpace` of ``cfg.experiment.design`` for ``cfg.robot`` (any foot count)."""
-    from gecko_jax import design as D
+    """The :class:`~gecko_jax.analyses.design.DesignSpace` of ``cfg.experiment.design`` for ``cfg.robot``
+    (any foot count)."""
+    from gecko_jax.analyses import design as D
 
     dc = cfg.experiment.design
     fp = np.asarray(cfg.robot.foot_positions, float)
@@ -1061,7 +1062,7 @@ def design_space(cfg: Config):
 
 
 def gait_step_kwargs(cfg: Config, stride_hz: float, inertia: bool) -> dict:
-    """Keyword arguments of ``gecko_jax.gait.trot_step`` for ``cfg.experiment.gait``."""
+    """Keyword arguments of ``gecko_jax.analyses.gait.trot_step`` for ``cfg.experiment.gait``."""
     g = cfg.experiment.gait
     return dict(
         pairs=tuple(tuple(int(i) for i in p) for p in g.pairs),

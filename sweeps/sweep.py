@@ -16,7 +16,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from gecko_jax.devices import use_host_devices
+from gecko_jax.workflows.devices import use_host_devices
 
 # One host device per core, before anything starts JAX (the config schema's
 # range checks do, on import); solver.devices picks how many a sweep uses.

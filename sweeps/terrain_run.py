@@ -43,7 +43,8 @@ def _check_highs(batch, sol, idx):
     count."""
     import jax
 
-    from gecko_jax import reference, scene
+    from gecko_jax.model import scene
+    from gecko_jax.solve import reference
 
     flat = scene.broadcast_flat(batch, scene.batch_shape(batch))
     worst, n = 0.0, 0
@@ -61,7 +62,7 @@ def _check_highs(batch, sol, idx):
 def _cases(prefix, batch, sol, labels):
     import jax
 
-    from gecko_jax import scene
+    from gecko_jax.model import scene
 
     flat = scene.broadcast_flat(batch, scene.batch_shape(batch))
     out = []
@@ -91,7 +92,7 @@ def _summary(cfg: Config, checked, worst, flagged, **fields):
 
 
 def _write(cfg: Config, out_dirs, name, cases, curves, summary, plot):
-    from gecko_jax import plotting
+    from gecko_jax.workflows import plotting
 
     for d in out_dirs:
         path = os.path.join(d, TERRAIN_FILE)
@@ -110,7 +111,7 @@ def _write(cfg: Config, out_dirs, name, cases, curves, summary, plot):
 
 def _sweep_models(cfg: Config, build, xs, prefix, every=1, checks=None):
     """Solve ``build(feet, tail, x)`` over ``xs`` for each feet model: ``(series, cases, worst, checked, flagged)``."""
-    from gecko_jax.scene import stack_scenes
+    from gecko_jax.model.scene import stack_scenes
 
     t = cfg.experiment.terrain
     series, cases, worst, checked, flagged = {}, [], 0.0, 0, 0
@@ -126,7 +127,8 @@ def _sweep_models(cfg: Config, build, xs, prefix, every=1, checks=None):
 
 def run_corner(cfg: Config, out_dirs):
     import gecko_jax as gj
-    from gecko_jax import plotting, terrain
+    from gecko_jax.model import terrain
+    from gecko_jax.workflows import plotting
 
     e, t = cfg.experiment, cfg.experiment.terrain
     robot = cfg.robot.robot()
@@ -179,7 +181,8 @@ def run_corner(cfg: Config, out_dirs):
 
 
 def run_pole(cfg: Config, out_dirs):
-    from gecko_jax import plotting, terrain
+    from gecko_jax.model import terrain
+    from gecko_jax.workflows import plotting
 
     e, t = cfg.experiment, cfg.experiment.terrain
     robot = cfg.robot.robot()
@@ -255,7 +258,8 @@ def run_pole(cfg: Config, out_dirs):
 
 
 def run_wall_to_ceiling(cfg: Config, out_dirs):
-    from gecko_jax import plotting, terrain
+    from gecko_jax.model import terrain
+    from gecko_jax.workflows import plotting
 
     e, t = cfg.experiment, cfg.experiment.terrain
     robot = cfg.robot.robot()
@@ -313,7 +317,8 @@ def run_wall_to_ceiling(cfg: Config, out_dirs):
 
 
 def run_rough(cfg: Config, out_dirs):
-    from gecko_jax import plotting, terrain
+    from gecko_jax.model import terrain
+    from gecko_jax.workflows import plotting
 
     e, t = cfg.experiment, cfg.experiment.terrain
     robot = cfg.robot.robot()

@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 
 import gecko_jax as gj
-from gecko_jax.validation import check_robot
+from gecko_jax.model.validation import check_robot
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,7 +109,7 @@ def hard_fuzz_cases(seed, count):
 
 def grouped_scenes(cases):
     """``[(indices, scene)]``: the cases' scenes stacked into one batch per structure."""
-    from gecko_jax import scene as sc
+    from gecko_jax.model import scene as sc
 
     groups = {}
     for i, c in enumerate(cases):
@@ -141,7 +141,7 @@ def stack_cases(cases):
 
 
 def random_step(rng, robot, samples: int, lateral_internal: bool = True):
-    """Random contact conditions for ``robot`` (a :class:`gecko_jax.gait.Step`).
+    """Random contact conditions for ``robot`` (a :class:`gecko_jax.analyses.gait.Step`).
 
     Every foot draws a mode (stance, preload, release or swing), a release
     factor (0 sometimes: the force is pinned to zero) and a preload; poses,
@@ -149,7 +149,7 @@ def random_step(rng, robot, samples: int, lateral_internal: bool = True):
     component in fore-aft mode) are random. Samples whose contacts cannot
     balance every load are redrawn, so the set passes ``gait.check_step``.
     """
-    from gecko_jax import gait
+    from gecko_jax.analyses import gait
 
     n = robot.n_feet
     rows = []

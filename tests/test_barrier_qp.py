@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.optimize import LinearConstraint, minimize
 
-from gecko_jax.barrier_qp import QP, QPSettings, residual, solve_qp
+from gecko_jax.solve.barrier_qp import QP, QPSettings, residual, solve_qp
 
 
 def _random_qp(seed):

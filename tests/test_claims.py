@@ -2,7 +2,7 @@
 the summary's claims re-derived from the data, and bad overrides named.
 
 References: each runner checks itself against HiGHS (its summary's max |HiGHS - ours|); here the
-data files are re-checked against ``gecko_jax.reference`` at a few rows, and the claims against the
+data files are re-checked against ``gecko_jax.solve.reference`` at a few rows, and the claims against the
 columns they summarize. Tolerances: exact-mode brackets (1e-7 N); the step's smoothed margins lie
 within their gap bound (m / t_final) of the exact LP.
 """
@@ -15,7 +15,9 @@ from hydra import compose, initialize_config_dir
 from test_sweeps import CONFIGS
 
 import gecko_jax as gj
-from gecko_jax import demand, reference, scene
+from gecko_jax.analyses import demand
+from gecko_jax.model import scene
+from gecko_jax.solve import reference
 from gecko_sweeps.claims_run import PRELOAD_COLUMNS, TAIL_STUDY_COLUMNS
 from gecko_sweeps.run import run_experiment
 from gecko_sweeps.schema import validate

@@ -1,5 +1,5 @@
-"""The tail's two formulations, the front-limb adhesion LP (gecko_jax.demand) and preload-dependent
-adhesion through the step (gecko_jax.contact.PreloadAdhesion, gait.preload_stride_margin).
+"""The tail's two formulations, the front-limb adhesion LP (gecko_jax.analyses.demand) and preload-dependent
+adhesion through the step (gecko_jax.model.contact.PreloadAdhesion, gait.preload_stride_margin).
 
 References: HiGHS (``reference.lp_solve``, which writes the support tail as a hard row itself, and
 ``reference.lp_scene``), and central finite differences. Smoothed values lie within the gap bound
@@ -13,8 +13,10 @@ import pytest
 from problems import TABLE_I_25
 
 import gecko_jax as gj
-from gecko_jax import demand, gait, reference, scene
-from gecko_jax.contact import PreloadAdhesion
+from gecko_jax.analyses import demand, gait
+from gecko_jax.model import scene
+from gecko_jax.model.contact import PreloadAdhesion
+from gecko_jax.solve import reference
 
 HIGHS_TOL = 1e-9
 EXACT_TOL = 1e-7

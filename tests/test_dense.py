@@ -1,6 +1,6 @@
-"""The batch-minor dense kernel (gecko_jax.dense) against numpy's LAPACK, on random SPD,
+"""The batch-minor dense kernel (gecko_jax.numerics.dense) against numpy's LAPACK, on random SPD,
 near-singular and rank-deficient matrices, on the unrolled path and both loop paths; and the
-shared implicit adjoint (gecko_jax.implicit) against jaxopt's root_vjp."""
+shared implicit adjoint (gecko_jax.numerics.implicit) against jaxopt's root_vjp."""
 
 import itertools
 
@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gecko_jax import dense, implicit
+from gecko_jax.numerics import dense, implicit
 
 
 def _spd(rng, K, nb, cond):

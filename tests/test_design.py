@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gecko_jax import design as D
+from gecko_jax.analyses import design as D
 
 SPACE = D.DesignSpace(inclines_deg=(90.0, 150.0))
 

@@ -1,4 +1,4 @@
-"""A climbing step (gecko_jax.gait): the trot's A-B-C-D conditions, both strategies against
+"""A climbing step (gecko_jax.analyses.gait): the trot's A-B-C-D conditions, both strategies against
 independent references (HiGHS for the margin, scipy trust-constr for the least effort), the
 inertial equilibrium checked in numpy, gradients against finite differences, clear errors."""
 
@@ -9,8 +9,8 @@ import pytest
 from problems import random_robot, random_step
 
 import gecko_jax as gj
-from gecko_jax import gait
-from gecko_jax import reference as ref
+from gecko_jax.analyses import gait
+from gecko_jax.solve import reference as ref
 
 ADH15 = gj.DirectionalAdhesion(1.0, 15.0, 3.0)
 ROBOT = gj.stickybot()

@@ -9,8 +9,9 @@ import pytest
 from problems import TABLE_I_25, random_case
 
 import gecko_jax as gj
-from gecko_jax import scene, statics
-from gecko_jax import solver as S
+from gecko_jax.analyses import margin as M
+from gecko_jax.model import scene, statics
+from gecko_jax.solve import _chunk, _form
 
 INCLINE = 60.0
 ANGLES = np.array([-20.0, 20.0, 150.0, -150.0])
@@ -106,11 +107,11 @@ def test_grad_matches_jaxopt_adjoint():
     def scene_of(th):
         robot = gj.Robot(th["foot_positions"], th["mass"], th["tail_position"])
         return scene.from_robot(
-            robot, S._Rows(th["A"], th["p"]), jnp.rad2deg(th["incline"]), jnp.rad2deg(th["phi"]), lateral_internal=True
+            robot, M._Rows(th["A"], th["p"]), jnp.rad2deg(th["incline"]), jnp.rad2deg(th["phi"]), lateral_internal=True
         )
 
     def basis(sc):
-        return S._basis(statics.scene_equilibrium(sc)[0])
+        return _form._basis(statics.scene_equilibrium(sc)[0])
 
     rb = gj.stickybot()
     A, p = TABLE_I_25.rows()
@@ -123,21 +124,21 @@ def test_grad_matches_jaxopt_adjoint():
         incline=jnp.deg2rad(INCLINE),
         phi=jnp.deg2rad(jnp.asarray(ANGLES)),
     )
-    static = S._static_of(scene_of(theta), settings)
+    static = _form.static_of(scene_of(theta), settings)
 
     def one(sc):
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None], sc)
 
     def residual(x, theta):
-        return S.kkt_residual(x, scene_of(theta), t, static)
+        return _form.kkt_residual(x, scene_of(theta), t, static)
 
     @jaxopt.implicit_diff.custom_root(residual, solve=jaxopt.linear_solve.solve_lu)
     def barrier_point(_init, theta):
         sc = scene_of(theta)
-        out, _ = S._chunk_forward(one(sc), basis(sc), None, static)
+        out, _ = _chunk._chunk_forward(one(sc), basis(sc), None, static)
         d, C = out[0][0], out[1][0]
-        A_hat, p_hat = S._theta_rows(sc, static)
-        nu = S._multiplier(A_hat, 1.0 / (A_hat @ C - p_hat - d), basis(sc)[1], static)
+        A_hat, p_hat = _form._theta_rows(sc, static)
+        nu = _chunk._multiplier(A_hat, 1.0 / (A_hat @ C - p_hat - d), basis(sc)[1], static)
         return jnp.concatenate([C, d[None], nu])
 
     nC = 13
@@ -145,7 +146,7 @@ def test_grad_matches_jaxopt_adjoint():
 
     def ours(th):
         sc = scene_of(th)
-        return S._solve_chunk(one(sc), basis(sc), None, static)[0][0]
+        return _chunk._solve_chunk(one(sc), basis(sc), None, static)[0][0]
 
     g_ours = jax.grad(ours)(theta)
     for k in theta:

@@ -1,4 +1,4 @@
-"""General grids (gecko_jax.sweeps.grid), angle maps, robots as configs, and the new experiment kinds.
+"""General grids (gecko_jax.workflows.sweeps.grid), angle maps, robots as configs, and the new experiment kinds.
 
 References: direct ``gj.margin`` / ``solve_margin`` calls (the grid's batching
 must not change a number: 1e-9 N), scipy's HiGHS (``lp_margin``; the smoothed
@@ -14,8 +14,8 @@ from hydra import compose, initialize_config_dir
 from problems import TABLE_I_25
 
 import gecko_jax as gj
-from gecko_jax import sweeps
-from gecko_jax.robot import AngleMap, inside_polygon, shift_com, support_polygon
+from gecko_jax.model.robot import AngleMap, inside_polygon, shift_com, support_polygon
+from gecko_jax.workflows import sweeps
 from gecko_sweeps.common import grid_coords
 from gecko_sweeps.run import run_experiment
 from gecko_sweeps.schema import validate
@@ -267,7 +267,7 @@ def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
     if experiment == "passive_ankle":
         import json
 
-        from gecko_jax.ankles import aligned_angles, wrap_deg
+        from gecko_jax.workflows.ankles import aligned_angles, wrap_deg
 
         doc = json.load(open(tmp_path / "passive_ankle.json"))
         feet = doc["ankle_feet"]
@@ -291,7 +291,7 @@ def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
 
 
 def _wall_scene():
-    from gecko_jax import scene as sc
+    from gecko_jax.model import scene as sc
 
     # StickyBot on level ground with its rear feet reversed: a scene whose body the grid then turns.
     return sc.from_robot(gj.stickybot(), TABLE_I_25, 0.0, np.asarray(gj.stickybot_angles(0.0, 180.0)))
@@ -316,7 +316,7 @@ def test_scene_grid_turns_gravity_and_agrees_with_highs():
     # (lp_scene) at every point: 0 <= d* - smoothed <= gap_bound, plus HiGHS's 1e-9 and rounding (SLACK).
     from scipy.spatial.transform import Rotation
 
-    from gecko_jax import scene as sc
+    from gecko_jax.model import scene as sc
 
     base = _wall_scene()
     roll, pitch = [20.0, 95.0, -160.0], [-50.0, 0.0, 35.0]
@@ -333,8 +333,8 @@ def test_scene_grid_turns_gravity_and_agrees_with_highs():
 
 
 def test_scene_grid_checks_before_any_solve(tmp_path):
-    from gecko_jax import scene as sc
-    from gecko_jax import store
+    from gecko_jax.model import scene as sc
+    from gecko_jax.workflows import store
 
     base = _wall_scene()
     with pytest.raises(ValueError, match=r"axes\.incline_deg is not a scene grid axis; accepted: roll_deg"):

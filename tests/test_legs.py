@@ -1,4 +1,4 @@
-"""Actuated legs (gecko_jax.legs, gecko_jax.urdf): kinematics against yourdfpy and finite differences,
+"""Actuated legs (gecko_jax.model.legs, gecko_jax.model.urdf): kinematics against yourdfpy and finite differences,
 torque rows against HiGHS with the rows written from the Jacobians, gradients against finite
 differences, bad input named before any solve, and the three experiments end to end (full tier)."""
 
@@ -15,8 +15,9 @@ import yourdfpy
 from hypothesis import given, settings
 
 import gecko_jax as gj
-from gecko_jax import legs, reference, urdf
-from gecko_jax import scene as sc
+from gecko_jax.model import legs, urdf
+from gecko_jax.model import scene as sc
+from gecko_jax.solve import reference
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ROBOTS = os.path.join(ROOT, "configs", "robot")
@@ -86,7 +87,9 @@ def test_nominal_posture_puts_the_feet_at_table_i(sticky):
     inertial to 12 digits, so the COM sits at the root's origin to 1e-10 m."""
     q = legs.zero_posture(sticky)
     com = np.asarray(legs.center_of_mass(sticky, q))
-    np.testing.assert_allclose(legs.foot_positions(sticky, q) - com, gj.robot.STICKYBOT_FOOT_POSITIONS, atol=1e-10)
+    np.testing.assert_allclose(
+        legs.foot_positions(sticky, q) - com, gj.model.robot.STICKYBOT_FOOT_POSITIONS, atol=1e-10
+    )
     np.testing.assert_allclose(np.asarray(sticky.tail_position) - com, [0.0, -0.47, -0.02], atol=1e-10)
     assert abs(float(legs.total_mass(sticky)) - 0.45) <= 1e-12
     assert all(leg.n_joints == 3 for leg in sticky.legs)
@@ -339,7 +342,7 @@ def test_robot_config_from_urdf_and_its_errors():
     from gecko_sweeps.schema import ConfigError
 
     cfg = _cfg(["robot=stickybot_legs"])
-    np.testing.assert_allclose(cfg.robot.foot_positions, gj.robot.STICKYBOT_FOOT_POSITIONS, atol=1e-10)
+    np.testing.assert_allclose(cfg.robot.foot_positions, gj.model.robot.STICKYBOT_FOOT_POSITIONS, atol=1e-10)
     assert abs(cfg.robot.mass - 0.45) <= 1e-12
     cfg = _cfg(["robot=stickybot_legs", "+robot.posture_rad.fr_knee=0.3"])
     assert abs(cfg.robot.foot_positions[0][2] + 0.02) > 1e-3  # the knee moved the foot
@@ -433,7 +436,7 @@ def test_torque_rows_on_a_terrain_scene_against_highs(sticky):
     (terrain.corner_scene), the posture found by legs.posture_for (feet where the corner puts them,
     to 1e-10 m), limits small enough to bind (0.05 N m). Reference: HiGHS with the rows from the
     Jacobians, exact within 1e-7 N; the margin below the corner's without torque rows."""
-    from gecko_jax import terrain
+    from gecko_jax.model import terrain
 
     q0 = legs.zero_posture(sticky)
     plain = jax.tree_util.tree_map(np.asarray, legs.robot_at(sticky, q0))

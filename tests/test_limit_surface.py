@@ -5,7 +5,7 @@ import pytest
 from problems import random_cases
 
 import gecko_jax as gj
-from gecko_jax import limit_surface as L
+from gecko_jax.model import limit_surface as L
 
 
 def _box(lo, hi):

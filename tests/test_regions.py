@@ -1,4 +1,4 @@
-"""Exact robust support regions and load capacities (gecko_jax.regions).
+"""Exact robust support regions and load capacities (gecko_jax.analyses.regions).
 
 References:
 * HiGHS, through ``reference.lp_support`` / ``lp_capacity``: their own LPs over body-frame forces,
@@ -22,8 +22,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import gecko_jax as gj
-from gecko_jax import reference, regions
-from gecko_jax import scene as sc
+from gecko_jax.analyses import regions
+from gecko_jax.model import scene as sc
+from gecko_jax.solve import reference
 
 # One worker takes every test here: they share two compilations (the support LP and the capacity LP
 # of StickyBot's structure), which a second worker would repeat.

@@ -1,7 +1,7 @@
-"""Scenes (gecko_jax.scene): the robot path as one instance, non-coplanar contacts, contact models,
+"""Scenes (gecko_jax.model.scene): the robot path as one instance, non-coplanar contacts, contact models,
 rotation invariance, gradients with respect to normals and gravity, and bad scenes.
 
-References: HiGHS through ``gecko_jax.reference`` (``lp_solve`` for robots, ``lp_scene`` built
+References: HiGHS through ``gecko_jax.solve.reference`` (``lp_solve`` for robots, ``lp_scene`` built
 from a scene's plain arrays, both apart from the solver's row builder) and central finite
 differences. Tolerances: smoothed margins lie in ``[d* - gap_bound, d*]`` (the barrier's
 duality-gap bound m/t), plus 1e-9 N for HiGHS' own tolerance.
@@ -16,9 +16,10 @@ from hypothesis import strategies as st
 from problems import TABLE_I_25, random_case
 
 import gecko_jax as gj
-from gecko_jax import contact as C
-from gecko_jax import reference, scene
-from gecko_jax.validation import check_scene
+from gecko_jax.model import contact as C
+from gecko_jax.model import scene
+from gecko_jax.model.validation import check_scene
+from gecko_jax.solve import reference
 
 HIGHS_TOL = 1e-9
 
@@ -297,7 +298,8 @@ def test_one_structure_type_keys_the_solvers_and_the_step():
     """``Scene.structure()`` is what every compilation keys on: equal for two problems of one
     shape (other numbers, batches), different where a row flag or a basis differs, and the same
     object the step's planner (``gait``) builds for its samples' scenes."""
-    from gecko_jax import gait, statics
+    from gecko_jax.analyses import gait
+    from gecko_jax.model import statics
 
     angles = np.asarray(gj.stickybot_angles(0.0, 180.0))
     s1 = scene.from_robot(gj.stickybot(), TABLE_I_25, 30.0, angles)

@@ -1,4 +1,4 @@
-"""The batched primal simplex (``gecko_jax.simplex``, ``BarrierSettings.exact(method="simplex")``).
+"""The batched primal simplex (``gecko_jax.solve._simplex``, ``BarrierSettings.exact(method="simplex")``).
 
 References and tolerances:
 
@@ -22,7 +22,7 @@ from scipy.optimize import linprog
 from test_solver import allowance, solve_cases
 
 import gecko_jax as gj
-from gecko_jax import simplex
+from gecko_jax.solve import _simplex as simplex
 
 SIMPLEX = gj.BarrierSettings.exact(method="simplex")
 TIGHT = 1e-10  # HiGHS's feasibility tolerances for these references
@@ -144,7 +144,7 @@ def test_simplex_equals_the_interior_point_and_its_gradient():
     def f(fp, settings):
         return gj.margin(gj.stickybot(foot_positions=fp), ADH, 90.0, ang0, settings=settings)
 
-    fp = jnp.asarray(gj.robot.STICKYBOT_FOOT_POSITIONS)
+    fp = jnp.asarray(gj.model.robot.STICKYBOT_FOOT_POSITIONS)
     g_s = np.asarray(jax.grad(f)(fp, SIMPLEX))
     g_i = np.asarray(jax.grad(f)(fp, gj.BarrierSettings.exact()))
     # Both are lam^T d(rows)/d(feet) at this point's unique dual: the interior point's multipliers

@@ -22,7 +22,7 @@ import pytest
 from problems import TABLE_I_25, fuzz_cases, grouped_scenes, hard_fuzz_cases, random_cases, stack_cases, structure
 
 import gecko_jax as gj
-from gecko_jax import statics
+from gecko_jax.model import statics
 
 FUZZ = fuzz_cases(seed=20261213, count=2000)
 
@@ -277,7 +277,8 @@ def test_pool_refill_equals_the_chunk_by_chunk_solve(kind, monkeypatch):
     chunks of 8 points (38 of them) in pools of at most 16 chunks (``POOL_CHUNKS``), so three
     groups of 13, the last chunk padded whole; its chunk size is this test's alone, so its
     compilation sees the patched constant."""
-    from gecko_jax import solver
+    from gecko_jax import solve as solver
+    from gecko_jax.solve import _schedule
 
     rng = np.random.default_rng(5)
     n = solver.LATENCY_BATCH + 44
@@ -285,13 +286,13 @@ def test_pool_refill_equals_the_chunk_by_chunk_solve(kind, monkeypatch):
     base = gj.BarrierSettings.exact() if kind == "exact" else gj.BarrierSettings()
     size = 16
     if kind == "groups":
-        monkeypatch.setattr(solver, "POOL_CHUNKS", 16)
+        monkeypatch.setattr(_schedule, "POOL_CHUNKS", 16)
         size = 8
     pool, chunks = (dataclasses.replace(base, chunk_size=size, refill=r) for r in (True, False))
     if kind == "per-point basis":
         cases = [c for c in random_cases(seed=12, count=4000) if structure(c) == (4, True, True)]
         _, batch = grouped_scenes(cases[:n])[0]
-        assert gj.scene.batch_shape(batch)[0] > solver.LATENCY_BATCH
+        assert gj.model.scene.batch_shape(batch)[0] > solver.LATENCY_BATCH
         a, b = (gj.solve_scene(batch, settings=s) for s in (pool, chunks))
         _solutions_equal(a, b)
         assert int(np.max(np.asarray(a.iterations))) > int(np.min(np.asarray(a.iterations)))
@@ -319,7 +320,7 @@ def test_pool_refill_gradient_equals_the_chunk_by_chunk_gradient():
     kinds check it too; all in the full tier). Two gradient programs of 300 StickyBot points
     (15-20 s of compilation each in a slow hour), so the default tier checks the pool's values
     and leaves its gradient here."""
-    from gecko_jax import solver
+    from gecko_jax import solve as solver
 
     rng = np.random.default_rng(5)
     n = solver.LATENCY_BATCH + 44
@@ -334,7 +335,8 @@ def test_cache_sized_chunks_cover_the_batch_evenly(size):
     elements of B (StickyBot: 17 rows x 8 unknowns = 481 points, plus the rounding to 8),
     equal, covering the batch, and padded by fewer than 8 points a chunk; one chunk
     (unpadded) when the batch fits; a set chunk_size is taken as it is."""
-    from gecko_jax import scene, solver
+    from gecko_jax import solve as solver
+    from gecko_jax.model import scene
 
     structure = scene.from_robot(gj.stickybot(), TABLE_I_25, 90.0, np.zeros(4)).structure()
     assert (structure.n_rows, structure.n_unknowns - len(structure.wrench_rows) + 1) == (17, 8)
@@ -356,7 +358,7 @@ def test_latency_and_throughput_paths_agree():
     margins below 1 N (measured 9e-15 N on 400 fuzz cases); 1e-10 N on uppers, a
     dual point projected through the factor, whose rounding is cond(B^T D B) times
     larger near an exact vertex (measured 2.4e-11 N on the same cases)."""
-    from gecko_jax import solver
+    from gecko_jax import solve as solver
 
     rb = gj.stickybot()
     rng = np.random.default_rng(21)
@@ -393,7 +395,9 @@ def test_a_structure_past_unroll_max_against_highs_on_both_paths(n_feet, lateral
     in another order, float64 rounding; measured 2.8e-16 N on the hexapod)."""
     from problems import Case
 
-    from gecko_jax import dense, scene, solver
+    from gecko_jax import solve as solver
+    from gecko_jax.model import scene
+    from gecko_jax.numerics import dense
 
     rng = np.random.default_rng(33)
     rb = gj.Robot(_RING[n_feet], 0.65, np.array([0.0, -0.45, -0.02]))
@@ -420,40 +424,43 @@ def test_an_xla_that_refuses_the_latency_options_compiles_without_them(monkeypat
     """The latency options are not probed in advance: an XLA without one (an older jaxlib)
     refuses it on the first compilation, which is then compiled again with the defaults and
     every later one takes them. Reference: the same function jitted plainly (bit for bit)."""
-    from gecko_jax import solver
+    from gecko_jax.solve import _compile
 
-    monkeypatch.setattr(solver, "LATENCY_OPTIONS", dict(solver.LATENCY_OPTIONS, xla_cpu_no_such_option=True))
-    monkeypatch.setattr(solver, "_OPTIONS_REFUSED", [])
+    monkeypatch.setattr(_compile, "LATENCY_OPTIONS", dict(_compile.LATENCY_OPTIONS, xla_cpu_no_such_option=True))
+    monkeypatch.setattr(_compile, "_OPTIONS_REFUSED", [])
 
     def f(x):
         return jnp.sin(x) * 3.0 + 1.0
 
     x = np.linspace(0.0, 1.0, 5)
-    fast = solver.latency_jit(f)
+    fast = _compile.latency_jit(f)
     np.testing.assert_array_equal(np.asarray(fast(x)), np.asarray(jax.jit(f)(x)))
     if jax.default_backend() == "cpu":
-        assert solver._OPTIONS_REFUSED and "xla_cpu_no_such_option" in solver._OPTIONS_REFUSED[0]
-    assert solver._latency_options() == {}
+        assert _compile._OPTIONS_REFUSED and "xla_cpu_no_such_option" in _compile._OPTIONS_REFUSED[0]
+    assert _compile.latency_options() == {}
     # A genuine error is not taken for a refusal.
     with pytest.raises(TypeError):
-        solver.latency_jit(lambda x: x + "a")(x)
+        _compile.latency_jit(lambda x: x + "a")(x)
 
 
 @pytest.mark.parametrize("lateral", [True, False])
 @pytest.mark.parametrize("tail", [True, False])
 def test_latency_host_basis_spans_the_scenes_equilibrium_nullspace(lateral, tail):
-    """A latency call takes its basis from numpy on the host (solver._prepare_robot, from
+    """A latency call takes its basis from numpy on the host (analyses.margin._prepare_robot, from
     statics.equilibrium_matrix); the solve uses it on the scene's own equilibrium matrix
     (statics.scene_equilibrium of scene.from_robot). Reference: that matrix, traced. Tolerance:
     an SVD's orthogonality and W pinv = I hold to a few eps times cond(W) (~10 for StickyBot): 1e-12."""
-    from gecko_jax import scene as sc
-    from gecko_jax import solver, statics
+    from gecko_jax.analyses import margin as margin_module
+    from gecko_jax.model import scene as sc
+    from gecko_jax.model import statics
 
-    rb = gj.stickybot() if tail else gj.Robot(gj.robot.STICKYBOT_FOOT_POSITIONS, 0.45, None)
+    rb = gj.stickybot() if tail else gj.Robot(gj.model.robot.STICKYBOT_FOOT_POSITIONS, 0.45, None)
     settings, dtype = gj.BarrierSettings(), jnp.float64
-    A, p = gj.contact.limit_rows(TABLE_I_25)
+    A, p = gj.model.contact.limit_rows(TABLE_I_25)
     ang = gj.stickybot_angles(30.0, 150.0)
-    N, pinv = (np.asarray(x) for x in solver._prepare_robot(rb, A, p, 90.0, ang, lateral, settings, dtype)["basis"])
+    N, pinv = (
+        np.asarray(x) for x in margin_module._prepare_robot(rb, A, p, 90.0, ang, lateral, settings, dtype)["basis"]
+    )
     W = np.asarray(statics.scene_equilibrium(sc.from_robot(rb, TABLE_I_25, 90.0, ang, lateral_internal=lateral))[0])
     assert N.shape == (W.shape[1], W.shape[1] - W.shape[0])
     np.testing.assert_allclose(W @ N, 0.0, atol=1e-12)
@@ -462,8 +469,8 @@ def test_latency_host_basis_spans_the_scenes_equilibrium_nullspace(lateral, tail
 
 
 def test_replayed_solve_refuses_exact_settings():
-    from gecko_jax import scene as sc
-    from gecko_jax import solver
+    from gecko_jax import solve as solver
+    from gecko_jax.model import scene as sc
 
     scene = sc.from_robot(gj.stickybot(), TABLE_I_25, 90.0, gj.stickybot_angles(30.0, 150.0))
     # Traced, not run: the refusal comes before any solve, and an eager solve compiles ~200 ops.
@@ -485,7 +492,7 @@ def test_gradient_at_top_level_equals_gradient_under_jit():
     measured 3.6e-14), and
     central differences with h = 1e-6 m on a foot's height: their error scales as h^2
     (1.0e-4, 1.1e-6, 1.1e-8 at h = 1e-4, 1e-5, 1e-6 m), so 1e-8 at this h; 1e-7 relative."""
-    fp0 = jnp.asarray(gj.robot.STICKYBOT_FOOT_POSITIONS)
+    fp0 = jnp.asarray(gj.model.robot.STICKYBOT_FOOT_POSITIONS)
     ang = gj.stickybot_angles(30.0, 150.0)
 
     def m(fp):
@@ -698,7 +705,7 @@ def test_warm_start_gradient_equals_the_cold_one():
     def total(fp, settings):
         return jnp.sum(gj.margin(gj.stickybot(foot_positions=fp), TABLE_I_25, 90.0, ang, settings=settings))
 
-    fp = jnp.asarray(gj.robot.STICKYBOT_FOOT_POSITIONS)
+    fp = jnp.asarray(gj.model.robot.STICKYBOT_FOOT_POSITIONS)
     g_cold = np.asarray(jax.grad(total)(fp, gj.BarrierSettings()))
     g_warm = np.asarray(jax.jit(jax.grad(total), static_argnums=1)(fp, WARM))
     np.testing.assert_allclose(g_warm, g_cold, rtol=0, atol=1e-8 * np.abs(g_cold).max())

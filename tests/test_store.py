@@ -18,8 +18,8 @@ import pytest
 from problems import TABLE_I_25
 
 import gecko_jax as gj
-from gecko_jax import store, sweeps
-from gecko_jax.robot import AngleMap
+from gecko_jax.model.robot import AngleMap
+from gecko_jax.workflows import store, sweeps
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GECKO_SWEEP = os.path.join(os.path.dirname(sys.executable), "gecko-sweep")

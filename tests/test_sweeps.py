@@ -13,7 +13,7 @@ from hydra import compose, initialize_config_dir
 from problems import TABLE_I_25
 
 import gecko_jax as gj
-from gecko_jax import sweeps
+from gecko_jax.workflows import sweeps
 from gecko_sweeps.grid_run import FIG10_COLUMNS
 from gecko_sweeps.run import run_experiment
 from gecko_sweeps.schema import validate
@@ -245,7 +245,7 @@ SHARD_SCRIPT = """
 import jax, numpy as np
 jax.config.update("jax_enable_x64", True)
 import gecko_jax as gj
-from gecko_jax import sweeps
+from gecko_jax.workflows import sweeps
 assert len(jax.devices()) == 2, jax.devices()
 rb = gj.stickybot(); ad = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
 import dataclasses
@@ -397,7 +397,7 @@ def test_a_small_grid_runs_in_one_call_of_its_own_size_compiled_for_latency():
     latency; anything else keeps its options. Reference for the numbers: gecko_jax.margin on the
     same 37 points, itself a latency call (the same loops and options, another padding), so
     equal to float64 rounding: 1e-12 N on margins of at most 1.4 N."""
-    from gecko_jax.solver import LATENCY_BATCH
+    from gecko_jax.solve import LATENCY_BATCH
 
     o = sweeps.RunOptions(progress=False)
     n = o.devices

@@ -1,4 +1,4 @@
-"""Terrain (gecko_jax.terrain) and its experiments: today's flat wall as the corner's limit, random
+"""Terrain (gecko_jax.model.terrain) and its experiments: today's flat wall as the corner's limit, random
 non-coplanar scenes against HiGHS (a fuzz), and terrain.json's documented fields re-checked.
 
 References: HiGHS through ``reference.lp_scene`` (its own LP from a scene's arrays). Tolerance: a
@@ -15,7 +15,8 @@ from hydra import compose, initialize_config_dir
 from test_sweeps import CONFIGS
 
 import gecko_jax as gj
-from gecko_jax import reference, scene, terrain
+from gecko_jax.model import scene, terrain
+from gecko_jax.solve import reference
 from gecko_sweeps.run import run_experiment
 from gecko_sweeps.schema import validate
 

@@ -123,8 +123,8 @@ def test_host_checks_compute_what_the_solver_computes():
     operations; a dot may sum in another order)."""
     import jax.numpy as jnp
 
-    from gecko_jax import contact, statics
-    from gecko_jax.scene import from_robot
+    from gecko_jax.model import contact, statics
+    from gecko_jax.model.scene import from_robot
 
     rb = gj.stickybot()
     for lateral in (True, False):

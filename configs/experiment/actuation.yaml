@@ -1,5 +1,5 @@
 # @package _global_
-# Fig. 10 with joint-torque limits in place of F_max (gecko_jax.legs): StickyBot-like legs from URDF
+# Fig. 10 with joint-torque limits in place of F_max (gecko_jax.model.legs): StickyBot-like legs from URDF
 # (three revolute joints each, 0.176 N m), pads capped at their own 15 N, margin against incline with
 # the rear feet aligned and reversed, beside the paper's F_max = 3 N model on the same geometry; and
 # which joint limits the margin at each incline. Lateral internal forces: the legs' hips and knees

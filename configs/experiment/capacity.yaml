@@ -1,5 +1,5 @@
 # @package _global_
-# Load capacities (gecko_jax.regions.capacity) at a margin floor: the largest tool force StickyBot can
+# Load capacities (gecko_jax.analyses.regions.capacity) at a margin floor: the largest tool force StickyBot can
 # push into a vertical wall 10 cm ahead of its COM against its rear foot angle, with and without the
 # tail; the largest payload at the COM and the largest up-slope acceleration against the incline.
 defaults:

@@ -1,6 +1,6 @@
 # @package _global_
 # Fig. 8: vertical wall, front angle 0..90, rear 0..180 at 1 deg, alpha* = 25, F_max = 3.
-# An orientation map: the margin over two axes of the general grid (gecko_jax.sweeps.grid).
+# An orientation map: the margin over two axes of the general grid (gecko_jax.workflows.sweeps.grid).
 defaults:
   - override /adhesion: table1_a25
 experiment:

@@ -1,5 +1,5 @@
 # @package _global_
-# Exact robust support regions (gecko_jax.regions): the COM positions in the body's x-y plane where
+# Exact robust support regions (gecko_jax.analyses.regions): the COM positions in the body's x-y plane where
 # the margin stays >= a floor, as certified inner and outer polygons, for StickyBot on level ground,
 # a wall, an overhang and a ceiling (each incline's best angles at the nominal COM), the hexapod on
 # the overhang and StickyBot in a vertical inside corner (non-coplanar); drawn over, and checked

@@ -1,5 +1,5 @@
 # @package _global_
-# Terrain (issue: any terrain): StickyBot's feet on their own surfaces (gecko_jax.terrain), lateral
+# Terrain (issue: any terrain): StickyBot's feet on their own surfaces (gecko_jax.model.terrain), lateral
 # internal forces, adhesive feet (Table I, mu 1, alpha* 25 deg, F_max 3 N, a 3 N normal cap)
 # against microspine toes (Asbeck et al. 2006; beta 15 deg, gamma 20 deg, 3 N). A foot's model can
 # be changed alone: +experiment.terrain.contacts.foot3={model: microspine}.

@@ -3,7 +3,7 @@ dtype: float64
 t_final: null
 max_iter: null  # null: 40 (float64) / 80 (float32)
 chunk_size: 2048  # points per solver call (a progress-bar step)
-loop_chunk: null  # points per interior-point while_loop; null: cache-sized (gecko_jax.solver.chunk_points)
+loop_chunk: null  # points per interior-point while_loop; null: cache-sized (gecko_jax.solve.chunk_points)
 devices: null   # null: all jax.devices() (the entry points start one host device per core)
 progress: true
 precision: null  # mixed: float32, then float64 at the points float32 flags (returns float64)

@@ -11,7 +11,7 @@ direction.
 Any object with a ``rows()`` method returning ``(A, p)`` -- ``A`` of shape
 ``(k, 3)`` and ``p`` of shape ``(k,)``, in the contact frame -- is a contact
 limit and can be passed to :func:`gecko_jax.margin`, :func:`gecko_jax.lp_margin`
-and :func:`gecko_jax.scene.contact`. A ``rows`` that takes an array module
+and :func:`gecko_jax.model.scene.contact`. A ``rows`` that takes an array module
 ``xp`` (``rows(xp=numpy)``, as every model here does) lets a call on concrete
 values compute the rows on the host, compiling nothing. A model may also define
 ``force_basis() -> (3, q)`` (the force it can carry, contact frame; default
@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.core import Tracer
 
-from ._typing import Leaf
+from .._typing import Leaf
 
 __all__ = [
     "DirectionalAdhesion",

@@ -4,7 +4,7 @@ What a grid computes is a specification, checked once when it is built:
 :class:`GridSpec` (a robot on one contact surface) or :class:`SceneGridSpec`
 (any scene). How it runs is :class:`RunOptions` (settings, precision, chunks,
 devices, progress). :func:`grid` returns one result type, an
-``xarray.Dataset``, which :mod:`gecko_jax.store` also writes and reads.
+``xarray.Dataset``, which :mod:`gecko_jax.workflows.store` also writes and reads.
 
 Library code only (no Hydra, no plotting): the entry points in ``sweeps/``
 call these functions, and the paper's figures are configs over
@@ -25,23 +25,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import statics
-from ._version import __version__
-from .contact import DirectionalAdhesion, limit_rows
-from .reference import lp_margin
-from .robot import AngleMap, Robot, shift_com
-from .scene import Scene, batch_shape, map_leaves, scene_to_dict
-from .solver import (
+from .._version import __version__
+from ..analyses.margin import solve_batch_unchecked
+from ..analyses.selection import TIE_N, best_index
+from ..model import statics
+from ..model.contact import DirectionalAdhesion, limit_rows
+from ..model.robot import AngleMap, Robot, shift_com
+from ..model.scene import Scene, batch_shape, map_leaves, scene_to_dict
+from ..model.validation import check_limit, check_problem, check_robot, check_scene, flatten_problem
+from ..solve import (
     BarrierSettings,
-    _is_small,
     basis_np,
+    is_small,
     latency_jit,
     refine_indices,
     resolve_settings,
-    solve_batch_unchecked,
     solve_scene_unchecked,
 )
-from .validation import check_limit, check_problem, check_robot, check_scene, flatten_problem
+from ..solve.reference import lp_margin
 
 __all__ = [
     "GridSpec",
@@ -284,7 +285,7 @@ class SceneGridSpec(_Spec):
     """What a scene grid computes: one scene (any contacts, contact models and terrain) over the
     outer product of body orientations and masses.
 
-    Validated once, on construction (:func:`gecko_jax.scene.check_scene`, then each axis).
+    Validated once, on construction (:func:`gecko_jax.model.scene.check_scene`, then each axis).
 
     Attributes:
         scene: one unbatched :class:`gecko_jax.Scene` (contacts in the body frame, m; its gravity
@@ -292,7 +293,7 @@ class SceneGridSpec(_Spec):
         axes: ``{name: values}`` in grid order (1-D float arrays after construction):
             ``roll_deg``, ``pitch_deg`` (deg, in [-180, 180]) turn the body, contacts with it, by
             ``R = Ry(pitch) Rx(roll)`` in the world, so the body sees gravity ``R^T g`` (``g``
-            the scene's; for ``g = (0, 0, -1)`` this is :func:`gecko_jax.scene.gravity_from_rpy`,
+            the scene's; for ``g = (0, 0, -1)`` this is :func:`gecko_jax.model.scene.gravity_from_rpy`,
             and roll alone is the incline); ``mass`` (kg, > 0) replaces the scene's mass.
         fields: per-point solution fields besides the margin, its bracket and the converged flag
             (:data:`SCENE_FIELDS`; ``forces`` and ``forces_body`` have dims ``(contact, component)``).
@@ -363,9 +364,9 @@ class RunOptions:
         chunk_size: points per solver call (default ``settings.chunk_size``
             if set, else :data:`CALL_POINTS`); every chunk has this padded
             size, so one compilation serves them all. The solver cuts each
-            call into its own cache-sized chunks (:func:`gecko_jax.solver.chunk_points`).
+            call into its own cache-sized chunks (:func:`gecko_jax.solve.chunk_points`).
             A float64 sweep that fits in one call of at most
-            :data:`gecko_jax.solver.LATENCY_BATCH` points runs in one call of
+            :data:`gecko_jax.solve.LATENCY_BATCH` points runs in one call of
             its own size (:meth:`for_points`), compiled for latency.
         devices: JAX devices to split each chunk over (default: all).
         progress: a tqdm progress bar.
@@ -403,11 +404,11 @@ class RunOptions:
         """These options for a sweep of ``points`` points (what it records and runs with).
 
         A float64 sweep (not ``precision="mixed"``) whose points all fit in one call of at
-        most :data:`gecko_jax.solver.LATENCY_BATCH` takes a call of the next power of two
+        most :data:`gecko_jax.solve.LATENCY_BATCH` takes a call of the next power of two
         (at least 8 points, a multiple of ``devices``) instead of ``chunk_size``: a few
         points padded to :data:`CALL_POINTS` compiled the batched program, where the solver's
         latency compilation (its loops, XLA's loop emitters:
-        :data:`gecko_jax.solver.LATENCY_OPTIONS`) serves them (StickyBot over 37 inclines,
+        :data:`gecko_jax.solve.LATENCY_OPTIONS`) serves them (StickyBot over 37 inclines,
         a fresh process's first grid: 6.6 s before, 1.4 s; docs/solver.md, "Latency"). A few
         power-of-two sizes serve every small sweep. Other options are returned as they are
         (float32's compilation is the batched one at every size).
@@ -421,8 +422,8 @@ class RunOptions:
 
     def latency_at(self, call: int) -> bool:
         """Whether calls of ``call`` points compile for latency: float64 calls of at most
-        :data:`gecko_jax.solver.LATENCY_BATCH` points, not mixed precision."""
-        return self.precision is None and _is_small(call, self.dtype)
+        :data:`gecko_jax.solve.LATENCY_BATCH` points, not mixed precision."""
+        return self.precision is None and is_small(call, self.dtype)
 
     @property
     def latency(self) -> bool:
@@ -459,26 +460,6 @@ def result_attrs(spec: GridSpec | SceneGridSpec, options: RunOptions) -> dict:
 def _run_attrs(options: RunOptions) -> dict:
     o = options.describe()
     return dict(solver_settings=json.dumps(o["settings"]), dtype=o["dtype"], precision=options.precision or o["dtype"])
-
-
-#: Margins within this of a maximum tie (N): far below any margin difference that means
-#: something (the smoothing bias is about 1e-3 N) and far above rounding, which moves a margin
-#: by up to 1e-12 N between compilations of the same solve.
-TIE_N = 1e-9
-
-
-def best_index(values, axis: int | None = None, tie: float = TIE_N):
-    """Index of the first value within ``tie`` of the maximum (NaN never wins).
-
-    Poses that tie exactly (StickyBot's (f, r) and (-f, -r) at the nominal COM, to 4e-16 N) are
-    then not told apart by rounding. ``axis=None``: the index tuple into ``values``; else the
-    indices along ``axis``.
-    """
-    v = np.where(np.isnan(values), -np.inf, np.asarray(values, float))
-    near = v >= np.max(v, axis=axis, keepdims=axis is not None) - tie
-    if axis is None:
-        return np.unravel_index(int(np.argmax(near)), v.shape)
-    return np.argmax(near, axis=axis)
 
 
 def n_flagged(result) -> int:
@@ -522,7 +503,7 @@ def _jit_on_devices(local, batched, n_out, n_devices, latency=False):
     """``jax.jit(local)``, each chunk split over ``n_devices`` (``shard_map``) when there are several.
 
     ``batched``: per argument, whether it carries the chunk's points (split) or is shared (replicated).
-    ``latency``: compiled with the solver's latency options (:func:`gecko_jax.solver.latency_jit`;
+    ``latency``: compiled with the solver's latency options (:func:`gecko_jax.solve.latency_jit`;
     :attr:`RunOptions.latency`).
     """
     if n_devices > 1:
@@ -793,7 +774,7 @@ def grid(spec: GridSpec | SceneGridSpec, options: RunOptions | None = None):
     certified bracket ``lower <= d* <= upper``) and every requested field
     (``forces_body`` has dims ``(..., foot, component)``; a scene's
     ``(..., contact, component)``), and the attributes :func:`result_attrs`
-    plus ``gap_bound`` (N). A store (:func:`gecko_jax.store.grid_to_store`)
+    plus ``gap_bound`` (N). A store (:func:`gecko_jax.workflows.store.grid_to_store`)
     holds the same Dataset.
 
     A :class:`GridSpec`: points of one robot share one solve; axes that change

@@ -3,7 +3,7 @@
 Every operand carries its batch in **trailing** axes: a matrix is ``(m, n, *batch)``,
 a vector ``(n, *batch)``, and every operation is element-wise over the batch.
 The single problem is the batch of no axes (``(m, n)``, ``(n,)``), which is how
-:mod:`gecko_jax.barrier_qp` calls it under ``vmap``; :mod:`gecko_jax.solver`
+:mod:`gecko_jax.solve.barrier_qp` calls it under ``vmap``; :mod:`gecko_jax.solve`
 calls it on whole chunks (``(K, K, nb)``).
 
 Why element-wise multiplies and unrolled folds, never ``dot_general`` or LAPACK:
@@ -30,7 +30,7 @@ fuses them into a few kernels); larger ones loop over columns with
 inside the margin solver's iteration took ~25 s to compile). Unrolling pays on
 large batches only: a caller that solves a few points asks for the loops and
 plain sums (``unroll=False``, ``fold=False``), which compile in about half the
-time (the margin solver's latency path, :data:`gecko_jax.solver.LATENCY_BATCH`).
+time (the margin solver's latency path, :data:`gecko_jax.solve.LATENCY_BATCH`).
 """
 
 from __future__ import annotations

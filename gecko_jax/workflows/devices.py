@@ -2,7 +2,7 @@
 
 A jitted batch on XLA's CPU backend uses effectively one core (docs/model.md,
 solver notes); split over host devices (``jax.shard_map``, as
-:func:`gecko_jax.sweeps.evaluate` does) it uses all of them. XLA reads the
+:func:`gecko_jax.workflows.sweeps.evaluate` does) it uses all of them. XLA reads the
 device count once, when JAX first starts a backend, so this must run before
 anything touches ``jax.devices()`` or computes an array:
 

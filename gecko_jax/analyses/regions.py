@@ -46,22 +46,22 @@ import numpy as np
 import numpy.typing as npt
 from jax.typing import DTypeLike
 
-from . import scene as sc
-from . import statics
-from .scene import GRAVITY, Scene
-from .solver import (
+from ..model import scene as sc
+from ..model import statics
+from ..model.scene import GRAVITY, Scene
+from ..model.validation import as_finite, check_scene, is_concrete
+from ..solve import (
     BarrierSettings,
-    _certificate,
-    _exact_tol,
-    _feasibility_tol,
-    _interior_point,
-    _is_small,
-    _resolve_dtype,
-    _Static,
+    Static,
+    certificate,
     check_settings,
+    exact_tol,
+    feasibility_tol,
+    interior_point,
+    is_small,
+    resolve_dtype,
     scene_basis,
 )
-from .validation import _finite, check_scene, is_concrete
 
 __all__ = [
     "LoadSolution",
@@ -102,7 +102,7 @@ _ACTIVE = 1e-5
 
 def check_plane(plane) -> np.ndarray:
     """``(2, 3)`` orthonormal body-frame axes of a region's plane, or ``ValueError``."""
-    P = _finite("plane", plane)
+    P = as_finite("plane", plane)
     if P.shape != (2, 3):
         raise ValueError(f"plane must be two body-frame unit vectors, shape (2, 3); got shape {P.shape}")
     n = np.linalg.norm(P, axis=1)
@@ -118,7 +118,7 @@ def check_plane(plane) -> np.ndarray:
 
 def check_box(box) -> np.ndarray:
     """``[u_min, u_max, v_min, v_max]`` (m, plane coordinates) with min < max, or ``ValueError``."""
-    b = _finite("box", box)
+    b = as_finite("box", box)
     if b.shape != (4,):
         raise ValueError(f"box must be [u_min, u_max, v_min, v_max] in m; got shape {b.shape}")
     if not (b[0] < b[1] and b[2] < b[3]):
@@ -127,7 +127,7 @@ def check_box(box) -> np.ndarray:
 
 
 def check_floor(floor) -> float:
-    f = _finite("floor", floor)
+    f = as_finite("floor", floor)
     if f.shape != ():
         raise ValueError(f"floor must be a scalar in N; got shape {f.shape}")
     if f < 0:
@@ -139,7 +139,7 @@ def check_floor(floor) -> float:
 
 
 def _check_direction(name, d, n):
-    d = _finite(name, d)
+    d = as_finite(name, d)
     if d.shape[-1:] != (n,):
         raise ValueError(f"{name} must have shape (..., {n}); got shape {d.shape}")
     nrm = np.linalg.norm(d, axis=-1)
@@ -187,7 +187,7 @@ def _rows(scene, basis, beta, u, E, e, y0, floor, mask):
     return jnp.concatenate([B_f, B_e], 0), jnp.concatenate([c_f, c_e]), sigma, T, Cp
 
 
-def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: _Static):
+def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: Static):
     settings = static.settings
     mask_np = np.asarray(static.mask)
     bax = None if static.shared_basis else 0
@@ -200,8 +200,8 @@ def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: _Static):
     B, c, sigma, T, Cp = jax.lax.stop_gradient(rows(scenes, basis, beta, u, E, e, y0, floor))
     generic = np.zeros(B.shape[1])
     Bt, ct = B.transpose(1, 2, 0), c.T
-    z, lam, it = _interior_point(Bt, ct, settings, generic, static.small)
-    lower_t, upper_t, _, smin, lam_c = _certificate(Bt, ct, z, lam, settings, generic, static.small)
+    z, lam, it = interior_point(Bt, ct, settings, generic, static.small)
+    lower_t, upper_t, _, smin, lam_c = certificate(Bt, ct, z, lam, settings, generic, static.small)
     n_y = u.shape[-1]
     zy = z[-n_y:].T  # (nb, n_y)
     y = y0 + sigma[:, None] * jnp.einsum("bij,bj->bi", T, zy)
@@ -234,7 +234,7 @@ def _lagrangian(scene, beta, floor, C, y, lam_f, pinv, mask):
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(8,))
-def _solve_loads(scenes, basis, beta, u, E, e, y0, floor, static: _Static):
+def _solve_loads(scenes, basis, beta, u, E, e, y0, floor, static: Static):
     return _load_forward(scenes, basis, beta, u, E, e, y0, floor, static)[0]
 
 
@@ -322,7 +322,7 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
     beta, u, E, e, y0, floor = fl(beta, 2), fl(u, 1), fl(E, 2), fl(e, 1), fl(y0, 1), fl(floor, 0)
     u, E, e, y0 = (jax.lax.stop_gradient(x) for x in (u, E, e, y0))
     # The margin solver's compilation key: the load LP is solved exactly.
-    static = _Static(scene.structure(), BarrierSettings.exact(), not per_point, _is_small(size, dtype))
+    static = Static(scene.structure(), BarrierSettings.exact(), not per_point, is_small(size, dtype))
     out = _solve_loads(flat, basis, beta, u, E, e, y0, floor, static)
     value, lower, upper, y, C, lam_n, width_t, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 9-tuple)
     W, b0 = jax.vmap(statics.scene_equilibrium)(flat)
@@ -335,9 +335,9 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
     converged = (
         jnp.isfinite(value)
         & jnp.isfinite(upper)
-        & (width_t <= _exact_tol(dtype, force_scale))
+        & (width_t <= exact_tol(dtype, force_scale))
         & (smin > 0)
-        & (eq <= _feasibility_tol(dtype) * force_scale)
+        & (eq <= feasibility_tol(dtype) * force_scale)
     )
 
     def rs(x, extra=()):
@@ -362,7 +362,7 @@ _solve_loads_jit = jax.jit(solve_loads_unchecked, static_argnames=("dtype",))
 
 
 def _dtype(dtype, scene):
-    dtype = _resolve_dtype(dtype, scene.gravity)
+    dtype = resolve_dtype(dtype, scene.gravity)
     check_settings(BarrierSettings.exact(), dtype)
     return dtype
 
@@ -929,7 +929,7 @@ def capacity(
         if need_dir:
             _check_direction("direction", direction, 3)
         if need_point:
-            pt = _finite("point", point)
+            pt = as_finite("point", point)
             if pt.shape[-1:] != (3,):
                 raise ValueError(f"point must have shape (..., 3) (body frame, m); got shape {pt.shape}")
         check_floor(floor)

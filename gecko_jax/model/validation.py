@@ -36,7 +36,7 @@ def is_concrete(*trees) -> bool:
     return not any(isinstance(x, Tracer) for x in leaves)
 
 
-def _finite(name, x):
+def as_finite(name, x):
     x = np.asarray(x, dtype=float)
     if not np.all(np.isfinite(x)):
         shown = x.tolist() if x.size <= 24 else "an array with NaN or inf"
@@ -54,18 +54,18 @@ def check_robot(robot: Robot, lateral_internal: bool = True) -> None:
         raise ValueError(f"foot_positions must have shape (n_feet, 3) in m; got shape {fp.shape}")
     if fp.shape[0] < 3:
         raise ValueError(f"foot_positions must hold at least 3 feet; got {fp.shape[0]}")
-    _finite("foot_positions", fp)
+    as_finite("foot_positions", fp)
     mass = np.asarray(robot.mass, dtype=float)
     if mass.shape != ():
         raise ValueError(f"mass must be a scalar in kg; got shape {mass.shape}")
-    _finite("mass", mass)
+    as_finite("mass", mass)
     if not mass > 0:
         raise ValueError(f"mass must be > 0 kg; got {float(mass)}")
     if robot.tail_position is not None:
         tp = np.asarray(robot.tail_position, dtype=float)
         if tp.shape != (3,):
             raise ValueError(f"tail_position must have shape (3,) in m or be None; got shape {tp.shape}")
-        _finite("tail_position", tp)
+        as_finite("tail_position", tp)
     rank, rows = _layout_rank(robot_key(robot, lateral_internal))
     if rank < rows:
         mode = "lateral" if lateral_internal else "fore-aft-only"
@@ -118,7 +118,7 @@ def check_limit(limit) -> None:
             v = np.asarray(getattr(limit, name), dtype=float)
             if v.shape != ():
                 raise ValueError(f"{name} must be a scalar; got shape {v.shape}")
-            _finite(name, v)
+            as_finite(name, v)
         if not limit.mu > 0:
             raise ValueError(f"mu must be > 0; got {float(limit.mu)}")
         if not 0 < limit.alpha_deg < 90:
@@ -128,7 +128,7 @@ def check_limit(limit) -> None:
         if not limit.f_max > 0:
             raise ValueError(f"f_max must be > 0 N; got {float(limit.f_max)}")
         if limit.fn_max is not None:
-            fn = _finite("fn_max", limit.fn_max)
+            fn = as_finite("fn_max", limit.fn_max)
             if fn.shape != () or not fn > 0:
                 raise ValueError(f"fn_max must be a scalar > 0 N or None; got {fn.tolist()}")
     A, p = (np.asarray(x, dtype=float) for x in limit_rows(limit))
@@ -140,8 +140,8 @@ def check_limit(limit) -> None:
             f"{name}.A must have at least one row (shape (k >= 1, 3)); got shape {A.shape}: a surface with "
             f"no rows sets no limit, and the margin is then unbounded"
         )
-    _finite(f"{name}.A", A)
-    _finite(f"{name}.p", p)
+    as_finite(f"{name}.A", A)
+    as_finite(f"{name}.p", p)
     zero = np.nonzero(np.linalg.norm(A, axis=1) < 1e-12)[0]
     if zero.size:
         raise ValueError(
@@ -155,8 +155,8 @@ def check_problem(incline_deg, foot_angles_deg, n_feet: int) -> None:
         return
     inc = np.asarray(incline_deg, dtype=float)
     ang = np.asarray(foot_angles_deg, dtype=float)
-    _finite("incline_deg", inc)
-    _finite("foot_angles_deg", ang)
+    as_finite("incline_deg", inc)
+    as_finite("foot_angles_deg", ang)
     if inc.size and (inc.min() < -180.0 or inc.max() > 180.0):
         bad = inc[(inc < -180.0) | (inc > 180.0)].ravel()[0]
         raise ValueError(
@@ -186,7 +186,7 @@ def flatten_problem(incline_deg, foot_angles_deg):
 
 
 # ----------------------------------------------------------------------------
-# Scenes (gecko_jax.scene).
+# Scenes (gecko_jax.model.scene).
 
 
 def check_scene(scene: Scene) -> None:
@@ -199,7 +199,7 @@ def check_scene(scene: Scene) -> None:
     full row rank over ``wrench_rows``, and dropped rows are identically zero).
     """
     if not isinstance(scene, Scene):
-        raise TypeError(f"scene must be a gecko_jax.scene.Scene; got {type(scene).__name__}")
+        raise TypeError(f"scene must be a gecko_jax.model.scene.Scene; got {type(scene).__name__}")
     if not scene.contacts:
         raise ValueError("scene.contacts is empty; a scene needs contacts")
     batch = batch_shape(scene)
@@ -207,7 +207,7 @@ def check_scene(scene: Scene) -> None:
         return
     if not set(scene.wrench_rows) <= set(WRENCH_ROWS) or len(set(scene.wrench_rows)) != len(scene.wrench_rows):
         raise ValueError(f"scene.wrench_rows must be distinct indices in 0..5; got {scene.wrench_rows}")
-    g = _finite("scene.gravity", scene.gravity)
+    g = as_finite("scene.gravity", scene.gravity)
     if g.shape[-1:] != (3,):
         raise ValueError(f"scene.gravity must have shape (..., 3) (a unit direction, body frame); got {g.shape}")
     gn = np.linalg.norm(g, axis=-1)
@@ -216,16 +216,16 @@ def check_scene(scene: Scene) -> None:
             f"scene.gravity must be a unit vector (|g| = 1 to 1e-6; the load is mass * {GRAVITY} * g); "
             f"got |g| = {float(gn.ravel()[np.argmax(np.abs(gn - 1.0).ravel())])}"
         )
-    mass = _finite("scene.mass", scene.mass)
+    mass = as_finite("scene.mass", scene.mass)
     if np.any(mass <= 0):
         raise ValueError(f"scene.mass must be > 0 kg; got {float(mass.min())}")
     n_margin = 0
     for j, c in enumerate(scene.contacts):
         who = f"contacts[{j}] ({c.name or 'unnamed'})"
-        pos = _finite(f"{who}.position", c.position)
+        pos = as_finite(f"{who}.position", c.position)
         if pos.shape[-1:] != (3,):
             raise ValueError(f"{who}.position must have shape (..., 3) in m; got {pos.shape}")
-        R = _finite(f"{who}.rotation", c.rotation)
+        R = as_finite(f"{who}.rotation", c.rotation)
         if R.shape[-2:] != (3, 3):
             raise ValueError(f"{who}.rotation must have shape (..., 3, 3); got {R.shape}")
         err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max()
@@ -234,8 +234,8 @@ def check_scene(scene: Scene) -> None:
                 f"{who}.rotation must be a rotation (R^T R = I to 1e-6, det +1; columns L, T, N); got "
                 f"max |R^T R - I| = {err:.3g}, det = {float(np.linalg.det(R).ravel()[0]):.3g}"
             )
-        A = _finite(f"{who}.A", c.A)
-        p = _finite(f"{who}.p", c.p)
+        A = as_finite(f"{who}.A", c.A)
+        p = as_finite(f"{who}.p", c.p)
         if A.ndim < 2 or A.shape[-1] != 3 or A.shape[-2] == 0:
             raise ValueError(f"{who} has no rows: A must have shape (..., k >= 1, 3); got {A.shape}")
         if p.shape[-1:] != A.shape[-2:-1]:
@@ -248,7 +248,7 @@ def check_scene(scene: Scene) -> None:
         if len(c.margin_rows) != A.shape[-2]:
             raise ValueError(f"{who}.margin_rows must have one flag per row ({A.shape[-2]}); got {len(c.margin_rows)}")
         n_margin += sum(c.margin_rows)
-        b = _finite(f"{who}.basis", c.basis)
+        b = as_finite(f"{who}.basis", c.basis)
         if b.ndim < 2 or b.shape[-2] != 3 or not 1 <= b.shape[-1] <= 3:
             raise ValueError(f"{who}.basis (force_basis) must have shape (..., 3, q) with 1 <= q <= 3; got {b.shape}")
         sv = np.linalg.svd(b.reshape((-1,) + b.shape[-2:]), compute_uv=False)

@@ -1,6 +1,6 @@
 """Exact reference: the margin LP solved with scipy's HiGHS (``linprog(method="highs")``).
 
-Built independently of :mod:`gecko_jax.statics` and the JAX solver: plain
+Built independently of :mod:`gecko_jax.model.statics` and the JAX solver: plain
 numpy, all three force components per foot kept as unknowns, and fore-aft-only
 actuation imposed as explicit equalities ``f_x = 0`` (HiGHS' presolve deals
 with the redundant X force balance this creates).
@@ -14,8 +14,8 @@ import warnings
 import numpy as np
 from scipy.optimize import linprog
 
-from .statics import GRAVITY as _G
-from .validation import check_limit, check_problem, check_robot, flatten_problem
+from ..model.statics import GRAVITY as _G
+from ..model.validation import check_limit, check_problem, check_robot, flatten_problem
 
 __all__ = [
     "LPSolution",
@@ -203,7 +203,7 @@ def lp_margin(
 
 
 # ----------------------------------------------------------------------------
-# Scenes (gecko_jax.scene), built here from the scene's plain arrays: all three
+# Scenes (gecko_jax.model.scene), built here from the scene's plain arrays: all three
 # body-frame force components per contact, the force basis imposed as explicit
 # equalities (the force has no component outside its span), every row written
 # out in the body frame.
@@ -228,7 +228,7 @@ def lp_scene(scene, body_rows=None) -> SceneLP:
     ``(h_i - g_i . F) / |g_i| >= d`` (N): joint-torque limits written from the
     mechanics (:func:`torque_body_rows`) rather than from a scene's rows.
     """
-    from .validation import check_scene
+    from ..model.validation import check_scene
 
     check_scene(scene)
     cs = scene.contacts
@@ -321,7 +321,8 @@ def _body_rows(body_rows, n, nv, idx_d):
 
 
 def strip_torque_rows(scene, n_joints):
-    """The scene without the torque rows :func:`gecko_jax.legs.actuate` put last on contacts ``0 .. len(n_joints)-1``.
+    """The scene without the torque rows :func:`~gecko_jax.model.legs.actuate` put last on contacts
+    ``0 .. len(n_joints)-1``.
 
     ``n_joints``: each leg's joint count (``2 n_i`` rows dropped from contact ``i``).
     """
@@ -337,7 +338,7 @@ def strip_torque_rows(scene, n_joints):
 def lp_actuated_scene(scene, jacobians, tau_max) -> SceneLP:
     """HiGHS' margin of one legged scene, its torque rows rebuilt from the mechanics.
 
-    The scene's own torque rows (as :func:`gecko_jax.legs.actuate` writes them) are dropped and
+    The scene's own torque rows (as :func:`gecko_jax.model.legs.actuate` writes them) are dropped and
     ``|J_k . F| <= tau_max_k`` is added from each leg's ``jacobians[i] (3, n_i)`` and ``tau_max[i]``
     on contact ``i`` (:func:`torque_body_rows`), so the reference shares no row with the solver's scene.
     """
@@ -420,7 +421,7 @@ def lp_min_torques(scenes, jacobians, weights, floor) -> TorqueLP:
 
 def lp_scene_margin(scene) -> np.ndarray:
     """Exact margins (N) of a batched scene, looping HiGHS over its batch (``nan`` where not optimal)."""
-    from .scene import batch_shape, broadcast_flat, take
+    from ..model.scene import batch_shape, broadcast_flat, take
 
     batch = batch_shape(scene)
     flat = broadcast_flat(scene, batch, np.float64)
@@ -433,7 +434,7 @@ def lp_scene_margin(scene) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------
-# One sample of a climbing step (gecko_jax.gait), built here independently of
+# One sample of a climbing step (gecko_jax.analyses.gait), built here independently of
 # gait's switchable-row barrier: plain numpy, all three force components per
 # foot, every condition an explicit equality or inequality.
 
@@ -531,7 +532,7 @@ def _step_constraints(robot, limit, step, i, lateral_internal):
 
 
 def lp_step_margin(robot, limit, step, i, *, lateral_internal=True):
-    """Exact max margin (N) of sample ``i`` of a :class:`gecko_jax.gait.Step`, by HiGHS.
+    """Exact max margin (N) of sample ``i`` of a :class:`gecko_jax.analyses.gait.Step`, by HiGHS.
 
     Returns ``(margin, forces_body (n, 3), tail_force)``; ``nan`` if HiGHS is not optimal.
     """
@@ -598,7 +599,7 @@ def qp_step_effort(robot, limit, step, i, floor, *, lateral_internal=True, x0=No
 
 
 # ----------------------------------------------------------------------------
-# Load LPs (gecko_jax.regions), built here from the scene's fields and the
+# Load LPs (gecko_jax.analyses.regions), built here from the scene's fields and the
 # mechanics directly: body-frame forces, the load's wrench written out.
 
 
@@ -668,7 +669,7 @@ def lp_support(scene, direction, plane, box, floor=0.0) -> LoadLP:
 
 def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None) -> LoadLP:
     """The largest tool force (N), payload (kg) or COM acceleration (m/s^2) that keeps every margin row
-    ``>= floor`` (HiGHS; conventions of :func:`gecko_jax.regions.capacity`); ``cap`` bounds the value."""
+    ``>= floor`` (HiGHS; conventions of :func:`gecko_jax.analyses.regions.capacity`); ``cap`` bounds the value."""
     g = np.asarray(scene.gravity, float)
     if kind == "payload":
         f = -_G * g

@@ -21,12 +21,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._typing import Leaf
-from .contact import DirectionalAdhesion
-from .reference import lp_margin
-from .robot import Robot
-from .solver import LATENCY_BATCH, BarrierSettings, latency_jit, margin, solve_margin
-from .sweeps import best_index
+from .._typing import Leaf
+from ..model.contact import DirectionalAdhesion
+from ..model.robot import Robot
+from ..solve import LATENCY_BATCH, BarrierSettings, latency_jit
+from ..solve.reference import lp_margin
+from .margin import margin, solve_margin
+from .selection import best_index
 
 __all__ = [
     "DesignSpace",
@@ -297,7 +298,7 @@ def _from_z(z: Design) -> Design:
 
 def _adam_step_fn(z, state, learning_rate, free, *, space: DesignSpace, settings):
     """One projected Adam step of :func:`optimize`: one compilation per design space and
-    settings, for latency (:func:`gecko_jax.solver.latency_jit`: the tasks are a few points).
+    settings, for latency (:func:`gecko_jax.solve.latency_jit`: the tasks are a few points).
     The learning rate and ``free`` (1: every variable moves, 0: the angles alone, a fixed
     geometry) are traced, so an optimized design and its fixed-geometry baseline share it."""
     import optax
@@ -511,12 +512,12 @@ def random_search(space: DesignSpace, evaluations: int, *, seed=0, batch=256, se
 
 
 # ----------------------------------------------------------------------------
-# Growing the robust support region (gecko_jax.regions).
+# Growing the robust support region (gecko_jax.analyses.regions).
 
 
 def region_scene(space: DesignSpace, design: Design, task: int = 0, tail: str | None = None):
-    """The design's scene at task ``task`` (its incline and angles): what :mod:`gecko_jax.regions` takes."""
-    from .scene import from_robot
+    """The design's scene at task ``task`` (its incline and angles): what :mod:`gecko_jax.analyses.regions` takes."""
+    from ..model.scene import from_robot
 
     robot, adh, angles = build(space, design)
     phi = jnp.asarray(angles)[task]
@@ -537,7 +538,7 @@ def optimize_region(
     """Foot positions (the design's ``xy``) that maximize the robust region's area at ``space``'s one task.
 
     The area is the outer polygon of the region's support values in
-    ``directions`` fixed directions (:func:`gecko_jax.regions.region_area`,
+    ``directions`` fixed directions (:func:`gecko_jax.analyses.regions.region_area`,
     differentiable by the envelope theorem); Adam steps on ``xy`` (m),
     :func:`project` after each. Angles, alpha* and the tail stay as in
     ``start``. One compilation serves every step.

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._typing import Leaf
+from .._typing import Leaf
 from .contact import Unilateral, model_name
 
 __all__ = [

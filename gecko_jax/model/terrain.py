@@ -1,5 +1,5 @@
 """Terrain: a robot's feet put on surfaces of their own (an inside corner, a pole, the wall-to-ceiling
-edge, rough rock), as :class:`gecko_jax.scene.Scene` objects.
+edge, rough rock), as :class:`gecko_jax.model.scene.Scene` objects.
 
 Every builder keeps the robot's body frame (X lateral, Y fore-aft towards the head, Z away from the
 mean surface; docs/model.md) and its foot coordinates as a reference, and gives each foot the position

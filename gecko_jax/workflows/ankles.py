@@ -23,8 +23,8 @@ from collections.abc import Sequence
 import numpy as np
 from jax.typing import ArrayLike
 
-from ._typing import LimitSurface
-from .robot import AngleMap, Robot
+from .._typing import LimitSurface
+from ..model.robot import AngleMap, Robot
 from .sweeps import RunOptions, evaluate
 
 __all__ = ["AnkleResult", "aligned_angles", "passive_fixed_point", "wrap_deg"]

@@ -1,6 +1,6 @@
 """Labeled grid results (xarray Datasets) in zarr stores, written block by block, resumable and shardable.
 
-A grid (``gecko_jax.sweeps.grid``) is cut into rectangular **blocks** of its
+A grid (``gecko_jax.workflows.sweeps.grid``) is cut into rectangular **blocks** of its
 N-D shape; each block is solved as a sub-grid and written into the store's
 arrays (one zarr chunk per block), then recorded as complete by a marker
 file. A run that is killed loses at most the blocks in flight: run it again
@@ -46,25 +46,40 @@ __all__ = [
 ]
 
 FORMAT = 2
-#: Source files whose content decides the numbers in a store (a change there makes a new description).
-_SOURCES = ("solver.py", "statics.py", "contact.py", "robot.py", "scene.py", "sweeps.py", "store.py")
+#: Source files (and folders: every ``.py`` in them) under the package whose content decides the
+#: numbers in a store (a change there makes a new description).
+_SOURCES = (
+    "solve",
+    "analyses/margin.py",
+    "model/statics.py",
+    "model/contact.py",
+    "model/robot.py",
+    "model/scene.py",
+    "workflows/sweeps.py",
+    "workflows/store.py",
+)
 #: Per-block completion flags, one zarr chunk per block so that shards never write the same file.
 _DONE = "block_complete"
 
 
 def version() -> str:
     """The package version (``gecko_jax.__version__``)."""
-    from ._version import __version__
+    from .._version import __version__
 
     return __version__
 
 
 def _source_digest() -> str:
     h = hashlib.sha256()
-    here = os.path.dirname(os.path.abspath(__file__))
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     for name in _SOURCES:
-        with open(os.path.join(here, name), "rb") as fh:
-            h.update(fh.read())
+        path = os.path.join(root, name)
+        files = [path]
+        if os.path.isdir(path):
+            files = sorted(os.path.join(path, f) for f in os.listdir(path) if f.endswith(".py"))
+        for file in files:
+            with open(file, "rb") as fh:
+                h.update(fh.read())
     return h.hexdigest()[:16]
 
 
@@ -192,13 +207,13 @@ def grid_to_store(
     overwrite: bool = False,
     attrs: dict | None = None,
 ) -> StoreStatus:
-    """Evaluate :func:`gecko_jax.sweeps.grid` of ``spec`` into the zarr store at ``path``, block by block.
+    """Evaluate :func:`gecko_jax.workflows.sweeps.grid` of ``spec`` into the zarr store at ``path``, block by block.
 
     Complete blocks (from an earlier, possibly killed, run) are skipped.
     ``block_points`` (default: 32 solver chunks) bounds the memory; ``shard``
     of ``num_shards`` takes blocks ``b % num_shards == shard``; ``attrs`` are
     added to the store's attributes. Returns a :class:`StoreStatus`;
-    :func:`open_dataset` reads the result (the Dataset :func:`~gecko_jax.sweeps.grid` returns).
+    :func:`open_dataset` reads the result (the Dataset :func:`~gecko_jax.workflows.sweeps.grid` returns).
     The options that decide the numbers (settings, dtype, precision, chunk size) are part of the
     store's description, so a resume cannot mix, e.g., a mixed-precision run with a float64 one.
     """
@@ -266,7 +281,7 @@ def grid_to_store(
 
 def open_dataset(path: str):
     """The store as an ``xarray.Dataset`` (lazy, backed by zarr): the variables, coordinates and
-    attributes of :func:`gecko_jax.sweeps.grid`'s result, plus ``attrs["complete"]`` (whether every
+    attributes of :func:`gecko_jax.workflows.sweeps.grid`'s result, plus ``attrs["complete"]`` (whether every
     block is), ``blocks_done`` and ``blocks_total``. ``.load()`` reads it into memory."""
     import xarray as xr
     import zarr

@@ -11,7 +11,7 @@ adhesive force at the front limbs". The LP (docs/model.md, "Adhesion demand")::
 is the scene LP with the limit rows hard and one margin row ``F_N,i >= d``
 per front foot: ``d* = max min_i F_N,i`` and the demand is ``-d*`` (N;
 negative means every front foot can press). It is solved by the margin
-solver (:func:`gecko_jax.solver.solve_scene`), so it has the same certified
+solver (:func:`gecko_jax.analyses.margin.solve_scene`), so it has the same certified
 bracket, exact and smoothed modes and implicit gradients.
 """
 
@@ -24,8 +24,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .scene import Scene, from_robot
-from .solver import BarrierSettings, SceneSolution, solve_scene
+from ..model.scene import Scene, from_robot
+from ..solve import BarrierSettings, SceneSolution
+from .margin import solve_scene
 
 __all__ = ["demand_scene", "front_adhesion", "FrontAdhesion"]
 

@@ -24,9 +24,9 @@ Gradients: ``jax.grad`` through ``x`` is the implicit derivative of the optimali
 (``custom_vjp``), not a derivative through the iterations. Points that did not
 converge get a zero gradient.
 
-The solver used by :mod:`gecko_jax.solver` for the margin LP is specialised
+The solver used by :mod:`gecko_jax.solve` for the margin LP is specialised
 (nullspace form, batch-minor, certified brackets); this one is general and
-dense, for the problems of :mod:`gecko_jax.gait`, which mix equalities that
+dense, for the problems of :mod:`gecko_jax.analyses.gait`, which mix equalities that
 change per sample with a quadratic objective. Float64 is expected: with
 ``t_final = 1e6`` the Newton systems are too ill-conditioned for float32.
 """
@@ -39,18 +39,18 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from . import dense, implicit
+from ..numerics import dense, implicit
 
 __all__ = ["QP", "QPSettings", "QPSolution", "solve_qp", "residual", "affine_point", "matvec"]
 
 
 # The kernel's loops and plain sums (``fold=False``, ``unroll=False``), not its unrolled folds:
-# vmapped over a step's samples (gecko_jax.gait) they compiled StickyBot's trot in half the XLA
+# vmapped over a step's samples (gecko_jax.analyses.gait) they compiled StickyBot's trot in half the XLA
 # time and ran as fast in chunks of 64 samples, 1.1x faster in chunks of 512 (docs/step.md, "Compilation").
 
 
 def matvec(A, x):
-    """``A @ x`` for ``A (m, n)``, ``x (n,)`` (element-wise: see :mod:`gecko_jax.dense`)."""
+    """``A @ x`` for ``A (m, n)``, ``x (n,)`` (element-wise: see :mod:`gecko_jax.numerics.dense`)."""
     return dense.matvec(A, x, fold=False)
 
 

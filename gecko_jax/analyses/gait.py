@@ -30,7 +30,7 @@ the COM (the body translates; rotational inertia neglected). Two strategies:
   feet of the squared in-plane force ``F_L^2 + F_T^2`` (N^2), subject to the
   same conditions and ``margin >= floor``.
 
-Both are log-barrier solves (:mod:`gecko_jax.barrier_qp`) batched over samples
+Both are log-barrier solves (:mod:`gecko_jax.solve.barrier_qp`) batched over samples
 with ``vmap`` and differentiable with exact implicit gradients; the gap bound
 is ``m / t_final`` (N for the margin, N^2 for the effort). Float64 only.
 
@@ -55,14 +55,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
-from . import scene as sc
-from . import statics
-from ._typing import Leaf
-from .barrier_qp import QP, QPSettings, affine_point, solve_qp
-from .barrier_qp import matvec as _mv
-from .contact import PolyhedralLimit
-from .robot import Robot
-from .validation import check_limit, check_robot, is_concrete
+from .._typing import Leaf
+from ..model import scene as sc
+from ..model import statics
+from ..model.contact import PolyhedralLimit
+from ..model.robot import Robot
+from ..model.validation import check_limit, check_robot, is_concrete
+from ..solve.barrier_qp import QP, QPSettings, affine_point, solve_qp
+from ..solve.barrier_qp import matvec as _mv
 
 __all__ = [
     "SWING",
@@ -255,7 +255,7 @@ jax.tree_util.register_dataclass(
 
 
 def _structure(robot: Robot, A, p, lateral_internal: bool) -> sc.Structure:
-    """The structure of every sample's scene (:func:`gecko_jax.scene.from_robot`): one compilation each."""
+    """The structure of every sample's scene (:func:`gecko_jax.model.scene.from_robot`): one compilation each."""
     n = robot.n_feet
     limit = PolyhedralLimit(A, p) if np.ndim(A) == 2 else [PolyhedralLimit(A[i], p[i]) for i in range(n)]
     tail = None if robot.tail_position is None else np.zeros(3)
@@ -287,7 +287,7 @@ def _sample_rows(sample, robot, A, p, lay: sc.Structure):
     n, q, nc = _n_feet(lay), _q(lay), lay.n_unknowns
     dt = A.dtype
     mode, pre, rel = sample["mode"], sample["preload"], sample["release"]
-    # The sample's scene (every foot's rows and the equilibrium come from gecko_jax.statics);
+    # The sample's scene (every foot's rows and the equilibrium come from gecko_jax.model.statics);
     # one surface for every foot (A (k, 3)) or one per foot (A (n, k, 3)).
     limit = PolyhedralLimit(A, p) if A.ndim == 2 else [PolyhedralLimit(A[i], p[i]) for i in range(n)]
     body = Robot(sample["foot_positions"], robot["mass"], robot["tail_position"])
@@ -453,7 +453,7 @@ def check_step(robot: Robot, step: Step, lateral_internal: bool = True, floor=No
     """Raise ``ValueError`` (naming the field) for a step the solves cannot take; concrete inputs only."""
 
     if not isinstance(step, Step):
-        raise TypeError(f"step must be a gecko_jax.gait.Step; got {type(step).__name__}")
+        raise TypeError(f"step must be a gecko_jax.analyses.gait.Step; got {type(step).__name__}")
     if not is_concrete(step, floor):
         return
     t = np.asarray(step.t, float)
@@ -568,7 +568,7 @@ def _prepare(robot, limit, step, lateral_internal, floor, least):
     check_step(robot, step, lateral_internal, floor)
     if not jax.config.read("jax_enable_x64"):
         raise ValueError(
-            "gecko_jax.gait needs float64: enable jax_enable_x64 (jax.config.update('jax_enable_x64', True))"
+            "gecko_jax.analyses.gait needs float64: enable jax_enable_x64 (jax.config.update('jax_enable_x64', True))"
         )
     dt = jnp.float64
     xp = np if is_concrete(step, floor) else jnp
@@ -672,7 +672,7 @@ def preload_step_margin(
 ):
     """Max-margin forces through ``step`` with every foot's surface set by its preload at touchdown.
 
-    ``model``: a :class:`gecko_jax.contact.PreloadAdhesion`. Foot i's limit
+    ``model``: a :class:`gecko_jax.model.contact.PreloadAdhesion`. Foot i's limit
     for the step is ``model.at(P_i)`` with ``P_i`` its compression in its
     PRELOAD samples (:func:`touchdown_preloads`); a foot never preloaded in
     the step gets the lightest preload of the others. One stride: each foot

@@ -1,6 +1,6 @@
 """The exact margin LP's vertex by a batched primal simplex (``BarrierSettings.exact(method="simplex")``).
 
-The LP is the solver's own form (:mod:`gecko_jax.solver`)::
+The LP is the solver's own form (:mod:`gecko_jax.solve`)::
 
     max z[-1]   s.t.   s = B z + c >= 0,     B (m, K), c (m,), z free,
 
@@ -34,7 +34,7 @@ only another exact solver of the same LP, checked against HiGHS (tests/test_simp
 A degenerate vertex can make Dantzig's rule cycle: such a point runs to its pivot cap
 and is flagged (never a wrong number).
 
-Every array is batch-minor, ``(..., nb)``, as in :mod:`gecko_jax.dense`.
+Every array is batch-minor, ``(..., nb)``, as in :mod:`gecko_jax.numerics.dense`.
 """
 
 from __future__ import annotations

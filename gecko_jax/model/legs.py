@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._typing import Leaf
+from .._typing import Leaf
 from .scene import (
     Contact,
     Scene,
@@ -407,7 +407,7 @@ def leg_scene(
     phi about the normal) followed by its leg's ``2 n_i`` torque rows
     (:func:`actuate`); contact positions are the feet relative to the COM at
     ``q``, the mass the robot's total (:func:`robot_at`). ``incline_deg`` and
-    ``foot_angles_deg`` broadcast as in :func:`gecko_jax.scene.from_robot`;
+    ``foot_angles_deg`` broadcast as in :func:`gecko_jax.model.scene.from_robot`;
     ``q`` is one posture (no batch axes: stack scenes of several postures).
     Raises as :func:`actuate`.
     """

@@ -1,11 +1,11 @@
-"""Robots from URDF: the link tree read by yourdfpy, turned into :class:`gecko_jax.legs.LeggedRobot`.
+"""Robots from URDF: the link tree read by yourdfpy, turned into :class:`gecko_jax.model.legs.LeggedRobot`.
 
 yourdfpy (a maintained, pure-Python URDF reader) parses the file; this
 module only walks its link tree: for each named foot link, the chain of
 joints from the root link down to it (fixed joints folded into the next
 joint's origin), the effort and position limits, and every link's mass and
 COM assigned to the last joint that moves it. Kinematics then run in JAX
-(:mod:`gecko_jax.legs`), differentiable in the posture, the link origins
+(:mod:`gecko_jax.model.legs`), differentiable in the posture, the link origins
 and the limits.
 
 NOTE: a moving joint that leads to no named foot (an actuated tail, a head)
@@ -55,7 +55,7 @@ def load_urdf(
     effort: Mapping[str, float] | None = None,
     name: str | None = None,
 ) -> LeggedRobot:
-    """A :class:`~gecko_jax.legs.LeggedRobot` from a URDF file.
+    """A :class:`~gecko_jax.model.legs.LeggedRobot` from a URDF file.
 
     Args:
         path: the URDF file.

@@ -1,8 +1,8 @@
 """The implicit-function adjoint shared by both solvers.
 
 A solver's output ``y*(theta)`` is defined by an optimality residual
-``F(y*, theta) = 0`` (:func:`gecko_jax.solver.kkt_residual`,
-:func:`gecko_jax.barrier_qp.residual`). Differentiating it,
+``F(y*, theta) = 0`` (:func:`gecko_jax.solve.kkt_residual`,
+:func:`gecko_jax.solve.barrier_qp.residual`). Differentiating it,
 ``dF/dy . dy* + dF/dtheta = 0``, so a cotangent ``y_bar`` pulls back to
 
     theta_bar = -(dF/dtheta)^T u,    (dF/dy)^T u = y_bar.

@@ -20,7 +20,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from . import dense
+from ..numerics import dense
 from .scene import GRAVITY, Contact, Scene, foot_rotation, gravity_from_incline
 
 __all__ = [
@@ -79,7 +79,7 @@ def equilibrium_matrix(foot_positions, tail_position, lateral_internal: bool, xp
     """
     eye = xp.eye(3, dtype=foot_positions.dtype)
     # Column selection rather than ``@ force_basis``: the same numbers, and no
-    # dot for XLA's CPU thread pool (see gecko_jax.dense).
+    # dot for XLA's CPU thread pool (see gecko_jax.numerics.dense).
     keep = slice(0, 3) if lateral_internal else slice(1, 3)
     cols = []
     for n in range(foot_positions.shape[0]):
@@ -152,7 +152,7 @@ def unpack_forces(C, n_feet: int, has_tail: bool, lateral_internal: bool):
 
 
 # ----------------------------------------------------------------------------
-# Scenes (gecko_jax.scene): one unbatched scene; batch with vmap.
+# Scenes (gecko_jax.model.scene): one unbatched scene; batch with vmap.
 
 
 def contact_unknowns(c: Contact, xp=jnp):

@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 import jax
 import numpy as np
 
-from ._typing import Leaf
+from .._typing import Leaf
 
 __all__ = [
     "Robot",

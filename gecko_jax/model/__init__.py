@@ -1,0 +1,55 @@
+"""What the world is: robots, contact models and limit surfaces, scenes and scene files, statics
+(equilibrium and the stacked limit rows), terrain builders, actuated legs and URDF, validation.
+
+Units are SI (N, m, kg) with angles in degrees at every interface; frames: ``docs/model.md``.
+Nothing here solves an optimization problem: :mod:`gecko_jax.solve` does, for the analyses.
+"""
+
+from typing import TYPE_CHECKING
+
+from . import contact, legs, robot, scene, statics, terrain, urdf, validation
+from .contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
+from .legs import Leg, LeggedRobot, leg_scene
+from .robot import AngleMap, Robot, stickybot, stickybot_angles
+from .scene import Contact, Scene
+from .urdf import load_urdf
+
+if TYPE_CHECKING:
+    from . import limit_surface
+
+__all__ = [
+    "contact",
+    "legs",
+    "limit_surface",
+    "robot",
+    "scene",
+    "statics",
+    "terrain",
+    "urdf",
+    "validation",
+    "Robot",
+    "AngleMap",
+    "stickybot",
+    "stickybot_angles",
+    "DirectionalAdhesion",
+    "PolyhedralLimit",
+    "Coulomb",
+    "Unilateral",
+    "Microspine",
+    "PreloadAdhesion",
+    "Contact",
+    "Scene",
+    "Leg",
+    "LeggedRobot",
+    "leg_scene",
+    "load_urdf",
+]
+
+
+def __getattr__(name):
+    # The limit-surface toolkit pulls in scipy.optimize and scipy.spatial: loaded on first use.
+    if name == "limit_surface":
+        import importlib
+
+        return importlib.import_module(f"{__name__}.limit_surface")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,172 @@
+"""One chunk's solve (rows, interior point or simplex, certificate) and its one adjoint:
+implicit differentiation of the barrier optimum (smoothed) or the envelope gradient (exact),
+and the replay of an earlier solve.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..numerics import dense, implicit
+from . import _simplex as simplex
+from ._certificate import _vertex_certificate, certificate
+from ._form import Static, _basis_axes, _chunk_rows, _lagrangian, _mask, _shared_product, _theta_rows, kkt_residual
+from ._interior import interior_point
+from ._kernel import _Kernel, _kernel
+
+
+def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: Static, optimal=None):
+    """A chunk's outputs ``(value, C, lower, upper, decrement, min_slack, iterations)`` from its
+    iterate, and the adjoint's residuals ``(C, d, lam)``; ``optimal``: the simplex's flags."""
+    settings = static.settings
+    if settings.method == "simplex":
+        lower, upper, dec, smin, lam_c = _vertex_certificate(B, c, z, lam, optimal, _kernel(static.small))
+    else:
+        lower, upper, dec, smin, lam_c = certificate(B, c, z, lam, settings, np.asarray(static.mask), static.small)
+    N, _ = basis
+    Nz = _shared_product(N, z[:-1], static).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
+    C = Cp + Nz
+    value = lower if settings.is_exact else z[-1]
+    return (value, C, lower, upper, dec, smin, it), (C, z[-1], lam_c.T)
+
+
+def _chunk_forward(scenes, basis, start, static: Static):
+    B, ct, Cp = _chunk_rows(scenes, basis, static)
+    if static.settings.method == "simplex":
+        K = B.shape[1]
+        z, lam, it, optimal = simplex.vertex(B, ct, K + static.settings.max_iter)
+    else:
+        z, lam, it = interior_point(B, ct, static.settings, np.asarray(static.mask), static.small, start)
+        optimal = None
+    out, (C, d, lam_c) = _chunk_outputs(B, ct, Cp, basis, z, lam, it, static, optimal)
+    if start is not None:
+        # The next points' start (no cotangent: the barrier point does not depend on its start).
+        out = out + (jax.lax.stop_gradient(z), jax.lax.stop_gradient(lam))
+    return out, (scenes, basis, C, d, lam_c, start)
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(3,))
+def _solve_chunk(scenes, basis, start, static: Static):
+    """``(value, C, lower, upper, decrement, min_slack, iterations)`` of a chunk, and with a
+    ``start`` (:func:`_warm`) its iterate ``(z, lam)`` for the next points."""
+    return _chunk_forward(scenes, basis, start, static)[0]
+
+
+def _solve_chunk_fwd(scenes, basis, start, static):
+    return _chunk_forward(scenes, basis, start, static)
+
+
+def _multiplier(A_hat, lam, pinv, static: Static):
+    """Equality multiplier from ``A_hat^T lam + W^T nu = 0`` (W full row rank)."""
+    return -_shared_product(pinv.T, dense.product(A_hat.T, lam), static)
+
+
+def _adjoint_point(rows, basis, C, d, C_bar, d_bar, static: Static, kern: _Kernel):
+    """``w = K^{-1} (C_bar, d_bar, 0)`` for the KKT matrix ``K`` of one point.
+
+    ``K = [[Hxx, J^T], [J, 0]]`` (symmetric) is solved in the nullspace of
+    ``J = [W, 0]``: ``u = Z y`` with ``Z = blkdiag(N, 1)``, so
+    ``(Z^T Hxx Z) y = Z^T r``, where ``Z^T Hxx Z = -B^T diag(1/s^2) B`` is
+    the reduced barrier Hessian; then ``W^T v = r_C - (Hxx u)_C``. The basis
+    is only a device to solve this linear system: the result is basis-free.
+    ``rows``: the point's ``(A_hat, p_hat)`` (:func:`_theta_rows`).
+    """
+    N, pinv = basis
+    A_hat, p_hat = rows
+    wm = _mask(static, A_hat.dtype)
+    s = dense.product(A_hat, C) - p_hat - wm * d
+    pos = jnp.all(s > 0)
+    s = jnp.where(s > 0, s, 1.0)
+    D2 = 1.0 / (s * s)
+    B = jnp.concatenate([_shared_product(A_hat, N, static), -wm[:, None]], 1)
+    H = kern.gram(B, D2)
+    r = jnp.concatenate([_shared_product(N.T, C_bar, static), d_bar[None]])
+    K = H.shape[0]
+    y = -dense.cho_solve(kern.factor(H, 4.0 * K * float(jnp.finfo(s.dtype).eps)), r)
+    u_C, u_d = _shared_product(N, y[:-1], static), y[-1]
+    v = _shared_product(pinv.T, C_bar + dense.product(A_hat.T, D2 * dense.product(B, y)), static)
+    w = jnp.concatenate([u_C, u_d[None], v])
+    # A point without a strictly feasible iterate (flagged, margin NaN) gets
+    # no gradient rather than a NaN one.
+    return jnp.where(pos, w, 0.0)
+
+
+def _kkt_point(rows, basis, C, d, static: Static):
+    """The barrier optimum as :func:`kkt_residual`'s ``x = (C, d, nu)``; ``rows`` as in :func:`_adjoint_point`."""
+    A_hat, p_hat = rows
+    s = dense.product(A_hat, C) - p_hat - _mask(static, A_hat.dtype) * d
+    nu = _multiplier(A_hat, 1.0 / jnp.where(s > 0, s, 1.0), basis[1], static)
+    return jnp.concatenate([C, d[None], nu])
+
+
+def _solve_chunk_bwd(static, res, cts):
+    scenes, basis, C, d, lam, start = res
+    value_bar, C_bar = cts[0], cts[1]
+    settings = static.settings
+    bax = _basis_axes(static)
+    if settings.is_exact:
+        # Envelope theorem: d d*/d theta = dL/d theta at the primal-dual point.
+        # NOTE: forces are LP vertices (piecewise constant); their cotangent is dropped.
+
+        def lag(sc, bs, C1, d1, lam1):
+            A_hat, _ = _theta_rows(sc, static)
+            nu = jax.lax.stop_gradient(_multiplier(A_hat, lam1, bs[1], static))
+            return _lagrangian(sc, C1, d1, lam1, nu, static)
+
+        def envelope(sc):
+            return jax.vmap(lag, in_axes=(0, bax, 0, 0, 0))(sc, basis, C, d, lam)
+
+        _, vjp = jax.vjp(envelope, scenes)
+        (sc_bar,) = vjp(value_bar)
+    else:
+        t = settings.t_final
+        nC = C.shape[1]
+        kern = _kernel(static.small)
+        # The rows once for both: the adjoint's compilation is the first gradient's wait.
+        rows = jax.vmap(lambda sc: _theta_rows(sc, static))(scenes)
+        x = jax.vmap(lambda r, bs, C1, d1: _kkt_point(r, bs, C1, d1, static), in_axes=(0, bax, 0, 0))(rows, basis, C, d)
+        adj = jax.vmap(
+            lambda r, bs, C1, d1, xb: _adjoint_point(r, bs, C1, d1, xb[:nC], xb[nC], static, kern),
+            in_axes=(0, bax, 0, 0, 0),
+        )
+
+        def residual(xx, sc):
+            return jax.vmap(lambda s1, x1: kkt_residual(x1, s1, t, static))(sc, xx)
+
+        # No cotangent reaches the multipliers nu (they are not an output).
+        x_bar = jnp.concatenate([C_bar, value_bar[:, None], jnp.zeros_like(x[:, nC + 1 :])], 1)
+        sc_bar = implicit.root_vjp(residual, x, scenes, x_bar, lambda xb: adj(rows, basis, C, d, xb))
+    zeros = functools.partial(jax.tree_util.tree_map, jnp.zeros_like)
+    return sc_bar, zeros(basis), None if start is None else zeros(start)
+
+
+_solve_chunk.defvjp(_solve_chunk_fwd, _solve_chunk_bwd)
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(3,))
+def _replay_chunk(scenes, basis, given, static: Static):
+    """A smoothed chunk's outputs ``given`` (a solve's, :func:`_solve_chunk`), with its implicit gradient.
+
+    The gradient of a solve that has run already: the barrier point, where the
+    adjoint is taken, is the solve's output, so its pullback (a top-level
+    ``jax.grad`` on the latency path, :func:`jit_by_size`) compiles the adjoint alone,
+    not the interior point and its certificate again.
+    """
+    return given
+
+
+def _replay_chunk_fwd(scenes, basis, given, static):
+    # Smoothed mode: the value is the barrier point's d; no multipliers enter the adjoint.
+    return given, (scenes, basis, given[1], given[0], None, None, given)
+
+
+def _replay_chunk_bwd(static, res, cts):
+    sc_bar, basis_bar, _ = _solve_chunk_bwd(static, res[:6], cts)
+    return sc_bar, basis_bar, jax.tree_util.tree_map(jnp.zeros_like, res[6])
+
+
+_replay_chunk.defvjp(_replay_chunk_fwd, _replay_chunk_bwd)

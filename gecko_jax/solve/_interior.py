@@ -1,0 +1,256 @@
+"""The Mehrotra predictor-corrector interior point on ``max d s.t. s = B z + c >= 0``, batch-minor."""
+
+from __future__ import annotations
+
+import typing
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..numerics import dense
+from ._kernel import _e_last, _Kernel, _kernel, exact_tol, feasibility_tol
+from .settings import BarrierSettings
+
+
+def _max_step(x, dx, eta):
+    """Largest step in [0, 1] keeping ``x + a dx`` a fraction ``1 - eta`` inside ``x > 0``."""
+    neg = dx < 0
+    ratio = jnp.where(neg, -x / jnp.where(neg, dx, -1.0), jnp.inf)
+    return jnp.minimum(1.0, eta * jnp.min(ratio, axis=0))
+
+
+#: A neighbour's barrier point seeds a warm start only this near the new one's: its duality
+#: measure within this factor of ``mu_target`` ...
+WARM_MU_RATIO = 1e3
+
+
+#: ... and its multipliers' dual residual ``max |B^T lam + e_d|`` (``lam`` sums to one over
+#: rows of unit norm) within this. Measured (docs/solver.md, "Warm starts"): neighbours on
+#: 1-15 deg grids of StickyBot lie within 700 mu_t and 0.035 (99th percentiles), and take 3-6
+#: iterations against 7-8 cold; random configurations lie at 1,000-5,000 mu_t and 0.07-0.25,
+#: and took 16 iterations, twice the cold start's.
+WARM_DUAL_RESIDUAL = 0.05
+
+
+def _warm(B, c, z0, lam0, start, mu_t, kern):
+    """The start ``(z, lam)`` from a neighbour's barrier point ``start = (z (K, nb), lam (m, nb), warm (nb,))``.
+
+    Every row a margin row: lowering ``d`` lifts every slack alike, so the
+    neighbour's point is made strictly feasible by the least lowering that
+    leaves the smallest slack at ``mu_t / max lam``, the central path's
+    smallest slack at the neighbour. Its multipliers are kept. A point whose
+    neighbour is far (:data:`WARM_MU_RATIO`, :data:`WARM_DUAL_RESIDUAL`), not
+    converged (``warm`` False) or not finite keeps the cold start ``(z0, lam0)``:
+    from a far neighbour the iteration takes more steps than from cold.
+    """
+    zp, lp, warm = start
+    m, K, _ = B.shape
+    sp = kern.matvec(B, zp) + c
+    floor = mu_t / jnp.max(lp, axis=0)
+    lower = jnp.minimum(0.0, jnp.min(sp, axis=0) - floor)
+    zw = zp.at[-1].add(lower)
+    sw = sp - lower  # every row's last column is -1: lowering d lifts each slack by as much
+    mu_w = jnp.sum(sw * lp, axis=0) / m
+    rd_w = jnp.max(jnp.abs(kern.rmatvec(B, lp) + _e_last(K, c[0])), axis=0)
+    near = (mu_w <= WARM_MU_RATIO * mu_t) & (rd_w <= WARM_DUAL_RESIDUAL)
+    ok = warm & near & jnp.all(jnp.isfinite(zw), axis=0) & jnp.all(jnp.isfinite(lp) & (lp > 0), axis=0)
+    return jnp.where(ok, zw, z0), jnp.where(ok, lp, lam0)
+
+
+class _Constants(NamedTuple):
+    """The iteration's constants (:func:`_constants`); the tolerances are ``(nb,)``."""
+
+    m: int
+    K: int
+    nb: int
+    dtype: typing.Any
+    mu_t: float
+    exact: bool
+    reg: float
+    eta: float
+    stop_dec: float
+    gap_tol: jax.Array
+    dual_tol: float
+    e: jax.Array
+    hard: bool
+    generic: bool
+    rp_tol: jax.Array
+
+
+def _constants(B, c, settings: BarrierSettings, mask) -> _Constants:
+    """The iteration's constants for rows ``B (m, K, nb)``, ``c (m, nb)`` and margin flags ``mask``."""
+    m, K, nb = B.shape
+    dtype = B.dtype
+    f64 = dtype == jnp.float64
+    scale = 1.0 + jnp.max(jnp.abs(c), axis=0)
+    return _Constants(
+        m=m,
+        K=K,
+        nb=nb,
+        dtype=dtype,
+        mu_t=settings.mu_target,
+        exact=settings.is_exact,
+        reg=4.0 * K * float(jnp.finfo(dtype).eps),
+        eta=0.99 if f64 else 0.95,
+        stop_dec=1e-5 if f64 else 0.1,
+        gap_tol=0.1 * exact_tol(dtype, scale),
+        dual_tol=1e-10 if f64 else 1e-5,
+        e=_e_last(K, c[0]),
+        hard=mask is not None and not np.all(np.asarray(mask) > 0),
+        generic=mask is not None and not np.any(np.asarray(mask) > 0),
+        rp_tol=0.1 * feasibility_tol(dtype) * scale,
+    )
+
+
+def _ip_start(B, c, settings: BarrierSettings, mask, kern: _Kernel, start=None):
+    """The iteration's first state ``(z, s, lam, rd, done, it)`` (:func:`interior_point`)."""
+    p = _constants(B, c, settings, mask)
+    K, nb, dtype, mu_t, hard, generic = p.K, p.nb, p.dtype, p.mu_t, p.hard, p.generic
+    if generic:
+        # No margin rows: a general LP ``max z[-1] s.t. B z + c >= 0`` (the
+        # load LPs of gecko_jax.regions). Start at z = 0 with positive slacks.
+        g = jnp.abs(B[:, -1])
+        d0 = jnp.where(jnp.all(jnp.isfinite(c), axis=0), 0.0, jnp.nan).astype(dtype)
+        s0 = jnp.maximum(c, 1.0)
+        w0 = 1.0 / s0
+        lam0 = w0 / jnp.maximum(jnp.sum(g * w0, axis=0), jnp.finfo(dtype).tiny)
+    elif hard:
+        w = jnp.asarray(np.asarray(mask), dtype)[:, None]
+        d0 = jnp.min(jnp.where(w > 0, c, jnp.inf), axis=0) - 1.0
+        s0 = jnp.where(w > 0, c - d0, jnp.maximum(c, 1.0))
+        w0 = 1.0 / s0
+        lam0 = w0 / jnp.sum(w * w0, axis=0)
+    else:
+        d0 = jnp.min(c, axis=0) - 1.0
+        s0 = None
+        w0 = 1.0 / (c - d0)
+        lam0 = w0 / jnp.sum(w0, axis=0)  # centred (s lam const) with sum lam = 1
+    z0 = jnp.zeros((K, nb), dtype).at[-1].set(d0)
+    if start is not None and not hard:
+        z0, lam0 = _warm(B, c, z0, lam0, start, mu_t, kern)
+    rd0 = jnp.max(jnp.abs(kern.rmatvec(B, lam0) + p.e), axis=0)
+
+    # Carries derived from the data (not fresh constants) stay valid under
+    # shard_map, where every carry must vary over the mesh like the data.
+    done0 = ~jnp.isfinite(d0)
+    s_init = s0 if hard else jnp.zeros((1, nb), dtype) + 0.0 * d0
+    return z0, s_init, lam0, rd0, done0, done0.astype(jnp.int32) * 0
+
+
+def _ip_step(B, c, state, settings: BarrierSettings, mask, kern: _Kernel):
+    """One predictor-corrector step of every point not done (:func:`interior_point`).
+
+    A point is done once it stops on its test, takes a step that is not
+    finite, or has taken ``settings.max_iter`` steps; its state then stays.
+    """
+    p = _constants(B, c, settings, mask)
+    m, mu_t, reg, eta, e, hard = p.m, p.mu_t, p.reg, p.eta, p.e, p.hard
+    z, s_var, lam, rd, done, it = state
+    if hard:
+        s = s_var
+        rp = kern.matvec(B, z) + c - s
+    else:
+        s = kern.matvec(B, z) + c
+    mu = jnp.sum(s * lam, axis=0) / m
+    D = lam / s
+    factor = kern.factor(kern.gram(B, D), reg)
+    # Predictor: the affine-scaling direction (target mu = 0).
+    if hard:
+        Drp = kern.rmatvec(B, D * rp)
+        dz_a = dense.cho_solve(factor, e - Drp)
+        ds_a = kern.matvec(B, dz_a) + rp
+    else:
+        dz_a = dense.cho_solve(factor, e)
+        ds_a = kern.matvec(B, dz_a)
+    dl_a = -lam - D * ds_a
+    ap = _max_step(s, ds_a, 1.0)
+    ad = _max_step(lam, dl_a, 1.0)
+    mu_a = jnp.sum((s + ap * ds_a) * (lam + ad * dl_a), axis=0) / m
+    target = (mu_a / mu) ** 3 * mu
+    floor = target <= mu_t
+    tau = jnp.maximum(target, mu_t)
+    cor = jnp.where(floor, 0.0, ds_a * dl_a)
+    # Corrector: H dz = e + B^T w with w = (tau - ds_a dl_a) / s; the dual
+    # residual drops out of the right-hand side (infeasible-start form).
+    wc = (tau - cor) / s
+    rhs = e + kern.rmatvec(B, wc)
+    if hard:
+        dz = dense.cho_solve(factor, rhs - Drp)
+        ds = kern.matvec(B, dz) + rp
+    else:
+        dz = dense.cho_solve(factor, rhs)
+        ds = kern.matvec(B, dz)
+    dl = wc - lam - D * ds
+    ap = _max_step(s, ds, eta)
+    ad = _max_step(lam, dl, eta)
+    z_new = z + ap * dz
+    lam_new = lam + ad * dl
+    rd_new = rd * (1.0 - ad)
+    if hard:
+        # Snap to the true slacks as soon as they are all positive: the
+        # iterate is then primal feasible (r_p = 0) and stays so.
+        s_true = kern.matvec(B, z_new) + c
+        snap = jnp.all(s_true > 0, axis=0)
+        s_new = jnp.where(snap, s_true, s + ap * ds)
+    if p.exact:
+        gap = jnp.sum((s + ap * ds) * lam_new, axis=0)
+        stop = (gap <= p.gap_tol) & (rd_new <= p.dual_tol)
+        if hard:
+            stop = stop & ((1.0 - ap) * jnp.max(jnp.abs(rp), axis=0) <= p.rp_tol)
+    else:
+        # Barrier Newton decrement (dimensionless) of the point before
+        # the step; after a full step the error is of its square.
+        dec = jnp.sqrt(jnp.maximum(jnp.sum(rhs * dz, axis=0), 0.0) / mu_t)
+        stop = floor & (ap >= 1.0) & (dec <= p.stop_dec)
+        if hard:
+            # The decrement measures a Newton step only from a primal-feasible point.
+            stop = stop & (jnp.max(jnp.abs(rp), axis=0) <= p.rp_tol) & snap
+    ok = jnp.all(jnp.isfinite(z_new), axis=0) & jnp.all(jnp.isfinite(lam_new), axis=0)
+    move = ~done & ok
+    z = jnp.where(move, z_new, z)
+    lam = jnp.where(move, lam_new, lam)
+    rd = jnp.where(move, rd_new, rd)
+    if hard:
+        s_var = jnp.where(move, s_new, s_var)
+    it = it + (~done).astype(it.dtype)
+    # A point whose step is not finite stops where it is; the certificate
+    # then reports it (flagged, never NaN-poisoned).
+    done = done | stop | ~ok | (it >= settings.max_iter)
+    return z, s_var, lam, rd, done, it
+
+
+def interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = False, start=None):
+    """Mehrotra predictor-corrector on ``max d s.t. s = B z + c >= 0`` (``d = z[-1]``).
+
+    Dual: ``min lam . c`` s.t. ``B^T lam = -e_d``, ``lam >= 0``. The centering
+    target ``sigma mu`` is floored at ``mu_t = 1/t_final``: where the floor
+    binds, the corrector's second-order term is dropped and the step is the
+    Newton step to the central point at ``mu_t`` -- the barrier optimum.
+
+    ``mask``: ``(m,)`` margin flags (numpy). With only margin rows every row
+    has ``-d`` in it, so ``z = (0, min c - 1)`` is strictly feasible and the
+    slacks stay ``B z + c`` exactly. A hard row (flag 0) has no ``d``, so no
+    such start exists: the slacks become variables of their own, started
+    positive, and the primal residual ``r_p = B z + c - s`` enters the Newton
+    system (infeasible-start form); a full step removes it. With no margin
+    row at all (every flag 0) the problem is a general LP ``max z[-1]`` with
+    an arbitrary last column, started at ``z = 0`` in the same form.
+
+    ``start``: optional ``(z, lam, warm)`` of neighbouring points (:func:`_warm`);
+    a structure with hard rows starts cold.
+
+    Returns ``(z (K, nb), lam (m, nb), iterations (nb,))``.
+    """
+    kern = _kernel(small)
+    state = _ip_start(B, c, settings, mask, kern, start)
+
+    def body(state):
+        return (state[0] + 1,) + _ip_step(B, c, state[1:], settings, mask, kern)
+
+    def cond(state):
+        return (state[0] < settings.max_iter) & ~jnp.all(state[5])
+
+    _, z, _, lam, _, _, it = jax.lax.while_loop(cond, body, (0,) + state)
+    return z, lam, it

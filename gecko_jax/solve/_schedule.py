@@ -1,0 +1,214 @@
+"""The batch driver: chunk sizes from the working set, warm-started runs, the pool or the chunks."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import typing
+
+import jax
+import jax.numpy as jnp
+
+from ..model import scene as sc
+from ..model import statics
+from ..model.scene import Scene, Structure
+from . import _simplex as simplex
+from ._chunk import _replay_chunk, _solve_chunk
+from ._form import Static, _shared_product, equilibrium_batched, scene_basis, static_of
+from ._kernel import _headroom, _rounding, exact_tol, feasibility_tol, is_small
+from ._pool import POOL_CHUNKS, _solve_pool
+from .settings import BarrierSettings
+from .solution import SceneSolution
+
+#: Elements of a chunk's row matrix ``B`` (rows x unknowns x points) when
+#: ``BarrierSettings.chunk_size`` is None, on CPU: every iteration passes over
+#: ``B`` several times, and a chunk whose arrays stay in a core's L2 cache ran
+#: StickyBot's float64 solve 1.8x faster than the old fixed 2,048 points
+#: (docs/solver.md, "Chunks"). 65,536 elements: 481 StickyBot points, 187 of the hexapod.
+CHUNK_ELEMENTS = 65536
+
+
+#: Points per chunk where the backend is not a CPU (unmeasured: no accelerator was lent).
+CHUNK_POINTS_ACCELERATOR = 2048
+
+
+def chunk_points(size: int, structure: Structure, settings: BarrierSettings) -> int:
+    """Points per ``while_loop`` for a batch of ``size`` points of one ``structure``:
+    ``settings.chunk_size`` if set, else by :data:`CHUNK_ELEMENTS` (CPU; the simplex's
+    :data:`gecko_jax.simplex.CHUNK_ELEMENTS`) over the rows
+    matrix ``B`` (rows x nullspace unknowns and the margin), the batch cut into equal
+    chunks (a multiple of 8 points), so padding stays under 8 points a chunk."""
+    if settings.chunk_size is not None:
+        return int(settings.chunk_size)
+    if jax.default_backend() == "cpu":
+        unknowns = structure.n_unknowns - len(structure.wrench_rows) + 1
+        elements = simplex.CHUNK_ELEMENTS if settings.method == "simplex" else CHUNK_ELEMENTS
+        target = max(8, elements // max(1, structure.n_rows * unknowns))
+    else:
+        target = CHUNK_POINTS_ACCELERATOR
+    n_chunks = -(-size // target)
+    return 8 * -(-size // (8 * n_chunks)) if n_chunks > 1 else size
+
+
+def _solve_runs(flat: Scene, basis, per_point: bool, static: Static, batch: tuple):
+    """The chunk's outputs for a batch solved along its last axis (``BarrierSettings.warm_start``).
+
+    The ``lanes = prod(batch[:-1])`` runs (C order: run ``l`` holds the flat
+    points ``l * steps ... (l + 1) * steps - 1``) are solved side by side,
+    in groups of at most :func:`chunk_points` lanes; step ``j`` solves the
+    ``j``-th point of every run of a group, started from its run's point ``j - 1``.
+    """
+    steps = batch[-1]
+    lanes = math.prod(batch[:-1])
+    group = chunk_points(lanes, static.structure, dataclasses.replace(static.settings, chunk_size=None))
+    n_groups = -(-lanes // group)
+    pad = n_groups * group - lanes
+
+    def runs(x):
+        # (lanes * steps, ...) -> (groups, steps, group, ...), the last lane copied into the padding.
+        x = x.reshape((lanes, steps) + x.shape[1:])
+        x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, 0)]).reshape((n_groups, group, steps) + x.shape[2:])
+        return jnp.swapaxes(x, 1, 2)
+
+    xs = jax.tree_util.tree_map(runs, flat)
+    bs = jax.tree_util.tree_map(runs, basis) if per_point else None
+    K = basis[0].shape[-1] + 1
+    m = static.structure.n_rows
+    tol = static.settings.tolerance(basis[0].dtype)
+
+    def one_group(x):
+        scenes, bases = x
+        # Carries derived from the data (not fresh constants) stay valid under shard_map,
+        # which needs them to vary over the mesh as the points do (a shared leaf does not).
+        leaves = jax.tree_util.tree_leaves(scenes)
+        zero = functools.reduce(jnp.add, [0.0 * jnp.sum(x[0].reshape(group, -1), -1) for x in leaves])
+        start = (jnp.zeros((K, group), zero.dtype) + zero, jnp.ones((m, group), zero.dtype) + zero, zero > 1.0)
+
+        def step(carry, y):
+            out = typing.cast(tuple, _solve_chunk(y[0], basis if y[1] is None else y[1], carry, static))
+            value, dec = out[0], out[4]
+            # Only a converged point seeds its successor: a stalled one would pass its stall on.
+            seed = jnp.isfinite(value) & (dec <= tol)
+            return (out[7], out[8], seed), out[:7]
+
+        return jax.lax.scan(step, start, (scenes, bases))[1]
+
+    out = jax.lax.map(one_group, (xs, bs))
+
+    def back(x):
+        # (groups, steps, group, ...) -> (lanes * steps, ...)
+        x = jnp.swapaxes(x, 1, 2).reshape((n_groups * group, steps) + x.shape[3:])[:lanes]
+        return x.reshape((lanes * steps,) + x.shape[2:])
+
+    return jax.tree_util.tree_map(back, out)
+
+
+def solve_scene_unchecked(
+    scene: Scene, settings: BarrierSettings, dtype, basis=None, given=None, aux: bool = False
+) -> typing.Any:
+    """The batch solve behind :func:`solve_scene`, without input checks (callers validate).
+
+    ``basis``: optional ``(N, pinv)`` of the equilibrium matrix (shared,
+    ``(nC, K)``/``(nC, r)``, or per point with the batch in front), computed
+    by the caller (e.g. :func:`basis_np` on the host). ``aux``: also return the
+    flat chunk outputs ``(value, C, lower, upper, decrement, min_slack, iterations)``;
+    ``given``: those of an earlier solve of the same scene (smoothed mode), taken
+    instead of solving (:func:`_replay_chunk`: its gradient without the solve).
+    """
+    batch = sc.batch_shape(scene)
+    size = math.prod(batch)
+    flat = sc.broadcast_flat(scene, batch, dtype)
+    # A shared equilibrium matrix is traced once: for the basis and for the residual below.
+    W0 = None if equilibrium_batched(scene) else statics.scene_equilibrium(sc.take(flat, 0))[0]
+    basis, per_point = scene_basis(scene, flat, dtype, basis, W0)
+    static = static_of(scene, settings, shared_basis=not per_point, small=is_small(size, dtype))
+    chunk = chunk_points(size, static.structure, settings)
+    if given is not None:
+        if settings.is_exact:
+            raise ValueError("given (a replayed solve) serves smoothed settings only: exact mode needs multipliers")
+        out = _replay_chunk(flat, basis, tuple(given), static)
+    elif settings.warm_start and len(batch) > 0 and batch[-1] > 1 and all(static.mask):
+        out = _solve_runs(flat, basis, per_point, static, batch)
+    elif size <= chunk:
+        out = _solve_chunk(flat, basis, None, static)
+    else:
+        # Pad with copies of the last point to whole chunks; one while_loop per chunk,
+        # or one per group of chunks in a pool (in equal groups of whole chunks).
+        n_chunks = -(-size // chunk)
+        pool = settings.refill and not static.small
+        groups = -(-n_chunks // POOL_CHUNKS) if pool else 1
+        n_chunks = groups * -(-n_chunks // groups)
+        pad = n_chunks * chunk - size
+
+        def grow(x):
+            return jnp.concatenate([x, jnp.repeat(x[-1:], pad, 0)]).reshape((n_chunks, chunk) + x.shape[1:])
+
+        xs = jax.tree_util.tree_map(grow, flat)
+        bs = jax.tree_util.tree_map(grow, basis) if per_point else basis
+        if pool:
+
+            def group(x):
+                return x.reshape((groups, n_chunks // groups) + x.shape[1:])
+
+            gs = jax.tree_util.tree_map(group, (xs, bs if per_point else None))
+            out = jax.lax.map(lambda a: _solve_pool(a[0], a[1] if per_point else basis, static), gs)
+            out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks,) + x.shape[2:]), out)
+        elif per_point:
+            out = jax.lax.map(lambda a: _solve_chunk(a[0], a[1], None, static), (xs, bs))
+        else:
+            out = jax.lax.map(lambda b: _solve_chunk(b, basis, None, static), xs)
+        out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks * chunk,) + x.shape[2:])[:size], out)
+    value, C, lower, upper, dec, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 7-tuple pytree)
+    Cs = jax.lax.stop_gradient(C)
+    b = jax.vmap(statics.scene_load)(flat)
+    # A shared equilibrium matrix is one product for the batch, not one per point.
+    WC = (
+        _shared_product(Cs, W0.T, static)
+        if W0 is not None
+        else jnp.einsum("bij,bj->bi", jax.vmap(statics.scene_equilibrium)(flat)[0], Cs)
+    )
+    eq = jnp.max(jnp.abs(WC - b), axis=-1)
+    f_contact, f_body = jax.vmap(statics.scene_forces)(flat, C)
+    m = scene.n_rows
+    pmax = jnp.max(jnp.stack([jnp.max(jnp.abs(c.p), axis=-1) for c in flat.contacts]), axis=0)
+    force_scale = 1.0 + flat.mass * statics.GRAVITY + pmax
+    allowance = _rounding(dtype, force_scale)
+    eq_tol = feasibility_tol(dtype) * force_scale
+    # Smoothed: upper - margin <= m/t certifies d* - m/t <= margin <= d*
+    # (margin <= lower <= d* always). Exact: the bracket's width itself.
+    if settings.bracket_tol is not None:
+        width_tol = settings.bracket_tol + allowance
+    elif settings.is_exact:
+        width_tol = exact_tol(dtype, force_scale)
+    else:
+        width_tol = _headroom(dtype) * m / settings.t_final + allowance
+    width = upper - (lower if settings.is_exact else value)
+    # The primal point certifies ``lower`` only if it holds equilibrium.
+    lower = jnp.where(eq <= eq_tol, lower, -jnp.inf)
+    # A simplex vertex has zero slacks on its working set (to rounding); an interior point none.
+    held = smin >= -allowance if settings.method == "simplex" else smin > 0
+    converged = jnp.isfinite(value) & jnp.isfinite(upper) & (width <= width_tol) & held & (eq <= eq_tol)
+    if not settings.is_exact:
+        converged = converged & (dec <= settings.tolerance(dtype))
+
+    def rs(x, extra=()):
+        return x.reshape(batch + extra)
+
+    gap = 0.0 if settings.is_exact else m / settings.t_final
+    n = scene.n_contacts
+    sol = SceneSolution(
+        margin=rs(jnp.where(converged, value, jnp.nan)),
+        lower=rs(lower),
+        upper=rs(upper),
+        forces=rs(f_contact, (n, 3)),
+        forces_body=rs(f_body, (n, 3)),
+        gap_bound=jnp.full(batch, gap, dtype),
+        eq_residual=rs(eq),
+        decrement=rs(dec),
+        min_slack=rs(smin),
+        iterations=rs(it),
+        converged=rs(converged),
+        refined=jnp.zeros(batch, bool),
+    )
+    return (sol, out) if aux else sol

@@ -1,0 +1,229 @@
+"""What is computed and how it runs: :class:`BarrierSettings`, the exact LP's methods, dtype and precision."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = [
+    "BarrierSettings",
+    "METHODS",
+    "PRECISIONS",
+    "FLOAT32_MAX_ITER",
+    "check_settings",
+    "check_precision",
+    "resolve_settings",
+    "resolve_dtype",
+]
+
+#: The exact LP's solvers (:attr:`BarrierSettings.method`).
+METHODS = ("interior", "simplex")
+
+
+#: float32's default iteration cap (:meth:`BarrierSettings.for_dtype`); float64's is 40.
+FLOAT32_MAX_ITER = 80
+
+
+@dataclasses.dataclass(frozen=True)
+class BarrierSettings:
+    """Static settings of the margin solve (hashable; never traced).
+
+    Attributes:
+        t_final: barrier parameter of the returned point, 1/N; the smoothing
+            bias is at most ``m / t_final`` N (the gap bound). ``math.inf``
+            asks for the exact LP margin (:meth:`exact`).
+        max_iter: iteration cap; a point not stopped by then is flagged
+            (:meth:`for_dtype`: 40 in float64, 80 in float32).
+        decrement_tol: smoothed mode: the barrier Newton decrement
+            (dimensionless) at the returned point above which it is flagged;
+            ``None`` picks by dtype (1e-3 float64; 0.25 float32, whose
+            rounding floor it is on heavy robots). The margin's accuracy is
+            certified by the bracket; the decrement guards the implicit
+            gradient, which assumes the barrier optimum.
+        bracket_tol: N. Smoothed mode: largest ``upper - margin`` accepted
+            (so ``d* - bracket_tol <= margin <= d*`` is certified); ``None``
+            is ``1.125 m / t_final`` in float64 and ``2 m / t_final`` in
+            float32 (the exact barrier optimum has ``upper - margin = m /
+            t_final``; the rest is headroom for a point centred only to the
+            decrement tolerance, or in float32 to its rounding floor) plus a
+            rounding allowance. Exact mode: largest ``upper - lower``;
+            ``None`` is 1e-7 N plus the allowance. Exact mode needs float64:
+            in float32 the LP's own conditioning leaves its last digits to
+            rounding.
+        chunk_size: points solved together (one ``while_loop``); bounds
+            memory and keeps each pass over the chunk in cache. ``None``
+            (default) sizes it by the problem (:func:`chunk_points`): on CPU
+            the chunk's row matrix within :data:`CHUNK_ELEMENTS`, the batch
+            cut into equal chunks.
+        warm_start: ``False`` (default): every point starts cold. ``True``:
+            the batch is solved along its last axis, each point started
+            from its predecessor's barrier point on that axis (continuation;
+            the other axes side by side, in chunks sized as ``chunk_size =
+            None`` would size them). It pays where the last axis is a fine
+            grid axis (docs/solver.md, "Warm starts"). Smoothed mode only; a
+            structure with hard rows, or a batch with no axis, starts every
+            point cold. It changes where the iteration starts, not what is
+            certified.
+        refill: ``False`` (default): a batch of several chunks is solved
+            chunk by chunk, each chunk's loop waiting on its slowest point.
+            ``True``: in one pool of ``chunk_size`` slots, a slot whose point
+            has stopped taking the batch's next point (:func:`_pool`; groups
+            of at most :data:`POOL_CHUNKS` chunks). Every point takes the same
+            steps from the same start either way (the same numbers, bit for
+            bit); the pool runs 1.2-1.3x faster but adds about 1.2 s to the
+            compilation, so it pays where one compilation serves upwards of a
+            million points (docs/solver.md, "A pool of slots"). A call on the
+            latency path (:data:`LATENCY_BATCH`) keeps its chunks.
+        method: the exact LP's solver. ``"interior"`` (default): the interior
+            point, driven to the LP optimum. ``"simplex"``: a batched primal
+            simplex (:mod:`gecko_jax.simplex`), exact mode only, for structures
+            whose rows are all margin rows (a hard row raises); its vertex is the
+            optimum to rounding, about 2x the interior point's rate on StickyBot and
+            1.7x on the hexapod, one core (docs/solver.md, "The simplex"), in its
+            own small chunks (:func:`chunk_points`); a point that does not reach
+            the optimum within ``K + max_iter`` pivots (``K`` unknowns; a
+            degenerate vertex can cycle) is flagged. No pool (``refill``). Its
+            forces are the vertex's: one optimal distribution where the optimum
+            is a face (the interior point's lie inside that face).
+    """
+
+    t_final: float = 2.0e4
+    max_iter: int = 40
+    decrement_tol: float | None = None
+    bracket_tol: float | None = None
+    chunk_size: int | None = None
+    warm_start: bool = False
+    refill: bool = False
+    method: str = "interior"
+
+    def __post_init__(self):
+        if not (self.t_final > 0):
+            raise ValueError(f"BarrierSettings.t_final must be > 0 (1/N) or math.inf (exact LP); got {self.t_final}")
+        for name in ("max_iter", "chunk_size"):
+            v = getattr(self, name)
+            if v is None and name == "chunk_size":
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                accepted = "an integer >= 1" + (" or None" if name == "chunk_size" else "")
+                raise ValueError(f"BarrierSettings.{name} must be {accepted}; got {v!r}")
+        for name in ("warm_start", "refill"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"BarrierSettings.{name} must be True or False; got {getattr(self, name)!r}")
+        if self.warm_start and self.is_exact:
+            raise ValueError(
+                "BarrierSettings.warm_start needs smoothed mode (a finite t_final): the exact LP's "
+                "iterations from a neighbour's point, which lies near a vertex, stop on points the "
+                f"certificate rejects (docs/solver.md, 'Warm starts'); got t_final inf, warm_start {self.warm_start}"
+            )
+        for name in ("decrement_tol", "bracket_tol"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise ValueError(f"BarrierSettings.{name} must be > 0 or None; got {v}")
+        if self.method not in METHODS:
+            raise ValueError(f"BarrierSettings.method must be one of {METHODS}; got {self.method!r}")
+        if self.method == "simplex" and not self.is_exact:
+            raise ValueError(
+                "BarrierSettings.method 'simplex' solves the exact LP: it needs t_final = inf "
+                f"(BarrierSettings.exact(method='simplex')); got t_final {self.t_final}"
+            )
+        if self.method == "simplex" and self.refill:
+            raise ValueError("BarrierSettings.refill serves the interior point; got refill True with method 'simplex'")
+
+    @classmethod
+    def for_dtype(cls, dtype) -> BarrierSettings:
+        """Defaults: float64 smooths at ``t_final = 2e4`` (gap m/2e4 N) in at most
+        40 iterations; float32 at ``t_final = 5e3``, where its Newton systems stay
+        well conditioned, in at most 80: on heavy robots (forces of 100-300 N
+        against slacks of ~1e-3 N) its full Newton steps near the barrier point
+        are accurate to only a few ulps of the force scale and cut the decrement
+        linearly, not quadratically (docs/solver.md, "Mixed precision")."""
+        if jnp.dtype(dtype) == jnp.float64:
+            return cls()
+        return cls(t_final=5.0e3, max_iter=FLOAT32_MAX_ITER)
+
+    @classmethod
+    def fast(cls) -> BarrierSettings:
+        """A 5x coarser gap bound (m / 4e3 N): fewer iterations on big grids."""
+        return cls(t_final=4.0e3)
+
+    @classmethod
+    def exact(cls, **kw) -> BarrierSettings:
+        """The exact LP margin d* (``t_final = inf``), certified to ``bracket_tol``."""
+        return cls(t_final=math.inf, **kw)
+
+    @property
+    def is_exact(self) -> bool:
+        return math.isinf(self.t_final)
+
+    @property
+    def mu_target(self) -> float:
+        return 0.0 if self.is_exact else 1.0 / self.t_final
+
+    def tolerance(self, dtype) -> float:
+        """The decrement tolerance used for ``converged`` (smoothed mode)."""
+        if self.decrement_tol is not None:
+            return float(self.decrement_tol)
+        return 1e-3 if jnp.dtype(dtype) == jnp.float64 else 0.25
+
+
+def resolve_dtype(dtype, *arrays):
+    if dtype is not None:
+        return jnp.dtype(dtype)
+    # numpy's view of host values: jnp.asarray would stage (compile) each one.
+    dt = jnp.result_type(*[a if hasattr(a, "dtype") else np.asarray(a) for a in arrays])
+    if not jnp.issubdtype(dt, jnp.floating):
+        dt = jnp.result_type(float)
+    return jnp.dtype(dt)
+
+
+#: ``precision`` values: ``None`` (one dtype) or ``"mixed"``.
+PRECISIONS = (None, "mixed")
+
+
+def check_precision(precision, dtype, settings) -> None:
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}; got {precision!r}")
+    if precision is None:
+        return
+    if not jax.config.read("jax_enable_x64"):
+        raise ValueError("precision='mixed' re-solves flagged points in float64: enable jax_enable_x64")
+    if dtype is not None and jnp.dtype(dtype) != jnp.float64:
+        raise ValueError(
+            "precision='mixed' solves in float32 and returns float64; dtype must be None or float64, "
+            f"got {jnp.dtype(dtype).name}"
+        )
+    if settings is not None and settings.is_exact:
+        raise ValueError("precision='mixed' needs a finite settings.t_final (exact LP mode runs in float64 only)")
+
+
+def resolve_settings(settings: BarrierSettings | None, dtype, precision: str | None = None):
+    """The ``(dtype of the results, settings)`` a solve runs with, after every check of the three.
+
+    ``settings=None`` gives ``BarrierSettings.for_dtype`` of the first pass: float32's under
+    ``precision="mixed"``, so that both passes smooth alike and a refined point means the same
+    quantity. Mixed returns float64 (``dtype`` must be None or float64).
+
+    Raises:
+        ValueError: naming ``precision``, ``dtype`` or ``settings.t_final``.
+    """
+    check_precision(precision, dtype, settings)
+    first = jnp.dtype(jnp.float32 if precision == "mixed" else dtype)
+    settings = BarrierSettings.for_dtype(first) if settings is None else settings
+    check_settings(settings, first)
+    return (jnp.dtype(jnp.float64) if precision == "mixed" else first), settings
+
+
+def check_settings(settings: BarrierSettings, dtype) -> None:
+    """Raise ``ValueError`` for a settings/dtype pair the solver cannot honour."""
+    if not isinstance(settings, BarrierSettings):
+        raise TypeError(f"settings must be a gecko_jax.BarrierSettings; got {type(settings).__name__}")
+    if settings.is_exact and jnp.dtype(dtype) != jnp.float64:
+        raise ValueError(
+            "settings.t_final = inf (exact LP mode) needs dtype float64 (enable jax_enable_x64); "
+            f"got {jnp.dtype(dtype).name}. "
+            f"Accepted in float32: a finite t_final (default 5e3)."
+        )

@@ -1,0 +1,20 @@
+"""Running many analyses: labeled N-D grids (:mod:`.sweeps`), resumable chunked stores
+(:mod:`.store`), host devices (:mod:`.devices`), the passive-ankle study (:mod:`.ankles`) and
+figures (:mod:`.plotting`).
+
+Each module loads on first use: xarray, zarr and matplotlib stay out of ``import gecko_jax``.
+"""
+
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from . import ankles, devices, plotting, store, sweeps
+
+__all__ = ["ankles", "devices", "plotting", "store", "sweeps"]
+
+
+def __getattr__(name):
+    if name in __all__:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,82 @@
+"""The package's layout rules that import-linter cannot see: names, not modules.
+
+import-linter (``lint-imports``, run by ``.ci/run``; contracts in ``pyproject.toml``) checks that
+each layer imports only the layers below it and that a private module is imported only from
+inside its package. These tests add what it does not check: no module imports a private
+*name* (``_x``) from another subpackage, and every subpackage's ``__all__`` names exist.
+Reference: the source itself, parsed with :mod:`ast`; no tolerance (a rule holds or it does not).
+"""
+
+import ast
+import importlib
+import pathlib
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+LAYERS = ("numerics", "model", "solve", "analyses", "workflows")
+
+
+def _module_name(root: pathlib.Path, path: pathlib.Path) -> str:
+    if path.is_relative_to(root / "gecko_jax"):
+        parts = ("gecko_jax",) + path.relative_to(root / "gecko_jax").with_suffix("").parts
+    else:
+        parts = ("gecko_sweeps",) + path.relative_to(root / "sweeps").with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imported(root: pathlib.Path, path: pathlib.Path, node: ast.ImportFrom) -> str:
+    """The absolute module a ``from ... import`` names."""
+    if not node.level:
+        return node.module or ""
+    here = _module_name(root, path).split(".")
+    if path.name != "__init__.py":
+        here = here[:-1]
+    base = here[: len(here) - node.level + 1]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _subpackage(module: str) -> str:
+    parts = module.split(".")
+    return ".".join(parts[:2]) if parts[0] == "gecko_jax" and len(parts) > 1 and parts[1] in LAYERS else parts[0]
+
+
+def _private_name_imports(root: pathlib.Path = ROOT):
+    files = sorted((root / "gecko_jax").rglob("*.py")) + sorted((root / "sweeps").rglob("*.py"))
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            source = _imported(root, path, node)
+            if not source.startswith("gecko_jax"):
+                continue
+            for alias in node.names:
+                private = alias.name.startswith("_") and not alias.name.startswith("__")
+                if private and _subpackage(source) != _subpackage(_module_name(root, path)):
+                    yield f"{path.relative_to(root)}:{node.lineno} imports {alias.name} from {source}"
+
+
+def test_no_private_name_crosses_a_subpackage():
+    assert list(_private_name_imports()) == []
+
+
+def test_the_rule_sees_a_crossing(tmp_path):
+    """The scan is not vacuous: a private name imported across subpackages is reported, one
+    imported inside its own subpackage is not."""
+    (tmp_path / "sweeps").mkdir()
+    (tmp_path / "gecko_jax" / "model").mkdir(parents=True)
+    (tmp_path / "gecko_jax" / "solve").mkdir()
+    (tmp_path / "gecko_jax" / "model" / "probe.py").write_text("from ..solve._form import _mask\n")
+    (tmp_path / "gecko_jax" / "solve" / "probe.py").write_text("from ._form import _mask\n")
+    (tmp_path / "sweeps" / "probe.py").write_text("from gecko_jax.model.scene import _arr\n")
+    assert sorted(_private_name_imports(tmp_path)) == [
+        "gecko_jax/model/probe.py:1 imports _mask from gecko_jax.solve._form",
+        "sweeps/probe.py:1 imports _arr from gecko_jax.model.scene",
+    ]
+
+
+@pytest.mark.parametrize("name", ["gecko_jax"] + [f"gecko_jax.{layer}" for layer in LAYERS])
+def test_every_public_name_of_a_package_exists(name):
+    module = importlib.import_module(name)
+    missing = [n for n in module.__all__ if not hasattr(module, n)]
+    assert missing == []
