@@ -2,44 +2,22 @@
 (:mod:`gecko_jax.solve`): the stability margin (:mod:`.margin`), support regions and load
 capacities (:mod:`.regions`), the front limbs' adhesion demand (:mod:`.demand`), the climbing
 step (:mod:`.gait`), gradient-based design studies (:mod:`.design`) and choosing among solved
-poses (:mod:`.selection`).
-
-The margin itself, ``margin(robot, ...)``, is :func:`gecko_jax.margin` (the module
-:mod:`.margin` keeps the name here).
+poses (:mod:`.selection`). Their main functions and solutions are top-level names of
+:mod:`gecko_jax` (``margin``, ``solve_scene``, ``region``, ``capacity``, ...).
 """
 
 from typing import TYPE_CHECKING
 
 from . import demand, margin, regions, selection
-from .demand import FrontAdhesion, front_adhesion
-from .margin import MarginSolution, scene_margin, solve_margin, solve_scene
-from .regions import CapacitySolution, Region, capacity, region
 
 if TYPE_CHECKING:
     from . import design, gait
 
-__all__ = [
-    "demand",
-    "design",
-    "gait",
-    "margin",
-    "regions",
-    "selection",
-    "MarginSolution",
-    "solve_margin",
-    "solve_scene",
-    "scene_margin",
-    "FrontAdhesion",
-    "front_adhesion",
-    "Region",
-    "region",
-    "CapacitySolution",
-    "capacity",
-]
+__all__ = ["demand", "design", "gait", "margin", "regions", "selection"]
 
 
 def __getattr__(name):
-    # The step and the design studies compile programs of their own and load optax: on first use.
+    # The step and the design studies load optax and compile programs of their own: on first use.
     if name in ("gait", "design"):
         import importlib
 

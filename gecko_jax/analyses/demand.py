@@ -17,7 +17,6 @@ bracket, exact and smoothed modes and implicit gradients.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 
 import jax
@@ -25,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.scene import Scene, from_robot
+from ..numerics.pytree import pytree_dataclass
 from ..solve import BarrierSettings, SceneSolution
 from .margin import solve_scene
 
@@ -56,7 +56,7 @@ def demand_scene(scene: Scene, front: Sequence[int]) -> Scene:
     return scene.replace(contacts=tuple(cs))
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class FrontAdhesion:
     """Result of :func:`front_adhesion`; arrays of the batch shape.
 
@@ -72,9 +72,6 @@ class FrontAdhesion:
     lower: jax.Array
     upper: jax.Array
     solution: SceneSolution
-
-
-jax.tree_util.register_dataclass(FrontAdhesion, data_fields=["demand", "lower", "upper", "solution"], meta_fields=[])
 
 
 def front_adhesion(

@@ -24,6 +24,7 @@ import numpy as np
 from .._typing import Leaf
 from ..model.contact import DirectionalAdhesion
 from ..model.robot import Robot
+from ..numerics.pytree import pytree_dataclass
 from ..solve import LATENCY_BATCH, BarrierSettings, latency_jit
 from ..solve.reference import lp_margin
 from .margin import margin, solve_margin
@@ -94,7 +95,7 @@ class DesignSpace:
         return len(self.inclines_deg)
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class Design:
     """Free decision variables. ``xy (n_free, 2)`` m, ``angles (tasks, n_free)`` deg, ``alpha`` deg, ``tail_y`` m."""
 
@@ -102,9 +103,6 @@ class Design:
     angles: Leaf
     alpha: Leaf
     tail_y: Leaf
-
-
-jax.tree_util.register_dataclass(Design, data_fields=["xy", "angles", "alpha", "tail_y"], meta_fields=[])
 
 
 def _greedy_layout(space: DesignSpace):

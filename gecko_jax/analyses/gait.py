@@ -61,6 +61,7 @@ from ..model import statics
 from ..model.contact import PolyhedralLimit
 from ..model.robot import Robot
 from ..model.validation import check_limit, check_robot, is_concrete
+from ..numerics.pytree import pytree_dataclass
 from ..solve.barrier_qp import QP, QPSettings, affine_point, solve_qp
 from ..solve.barrier_qp import matvec as _mv
 
@@ -92,7 +93,7 @@ SWING, STANCE, PRELOAD, RELEASE = 0, 1, 2, 3
 MODE_NAMES = ("swing", "stance", "preload", "release")
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass(meta=("labels",))
 class Step:
     """A step as ``S`` samples; every array has the sample axis in front.
 
@@ -147,8 +148,6 @@ class Step:
 
 _SAMPLE_FIELDS = ("t", "mode", "preload", "release", "foot_positions", "foot_angles_deg", "incline_deg", "com_accel")
 
-jax.tree_util.register_dataclass(Step, data_fields=[*_SAMPLE_FIELDS, "release_cap"], meta_fields=["labels"])
-
 
 @dataclasses.dataclass(frozen=True)
 class GaitSettings:
@@ -187,7 +186,7 @@ class GaitSettings:
         return QPSettings(t_final=self.t_final, max_iter=self.max_iter, growth=self.growth, stop_above=0.0)
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class StepSolution:
     """Per-sample solution (every array has the sample axis, or the batch, in front).
 
@@ -228,26 +227,6 @@ class StepSolution:
     iterations: jax.Array
     status: jax.Array
     converged: jax.Array
-
-
-jax.tree_util.register_dataclass(
-    StepSolution,
-    data_fields=[
-        "forces_body",
-        "forces_foot",
-        "tail_force",
-        "margin",
-        "value",
-        "effort",
-        "floor",
-        "gap_bound",
-        "eq_residual",
-        "iterations",
-        "status",
-        "converged",
-    ],
-    meta_fields=[],
-)
 
 
 # ----------------------------------------------------------------------------

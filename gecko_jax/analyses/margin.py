@@ -7,7 +7,6 @@ in the foot frames. The LP, its bracket and its gradients: :mod:`gecko_jax.solve
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import typing
 
@@ -29,6 +28,7 @@ from ..model.validation import (
     robot_equilibrium,
     robot_key,
 )
+from ..numerics.pytree import pytree_dataclass
 from ..solve import (
     BarrierSettings,
     SceneSolution,
@@ -44,7 +44,7 @@ from ..solve import (
 __all__ = ["MarginSolution", "solve_margin", "margin", "solve_scene", "scene_margin", "solve_batch_unchecked"]
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class MarginSolution:
     """Result of :func:`solve_margin`; every array has the batch shape ``(...)`` in front.
 
@@ -91,27 +91,6 @@ class MarginSolution:
     iterations: jax.Array
     converged: jax.Array
     refined: jax.Array
-
-
-jax.tree_util.register_dataclass(
-    MarginSolution,
-    data_fields=[
-        "margin",
-        "lower",
-        "upper",
-        "forces_body",
-        "forces_foot",
-        "tail_force",
-        "gap_bound",
-        "eq_residual",
-        "decrement",
-        "min_slack",
-        "iterations",
-        "converged",
-        "refined",
-    ],
-    meta_fields=[],
-)
 
 
 def solve_scene(

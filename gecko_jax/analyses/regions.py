@@ -50,6 +50,7 @@ from ..model import scene as sc
 from ..model import statics
 from ..model.scene import GRAVITY, Scene
 from ..model.validation import as_finite, check_scene, is_concrete
+from ..numerics.pytree import pytree_dataclass
 from ..solve import (
     BarrierSettings,
     Static,
@@ -269,7 +270,7 @@ def _solve_loads_bwd(static, res, cts):
 _solve_loads.defvjp(_solve_loads_fwd, _solve_loads_bwd)
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class LoadSolution:
     """One batch of load LPs (``(...)`` the batch shape in front of every array).
 
@@ -294,13 +295,6 @@ class LoadSolution:
     eq_residual: jax.Array
     iterations: jax.Array
     converged: jax.Array
-
-
-jax.tree_util.register_dataclass(
-    LoadSolution,
-    data_fields=[f.name for f in dataclasses.fields(LoadSolution)],
-    meta_fields=[],
-)
 
 
 def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> LoadSolution:
@@ -401,7 +395,7 @@ def _box_e(box):
     return np.array([-box[0], box[1], -box[2], box[3]])
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class SupportSolution:
     """The region's support function in ``K`` directions (plane coordinates).
 
@@ -420,11 +414,6 @@ class SupportSolution:
     point: jax.Array
     clipped: jax.Array
     converged: jax.Array
-
-
-jax.tree_util.register_dataclass(
-    SupportSolution, data_fields=[f.name for f in dataclasses.fields(SupportSolution)], meta_fields=[]
-)
 
 
 def support_unchecked(scene, directions, plane, box, floor, dtype):
@@ -792,7 +781,7 @@ def _refine(inner, outer, dirs, k):
 # Capacities.
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class CapacitySolution:
     """The largest load at which every margin row still holds ``>= floor``; batch shape ``(...)`` in front.
 
@@ -818,11 +807,6 @@ class CapacitySolution:
     limiting_row: jax.Array
     unbounded: jax.Array
     converged: jax.Array
-
-
-jax.tree_util.register_dataclass(
-    CapacitySolution, data_fields=[f.name for f in dataclasses.fields(CapacitySolution)], meta_fields=[]
-)
 
 
 def capacity_load(scene: Scene, kind: str, direction=None, point=None):

@@ -3,47 +3,18 @@
 
 Units are SI (N, m, kg) with angles in degrees at every interface; frames: ``docs/model.md``.
 Nothing here solves an optimization problem: :mod:`gecko_jax.solve` does, for the analyses.
+The classes a user builds (``Robot``, ``Scene``, the contact models) are also top-level names of
+:mod:`gecko_jax`.
 """
 
 from typing import TYPE_CHECKING
 
 from . import contact, legs, robot, scene, statics, terrain, urdf, validation
-from .contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
-from .legs import Leg, LeggedRobot, leg_scene
-from .robot import AngleMap, Robot, stickybot, stickybot_angles
-from .scene import Contact, Scene
-from .urdf import load_urdf
 
 if TYPE_CHECKING:
     from . import limit_surface
 
-__all__ = [
-    "contact",
-    "legs",
-    "limit_surface",
-    "robot",
-    "scene",
-    "statics",
-    "terrain",
-    "urdf",
-    "validation",
-    "Robot",
-    "AngleMap",
-    "stickybot",
-    "stickybot_angles",
-    "DirectionalAdhesion",
-    "PolyhedralLimit",
-    "Coulomb",
-    "Unilateral",
-    "Microspine",
-    "PreloadAdhesion",
-    "Contact",
-    "Scene",
-    "Leg",
-    "LeggedRobot",
-    "leg_scene",
-    "load_urdf",
-]
+__all__ = ["contact", "legs", "limit_surface", "robot", "scene", "statics", "terrain", "urdf", "validation"]
 
 
 def __getattr__(name):

@@ -39,6 +39,7 @@ import numpy as np
 from jax.core import Tracer
 
 from .._typing import Leaf
+from ..numerics.pytree import as_leaf, pytree_dataclass
 
 __all__ = [
     "DirectionalAdhesion",
@@ -52,13 +53,7 @@ __all__ = [
 ]
 
 
-def _as_float_array(x):
-    if isinstance(x, (list, tuple, int, float)):
-        return np.asarray(x, dtype=float)
-    return x
-
-
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class DirectionalAdhesion:
     """The linearized directional-adhesion limit surface of Eq. 1.
 
@@ -91,7 +86,7 @@ class DirectionalAdhesion:
 
     def __post_init__(self):
         for name in ("mu", "alpha_deg", "f_max", "fn_max"):
-            object.__setattr__(self, name, _as_float_array(getattr(self, name)))
+            object.__setattr__(self, name, as_leaf(getattr(self, name)))
 
     def rows(self, xp=jnp):
         """Return ``(A, p)``: ``A`` is ``(4, 3)`` (5 with ``fn_max``) over (F_L, F_T, F_N), ``p`` likewise."""
@@ -118,12 +113,7 @@ class DirectionalAdhesion:
         return dataclasses.replace(self, **changes)
 
 
-jax.tree_util.register_dataclass(
-    DirectionalAdhesion, data_fields=["mu", "alpha_deg", "f_max", "fn_max"], meta_fields=[]
-)
-
-
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class PolyhedralLimit:
     """A general convex polyhedral limit surface ``A f >= p`` in the foot frame.
 
@@ -142,8 +132,8 @@ class PolyhedralLimit:
     model = "polyhedral"
 
     def __post_init__(self):
-        object.__setattr__(self, "A", _as_float_array(self.A))
-        object.__setattr__(self, "p", _as_float_array(self.p))
+        object.__setattr__(self, "A", as_leaf(self.A))
+        object.__setattr__(self, "p", as_leaf(self.p))
 
     def rows(self, xp=jnp):
         return xp.asarray(self.A), xp.asarray(self.p)
@@ -152,9 +142,6 @@ class PolyhedralLimit:
     def from_adhesion(cls, adhesion: DirectionalAdhesion) -> PolyhedralLimit:
         A, p = adhesion.rows()
         return cls(np.asarray(A), np.asarray(p))
-
-
-jax.tree_util.register_dataclass(PolyhedralLimit, data_fields=["A", "p"], meta_fields=[])
 
 
 def model_name(limit) -> str:
@@ -208,7 +195,7 @@ def _check_positive(owner, **values):
             raise ValueError(f"{owner}.{name} must be a finite scalar > 0; got {v!r}")
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass(meta=("facets",))
 class Coulomb:
     """Coulomb friction, linearized as an inscribed pyramid of ``facets`` faces, plus ``F_N >= 0``.
 
@@ -241,8 +228,8 @@ class Coulomb:
     model = "coulomb"
 
     def __post_init__(self):
-        object.__setattr__(self, "mu", _as_float_array(self.mu))
-        object.__setattr__(self, "fn_max", _as_float_array(self.fn_max))
+        object.__setattr__(self, "mu", as_leaf(self.mu))
+        object.__setattr__(self, "fn_max", as_leaf(self.fn_max))
         if not isinstance(self.facets, (int, np.integer)) or self.facets < 4:
             raise ValueError(f"Coulomb.facets must be an integer >= 4; got {self.facets!r}")
         _check_positive("Coulomb", mu=self.mu)
@@ -263,10 +250,7 @@ class Coulomb:
         return xp.concatenate(A), xp.concatenate(p)
 
 
-jax.tree_util.register_dataclass(Coulomb, data_fields=["mu", "fn_max"], meta_fields=["facets"])
-
-
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class Unilateral:
     """A frictionless point that can only push: ``F_N >= 0`` (and ``F_N <= fn_max`` if set).
 
@@ -282,7 +266,7 @@ class Unilateral:
     model = "unilateral"
 
     def __post_init__(self):
-        object.__setattr__(self, "fn_max", _as_float_array(self.fn_max))
+        object.__setattr__(self, "fn_max", as_leaf(self.fn_max))
         if self.fn_max is not None:
             _check_positive("Unilateral", fn_max=self.fn_max)
 
@@ -298,10 +282,7 @@ class Unilateral:
         return np.array([[0.0], [0.0], [1.0]])
 
 
-jax.tree_util.register_dataclass(Unilateral, data_fields=["fn_max"], meta_fields=[])
-
-
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class Microspine:
     """A microspine toe: it holds load only when pulled along its loading direction T.
 
@@ -342,7 +323,7 @@ class Microspine:
 
     def __post_init__(self):
         for name in ("beta_deg", "gamma_deg", "f_max", "fn_max"):
-            object.__setattr__(self, name, _as_float_array(getattr(self, name)))
+            object.__setattr__(self, name, as_leaf(getattr(self, name)))
         _check_positive("Microspine", f_max=self.f_max)
         for name in ("beta_deg", "gamma_deg"):
             v = getattr(self, name)
@@ -371,10 +352,13 @@ class Microspine:
         return xp.stack(A), xp.stack(p)
 
 
-jax.tree_util.register_dataclass(Microspine, data_fields=["beta_deg", "gamma_deg", "f_max", "fn_max"], meta_fields=[])
-
-
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass(
+    meta=(
+        "alpha_full_deg",
+        "alpha_light_deg",
+        "preload_light",
+    )
+)
 class PreloadAdhesion:
     """Directional adhesion whose alpha* depends on the preload it was attached with.
 
@@ -431,10 +415,3 @@ class PreloadAdhesion:
         if not isinstance(preload, Tracer) and not float(preload) > 0:
             raise ValueError(f"preload must be > 0 N (a compression at touchdown); got {float(preload)}")
         return DirectionalAdhesion(self.mu, self.alpha_deg(preload), self.f_max)
-
-
-jax.tree_util.register_dataclass(
-    PreloadAdhesion,
-    data_fields=["mu", "f_max"],
-    meta_fields=["alpha_full_deg", "alpha_light_deg", "preload_light"],
-)

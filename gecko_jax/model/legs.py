@@ -36,10 +36,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._typing import Leaf
+from ..numerics.pytree import as_leaf, pytree_dataclass
 from .scene import (
     Contact,
     Scene,
-    _arr,  # lists to arrays; arrays and tracers untouched (pytree unflattening)
     from_robot,
 )
 from .validation import is_concrete
@@ -69,7 +69,13 @@ __all__ = [
 _JOINT_TYPES = ("revolute", "prismatic")
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass(
+    meta=(
+        "joint_names",
+        "joint_types",
+        "foot",
+    )
+)
 class Leg:
     """A serial chain of ``n`` joints from the root link to one foot point.
 
@@ -105,7 +111,7 @@ class Leg:
 
     def __post_init__(self):
         for f in ("origin_xyz", "origin_rot", "axis", "foot_xyz", "tau_max", "lower", "upper", "link_mass", "link_com"):
-            object.__setattr__(self, f, _arr(getattr(self, f)))
+            object.__setattr__(self, f, as_leaf(getattr(self, f)))
         object.__setattr__(self, "joint_names", tuple(str(n) for n in self.joint_names))
         object.__setattr__(self, "joint_types", tuple(str(t) for t in self.joint_types))
         bad = [t for t in self.joint_types if t not in _JOINT_TYPES]
@@ -122,14 +128,7 @@ class Leg:
         return dataclasses.replace(self, **changes)
 
 
-jax.tree_util.register_dataclass(
-    Leg,
-    data_fields=["origin_xyz", "origin_rot", "axis", "foot_xyz", "tau_max", "lower", "upper", "link_mass", "link_com"],
-    meta_fields=["joint_names", "joint_types", "foot"],
-)
-
-
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass(meta=("name",))
 class LeggedRobot:
     """Legs, the body's mass and an optional passive tail, in the root frame.
 
@@ -150,9 +149,9 @@ class LeggedRobot:
 
     def __post_init__(self):
         object.__setattr__(self, "legs", tuple(self.legs))
-        object.__setattr__(self, "body_mass", _arr(self.body_mass))
-        object.__setattr__(self, "body_com", _arr(self.body_com))
-        object.__setattr__(self, "tail_position", _arr(self.tail_position))
+        object.__setattr__(self, "body_mass", as_leaf(self.body_mass))
+        object.__setattr__(self, "body_com", as_leaf(self.body_com))
+        object.__setattr__(self, "tail_position", as_leaf(self.tail_position))
 
     @property
     def n_feet(self) -> int:
@@ -164,11 +163,6 @@ class LeggedRobot:
 
     def replace(self, **changes) -> LeggedRobot:
         return dataclasses.replace(self, **changes)
-
-
-jax.tree_util.register_dataclass(
-    LeggedRobot, data_fields=["legs", "body_mass", "body_com", "tail_position"], meta_fields=["name"]
-)
 
 
 def zero_posture(robot: LeggedRobot) -> tuple:

@@ -15,6 +15,7 @@ import jax
 import numpy as np
 
 from .._typing import Leaf
+from ..numerics.pytree import as_leaf, pytree_dataclass
 
 __all__ = [
     "Robot",
@@ -40,16 +41,7 @@ STICKYBOT_TAIL_POSITION = np.array([0.0, -0.47, -0.02])
 STICKYBOT_MASS = 0.45
 
 
-def _as_float_array(x):
-    # Lists and Python scalars become numpy arrays; arrays and tracers pass
-    # through untouched so that pytree unflattening (vmap, grad) is not
-    # disturbed.
-    if isinstance(x, (list, tuple, int, float)):
-        return np.asarray(x, dtype=float)
-    return x
-
-
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass(meta=("tail_formulation",))
 class Robot:
     """A clinging robot: point contacts (feet and an optional tail) and a mass.
 
@@ -76,9 +68,9 @@ class Robot:
                 f"tail_formulation must be 'row' (a margin row) or 'support' (a hard row); "
                 f"got {self.tail_formulation!r}"
             )
-        object.__setattr__(self, "foot_positions", _as_float_array(self.foot_positions))
-        object.__setattr__(self, "mass", _as_float_array(self.mass))
-        object.__setattr__(self, "tail_position", _as_float_array(self.tail_position))
+        object.__setattr__(self, "foot_positions", as_leaf(self.foot_positions))
+        object.__setattr__(self, "mass", as_leaf(self.mass))
+        object.__setattr__(self, "tail_position", as_leaf(self.tail_position))
 
     @property
     def n_feet(self) -> int:
@@ -90,11 +82,6 @@ class Robot:
 
     def replace(self, **changes) -> Robot:
         return dataclasses.replace(self, **changes)
-
-
-jax.tree_util.register_dataclass(
-    Robot, data_fields=["foot_positions", "mass", "tail_position"], meta_fields=["tail_formulation"]
-)
 
 
 def stickybot(**overrides) -> Robot:

@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._typing import Leaf
+from ..numerics.pytree import as_leaf, pytree_dataclass
 from .contact import Unilateral, model_name
 
 __all__ = [
@@ -75,15 +76,14 @@ FORE_AFT_BASIS = np.eye(3)[:, 1:]
 _CORE_NDIM = dict(position=1, rotation=2, A=2, p=1, basis=2)
 
 
-def _arr(x):
-    # Lists and Python scalars become numpy arrays; arrays and tracers pass
-    # through untouched so that pytree unflattening (vmap, grad) is not disturbed.
-    if isinstance(x, (list, tuple, int, float)):
-        return np.asarray(x, dtype=float)
-    return x
-
-
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass(
+    meta=(
+        "margin_rows",
+        "basis_frame",
+        "name",
+        "model",
+    )
+)
 class Contact:
     """One contact of a scene.
 
@@ -112,7 +112,7 @@ class Contact:
 
     def __post_init__(self):
         for k in ("position", "rotation", "A", "p", "basis"):
-            object.__setattr__(self, k, _arr(getattr(self, k)))
+            object.__setattr__(self, k, as_leaf(getattr(self, k)))
         object.__setattr__(self, "margin_rows", tuple(bool(m) for m in self.margin_rows))
         if self.basis_frame not in ("contact", "body"):
             raise ValueError(f"Contact.basis_frame must be 'contact' or 'body'; got {self.basis_frame!r}")
@@ -127,13 +127,6 @@ class Contact:
 
     def replace(self, **changes) -> Contact:
         return dataclasses.replace(self, **changes)
-
-
-jax.tree_util.register_dataclass(
-    Contact,
-    data_fields=["position", "rotation", "A", "p", "basis"],
-    meta_fields=["margin_rows", "basis_frame", "name", "model"],
-)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,7 +178,7 @@ class Structure:
         return tuple(c[4] for c in self.contacts)
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass(meta=("wrench_rows",))
 class Scene:
     """Contacts, gravity and mass: one margin problem (or a batch of one structure).
 
@@ -206,8 +199,8 @@ class Scene:
 
     def __post_init__(self):
         object.__setattr__(self, "contacts", tuple(self.contacts))
-        object.__setattr__(self, "gravity", _arr(self.gravity))
-        object.__setattr__(self, "mass", _arr(self.mass))
+        object.__setattr__(self, "gravity", as_leaf(self.gravity))
+        object.__setattr__(self, "mass", as_leaf(self.mass))
         object.__setattr__(self, "wrench_rows", tuple(int(r) for r in self.wrench_rows))
 
     @property
@@ -236,9 +229,6 @@ class Scene:
 
     def replace(self, **changes) -> Scene:
         return dataclasses.replace(self, **changes)
-
-
-jax.tree_util.register_dataclass(Scene, data_fields=["contacts", "gravity", "mass"], meta_fields=["wrench_rows"])
 
 
 # ----------------------------------------------------------------------------

@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 
 from ..numerics import dense, implicit
+from ..numerics.pytree import pytree_dataclass
 
 __all__ = ["QP", "QPSettings", "QPSolution", "solve_qp", "residual", "affine_point", "matvec"]
 
@@ -67,7 +68,7 @@ def _factor(H):
     return dense.cholesky(H, unroll=False)
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class QP:
     """One convex QP with switchable rows (arrays; a pytree).
 
@@ -89,9 +90,6 @@ class QP:
     E: jax.Array
     e: jax.Array
     active: jax.Array
-
-
-jax.tree_util.register_dataclass(QP, data_fields=["c", "q", "G", "h", "w", "E", "e", "active"], meta_fields=[])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,7 +138,7 @@ class QPSettings:
                 raise ValueError(f"QPSettings.{name} must be > 0; got {getattr(self, name)}")
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class QPSolution:
     """Result of :func:`solve_qp`.
 
@@ -163,13 +161,6 @@ class QPSolution:
     eq_residual: jax.Array
     min_slack: jax.Array
     converged: jax.Array
-
-
-jax.tree_util.register_dataclass(
-    QPSolution,
-    data_fields=["x", "nu", "t", "iterations", "decrement", "eq_residual", "min_slack", "converged"],
-    meta_fields=[],
-)
 
 
 def _slacks(qp: QP, x):

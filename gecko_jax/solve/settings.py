@@ -9,17 +9,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = [
-    "BarrierSettings",
-    "METHODS",
-    "PRECISIONS",
-    "FLOAT32_MAX_ITER",
-    "check_settings",
-    "check_precision",
-    "resolve_settings",
-    "resolve_dtype",
-]
-
 #: The exact LP's solvers (:attr:`BarrierSettings.method`).
 METHODS = ("interior", "simplex")
 

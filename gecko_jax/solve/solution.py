@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 
-__all__ = ["SceneSolution"]
+from ..numerics.pytree import pytree_dataclass
 
 
-@dataclasses.dataclass(frozen=True)
+@pytree_dataclass
 class SceneSolution:
     """Result of :func:`solve_scene`; every array has the scene's batch shape ``(...)`` in front.
 
@@ -35,23 +33,3 @@ class SceneSolution:
     iterations: jax.Array
     converged: jax.Array
     refined: jax.Array
-
-
-jax.tree_util.register_dataclass(
-    SceneSolution,
-    data_fields=[
-        "margin",
-        "lower",
-        "upper",
-        "forces",
-        "forces_body",
-        "gap_bound",
-        "eq_residual",
-        "decrement",
-        "min_slack",
-        "iterations",
-        "converged",
-        "refined",
-    ],
-    meta_fields=[],
-)
