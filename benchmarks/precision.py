@@ -2,7 +2,7 @@
 
     python benchmarks/precision.py [--cases 4000] [--repeats 3] [--seed 21]
 
-The fuzz (``tests/problems.py::hard_fuzz_case``): 3-8 feet with or without a
+The fuzz (``tests/helpers.py::hard_fuzz_case``): 3-8 feet with or without a
 tail, masses 0.05-20 kg, mu 0.1-2, alpha* 3-80 deg, F_max 0.5-200 N, either
 actuation mode, robots scaled 0.2x-5x, any incline in [-180, 180] (head-down
 included) and any foot angles. Cases are grouped by structure; each group is
@@ -31,7 +31,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
-from problems import grouped_scenes, hard_fuzz_cases  # noqa: E402
+from helpers import grouped_scenes, hard_fuzz_cases  # noqa: E402
 from throughput import best_time  # noqa: E402  (warm-up pass, then the best of N)
 
 import gecko_jax as gj  # noqa: E402

@@ -3,7 +3,8 @@
 import-linter (``lint-imports``, run by ``.ci/run``; contracts in ``pyproject.toml``) checks that
 each layer imports only the layers below it and that a private module is imported only from
 inside its package. These tests add what it does not check: no module imports a private
-*name* (``_x``) from another subpackage, and every subpackage's ``__all__`` names exist.
+*name* (``_x``) from another subpackage, and every subpackage's ``__all__`` names exist; and, for
+the tests, that no test module imports another (shared helpers live in ``tests/helpers.py``).
 Reference: the source itself, parsed with :mod:`ast`; no tolerance (a rule holds or it does not).
 """
 
@@ -72,6 +73,44 @@ def test_the_rule_sees_a_crossing(tmp_path):
     assert sorted(_private_name_imports(tmp_path)) == [
         "gecko_jax/model/probe.py:1 imports _mask from gecko_jax.solve._form",
         "sweeps/probe.py:1 imports _arr from gecko_jax.model.scene",
+    ]
+
+
+def _test_module_imports(tests: pathlib.Path = ROOT / "tests"):
+    """Every import, at any depth, in a ``test_*.py`` of another module of ``tests``: the shared
+    helpers live in ``helpers`` (with ``conftest``, the only modules a test module may import)."""
+    local = {path.stem for path in tests.glob("*.py")} - {"helpers", "conftest"}
+    for path in sorted(tests.glob("test_*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or alias.name for alias in node.names] if node.level else [node.module or ""]
+            else:
+                continue
+            for name in names:
+                if name.split(".")[0] in local:
+                    yield f"{path.name}:{node.lineno} imports {name}"
+
+
+def test_no_test_module_imports_another():
+    assert list(_test_module_imports()) == []
+
+
+def test_the_rule_sees_a_test_module_import(tmp_path):
+    """The scan is not vacuous: a test module imported at the top, inside a function or relatively,
+    and a second helper module, are reported; ``helpers``, ``conftest`` and installed packages are not."""
+    (tmp_path / "conftest.py").write_text("")
+    (tmp_path / "helpers.py").write_text("CONFIGS = 'configs'\n")
+    (tmp_path / "problems.py").write_text("")
+    (tmp_path / "test_a.py").write_text("import numpy\nfrom helpers import CONFIGS\nfrom test_b import _cfg\n")
+    (tmp_path / "test_b.py").write_text("def test_b():\n    import test_a.sub\n    from . import test_c\n")
+    (tmp_path / "test_c.py").write_text("import conftest\nfrom problems import random_cases\n")
+    assert sorted(_test_module_imports(tmp_path)) == [
+        "test_a.py:3 imports test_b",
+        "test_b.py:2 imports test_a.sub",
+        "test_b.py:3 imports test_c",
+        "test_c.py:2 imports problems",
     ]
 
 

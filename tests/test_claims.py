@@ -11,8 +11,7 @@ import csv
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
-from test_sweeps import CONFIGS
+from helpers import compose_config
 
 import gecko_jax as gj
 from gecko_jax.analyses import demand
@@ -20,12 +19,6 @@ from gecko_jax.model import scene
 from gecko_jax.solve import reference
 from gecko_sweeps.claims_run import PRELOAD_COLUMNS, TAIL_STUDY_COLUMNS
 from gecko_sweeps.run import run_experiment
-from gecko_sweeps.schema import validate
-
-
-def _cfg(overrides):
-    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        return validate(compose(config_name="config", overrides=overrides))
 
 
 def _read(path):
@@ -35,8 +28,11 @@ def _read(path):
     return head, {k: np.array([float(r[i]) if r[i] != "" else np.nan for r in body]) for i, k in enumerate(head)}
 
 
+@pytest.mark.full
 def test_tail_study_outputs_and_claims(tmp_path):
-    cfg = _cfg(["experiment=tail_study", "solver.progress=false", "experiment.tail_study.inclines_deg.step=15"])
+    cfg = compose_config(
+        ["experiment=tail_study", "solver.progress=false", "experiment.tail_study.inclines_deg.step=15"]
+    )
     s = run_experiment(cfg, str(tmp_path))
     head, c = _read(tmp_path / "tail_study.csv")
     assert head == TAIL_STUDY_COLUMNS
@@ -63,8 +59,9 @@ def test_tail_study_outputs_and_claims(tmp_path):
         assert abs(-reference.lp_scene(sc).margin - c["front_adhesion_tail"][i]) <= 1e-7
 
 
+@pytest.mark.full
 def test_preload_outputs_and_optimum(tmp_path):
-    cfg = _cfg(
+    cfg = compose_config(
         [
             "experiment=preload",
             "experiment.preload.preloads.step=0.25",
@@ -99,4 +96,4 @@ def test_preload_outputs_and_optimum(tmp_path):
 )
 def test_bad_claims_overrides_are_named(override, match):
     with pytest.raises(Exception, match=match):
-        _cfg(override.split())
+        compose_config(override.split())

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from problems import TABLE_I_25
+from helpers import TABLE_I_25
 
 import gecko_jax as gj
 from gecko_jax.analyses import demand, gait
@@ -31,7 +31,7 @@ def _cases(seed, count):
     return inc, np.asarray(ang)
 
 
-@pytest.mark.parametrize("formulation", ["row", "support"])
+@pytest.mark.parametrize("formulation", ["row", pytest.param("support", marks=pytest.mark.full)])
 def test_tail_formulations_against_highs(formulation):
     inc, ang = _cases(1, 12)
     rb = gj.stickybot(tail_formulation=formulation)
@@ -47,6 +47,7 @@ def test_tail_formulations_against_highs(formulation):
     np.testing.assert_allclose(reference.lp_scene_margin(sc), ref[:3], atol=1e-8)
 
 
+@pytest.mark.full
 def test_support_is_looser_than_row_and_equals_no_tail_where_the_tail_is_idle():
     # A hard F_N >= 0 is looser than the margin row F_N >= d when d >= 0, so the support margin is
     # at least the row margin there. (For d < 0 the margin row lets the tail pull by |d|: then
@@ -67,6 +68,7 @@ def test_support_is_looser_than_row_and_equals_no_tail_where_the_tail_is_idle():
     np.testing.assert_allclose(np.asarray(sup.margin)[idle], np.asarray(none.margin)[idle], atol=EXACT_TOL)
 
 
+@pytest.mark.full
 def test_front_adhesion_against_highs_and_gradient():
     inc, ang = _cases(3, 10)
     ex = gj.BarrierSettings.exact()
@@ -117,6 +119,7 @@ def test_preload_curve_limits():
         m.at(0.0)
 
 
+@pytest.mark.full
 def test_preload_gradient_matches_finite_differences():
     rb = gj.stickybot()
     model = PreloadAdhesion()

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import CONFIGS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -56,6 +57,7 @@ def test_projection_is_feasible(xy, alpha, tail):
     assert D.constraint_violation(SPACE, D.project(SPACE, d)) <= 0
 
 
+@pytest.mark.full
 def test_small_study_end_to_end_improves_exact_worst_case():
     rng = np.random.default_rng(4)
     start = D.random_design(SPACE, rng)
@@ -104,9 +106,9 @@ def test_bad_design_space_raises(kw, match):
         D.DesignSpace(**kw)
 
 
+@pytest.mark.full
 def test_design_experiment_writes_documented_outputs(tmp_path):
     from hydra import compose, initialize_config_dir
-    from test_sweeps import CONFIGS
 
     from gecko_sweeps.run import run_experiment
     from gecko_sweeps.schema import validate
@@ -160,7 +162,6 @@ def test_design_experiment_writes_documented_outputs(tmp_path):
 )
 def test_bad_design_config_names_the_key(override, match):
     from hydra import compose, initialize_config_dir
-    from test_sweeps import CONFIGS
 
     from gecko_sweeps.schema import validate
 
@@ -171,7 +172,6 @@ def test_bad_design_config_names_the_key(override, match):
 
 def test_envelope_excluding_layouts_fails_at_start():
     from hydra import compose, initialize_config_dir
-    from test_sweeps import CONFIGS
 
     from gecko_sweeps.schema import validate
 

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from problems import random_robot, random_step
+from helpers import random_robot, random_step
 
 import gecko_jax as gj
 from gecko_jax.analyses import gait
@@ -79,6 +79,7 @@ def test_trot_keyframes_follow_fig11():
     np.testing.assert_array_equal(step.mode[:, 0], step.mode[:, 2])
 
 
+@pytest.mark.full
 def test_trot_conditions_and_equilibrium(trot):
     step, mm, le = trot
     lab = {name: i for i, name in enumerate(step.labels) if name}
@@ -120,6 +121,7 @@ def test_least_effort_below_max_margin_and_above_floor(trot):
     assert np.all(le.margin >= 0.08 - 1e-6)  # the floor, to the barrier's centring (slack > 0 exactly)
 
 
+@pytest.mark.full
 def test_random_cases_against_highs_and_trust_constr():
     rng = np.random.default_rng(20261213)
     robot = random_robot(rng, n_feet=4, tail=True)
@@ -148,6 +150,7 @@ def test_random_cases_against_highs_and_trust_constr():
         assert _equilibrium_residual(robot, step, i, le.forces_body[i], le.tail_force[i]) <= 1e-8
 
 
+@pytest.mark.full
 def test_least_effort_gradients_match_finite_differences(trot):
     step, _, _ = trot
     i = step.labels.index("A")

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from problems import TABLE_I_25, random_case
+from helpers import TABLE_I_25, random_case
 
 import gecko_jax as gj
 from gecko_jax.analyses import margin as M
@@ -64,6 +64,7 @@ STEPS = dict(
 )
 
 
+@pytest.mark.full
 @pytest.mark.parametrize(
     "lateral_internal, incline, angles",
     # Points where every parameter, F_max included, moves the margin.
@@ -94,6 +95,7 @@ def test_grad_matches_central_differences_random_geometry():
         np.testing.assert_allclose(np.asarray(grads[name]), fd, rtol=1e-5, atol=1e-6, err_msg=name)
 
 
+@pytest.mark.full
 def test_grad_matches_jaxopt_adjoint():
     # jaxopt's custom_root differentiates the same KKT residual with its own
     # adjoint (a dense LU solve of the full KKT matrix); ours solves it in
@@ -164,6 +166,7 @@ def _lp_sensitivities(robot, adh, incline, angles):
     return dict(mass=d_mass, incline_deg=d_incl, f_max=d_fmax)
 
 
+@pytest.mark.full
 def test_grad_converges_to_lp_dual_sensitivity():
     # At a non-degenerate LP vertex the barrier's multipliers converge to the
     # LP duals as O(1/t): the smoothed gradient must approach HiGHS' sensitivity
@@ -187,6 +190,7 @@ def test_grad_converges_to_lp_dual_sensitivity():
         assert errs[2e5][k] < errs[2e3][k] / 5, (k, errs)  # O(1/t) convergence
 
 
+@pytest.mark.full
 def test_vmap_grad_equals_loop_of_grad():
     rb = gj.stickybot()
     rng = np.random.default_rng(3)
@@ -204,6 +208,7 @@ def test_vmap_grad_equals_loop_of_grad():
         np.testing.assert_allclose(np.asarray(vg[2][k]), np.asarray(lg[2]), atol=1e-12)
 
 
+@pytest.mark.full
 def test_grad_of_batch_sum_equals_sum_of_grads():
     rb = gj.stickybot()
     inc = jnp.array([30.0, 90.0, 150.0])
@@ -215,6 +220,7 @@ def test_grad_of_batch_sum_equals_sum_of_grads():
     np.testing.assert_allclose(np.asarray(g_batch.mass), g_loop, rtol=1e-10)
 
 
+@pytest.mark.full
 def test_exact_mode_gradient_is_the_lp_dual_sensitivity():
     # Envelope theorem: at a non-degenerate LP vertex d d*/d theta is the
     # Lagrangian's partial derivative at the optimal duals, which HiGHS reports.
@@ -238,6 +244,7 @@ def test_exact_mode_gradient_is_the_lp_dual_sensitivity():
         np.testing.assert_allclose(np.asarray(g[name]), fd, rtol=1e-4, atol=1e-5, err_msg=name)
 
 
+@pytest.mark.full
 def test_gradient_of_flagged_point_is_zero_not_nan():
     # A point that did not converge returns NaN; its gradient must not poison a batch sum.
     rb = gj.stickybot()

@@ -10,31 +10,22 @@ import os
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
-from problems import TABLE_I_25
+from helpers import TABLE_I_25, compose_config
 
 import gecko_jax as gj
 from gecko_jax.model.robot import AngleMap, inside_polygon, shift_com, support_polygon
 from gecko_jax.workflows import sweeps
 from gecko_sweeps.common import grid_coords
 from gecko_sweeps.run import run_experiment
-from gecko_sweeps.schema import validate
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-CONFIGS = os.path.join(ROOT, "configs")
 SMALL = ["solver.progress=false", "experiment.check_points=4"]
 QUIET = sweeps.RunOptions(progress=False)
 # Rounding slack on top of the gap bound when comparing with HiGHS (its own tolerance is 1e-9).
 SLACK = 1e-6
 
 
-def _cfg(overrides):
-    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        return validate(compose(config_name="config", overrides=overrides))
-
-
 def _robot(name):
-    return _cfg([f"robot={name}"]).robot
+    return compose_config([f"robot={name}"]).robot
 
 
 def test_stickybot_map_is_bitwise_stickybot_angles():
@@ -61,6 +52,7 @@ def test_bad_angle_maps_are_refused(dofs, match):
         AngleMap.from_dofs(3, dofs)
 
 
+@pytest.mark.full
 def test_grid_equals_direct_margin_calls():
     rb = gj.stickybot()
     am = AngleMap.stickybot()
@@ -76,6 +68,7 @@ def test_grid_equals_direct_margin_calls():
         assert res["margin"].values[i] == pytest.approx(d, abs=1e-9)
 
 
+@pytest.mark.full
 def test_warm_started_grid_equals_the_cold_one():
     # settings.warm_start: each call holds whole runs of the last axis (rear), solved along
     # it; structure axes (tail) run apart. Reference: the cold grid and direct margin calls.
@@ -94,6 +87,7 @@ def test_warm_started_grid_equals_the_cold_one():
     assert float(warm["margin"].sel(tail=1, front=60.0, rear=170.0)) == pytest.approx(d, abs=1e-9)
 
 
+@pytest.mark.full
 def test_geometry_axes_equal_per_robot_loops():
     # Three-contact robot: COM offsets, mass, friction and actuation mode vary the robot per point (vmap).
     cfg = _robot("tripod")
@@ -122,7 +116,7 @@ def test_geometry_axes_equal_per_robot_loops():
         np.testing.assert_allclose(res["forces_body"].values[i], sol.forces_body, atol=1e-8)
 
 
-@pytest.mark.parametrize("name", ["hexapod", "tripod"])
+@pytest.mark.parametrize("name", [pytest.param("hexapod", marks=pytest.mark.full), "tripod"])
 def test_flat_ground_law_and_highs(name):
     # Level ground: every COM inside the support polygon can be held by
     # compression alone, so the exact margin is >= 0 there and the smoothed one >= -gap_bound.
@@ -166,7 +160,7 @@ def test_bad_axes_fail_before_any_solve():
 def test_issue_overrides_now_run():
     # The issue's two failures: six feet on a StickyBot experiment, and an integer for a float.
     six = "[[0.1,0.1,-0.02],[0,0.1,-0.02],[-0.1,0.1,-0.02],[-0.1,-0.1,-0.02],[0,-0.1,-0.02],[0.1,-0.1,-0.02]]"
-    cfg = _cfg(["experiment=fig10", f"robot.foot_positions={six}", "robot.mass=1"])
+    cfg = compose_config(["experiment=fig10", f"robot.foot_positions={six}", "robot.mass=1"])
     assert len(cfg.robot.foot_positions) == 6 and cfg.robot.foot_positions[1][0] == 0.0
     assert cfg.angle_map().n_feet == 6
 
@@ -218,6 +212,7 @@ EXPERIMENT_RUNS = {
 }
 
 
+@pytest.mark.full
 @pytest.mark.parametrize("robot", ["hexapod", "tripod"])
 @pytest.mark.parametrize("experiment", sorted(EXPERIMENT_RUNS))
 def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
@@ -225,15 +220,15 @@ def test_experiments_run_for_other_robots(tmp_path, robot, experiment):
     if experiment == "design_overhang" and robot == "tripod":
         extra.append("experiment.design.mirror_symmetric=false")  # three feet have no mirror pairs
     if experiment == "active_tail" and robot == "tripod":
-        cfg = _cfg([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
+        cfg = compose_config([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
         with pytest.raises(ValueError, match="needs a robot with a tail"):
             run_experiment(cfg, str(tmp_path))
         return
     if experiment == "fig11" and robot == "tripod":  # three feet cannot trot in two diagonal pairs
         with pytest.raises(Exception, match=r"experiment\.gait\.pairs must name distinct feet in 0\.\.2"):
-            _cfg([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
+            compose_config([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
         return
-    cfg = _cfg([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
+    cfg = compose_config([f"experiment={experiment}", f"robot={robot}", *SMALL, *extra])
     s = run_experiment(cfg, str(tmp_path))
     assert s["figure"] == experiment
     pngs = [p for p in os.listdir(tmp_path) if p.endswith(".png")]

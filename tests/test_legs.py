@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import yourdfpy
+from helpers import compose_config
 from hypothesis import given, settings
 
 import gecko_jax as gj
@@ -175,6 +176,7 @@ def test_torque_rows_against_highs_with_rows_from_the_jacobians(sticky):
         assert abs(float(m) - _highs(sticky, q, sc.take(flat, i))) <= EXACT_TOL
 
 
+@pytest.mark.full
 def test_smoothed_margin_with_torque_rows_within_its_gap_of_highs(sticky):
     """Reference: HiGHS as above; the smoothed margin lies in [d* - gap bound, d*] (1e-9 N of rounding)."""
     q = _bent(sticky)
@@ -204,6 +206,7 @@ def test_a_shrinking_joint_limit_takes_the_margin_to_its_row(sticky):
     np.testing.assert_allclose(dist, s.margin, atol=EXACT_TOL)
 
 
+@pytest.mark.full
 def test_huge_torque_limits_give_todays_margin(sticky):
     """Reference: today's scene (from_robot at the same contacts, no torque rows), exact mode to 1e-7 N."""
     q = legs.zero_posture(sticky)
@@ -214,6 +217,7 @@ def test_huge_torque_limits_give_todays_margin(sticky):
     np.testing.assert_allclose(sol.margin, today.margin, atol=EXACT_TOL)
 
 
+@pytest.mark.full
 def test_gradients_wrt_posture_links_and_limits_match_finite_differences(sticky):
     """Reference: central differences of the smoothed margin (h = 1e-5 in rad, m and N m; the barrier's
     margin is smooth, truncation ~h^2 * 1e2 ~ 1e-8), tolerance 2e-6 (rounding 1e-12 / h ~ 1e-7 of
@@ -244,6 +248,7 @@ def test_gradients_wrt_posture_links_and_limits_match_finite_differences(sticky)
     assert float(jnp.max(gt)) > 0.1  # some motor limits this point: the check is not of zeros
 
 
+@pytest.mark.full
 def test_exact_tau_gradient_is_highs_dual(sticky):
     """Reference: the envelope theorem on HiGHS' LP. Each mirrored pair of joints (the same joint of the
     two front, or the two rear, legs) is raised together by h = 1e-4 N m: HiGHS' one-sided difference
@@ -269,6 +274,7 @@ def test_exact_tau_gradient_is_highs_dual(sticky):
         assert abs(fd - (g[k] + g[k + 3])) <= 1e-6
 
 
+@pytest.mark.full
 def test_motor_sizing_lp_is_the_least_budget(sticky):
     """Reference: HiGHS' one-LP optimum (reference.lp_min_torques) holds the floor at every incline when
     re-solved scene by scene (HiGHS with torque rows, 1e-7 N), and any limits 1% smaller in every joint
@@ -337,14 +343,13 @@ def test_bad_posture_is_named_before_any_solve(sticky):
 
 
 def test_robot_config_from_urdf_and_its_errors():
-    from test_sweeps import _cfg
 
     from gecko_sweeps.schema import ConfigError
 
-    cfg = _cfg(["robot=stickybot_legs"])
+    cfg = compose_config(["robot=stickybot_legs"])
     np.testing.assert_allclose(cfg.robot.foot_positions, gj.model.robot.STICKYBOT_FOOT_POSITIONS, atol=1e-10)
     assert abs(cfg.robot.mass - 0.45) <= 1e-12
-    cfg = _cfg(["robot=stickybot_legs", "+robot.posture_rad.fr_knee=0.3"])
+    cfg = compose_config(["robot=stickybot_legs", "+robot.posture_rad.fr_knee=0.3"])
     assert abs(cfg.robot.foot_positions[0][2] + 0.02) > 1e-3  # the knee moved the foot
     for override, match in [
         ("+robot.posture_rad.fr_knee=2.0", r"robot\.posture_rad: q: joint 'fr_knee' = \[2.0\] lies outside"),
@@ -354,26 +359,26 @@ def test_robot_config_from_urdf_and_its_errors():
         ("+robot.effort.fr_knee=-1", r"robot\.joint 'fr_knee' has no effort limit > 0"),
     ]:
         with pytest.raises(ConfigError, match=match):
-            _cfg(["robot=stickybot_legs", override])
+            compose_config(["robot=stickybot_legs", override])
     with pytest.raises(ConfigError, match=r"experiment=actuation needs a robot with legs"):
-        _cfg(["experiment=actuation", "robot=stickybot"])
+        compose_config(["experiment=actuation", "robot=stickybot"])
 
 
 # ----------------------------------------------------------------------------
 # The experiments end to end (full tier).
 
 
+@pytest.mark.full
 def test_actuation_experiments_write_documented_files(tmp_path):
     """actuation, posture and motor_sizing (small): every case of actuation.json re-checked from the file
     alone: its torque rows are +-R^T J_k over tau_max, its joint torques J^T F of its forces, and its
     margin HiGHS' (rows rebuilt from the file's Jacobians) to 1e-7 N."""
-    from test_sweeps import _cfg
 
     from gecko_sweeps.run import run_experiment
 
     small = ["solver.progress=false", f"out_dir={tmp_path}"]
     s = run_experiment(
-        _cfg(
+        compose_config(
             [
                 "experiment=actuation",
                 "experiment.actuation.inclines.step=30",
@@ -385,11 +390,11 @@ def test_actuation_experiments_write_documented_files(tmp_path):
     )
     assert s["flagged_points"] == 0 and s["highs_checked"] >= 8 and s["max_highs_diff_N"] <= EXACT_TOL
     s = run_experiment(
-        _cfg(["experiment=posture", "experiment.actuation.heights.step=0.006", *small]), str(tmp_path / "p")
+        compose_config(["experiment=posture", "experiment.actuation.heights.step=0.006", *small]), str(tmp_path / "p")
     )
     assert s["flagged_points"] == 0 and s["max_highs_diff_N"] <= EXACT_TOL
     s = run_experiment(
-        _cfg(
+        compose_config(
             [
                 "experiment=motor_sizing",
                 "experiment.actuation.steps=40",
@@ -431,6 +436,7 @@ def test_actuation_experiments_write_documented_files(tmp_path):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
 
 
+@pytest.mark.full
 def test_torque_rows_on_a_terrain_scene_against_highs(sticky):
     """Any scene takes torque rows (legs.actuate): StickyBot-like legs in a 150 deg inside corner
     (terrain.corner_scene), the posture found by legs.posture_for (feet where the corner puts them,

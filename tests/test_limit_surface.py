@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from problems import random_cases
+from helpers import CONFIGS, random_cases
 
 import gecko_jax as gj
 from gecko_jax.model import limit_surface as L
@@ -96,6 +96,7 @@ def test_fit_of_nonlinear_patch_is_in_the_papers_range():
     assert fit.mu == pytest.approx(0.75, abs=0.05) and fit.alpha_deg == pytest.approx(25.0, abs=3.0)
 
 
+@pytest.mark.full
 @pytest.mark.parametrize("lateral", [True, False])
 def test_polyhedral_foot_in_margin_agrees_with_lp(lateral):
     toe = L.from_eq1(0.75, 25.0, 7.0)
@@ -149,7 +150,6 @@ def test_limit_surface_experiment_outputs(tmp_path):
     import json
 
     from hydra import compose, initialize_config_dir
-    from test_sweeps import CONFIGS
 
     from gecko_sweeps.run import run_experiment
     from gecko_sweeps.schema import validate

@@ -1,9 +1,9 @@
 """Laws that hold for all inputs (hypothesis): mirror symmetry and monotonicity in F_max."""
 
 import numpy as np
+from helpers import TABLE_I_25
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from problems import TABLE_I_25
 
 import gecko_jax as gj
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from problems import TABLE_I_25
+from helpers import TABLE_I_25
 
 import gecko_jax as gj
 

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import compose_config
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -70,6 +71,7 @@ def test_region_polygons_bracket_the_highs_support_function(overhang):
         assert R.support_upper[k] - R.support_lower[k] <= SUPPORT_TOL
 
 
+@pytest.mark.full
 def test_inner_vertices_resolved_hold_the_floor(overhang):
     s, R = overhang
     coms = R.com(R.inner)
@@ -84,6 +86,7 @@ def test_inner_vertices_resolved_hold_the_floor(overhang):
     assert float(out.lower) < R.floor
 
 
+@pytest.mark.full
 def test_region_area_gradient_matches_finite_differences(overhang):
     s, R = overhang
     # Off the axes: a direction normal to one of the region's edges has a face of optima, where the
@@ -146,6 +149,7 @@ def test_capacity_against_highs(inclines, kind, kw):
         assert abs(dist - (0.1 if cj.margin_rows[r] else 0.0)) <= 1e-6
 
 
+@pytest.mark.full
 def test_capacity_gradients_match_finite_differences():
     s = stickybot_scene(90.0)
     h = 1e-6
@@ -184,6 +188,7 @@ def _noncoplanar_stance():
     return _np(sc.Scene(tuple(cs), np.array([0.0, 0.0, -1.0]), 2.0))
 
 
+@pytest.mark.full
 def test_static_equilibrium_polygon_equals_pypoman():
     pypoman = pytest.importorskip("pypoman")
     s = _noncoplanar_stance()
@@ -223,6 +228,7 @@ def _edge_clearance(pts):
     return out
 
 
+@pytest.mark.full
 @settings(max_examples=8, deadline=None)
 @given(st.lists(st.floats(-0.2, 0.2), min_size=8, max_size=8), st.floats(0.3, 1.0))
 def test_flat_ground_region_contains_the_support_polygon(xy, mu):
@@ -285,6 +291,7 @@ def test_bad_input_is_named_before_any_solve():
         regions.region(s, tol=0.0)
 
 
+@pytest.mark.full
 def test_batched_regions_equal_one_by_one(overhang):
     """A batch of scenes refines together (one solve per round); each region equals its own solve."""
     s, R = overhang
@@ -302,17 +309,16 @@ def test_batched_regions_equal_one_by_one(overhang):
     np.testing.assert_allclose(Rs[0].area_inner, R.area_inner, rtol=1e-9)
 
 
+@pytest.mark.full
 def test_region_experiments_write_documented_files(tmp_path):
     """region, capacity and design_region end to end (small): the documented fields of region.json and
     capacity.json re-checked from the files alone (scene_from_dict, HiGHS), and each summary's claims."""
     import json
 
-    from test_sweeps import _cfg
-
     from gecko_sweeps.run import run_experiment
 
     small = ["solver.progress=false", f"out_dir={tmp_path}"]
-    cfg = _cfg(
+    cfg = compose_config(
         [
             "experiment=region",
             "experiment.region.inclines_deg=[90,135]",
@@ -339,7 +345,7 @@ def test_region_experiments_write_documented_files(tmp_path):
     assert data["cases"][0]["clipped_by_box"] and not data["cases"][1]["clipped_by_box"]
     assert (tmp_path / "region.png").stat().st_size > 10_000
 
-    cfg = _cfg(
+    cfg = compose_config(
         [
             "experiment=capacity",
             "experiment.capacity.tool_angles.step=45",
@@ -367,7 +373,7 @@ def test_region_experiments_write_documented_files(tmp_path):
             assert abs(case["value"] - ref.value) <= 1e-6
             assert case["limiting"]["contact_name"] == one.contacts[case["limiting"]["contact"]].name
 
-    cfg = _cfg(["experiment=design_region", "experiment.design_region.steps=8", *small])
+    cfg = compose_config(["experiment=design_region", "experiment.design_region.steps=8", *small])
     s = run_experiment(cfg, str(tmp_path / "design_region"))
     assert s["feasible"] and s["max_highs_miss_m"] <= SUPPORT_TOL
     # the optimizer keeps its best iterate: never worse than StickyBot by more than the polygons' gap
@@ -381,6 +387,7 @@ def test_region_experiments_write_documented_files(tmp_path):
             assert np.max(inner @ u) <= h + SUPPORT_TOL and np.max(outer @ u) >= h - SUPPORT_TOL
 
 
+@pytest.mark.full
 def test_region_area_gradient_wrt_angles_alpha_and_mass():
     """d area / d (rear angle, alpha*, mass) through the whole robot-to-scene path, against central
     differences (step 1e-5 deg / kg; 1e-4 relative: the area of 16 fixed directions is piecewise

@@ -11,9 +11,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import TABLE_I_25, random_case
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from problems import TABLE_I_25, random_case
 
 import gecko_jax as gj
 from gecko_jax.model import contact as C
@@ -47,6 +47,7 @@ def corner_scene(angle_deg=90.0, limit=None, mass=0.45):
     return scene.Scene(tuple(contacts), np.array([0.0, -1.0, 0.0]), mass)
 
 
+@pytest.mark.full
 def test_robot_path_equals_hand_built_scene_and_lp_scene():
     # The robot API (solve_margin) against a scene built contact by contact with scene.contact
     # and foot_rotation, and lp_scene (scene arrays) against lp_solve (robot arrays).
@@ -68,6 +69,7 @@ def test_robot_path_equals_hand_built_scene_and_lp_scene():
         _in_gap(float(b.margin), ref, float(b.gap_bound))
 
 
+@pytest.mark.full
 def test_hexapod_fore_aft_scene_matches_lp():
     feet = np.array(
         [
@@ -101,6 +103,7 @@ def test_corner_scene_against_highs_and_exact_mode():
         assert float(ex.lower) - 1e-7 <= ref <= float(ex.upper) + 1e-7
 
 
+@pytest.mark.full
 @settings(max_examples=12, deadline=None)
 @given(st.floats(-np.pi, np.pi), st.floats(-1.5, 1.5), st.floats(-np.pi, np.pi), st.floats(60.0, 180.0))
 def test_rotating_scene_and_gravity_together_leaves_margin(yaw, pitch, roll, corner):
@@ -118,6 +121,7 @@ def test_rotating_scene_and_gravity_together_leaves_margin(yaw, pitch, roll, cor
     assert abs(a - b) <= 1e-8
 
 
+@pytest.mark.full
 def test_gravity_from_rpy_is_the_incline_for_roll():
     th = np.linspace(-np.pi, np.pi, 7)
     np.testing.assert_allclose(scene.gravity_from_rpy(th, 0.0 * th, 0.3), scene.gravity_from_incline(th), atol=1e-15)
@@ -125,6 +129,7 @@ def test_gravity_from_rpy_is_the_incline_for_roll():
     assert abs(np.linalg.norm(g) - 1.0) < 1e-15
 
 
+@pytest.mark.full
 def test_gradients_wrt_normals_and_gravity_match_finite_differences():
     # d margin / d (wall tilt of one contact's frame) and d margin / d (gravity direction angle).
     base = corner_scene(100.0)
@@ -152,6 +157,7 @@ def test_gradients_wrt_normals_and_gravity_match_finite_differences():
     assert abs(float(g_tilt)) > 1e-3 and abs(float(g_grav)) > 1e-3  # both actually move the margin
 
 
+@pytest.mark.full
 def test_batched_scenes_equal_one_by_one():
     scs = [corner_scene(a) for a in (70.0, 110.0, 150.0)]
     batch = scene.stack_scenes(scs)
@@ -285,6 +291,7 @@ def test_bad_scenes_are_named():
     _bad(sc.replace(contacts=tuple(c.replace(margin_rows=(False,) * c.n_rows) for c in sc.contacts)), "no margin row")
 
 
+@pytest.mark.full
 def test_scene_file_round_trip():
     sc = scene.from_robot(gj.stickybot(), TABLE_I_25, 90.0, gj.stickybot_angles(10.0, 180.0), lateral_internal=False)
     d = scene.scene_to_dict(sc)

@@ -6,7 +6,7 @@ References and tolerances:
   1e-7 its optimal point can violate a row by ~2e-8 and its d* move by ~5e-10 N (measured on
   the fuzz), more than a vertex's own rounding. Against it a converged simplex point is held
   to 1e-9 N (ten times HiGHS's tolerance on rows of unit norm, whose multipliers sum to one)
-  plus the fuzz's rounding allowance (``test_solver.allowance``);
+  plus the fuzz's rounding allowance (``helpers.allowance``);
 * the vertex's bracket is exact to rounding: ``upper - lower`` within the same allowance;
 * the exact interior point's certified bracket (within its 1e-7 N ``bracket_tol``);
 * gradients: the interior point's envelope gradient (same multipliers where the dual is
@@ -17,9 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from problems import fuzz_cases, hard_fuzz_cases
+from helpers import allowance, fuzz_cases, hard_fuzz_cases, solve_cases
 from scipy.optimize import linprog
-from test_solver import allowance, solve_cases
 
 import gecko_jax as gj
 from gecko_jax.solve import _simplex as simplex
@@ -95,6 +94,7 @@ def test_a_direction_of_no_gain_unbounded_one_way_turns_the_other():
     assert np.sum(lam) == pytest.approx(1.0, abs=1e-15)
 
 
+@pytest.mark.full
 @pytest.mark.parametrize("fuzz", ["fuzz", "harder fuzz"])
 def test_fuzz_against_tight_highs(fuzz):
     # Issue 21's harder fuzz: robots scaled 0.2x-5x, head-down inclines.

@@ -12,17 +12,25 @@ Tolerances, from the solver's own guarantees:
 * an exact-mode point flagged converged has ``upper - lower <= 1e-7`` N + the allowance.
 """
 
-import collections
 import dataclasses
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from problems import TABLE_I_25, fuzz_cases, grouped_scenes, hard_fuzz_cases, random_cases, stack_cases, structure
+from helpers import (
+    TABLE_I_25,
+    allowance,
+    fuzz_cases,
+    grouped_scenes,
+    hard_fuzz_cases,
+    random_cases,
+    solve_cases,
+    stack_cases,
+    structure,
+)
 
 import gecko_jax as gj
-from gecko_jax.model import statics
 
 FUZZ = fuzz_cases(seed=20261213, count=2000)
 
@@ -39,47 +47,6 @@ def _reference(cases):
 @pytest.fixture(scope="module")
 def fuzz_reference():
     return _reference(FUZZ)
-
-
-def solve_cases(cases, dtype, settings=None):
-    """Solve cases grouped by structure, each group one ``vmap`` over robots; fields as numpy arrays."""
-    groups = collections.defaultdict(list)
-    for i, c in enumerate(cases):
-        groups[structure(c)].append(i)
-    out = {}
-    for (_, _, lat), idx in groups.items():
-        rb, ad, inc, ang = stack_cases([cases[i] for i in idx])
-        solve = jax.vmap(
-            lambda r, a, i, g: gj.solve_margin(r, a, i, g, lateral_internal=lat, dtype=dtype, settings=settings)  # noqa: B023
-        )
-        sol = solve(rb, ad, jnp.asarray(inc, dtype), jnp.asarray(ang, dtype))
-        for k in ("margin", "lower", "upper", "gap_bound", "converged", "iterations"):
-            out.setdefault(k, np.zeros(len(cases), bool if k == "converged" else float))[idx] = np.asarray(
-                getattr(sol, k)
-            )
-    return out
-
-
-def allowance(cases, dtype):
-    """256 ulps of the force scale, times cond(W): the problem data (rows and
-    loads in the nullspace basis) come from an SVD of W in the working
-    precision, accurate to eps cond(W) relative (backward stability)."""
-    scale = np.array([1.0 + float(c.robot.mass) * 9.81 + float(c.adhesion.f_max) for c in cases])
-    cond = np.array(
-        [
-            np.linalg.cond(
-                np.asarray(
-                    statics.equilibrium_matrix(
-                        jnp.asarray(c.robot.foot_positions),
-                        None if c.robot.tail_position is None else jnp.asarray(c.robot.tail_position),
-                        c.lateral_internal,
-                    )
-                )
-            )
-            for c in cases
-        ]
-    )
-    return 256 * float(jnp.finfo(dtype).eps) * scale * cond
 
 
 def check_fuzz(cases, ref, dtype, settings=None, max_flagged=0.01):
@@ -112,6 +79,7 @@ def check_fuzz(cases, ref, dtype, settings=None, max_flagged=0.01):
     return sol
 
 
+@pytest.mark.full
 def test_fuzz_cases_cover_the_distribution(fuzz_reference):
     assert np.all(np.isfinite(fuzz_reference))
     assert 0.2 < np.mean(fuzz_reference < 0) < 0.8
@@ -122,11 +90,13 @@ def test_fuzz_cases_cover_the_distribution(fuzz_reference):
     assert min(masses) < 0.1 and max(masses) > 15
 
 
+@pytest.mark.full
 def test_fuzz_float64_smoothed(fuzz_reference):
     # Target: zero wrong-and-unflagged; flagged well under 1% (measured 0.00%).
     check_fuzz(FUZZ, fuzz_reference, jnp.float64, max_flagged=0.005)
 
 
+@pytest.mark.full
 def test_fuzz_float32_smoothed(fuzz_reference):
     # Measured 0.50% flagged (0.80% before the saturated certificate and the
     # 80-iteration cap; heavy robots: forces ~200 N against slacks ~1e-3 N
@@ -147,6 +117,7 @@ def test_fuzz_ten_thousand(dtype):
     check_fuzz(cases, _reference(cases), dtype, max_flagged=0.005 if dtype == jnp.float64 else 0.01)
 
 
+@pytest.mark.full
 def test_bracket_holds_before_convergence():
     # Weak duality does not need convergence: every iterate's bracket holds.
     rb = gj.stickybot()
@@ -162,6 +133,7 @@ def test_bracket_holds_before_convergence():
             assert not conv.any()
 
 
+@pytest.mark.full
 def test_too_few_iterations_is_flagged_not_returned_silently():
     rb = gj.stickybot()
     ang = gj.stickybot_angles(0.0, 90.0)
@@ -184,6 +156,7 @@ def test_exact_mode_matches_highs():
         assert np.all(np.asarray(sol.upper) - np.asarray(sol.lower) <= 1e-7 + 1e-12)
 
 
+@pytest.mark.full
 def test_free_force_directions_solve_to_highs():
     # Only F_N >= 0 per foot: tangential and lateral forces are free. The
     # Newton systems are singular there; the solve must still reach HiGHS'
@@ -214,6 +187,7 @@ def test_paper_numbers_from_barrier():
     assert float(exact) == pytest.approx(0.5112434569536828, abs=1e-7)  # HiGHS
 
 
+@pytest.mark.full
 def test_per_point_convergence_freezes_finished_points():
     rb = gj.stickybot()
     rng = np.random.default_rng(7)
@@ -227,6 +201,7 @@ def test_per_point_convergence_freezes_finished_points():
     assert float(alone.margin) == pytest.approx(float(sol.margin[easy]), abs=1e-14)
 
 
+@pytest.mark.full
 def test_vmap_and_jit_equal_loop():
     rb = gj.stickybot()
     rng = np.random.default_rng(1)
@@ -239,6 +214,7 @@ def test_vmap_and_jit_equal_loop():
     np.testing.assert_allclose(vm, looped, rtol=0, atol=1e-12)
 
 
+@pytest.mark.full
 def test_vmap_over_robots_equals_loop():
     cases = [c for c in random_cases(seed=8, count=60) if structure(c) == (5, True, True)][:6]
     rb, ad, inc, ang = stack_cases(cases)
@@ -247,6 +223,7 @@ def test_vmap_over_robots_equals_loop():
     np.testing.assert_allclose(vm, looped, rtol=0, atol=1e-10)
 
 
+@pytest.mark.full
 def test_chunked_equals_unchunked():
     rb = gj.stickybot()
     rng = np.random.default_rng(2)
@@ -263,7 +240,16 @@ def _solutions_equal(a, b):
         assert np.array_equal(x, y, equal_nan=True), f.name
 
 
-@pytest.mark.parametrize("kind", ["margin rows", "exact", "hard rows", "per-point basis", "groups"])
+@pytest.mark.parametrize(
+    "kind",
+    [
+        "margin rows",
+        pytest.param("exact", marks=pytest.mark.full),
+        pytest.param("hard rows", marks=pytest.mark.full),
+        pytest.param("per-point basis", marks=pytest.mark.full),
+        pytest.param("groups", marks=pytest.mark.full),
+    ],
+)
 def test_pool_refill_equals_the_chunk_by_chunk_solve(kind, monkeypatch):
     """A batch of several chunks runs in one pool of ``chunk_size`` slots (``refill=True``,
     opt-in), a stopped point's slot taking the next point. Law: every point takes the
@@ -314,6 +300,7 @@ def _pool_gradient_equals_the_chunks(rb, inc, ang, pool, chunks):
     np.testing.assert_array_equal(grads[0], grads[1])
 
 
+@pytest.mark.full
 def test_pool_refill_gradient_equals_the_chunk_by_chunk_gradient():
     """The implicit gradient through a pool (``refill=True``) equals the chunk-by-chunk one bit
     for bit (the law of :func:`test_pool_refill_equals_the_chunk_by_chunk_solve`, whose other
@@ -383,6 +370,7 @@ _RING = {
 }
 
 
+@pytest.mark.full
 @pytest.mark.parametrize(("n_feet", "lateral"), [(6, True), (8, False)])
 def test_a_structure_past_unroll_max_against_highs_on_both_paths(n_feet, lateral):
     """A robot whose Newton system is larger than ``dense.UNROLL_MAX`` (6 feet and a tail with
@@ -393,7 +381,7 @@ def test_a_structure_past_unroll_max_against_highs_on_both_paths(n_feet, lateral
     smoothed mode below HiGHS by at most its duality-gap bound (1.125x for the stopping rule)
     plus the allowance, above by the allowance alone; the two paths 1e-12 N (one arithmetic
     in another order, float64 rounding; measured 2.8e-16 N on the hexapod)."""
-    from problems import Case
+    from helpers import Case
 
     from gecko_jax import solve as solver
     from gecko_jax.model import scene
@@ -510,6 +498,7 @@ def test_gradient_at_top_level_equals_gradient_under_jit():
     np.testing.assert_allclose(np.asarray(full), top, rtol=0, atol=1e-12)
 
 
+@pytest.mark.full
 def test_broadcasting_and_solution_shapes():
     rb = gj.stickybot()
     sol = gj.solve_margin(rb, TABLE_I_25, jnp.array([[0.0], [90.0], [180.0]]), gj.stickybot_angles(jnp.zeros(5), 0.0))
@@ -535,6 +524,7 @@ def test_forces_are_equilibrated_and_frame_consistent():
     assert dist.min() == pytest.approx(lp.margin, abs=float(sol.gap_bound))
 
 
+@pytest.mark.full
 def test_fast_settings_trade_accuracy_for_iterations():
     rb = gj.stickybot()
     rng = np.random.default_rng(9)
@@ -598,6 +588,7 @@ def test_mixed_is_float64_exactly_at_the_points_float32_flags(mixed_group):
     assert check_mixed(mixed_group[2]) >= 1, "the group must exercise the re-solve (float32 flags a point)"
 
 
+@pytest.mark.full
 def test_mixed_under_jit_and_grad(mixed_group):
     # Traced inputs cannot size the re-solve from the flags: it has room for MIXED_CAPACITY of the
     # batch. Reference: the eager mixed solve (the same points are refined: few flags).
@@ -624,6 +615,7 @@ def test_mixed_under_jit_and_grad(mixed_group):
     np.testing.assert_array_equal(g_mx[~r], g_32[~r].astype(np.float64))
 
 
+@pytest.mark.full
 def test_hard_fuzz_against_highs_in_every_precision():
     # Issue 21's harder fuzz (robots scaled 0.2x-5x, head-down inclines) against HiGHS, with
     # the tolerances of check_fuzz: every converged point inside its certified bracket and
@@ -678,6 +670,7 @@ def _orientation_map(step_front=10.0, step_rear=5.0):
     return gj.stickybot_angles(front[:, None], rear[None, :])
 
 
+@pytest.mark.full
 def test_warm_start_solves_the_same_barrier_point_in_fewer_iterations():
     rb, ang = gj.stickybot(), _orientation_map()
     cold = gj.solve_margin(rb, TABLE_I_25, 90.0, ang)
@@ -697,6 +690,7 @@ def test_warm_start_solves_the_same_barrier_point_in_fewer_iterations():
     assert it_w[:, 1:].mean() <= 0.7 * it_c[:, 1:].mean()
 
 
+@pytest.mark.full
 def test_warm_start_gradient_equals_the_cold_one():
     # The implicit gradient is taken at the barrier point, wherever the iteration started:
     # the two agree to the points' rounding (measured 6.6e-13 of a gradient of 160).

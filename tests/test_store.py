@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from problems import TABLE_I_25
+from helpers import TABLE_I_25
 
 import gecko_jax as gj
 from gecko_jax.model.robot import AngleMap
@@ -128,6 +128,7 @@ def test_complete_store_opens_with_plain_xarray_silently(tmp_path):
     assert ds["margin"].dims == ("incline_deg", "rear")
 
 
+@pytest.mark.full
 def test_changed_config_never_mixes_into_an_old_store(tmp_path):
     rb = gj.stickybot()
     path = str(tmp_path / "g.zarr")
@@ -191,6 +192,7 @@ def _done(path):
         return 0
 
 
+@pytest.mark.full
 @pytest.mark.xdist_group("store_cli")
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
     total = reference.attrs["blocks_total"]
@@ -216,6 +218,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
     assert s["status"] == "complete" and s["max_exact_minus_smoothed_N"] <= s["gap_bound_N"] + 1e-6
 
 
+@pytest.mark.full
 @pytest.mark.xdist_group("store_cli")
 @pytest.mark.skipif(
     importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is None,

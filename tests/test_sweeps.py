@@ -9,29 +9,21 @@ import sys
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
-from problems import TABLE_I_25
+from helpers import CONFIGS, TABLE_I_25, compose_config
 
 import gecko_jax as gj
 from gecko_jax.workflows import sweeps
 from gecko_sweeps.grid_run import FIG10_COLUMNS
 from gecko_sweeps.run import run_experiment
-from gecko_sweeps.schema import validate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-CONFIGS = os.path.join(ROOT, "configs")
 EXPERIMENTS = sorted(os.path.basename(p)[:-5] for p in glob.glob(os.path.join(CONFIGS, "experiment", "*.yaml")))
 SMALL = ["solver.progress=false", "experiment.check_points=8"]
 
 
-def _cfg(overrides):
-    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        return validate(compose(config_name="config", overrides=overrides))
-
-
 @pytest.mark.parametrize("name", EXPERIMENTS)
 def test_every_experiment_composes_and_validates(name):
-    cfg = _cfg([f"experiment={name}"])
+    cfg = compose_config([f"experiment={name}"])
     assert cfg.experiment.name == name
 
 
@@ -50,7 +42,7 @@ def test_every_experiment_composes_and_validates(name):
     ],
 )
 def test_every_group_option_composes(group, option):
-    cfg = _cfg([f"{group}={option}"])
+    cfg = compose_config([f"{group}={option}"])
     assert cfg is not None
 
 
@@ -62,12 +54,12 @@ def test_solver_config_defaults_to_the_dtypes_settings(overrides, dtype):
     # max_iter and t_final null: BarrierSettings.for_dtype of the first pass (40 / 2e4 in
     # float64, 80 / 5e3 in float32); a set value wins.
     want = gj.BarrierSettings.for_dtype(dtype)
-    got = _cfg(overrides).solver.settings()
+    got = compose_config(overrides).solver.settings()
     assert (got.max_iter, got.t_final) == (want.max_iter, want.t_final)
-    assert _cfg([*overrides, "solver.max_iter=12"]).solver.settings().max_iter == 12
+    assert compose_config([*overrides, "solver.max_iter=12"]).solver.settings().max_iter == 12
     # The booleans reach the settings as given (defaults off).
     assert (got.warm_start, got.refill) == (False, False)
-    assert _cfg([*overrides, "solver.refill=true"]).solver.settings().refill is True
+    assert compose_config([*overrides, "solver.refill=true"]).solver.settings().refill is True
 
 
 @pytest.mark.parametrize(
@@ -111,11 +103,12 @@ def test_solver_config_defaults_to_the_dtypes_settings(overrides, dtype):
 def test_bad_override_names_the_key(override, match):
     extra = ["robot.tail_position=null"] if override.startswith("robot.foot_positions") else []
     with pytest.raises(Exception, match=match):
-        _cfg(["experiment=fig8", *override.split(), *extra])
+        compose_config(["experiment=fig8", *override.split(), *extra])
 
 
+@pytest.mark.full
 def test_fig8_outputs_and_paper_value(tmp_path):
-    cfg = _cfg(["experiment=fig8", "experiment.axes.front.step=10", "experiment.axes.rear.step=10", *SMALL])
+    cfg = compose_config(["experiment=fig8", "experiment.axes.front.step=10", "experiment.axes.rear.step=10", *SMALL])
     s = run_experiment(cfg, str(tmp_path))
     z = np.load(tmp_path / "fig8.npz")
     assert z["front_deg"].shape == (10,) and z["rear_deg"].shape == (19,)
@@ -130,8 +123,9 @@ def test_fig8_outputs_and_paper_value(tmp_path):
     assert json.load(open(tmp_path / "summary.json"))["figure"] == "fig8"
 
 
+@pytest.mark.full
 def test_fig9_paper_value(tmp_path):
-    cfg = _cfg(["experiment=fig9", "experiment.axes.front.step=20", "experiment.axes.rear.step=20", *SMALL])
+    cfg = compose_config(["experiment=fig9", "experiment.axes.front.step=20", "experiment.axes.rear.step=20", *SMALL])
     s = run_experiment(cfg, str(tmp_path))
     # Paper: ~0.1 N along the opposition band. Exact max on a 20-degree grid: 0.097 N.
     assert round(s["ours_exact_at_argmax_N"], 3) == 0.097
@@ -139,7 +133,7 @@ def test_fig9_paper_value(tmp_path):
 
 
 def test_fig10_outputs_and_claims(tmp_path):
-    cfg = _cfg(["experiment=fig10", "experiment.axes.incline_deg.step=5", *SMALL])
+    cfg = compose_config(["experiment=fig10", "experiment.axes.incline_deg.step=5", *SMALL])
     s = run_experiment(cfg, str(tmp_path))
     with open(tmp_path / "fig10.csv") as fh:
         rows = list(csv.reader(fh))
@@ -182,10 +176,11 @@ FIG11_KEYS = {
 
 
 # On the worker that runs tests/test_gait.py: the stride's solves compile once.
+@pytest.mark.full
 @pytest.mark.xdist_group("gait_trot")
 def test_fig11_outputs_and_checks(tmp_path):
     # A coarse stride and a speed grid that brackets the zero crossing (no bisection).
-    cfg = _cfg(
+    cfg = compose_config(
         [
             "experiment=fig11",
             "experiment.gait.samples_per_phase=3",
@@ -269,6 +264,7 @@ diff(sweeps.grid(spec, opts(1, 64)), sweeps.grid(spec, dataclasses.replace(opts(
 """
 
 
+@pytest.mark.full
 def test_two_device_sharded_sweep_equals_one_device():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     out = subprocess.run([sys.executable, "-c", SHARD_SCRIPT], env=env, capture_output=True, text=True, timeout=600)
@@ -279,6 +275,7 @@ def test_two_device_sharded_sweep_equals_one_device():
     assert len(out.stdout.strip().splitlines()) == 3
 
 
+@pytest.mark.full
 def test_gecko_sweep_cli_end_to_end(tmp_path):
     exe = os.path.join(os.path.dirname(sys.executable), "gecko-sweep")  # the installed console script
     cmd = [exe, "experiment=fig10", "experiment.axes.incline_deg.step=30", f"hydra.run.dir={tmp_path}", *SMALL]
@@ -293,6 +290,7 @@ def test_gecko_sweep_cli_end_to_end(tmp_path):
     assert bad.returncode != 0 and "robot.mass must be > 0" in bad.stderr
 
 
+@pytest.mark.full
 def test_multirun_and_comparison_plot(tmp_path):
     bindir = os.path.dirname(sys.executable)
     cmd = [
@@ -354,13 +352,14 @@ def test_use_host_devices_before_and_after_jax_starts():
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
 
 
+@pytest.mark.full
 def test_mixed_precision_sweep_equals_the_solver():
     # A hard-fuzz robot (6 feet within 0.05 x 0.10 m, 18 kg, mu 0.10, F_max 52 N) whose float32
     # solves flag every point near incline -59 deg, head-down. (The robot this test used before,
     # case 429, stopped flagging when the loop Cholesky's regularization moved onto the diagonal.)
     # Reference: gj.solve_margin(precision="mixed") at the same points (refined flags identical,
     # margins to 1e-12 N) and the float64 sweep at the refined points.
-    from problems import hard_fuzz_cases
+    from helpers import hard_fuzz_cases
 
     c = hard_fuzz_cases(21, 430)[413]
     inc = np.linspace(c.incline_deg - 2.0, c.incline_deg + 2.0, 9)

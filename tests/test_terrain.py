@@ -11,14 +11,12 @@ import json
 import jax
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
-from test_sweeps import CONFIGS
+from helpers import compose_config
 
 import gecko_jax as gj
 from gecko_jax.model import scene, terrain
 from gecko_jax.solve import reference
 from gecko_sweeps.run import run_experiment
-from gecko_sweeps.schema import validate
 
 HIGHS_TOL = 1e-9
 PLAIN = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
@@ -74,6 +72,7 @@ def _random_scene(rng, support_tail):
     return scene.Scene(tuple(cs), g / np.linalg.norm(g), float(rng.uniform(0.05, 2.0)))
 
 
+@pytest.mark.full
 @pytest.mark.parametrize("support_tail", [False, True])
 def test_fuzz_noncoplanar_scenes_float64(support_tail):
     rng = np.random.default_rng(20261216 + int(support_tail))
@@ -93,11 +92,7 @@ def test_fuzz_noncoplanar_scenes_float64(support_tail):
     assert np.ptp(ref[ok]) > 0.3  # the scenes differ: a fuzz, not one case
 
 
-def _cfg(overrides):
-    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
-        return validate(compose(config_name="config", overrides=overrides))
-
-
+@pytest.mark.full
 def test_terrain_experiments_write_documented_cases(tmp_path):
     for name, extra in (
         ("corner", ["experiment.terrain.corner_deg.step=30"]),
@@ -110,7 +105,7 @@ def test_terrain_experiments_write_documented_cases(tmp_path):
             ],
         ),
     ):
-        cfg = _cfg([f"experiment={name}", "solver.progress=false", f"out_dir={tmp_path}", *extra])
+        cfg = compose_config([f"experiment={name}", "solver.progress=false", f"out_dir={tmp_path}", *extra])
         s = run_experiment(cfg, str(tmp_path / name))
         assert s["flagged_points"] == 0 and s["max_highs_outside_gap_N"] == 0.0 and s["highs_checked"] >= 8
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000

@@ -3,7 +3,7 @@
 import jax
 import numpy as np
 import pytest
-from problems import TABLE_I_25
+from helpers import TABLE_I_25
 
 import gecko_jax as gj
 

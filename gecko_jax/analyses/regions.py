@@ -39,6 +39,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import typing
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -188,6 +190,34 @@ def _rows(scene, basis, beta, u, E, e, y0, floor, mask):
     return jnp.concatenate([B_f, B_e], 0), jnp.concatenate([c_f, c_e]), sigma, T, Cp
 
 
+class _LoadOut(NamedTuple):
+    """One batch of load LPs' outputs, points first (the scaled LP's ``t``: ``width_t``)."""
+
+    value: typing.Any  # the optimum u . y
+    lower: typing.Any
+    upper: typing.Any
+    y: typing.Any  # (nb, n_y) load scalars at the primal point
+    C: typing.Any  # (nb, nC) stacked contact forces
+    lam_n: typing.Any  # (nb, M) multipliers, normalized as the dual of the objective
+    width_t: typing.Any  # the bracket's width in t
+    min_slack: typing.Any
+    iterations: typing.Any
+
+
+class _LoadResiduals(NamedTuple):
+    scenes: typing.Any
+    beta: typing.Any
+    u: typing.Any
+    E: typing.Any
+    e: typing.Any
+    y0: typing.Any
+    floor: typing.Any
+    C: typing.Any
+    y: typing.Any
+    sigma: typing.Any
+    lam_n: typing.Any
+
+
 def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: Static):
     settings = static.settings
     mask_np = np.asarray(static.mask)
@@ -220,8 +250,8 @@ def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: Static):
     total = -jnp.sum(Bt[:, -1] * lam_c, axis=0)
     lam_n = (lam_c / jnp.where(total > 0, total, 1.0)).T  # (nb, M), dual normalization of t
     width_t = upper_t - lower_t
-    out = (value, lower, upper, y, C, lam_n, width_t, smin, it)
-    return out, (scenes, beta, u, E, e, y0, floor, C, y, sigma, lam_n)
+    out = _LoadOut(value, lower, upper, y, C, lam_n, width_t, smin, it)
+    return out, _LoadResiduals(scenes, beta, u, E, e, y0, floor, C, y, sigma, lam_n)
 
 
 def _lagrangian(scene, beta, floor, C, y, lam_f, pinv, mask):
@@ -244,9 +274,11 @@ def _solve_loads_fwd(scenes, basis, beta, u, E, e, y0, floor, static):
     return out, (res, basis)
 
 
-def _solve_loads_bwd(static, res, cts):
-    (scenes, beta, u, E, e, y0, floor, C, y, sigma, lam_n), basis = res
-    value_bar = cts[0] * sigma
+def _solve_loads_bwd(static, res, cts: _LoadOut):
+    r, basis = res
+    scenes, beta, floor, C, y, lam_n = r.scenes, r.beta, r.floor, r.C, r.y, r.lam_n
+    u, E, e, y0 = r.u, r.E, r.e, r.y0
+    value_bar = cts.value * r.sigma
     m = len(static.mask)
     mask = jnp.asarray(np.asarray(static.mask), beta.dtype)
     pinv = basis[1]
@@ -317,8 +349,9 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
     u, E, e, y0 = (jax.lax.stop_gradient(x) for x in (u, E, e, y0))
     # The margin solver's compilation key: the load LP is solved exactly.
     static = Static(scene.structure(), BarrierSettings.exact(), not per_point, is_small(size, dtype))
-    out = _solve_loads(flat, basis, beta, u, E, e, y0, floor, static)
-    value, lower, upper, y, C, lam_n, width_t, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 9-tuple)
+    out = typing.cast(_LoadOut, _solve_loads(flat, basis, beta, u, E, e, y0, floor, static))
+    value, lower, upper, y, C, lam_n = out.value, out.lower, out.upper, out.y, out.C, out.lam_n
+    width_t, smin, it = out.width_t, out.min_slack, out.iterations
     W, b0 = jax.vmap(statics.scene_equilibrium)(flat)
     Cs, ys = jax.lax.stop_gradient(C), jax.lax.stop_gradient(y)
     rhs = b0 + jnp.einsum("bji,bj->bi", beta, ys)

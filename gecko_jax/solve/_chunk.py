@@ -6,6 +6,8 @@ and the replay of an earlier solve.
 from __future__ import annotations
 
 import functools
+import typing
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -19,9 +21,40 @@ from ._interior import interior_point
 from ._kernel import _Kernel, _kernel
 
 
+class ChunkOut(NamedTuple):
+    """One chunk's outputs, each with the chunk's points first.
+
+    ``value`` (the margin, N: the barrier point's ``d``, or ``lower`` when exact), ``C`` the
+    stacked contact forces ``(points, nC)``, the bracket ``lower <= d* <= upper``, the Newton
+    ``decrement``, the smallest row slack ``min_slack`` and the ``iterations``; with a warm
+    start also the final iterate ``z (K, points)``, ``lam (m, points)`` for the next points.
+    """
+
+    value: typing.Any
+    C: typing.Any
+    lower: typing.Any
+    upper: typing.Any
+    decrement: typing.Any
+    min_slack: typing.Any
+    iterations: typing.Any
+    z: typing.Any = None
+    lam: typing.Any = None
+
+
+class ChunkResiduals(NamedTuple):
+    """What the adjoint of a chunk keeps from its forward solve."""
+
+    scenes: typing.Any  # the chunk's scenes (points first)
+    basis: typing.Any  # (N, pinv), shared or per point
+    C: typing.Any  # (points, nC) forces at the solution
+    d: typing.Any  # (points,) its margin variable
+    lam: typing.Any  # (points, m) row multipliers (exact mode), else None
+    start: typing.Any  # the warm start it was given, or None
+
+
 def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: Static, optimal=None):
-    """A chunk's outputs ``(value, C, lower, upper, decrement, min_slack, iterations)`` from its
-    iterate, and the adjoint's residuals ``(C, d, lam)``; ``optimal``: the simplex's flags."""
+    """A chunk's :class:`ChunkOut` from its iterate, and the adjoint's residuals ``(C, d, lam)``;
+    ``optimal``: the simplex's flags."""
     settings = static.settings
     if settings.method == "simplex":
         lower, upper, dec, smin, lam_c = _vertex_certificate(B, c, z, lam, optimal, _kernel(static.small))
@@ -31,7 +64,7 @@ def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: Static, optimal=None):
     Nz = _shared_product(N, z[:-1], static).T if static.shared_basis else jnp.einsum("bij,jb->bi", N, z[:-1])
     C = Cp + Nz
     value = lower if settings.is_exact else z[-1]
-    return (value, C, lower, upper, dec, smin, it), (C, z[-1], lam_c.T)
+    return ChunkOut(value, C, lower, upper, dec, smin, it), (C, z[-1], lam_c.T)
 
 
 def _chunk_forward(scenes, basis, start, static: Static):
@@ -45,14 +78,14 @@ def _chunk_forward(scenes, basis, start, static: Static):
     out, (C, d, lam_c) = _chunk_outputs(B, ct, Cp, basis, z, lam, it, static, optimal)
     if start is not None:
         # The next points' start (no cotangent: the barrier point does not depend on its start).
-        out = out + (jax.lax.stop_gradient(z), jax.lax.stop_gradient(lam))
-    return out, (scenes, basis, C, d, lam_c, start)
+        out = out._replace(z=jax.lax.stop_gradient(z), lam=jax.lax.stop_gradient(lam))
+    return out, ChunkResiduals(scenes, basis, C, d, lam_c, start)
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(3,))
 def _solve_chunk(scenes, basis, start, static: Static):
-    """``(value, C, lower, upper, decrement, min_slack, iterations)`` of a chunk, and with a
-    ``start`` (:func:`_warm`) its iterate ``(z, lam)`` for the next points."""
+    """The :class:`ChunkOut` of a chunk; with a ``start`` (:func:`_warm`) it holds its iterate
+    ``(z, lam)`` for the next points."""
     return _chunk_forward(scenes, basis, start, static)[0]
 
 
@@ -103,9 +136,9 @@ def _kkt_point(rows, basis, C, d, static: Static):
     return jnp.concatenate([C, d[None], nu])
 
 
-def _solve_chunk_bwd(static, res, cts):
-    scenes, basis, C, d, lam, start = res
-    value_bar, C_bar = cts[0], cts[1]
+def _chunk_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
+    """The chunk's scenes' cotangent from those of its values and forces."""
+    scenes, basis, C, d, lam = res.scenes, res.basis, res.C, res.d, res.lam
     settings = static.settings
     bax = _basis_axes(static)
     if settings.is_exact:
@@ -140,8 +173,13 @@ def _solve_chunk_bwd(static, res, cts):
         # No cotangent reaches the multipliers nu (they are not an output).
         x_bar = jnp.concatenate([C_bar, value_bar[:, None], jnp.zeros_like(x[:, nC + 1 :])], 1)
         sc_bar = implicit.root_vjp(residual, x, scenes, x_bar, lambda xb: adj(rows, basis, C, d, xb))
+    return sc_bar
+
+
+def _solve_chunk_bwd(static, res: ChunkResiduals, cts: ChunkOut):
     zeros = functools.partial(jax.tree_util.tree_map, jnp.zeros_like)
-    return sc_bar, zeros(basis), None if start is None else zeros(start)
+    sc_bar = _chunk_bwd(static, res, cts.value, cts.C)
+    return sc_bar, zeros(res.basis), None if res.start is None else zeros(res.start)
 
 
 _solve_chunk.defvjp(_solve_chunk_fwd, _solve_chunk_bwd)
@@ -161,12 +199,13 @@ def _replay_chunk(scenes, basis, given, static: Static):
 
 def _replay_chunk_fwd(scenes, basis, given, static):
     # Smoothed mode: the value is the barrier point's d; no multipliers enter the adjoint.
-    return given, (scenes, basis, given[1], given[0], None, None, given)
+    return given, (ChunkResiduals(scenes, basis, given.C, given.value, None, None), given)
 
 
-def _replay_chunk_bwd(static, res, cts):
-    sc_bar, basis_bar, _ = _solve_chunk_bwd(static, res[:6], cts)
-    return sc_bar, basis_bar, jax.tree_util.tree_map(jnp.zeros_like, res[6])
+def _replay_chunk_bwd(static, res, cts: ChunkOut):
+    chunk, given = res
+    sc_bar, basis_bar, _ = _solve_chunk_bwd(static, chunk, cts)
+    return sc_bar, basis_bar, jax.tree_util.tree_map(jnp.zeros_like, given)
 
 
 _replay_chunk.defvjp(_replay_chunk_fwd, _replay_chunk_bwd)

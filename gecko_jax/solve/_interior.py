@@ -34,8 +34,32 @@ WARM_MU_RATIO = 1e3
 WARM_DUAL_RESIDUAL = 0.05
 
 
-def _warm(B, c, z0, lam0, start, mu_t, kern):
-    """The start ``(z, lam)`` from a neighbour's barrier point ``start = (z (K, nb), lam (m, nb), warm (nb,))``.
+class WarmStart(NamedTuple):
+    """A neighbour's barrier point, the start of the next points (:func:`_warm`)."""
+
+    z: typing.Any  # (K, nb): its iterate (lam, d) in nullspace coordinates
+    lam: typing.Any  # (m, nb): its row multipliers
+    warm: typing.Any  # (nb,) bool: it converged, so it may seed its successor
+
+
+class IPState(NamedTuple):
+    """The interior point's state of every point of a chunk, batch-minor (:func:`_ip_step`)."""
+
+    z: typing.Any  # (K, nb): the iterate z = (lam, d)
+    s: typing.Any  # (m, nb): the slack variables with hard rows, else a (1, nb) placeholder
+    lam: typing.Any  # (m, nb): the row multipliers
+    rd: typing.Any  # (nb,): a bound on the dual residual
+    done: typing.Any  # (nb,) bool: stopped (converged, not finite, or at max_iter)
+    it: typing.Any  # (nb,) int32: steps taken
+
+
+class _Loop(NamedTuple):
+    step: typing.Any  # the chunk's steps (its slowest point's)
+    state: IPState
+
+
+def _warm(B, c, z0, lam0, start: WarmStart, mu_t, kern):
+    """The start ``(z, lam)`` from a neighbour's barrier point ``start`` (:class:`WarmStart`).
 
     Every row a margin row: lowering ``d`` lifts every slack alike, so the
     neighbour's point is made strictly feasible by the least lowering that
@@ -45,7 +69,7 @@ def _warm(B, c, z0, lam0, start, mu_t, kern):
     converged (``warm`` False) or not finite keeps the cold start ``(z0, lam0)``:
     from a far neighbour the iteration takes more steps than from cold.
     """
-    zp, lp, warm = start
+    zp, lp, warm = start.z, start.lam, start.warm
     m, K, _ = B.shape
     sp = kern.matvec(B, zp) + c
     floor = mu_t / jnp.max(lp, axis=0)
@@ -105,7 +129,7 @@ def _constants(B, c, settings: BarrierSettings, mask) -> _Constants:
 
 
 def _ip_start(B, c, settings: BarrierSettings, mask, kern: _Kernel, start=None):
-    """The iteration's first state ``(z, s, lam, rd, done, it)`` (:func:`interior_point`)."""
+    """The iteration's first :class:`IPState` (:func:`interior_point`)."""
     p = _constants(B, c, settings, mask)
     K, nb, dtype, mu_t, hard, generic = p.K, p.nb, p.dtype, p.mu_t, p.hard, p.generic
     if generic:
@@ -136,10 +160,10 @@ def _ip_start(B, c, settings: BarrierSettings, mask, kern: _Kernel, start=None):
     # shard_map, where every carry must vary over the mesh like the data.
     done0 = ~jnp.isfinite(d0)
     s_init = s0 if hard else jnp.zeros((1, nb), dtype) + 0.0 * d0
-    return z0, s_init, lam0, rd0, done0, done0.astype(jnp.int32) * 0
+    return IPState(z0, s_init, lam0, rd0, done0, done0.astype(jnp.int32) * 0)
 
 
-def _ip_step(B, c, state, settings: BarrierSettings, mask, kern: _Kernel):
+def _ip_step(B, c, state: IPState, settings: BarrierSettings, mask, kern: _Kernel) -> IPState:
     """One predictor-corrector step of every point not done (:func:`interior_point`).
 
     A point is done once it stops on its test, takes a step that is not
@@ -147,7 +171,7 @@ def _ip_step(B, c, state, settings: BarrierSettings, mask, kern: _Kernel):
     """
     p = _constants(B, c, settings, mask)
     m, mu_t, reg, eta, e, hard = p.m, p.mu_t, p.reg, p.eta, p.e, p.hard
-    z, s_var, lam, rd, done, it = state
+    z, s_var, lam, rd, done, it = state.z, state.s, state.lam, state.rd, state.done, state.it
     if hard:
         s = s_var
         rp = kern.matvec(B, z) + c - s
@@ -218,7 +242,7 @@ def _ip_step(B, c, state, settings: BarrierSettings, mask, kern: _Kernel):
     # A point whose step is not finite stops where it is; the certificate
     # then reports it (flagged, never NaN-poisoned).
     done = done | stop | ~ok | (it >= settings.max_iter)
-    return z, s_var, lam, rd, done, it
+    return IPState(z, s_var, lam, rd, done, it)
 
 
 def interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = False, start=None):
@@ -238,7 +262,7 @@ def interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = Fal
     row at all (every flag 0) the problem is a general LP ``max z[-1]`` with
     an arbitrary last column, started at ``z = 0`` in the same form.
 
-    ``start``: optional ``(z, lam, warm)`` of neighbouring points (:func:`_warm`);
+    ``start``: optional :class:`WarmStart` of neighbouring points (:func:`_warm`);
     a structure with hard rows starts cold.
 
     Returns ``(z (K, nb), lam (m, nb), iterations (nb,))``.
@@ -246,11 +270,11 @@ def interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = Fal
     kern = _kernel(small)
     state = _ip_start(B, c, settings, mask, kern, start)
 
-    def body(state):
-        return (state[0] + 1,) + _ip_step(B, c, state[1:], settings, mask, kern)
+    def body(loop: _Loop) -> _Loop:
+        return _Loop(loop.step + 1, _ip_step(B, c, loop.state, settings, mask, kern))
 
-    def cond(state):
-        return (state[0] < settings.max_iter) & ~jnp.all(state[5])
+    def cond(loop: _Loop):
+        return (loop.step < settings.max_iter) & ~jnp.all(loop.state.done)
 
-    _, z, _, lam, _, _, it = jax.lax.while_loop(cond, body, (0,) + state)
-    return z, lam, it
+    final = jax.lax.while_loop(cond, body, _Loop(0, state)).state
+    return final.z, final.lam, final.it

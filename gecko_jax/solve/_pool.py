@@ -3,16 +3,36 @@
 from __future__ import annotations
 
 import functools
+import typing
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._chunk import _chunk_outputs, _solve_chunk_bwd
+from ._chunk import ChunkResiduals, _chunk_bwd, _chunk_outputs
 from ._form import Static, _chunk_rows
-from ._interior import _ip_start, _ip_step
+from ._interior import IPState, _ip_start, _ip_step
 from ._kernel import _Kernel, _kernel
 from .settings import BarrierSettings
+
+
+class PoolOut(NamedTuple):
+    """What the pool keeps of every point, stacked like its chunks."""
+
+    z: typing.Any  # (n, K, ch)
+    lam: typing.Any  # (n, m, ch)
+    it: typing.Any  # (n, ch)
+
+
+class _PoolCarry(NamedTuple):
+    B: typing.Any  # (m, K, ch): the slots' rows
+    c: typing.Any  # (m, ch)
+    state: IPState  # the slots' iterates
+    idx: typing.Any  # (ch,): each slot's point (``total``: empty)
+    ptr: typing.Any  # the next point to load
+    outs: PoolOut
+
 
 #: A pool refills its slots once this share of them (1 / POOL_REFILL) has stopped.
 POOL_REFILL = 8
@@ -51,39 +71,39 @@ def _pool(B, c, start, settings: BarrierSettings, mask, kern: _Kernel):
         # The index ``total`` marks an empty slot: its write is dropped.
         return x.at[i // ch, ..., i % ch].set(jnp.moveaxis(v, -1, 0), mode="drop")
 
-    def write(outs, i, state):
-        return tuple(put(o, i, state[k]) for o, k in zip(outs, (0, 2, 5), strict=True))
+    def write(outs: PoolOut, i, state: IPState) -> PoolOut:
+        return PoolOut(put(outs.z, i, state.z), put(outs.lam, i, state.lam), put(outs.it, i, state.it))
 
-    def load(carry):
-        Bs, cs, state, idx, ptr, outs = carry
-        q = jnp.nonzero(state[4], size=refill, fill_value=ch)[0]
-        outs = write(outs, idx[q], tuple(x[..., q] for x in state))
+    def load(carry: _PoolCarry) -> _PoolCarry:
+        state, idx, ptr = carry.state, carry.idx, carry.ptr
+        q = jnp.nonzero(state.done, size=refill, fill_value=ch)[0]
+        outs = write(carry.outs, idx[q], jax.tree_util.tree_map(lambda x: x[..., q], state))
         new = ptr + jnp.arange(refill, dtype=ptr.dtype)
         valid = new < total
         src = jnp.minimum(new, total - 1)
-        fresh = [take(x, src) for x in start]
-        fresh[4] = fresh[4] | ~valid
-        state = tuple(x.at[..., q].set(f) for x, f in zip(state, fresh, strict=True))
-        Bs = Bs.at[..., q].set(take(B, src))
-        cs = cs.at[..., q].set(take(c, src))
+        fresh = jax.tree_util.tree_map(lambda x: take(x, src), start)
+        fresh = fresh._replace(done=fresh.done | ~valid)
+        state = jax.tree_util.tree_map(lambda x, f: x.at[..., q].set(f), state, fresh)
+        Bs = carry.B.at[..., q].set(take(B, src))
+        cs = carry.c.at[..., q].set(take(c, src))
         idx = idx.at[q].set(jnp.where(valid, new, total))
-        return Bs, cs, state, idx, jnp.minimum(ptr + refill, total), outs
+        return _PoolCarry(Bs, cs, state, idx, jnp.minimum(ptr + refill, total), outs)
 
-    def body(carry):
-        more = (carry[4] < total) & (jnp.sum(carry[2][4]) >= refill)
-        Bs, cs, state, idx, ptr, outs = jax.lax.cond(more, load, lambda x: x, carry)
-        return Bs, cs, _ip_step(Bs, cs, state, settings, mask, kern), idx, ptr, outs
+    def body(carry: _PoolCarry) -> _PoolCarry:
+        more = (carry.ptr < total) & (jnp.sum(carry.state.done) >= refill)
+        carry = jax.lax.cond(more, load, lambda x: x, carry)
+        return carry._replace(state=_ip_step(carry.B, carry.c, carry.state, settings, mask, kern))
 
-    def cond(carry):
-        return (carry[4] < total) | ~jnp.all(carry[2][4])
+    def cond(carry: _PoolCarry):
+        return (carry.ptr < total) | ~jnp.all(carry.state.done)
 
     # Carries derived from the data (not fresh constants) stay valid under shard_map.
-    zero = start[5][0, 0]
+    zero = start.it[0, 0]
     idx = jnp.arange(ch, dtype=zero.dtype) + zero
-    first = (take(B, idx), take(c, idx), tuple(take(x, idx) for x in start), idx, zero + ch)
-    outs = (start[0], start[2], start[5])
-    _, _, state, idx, _, outs = jax.lax.while_loop(cond, body, first + (outs,))
-    return write(outs, idx, state)
+    state0 = jax.tree_util.tree_map(lambda x: take(x, idx), start)
+    first = _PoolCarry(take(B, idx), take(c, idx), state0, idx, zero + ch, PoolOut(start.z, start.lam, start.it))
+    final = jax.lax.while_loop(cond, body, first)
+    return write(final.outs, final.idx, final.state)
 
 
 def _pool_forward(xs, basis, static: Static):
@@ -124,10 +144,9 @@ def _solve_pool_bwd(static, res, cts):
 
     def chunk(a):
         x, bs, C1, d1, lam1, value_bar, C_bar = a
-        res1 = (x, bs if per_point else basis, C1, d1, lam1, None)
-        return _solve_chunk_bwd(static, res1, (value_bar, C_bar))[0]
+        return _chunk_bwd(static, ChunkResiduals(x, bs if per_point else basis, C1, d1, lam1, None), value_bar, C_bar)
 
-    sc_bar = jax.lax.map(chunk, (xs, basis if per_point else None, C, d, lam, cts[0], cts[1]))
+    sc_bar = jax.lax.map(chunk, (xs, basis if per_point else None, C, d, lam, cts.value, cts.C))
     return sc_bar, jax.tree_util.tree_map(jnp.zeros_like, basis)
 
 

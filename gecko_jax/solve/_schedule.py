@@ -14,8 +14,9 @@ from ..model import scene as sc
 from ..model import statics
 from ..model.scene import Scene, Structure
 from . import _simplex as simplex
-from ._chunk import _replay_chunk, _solve_chunk
+from ._chunk import ChunkOut, _replay_chunk, _solve_chunk
 from ._form import Static, _shared_product, equilibrium_batched, scene_basis, static_of
+from ._interior import WarmStart
 from ._kernel import _headroom, _rounding, exact_tol, feasibility_tol, is_small
 from ._pool import POOL_CHUNKS, _solve_pool
 from .settings import BarrierSettings
@@ -83,14 +84,13 @@ def _solve_runs(flat: Scene, basis, per_point: bool, static: Static, batch: tupl
         # which needs them to vary over the mesh as the points do (a shared leaf does not).
         leaves = jax.tree_util.tree_leaves(scenes)
         zero = functools.reduce(jnp.add, [0.0 * jnp.sum(x[0].reshape(group, -1), -1) for x in leaves])
-        start = (jnp.zeros((K, group), zero.dtype) + zero, jnp.ones((m, group), zero.dtype) + zero, zero > 1.0)
+        start = WarmStart(jnp.zeros((K, group), zero.dtype) + zero, jnp.ones((m, group), zero.dtype) + zero, zero > 1.0)
 
         def step(carry, y):
-            out = typing.cast(tuple, _solve_chunk(y[0], basis if y[1] is None else y[1], carry, static))
-            value, dec = out[0], out[4]
+            out = typing.cast(ChunkOut, _solve_chunk(y[0], basis if y[1] is None else y[1], carry, static))
             # Only a converged point seeds its successor: a stalled one would pass its stall on.
-            seed = jnp.isfinite(value) & (dec <= tol)
-            return (out[7], out[8], seed), out[:7]
+            seed = jnp.isfinite(out.value) & (out.decrement <= tol)
+            return WarmStart(out.z, out.lam, seed), out._replace(z=None, lam=None)
 
         return jax.lax.scan(step, start, (scenes, bases))[1]
 
@@ -112,7 +112,7 @@ def solve_scene_unchecked(
     ``basis``: optional ``(N, pinv)`` of the equilibrium matrix (shared,
     ``(nC, K)``/``(nC, r)``, or per point with the batch in front), computed
     by the caller (e.g. :func:`basis_np` on the host). ``aux``: also return the
-    flat chunk outputs ``(value, C, lower, upper, decrement, min_slack, iterations)``;
+    flat chunk outputs (a :class:`~gecko_jax.solve._chunk.ChunkOut`);
     ``given``: those of an earlier solve of the same scene (smoothed mode), taken
     instead of solving (:func:`_replay_chunk`: its gradient without the solve).
     """
@@ -127,7 +127,7 @@ def solve_scene_unchecked(
     if given is not None:
         if settings.is_exact:
             raise ValueError("given (a replayed solve) serves smoothed settings only: exact mode needs multipliers")
-        out = _replay_chunk(flat, basis, tuple(given), static)
+        out = _replay_chunk(flat, basis, ChunkOut(*given), static)
     elif settings.warm_start and len(batch) > 0 and batch[-1] > 1 and all(static.mask):
         out = _solve_runs(flat, basis, per_point, static, batch)
     elif size <= chunk:
@@ -159,7 +159,9 @@ def solve_scene_unchecked(
         else:
             out = jax.lax.map(lambda b: _solve_chunk(b, basis, None, static), xs)
         out = jax.tree_util.tree_map(lambda x: x.reshape((n_chunks * chunk,) + x.shape[2:])[:size], out)
-    value, C, lower, upper, dec, smin, it = out  # pyright: ignore[reportGeneralTypeIssues] (a 7-tuple pytree)
+    out = typing.cast(ChunkOut, out)
+    value, C, lower, upper = out.value, out.C, out.lower, out.upper
+    dec, smin, it = out.decrement, out.min_slack, out.iterations
     Cs = jax.lax.stop_gradient(C)
     b = jax.vmap(statics.scene_load)(flat)
     # A shared equilibrium matrix is one product for the batch, not one per point.

@@ -1,16 +1,36 @@
-"""One shared problem definition for the tests: random robots, limits and poses.
+"""The tests' one helper module (no test module imports another).
 
-Both the JAX solver and the scipy reference consume exactly these objects.
+* One shared problem definition: random robots, limits and poses. Both the JAX solver and the
+  scipy reference consume exactly these objects.
+* The sweeps' configs: :data:`CONFIGS` and :func:`compose_config`.
+* The solver's fuzz helpers: :func:`solve_cases` and its rounding :func:`allowance`.
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import os
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 import gecko_jax as gj
+from gecko_jax.model import statics
 from gecko_jax.model.validation import check_robot
+
+CONFIGS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
+
+
+def compose_config(overrides):
+    """The sweeps' validated config composed from :data:`CONFIGS` with ``overrides``."""
+    from hydra import compose, initialize_config_dir
+
+    from gecko_sweeps.schema import validate
+
+    with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
+        return validate(compose(config_name="config", overrides=overrides))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,3 +197,44 @@ def random_step(rng, robot, samples: int, lateral_internal: bool = True):
             continue
         rows.append(row)
     return gait.Step(**{k: np.stack([r[k] for r in rows]) for k in rows[0]}, release_cap=np.asarray(1.0))
+
+
+def solve_cases(cases, dtype, settings=None):
+    """Solve cases grouped by structure, each group one ``vmap`` over robots; fields as numpy arrays."""
+    groups = collections.defaultdict(list)
+    for i, c in enumerate(cases):
+        groups[structure(c)].append(i)
+    out = {}
+    for (_, _, lat), idx in groups.items():
+        rb, ad, inc, ang = stack_cases([cases[i] for i in idx])
+        solve = jax.vmap(
+            lambda r, a, i, g: gj.solve_margin(r, a, i, g, lateral_internal=lat, dtype=dtype, settings=settings)  # noqa: B023
+        )
+        sol = solve(rb, ad, jnp.asarray(inc, dtype), jnp.asarray(ang, dtype))
+        for k in ("margin", "lower", "upper", "gap_bound", "converged", "iterations"):
+            out.setdefault(k, np.zeros(len(cases), bool if k == "converged" else float))[idx] = np.asarray(
+                getattr(sol, k)
+            )
+    return out
+
+
+def allowance(cases, dtype):
+    """256 ulps of the force scale, times cond(W): the problem data (rows and
+    loads in the nullspace basis) come from an SVD of W in the working
+    precision, accurate to eps cond(W) relative (backward stability)."""
+    scale = np.array([1.0 + float(c.robot.mass) * 9.81 + float(c.adhesion.f_max) for c in cases])
+    cond = np.array(
+        [
+            np.linalg.cond(
+                np.asarray(
+                    statics.equilibrium_matrix(
+                        jnp.asarray(c.robot.foot_positions),
+                        None if c.robot.tail_position is None else jnp.asarray(c.robot.tail_position),
+                        c.lateral_internal,
+                    )
+                )
+            )
+            for c in cases
+        ]
+    )
+    return 256 * float(jnp.finfo(dtype).eps) * scale * cond
