@@ -73,7 +73,7 @@ __all__ = [
     "load_urdf",
 ]
 
-# The HiGHS reference pulls in scipy.optimize (0.33 s of the package's 1.4 s import, measured with
+# The HiGHS reference pulls in scipy.optimize (a large part of the package's import time,
 # python -X importtime): it loads on first use of one of its names.
 _LAZY = ("LPSolution", "lp_capacity", "lp_margin", "lp_scene", "lp_solve", "lp_support")
 

@@ -414,7 +414,7 @@ def grid_angles(space: DesignSpace, design: Design, grid_step=15.0):
     inc = np.repeat(np.asarray(space.inclines_deg, float), len(pair))
     ang = np.tile(full, (space.n_tasks, 1))
     # In padded calls of LATENCY_BATCH points: every grid step shares one latency compilation,
-    # where one call per grid size compiled the throughput path anew (5-6 s each, 2 cores).
+    # where one call per grid size would compile the throughput path anew.
     size = LATENCY_BATCH
     pad = -len(inc) % size
     inc, ang = np.concatenate([inc, np.repeat(inc[-1:], pad)]), np.concatenate([ang, np.repeat(ang[-1:], pad, 0)])

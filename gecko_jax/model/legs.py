@@ -248,8 +248,8 @@ def _point_and_jacobian(leg: Leg, q):
     return p, _jacobian(leg, o, a, p)
 
 
-# One compilation per leg structure: eagerly, the few dozen small ops of the chains each compile on
-# first use (measured: 6 s for StickyBot's legs, 1.1 s jitted).
+# One compilation per leg structure: eagerly, the few dozen small ops of the chains would each
+# compile on first use (docs/actuation.md).
 _kinematics = jax.jit(_chains)
 
 
@@ -428,8 +428,8 @@ def _leg_scene(robot, feet, Js, com, limit, incline_deg, foot_angles_deg, tail, 
 
 
 # One compilation per leg structure and batch shape, as the kinematics': eagerly, the scene's
-# rotations, rows and broadcasts compiled 48 small programs on a first call (measured: 4.2 s
-# for StickyBot's legs in a loaded hour, docs/actuation.md).
+# rotations, rows and broadcasts would compile dozens of small programs on a first call
+# (docs/actuation.md).
 _leg_scene_jit = jax.jit(_leg_scene, static_argnums=(7, 8, 9))
 
 

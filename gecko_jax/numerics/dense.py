@@ -9,28 +9,28 @@ calls it on whole chunks (``(K, K, nb)``).
 Why element-wise multiplies and unrolled folds, never ``dot_general`` or LAPACK:
 
 * XLA's CPU backend fuses them into passes over the contiguous batch axis,
-  2-20x faster on these tiny systems than a ``jnp.sum`` over a leading axis of
-  the same product, and far faster than a batched dot of tiny matrices;
+  several times faster on these tiny systems than a ``jnp.sum`` over a leading
+  axis of the same product, and far faster than a batched dot of tiny matrices
+  (docs/solver.md, "Where an iteration goes");
 * jaxlib's batched LAPACK kernels (getrf, gesdd) and XLA's batched dots split
   a ``vmap``-ed batch over the CPU thread pool and wait on it from inside a
-  pool thread: on a 2-thread pool this deadlocked the solvers (gdb: every worker
-  parked in ``ParallelBatchMap``'s ``BlockingCounter::Wait``, about one run in
-  three to six). Element-wise reductions never enter that pool.
+  pool thread, which can deadlock a small pool (every worker parked in
+  ``ParallelBatchMap``'s ``BlockingCounter::Wait``). Element-wise reductions
+  never enter that pool.
 
 The same holds for a single problem's small products in straight-line code (a
 scene's rows, its basis products, the certificate's forces): every ``dot`` is a
 kernel of its own, a few KB of LLVM IR even for 3 x 3, that fuses with
 nothing, so :func:`product` writes them as a multiply and a sum, which fuse with
-their neighbours (a dozen such dots were a sixth of a first margin's compile
-time, docs/solver.md "Latency").
+their neighbours (docs/solver.md, "Latency").
 
 Sizes up to :data:`UNROLL_MAX` are factored with Python-unrolled loops (XLA
 fuses them into a few kernels); larger ones loop over columns with
-``fori_loop``, whose compile time stays flat (an unrolled 20 x 20 factorization
-inside the margin solver's iteration took ~25 s to compile). Unrolling pays on
-large batches only: a caller that solves a few points asks for the loops and
-plain sums (``unroll=False``, ``fold=False``), which compile in about half the
-time (the margin solver's latency path, :data:`gecko_jax.solve.LATENCY_BATCH`).
+``fori_loop``, whose compile time stays flat where an unrolled factorization's grows
+with the square of the size. Unrolling pays on large batches only: a caller that
+solves a few points asks for the loops and plain sums (``unroll=False``,
+``fold=False``), which compile faster (the margin solver's latency path,
+:data:`gecko_jax.solve.LATENCY_BATCH`).
 """
 
 from __future__ import annotations
@@ -126,9 +126,8 @@ def gram(B, D, fold: bool | None = None):
 
     Folded, it is built column by column, ``H[j:, j] = sum_r D_r B[r, j:] B[r, j]``: the
     fold of whole ``K x K`` outer products computed the upper triangle too, and XLA fused
-    it into the factor's many consumers; StickyBot's float64 solve ran 1.33-1.54x slower
-    (docs/solver.md, "Where an iteration goes"). The lower entries are the same sums in
-    the same order either way.
+    it into the factor's many consumers, a slower solve (docs/solver.md, "Where an
+    iteration goes"). The lower entries are the same sums in the same order either way.
     """
     Bw = B * D[:, None]
     K = B.shape[1]
@@ -179,8 +178,8 @@ def cholesky(H, reg=0.0, unroll: bool | None = None, inverse: bool = True) -> Fa
     :func:`pivot_floor`. ``unroll``: ``None`` unrolls for ``K <=`` :data:`UNROLL_MAX`.
     ``inverse`` (loop path): carry ``L^(-1)``, so that each solve is two plain sums (fewer
     loops to compile: the latency path); ``False`` factors in phases (:func:`_cholesky_loop`)
-    and solves by substitution, two loops a solve, which run faster (a 14 x 14 factor and two
-    solves 2x faster; docs/solver.md, "Where an iteration goes").
+    and solves by substitution, two loops a solve, which run faster (docs/solver.md, "Where
+    an iteration goes").
     """
     K = H.shape[0]
     unroll = K <= UNROLL_MAX if unroll is None else unroll
@@ -228,12 +227,10 @@ def _cholesky_loop(Hs, reg, inverse: bool = True):
     phases (:func:`_phases`): the phase of columns ``[a, b)`` carries only the block
     ``L[a:, :b]`` (the rows above ``a`` are done, the columns from ``b`` on still zero), so a
     step reads the ``(K - a) x b`` entries it needs, not ``K x K``, and sums its ``b`` terms as
-    an unrolled fold (one fused loop over the points, not a reduction over the middle axis):
-    the hexapod's solve 1.3x faster for one more loop per factor (docs/solver.md, "Where an
-    iteration goes"). The right-looking form before rewrote the whole trailing matrix and
-    inverse every step, and XLA recomputed the pivot's square root and division in every
-    element of that update: a factor and one solve ran 2.3x slower at 14 x 14 (187 points),
-    1.95x at 8 x 8 (256).
+    an unrolled fold (one fused loop over the points, not a reduction over the middle axis),
+    which pays for one more loop per factor. A right-looking form rewrites the whole trailing
+    matrix and inverse every step, and XLA recomputes the pivot's square root and division in
+    every element of that update (both measured in docs/solver.md, "Where an iteration goes").
     """
     K = Hs.shape[0]
     tail = (1,) * (Hs.ndim - 2)

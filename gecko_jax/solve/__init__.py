@@ -35,8 +35,8 @@ ends when all its points have stopped.
 NOTE: the iteration is written batch-minor (every array ``(..., batch)``,
 small dimensions unrolled in Python) rather than as a ``vmap`` of the
 single-problem solve: on XLA's CPU backend that layout fuses the per-point
-arithmetic into element-wise passes over the batch and measured about twice
-the throughput (docs/model.md, solver notes). The single problem is the batch of
+arithmetic into element-wise passes over the batch, which runs faster
+(docs/solver.md, "Where an iteration goes"). The single problem is the batch of
 one; ``vmap`` of the public functions still works (e.g. over robots).
 
 Layout (each module private; this package's names are the seam the analyses use):

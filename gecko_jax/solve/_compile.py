@@ -17,11 +17,10 @@ from ._form import equilibrium_batched, host_basis
 from ._kernel import is_small
 from ._schedule import solve_scene_unchecked
 
-#: XLA:CPU options of the latency path. XLA's loop emitters compile the solver's
-#: ~170 small fusions in about half the time of its (default) fusion emitters and
-#: run small batches as fast; from about a thousand points on, the default's kernels
-#: are up to 30% faster. LLVM's optimization level 1 took another 7-10% off a first
-#: margin and ran 256 points as fast; level 0 ran them 2x slower (docs/solver.md, "Latency").
+#: XLA:CPU options of the latency path. XLA's loop emitters compile the solver's many small
+#: fusions faster than its (default) fusion emitters and run small batches as fast (large
+#: batches run faster with the defaults); LLVM's optimization level 1 compiles faster still
+#: without slowing a small batch, where level 0 would (docs/solver.md, "Latency").
 LATENCY_OPTIONS = {"xla_cpu_use_fusion_emitters": False, "xla_backend_optimization_level": 1}
 
 

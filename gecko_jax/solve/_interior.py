@@ -27,10 +27,8 @@ WARM_MU_RATIO = 1e3
 
 
 #: ... and its multipliers' dual residual ``max |B^T lam + e_d|`` (``lam`` sums to one over
-#: rows of unit norm) within this. Measured (docs/solver.md, "Warm starts"): neighbours on
-#: 1-15 deg grids of StickyBot lie within 700 mu_t and 0.035 (99th percentiles), and take 3-6
-#: iterations against 7-8 cold; random configurations lie at 1,000-5,000 mu_t and 0.07-0.25,
-#: and took 16 iterations, twice the cold start's.
+#: rows of unit norm) within this. Both bounds separate a grid neighbour (which saves
+#: iterations) from an unrelated configuration (which costs them): docs/solver.md, "Warm starts".
 WARM_DUAL_RESIDUAL = 0.05
 
 

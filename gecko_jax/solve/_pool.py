@@ -40,8 +40,7 @@ POOL_REFILL = 8
 
 #: Chunks one pool serves at most; a larger batch is cut into equal groups, one pool
 #: each, one after the other. A pool holds its points' rows and starts at once (its
-#: chunks' ``B``), so this bounds its memory (64 chunks of StickyBot: 33 MB in float64;
-#: 10^6 points in one pool raised a process's peak from 1.7 to 3.2 GB), while its
+#: chunks' ``B``), so this bounds its memory (docs/solver.md, "A pool of slots"), while its
 #: drain (the last steps, with slots left empty) stays a small part of its steps.
 POOL_CHUNKS = 64
 

@@ -24,13 +24,13 @@ from .solution import SceneSolution
 
 #: Elements of a chunk's row matrix ``B`` (rows x unknowns x points) when
 #: ``BarrierSettings.chunk_size`` is None, on CPU: every iteration passes over
-#: ``B`` several times, and a chunk whose arrays stay in a core's L2 cache ran
-#: StickyBot's float64 solve 1.8x faster than the old fixed 2,048 points
-#: (docs/solver.md, "Chunks"). 65,536 elements: 481 StickyBot points, 187 of the hexapod.
+#: ``B`` several times, so a chunk whose arrays stay in a core's L2 cache runs faster than
+#: a large fixed chunk (docs/solver.md, "Chunks"). 65,536 elements: 481 StickyBot points,
+#: 187 of the hexapod.
 CHUNK_ELEMENTS = 65536
 
 
-#: Points per chunk where the backend is not a CPU (unmeasured: no accelerator was lent).
+#: Points per chunk where the backend is not a CPU (not tuned: docs/solver.md, "Chunks").
 CHUNK_POINTS_ACCELERATOR = 2048
 
 

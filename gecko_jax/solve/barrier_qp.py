@@ -46,8 +46,8 @@ __all__ = ["QP", "QPSettings", "QPSolution", "solve_qp", "residual", "affine_poi
 
 
 # The kernel's loops and plain sums (``fold=False``, ``unroll=False``), not its unrolled folds:
-# vmapped over a step's samples (gecko_jax.analyses.gait) they compiled StickyBot's trot in half the XLA
-# time and ran as fast in chunks of 64 samples, 1.1x faster in chunks of 512 (docs/step.md, "Compilation").
+# vmapped over a step's samples (gecko_jax.analyses.gait) they compile in less time and run as fast
+# (docs/step.md, "Compilation").
 
 
 def matvec(A, x):

@@ -63,16 +63,16 @@ class BarrierSettings:
             has stopped taking the batch's next point (:func:`_pool`; groups
             of at most :data:`POOL_CHUNKS` chunks). Every point takes the same
             steps from the same start either way (the same numbers, bit for
-            bit); the pool runs 1.2-1.3x faster but adds about 1.2 s to the
-            compilation, so it pays where one compilation serves upwards of a
-            million points (docs/solver.md, "A pool of slots"). A call on the
+            bit); the pool runs faster but takes longer to compile, so it pays
+            where one compilation serves very many points (docs/solver.md, "A
+            pool of slots"). A call on the
             latency path (:data:`LATENCY_BATCH`) keeps its chunks.
         method: the exact LP's solver. ``"interior"`` (default): the interior
             point, driven to the LP optimum. ``"simplex"``: a batched primal
-            simplex (:mod:`gecko_jax.simplex`), exact mode only, for structures
+            simplex (``gecko_jax.solve._simplex``), exact mode only, for structures
             whose rows are all margin rows (a hard row raises); its vertex is the
-            optimum to rounding, about 2x the interior point's rate on StickyBot and
-            1.7x on the hexapod, one core (docs/solver.md, "The simplex"), in its
+            optimum to rounding, faster than the interior point on small
+            structures (docs/solver.md, "The simplex"), in its
             own small chunks (:func:`chunk_points`); a point that does not reach
             the optimum within ``K + max_iter`` pivots (``K`` unknowns; a
             degenerate vertex can cycle) is flagged. No pool (``refill``). Its

@@ -95,7 +95,7 @@ def passive_fixed_point(
     the smoothed max-margin forces are smooth in the angles); each step is
     capped at ``max_step_deg``. Newton is used rather than the caster
     iteration itself because the latter moves by tiny steps along nearly
-    neutral directions (measured: 0.01 deg per iteration on a wall), and it
+    neutral directions (hundredths of a degree per iteration on a wall), and it
     also finds the unstable fixed points, which ``stable`` then tells apart.
 
     Args:
