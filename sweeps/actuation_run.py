@@ -8,14 +8,14 @@ into ``actuation.json`` and writes ``<name>.png``.
 
 from __future__ import annotations
 
-import json
 import os
 
 import numpy as np
 
 from gecko_jax.workflows.sweeps import grid_axis
 
-from .common import json_number, spread_indices, to_numpy
+from .common import json_number, merge_into_json, spread_indices, to_numpy
+from .registry import Experiment
 from .schema import Config, ConfigError
 
 DATA_FILE = "actuation.json"
@@ -113,16 +113,9 @@ def _write(cfg: Config, out_dirs, name, cases, curves, summary, plot):
     for c in cases:
         c["experiment"] = name
     for d in out_dirs:
-        path = os.path.join(d, DATA_FILE)
-        data = {"cases": [], "curves": {}, "summaries": {}}
-        if os.path.exists(path):
-            with open(path) as fh:
-                data = json.load(fh)
-        data["cases"] = [c for c in data.get("cases", []) if c.get("experiment") != name] + cases
-        data.setdefault("curves", {})[name] = curves
-        data.setdefault("summaries", {})[name] = summary["statement"]
-        with open(path, "w") as fh:
-            json.dump(data, fh, indent=1)
+        merge_into_json(
+            os.path.join(d, DATA_FILE), name, cases, curves, summary["statement"], lambda c: c.get("experiment") == name
+        )
         plot(os.path.join(d, f"{name}.png"))
 
 
@@ -508,4 +501,9 @@ def run_motor_sizing(cfg: Config, out_dirs):
     return summary
 
 
-RUNNERS = {"actuation": run_actuation, "posture": run_posture, "motor_sizing": run_motor_sizing}
+# Each turns experiment.rear_dof (aligned / reversed, or actuation.sizing_rear_deg) on a robot with legs.
+EXPERIMENTS = (
+    Experiment("actuation", run_actuation, turns_rear=True, sections=("actuation",), needs_legs=True),
+    Experiment("posture", run_posture, turns_rear=True, sections=("actuation",), needs_legs=True),
+    Experiment("motor_sizing", run_motor_sizing, turns_rear=True, sections=("actuation",), needs_legs=True),
+)

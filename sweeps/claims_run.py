@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import csv
-import math
 import os
 
 import numpy as np
 
+from .common import grid_points, intervals, write_csv
+from .registry import Experiment
 from .schema import Config, gait_step_kwargs
 
 TAIL_STUDY_COLUMNS = [
@@ -21,25 +21,9 @@ TAIL_STUDY_COLUMNS = [
 PRELOAD_COLUMNS = ["preload_N", "alpha_deg", "min_margin_stride", "min_margin_stride_dynamic"]
 
 
-def _intervals(x, mask):
-    """``[[lo, hi], ...]`` runs of ``x`` where ``mask`` holds."""
-    out, start = [], None
-    for i, m in enumerate(mask):
-        if m and start is None:
-            start = i
-        if (not m or i == len(mask) - 1) and start is not None:
-            end = i if m else i - 1
-            out.append([float(x[start]), float(x[end])])
-            start = None
-    return out
-
-
 def _write_csv(path, columns, data):
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(columns)
-        for row in zip(*[data[c] for c in columns], strict=False):
-            w.writerow(["" if (isinstance(v, float) and math.isnan(v)) else f"{v:.9g}" for v in row])
+    """Every column to 9 significant digits, an infeasible point (NaN) empty."""
+    write_csv(path, columns, data, first=".9g", rest=".9g", nan="")
 
 
 def run_tail_study(cfg: Config, out_dirs):
@@ -51,7 +35,7 @@ def run_tail_study(cfg: Config, out_dirs):
 
     e = cfg.experiment
     ts = e.tail_study
-    inc = np.arange(ts.inclines_deg.start, ts.inclines_deg.stop + 0.5 * ts.inclines_deg.step, ts.inclines_deg.step)
+    inc = grid_points(ts.inclines_deg)
     robot, adh = cfg.robot.robot(), cfg.adhesion.limit()
     lat = e.lateral_internal
     ang = np.broadcast_to(cfg.angle_map().angles(), (len(inc), robot.n_feet))
@@ -114,21 +98,21 @@ def run_tail_study(cfg: Config, out_dirs):
         figure=e.name,
         robot=cfg.robot.name,
         front_feet=[f + 1 for f in front],
-        tail_reduces_front_adhesion_deg=_intervals(inc, reduces),
+        tail_reduces_front_adhesion_deg=intervals(inc, reduces),
         max_front_adhesion_reduction_N=float(np.nanmax(red)) if np.any(both) else None,
         max_reduction_at_deg=float(inc[int(np.nanargmax(red))]) if np.any(both) else None,
         front_adhesion_at_90_N=dict(tail=float(fa_t[i90]), no_tail=float(fa_n[i90])),
-        front_limbs_press_with_tail_deg=_intervals(inc, np.isfinite(fa_t) & (fa_t <= 0)),
-        front_limbs_press_without_tail_deg=_intervals(inc, np.isfinite(fa_n) & (fa_n <= 0)),
-        feasible_only_with_tail_deg=_intervals(inc, only_tail),
+        front_limbs_press_with_tail_deg=intervals(inc, np.isfinite(fa_t) & (fa_t <= 0)),
+        front_limbs_press_without_tail_deg=intervals(inc, np.isfinite(fa_n) & (fa_n <= 0)),
+        feasible_only_with_tail_deg=intervals(inc, only_tail),
         margin_row_minus_no_tail_N=dict(
             min=float(np.nanmin(row_vs)), max=float(np.nanmax(row_vs)), at_90=float(row_vs[i90])
         ),
         margin_support_minus_no_tail_N=dict(
             min=float(np.nanmin(sup_vs)), max=float(np.nanmax(sup_vs)), at_90=float(sup_vs[i90])
         ),
-        tail_row_lowers_margin_deg=_intervals(inc, row_vs < -tol),
-        tail_support_raises_margin_deg=_intervals(inc, sup_vs > tol),
+        tail_row_lowers_margin_deg=intervals(inc, row_vs < -tol),
+        tail_support_raises_margin_deg=intervals(inc, sup_vs > tol),
         support_ge_row_everywhere=bool(np.all(m["support"] >= m["row"] - 1e-7)),
         clings_up_to_deg=dict(
             row=_last(inc, m["row"]), support=_last(inc, m["support"]), no_tail=_last(inc, m["none"])
@@ -184,7 +168,7 @@ def run_preload(cfg: Config, out_dirs):
     unit = dict(quasi_static=gait.trot_step(robot, **kw))
     if pc.dynamic:
         unit["dynamic"] = gait.trot_step(robot, **dict(kw, inertia=True))
-    P = np.arange(pc.preloads.start, pc.preloads.stop + 0.5 * pc.preloads.step, pc.preloads.step)
+    P = grid_points(pc.preloads)
     curves, flagged = {}, {}
     for key, st in unit.items():
         vals, fl = [], 0
@@ -287,4 +271,7 @@ def run_preload(cfg: Config, out_dirs):
     return summary
 
 
-RUNNERS = dict(tail_study=run_tail_study, preload=run_preload)
+EXPERIMENTS = (
+    Experiment("tail_study", run_tail_study, sections=("tail_study",), needs_tail=True),
+    Experiment("preload", run_preload, sections=("gait", "preload")),
+)

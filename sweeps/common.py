@@ -1,6 +1,12 @@
-"""Helpers shared by the experiment runners: JAX setup, the config's robot/surface/solver, axis labels."""
+"""Helpers shared by the experiment runners: JAX setup, the config's robot/surface/solver, axis labels,
+and the files they write (CSV tables, JSON files that several experiments share)."""
 
 from __future__ import annotations
+
+import csv
+import json
+import math
+import os
 
 import numpy as np
 
@@ -67,8 +73,6 @@ class Incomplete(Exception):
 
 def enable_compile_cache(cfg: Config):
     """Turn on JAX's persistent compilation cache (entry points only: the library sets no global switch)."""
-    import os
-
     import jax
 
     if not cfg.compile_cache.enabled:
@@ -82,8 +86,6 @@ def enable_compile_cache(cfg: Config):
 
 
 def store_path(cfg: Config) -> str:
-    import os
-
     return os.path.join(cfg.sweep.store_dir, f"{cfg.experiment.name}.zarr")
 
 
@@ -175,3 +177,54 @@ def spread_indices(n: int, k: int):
     if n <= k:
         return np.arange(n)
     return np.unique(np.linspace(0, n - 1, k).astype(int))
+
+
+def grid_points(g) -> np.ndarray:
+    """The points of a ``{start, stop, step}`` config grid: ``np.arange`` from ``start``, ``stop`` included
+    when it lies on the step (within half a step)."""
+    return np.arange(g.start, g.stop + 0.5 * g.step, g.step)
+
+
+def intervals(x, mask) -> list:
+    """``[[start, stop], ...]``: the runs of ``mask`` over the sorted grid ``x``, as floats."""
+    out, start, prev = [], None, None
+    for xi, mi in zip(x, mask, strict=False):
+        if mi and start is None:
+            start = xi
+        if not mi and start is not None:
+            out.append([float(start), float(prev)])
+            start = None
+        prev = xi
+    if start is not None:
+        out.append([float(start), float(prev)])
+    return out
+
+
+def write_csv(path: str, columns, data, first: str = "g", rest: str = ".6f", nan: str | None = None):
+    """``data[c]`` for each of ``columns`` as a CSV table, one row per point: the first column in the format
+    ``first``, the others in ``rest``; ``nan``: the text of a float NaN (``None``: the format's)."""
+
+    def cell(v, fmt):
+        return nan if nan is not None and isinstance(v, float) and math.isnan(v) else format(v, fmt)
+
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(columns)
+        for row in zip(*(data[c] for c in columns), strict=False):
+            w.writerow([cell(row[0], first)] + [cell(v, rest) for v in row[1:]])
+
+
+def merge_into_json(path: str, name: str, cases: list, curves, statement: str, replaces) -> dict:
+    """Merge one experiment's ``cases``, ``curves`` and summary ``statement`` into the JSON file that several
+    experiments share (``{"cases": [...], "curves": {name: ...}, "summaries": {name: ...}}``), keeping the
+    others' entries; ``replaces(case)``: whether an old case is this experiment's. Returns the merged data."""
+    data = {"cases": [], "curves": {}, "summaries": {}}
+    if os.path.exists(path):
+        with open(path) as fh:
+            data = json.load(fh)
+    data["cases"] = [c for c in data.get("cases", []) if not replaces(c)] + cases
+    data.setdefault("curves", {})[name] = curves
+    data.setdefault("summaries", {})[name] = statement
+    with open(path, "w") as fh:
+        json.dump(data, fh, indent=1)
+    return data

@@ -9,6 +9,7 @@ import os
 import jax.numpy as jnp
 import numpy as np
 
+from .registry import Experiment
 from .schema import Config, design_space
 
 
@@ -150,3 +151,6 @@ def run_design(cfg: Config, out_dirs):
         gradient_evaluations=evaluations,
         constraint_violation=result["constraint_violation"],
     )
+
+
+EXPERIMENTS = (Experiment("design", run_design, sections=("design",)),)

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 
 import numpy as np
 
+from .common import grid_points, write_csv
+from .registry import Experiment
 from .schema import Config, gait_step_kwargs
 
 SPEED_COLUMNS = ["stride_hz", "min_margin_quasistatic", "min_margin_dynamic"]
@@ -113,7 +114,7 @@ def run_climbing_step(cfg: Config, out_dirs):
     # The smallest margin over the stride against stride frequency. Quasi-static,
     # the poses at a phase of the stride do not depend on the frequency (the body's
     # travel scales with the period), so one stride gives every row.
-    freqs = np.arange(g.speed_hz.start, g.speed_hz.stop + 0.5 * g.speed_hz.step, g.speed_hz.step)
+    freqs = grid_points(g.speed_hz)
 
     def min_margin(f, inertia):
         return float(
@@ -278,14 +279,11 @@ def run_climbing_step(cfg: Config, out_dirs):
                     effort=np.asarray(c[s].effort),
                 )
             )
+    speed_cols = dict(zip(SPEED_COLUMNS, (freqs, speed["quasi_static"], speed["dynamic"]), strict=True))
     for d in out_dirs:
         with open(os.path.join(d, f"{e.name}.json"), "w") as fh:
             json.dump(doc, fh, indent=1)
-        with open(os.path.join(d, f"{e.name}_speed.csv"), "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(SPEED_COLUMNS)
-            for row in zip(freqs, speed["quasi_static"], speed["dynamic"], strict=False):
-                w.writerow([f"{row[0]:.4g}", f"{row[1]:.6f}", f"{row[2]:.6f}"])
+        write_csv(os.path.join(d, f"{e.name}_speed.csv"), SPEED_COLUMNS, speed_cols, first=".4g")
         plotting.plot_fig11(
             paths,
             adh,
@@ -300,3 +298,6 @@ def run_climbing_step(cfg: Config, out_dirs):
             title=f"{e.name}: least actuator effort vs margin floor ({g.stride_hz:g} Hz, with inertia)",
         )
     return summary
+
+
+EXPERIMENTS = (Experiment("climbing_step", run_climbing_step, sections=("gait",)),)

@@ -3,15 +3,26 @@ general grid, an active tail, head-down climbing, the robust support region and 
 
 from __future__ import annotations
 
-import csv
 import os
 
 import numpy as np
 
 from gecko_jax.workflows.sweeps import best_index, n_flagged
 
-from .common import axis_label, build, grid_coords, grid_of, run_options, store_path, stored_grid, write_dataset
-from .schema import Config
+from .common import (
+    axis_label,
+    build,
+    grid_coords,
+    grid_of,
+    intervals,
+    run_options,
+    store_path,
+    stored_grid,
+    write_csv,
+    write_dataset,
+)
+from .registry import Experiment
+from .schema import Config, ConfigError
 
 FIG10_COLUMNS = ["incline_deg", "aligned", "reversed", "aligned_no_tail", "reversed_no_tail"]
 
@@ -181,11 +192,7 @@ def _incline_curves(cfg: Config, out_dirs):
         f_max_N=cfg.adhesion.f_max,
     )
     for d in out_dirs:
-        with open(os.path.join(d, f"{e.name}.csv"), "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(FIG10_COLUMNS)
-            for row in zip(*(cols[c] for c in FIG10_COLUMNS), strict=False):
-                w.writerow([f"{row[0]:g}"] + [f"{v:.6f}" for v in row[1:]])
+        write_csv(os.path.join(d, f"{e.name}.csv"), FIG10_COLUMNS, cols)
         title = f"{e.name}: margin vs incline, fore-aft internal forces (alpha* = {cfg.adhesion.alpha_deg:g})"
         plotting.plot_fig10(
             cols,
@@ -317,21 +324,6 @@ def _general_grid(cfg: Config, out_dirs):
     return summary
 
 
-def _intervals(x, mask):
-    """``[[start, stop], ...]`` runs of ``mask`` over the sorted grid ``x``."""
-    out, start, prev = [], None, None
-    for xi, mi in zip(x, mask, strict=False):
-        if mi and start is None:
-            start = xi
-        if not mi and start is not None:
-            out.append([float(start), float(prev)])
-            start = None
-        prev = xi
-    if start is not None:
-        out.append([float(start), float(prev)])
-    return out
-
-
 ACTIVE_TAIL_COLUMNS = [
     "incline_deg",
     "aligned_tail",
@@ -350,8 +342,6 @@ def _active_tail(cfg: Config, out_dirs):
 
     e = cfg.experiment
     if cfg.robot.tail_position is None:
-        from .schema import ConfigError
-
         raise ConfigError(f"experiment=active_tail needs a robot with a tail; robot {cfg.robot.name!r} has none")
     res, cols = incline_grid(cfg)
     inc = cols["incline_deg"]
@@ -374,8 +364,8 @@ def _active_tail(cfg: Config, out_dirs):
             return float(inc[v > 0].max()) if np.any(v > 0) else None
 
         summary[mode] = dict(
-            tail_helps_deg=_intervals(inc, engaged),
-            tail_hinders_deg=_intervals(inc, lifted > tail + res.attrs["gap_bound"]),
+            tail_helps_deg=intervals(inc, engaged),
+            tail_hinders_deg=intervals(inc, lifted > tail + res.attrs["gap_bound"]),
             max_gain_N=float(np.max(np.where(engaged, tail - lifted, 0.0))),
             clings_up_to_deg=dict(tail=pos(tail), lifted=pos(lifted), active=pos(out[f"{mode}_active"])),
             margin_at_90_N=dict(tail=float(np.interp(90, inc, tail)), lifted=float(np.interp(90, inc, lifted))),
@@ -393,21 +383,13 @@ def _active_tail(cfg: Config, out_dirs):
         ),
     )
     for d in out_dirs:
-        _write_csv(os.path.join(d, f"{e.name}.csv"), ACTIVE_TAIL_COLUMNS, out)
+        write_csv(os.path.join(d, f"{e.name}.csv"), ACTIVE_TAIL_COLUMNS, out)
         plotting.plot_active_tail(
             out,
             os.path.join(d, f"{e.name}.png"),
             title=f"{e.name} ({cfg.robot.name}): tail engaged or lifted per incline",
         )
     return summary
-
-
-def _write_csv(path, columns, data):
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(columns)
-        for row in zip(*(data[c] for c in columns), strict=False):
-            w.writerow([f"{row[0]:g}"] + [f"{v:.6f}" for v in row[1:]])
 
 
 HEAD_DOWN_COLUMNS = ["incline_deg", "aligned", "reversed", "best", "best_rear_deg"]
@@ -446,12 +428,12 @@ def _head_down(cfg: Config, out_dirs):
         margin_at_deg={
             str(dg): {c: at(c, dg) for c in HEAD_DOWN_COLUMNS[1:]} for dg in (-135, -90, -45, 0, 45, 90, 135)
         },
-        head_down_reversed_beats_aligned_deg=_intervals(inc[hd], (out["reversed"] > out["aligned"])[hd]),
-        head_up_aligned_beats_reversed_deg=_intervals(inc[~hd], (out["aligned"] > out["reversed"])[~hd]),
+        head_down_reversed_beats_aligned_deg=intervals(inc[hd], (out["reversed"] > out["aligned"])[hd]),
+        head_up_aligned_beats_reversed_deg=intervals(inc[~hd], (out["aligned"] > out["reversed"])[~hd]),
         clings_deg=dict(
-            aligned=_intervals(inc, out["aligned"] > 0),
-            reversed=_intervals(inc, out["reversed"] > 0),
-            best=_intervals(inc, out["best"] > 0),
+            aligned=intervals(inc, out["aligned"] > 0),
+            reversed=intervals(inc, out["reversed"] > 0),
+            best=intervals(inc, out["best"] > 0),
         ),
         max_exact_minus_smoothed_N=hi,
         min_exact_minus_smoothed_N=lo,
@@ -460,7 +442,7 @@ def _head_down(cfg: Config, out_dirs):
         flagged_points=n_flagged(res),
     )
     for d in out_dirs:
-        _write_csv(os.path.join(d, f"{e.name}.csv"), HEAD_DOWN_COLUMNS, out)
+        write_csv(os.path.join(d, f"{e.name}.csv"), HEAD_DOWN_COLUMNS, out)
         plotting.plot_head_down(
             out,
             os.path.join(d, f"{e.name}.png"),
@@ -475,8 +457,6 @@ def best_dofs(cfg: Config, incline_deg: float, step: float, **kw):
     search = np.arange(-180.0, 180.0, step)
     n_pts = len(search) ** len(am.names)
     if n_pts > 400_000:
-        from .schema import ConfigError
-
         raise ConfigError(
             f"experiment.support_region.best_step_deg = {step} gives {n_pts} angle combinations for "
             f"{len(am.names)} DOFs; use a coarser step or angles=given"
@@ -710,7 +690,7 @@ def _passive_ankle(cfg: Config, out_dirs):
         ),
     )
     for d in out_dirs:
-        _write_csv(os.path.join(d, f"{e.name}.csv"), PASSIVE_COLUMNS, csv_cols)
+        write_csv(os.path.join(d, f"{e.name}.csv"), PASSIVE_COLUMNS, csv_cols)
         with open(os.path.join(d, f"{e.name}.json"), "w") as fh:
             json.dump(
                 dict(
@@ -785,12 +765,30 @@ PASSIVE_COLUMNS = [
     "starts_converged",
 ]
 
-RUNNERS = dict(
-    grid=_general_grid,
-    orientation_map=_orientation_map,
-    incline_curves=_incline_curves,
-    active_tail=_active_tail,
-    head_down=_head_down,
-    support_region=_support_region,
-    passive_ankle=_passive_ankle,
+
+def _some_axis(cfg: Config):
+    if not cfg.experiment.axes:
+        raise ConfigError("experiment.axes: a grid needs at least one axis")
+
+
+def _two_axes(cfg: Config):
+    e = cfg.experiment
+    if len(e.axes) != 2:
+        raise ConfigError(f"experiment.axes: an orientation map needs exactly 2 axes; got {list(e.axes)}")
+
+
+def _incline_axis(cfg: Config):
+    e = cfg.experiment
+    if list(e.axes) != ["incline_deg"]:
+        raise ConfigError(f"experiment.axes: kind {e.kind!r} takes the one axis incline_deg; got {list(e.axes)}")
+
+
+EXPERIMENTS = (
+    Experiment("grid", _general_grid, grid=True, check=_some_axis),
+    Experiment("orientation_map", _orientation_map, grid=True, check=_two_axes),
+    Experiment("incline_curves", _incline_curves, grid=True, turns_rear=True, check=_incline_axis),
+    Experiment("active_tail", _active_tail, grid=True, turns_rear=True, check=_incline_axis),
+    Experiment("head_down", _head_down, grid=True, turns_rear=True, check=_incline_axis),
+    Experiment("support_region", _support_region, grid=True, sections=("support_region",)),
+    Experiment("passive_ankle", _passive_ankle, grid=True, turns_rear=True, sections=("passive_ankle",)),
 )

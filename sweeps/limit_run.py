@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 
+from .registry import Experiment
 from .schema import Config
 
 
@@ -124,3 +125,6 @@ def run_limit_surface(cfg: Config, out_dirs):
         foot_fit=result["foot_fit"],
         foot_rows=len(result["foot"]["p"]),
     )
+
+
+EXPERIMENTS = (Experiment("limit_surface", run_limit_surface, sections=("limit_surface",)),)

@@ -17,6 +17,7 @@ import numpy as np
 from gecko_jax.workflows.sweeps import grid_axis, n_flagged
 
 from .common import grid_of, to_numpy
+from .registry import Experiment
 from .schema import Config, shipped_robot
 
 # A grid point counts as inside a polygon within this distance (m): HiGHS and the exact solve hold
@@ -411,4 +412,8 @@ def run_design_region(cfg: Config, out_dirs):
     return summary
 
 
-RUNNERS = dict(region=run_region, capacity=run_capacity, design_region=run_design_region)
+EXPERIMENTS = (
+    Experiment("region", run_region, sections=("region",)),
+    Experiment("capacity", run_capacity, sections=("capacity",)),
+    Experiment("design_region", run_design_region, sections=("design_region", "design")),
+)

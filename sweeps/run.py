@@ -7,8 +7,9 @@ import json
 import os
 import time
 
-from .common import setup_jax
-from .schema import GRID_KINDS, Config
+from .common import Incomplete, setup_jax, store_path
+from .registry import experiment
+from .schema import Config
 
 
 def run_experiment(cfg: Config, run_dir: str, store_dir=None):
@@ -16,7 +17,9 @@ def run_experiment(cfg: Config, run_dir: str, store_dir=None):
 
     A grid experiment's labeled result goes to ``<store dir>/<name>.zarr``:
     ``cfg.sweep.store_dir``, else ``cfg.out_dir``, else ``store_dir``, else ``run_dir``.
+    The kind's runner comes from the registry (sweeps/registry.py); an unknown kind raises ``ConfigError``.
     """
+    exp = experiment(cfg.experiment.kind)  # before anything is written
     setup_jax(cfg)
     out_dirs = [run_dir] + ([cfg.out_dir] if cfg.out_dir else [])
     for d in out_dirs:
@@ -26,13 +29,9 @@ def run_experiment(cfg: Config, run_dir: str, store_dir=None):
         cfg = dataclasses.replace(cfg, sweep=dataclasses.replace(cfg.sweep, store_dir=os.path.abspath(where)))
     os.makedirs(cfg.sweep.store_dir, exist_ok=True)
     t = time.perf_counter()
-    kind = cfg.experiment.kind
-    if kind in GRID_KINDS:
-        from .common import Incomplete
-        from .grid_run import RUNNERS
-
+    if exp.grid:
         try:
-            summary = RUNNERS[kind](cfg, out_dirs)
+            summary = exp.run(cfg, out_dirs)
         except Incomplete as inc:
             st = inc.status
             summary = dict(
@@ -48,38 +47,10 @@ def run_experiment(cfg: Config, run_dir: str, store_dir=None):
             )
         else:
             if cfg.sweep.store:
-                from .common import store_path
-
                 summary.setdefault("store", store_path(cfg))
             summary.setdefault("status", "complete")
-    elif kind == "climbing_step":
-        from .gait_run import run_climbing_step
-
-        summary = run_climbing_step(cfg, out_dirs)
-    elif kind in ("corner", "pole", "wall_to_ceiling", "rough"):
-        from .terrain_run import RUNNERS as TERRAIN
-
-        summary = TERRAIN[kind](cfg, out_dirs)
-    elif kind in ("tail_study", "preload"):
-        from .claims_run import RUNNERS as CLAIMS
-
-        summary = CLAIMS[kind](cfg, out_dirs)
-    elif kind in ("region", "capacity", "design_region"):
-        from .region_run import RUNNERS as REGIONS
-
-        summary = REGIONS[kind](cfg, out_dirs)
-    elif kind in ("actuation", "posture", "motor_sizing"):
-        from .actuation_run import RUNNERS as ACTUATION
-
-        summary = ACTUATION[kind](cfg, out_dirs)
-    elif kind == "design":
-        from .design_run import run_design
-
-        summary = run_design(cfg, out_dirs)
     else:
-        from .limit_run import run_limit_surface
-
-        summary = run_limit_surface(cfg, out_dirs)
+        summary = exp.run(cfg, out_dirs)
     summary["seconds"] = round(time.perf_counter() - t, 2)
     import jax
 

@@ -7,6 +7,7 @@ out-of-range value fails in ``__post_init__`` with a message naming the key.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,11 +16,26 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from gecko_jax.analyses.design import DesignSpace
+from gecko_jax.analyses.gait import GaitSettings, trot_step
+from gecko_jax.model.contact import Coulomb, Microspine, PreloadAdhesion
 from gecko_jax.model.limit_surface import PatchModel
+from gecko_jax.model.robot import STICKYBOT_FOOT_POSITIONS, STICKYBOT_MASS, STICKYBOT_TAIL_POSITION
+from gecko_jax.solve import BarrierSettings
+
+
+def _defaults(cls) -> dict:
+    return {f.name: f.default for f in dataclasses.fields(cls)}
+
 
 # Defaults live in the library; the schema reads them rather than copying them.
-_SPACE = {f.name: f.default for f in dataclasses.fields(DesignSpace)}
+_SPACE = _defaults(DesignSpace)
 _PATCH = PatchModel()
+_BARRIER = BarrierSettings()
+_PRELOAD = _defaults(PreloadAdhesion)
+_COULOMB = _defaults(Coulomb)
+_SPINE = _defaults(Microspine)
+_STEP = {k: p.default for k, p in inspect.signature(trot_step).parameters.items()}  # trot_step's keywords
+_GAIT_SOLVER = GaitSettings()
 
 
 class ConfigError(ValueError):
@@ -43,12 +59,10 @@ class RobotConfig:
     are accepted; ``__post_init__`` converts and checks every row.
     """
 
-    name: str = "stickybot"
-    foot_positions: list[Any] = field(
-        default_factory=lambda: [[0.08, 0.14, -0.02], [-0.08, 0.14, -0.02], [-0.08, -0.14, -0.02], [0.08, -0.14, -0.02]]
-    )
-    mass: float = 0.45
-    tail_position: list[float] | None = field(default_factory=lambda: [0.0, -0.47, -0.02])
+    name: str = "stickybot"  # StickyBot, Table I (gecko_jax.model.robot.STICKYBOT_*)
+    foot_positions: list[Any] = field(default_factory=STICKYBOT_FOOT_POSITIONS.tolist)
+    mass: float = float(STICKYBOT_MASS)
+    tail_position: list[float] | None = field(default_factory=STICKYBOT_TAIL_POSITION.tolist)
     # null: every foot its own DOF (phi_1 .. phi_n). A dict (not a list) so that
     # keys can be overridden; configs/robot/*.yaml name their DOFs.
     angle_dofs: dict[str, AngleDofConfig] | None = None
@@ -232,9 +246,9 @@ class SolverConfig:
     devices: int | None = None  # None: all jax.devices() (one host device per core)
     progress: bool = True
     precision: str | None = None  # "mixed": float32, then float64 at the points float32 flags
-    warm_start: bool = False  # each point from its predecessor on the grid's last axis (smoothed mode)
-    refill: bool = False  # one pool of slots per call (BarrierSettings.refill): pays past ~10^6 points
-    method: str = "interior"  # the exact LP's solver: "interior" or "simplex" (BarrierSettings.method)
+    warm_start: bool = _BARRIER.warm_start  # each point from its predecessor on the grid's last axis (smoothed mode)
+    refill: bool = _BARRIER.refill  # one pool of slots per call (BarrierSettings.refill): pays past ~10^6 points
+    method: str = _BARRIER.method  # the exact LP's solver: "interior" or "simplex" (BarrierSettings.method)
 
     def __post_init__(self):
         if self.dtype not in ("float64", "float32"):
@@ -348,23 +362,24 @@ class LimitSurfaceConfig:
 class GaitConfig:
     """A climbing step (gecko_jax.analyses.gait); used by experiments of kind 'climbing_step'."""
 
-    pairs: list[list[int]] = field(default_factory=lambda: [[1, 3], [0, 2]])  # 0-based; pairs[0][0] is plotted
-    stride_hz: float = 0.5
-    stride_length: float = 0.12  # m (6 cm/s at 0.5 Hz)
-    duty_factor: float = 0.6
-    preload: float = 0.3  # N, compression at touchdown
-    preload_fraction: float = 0.05  # of the stride
-    velocity_ripple: float = 0.5  # COM speed ripple, fraction of the mean
-    ripple_phase: float = 0.25  # slowest instant, a fraction of a step after each touchdown
+    # The step's defaults are gecko_jax.analyses.gait.trot_step's. pairs: 0-based; pairs[0][0] is plotted.
+    pairs: list[list[int]] = field(default_factory=lambda: [list(p) for p in _STEP["pairs"]])
+    stride_hz: float = _STEP["stride_hz"]
+    stride_length: float = _STEP["stride_length"]  # m (6 cm/s at 0.5 Hz)
+    duty_factor: float = _STEP["duty_factor"]
+    preload: float = _STEP["preload"]  # N, compression at touchdown
+    preload_fraction: float = _STEP["preload_fraction"]  # of the stride
+    velocity_ripple: float = _STEP["velocity_ripple"]  # COM speed ripple, fraction of the mean
+    ripple_phase: float = _STEP["ripple_phase"]  # slowest instant, a fraction of a step after each touchdown
     foot_angles_deg: list[float] | None = None  # null: every foot at 0 (aligned)
-    samples_per_phase: int = 8
-    release_cap: float = 1.0  # N
+    samples_per_phase: int = _STEP["samples_per_phase"]
+    release_cap: float = _STEP["release_cap"]  # N
     floor: float = 0.1  # N, least-effort margin floor
     floor_cap_fraction: float = 0.9  # a sample whose max margin is lower gets this fraction of it
     speed_hz: GridConfig = field(default_factory=lambda: GridConfig(0.25, 2.0, 0.05))
     tradeoff_points: int = 21
     reference_checks: int = 4  # random samples per case checked by trust-constr, besides A-D
-    t_final: float = 1.0e6
+    t_final: float = _GAIT_SOLVER.t_final  # gecko_jax.analyses.gait.GaitSettings
 
     def check(self, key: str):
         if not self.floor >= 0:
@@ -505,28 +520,6 @@ def _axis(key: str, v) -> AxisConfig:
         raise ConfigError(f"{key} must hold numbers; got {v!r}") from None
 
 
-#: Experiment kinds that evaluate a margin grid (their axes and angle DOFs are checked at start).
-GRID_KINDS = (
-    "grid",
-    "orientation_map",
-    "incline_curves",
-    "active_tail",
-    "head_down",
-    "support_region",
-    "passive_ankle",
-)
-#: Kinds that turn ``experiment.rear_dof`` (aligned 0 / reversed 180).
-REAR_KINDS = ("incline_curves", "active_tail", "head_down", "passive_ankle")
-TERRAIN_KINDS = ("corner", "pole", "wall_to_ceiling", "rough")
-REGION_KINDS = ("region", "capacity", "design_region")
-ACTUATION_KINDS = ("actuation", "posture", "motor_sizing")
-KINDS = (
-    GRID_KINDS
-    + ("design", "limit_surface", "climbing_step", "tail_study", "preload")
-    + TERRAIN_KINDS
-    + REGION_KINDS
-    + ACTUATION_KINDS
-)
 CONTACT_MODELS = ("directional_adhesion", "coulomb", "microspine", "unilateral")
 
 
@@ -539,9 +532,9 @@ class ContactModelConfig:
     alpha_deg: float = 25.0  # directional_adhesion
     f_max: float = 3.0  # N: directional_adhesion (tangential), microspine (along T)
     fn_max: float | None = 3.0  # N, the leg's largest push (null: none)
-    facets: int = 4  # coulomb pyramid faces
-    beta_deg: float = 15.0  # microspine pull-off angle
-    gamma_deg: float = 20.0  # microspine lateral half-angle
+    facets: int = _COULOMB["facets"]  # coulomb pyramid faces
+    beta_deg: float = _SPINE["beta_deg"]  # microspine pull-off angle
+    gamma_deg: float = _SPINE["gamma_deg"]  # microspine lateral half-angle
 
     def limit(self, key: str):
         import gecko_jax as gj
@@ -655,9 +648,10 @@ class TailStudyConfig:
 class PreloadConfig:
     """Preload-dependent adhesion (gecko_jax.model.contact.PreloadAdhesion) through the step (kind 'preload')."""
 
-    alpha_full_deg: float = 25.0  # saturated alpha* (Sec. II: 700 um, full preload)
-    alpha_light_deg: float = 15.0  # alpha* at preload_light (Sec. VI: StickyBot's light preload)
-    preload_light: float = 0.3  # N; the fig11 step's preload
+    # gecko_jax.model.contact.PreloadAdhesion's defaults.
+    alpha_full_deg: float = _PRELOAD["alpha_full_deg"]  # saturated alpha* (Sec. II: 700 um, full preload)
+    alpha_light_deg: float = _PRELOAD["alpha_light_deg"]  # alpha* at preload_light (Sec. VI: light preload)
+    preload_light: float = _PRELOAD["preload_light"]  # N; the fig11 step's preload
     preloads: GridConfig = field(default_factory=lambda: GridConfig(0.05, 2.0, 0.05))  # N
     dynamic: bool = True  # also at the configured speed, with the body's inertia
     bisection_steps: int = 24  # on the sign of d min_margin / d preload
@@ -838,7 +832,7 @@ class ExperimentConfig:
     # Dict[str, dataclass] from the command line (`+experiment.axes.mu={values:[0.5,1]}`).
     axes: dict[str, Any] = field(default_factory=dict)
     angles_deg: dict[str, float] = field(default_factory=dict)  # DOF values (deg) where a DOF is not an axis
-    rear_dof: str = "rear"  # the DOF that kinds in REAR_KINDS turn
+    rear_dof: str = "rear"  # the DOF that kinds with turns_rear (sweeps/registry.py) turn
     best_step_deg: float = 5.0  # grid step (deg) of the best rear angle search (head_down, passive_ankle)
     lateral_internal: bool = True
     check_points: int = 200
@@ -859,8 +853,6 @@ class ExperimentConfig:
 
     def __post_init__(self):
         self.axes = {str(k): _axis(f"experiment.axes.{k}", v) for k, v in self.axes.items()}
-        if self.kind not in KINDS:
-            raise ConfigError(f"experiment.kind must be one of {KINDS}; got {self.kind!r}")
         if self.check_points < 0:
             raise ConfigError(f"experiment.check_points must be >= 0; got {self.check_points}")
         if not 0 < self.best_step_deg <= 90:
@@ -937,39 +929,54 @@ class Config:
     seed: int = 0
 
     def __post_init__(self):
-        kind = self.experiment.kind
-        if kind in GRID_KINDS:
+        from .registry import experiment
+
+        # The kind's Experiment (sweeps/registry.py); an unknown kind is a ConfigError naming every known one.
+        # Looked up here, not in ExperimentConfig, which register() builds on import: the registry imports
+        # the runner modules, which import this module. Then what the kind needs, the checks that need the
+        # robot of the sections it reads, and its own checks.
+        exp = experiment(self.experiment.kind)
+        kind = exp.kind
+        if exp.needs_legs and self.robot.urdf is None:
+            raise ConfigError(
+                f"experiment={kind} needs a robot with legs (robot.urdf and robot.feet_links), e.g. "
+                f"robot=stickybot_legs; robot {self.robot.name!r} has foot coordinates only"
+            )
+        if exp.needs_tail and self.robot.tail_position is None:
+            raise ConfigError(f"experiment={kind} needs a robot with a tail; robot {self.robot.name!r} has none")
+        if exp.turns_rear:
+            names = self.angle_map().names
+            if self.experiment.rear_dof not in names:
+                raise ConfigError(
+                    f"experiment.rear_dof: {self.experiment.rear_dof!r} is not an angle DOF of robot "
+                    f"{self.robot.name!r}; its DOFs: {', '.join(names)}"
+                )
+        if exp.grid:
             self._check_grid()
-        if kind in ("climbing_step", "preload"):
+        if "support_region" in exp.sections:
+            s = self.experiment.support_region
+            s.com_axes(self.robot.robot(), "experiment.support_region")
+            bad = [x for x in s.inclines_deg if not -180 <= x <= 180]
+            if bad:
+                raise ConfigError(f"experiment.support_region.inclines_deg must lie in [-180, 180]; got {bad[0]}")
+        if "gait" in exp.sections:
             self._check_gait()
-        if kind == "tail_study" and self.robot.tail_position is None:
-            raise ConfigError(f"experiment=tail_study needs a robot with a tail; robot {self.robot.name!r} has none")
-        if kind == "capacity":
+        if "capacity" in exp.sections:
             dof = self.experiment.capacity.tool_dof
             if dof not in self.angle_map().names:
                 raise ConfigError(
                     f"experiment.capacity.tool_dof: {dof!r} is not an angle DOF of robot {self.robot.name!r}; "
                     f"its DOFs: {', '.join(self.angle_map().names)}"
                 )
-        if kind in ACTUATION_KINDS:
-            if self.robot.urdf is None:
-                raise ConfigError(
-                    f"experiment={kind} needs a robot with legs (robot.urdf and robot.feet_links), e.g. "
-                    f"robot=stickybot_legs; robot {self.robot.name!r} has foot coordinates only"
-                )
-            dof = self.experiment.rear_dof
-            if dof not in self.angle_map().names:
-                raise ConfigError(
-                    f"experiment.rear_dof: {dof!r} is not an angle DOF of robot {self.robot.name!r}; "
-                    f"its DOFs: {', '.join(self.angle_map().names)}"
-                )
-        if kind in ("design", "design_region"):
+        if "design" in exp.sections:
             # DesignSpace checks every range (and that the envelope admits a
             # layout for this robot's feet); its messages start with the field name.
             try:
                 design_space(self)
             except ValueError as e:
                 raise ConfigError(f"experiment.design.{e}") from None
+        if exp.check is not None:
+            exp.check(self)
 
     def angle_map(self):
         """The robot's angle map with ``experiment.angles_deg`` as the DOF defaults."""
@@ -992,11 +999,6 @@ class Config:
 
         e = self.experiment
         am = self.angle_map()
-        if e.kind in REAR_KINDS and e.rear_dof not in am.names:
-            raise ConfigError(
-                f"experiment.rear_dof: {e.rear_dof!r} is not an angle DOF of robot "
-                f"{self.robot.name!r}; its DOFs: {', '.join(am.names)}"
-            )
         try:
             GridSpec(
                 self.robot.robot(),
@@ -1008,18 +1010,6 @@ class Config:
             )
         except ValueError as err:
             raise ConfigError(f"experiment.{err}") from None
-        if e.kind == "orientation_map" and len(e.axes) != 2:
-            raise ConfigError(f"experiment.axes: an orientation map needs exactly 2 axes; got {list(e.axes)}")
-        if e.kind in ("incline_curves", "active_tail", "head_down") and list(e.axes) != ["incline_deg"]:
-            raise ConfigError(f"experiment.axes: kind {e.kind!r} takes the one axis incline_deg; got {list(e.axes)}")
-        if e.kind == "grid" and not e.axes:
-            raise ConfigError("experiment.axes: a grid needs at least one axis")
-        if e.kind == "support_region":
-            s = e.support_region
-            s.com_axes(self.robot.robot(), "experiment.support_region")
-            bad = [x for x in s.inclines_deg if not -180 <= x <= 180]
-            if bad:
-                raise ConfigError(f"experiment.support_region.inclines_deg must lie in [-180, 180]; got {bad[0]}")
 
     def _check_gait(self):
         from gecko_jax.analyses import gait

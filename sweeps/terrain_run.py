@@ -6,12 +6,12 @@ Each writes ``<name>.png``, merges its cases (prefixed with its name) and its cu
 
 from __future__ import annotations
 
-import json
 import os
 
 import numpy as np
 
-from .common import json_number, spread_indices
+from .common import grid_points, json_number, merge_into_json, spread_indices
+from .registry import Experiment
 from .schema import Config
 
 TERRAIN_FILE = "terrain.json"
@@ -26,10 +26,6 @@ def _models(cfg: Config):
     if t.compare is not None and t.compare.model != t.feet.model:
         out.append((t.compare.model, [t.compare.limit(f"{key}.compare")] * n, t.tail.limit(f"{key}.tail")))
     return out
-
-
-def _axis(g):
-    return np.arange(g.start, g.stop + 0.5 * g.step, g.step)
 
 
 def _solve(cfg: Config, batch):
@@ -95,16 +91,14 @@ def _write(cfg: Config, out_dirs, name, cases, curves, summary, plot):
     from gecko_jax.workflows import plotting
 
     for d in out_dirs:
-        path = os.path.join(d, TERRAIN_FILE)
-        data = {"cases": [], "curves": {}}
-        if os.path.exists(path):
-            with open(path) as fh:
-                data = json.load(fh)
-        data["cases"] = [c for c in data.get("cases", []) if not c["name"].startswith(name)] + cases
-        data.setdefault("curves", {})[name] = curves
-        data.setdefault("summaries", {})[name] = summary["statement"]
-        with open(path, "w") as fh:
-            json.dump(data, fh, indent=1)
+        data = merge_into_json(
+            os.path.join(d, TERRAIN_FILE),
+            name,
+            cases,
+            curves,
+            summary["statement"],
+            lambda c: c["name"].startswith(name),  # cases are named by their experiment's name
+        )
         plot(os.path.join(d, f"{name}.png"))
         plotting.plot_terrain_overview(data["curves"], os.path.join(d, "terrain.png"))
 
@@ -132,7 +126,7 @@ def run_corner(cfg: Config, out_dirs):
 
     e, t = cfg.experiment, cfg.experiment.terrain
     robot = cfg.robot.robot()
-    angles = _axis(t.corner_deg)
+    angles = grid_points(t.corner_deg)
     series, cases, worst, checked, flagged = _sweep_models(
         cfg, lambda feet, tail, a: terrain.corner_scene(robot, feet, a, tail_limit=tail), angles, f"{e.name}_"
     )
@@ -186,7 +180,7 @@ def run_pole(cfg: Config, out_dirs):
 
     e, t = cfg.experiment, cfg.experiment.terrain
     robot = cfg.robot.robot()
-    radii, spreads = _axis(t.radius_m), _axis(t.spread_deg)
+    radii, spreads = grid_points(t.radius_m), grid_points(t.spread_deg)
     c_r = dict(x=radii.tolist(), xlabel=f"pole radius (m), feet spread {t.pole_spread_deg:g} deg", series={})
     c_s = dict(x=spreads.tolist(), xlabel=f"feet spread around the pole (deg), radius {t.pole_radius_m:g} m", series={})
     s_r, cases_r, w_r, n_r, f_r = _sweep_models(
@@ -263,7 +257,7 @@ def run_wall_to_ceiling(cfg: Config, out_dirs):
 
     e, t = cfg.experiment, cfg.experiment.terrain
     robot = cfg.robot.robot()
-    pitch = _axis(t.pitch_deg)
+    pitch = grid_points(t.pitch_deg)
     curves = dict(
         x=pitch.tolist(), xlabel="body pitch through the edge (deg; 0 on the wall, 90 on the ceiling)", series={}
     )
@@ -387,4 +381,9 @@ def run_rough(cfg: Config, out_dirs):
     return summary
 
 
-RUNNERS = dict(corner=run_corner, pole=run_pole, wall_to_ceiling=run_wall_to_ceiling, rough=run_rough)
+EXPERIMENTS = (
+    Experiment("corner", run_corner, sections=("terrain",)),
+    Experiment("pole", run_pole, sections=("terrain",)),
+    Experiment("wall_to_ceiling", run_wall_to_ceiling, sections=("terrain",)),
+    Experiment("rough", run_rough, sections=("terrain",)),
+)

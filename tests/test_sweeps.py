@@ -415,3 +415,37 @@ def test_a_small_grid_runs_in_one_call_of_its_own_size_compiled_for_latency():
     direct = np.asarray(gj.margin(gj.stickybot(), TABLE_I_25, spec.axes["incline_deg"], ang))
     assert np.all(np.isfinite(direct))
     np.testing.assert_allclose(ds["margin"].values, direct, rtol=0, atol=1e-12)
+
+
+def test_an_unknown_kind_is_refused_naming_every_known_kind():
+    """The registry (gecko_sweeps.registry) is the one list of kinds: an unknown kind is a
+    ConfigError naming each of them, not a fall-through to some runner."""
+    from gecko_sweeps import registry
+    from gecko_sweeps.schema import ConfigError
+
+    with pytest.raises(ConfigError, match=r"experiment\.kind must be one of \(.*\); got 'fig12'") as err:
+        compose_config(["experiment=fig8", "experiment.kind=fig12"])
+    assert all(repr(k) in str(err.value) for k in registry.kinds())
+    with pytest.raises(ConfigError, match=r"experiment\.kind must be one of .*'motor_sizing'.*; got 'fig12'"):
+        registry.experiment("fig12")
+
+
+def test_every_registered_kind_has_a_config_and_every_config_a_registered_kind():
+    from omegaconf import OmegaConf
+
+    from gecko_sweeps import registry
+
+    kinds = {n: OmegaConf.load(os.path.join(CONFIGS, "experiment", f"{n}.yaml")).experiment.kind for n in EXPERIMENTS}
+    assert sorted(set(kinds.values())) == sorted(registry.kinds())
+    assert len(registry.kinds()) == len(set(registry.kinds()))
+
+
+def test_a_kind_declared_twice_is_refused():
+    import types
+
+    from gecko_sweeps import grid_run, registry
+
+    twin = types.ModuleType("twin")
+    twin.EXPERIMENTS = (grid_run.EXPERIMENTS[0],)  # pyright: ignore[reportAttributeAccessIssue]
+    with pytest.raises(ValueError, match=r"kind 'grid' is declared twice: in gecko_sweeps\.grid_run and twin"):
+        registry.collect([grid_run, twin])
