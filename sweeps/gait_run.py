@@ -94,9 +94,10 @@ def run_climbing_step(cfg: Config, out_dirs):
         records += _records(case, "max_margin", step, mm, robot, adh, lat, None, held)
         records += _records(case, "least_effort", step, le, robot, adh, lat, floor, held)
 
-    # Independent checks: HiGHS at every sample, trust-constr at labelled and random samples.
+    # Independent checks: HiGHS' LP (max margin) and QP (least effort) at every sample;
+    # trust-constr, a second QP reference, at ``reference_checks`` random samples per case.
     rng = np.random.default_rng(cfg.seed)
-    err_mm, err_le, le_checked = [], [], 0
+    err_mm, err_qp, qp_failed, err_le, le_checked, le_failed = [], [], 0, [], 0, 0
     for c in cases.values():
         step, mm, le = c["step"], c["mm"], c["le"]
         exact = np.array(
@@ -104,12 +105,20 @@ def run_climbing_step(cfg: Config, out_dirs):
         )
         c["exact"] = exact
         err_mm.append(float(np.max(np.abs(np.asarray(mm.margin) - exact))))
-        named = [i for i, lab in enumerate(step.labels) if lab]
-        pick = sorted(set(named) | set(rng.integers(0, step.n_samples, g.reference_checks).tolist()))
-        for i in pick:
+        for i in range(step.n_samples):
+            eff, _, _ = ref.highs_qp_step_effort(robot, adh, step, i, float(c["floor"][i]), lateral_internal=lat)
+            if np.isfinite(eff):
+                err_qp.append(abs(float(le.effort[i]) - eff) / max(eff, 1e-12))
+            else:
+                qp_failed += 1
+        for i in sorted(set(rng.integers(0, step.n_samples, g.reference_checks).tolist())):
             eff, _, _ = ref.qp_step_effort(robot, adh, step, i, float(c["floor"][i]), lateral_internal=lat)
-            err_le.append(abs(float(le.effort[i]) - eff) / max(eff, 1e-12))
-            le_checked += 1
+            # A trust-constr result that violates a constraint is no reference: counted, not compared.
+            if np.isfinite(eff):
+                err_le.append(abs(float(le.effort[i]) - eff) / max(eff, 1e-12))
+                le_checked += 1
+            else:
+                le_failed += 1
 
     # The smallest margin over the stride against stride frequency. Quasi-static,
     # the poses at a phase of the stride do not depend on the frequency (the body's
@@ -213,8 +222,12 @@ def run_climbing_step(cfg: Config, out_dirs):
         max_abs_margin_minus_highs_N=max(err_mm),
         gap_bound_N=gap,
         highs_checked=2 * int(st.n_samples),
+        max_rel_effort_minus_highs_qp=max(err_qp) if err_qp else None,
+        highs_qp_checked=len(err_qp),
+        highs_qp_failed=qp_failed,
         max_rel_effort_minus_trust_constr=max(err_le) if err_le else None,
         trust_constr_checked=le_checked,
+        trust_constr_failed=le_failed,
         gap_bound_effort_N2=gap_le,
         max_least_minus_max_margin_effort_N2=le_vs_mm,
         min_least_effort_margin_minus_floor_N=le_floor,

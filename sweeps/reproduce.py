@@ -1,12 +1,18 @@
 """``gecko-reproduce``: the paper's Figs. 8, 9, 10 and 11 into ``figures/``, with a paper-vs-ours table.
 
-gecko-reproduce [--out figures] [hydra overrides, e.g. solver.dtype=float32 solver.devices=1]
+gecko-reproduce [--out figures] [--jobs N] [hydra overrides, e.g. solver.dtype=float32 solver.devices=1]
+
+The four figures are independent: with ``--jobs 2`` (the default on a machine of two or more
+cores) they run in two processes side by side, Figs. 8-10 in one and Fig. 11 in the other, each
+figure computed exactly as alone (its files are the same, bit for bit).
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
+import multiprocessing
 import os
 import time
 
@@ -67,7 +73,7 @@ def table(summaries) -> str:
     lines.append(
         f"| fig11 | (conclusions) least effort at a margin floor | mean effort {s11['effort_mean_N2']['dynamic']['least_effort']:.2f} "
         f"vs {s11['effort_mean_N2']['dynamic']['max_margin']:.2f} N^2 (max margin) | | floor 0.1 N | "
-        f"{s11['max_rel_effort_minus_trust_constr']:.1e} relative vs trust-constr ({s11['trust_constr_checked']} samples) | |"
+        f"{s11['max_rel_effort_minus_highs_qp']:.1e} relative vs HiGHS' QP ({s11['highs_qp_checked']} samples) | |"
     )
     lines.append(
         f"| fig11 | inertia at 6 cm/s, 0.5 Hz disturbs the balance | min margin {s11['min_margin_N']['dynamic']:.3f} N "
@@ -80,26 +86,58 @@ def table(summaries) -> str:
     return "\n".join(lines)
 
 
+#: The figures of each process with ``--jobs 2``: Fig. 11 (the climbing step) takes about as long
+#: as Figs. 8-10 together (docs/sweeps.md, "The main job").
+GROUPS = (("fig8", "fig9", "fig10"), ("fig11",))
+
+
+def run_figures(names, out, overrides, progress=True) -> dict:
+    """Run the figures ``names`` one after the other into ``out``; their summaries by name."""
+    summaries = {}
+    extra = [] if progress else ["solver.progress=false"]
+    with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3"):
+        for k, name in enumerate(names):
+            # figures/ is this command's own folder: a store from another config is replaced, not refused.
+            over = [f"experiment={name}", "sweep.overwrite=true", *extra, *overrides]
+            cfg = validate(compose(config_name="config", overrides=over))
+            if k == 0:
+                enable_compile_cache(cfg)
+            summary_file = f"summary_{name}.json"
+            summaries[name] = run_experiment(cfg, out, summary_file=summary_file)
+            os.remove(os.path.join(out, summary_file))
+            if not progress:
+                print(f"{name}: done in {summaries[name]['seconds']:.1f} s", flush=True)
+    return summaries
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="figures", help="output folder (default: figures/)")
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="processes that run the figures side by side: 1 or 2 (default: 2 on two or more cores, else 1)",
+    )
     ap.add_argument("overrides", nargs="*", help="Hydra overrides applied to every figure")
     args = ap.parse_args(argv)
+    jobs = (2 if (os.cpu_count() or 1) >= 2 else 1) if args.jobs is None else args.jobs
+    if jobs not in (1, 2):
+        ap.error(f"--jobs must be 1 or 2; got {args.jobs}")
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
-    summaries = {}
-    with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3"):
-        for name in EXPERIMENTS:
-            # figures/ is this command's own folder: a store from another config is replaced, not refused.
-            cfg = validate(
-                compose(config_name="config", overrides=[f"experiment={name}", "sweep.overwrite=true", *args.overrides])
-            )
-            if name == EXPERIMENTS[0]:
-                enable_compile_cache(cfg)
-            summaries[name] = run_experiment(cfg, args.out)
-            os.replace(os.path.join(args.out, "summary.json"), os.path.join(args.out, f"summary_{name}.json"))
-    for name in EXPERIMENTS:
-        os.remove(os.path.join(args.out, f"summary_{name}.json"))
+    if jobs == 1:
+        summaries = run_figures(EXPERIMENTS, args.out, args.overrides)
+    else:
+        print(f"running {' + '.join(', '.join(g) for g in GROUPS)} in {len(GROUPS)} processes", flush=True)
+        # spawn: each worker starts JAX of its own (a fork would copy this process's state).
+        ctx = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(len(GROUPS), mp_context=ctx) as pool:
+            futures = [pool.submit(run_figures, g, args.out, args.overrides, False) for g in GROUPS]
+            done = {}
+            for f in futures:
+                done.update(f.result())
+        summaries = {name: done[name] for name in EXPERIMENTS}
     total = time.perf_counter() - t0
     summaries["total_seconds"] = round(total, 1)
     with open(os.path.join(args.out, "summary.json"), "w") as fh:

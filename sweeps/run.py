@@ -12,7 +12,7 @@ from .registry import experiment
 from .schema import Config
 
 
-def run_experiment(cfg: Config, run_dir: str, store_dir=None):
+def run_experiment(cfg: Config, run_dir: str, store_dir=None, summary_file: str = "summary.json"):
     """Run ``cfg.experiment`` and write its files into ``run_dir`` (and ``cfg.out_dir`` if set).
 
     A grid experiment's labeled result goes to ``<store dir>/<name>.zarr``:
@@ -55,6 +55,6 @@ def run_experiment(cfg: Config, run_dir: str, store_dir=None):
     import jax
 
     summary["host_devices"] = len(jax.devices())
-    with open(os.path.join(run_dir, "summary.json"), "w") as fh:
+    with open(os.path.join(run_dir, summary_file), "w") as fh:
         json.dump(summary, fh, indent=2)
     return summary

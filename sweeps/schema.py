@@ -378,7 +378,9 @@ class GaitConfig:
     floor_cap_fraction: float = 0.9  # a sample whose max margin is lower gets this fraction of it
     speed_hz: GridConfig = field(default_factory=lambda: GridConfig(0.25, 2.0, 0.05))
     tradeoff_points: int = 21
-    reference_checks: int = 4  # random samples per case checked by trust-constr, besides A-D
+    # Random samples per case that trust-constr checks too (HiGHS' QP checks every sample; trust-constr's
+    # barrier can stall for seconds at a sample, so the main job leaves it to the tests: 0).
+    reference_checks: int = 0
     t_final: float = _GAIT_SOLVER.t_final  # gecko_jax.analyses.gait.GaitSettings
 
     def check(self, key: str):

@@ -121,6 +121,20 @@ def test_least_effort_below_max_margin_and_above_floor(trot):
     assert np.all(le.margin >= 0.08 - 1e-6)  # the floor, to the barrier's centring (slack > 0 exactly)
 
 
+def test_least_effort_against_highs_qp_within_gap(trot):
+    """Reference: HiGHS' QP solver (highspy, active set, feasibility tolerances 1e-10) on the same
+    QP, at every sample of the trot. The exact optimum lies below the barrier's least effort by at
+    most its gap bound (m/t, N^2); 1e-7 N^2 of slack covers HiGHS' 1e-10 tolerances times forces
+    of a few N. The QP's forces hold the floor and equilibrium as HiGHS reports them (1e-8)."""
+    step, _, le = trot
+    le = jax.tree_util.tree_map(np.asarray, le)
+    for i in range(step.n_samples):
+        eff, fb, status = ref.highs_qp_step_effort(ROBOT, ADH15, step, i, 0.08, lateral_internal=False)
+        assert status == "Optimal", (i, status)
+        assert eff - 1e-7 <= le.effort[i] <= eff + le.gap_bound[i] + 1e-7, (i, le.effort[i], eff)
+        assert np.all(np.isfinite(fb))
+
+
 @pytest.mark.full
 def test_random_cases_against_highs_and_trust_constr():
     rng = np.random.default_rng(20261213)
@@ -146,6 +160,8 @@ def test_random_cases_against_highs_and_trust_constr():
         # The barrier's effort is within m/t = 2e-5 N^2 above the optimum; trust-constr is
         # converged to 1e-12 in gradient. 1e-4 relative leaves room for both.
         assert abs(le.effort[i] - eff) <= 1e-4 * max(eff, 1e-2), (i, le.effort[i], eff)
+        exact, _, status = ref.highs_qp_step_effort(robot, ADH15, step, i, float(floor[i]))
+        assert status == "Optimal" and exact - 1e-7 <= le.effort[i] <= exact + le.gap_bound[i] + 1e-7
         assert le.effort[i] <= mm.effort[i] + le.gap_bound[i]
         assert _equilibrium_residual(robot, step, i, le.forces_body[i], le.tail_force[i]) <= 1e-8
 

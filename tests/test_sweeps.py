@@ -1,6 +1,7 @@
 """Sweeps: configs compose and validate, outputs have documented names/shapes, paper claims, sharding."""
 
 import csv
+import dataclasses
 import glob
 import json
 import os
@@ -212,7 +213,15 @@ def test_fig11_outputs_and_checks(tmp_path):
         if r["label"] == "A":
             assert ff[1, 2] == pytest.approx(0.3, abs=1e-9)  # the requested preload
     assert s["max_abs_margin_minus_highs_N"] <= s["gap_bound_N"]
-    assert s["max_rel_effort_minus_trust_constr"] <= 1e-4
+    # HiGHS' QP at every sample: the barrier's least effort lies above the exact optimum by at most
+    # gap_bound_effort_N2 (~2e-5 N^2) on efforts of ~10 N^2 (2e-6 relative); 1e-5 leaves room for
+    # HiGHS' own 1e-10 feasibility tolerances.
+    assert s["highs_qp_failed"] == 0 and s["highs_qp_checked"] == 2 * s["samples_per_case"]
+    assert s["max_rel_effort_minus_highs_qp"] <= 1e-5
+    # trust-constr at one random sample per case: compared where it holds the constraints (1e-4, its
+    # barrier's stopping tolerance at these scales), counted where it does not.
+    assert s["trust_constr_checked"] + s["trust_constr_failed"] == 2
+    assert s["trust_constr_checked"] == 0 or s["max_rel_effort_minus_trust_constr"] <= 1e-4
     assert s["max_eq_residual_N"] <= 1e-8 and s["flagged_points"] == 0
     assert s["max_least_minus_max_margin_effort_N2"] <= s["gap_bound_effort_N2"]
     with open(tmp_path / "fig11_speed.csv") as fh:
@@ -393,22 +402,24 @@ def test_best_index_gives_ties_to_the_first_not_to_rounding():
 def test_a_small_grid_runs_in_one_call_of_its_own_size_compiled_for_latency():
     """RunOptions.for_points: a float64 grid that fits in one call of at most LATENCY_BATCH points
     takes one call of the next power of two (>= 8, a multiple of the devices), compiled for
-    latency; anything else keeps its options. Reference for the numbers: gecko_jax.margin on the
-    same 37 points, itself a latency call (the same loops and options, another padding), so
-    equal to float64 rounding: 1e-12 N on margins of at most 1.4 N."""
+    latency; a sweep of at most LATENCY_SWEEP_POINTS (not mixed precision) keeps its calls and
+    compiles them with the latency options; anything else keeps its options. Reference for the
+    numbers: gecko_jax.margin on the same 37 points, itself a latency call (the same loops and
+    options, another padding), so equal to float64 rounding: 1e-12 N on margins of at most 1.4 N."""
     from gecko_jax.solve import LATENCY_BATCH
 
     o = sweeps.RunOptions(progress=False)
     n = o.devices
     small = o.for_points(37)
     assert small.chunk_size == -(-64 // n) * n and small.latency and not o.latency
-    assert o.for_points(LATENCY_BATCH + 1) == o and o.for_points(3).chunk_size == -(-8 // n) * n
-    for other in (
-        sweeps.RunOptions(dtype="float32"),
-        sweeps.RunOptions(precision="mixed"),
-        sweeps.RunOptions(chunk_size=16),
-    ):
-        assert other.for_points(37) == other
+    assert o.for_points(3).chunk_size == -(-8 // n) * n
+    mid = o.for_points(LATENCY_BATCH + 1)
+    assert mid == dataclasses.replace(o, compile_for_latency=True) and mid.latency
+    assert o.for_points(sweeps.LATENCY_SWEEP_POINTS + 1) == o
+    for other in (sweeps.RunOptions(dtype="float32"), sweeps.RunOptions(chunk_size=16)):
+        assert other.for_points(37) == dataclasses.replace(other, compile_for_latency=True)
+    mixed = sweeps.RunOptions(precision="mixed")
+    assert mixed.for_points(37) == mixed and not mixed.for_points(37).latency
     spec = sweeps.GridSpec(gj.stickybot(), TABLE_I_25, {"incline_deg": np.arange(0.0, 181.0, 5.0)})
     ds = sweeps.grid(spec, o)
     ang = np.broadcast_to(spec.angle_map.angles({}), (37, 4))  # the grid's foot angles (no angle axis)

@@ -14,6 +14,7 @@ import warnings
 import numpy as np
 from scipy.optimize import linprog
 
+from ..model.contact import limit_rows
 from ..model.statics import GRAVITY as _G
 from ..model.validation import check_limit, check_problem, check_robot, flatten_problem
 
@@ -31,6 +32,7 @@ __all__ = [
     "lp_min_torques",
     "lp_step_margin",
     "qp_step_effort",
+    "highs_qp_step_effort",
     "LoadLP",
     "lp_support",
     "lp_capacity",
@@ -88,7 +90,7 @@ def lp_solve(
     mass = float(robot.mass)
     theta = np.deg2rad(float(incline_deg))
     phis = np.deg2rad(np.asarray(foot_angles_deg, dtype=float).reshape(n))
-    A_f, p_f = (np.asarray(a, dtype=float) for a in adhesion.rows())
+    A_f, p_f = (np.asarray(a, dtype=float) for a in limit_rows(adhesion))
     nt = 1 if tail is not None else 0
     nv = 3 * n + nt + 1  # forces, tail, d
     idx_d = nv - 1
@@ -455,7 +457,7 @@ def _step_constraints(robot, limit, step, i, lateral_internal):
     mass = float(robot.mass)
     acc = np.asarray(step.com_accel[i], dtype=float)
     limits = list(limit) if isinstance(limit, (list, tuple)) else [limit] * n
-    rows_of = [tuple(np.asarray(a, dtype=float) for a in lim.rows()) for lim in limits]
+    rows_of = [tuple(np.asarray(a, dtype=float) for a in limit_rows(lim)) for lim in limits]
 
     A_eq = np.zeros((6, nf))
     for j in range(n):
@@ -596,6 +598,59 @@ def qp_step_effort(robot, limit, step, i, floor, *, lateral_internal=True, x0=No
     )
     effort = float(res.fun) if viol <= 1e-7 else np.nan
     return effort, x[: 3 * c["n"]].reshape(-1, 3), res
+
+
+def highs_qp_step_effort(robot, limit, step, i, floor, *, lateral_internal=True, tol=1e-10):
+    """Least effort (N^2) of sample ``i`` with margin >= ``floor`` (N), by HiGHS' QP solver
+    (``highspy``: an active-set method on the convex QP, to primal and dual feasibility ``tol``).
+
+    The same QP as :func:`qp_step_effort` (``min sum Q f^2`` over the body-frame forces subject to
+    equilibrium, every margin row ``>= floor`` and the release rows), solved exactly where
+    trust-constr's barrier can stall (it hit its iteration cap on Fig. 11's first sample).
+    Returns ``(effort, forces_body (n, 3), status)``: ``effort`` is ``nan`` unless HiGHS reports
+    the model ``Optimal`` (``status``, its model status string, says why).
+    """
+    import highspy
+
+    c = _step_constraints(robot, limit, step, i, lateral_internal)
+    Q = np.asarray(c["Q"], float)
+    n = Q.size
+    blocks = [(c["A_eq"], c["b_eq"], c["b_eq"]), (c["M"], c["m"] + floor, np.full(len(c["m"]), np.inf))]
+    if len(c["h"]):
+        blocks.append((c["H"], c["h"], np.full(len(c["h"]), np.inf)))
+    A = np.vstack([b[0] for b in blocks])
+    # Column-wise sparse storage (HiGHS' kColwise) of the dense rows.
+    rows = [np.nonzero(A[:, j])[0] for j in range(n)]
+    start = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int32)
+    index = np.concatenate(rows).astype(np.int32)
+    value = np.concatenate([A[r, j] for j, r in enumerate(rows)]).astype(np.float64)
+    inf = highspy.kHighsInf
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = n, A.shape[0]
+    lp.col_cost_ = np.zeros(n)
+    lp.col_lower_, lp.col_upper_ = np.full(n, -inf), np.full(n, inf)
+    lp.row_lower_ = np.concatenate([b[1] for b in blocks])
+    lp.row_upper_ = np.minimum(np.concatenate([b[2] for b in blocks]), inf)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = start, index, value
+    hessian = highspy.HighsHessian()
+    hessian.dim_, hessian.format_ = n, highspy.HessianFormat.kTriangular
+    hessian.start_ = np.arange(n + 1, dtype=np.int32)
+    hessian.index_ = np.arange(n, dtype=np.int32)
+    hessian.value_ = 2.0 * Q
+    model = highspy.HighsModel()
+    model.lp_, model.hessian_ = lp, hessian
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("primal_feasibility_tolerance", tol)
+    h.setOptionValue("dual_feasibility_tolerance", tol)
+    h.passModel(model)
+    h.run()
+    status = h.modelStatusToString(h.getModelStatus())
+    x = np.asarray(h.getSolution().col_value, float)
+    if status != "Optimal":
+        return np.nan, np.full((c["n"], 3), np.nan), status
+    return float(np.sum(Q * x * x)), x[: 3 * c["n"]].reshape(-1, 3), status
 
 
 # ----------------------------------------------------------------------------

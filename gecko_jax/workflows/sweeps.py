@@ -347,6 +347,12 @@ class SceneGridSpec(_Spec):
 #: milliseconds, and few enough calls that their dispatch is noise.
 CALL_POINTS = 2048
 
+#: A sweep of at most this many points (not mixed precision) compiles its calls with the
+#: solver's latency options (:data:`gecko_jax.solve.LATENCY_OPTIONS`, :attr:`RunOptions.compile_for_latency`):
+#: its time is its compilation's, which those options shorten, while the slower kernels they
+#: compile cost a larger sweep more than they save (docs/sweeps.md, "Compilation").
+LATENCY_SWEEP_POINTS = 1 << 16
+
 
 @dataclasses.dataclass(frozen=True)
 class RunOptions:
@@ -371,6 +377,9 @@ class RunOptions:
         devices: JAX devices to split each chunk over (default: all).
         progress: a tqdm progress bar.
         desc: the progress bar's label.
+        compile_for_latency: compile every call with the solver's latency options
+            (:data:`gecko_jax.solve.LATENCY_OPTIONS`), whatever its size; :meth:`for_points`
+            sets it for a sweep of at most :data:`LATENCY_SWEEP_POINTS` points.
     """
 
     settings: BarrierSettings | None = None
@@ -380,6 +389,7 @@ class RunOptions:
     devices: int | None = None
     progress: bool = True
     desc: str = "grid"
+    compile_for_latency: bool = False
 
     def __post_init__(self):
         dtype = None if self.precision == "mixed" and self.dtype is None else jnp.dtype(self.dtype)
@@ -410,20 +420,26 @@ class RunOptions:
         latency compilation (its loops, XLA's loop emitters:
         :data:`gecko_jax.solve.LATENCY_OPTIONS`) serves them (StickyBot over 37 inclines,
         a fresh process's first grid: 6.6 s before, 1.4 s; docs/solver.md, "Latency"). A few
-        power-of-two sizes serve every small sweep. Other options are returned as they are
-        (float32's compilation is the batched one at every size).
+        power-of-two sizes serve every small sweep. A sweep of at most
+        :data:`LATENCY_SWEEP_POINTS` points (not mixed precision) also compiles its calls of
+        ``chunk_size`` with XLA's latency options (:attr:`compile_for_latency`). Other options
+        are returned as they are (float32's compilation is the batched one at every size).
         """
-        n = typing.cast(int, self.devices)  # resolved
+        o = self
+        if self.precision is None and int(points) <= LATENCY_SWEEP_POINTS:
+            o = dataclasses.replace(o, compile_for_latency=True)
+        n = typing.cast(int, o.devices)  # resolved
         call = max(8, 1 << max(0, int(points) - 1).bit_length())
         call = -(-call // n) * n
-        if call > self.padded_chunk or not self.latency_at(call):
-            return self
-        return dataclasses.replace(self, chunk_size=call)
+        if call > o.padded_chunk or not (o.precision is None and is_small(call, o.dtype)):
+            return o
+        return dataclasses.replace(o, chunk_size=call)
 
     def latency_at(self, call: int) -> bool:
-        """Whether calls of ``call`` points compile for latency: float64 calls of at most
-        :data:`gecko_jax.solve.LATENCY_BATCH` points, not mixed precision."""
-        return self.precision is None and is_small(call, self.dtype)
+        """Whether calls of ``call`` points compile with the latency options: float64 calls of at
+        most :data:`gecko_jax.solve.LATENCY_BATCH` points, or any call under
+        :attr:`compile_for_latency`; never mixed precision."""
+        return self.precision is None and (self.compile_for_latency or is_small(call, self.dtype))
 
     @property
     def latency(self) -> bool:
@@ -444,6 +460,7 @@ class RunOptions:
             dtype=self.dtype.name,
             precision=self.precision,
             chunk_size=self.chunk_size,
+            compile_for_latency=self.compile_for_latency,
         )
 
 
