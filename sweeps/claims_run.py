@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
-from .common import grid_points, intervals, write_csv
+from .common import grid_points, intervals, write_table_figure
 from .registry import Experiment
 from .schema import Config, gait_step_kwargs
 
@@ -19,11 +17,8 @@ TAIL_STUDY_COLUMNS = [
     "front_adhesion_no_tail",
 ]
 PRELOAD_COLUMNS = ["preload_N", "alpha_deg", "min_margin_stride", "min_margin_stride_dynamic"]
-
-
-def _write_csv(path, columns, data):
-    """Every column to 9 significant digits, an infeasible point (NaN) empty."""
-    write_csv(path, columns, data, first=".9g", rest=".9g", nan="")
+# The tables' format: every column to 9 significant digits, an infeasible point (NaN) empty.
+_CSV_FORMAT = dict(first=".9g", rest=".9g", nan="")
 
 
 def run_tail_study(cfg: Config, out_dirs):
@@ -132,13 +127,8 @@ def run_tail_study(cfg: Config, out_dirs):
         f"({row_vs[i90]:+.3f} N at 90 deg); as a support by {summary['margin_support_minus_no_tail_N']['min']:+.3f} to "
         f"{summary['margin_support_minus_no_tail_N']['max']:+.3f} N ({sup_vs[i90]:+.3f} N at 90 deg)."
     )
-    for d in out_dirs:
-        _write_csv(os.path.join(d, f"{e.name}.csv"), TAIL_STUDY_COLUMNS, cols)
-        plotting.plot_tail_study(
-            cols,
-            os.path.join(d, f"{e.name}.png"),
-            title=f"{e.name} ({cfg.robot.name}, alpha* = {cfg.adhesion.alpha_deg:g} deg, feet at 0 deg)",
-        )
+    title = f"{e.name} ({cfg.robot.name}, alpha* = {cfg.adhesion.alpha_deg:g} deg, feet at 0 deg)"
+    write_table_figure(out_dirs, e.name, TAIL_STUDY_COLUMNS, cols, plotting.plot_tail_study, title, _CSV_FORMAT)
     return summary
 
 
@@ -258,16 +248,13 @@ def run_preload(cfg: Config, out_dirs):
             else "."
         )
     )
-    for d in out_dirs:
-        _write_csv(os.path.join(d, f"{e.name}.csv"), [c for c in PRELOAD_COLUMNS if c in cols], cols)
-        plotting.plot_preload(
-            cols,
-            os.path.join(d, f"{e.name}.png"),
-            best=qs["preload_N"],
-            title=f"{e.name} ({cfg.robot.name}, {g.stride_hz:g} Hz stride): alpha*(P) "
-            f"{model.alpha_light_deg:g} deg at {model.preload_light:g} N, "
-            f"saturating at {model.alpha_full_deg:g} deg",
-        )
+    title = (
+        f"{e.name} ({cfg.robot.name}, {g.stride_hz:g} Hz stride): alpha*(P) "
+        f"{model.alpha_light_deg:g} deg at {model.preload_light:g} N, "
+        f"saturating at {model.alpha_full_deg:g} deg"
+    )
+    columns = [c for c in PRELOAD_COLUMNS if c in cols]
+    write_table_figure(out_dirs, e.name, columns, cols, plotting.plot_preload, title, _CSV_FORMAT, best=qs["preload_N"])
     return summary
 
 

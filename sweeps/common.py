@@ -214,6 +214,15 @@ def write_csv(path: str, columns, data, first: str = "g", rest: str = ".6f", nan
             w.writerow([cell(row[0], first)] + [cell(v, rest) for v in row[1:]])
 
 
+def write_table_figure(out_dirs, name, columns, data, plot, title, csv_format=None, **plot_kw):
+    """Into each output folder: ``<name>.csv``, the table of ``data[c]`` for each of ``columns``
+    (:func:`write_csv`, ``csv_format`` its format keywords), and ``<name>.png``, drawn by
+    ``plot(data, path, title=title, **plot_kw)``."""
+    for d in out_dirs:
+        write_csv(os.path.join(d, f"{name}.csv"), columns, data, **(csv_format or {}))
+        plot(data, os.path.join(d, f"{name}.png"), title=title, **plot_kw)
+
+
 def merge_into_json(path: str, name: str, cases: list, curves, statement: str, replaces) -> dict:
     """Merge one experiment's ``cases``, ``curves`` and summary ``statement`` into the JSON file that several
     experiments share (``{"cases": [...], "curves": {name: ...}, "summaries": {name: ...}}``), keeping the

@@ -251,12 +251,7 @@ def run_climbing_step(cfg: Config, out_dirs):
             gait=dict(
                 pairs=[list(p) for p in g.pairs],
                 stride_hz=g.stride_hz,
-                stride_length=g.stride_length,
-                duty_factor=g.duty_factor,
-                preload=g.preload,
-                preload_fraction=g.preload_fraction,
-                velocity_ripple=g.velocity_ripple,
-                ripple_phase=g.ripple_phase,
+                **g.stride(),
                 release_cap=g.release_cap,
                 floor=g.floor,
                 floor_cap_fraction=g.floor_cap_fraction,

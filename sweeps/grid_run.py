@@ -20,6 +20,7 @@ from .common import (
     stored_grid,
     write_csv,
     write_dataset,
+    write_table_figure,
 )
 from .registry import Experiment
 from .schema import Config, ConfigError
@@ -191,15 +192,11 @@ def _incline_curves(cfg: Config, out_dirs):
         alpha_deg=cfg.adhesion.alpha_deg,
         f_max_N=cfg.adhesion.f_max,
     )
-    for d in out_dirs:
-        write_csv(os.path.join(d, f"{e.name}.csv"), FIG10_COLUMNS, cols)
-        title = f"{e.name}: margin vs incline, fore-aft internal forces (alpha* = {cfg.adhesion.alpha_deg:g})"
-        plotting.plot_fig10(
-            cols,
-            os.path.join(d, f"{e.name}.png"),
-            title=title if cfg.robot.name == "stickybot" else f"{cfg.robot.name}, {title}",
-            annotate=cfg.robot.name == "stickybot",
-        )
+    title = f"{e.name}: margin vs incline, fore-aft internal forces (alpha* = {cfg.adhesion.alpha_deg:g})"
+    if cfg.robot.name != "stickybot":
+        title = f"{cfg.robot.name}, {title}"
+    annotate = cfg.robot.name == "stickybot"
+    write_table_figure(out_dirs, e.name, FIG10_COLUMNS, cols, plotting.plot_fig10, title, annotate=annotate)
     return summary
 
 
@@ -382,13 +379,8 @@ def _active_tail(cfg: Config, out_dirs):
             f"elsewhere; an active tail lifted where it hinders keeps the no-tail margin there."
         ),
     )
-    for d in out_dirs:
-        write_csv(os.path.join(d, f"{e.name}.csv"), ACTIVE_TAIL_COLUMNS, out)
-        plotting.plot_active_tail(
-            out,
-            os.path.join(d, f"{e.name}.png"),
-            title=f"{e.name} ({cfg.robot.name}): tail engaged or lifted per incline",
-        )
+    title = f"{e.name} ({cfg.robot.name}): tail engaged or lifted per incline"
+    write_table_figure(out_dirs, e.name, ACTIVE_TAIL_COLUMNS, out, plotting.plot_active_tail, title)
     return summary
 
 
@@ -441,13 +433,8 @@ def _head_down(cfg: Config, out_dirs):
         gap_bound_N=res.attrs["gap_bound"],
         flagged_points=n_flagged(res),
     )
-    for d in out_dirs:
-        write_csv(os.path.join(d, f"{e.name}.csv"), HEAD_DOWN_COLUMNS, out)
-        plotting.plot_head_down(
-            out,
-            os.path.join(d, f"{e.name}.png"),
-            title=f"{e.name} ({cfg.robot.name}): rear feet aligned, reversed and best",
-        )
+    title = f"{e.name} ({cfg.robot.name}): rear feet aligned, reversed and best"
+    write_table_figure(out_dirs, e.name, HEAD_DOWN_COLUMNS, out, plotting.plot_head_down, title)
     return summary
 
 

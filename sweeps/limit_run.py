@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 
@@ -25,19 +26,8 @@ def run_limit_surface(cfg: Config, out_dirs):
         pts, groups, trial = L.synthetic_experiment(
             model, paths=lc.paths, repeats=lc.repeats, noise=lc.noise, seed=cfg.seed
         )
-        source = dict(
-            synthetic=dict(
-                mu=model.mu,
-                alpha_deg=model.alpha_deg,
-                f_max=model.f_max,
-                saturation=model.saturation,
-                delta=model.delta,
-                beta=model.beta,
-                paths=lc.paths,
-                repeats=lc.repeats,
-                noise_N=lc.noise,
-            )
-        )
+        # The patch model's parameters, then how it was sampled.
+        source = dict(synthetic=dict(dataclasses.asdict(model), paths=lc.paths, repeats=lc.repeats, noise_N=lc.noise))
     fit = L.fit_eq1(pts, groups=groups, bootstrap=lc.bootstrap, seed=cfg.seed)
     toe = L.from_eq1(fit.mu, fit.alpha_deg, fit.f_max)
     angles = list(lc.toe_angles_deg)
@@ -53,28 +43,12 @@ def run_limit_surface(cfg: Config, out_dirs):
     foot_fit = L.fit_eq1(fpts, bootstrap=0, x0=(fit.mu, fit.alpha_deg, len(angles) * fit.f_max))
     result = dict(
         source=source,
-        patch_fit=dict(
-            mu=fit.mu,
-            alpha_deg=fit.alpha_deg,
-            f_max=fit.f_max,
-            mean_abs_error=fit.mean_abs_error,
-            se_mu=fit.se_mu,
-            se_alpha_deg=fit.se_alpha_deg,
-            se_f_max=fit.se_f_max,
-            se_mean_abs_error=fit.se_mean_abs_error,
-            points=fit.points,
-            bootstrap=lc.bootstrap,
-        ),
+        patch_fit=dict(fit.as_dict(), bootstrap=lc.bootstrap),
         toe=dict(A=np.asarray(toe.A).tolist(), p=np.asarray(toe.p).tolist()),
         toe_angles_deg=angles,
         foot=dict(A=np.asarray(foot.A).tolist(), p=np.asarray(foot.p).tolist()),
-        foot_fit=dict(
-            mu=foot_fit.mu,
-            alpha_deg=foot_fit.alpha_deg,
-            f_max=foot_fit.f_max,
-            mean_abs_error=foot_fit.mean_abs_error,
-            points=foot_fit.points,
-        ),
+        # Fitted without a bootstrap: no standard errors.
+        foot_fit={k: v for k, v in foot_fit.as_dict().items() if not k.startswith("se_")},
         compression_cap_N=lc.cap,
     )
     tn_data = pts[np.abs(pts[:, 0]) < lc.slice_halfwidth][:, [1, 2]]

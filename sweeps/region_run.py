@@ -91,6 +91,15 @@ def _highs_check(scene, R, n):
     return worst, n
 
 
+def _write(out_dirs, name, doc, plotted, plot, title):
+    """Into each output folder: ``<name>.json``, the file ``doc``, and ``<name>.png``, drawn by
+    ``plot(plotted, path, title=title)``."""
+    for d in out_dirs:
+        with open(os.path.join(d, f"{name}.json"), "w") as fh:
+            json.dump(doc, fh, indent=1)
+        plot(plotted, os.path.join(d, f"{name}.png"), title=title)
+
+
 def _case(name, scene, R, **extra):
     from gecko_jax.model import scene as sc
 
@@ -193,19 +202,13 @@ def run_region(cfg: Config, out_dirs):
         grid_agrees=all(row.get("grid_agrees", True) for row in rows),
         max_highs_miss_m=max(row["max_highs_miss_m"] for row in rows),
     )
-    for d in out_dirs:
-        with open(os.path.join(d, "region.json"), "w") as fh:
-            json.dump({"cases": cases}, fh, indent=1)
-        plotting.plot_regions(
-            panels,
-            os.path.join(d, "region.png"),
-            title=f"Robust support regions (margin >= {r.floor:g} N): exact polygons over the grid",
-        )
+    title = f"Robust support regions (margin >= {r.floor:g} N): exact polygons over the grid"
+    _write(out_dirs, "region", {"cases": cases}, panels, plotting.plot_regions, title)
     return summary
 
 
 def run_capacity(cfg: Config, out_dirs):
-    from gecko_jax.analyses import regions
+    from gecko_jax.analyses import capacity
     from gecko_jax.model import robot as rb
     from gecko_jax.model import scene as sc
     from gecko_jax.solve import reference
@@ -219,15 +222,15 @@ def run_capacity(cfg: Config, out_dirs):
 
     def solve(label, scene, kind, x, x_name, **kw):
         nonlocal worst, checked, flagged
-        c = to_numpy(regions.capacity(scene, kind, floor=k.floor, **kw))
+        c = to_numpy(capacity.capacity(scene, kind, floor=k.floor, **kw))
         flat = to_numpy(sc.broadcast_flat(scene, (len(x),)))
         vals = [None if not c.converged[i] else (None if c.unbounded[i] else float(c.value[i])) for i in range(len(x))]
-        curves[label] = dict(x_name=x_name, x=[float(v) for v in x], value=vals, unit=regions.CAPACITY_KINDS[kind])
+        curves[label] = dict(x_name=x_name, x=[float(v) for v in x], value=vals, unit=capacity.CAPACITY_KINDS[kind])
         flagged += int(np.sum(~c.converged))
         idx = np.unique(np.linspace(0, len(x) - 1, min(k.highs_checks, len(x))).astype(int)) if k.highs_checks else []
         for i in idx:
             one = to_numpy(sc.take(flat, int(i)))
-            ref = reference.lp_capacity(one, kind, floor=k.floor, cap=regions.default_cap(one, kind), **kw)
+            ref = reference.lp_capacity(one, kind, floor=k.floor, cap=capacity.default_cap(one, kind), **kw)
             if c.converged[i] and not c.unbounded[i] and np.isfinite(ref.value):
                 worst = max(worst, abs(float(c.value[i]) - ref.value))
                 checked += 1
@@ -300,15 +303,24 @@ def run_capacity(cfg: Config, out_dirs):
         max_highs_difference=worst,
         flagged_points=flagged,
     )
-    for d in out_dirs:
-        with open(os.path.join(d, "capacity.json"), "w") as fh:
-            json.dump({"cases": cases, "curves": curves}, fh, indent=1)
-        plotting.plot_capacity(
-            curves,
-            os.path.join(d, "capacity.png"),
-            title=f"Load capacities at margin >= {k.floor:g} N ({cfg.robot.name})",
-        )
+    title = f"Load capacities at margin >= {k.floor:g} N ({cfg.robot.name})"
+    _write(out_dirs, "capacity", {"cases": cases, "curves": curves}, curves, plotting.plot_capacity, title)
     return summary
+
+
+def _layout(scene, feet, R, **extra):
+    """One foot layout in ``design_region.json``: its scene, its feet and its region's polygons."""
+    from gecko_jax.model import scene as sc
+
+    return dict(
+        scene=sc.scene_to_dict(scene),
+        feet=feet.tolist(),
+        area_inner=R.area_inner,
+        area_outer=R.area_outer,
+        inner=R.inner.tolist(),
+        outer=R.outer.tolist(),
+        **extra,
+    )
 
 
 def run_design_region(cfg: Config, out_dirs):
@@ -316,7 +328,6 @@ def run_design_region(cfg: Config, out_dirs):
 
     from gecko_jax.analyses import design as D
     from gecko_jax.analyses import regions
-    from gecko_jax.model import scene as sc
     from gecko_jax.workflows import plotting
 
     from .design_run import baseline
@@ -368,23 +379,8 @@ def run_design_region(cfg: Config, out_dirs):
         # Each layout's scene, plane and box: enough to re-solve both regions from this file alone.
         plane=np.asarray(R0.plane).tolist(),
         box=np.asarray(box).tolist(),
-        stickybot=dict(
-            scene=sc.scene_to_dict(s0),
-            feet=feet0.tolist(),
-            area_inner=R0.area_inner,
-            area_outer=R0.area_outer,
-            inner=R0.inner.tolist(),
-            outer=R0.outer.tolist(),
-        ),
-        optimized=dict(
-            scene=sc.scene_to_dict(s1),
-            feet=feet1.tolist(),
-            area_inner=R1.area_inner,
-            area_outer=R1.area_outer,
-            inner=R1.inner.tolist(),
-            outer=R1.outer.tolist(),
-            constraint_violation_m=D.constraint_violation(space, best),
-        ),
+        stickybot=_layout(s0, feet0, R0),
+        optimized=_layout(s1, feet1, R1, constraint_violation_m=D.constraint_violation(space, best)),
         log=[dict(step=k, area_m2=a) for k, a in log],
         directions=dr.directions,
     )
@@ -401,14 +397,8 @@ def run_design_region(cfg: Config, out_dirs):
         highs_directions=n0 + n1,
         feasible=D.constraint_violation(space, best) <= 0,
     )
-    for d in out_dirs:
-        with open(os.path.join(d, "design_region.json"), "w") as fh:
-            json.dump(out, fh, indent=1)
-        plotting.plot_design_region(
-            out,
-            os.path.join(d, "design_region.png"),
-            title=f"Foot layout for the largest robust region at {dr.incline_deg:g} deg",
-        )
+    title = f"Foot layout for the largest robust region at {dr.incline_deg:g} deg"
+    _write(out_dirs, "design_region", out, out, plotting.plot_design_region, title)
     return summary
 
 

@@ -358,6 +358,10 @@ class LimitSurfaceConfig:
             raise ConfigError(f"{key}.cap must be > 0 N; got {self.cap}")
 
 
+# GaitConfig's fields that shape the stride, in trot_step's order.
+STRIDE_FIELDS = ("stride_length", "duty_factor", "preload", "preload_fraction", "velocity_ripple", "ripple_phase")
+
+
 @dataclass
 class GaitConfig:
     """A climbing step (gecko_jax.analyses.gait); used by experiments of kind 'climbing_step'."""
@@ -382,6 +386,11 @@ class GaitConfig:
     # barrier can stall for seconds at a sample, so the main job leaves it to the tests: 0).
     reference_checks: int = 0
     t_final: float = _GAIT_SOLVER.t_final  # gecko_jax.analyses.gait.GaitSettings
+
+    def stride(self) -> dict:
+        """The stride's shape, the fields of :data:`STRIDE_FIELDS`, as ``trot_step`` takes it (and the step's
+        files record it)."""
+        return {k: getattr(self, k) for k in STRIDE_FIELDS}
 
     def check(self, key: str):
         if not self.floor >= 0:
@@ -722,7 +731,7 @@ class RegionConfig:
 
 @dataclass
 class CapacityConfig:
-    """Load capacities (gecko_jax.analyses.regions.capacity; kind 'capacity')."""
+    """Load capacities (gecko_jax.analyses.capacity; kind 'capacity')."""
 
     floor: float = 0.1  # N
     tool_point: list[float] = field(default_factory=lambda: [0.0, 0.10, 0.0])  # body frame, m (10 cm ahead)
@@ -861,18 +870,11 @@ class ExperimentConfig:
             raise ConfigError(f"experiment.best_step_deg must lie in (0, 90] deg; got {self.best_step_deg}")
         if not -180 <= self.incline_deg <= 180:
             raise ConfigError(f"experiment.incline_deg must lie in [-180, 180] deg; got {self.incline_deg}")
-        self.support_region.check("experiment.support_region")
-        self.passive_ankle.check("experiment.passive_ankle")
-        self.design.check("experiment.design")
-        self.limit_surface.check("experiment.limit_surface")
-        self.gait.check("experiment.gait")
-        self.tail_study.check("experiment.tail_study")
-        self.terrain.check("experiment.terrain")
-        self.preload.check("experiment.preload")
-        self.region.check("experiment.region")
-        self.capacity.check("experiment.capacity")
-        self.design_region.check("experiment.design_region")
-        self.actuation.check("experiment.actuation")
+        # The kind-specific sections (the fields that are configs themselves), in their order.
+        for f in dataclasses.fields(self):
+            section = getattr(self, f.name)
+            if dataclasses.is_dataclass(section):
+                section.check(f"experiment.{f.name}")
 
     def axis_arrays(self) -> dict:
         return {k: a.array(f"experiment.axes.{k}") for k, a in self.axes.items()}
@@ -1059,12 +1061,7 @@ def gait_step_kwargs(cfg: Config, stride_hz: float, inertia: bool) -> dict:
     return dict(
         pairs=tuple(tuple(int(i) for i in p) for p in g.pairs),
         stride_hz=float(stride_hz),
-        stride_length=g.stride_length,
-        duty_factor=g.duty_factor,
-        preload=g.preload,
-        preload_fraction=g.preload_fraction,
-        velocity_ripple=g.velocity_ripple,
-        ripple_phase=g.ripple_phase,
+        **g.stride(),
         incline_deg=cfg.experiment.incline_deg,
         foot_angles_deg=None if g.foot_angles_deg is None else np.asarray(g.foot_angles_deg, float),
         inertia=inertia,

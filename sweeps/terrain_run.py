@@ -6,6 +6,7 @@ Each writes ``<name>.png``, merges its cases (prefixed with its name) and its cu
 
 from __future__ import annotations
 
+import functools
 import os
 
 import numpy as np
@@ -75,32 +76,58 @@ def _cases(prefix, batch, sol, labels):
     return out
 
 
-def _summary(cfg: Config, checked, worst, flagged, **fields):
-    """A terrain experiment's summary: its own fields, then the HiGHS check and the flagged count."""
-    return dict(
-        figure=cfg.experiment.name,
-        robot=cfg.robot.name,
-        **fields,
-        highs_checked=checked,
-        max_highs_outside_gap_N=worst,
-        flagged_points=flagged,
-    )
+def _terrain_experiment(plot: str, what: str):
+    """A terrain runner ``(cfg, out_dirs) -> summary`` from ``body(cfg, robot, t)`` (``t``: the terrain
+    section), which returns ``(cases, curves, (checked, worst, flagged), statement, fields)``.
+
+    The summary: the body's ``fields``, then its HiGHS check and flagged count, then ``statement``. Every
+    output folder gets what every terrain experiment writes: its cases, curves and statement merged into
+    ``terrain.json``, ``<name>.png`` drawn by ``plotting.<plot>`` (``what``: its subject, in the title)
+    and ``terrain.png`` redrawn from the merged file.
+    """
+
+    def wrap(body):
+        @functools.wraps(body)
+        def run(cfg: Config, out_dirs):
+            from gecko_jax.workflows import plotting
+
+            name = cfg.experiment.name
+            cases, curves, (checked, worst, flagged), statement, fields = body(
+                cfg, cfg.robot.robot(), cfg.experiment.terrain
+            )
+            summary = dict(
+                figure=name,
+                robot=cfg.robot.name,
+                **fields,
+                highs_checked=checked,
+                max_highs_outside_gap_N=worst,
+                flagged_points=flagged,
+                statement=statement,
+            )
+            for d in out_dirs:
+                data = merge_into_json(
+                    os.path.join(d, TERRAIN_FILE),
+                    name,
+                    cases,
+                    curves,
+                    statement,
+                    lambda c: c["name"].startswith(name),  # cases are named by their experiment's name
+                )
+                getattr(plotting, plot)(
+                    curves, os.path.join(d, f"{name}.png"), title=f"{name} ({cfg.robot.name}): {what}"
+                )
+                plotting.plot_terrain_overview(data["curves"], os.path.join(d, "terrain.png"))
+            return summary
+
+        return run
+
+    return wrap
 
 
-def _write(cfg: Config, out_dirs, name, cases, curves, summary, plot):
-    from gecko_jax.workflows import plotting
-
-    for d in out_dirs:
-        data = merge_into_json(
-            os.path.join(d, TERRAIN_FILE),
-            name,
-            cases,
-            curves,
-            summary["statement"],
-            lambda c: c["name"].startswith(name),  # cases are named by their experiment's name
-        )
-        plot(os.path.join(d, f"{name}.png"))
-        plotting.plot_terrain_overview(data["curves"], os.path.join(d, "terrain.png"))
+def _per_model(head, models, clause, tail="."):
+    """A statement over the feet models: ``head``, then ``clause(model, its summary)`` for each of ``models``
+    (``; ``-separated), then ``tail``."""
+    return head + "; ".join(clause(k, v) for k, v in models.items()) + tail
 
 
 def _sweep_models(cfg: Config, build, xs, prefix, every=1, checks=None):
@@ -119,16 +146,18 @@ def _sweep_models(cfg: Config, build, xs, prefix, every=1, checks=None):
     return series, cases, worst, checked, flagged
 
 
-def run_corner(cfg: Config, out_dirs):
+@_terrain_experiment("plot_terrain_curves", "vertical inside corner")
+def run_corner(cfg: Config, robot, t):
+    """The margin against the angle of a vertical inside corner, its feet on both walls."""
     import gecko_jax as gj
     from gecko_jax.model import terrain
-    from gecko_jax.workflows import plotting
 
-    e, t = cfg.experiment, cfg.experiment.terrain
-    robot = cfg.robot.robot()
     angles = grid_points(t.corner_deg)
     series, cases, worst, checked, flagged = _sweep_models(
-        cfg, lambda feet, tail, a: terrain.corner_scene(robot, feet, a, tail_limit=tail), angles, f"{e.name}_"
+        cfg,
+        lambda feet, tail, a: terrain.corner_scene(robot, feet, a, tail_limit=tail),
+        angles,
+        f"{cfg.experiment.name}_",
     )
     curves = dict(x=angles.tolist(), xlabel="corner angle (deg; 180 = flat wall)", series=series)
     base = curves["series"][t.feet.model]
@@ -138,11 +167,7 @@ def run_corner(cfg: Config, out_dirs):
         if t.feet.model == "directional_adhesion" and not t.contacts
         else None
     )
-    summary = _summary(
-        cfg,
-        checked,
-        worst,
-        flagged,
+    fields = dict(
         margin_at_90_N=base[i90],
         margin_at_180_N=base[-1],
         flat_wall_margin_N=flat,
@@ -152,7 +177,7 @@ def run_corner(cfg: Config, out_dirs):
             for k, v in curves["series"].items()
         },
     )
-    summary["statement"] = (
+    statement = (
         f"Inside corner, {t.feet.model} feet: margin {base[i90]:.3f} N in a 90 deg corner against {base[-1]:.3f} N "
         f"on the flat wall (180 deg); the narrowest corner swept ({angles[0]:g} deg) gives {base[0]:.3f} N: walls "
         f"that face each other let the feet squeeze."
@@ -162,24 +187,16 @@ def run_corner(cfg: Config, out_dirs):
             if k != t.feet.model
         )
     )
-    _write(
-        cfg,
-        out_dirs,
-        e.name,
-        cases,
-        curves,
-        summary,
-        lambda p: plotting.plot_terrain_curves(curves, p, title=f"{e.name} ({cfg.robot.name}): vertical inside corner"),
-    )
-    return summary
+    return cases, curves, (checked, worst, flagged), statement, fields
 
 
-def run_pole(cfg: Config, out_dirs):
+@_terrain_experiment("plot_terrain_pole", "vertical pole")
+def run_pole(cfg: Config, robot, t):
+    """The margin on a vertical pole against its radius (the feet's spread fixed) and against the feet's
+    spread around it (the radius fixed)."""
     from gecko_jax.model import terrain
-    from gecko_jax.workflows import plotting
 
-    e, t = cfg.experiment, cfg.experiment.terrain
-    robot = cfg.robot.robot()
+    name = cfg.experiment.name
     radii, spreads = grid_points(t.radius_m), grid_points(t.spread_deg)
     c_r = dict(x=radii.tolist(), xlabel=f"pole radius (m), feet spread {t.pole_spread_deg:g} deg", series={})
     c_s = dict(x=spreads.tolist(), xlabel=f"feet spread around the pole (deg), radius {t.pole_radius_m:g} m", series={})
@@ -187,7 +204,7 @@ def run_pole(cfg: Config, out_dirs):
         cfg,
         lambda feet, tail, r: terrain.pole_scene(robot, feet, r, t.pole_spread_deg, tail_limit=tail),
         radii,
-        f"{e.name}_r_",
+        f"{name}_r_",
         every=3,
         checks=t.highs_checks // 2,
     )
@@ -195,7 +212,7 @@ def run_pole(cfg: Config, out_dirs):
         cfg,
         lambda feet, tail, sp: terrain.pole_scene(robot, feet, t.pole_radius_m, sp, tail_limit=tail),
         spreads,
-        f"{e.name}_spread_",
+        f"{name}_spread_",
         every=3,
         checks=t.highs_checks // 2,
     )
@@ -221,42 +238,24 @@ def run_pole(cfg: Config, out_dirs):
             if np.any(s > 0)
             else None,
         )
-    summary = _summary(
-        cfg,
-        checked,
-        worst,
-        flagged,
-        models=summ,
-    )
-    summary["statement"] = (
-        "Pole: "
-        + "; ".join(
+
+    def clause(k, v):
+        return (
             f"{k} feet {v['margin_at_min_radius_N']:.3f} N at r = {radii[0]:g} m and "
             f"{v['margin_at_max_radius_N']:.3f} N "
             f"at {radii[-1]:g} m ({t.pole_spread_deg:g} deg spread), best spread {v['best_spread_deg']:g} deg "
             f"({v['best_spread_margin_N']:.3f} N at r = {t.pole_radius_m:g} m)"
-            for k, v in summ.items()
         )
-        + "."
-    )
-    _write(
-        cfg,
-        out_dirs,
-        e.name,
-        cases,
-        curves,
-        summary,
-        lambda p: plotting.plot_terrain_pole(curves, p, title=f"{e.name} ({cfg.robot.name}): vertical pole"),
-    )
-    return summary
+
+    return cases, curves, (checked, worst, flagged), _per_model("Pole: ", summ, clause), dict(models=summ)
 
 
-def run_wall_to_ceiling(cfg: Config, out_dirs):
+@_terrain_experiment("plot_terrain_curves", "wall-to-ceiling edge")
+def run_wall_to_ceiling(cfg: Config, robot, t):
+    """The margin as the body pitches through a wall-to-ceiling edge: rear feet on the wall, front feet on
+    the ceiling."""
     from gecko_jax.model import terrain
-    from gecko_jax.workflows import plotting
 
-    e, t = cfg.experiment, cfg.experiment.terrain
-    robot = cfg.robot.robot()
     pitch = grid_points(t.pitch_deg)
     curves = dict(
         x=pitch.tolist(), xlabel="body pitch through the edge (deg; 0 on the wall, 90 on the ceiling)", series={}
@@ -265,7 +264,7 @@ def run_wall_to_ceiling(cfg: Config, out_dirs):
         cfg,
         lambda feet, tail, b: terrain.wall_to_ceiling_scene(robot, feet, b, tail_limit=tail),
         pitch,
-        f"{e.name}_",
+        f"{cfg.experiment.name}_",
         every=2,
     )
     summ = {}
@@ -278,44 +277,23 @@ def run_wall_to_ceiling(cfg: Config, out_dirs):
             holds_through=bool(np.all(holds)),
             fails_deg=[float(pitch[~holds].min()), float(pitch[~holds].max())] if np.any(~holds) else None,
         )
-    summary = _summary(
-        cfg,
-        checked,
-        worst,
-        flagged,
-        models=summ,
-    )
-    summary["statement"] = (
-        "Wall to ceiling (rear feet on the wall, front feet on the ceiling): "
-        + "; ".join(
-            f"{k} feet: smallest margin {v['min_N']:.3f} N at {v['min_at_deg']:g} deg pitch, "
-            + (
-                "holds throughout"
-                if v["holds_through"]
-                else f"fails on {v['fails_deg'][0]:g}-{v['fails_deg'][1]:g} deg"
-            )
-            for k, v in summ.items()
+
+    def clause(k, v):
+        fails = (
+            "holds throughout" if v["holds_through"] else f"fails on {v['fails_deg'][0]:g}-{v['fails_deg'][1]:g} deg"
         )
-        + "."
-    )
-    _write(
-        cfg,
-        out_dirs,
-        e.name,
-        cases,
-        curves,
-        summary,
-        lambda p: plotting.plot_terrain_curves(curves, p, title=f"{e.name} ({cfg.robot.name}): wall-to-ceiling edge"),
-    )
-    return summary
+        return f"{k} feet: smallest margin {v['min_N']:.3f} N at {v['min_at_deg']:g} deg pitch, " + fails
+
+    head = "Wall to ceiling (rear feet on the wall, front feet on the ceiling): "
+    return cases, curves, (checked, worst, flagged), _per_model(head, summ, clause), dict(models=summ)
 
 
-def run_rough(cfg: Config, out_dirs):
+@_terrain_experiment("plot_terrain_rough", "rough wall")
+def run_rough(cfg: Config, robot, t):
+    """The margin's median, 5th percentile and the fraction of scenes that hold on a rough wall, its facets'
+    normals random within a cone, against the cone's angle."""
     from gecko_jax.model import terrain
-    from gecko_jax.workflows import plotting
 
-    e, t = cfg.experiment, cfg.experiment.terrain
-    robot = cfg.robot.robot()
     rng = np.random.default_rng(cfg.seed)
     cones = np.asarray(t.cone_deg, float)
     curves = dict(
@@ -342,43 +320,26 @@ def run_rough(cfg: Config, out_dirs):
             worst, checked = max(worst, w), checked + n
             if per_cone:
                 cases += _cases(
-                    f"{e.name}_{label}_cone{c:g}_",
+                    f"{cfg.experiment.name}_{label}_cone{c:g}_",
                     batch,
                     sol,
                     [(int(i), f"s{int(i)}") for i in range(min(per_cone, t.samples))],
                 )
         curves["series"][label], curves["p5"][label], curves["fraction"][label] = med, p5, frac
-    summary = _summary(
-        cfg,
-        checked,
-        worst,
-        flagged,
-        samples_per_cone=t.samples,
-        models={
-            k: dict(median_N=curves["series"][k], p5_N=curves["p5"][k], fraction_holding=curves["fraction"][k])
-            for k in curves["series"]
-        },
-    )
-    summary["statement"] = (
-        "Rough wall: "
-        + "; ".join(
-            f"{k} feet: median margin {v[0]:.3f} -> {v[-1]:.3f} N, 5th percentile {curves['p5'][k][0]:.3f} -> "
-            f"{curves['p5'][k][-1]:.3f} N, holding {100 * curves['fraction'][k][0]:.1f}% -> "
-            f"{100 * curves['fraction'][k][-1]:.1f}% from a {cones[0]:g} to a {cones[-1]:g} deg cone"
-            for k, v in curves["series"].items()
+    models = {
+        k: dict(median_N=curves["series"][k], p5_N=curves["p5"][k], fraction_holding=curves["fraction"][k])
+        for k in curves["series"]
+    }
+
+    def clause(k, v):
+        return (
+            f"{k} feet: median margin {v['median_N'][0]:.3f} -> {v['median_N'][-1]:.3f} N, 5th percentile "
+            f"{v['p5_N'][0]:.3f} -> {v['p5_N'][-1]:.3f} N, holding {100 * v['fraction_holding'][0]:.1f}% -> "
+            f"{100 * v['fraction_holding'][-1]:.1f}% from a {cones[0]:g} to a {cones[-1]:g} deg cone"
         )
-        + f" ({t.samples} scenes per cone)."
-    )
-    _write(
-        cfg,
-        out_dirs,
-        e.name,
-        cases,
-        curves,
-        summary,
-        lambda p: plotting.plot_terrain_rough(curves, p, title=f"{e.name} ({cfg.robot.name}): rough wall"),
-    )
-    return summary
+
+    statement = _per_model("Rough wall: ", models, clause, f" ({t.samples} scenes per cone).")
+    return cases, curves, (checked, worst, flagged), statement, dict(samples_per_cone=t.samples, models=models)
 
 
 EXPERIMENTS = (

@@ -23,7 +23,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import gecko_jax as gj
-from gecko_jax.analyses import regions
+from gecko_jax.analyses import capacity, regions
 from gecko_jax.model import scene as sc
 from gecko_jax.solve import reference
 
@@ -126,7 +126,7 @@ def inclines():
 def test_capacity_against_highs(inclines, kind, kw):
     inc, s = inclines
     cap = 50.0
-    c = regions.capacity(s, kind, floor=0.1, cap=cap, **kw)
+    c = capacity.capacity(s, kind, floor=0.1, cap=cap, **kw)
     flat = _np(sc.broadcast_flat(s, (len(inc),)))
     for i in range(len(inc)):
         ref = reference.lp_capacity(_np(sc.take(flat, i)), kind, floor=0.1, cap=cap, **kw)
@@ -157,7 +157,7 @@ def test_capacity_gradients_match_finite_differences():
     def tool(p, mass, point):
         c0 = s.contacts[0].replace(position=p)
         one = s.replace(contacts=(c0,) + s.contacts[1:], mass=mass)
-        return regions.capacity(
+        return capacity.capacity(
             one, "force", direction=jnp.array([0.0, 0.0, -1.0]), point=point, floor=0.1, cap=50.0
         ).value
 
@@ -276,13 +276,13 @@ def test_bad_input_is_named_before_any_solve():
     with pytest.raises(ValueError, match="floor must be >= 0"):
         regions.region(s, floor=-0.1)
     with pytest.raises(ValueError, match="nonzero length"):
-        regions.capacity(s, "force", direction=[0, 0, 0], point=[0, 0, 0])
+        capacity.capacity(s, "force", direction=[0, 0, 0], point=[0, 0, 0])
     with pytest.raises(ValueError, match="finite"):
-        regions.capacity(s, "payload", point=[np.nan, 0, 0])
+        capacity.capacity(s, "payload", point=[np.nan, 0, 0])
     with pytest.raises(ValueError, match="kind must be one of"):
-        regions.capacity(s, "torque", point=[0, 0, 0])
+        capacity.capacity(s, "torque", point=[0, 0, 0])
     with pytest.raises(ValueError, match="needs direction"):
-        regions.capacity(s, "acceleration")
+        capacity.capacity(s, "acceleration")
     with pytest.raises(ValueError, match="nonzero length"):
         regions.support(s, np.zeros((3, 2)))
     with pytest.raises(ValueError, match="unbatched"):
@@ -365,10 +365,10 @@ def test_region_experiments_write_documented_files(tmp_path):
         if case["kind"] == "force":
             kw["point"] = case["point"]
         ref = reference.lp_capacity(
-            one, case["kind"], floor=case["floor"], cap=regions.default_cap(one, case["kind"]), **kw
+            one, case["kind"], floor=case["floor"], cap=capacity.default_cap(one, case["kind"]), **kw
         )
         if case["value"] is None:
-            assert ref.value >= regions.default_cap(one, case["kind"]) - 1e-6
+            assert ref.value >= capacity.default_cap(one, case["kind"]) - 1e-6
         else:
             assert abs(case["value"] - ref.value) <= 1e-6
             assert case["limiting"]["contact_name"] == one.contacts[case["limiting"]["contact"]].name

@@ -1,4 +1,4 @@
-"""Exact robust support regions and load capacities: LPs in the contact forces and one or two load scalars.
+"""Exact robust support regions: LPs in the contact forces and the COM position (:mod:`.loads`).
 
 With the contacts fixed, every question here is the margin LP's feasible set
 with the margin held at a ``floor`` (N) and a load that enters equilibrium
@@ -37,10 +37,6 @@ optimum). NOTE: the paper computes none of these; they are this library's.
 from __future__ import annotations
 
 import dataclasses
-import functools
-import math
-import typing
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -49,54 +45,30 @@ import numpy.typing as npt
 from jax.typing import DTypeLike
 
 from ..model import scene as sc
-from ..model import statics
 from ..model.scene import GRAVITY, Scene
 from ..model.validation import as_finite, check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
-from ..solve import (
-    BarrierSettings,
-    Static,
-    certificate,
-    check_settings,
-    exact_tol,
-    feasibility_tol,
-    interior_point,
-    is_small,
-    resolve_dtype,
-    scene_basis,
-)
+from .loads import ACTIVE, load_dtype, solve_loads_unchecked
 
 __all__ = [
-    "LoadSolution",
     "SupportSolution",
     "Region",
-    "CapacitySolution",
-    "CAPACITY_KINDS",
     "DEFAULT_PLANE",
     "support",
     "polygon_area",
     "region_area",
     "region",
     "default_box",
-    "capacity",
-    "capacity_load",
-    "default_cap",
     "support_unchecked",
     "shift_com",
     "check_plane",
     "check_box",
     "check_floor",
+    "check_direction",
 ]
 
 #: The body x-y plane (at the COM's height): the default plane of a region.
 DEFAULT_PLANE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
-
-#: The capacities :func:`capacity` computes, with the unit of each value.
-CAPACITY_KINDS = {"force": "N", "payload": "kg", "acceleration": "m/s^2"}
-
-# A load row with a normalized multiplier above this share binds (clipped
-# box, capped capacity, limiting row); inactive rows end near mu / s ~ 1e-9.
-_ACTIVE = 1e-5
 
 
 # ----------------------------------------------------------------------------
@@ -141,7 +113,7 @@ def check_floor(floor) -> float:
     return float(f)
 
 
-def _check_direction(name, d, n):
+def check_direction(name, d, n):
     d = as_finite(name, d)
     if d.shape[-1:] != (n,):
         raise ValueError(f"{name} must have shape (..., {n}); got shape {d.shape}")
@@ -154,244 +126,6 @@ def _check_direction(name, d, n):
 def _check_unbatched(scene: Scene, what: str):
     if sc.batch_shape(scene) != ():
         raise ValueError(f"{what} takes one unbatched scene; got batch shape {sc.batch_shape(scene)}")
-
-
-# ----------------------------------------------------------------------------
-# The load LP, one point; batched below.
-
-
-def _frame(u):
-    """Orthonormal ``T (n_y, n_y)`` whose last column is the unit objective ``u``."""
-    if u.shape[0] == 1:
-        return u[:, None]
-    return jnp.stack([jnp.stack([-u[1], u[0]]), u], axis=1)
-
-
-def _rows(scene, basis, beta, u, E, e, y0, floor, mask):
-    """``B (M, K)``, ``c (M,)`` of ``max t s.t. B (lam, r, t) + c >= 0`` for one point, and the maps back.
-
-    ``y = y0 + sigma T (r, t)``: ``sigma`` scales the load columns of the force
-    rows to at most 1 (like the margin LP's d column), and each box row is
-    normalized to a unit coefficient, so the interior point sees one scale.
-    """
-    W, b0 = statics.scene_equilibrium(scene)
-    A_hat, p_hat = statics.scene_rows(scene)
-    N, pinv = basis
-    T = _frame(u)
-    P = A_hat @ (pinv @ (beta.T @ T))
-    sigma = 1.0 / jnp.maximum(jnp.max(jnp.abs(P)), jnp.finfo(P.dtype).tiny)
-    Cp = pinv @ (b0 + beta.T @ y0)
-    B_f = jnp.concatenate([A_hat @ N, sigma * P], 1)
-    c_f = A_hat @ Cp - p_hat - mask * floor
-    coef = sigma * (E @ T)
-    nrm = jnp.linalg.norm(coef, axis=1)
-    B_e = jnp.concatenate([jnp.zeros((E.shape[0], N.shape[1]), coef.dtype), coef / nrm[:, None]], 1)
-    c_e = (E @ y0 + e) / nrm
-    return jnp.concatenate([B_f, B_e], 0), jnp.concatenate([c_f, c_e]), sigma, T, Cp
-
-
-class _LoadOut(NamedTuple):
-    """One batch of load LPs' outputs, points first (the scaled LP's ``t``: ``width_t``)."""
-
-    value: typing.Any  # the optimum u . y
-    lower: typing.Any
-    upper: typing.Any
-    y: typing.Any  # (nb, n_y) load scalars at the primal point
-    C: typing.Any  # (nb, nC) stacked contact forces
-    lam_n: typing.Any  # (nb, M) multipliers, normalized as the dual of the objective
-    width_t: typing.Any  # the bracket's width in t
-    min_slack: typing.Any
-    iterations: typing.Any
-
-
-class _LoadResiduals(NamedTuple):
-    scenes: typing.Any
-    beta: typing.Any
-    u: typing.Any
-    E: typing.Any
-    e: typing.Any
-    y0: typing.Any
-    floor: typing.Any
-    C: typing.Any
-    y: typing.Any
-    sigma: typing.Any
-    lam_n: typing.Any
-
-
-def _load_forward(scenes, basis, beta, u, E, e, y0, floor, static: Static):
-    settings = static.settings
-    mask_np = np.asarray(static.mask)
-    bax = None if static.shared_basis else 0
-    mask = jnp.asarray(mask_np, beta.dtype)
-
-    def one(scn, bs, bt, u1, E1, e1, y1, f1):
-        return _rows(scn, bs, bt, u1, E1, e1, y1, f1, mask)
-
-    rows = jax.vmap(one, in_axes=(0, bax, 0, 0, 0, 0, 0, 0))
-    B, c, sigma, T, Cp = jax.lax.stop_gradient(rows(scenes, basis, beta, u, E, e, y0, floor))
-    generic = np.zeros(B.shape[1])
-    Bt, ct = B.transpose(1, 2, 0), c.T
-    z, lam, it = interior_point(Bt, ct, settings, generic, static.small)
-    lower_t, upper_t, _, smin, lam_c = certificate(Bt, ct, z, lam, settings, generic, static.small)
-    n_y = u.shape[-1]
-    zy = z[-n_y:].T  # (nb, n_y)
-    y = y0 + sigma[:, None] * jnp.einsum("bij,bj->bi", T, zy)
-    N, pinv = basis
-    zl = z[:-n_y]
-    load = jnp.einsum("bjr,bj->br", beta, y - y0)
-    if static.shared_basis:
-        C = Cp + (N @ zl).T + load @ pinv.T
-    else:
-        C = Cp + jnp.einsum("bij,jb->bi", N, zl) + jnp.einsum("bir,br->bi", pinv, load)
-    uy0 = jnp.sum(u * y0, -1)
-    value = uy0 + sigma * z[-1]
-    lower = uy0 + sigma * lower_t
-    upper = uy0 + sigma * upper_t
-    total = -jnp.sum(Bt[:, -1] * lam_c, axis=0)
-    lam_n = (lam_c / jnp.where(total > 0, total, 1.0)).T  # (nb, M), dual normalization of t
-    width_t = upper_t - lower_t
-    out = _LoadOut(value, lower, upper, y, C, lam_n, width_t, smin, it)
-    return out, _LoadResiduals(scenes, beta, u, E, e, y0, floor, C, y, sigma, lam_n)
-
-
-def _lagrangian(scene, beta, floor, C, y, lam_f, pinv, mask):
-    """The load LP's Lagrangian without its objective: its theta-gradient at the
-    primal-dual optimum, times ``sigma``, is the value's gradient (envelope theorem)."""
-    W, b0 = statics.scene_equilibrium(scene)
-    A_hat, p_hat = statics.scene_rows(scene)
-    nu = jax.lax.stop_gradient(-pinv.T @ (A_hat.T @ lam_f))
-    s = A_hat @ C - p_hat - mask * floor
-    return lam_f @ s + nu @ (W @ C - b0 - beta.T @ y)
-
-
-@functools.partial(jax.custom_vjp, nondiff_argnums=(8,))
-def _solve_loads(scenes, basis, beta, u, E, e, y0, floor, static: Static):
-    return _load_forward(scenes, basis, beta, u, E, e, y0, floor, static)[0]
-
-
-def _solve_loads_fwd(scenes, basis, beta, u, E, e, y0, floor, static):
-    out, res = _load_forward(scenes, basis, beta, u, E, e, y0, floor, static)
-    return out, (res, basis)
-
-
-def _solve_loads_bwd(static, res, cts: _LoadOut):
-    r, basis = res
-    scenes, beta, floor, C, y, lam_n = r.scenes, r.beta, r.floor, r.C, r.y, r.lam_n
-    u, E, e, y0 = r.u, r.E, r.e, r.y0
-    value_bar = cts.value * r.sigma
-    m = len(static.mask)
-    mask = jnp.asarray(np.asarray(static.mask), beta.dtype)
-    pinv = basis[1]
-    pax = None if static.shared_basis else 0
-
-    def lag(scn, bt, fl):
-        return jax.vmap(
-            lambda s1, b1, f1, C1, y1, l1, p1: _lagrangian(s1, b1, f1, C1, y1, l1[:m], p1, mask),
-            in_axes=(0, 0, 0, 0, 0, 0, pax),
-        )(scn, bt, fl, C, y, lam_n, pinv)
-
-    _, vjp = jax.vjp(lag, scenes, beta, floor)
-    sc_bar, beta_bar, floor_bar = vjp(value_bar)
-    zeros = jax.tree_util.tree_map(jnp.zeros_like, basis)
-    # NOTE: direction, box and cap are not differentiated (their cotangents are zero): the value's
-    # dependence on them is piecewise and the library's uses hold them fixed.
-    fixed = tuple(jnp.zeros_like(x) for x in (u, E, e, y0))
-    return (sc_bar, zeros, beta_bar, *fixed, floor_bar)
-
-
-_solve_loads.defvjp(_solve_loads_fwd, _solve_loads_bwd)
-
-
-@pytree_dataclass
-class LoadSolution:
-    """One batch of load LPs (``(...)`` the batch shape in front of every array).
-
-    Attributes:
-        value: the optimum ``u . y`` (the load's unit); ``nan`` where not converged.
-        lower, upper: certified ``lower <= optimum <= upper``.
-        y: ``(..., n_y)`` the load scalars at the primal point.
-        forces, forces_body: ``(..., n_contacts, 3)`` contact forces (contact / body frame), N.
-        multipliers: ``(..., M)`` row multipliers normalized as the dual of the
-            objective (force rows contact by contact, then the extra rows).
-        eq_residual: ``max |W C - b0 - beta^T y|``, N (N m).
-        iterations, converged: as in :class:`gecko_jax.SceneSolution`.
-    """
-
-    value: jax.Array
-    lower: jax.Array
-    upper: jax.Array
-    y: jax.Array
-    forces: jax.Array
-    forces_body: jax.Array
-    multipliers: jax.Array
-    eq_residual: jax.Array
-    iterations: jax.Array
-    converged: jax.Array
-
-
-def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> LoadSolution:
-    """The batched load LP (no input checks; callers validate). Every array broadcasts to the scene's batch.
-
-    ``beta (..., n_y, r)`` over the scene's wrench rows; ``u (..., n_y)`` unit;
-    ``E (..., n_e, n_y)``, ``e (..., n_e)``: extra rows ``E y + e >= 0``;
-    ``y0 (..., n_y)`` a reference load (the box's centre); ``floor (...)`` N.
-    """
-    batch = jnp.broadcast_shapes(sc.batch_shape(scene), jnp.shape(floor), jnp.shape(u)[:-1])
-    size = math.prod(batch)
-    flat = sc.broadcast_flat(scene, batch, dtype)
-    basis, per_point = scene_basis(scene, flat, dtype)
-
-    def fl(x, core):
-        x = jnp.asarray(x, dtype)
-        return jnp.broadcast_to(x, batch + x.shape[x.ndim - core :]).reshape((size,) + x.shape[x.ndim - core :])
-
-    beta, u, E, e, y0, floor = fl(beta, 2), fl(u, 1), fl(E, 2), fl(e, 1), fl(y0, 1), fl(floor, 0)
-    u, E, e, y0 = (jax.lax.stop_gradient(x) for x in (u, E, e, y0))
-    # The margin solver's compilation key: the load LP is solved exactly.
-    static = Static(scene.structure(), BarrierSettings.exact(), not per_point, is_small(size, dtype))
-    out = typing.cast(_LoadOut, _solve_loads(flat, basis, beta, u, E, e, y0, floor, static))
-    value, lower, upper, y, C, lam_n = out.value, out.lower, out.upper, out.y, out.C, out.lam_n
-    width_t, smin, it = out.width_t, out.min_slack, out.iterations
-    W, b0 = jax.vmap(statics.scene_equilibrium)(flat)
-    Cs, ys = jax.lax.stop_gradient(C), jax.lax.stop_gradient(y)
-    rhs = b0 + jnp.einsum("bji,bj->bi", beta, ys)
-    eq = jnp.max(jnp.abs(jnp.einsum("bij,bj->bi", W, Cs) - jax.lax.stop_gradient(rhs)), axis=-1)
-    f_contact, f_body = jax.vmap(statics.scene_forces)(flat, Cs)
-    pmax = jnp.max(jnp.stack([jnp.max(jnp.abs(c.p), axis=-1) for c in flat.contacts]), axis=0)
-    force_scale = jax.lax.stop_gradient(1.0 + flat.mass * GRAVITY + pmax)
-    converged = (
-        jnp.isfinite(value)
-        & jnp.isfinite(upper)
-        & (width_t <= exact_tol(dtype, force_scale))
-        & (smin > 0)
-        & (eq <= feasibility_tol(dtype) * force_scale)
-    )
-
-    def rs(x, extra=()):
-        return x.reshape(batch + extra)
-
-    n = scene.n_contacts
-    return LoadSolution(
-        value=rs(jnp.where(converged, value, jnp.nan)),
-        lower=rs(jnp.where(converged, lower, -jnp.inf)),
-        upper=rs(upper),
-        y=rs(y, y.shape[1:]),
-        forces=rs(f_contact, (n, 3)),
-        forces_body=rs(f_body, (n, 3)),
-        multipliers=rs(lam_n, lam_n.shape[1:]),
-        eq_residual=rs(eq),
-        iterations=rs(it),
-        converged=rs(converged),
-    )
-
-
-_solve_loads_jit = jax.jit(solve_loads_unchecked, static_argnames=("dtype",))
-
-
-def _dtype(dtype, scene):
-    dtype = resolve_dtype(dtype, scene.gravity)
-    check_settings(BarrierSettings.exact(), dtype)
-    return dtype
 
 
 # ----------------------------------------------------------------------------
@@ -469,7 +203,7 @@ def support_unchecked(scene, directions, plane, box, floor, dtype):
     floor = jnp.broadcast_to(jnp.asarray(floor, dtype)[..., None], u.shape[:-1])
     sol = solve_loads_unchecked(scene, beta, u, _BOX_E, e, y0, floor, dtype)
     m = scene.n_rows
-    clipped = jnp.max(sol.multipliers[..., m:], axis=-1) > _ACTIVE
+    clipped = jnp.max(sol.multipliers[..., m:], axis=-1) > ACTIVE
     return SupportSolution(sol.value, sol.upper, sol.y, clipped, sol.converged)
 
 
@@ -500,9 +234,9 @@ def support(
     """
     check_scene(scene)
     _check_unbatched(scene, "support")
-    dtype = _dtype(dtype, scene)
+    dtype = load_dtype(dtype, scene)
     if is_concrete(directions, plane, box, floor):
-        _check_direction("directions", directions, 2)
+        check_direction("directions", directions, 2)
         plane = check_plane(plane)
         box = default_box(scene, plane) if box is None else check_box(box)
         check_floor(floor)
@@ -689,7 +423,7 @@ def region(
         raise ValueError(f"tol must lie in (0, 1) (a fraction of the outer area); got {tol}")
     if int(per_round) < 4 or int(max_rounds) < 1:
         raise ValueError(f"need per_round >= 4 and max_rounds >= 1; got {per_round}, {max_rounds}")
-    dtype = _dtype(dtype, scene)
+    dtype = load_dtype(dtype, scene)
     shape = sc.batch_shape(scene)
     n = int(np.prod(shape, dtype=int))
     flat = jax.tree_util.tree_map(np.asarray, sc.broadcast_flat(scene, shape) if shape else scene)
@@ -808,158 +542,3 @@ def _refine(inner, outer, dirs, k):
             continue
         picks.append(n[i])
     return np.asarray(picks, float).reshape(-1, 2)
-
-
-# ----------------------------------------------------------------------------
-# Capacities.
-
-
-@pytree_dataclass
-class CapacitySolution:
-    """The largest load at which every margin row still holds ``>= floor``; batch shape ``(...)`` in front.
-
-    Attributes:
-        value: N (force), kg (payload) or m/s^2 (acceleration); ``inf`` where
-            unbounded up to the cap, ``nan`` where not converged (or no load
-            at all holds the floor). Differentiable (envelope theorem).
-        lower, upper: certified bracket on the value.
-        forces, forces_body: ``(..., n_contacts, 3)`` at the optimum, N.
-        limiting_contact, limiting_row: ``(...)`` the contact (index) and its
-            row (index within the contact) with the largest multiplier: what
-            limits first.
-        unbounded: ``(...)`` the cap binds instead of a contact row.
-        converged: ``(...)``.
-    """
-
-    value: jax.Array
-    lower: jax.Array
-    upper: jax.Array
-    forces: jax.Array
-    forces_body: jax.Array
-    limiting_contact: jax.Array
-    limiting_row: jax.Array
-    unbounded: jax.Array
-    converged: jax.Array
-
-
-def capacity_load(scene: Scene, kind: str, direction=None, point=None):
-    """``beta (..., 1, r)`` of a capacity (see the module docstring); ``direction`` normalized here."""
-    g = jnp.asarray(scene.gravity)
-    rows = np.asarray(scene.wrench_rows)
-    if kind == "payload":
-        r = jnp.asarray(point, g.dtype)
-        shape = jnp.broadcast_shapes(r.shape, g.shape)
-        f, r = jnp.broadcast_to(-GRAVITY * g, shape), jnp.broadcast_to(r, shape)
-        b = jnp.concatenate([f, jnp.cross(r, f)], -1)
-    else:
-        d = jnp.asarray(direction)
-        d = d / jnp.linalg.norm(d, axis=-1, keepdims=True)
-        if kind == "force":
-            r = jnp.asarray(point, d.dtype)
-            r = jnp.broadcast_to(r, jnp.broadcast_shapes(r.shape, d.shape))
-            d = jnp.broadcast_to(d, r.shape)
-            b = jnp.concatenate([d, jnp.cross(r, d)], -1)
-        else:
-            m = jnp.asarray(scene.mass)[..., None]
-            b = jnp.concatenate([m * d, jnp.zeros_like(m * d)], -1)
-    return b[..., rows][..., None, :]
-
-
-def _capacity(scene, beta, floor, cap, dtype):
-    """``beta (..., 1, r)`` and ``floor (...)`` already broadcast to the batch by :func:`capacity`."""
-    one = jnp.ones(floor.shape + (1,), dtype)
-    sol = solve_loads_unchecked(scene, beta, one, -one[..., None], cap * one, 0.0 * one, floor, dtype)
-    m = scene.n_rows
-    lam = sol.multipliers
-    unbounded = sol.converged & (lam[..., m] > _ACTIVE)
-    flat_row = jnp.argmax(lam[..., :m], axis=-1)
-    offsets = np.cumsum([0] + [c.n_rows for c in scene.contacts])
-    contact = jnp.searchsorted(jnp.asarray(offsets[1:]), flat_row, side="right")
-    row = flat_row - jnp.asarray(offsets)[contact]
-    value = jnp.where(unbounded, jnp.inf, sol.value)
-    return CapacitySolution(
-        value=value,
-        lower=sol.lower,
-        upper=jnp.where(unbounded, jnp.inf, sol.upper),
-        forces=sol.forces,
-        forces_body=sol.forces_body,
-        limiting_contact=jnp.where(unbounded, -1, contact),
-        limiting_row=jnp.where(unbounded, -1, row),
-        unbounded=unbounded,
-        converged=sol.converged,
-    )
-
-
-# One compilation per scene structure serves every kind: the kind only changes beta.
-_capacity_jit = jax.jit(_capacity, static_argnames=("dtype",))
-
-
-def default_cap(scene: Scene, kind: str) -> float:
-    """1e3 times the (largest) weight in N, mass in kg, or GRAVITY in m/s^2: beyond it a capacity is unbounded."""
-    if kind == "acceleration":
-        return 1e3 * GRAVITY
-    mass = float(np.max(np.asarray(scene.mass)))
-    return 1e3 * (mass * GRAVITY if kind == "force" else mass)
-
-
-def capacity(
-    scene: Scene,
-    kind: str,
-    *,
-    direction: npt.ArrayLike | None = None,
-    point: npt.ArrayLike | None = None,
-    floor: float = 0.0,
-    cap: float | None = None,
-    dtype: DTypeLike | None = None,
-) -> CapacitySolution:
-    """The largest tool force, payload or acceleration that keeps every margin row ``>= floor``.
-
-    Args:
-        scene: :class:`gecko_jax.Scene`, batched or not (every array broadcasts).
-        kind: ``"force"`` (N: the force the robot applies at ``point`` along
-            ``direction``, e.g. ``-N`` to push a drill into the wall; a tether
-            pulling the robot along ``v`` is ``direction = -v``), ``"payload"``
-            (kg hung at ``point``) or ``"acceleration"`` (m/s^2 of the COM along
-            ``direction``, no rotation).
-        direction: ``(..., 3)`` body frame, nonzero (normalized); force and acceleration.
-        point: ``(..., 3)`` body frame, m, relative to the COM; force and payload.
-        floor: N, >= 0.
-        cap: the largest value looked for (the kind's unit): a capacity that
-            reaches it is reported unbounded (``inf``). Default 1e3 times the
-            weight (N), the mass (kg) or GRAVITY (m/s^2).
-
-    A negative value is a load the robot needs the other way (e.g. a lift) to
-    hold the floor. ``jax.grad`` of ``value`` flows to the scene, ``direction``,
-    ``point`` and ``floor``.
-    """
-    if kind not in CAPACITY_KINDS:
-        raise ValueError(f"kind must be one of {sorted(CAPACITY_KINDS)}; got {kind!r}")
-    check_scene(scene)
-    dtype = _dtype(dtype, scene)
-    need_dir, need_point = kind in ("force", "acceleration"), kind in ("force", "payload")
-    for name, v, need in (("direction", direction, need_dir), ("point", point, need_point)):
-        if need and v is None:
-            raise ValueError(f"capacity kind {kind!r} needs {name} (3 body-frame components)")
-        if not need and v is not None:
-            raise ValueError(f"capacity kind {kind!r} takes no {name}")
-    if is_concrete(direction, point, floor):
-        if need_dir:
-            _check_direction("direction", direction, 3)
-        if need_point:
-            pt = as_finite("point", point)
-            if pt.shape[-1:] != (3,):
-                raise ValueError(f"point must have shape (..., 3) (body frame, m); got shape {pt.shape}")
-        check_floor(floor)
-    if cap is None:
-        if kind != "acceleration" and not is_concrete(scene.mass):
-            raise ValueError("capacity needs an explicit cap when the scene's mass is traced")
-        cap = default_cap(scene, kind)
-    if not (np.isfinite(cap) and cap > 0):
-        raise ValueError(f"cap must be finite and > 0 (the kind's unit); got {cap}")
-    direction = None if direction is None else jnp.asarray(direction, dtype)
-    point = None if point is None else jnp.asarray(point, dtype)
-    beta = capacity_load(jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene), kind, direction, point)
-    batch = jnp.broadcast_shapes(sc.batch_shape(scene), beta.shape[:-2], jnp.shape(floor))
-    beta = jnp.broadcast_to(beta, batch + beta.shape[-2:])
-    floors = jnp.broadcast_to(jnp.asarray(floor, dtype), batch)
-    return _capacity_jit(scene, beta, floors, float(cap), dtype=dtype)

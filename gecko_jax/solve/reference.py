@@ -724,7 +724,7 @@ def lp_support(scene, direction, plane, box, floor=0.0) -> LoadLP:
 
 def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None) -> LoadLP:
     """The largest tool force (N), payload (kg) or COM acceleration (m/s^2) that keeps every margin row
-    ``>= floor`` (HiGHS; conventions of :func:`gecko_jax.analyses.regions.capacity`); ``cap`` bounds the value."""
+    ``>= floor`` (HiGHS; conventions of :func:`gecko_jax.analyses.capacity.capacity`); ``cap`` bounds the value."""
     g = np.asarray(scene.gravity, float)
     if kind == "payload":
         f = -_G * g
