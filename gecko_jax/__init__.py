@@ -26,7 +26,7 @@ from .model.robot import AngleMap, Robot, stickybot, stickybot_angles
 from .model.scene import Contact, Scene
 from .model.urdf import load_urdf
 from .solve.settings import BarrierSettings
-from .solve.solution import SceneSolution
+from .solve.solution import SceneSolution, Status
 from .workflows.devices import use_host_devices
 
 __all__ = [
@@ -49,6 +49,7 @@ __all__ = [
     "Contact",
     "Scene",
     "SceneSolution",
+    "Status",
     "solve_scene",
     "scene_margin",
     "FrontAdhesion",

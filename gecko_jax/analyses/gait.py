@@ -64,6 +64,7 @@ from ..model.validation import check_limit, check_robot, is_concrete
 from ..numerics.pytree import pytree_dataclass
 from ..solve.barrier_qp import QP, QPSettings, affine_point, solve_qp
 from ..solve.barrier_qp import matvec as _mv
+from ..solve.solution import Status
 
 __all__ = [
     "SWING",
@@ -209,10 +210,11 @@ class StepSolution:
         gap_bound: ``(...)`` ``m / t_final``: N (max margin) or N^2 (least effort).
         eq_residual: ``(...)`` max equilibrium (and fixed-force) residual, N.
         iterations: ``(...)`` Newton steps over all phases.
-        status: ``(...)`` 0 solved; 1 the release conditions admit no force
-            (feasibility phase failed); 2 the floor is at or above what the
-            max-margin forces hold; 3 did not converge.
-        converged: ``(...)`` ``status == 0``.
+        status: ``(...)`` a :class:`~gecko_jax.solve.Status`: ``SOLVED`` (0); ``INFEASIBLE``
+            (1) the release conditions admit no force (feasibility phase failed);
+            ``FLOOR_UNREACHABLE`` (2) the floor is at or above what the max-margin forces
+            hold; ``NOT_CONVERGED`` (3).
+        converged: ``(...)`` ``status == Status.SOLVED``.
     """
 
     forces_body: jax.Array
@@ -348,7 +350,7 @@ def _solve_sample(sample, robot, A, p, lay: sc.Structure, settings: GaitSettings
         x2 = C1.at[-1].set(held_of(C1) - 1.0)
         sol = solve_qp(QP(-ed, zeros, Gmh, hmh, wmh, r["E"], r["e"], eq_no_floor), x2, qs)
         iters = sol1.iterations + sol.iterations
-        status = jnp.where(~feasible, 1, jnp.where(sol.converged, 0, 3))
+        status = jnp.where(~feasible, Status.INFEASIBLE, jnp.where(sol.converged, Status.SOLVED, Status.NOT_CONVERGED))
         aux = dict(x=jax.lax.stop_gradient(sol.x), status=status, iterations=iters)
         return dict(
             x=sol.x,
@@ -369,7 +371,10 @@ def _solve_sample(sample, robot, A, p, lay: sc.Structure, settings: GaitSettings
         .set(jnp.tile(jnp.asarray([1.0] * (_q(lay) - 1) + [0.0], dt), _n_feet(lay)))
     )
     sol = solve_qp(QP(zeros, 2.0 * inplane, Gmh, hmh, wmh, r["E"], r["e"], r["act"]), x3, qs)
-    status = jnp.where(prior["status"] != 0, prior["status"], jnp.where(~reachable, 2, jnp.where(sol.converged, 0, 3)))
+    solved = jnp.where(sol.converged, Status.SOLVED, Status.NOT_CONVERGED)
+    status = jnp.where(
+        prior["status"] != Status.SOLVED, prior["status"], jnp.where(~reachable, Status.FLOOR_UNREACHABLE, solved)
+    )
     iters = prior["iterations"] + sol.iterations
     return dict(
         x=sol.x,
@@ -396,7 +401,7 @@ def _solve_unchecked(robot_arrays, A, p, samples, lay: sc.Structure, settings: G
 
     out, aux = jax.vmap(one)(samples, prior)
     feet, feet_foot, tail = _unpack(out["x"], samples["foot_angles_deg"], lay)
-    ok = out["status"] == 0
+    ok = out["status"] == Status.SOLVED
 
     def nan(v):
         return jnp.where(ok, v, jnp.nan)

@@ -75,11 +75,12 @@ from .settings import (
     resolve_dtype,
     resolve_settings,
 )
-from .solution import SceneSolution
+from .solution import SceneSolution, Status
 
 __all__ = [
     "BarrierSettings",
     "SceneSolution",
+    "Status",
     "METHODS",
     "PRECISIONS",
     "FLOAT32_MAX_ITER",

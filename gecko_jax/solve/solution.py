@@ -1,10 +1,32 @@
-"""The solve's output pytree: :class:`SceneSolution` (value, bracket, flags, forces, diagnostics)."""
+"""The solve's output pytree: :class:`SceneSolution` (value, bracket, flags, forces, diagnostics),
+and :class:`Status`, the one vocabulary of why a point has no certified value.
+"""
 
 from __future__ import annotations
+
+import enum
 
 import jax
 
 from ..numerics.pytree import pytree_dataclass
+
+
+class Status(enum.IntEnum):
+    """Why a point of a solution has, or has not, a certified value.
+
+    Every solution's ``converged`` flag is ``status == Status.SOLVED``; a solution that can fail
+    in more than one way (the climbing step's :class:`~gecko_jax.analyses.gait.StepSolution`)
+    also carries the code, an integer array of these values.
+    """
+
+    #: Solved: the value is certified (its bracket or gap bound holds).
+    SOLVED = 0
+    #: No point satisfies the rows (e.g. a release's conditions admit no force).
+    INFEASIBLE = 1
+    #: A margin floor at or above what the max-margin forces hold.
+    FLOOR_UNREACHABLE = 2
+    #: The iteration stopped without meeting its test (its cap, or a step that is not finite).
+    NOT_CONVERGED = 3
 
 
 @pytree_dataclass
