@@ -34,7 +34,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .sweeps import GridSpec, RunOptions, SceneGridSpec, grid_as_run, result_attrs
+from .specs import GridSpec, RunOptions, SceneGridSpec, result_attrs
+from .sweeps import grid_as_run
 
 __all__ = [
     "StoreStatus",
@@ -55,6 +56,7 @@ _SOURCES = (
     "model/contact.py",
     "model/robot.py",
     "model/scene.py",
+    "workflows/specs.py",
     "workflows/sweeps.py",
     "workflows/store.py",
 )
