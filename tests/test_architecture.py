@@ -3,7 +3,7 @@
 import-linter (``lint-imports``, run by ``.ci/run``; contracts in ``pyproject.toml``) checks that
 each layer imports only the layers below it and that a private module is imported only from
 inside its package. These tests add what it does not check: no module imports a private
-*name* (``_x``) from another subpackage, and every subpackage's ``__all__`` names exist; and, for
+*name* (``_x``) from another subpackage, and every module's ``__all__`` names exist; and, for
 the tests, that no test module imports another (shared helpers live in ``tests/helpers.py``).
 Reference: the source itself, parsed with :mod:`ast`; no tolerance (a rule holds or it does not).
 """
@@ -114,8 +114,14 @@ def test_the_rule_sees_a_test_module_import(tmp_path):
     ]
 
 
-@pytest.mark.parametrize("name", ["gecko_jax"] + [f"gecko_jax.{layer}" for layer in LAYERS])
-def test_every_public_name_of_a_package_exists(name):
+MODULES = sorted(
+    ".".join(("gecko_jax",) + p.relative_to(ROOT / "gecko_jax").with_suffix("").parts).removesuffix(".__init__")
+    for p in (ROOT / "gecko_jax").rglob("*.py")
+)
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_every_public_name_of_a_module_exists(name):
     module = importlib.import_module(name)
-    missing = [n for n in module.__all__ if not hasattr(module, n)]
+    missing = [n for n in getattr(module, "__all__", ()) if not hasattr(module, n)]
     assert missing == []
