@@ -109,7 +109,7 @@ def solve_scene(
     gravity and mass.
 
     Args:
-        scene: :class:`gecko_jax.scene.Scene`, validated by :func:`gecko_jax.scene.check_scene`.
+        scene: :class:`gecko_jax.model.scene.Scene`, validated by :func:`gecko_jax.model.validation.check_scene`.
         settings: :class:`BarrierSettings`; default by dtype (smoothed).
         dtype: float dtype; default float64 where enabled.
         precision: ``"mixed"``: solve in float32, re-solve in float64 exactly
@@ -145,7 +145,7 @@ class _Rows:
 
 
 def _robot_scene(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, dtype):
-    """The robot's scene (:func:`gecko_jax.scene.from_robot`), every array in ``dtype``."""
+    """The robot's scene (:func:`gecko_jax.model.scene.from_robot`), every array in ``dtype``."""
 
     def cast(x):
         return None if x is None else jnp.asarray(x, dtype)
@@ -182,7 +182,7 @@ def solve_batch_unchecked(
 ) -> typing.Any:
     """The batch solve behind :func:`solve_margin`, without input checks (callers validate).
 
-    Builds the robot's scene (:func:`gecko_jax.scene.from_robot`) and solves
+    Builds the robot's scene (:func:`gecko_jax.model.scene.from_robot`) and solves
     it. ``basis``: optional ``(N, pinv)`` of the robot's equilibrium matrix
     (see ``_basis``), computed by the caller; grids over robots pass it from
     numpy so that no LAPACK call runs under ``vmap``.

@@ -114,7 +114,7 @@ def basis_np(W):
     """``(N, pinv)`` of a stack of full-row-rank matrices ``(b, r, nC)`` in numpy (as :func:`_basis`).
 
     The host computes it where the scenes are concrete: jaxlib's batched
-    LAPACK kernels can deadlock on a 2-thread pool (see gecko_jax.dense).
+    LAPACK kernels can deadlock on a 2-thread pool (see gecko_jax.numerics.dense).
     """
     W = np.asarray(W)
     w = np.sqrt(np.sum(W * W, axis=-1))

@@ -132,7 +132,7 @@ def _ip_start(B, c, settings: BarrierSettings, mask, kern: _Kernel, start=None):
     K, nb, dtype, mu_t, hard, generic = p.K, p.nb, p.dtype, p.mu_t, p.hard, p.generic
     if generic:
         # No margin rows: a general LP ``max z[-1] s.t. B z + c >= 0`` (the
-        # load LPs of gecko_jax.regions). Start at z = 0 with positive slacks.
+        # load LPs of gecko_jax.analyses.loads). Start at z = 0 with positive slacks.
         g = jnp.abs(B[:, -1])
         d0 = jnp.where(jnp.all(jnp.isfinite(c), axis=0), 0.0, jnp.nan).astype(dtype)
         s0 = jnp.maximum(c, 1.0)

@@ -34,7 +34,7 @@ def is_small(size: int, dtype) -> bool:
 
 
 def _kernel(small: bool) -> _Kernel:
-    """:mod:`gecko_jax.dense` for a call: unrolled folds and Cholesky (fast to
+    """:mod:`gecko_jax.numerics.dense` for a call: unrolled folds and Cholesky (fast to
     run), or for a small call (:func:`is_small`) loops and sums (about half
     the compile time, docs/solver.md "Latency"); the same arithmetic to rounding."""
     if not small:

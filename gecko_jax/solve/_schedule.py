@@ -37,7 +37,7 @@ CHUNK_POINTS_ACCELERATOR = 2048
 def chunk_points(size: int, structure: Structure, settings: BarrierSettings) -> int:
     """Points per ``while_loop`` for a batch of ``size`` points of one ``structure``:
     ``settings.chunk_size`` if set, else by :data:`CHUNK_ELEMENTS` (CPU; the simplex's
-    :data:`gecko_jax.simplex.CHUNK_ELEMENTS`) over the rows
+    :data:`gecko_jax.solve._simplex.CHUNK_ELEMENTS`) over the rows
     matrix ``B`` (rows x nullspace unknowns and the margin), the batch cut into equal
     chunks (a multiple of 8 points), so padding stays under 8 points a chunk."""
     if settings.chunk_size is not None:
