@@ -107,18 +107,18 @@ def run_climbing_step(cfg: Config, out_dirs):
         err_mm.append(float(np.max(np.abs(np.asarray(mm.margin) - exact))))
         for i in range(step.n_samples):
             eff, _, _ = ref.highs_qp_step_effort(robot, adh, step, i, float(c["floor"][i]), lateral_internal=lat)
-            if np.isfinite(eff):
-                err_qp.append(abs(float(le.effort[i]) - eff) / max(eff, 1e-12))
-            else:
+            if not np.isfinite(eff):
                 qp_failed += 1
+            elif np.isfinite(le.effort[i]):  # a flagged sample of ours is counted in flagged_points
+                err_qp.append(abs(float(le.effort[i]) - eff) / max(eff, 1e-12))
         for i in sorted(set(rng.integers(0, step.n_samples, g.reference_checks).tolist())):
             eff, _, _ = ref.qp_step_effort(robot, adh, step, i, float(c["floor"][i]), lateral_internal=lat)
             # A trust-constr result that violates a constraint is no reference: counted, not compared.
-            if np.isfinite(eff):
+            if not np.isfinite(eff):
+                le_failed += 1
+            elif np.isfinite(le.effort[i]):
                 err_le.append(abs(float(le.effort[i]) - eff) / max(eff, 1e-12))
                 le_checked += 1
-            else:
-                le_failed += 1
 
     # The smallest margin over the stride against stride frequency. Quasi-static,
     # the poses at a phase of the stride do not depend on the frequency (the body's

@@ -166,7 +166,7 @@ def limit_rows(limit):
     """``limit.rows()``, computed on the host where the limit's leaves are concrete.
 
     Called eagerly, ``rows()`` compiles each of its jnp operations on its own
-    in a fresh process (about 25 ms each, a dozen per model). A model whose
+    in a fresh process (a dozen per model). A model whose
     ``rows`` takes ``xp`` (every model here) computes them in numpy instead
     (``rows(xp=numpy)``: nothing compiles); any other pytree of concrete arrays
     takes one jitted call per model and shape. Tracers, and a limit that is not

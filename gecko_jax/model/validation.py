@@ -263,7 +263,7 @@ def _check_rank(scene: Scene, batch) -> None:
     with jax.ensure_compile_time_eval():
         dtype = jnp.float64 if jax.config.read("jax_enable_x64") else None
         if batch == ():
-            # One scene: numpy on the host (no compilation; a jit would cost 0.4 s on a structure's
+            # One scene: numpy on the host (no compilation; a jit would cost a compilation on a structure's
             # first call, eager jnp a compilation per operation).
             one = jax.tree_util.tree_map(lambda x: np.asarray(x, float), scene.replace(wrench_rows=WRENCH_ROWS))
             W0, b0 = scene_equilibrium(one, xp=np)

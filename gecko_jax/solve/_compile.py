@@ -39,7 +39,7 @@ def latency_options() -> dict:
 def _options_jit(fn, **jit_kwargs):
     """``jax.jit`` with :func:`latency_options`, compiled again without them where XLA refuses
     them (an older jaxlib without the option). Asking XLA on the first real compilation
-    rather than probing it in advance saves a fresh process a compilation (20 ms)."""
+    rather than probing it in advance saves a fresh process a compilation."""
     opts = latency_options()
     jitted = [jax.jit(fn, **jit_kwargs, compiler_options=opts or None)]
 

@@ -199,7 +199,7 @@ def host_basis(W, dtype) -> tuple:
     """``(N, pinv)`` of one full-row-rank ``W (r, nC)`` on the host (:func:`basis_np`), in ``dtype``.
 
     Remembered by value (the last :data:`HOST_BASES`): a researcher's repeated calls on one
-    robot pay neither the SVD nor the transfer again (0.5 ms of a 1 ms warm point).
+    robot pay neither the SVD nor the transfer again (most of a warm point's time).
     """
     W = np.ascontiguousarray(W, float)
     return _host_basis(W.tobytes(), W.shape, jnp.dtype(dtype).name)

@@ -50,9 +50,8 @@ TOL = 1e-12
 
 #: Points per chunk on CPU: the chunk's row matrix ``B`` (rows x unknowns x points) within
 #: this many elements, 17 KB in float64 (StickyBot's 16 points): each pivot reads ``B`` twice
-#: and ``M`` twice, and once they outgrow a core's L1 data cache (48 KB on this project's
-#: machine; 16 points hold about 27 KB, 32 points 54 KB) StickyBot's points ran about 1.5x
-#: slower (python benchmarks/simplex.py; docs/solver.md, "The simplex").
+#: and ``M`` twice, and once they outgrow a core's L1 data cache the pivots run slower
+#: (python benchmarks/simplex.py measures the chunk size; docs/solver.md, "The simplex").
 CHUNK_ELEMENTS = 2176
 
 

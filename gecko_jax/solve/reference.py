@@ -606,7 +606,7 @@ def highs_qp_step_effort(robot, limit, step, i, floor, *, lateral_internal=True,
 
     The same QP as :func:`qp_step_effort` (``min sum Q f^2`` over the body-frame forces subject to
     equilibrium, every margin row ``>= floor`` and the release rows), solved exactly where
-    trust-constr's barrier can stall (it hit its iteration cap on Fig. 11's first sample).
+    trust-constr's barrier can stall at its iteration cap (docs/step.md).
     Returns ``(effort, forces_body (n, 3), status)``: ``effort`` is ``nan`` unless HiGHS reports
     the model ``Optimal`` (``status``, its model status string, says why).
     """

@@ -410,12 +410,11 @@ class RunOptions:
         (at least 8 points, a multiple of ``devices``) instead of ``chunk_size``: a few
         points padded to :data:`CALL_POINTS` compiled the batched program, where the solver's
         latency compilation (its loops, XLA's loop emitters:
-        :data:`gecko_jax.solve.LATENCY_OPTIONS`) serves them (StickyBot over 37 inclines,
-        a fresh process's first grid: 6.6 s before, 1.4 s; docs/solver.md, "Latency"). A few
-        power-of-two sizes serve every small sweep. A sweep of at most
-        :data:`LATENCY_SWEEP_POINTS` points (not mixed precision) also compiles its calls of
-        ``chunk_size`` with XLA's latency options (:attr:`compile_for_latency`). Other options
-        are returned as they are (float32's compilation is the batched one at every size).
+        :data:`gecko_jax.solve.LATENCY_OPTIONS`) serves them faster (docs/solver.md,
+        "Latency"). A few power-of-two sizes serve every small sweep. A sweep of at most
+        :data:`LATENCY_SWEEP_POINTS` points (not mixed precision, any dtype) also compiles its
+        calls of ``chunk_size`` with XLA's latency options (:attr:`compile_for_latency`). Mixed
+        precision and larger sweeps are returned as they are.
         """
         o = self
         if self.precision is None and int(points) <= LATENCY_SWEEP_POINTS:
