@@ -333,6 +333,13 @@ def _solve_sample(sample, robot, A, p, lay: sc.Structure, settings: GaitSettings
         return jnp.min(jnp.where(r["wm"] > 0, _mv(r["Gm"], x.at[-1].set(0.0)) - r["hm"], jnp.inf))
 
     gap = jnp.sum(wmh) / settings.t_final
+
+    def phase_out(sol, value, iters, status):
+        # A phase's output: its forces, objective, held margin, residual, iterations, status, gap.
+        return dict(
+            x=sol.x, value=value, margin=held_of(sol.x), eq=sol.eq_residual, iterations=iters, status=status, gap=gap
+        )
+
     if prior is None:
         x_eq = affine_point(r["E"], r["e"], eq_no_floor, zeros)
         # Phase I: a force distribution strictly inside every release bound
@@ -352,15 +359,7 @@ def _solve_sample(sample, robot, A, p, lay: sc.Structure, settings: GaitSettings
         iters = sol1.iterations + sol.iterations
         status = jnp.where(~feasible, Status.INFEASIBLE, jnp.where(sol.converged, Status.SOLVED, Status.NOT_CONVERGED))
         aux = dict(x=jax.lax.stop_gradient(sol.x), status=status, iterations=iters)
-        return dict(
-            x=sol.x,
-            value=sol.x[-1],
-            margin=held_of(sol.x),
-            eq=sol.eq_residual,
-            iterations=iters,
-            status=status,
-            gap=gap,
-        ), aux
+        return phase_out(sol, sol.x[-1], iters, status), aux
     # Phase III: least effort at the floor, from the max-margin forces.
     C2 = prior["x"]
     reachable = held_of(C2) > sample["floor"]
@@ -376,15 +375,7 @@ def _solve_sample(sample, robot, A, p, lay: sc.Structure, settings: GaitSettings
         prior["status"] != Status.SOLVED, prior["status"], jnp.where(~reachable, Status.FLOOR_UNREACHABLE, solved)
     )
     iters = prior["iterations"] + sol.iterations
-    return dict(
-        x=sol.x,
-        value=jnp.sum(inplane * sol.x * sol.x),
-        margin=held_of(sol.x),
-        eq=sol.eq_residual,
-        iterations=iters,
-        status=status,
-        gap=gap,
-    ), prior
+    return phase_out(sol, jnp.sum(inplane * sol.x * sol.x), iters, status), prior
 
 
 def _unpack(x, phi_deg, lay: sc.Structure):
