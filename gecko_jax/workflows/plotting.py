@@ -40,6 +40,18 @@ __all__ = [
 ]
 
 
+def _legend_grid(ax, fontsize=7, **legend):
+    """The legend and the light grid that the line plots share."""
+    ax.legend(fontsize=fontsize, **legend)
+    ax.grid(alpha=0.3)
+
+
+def _save(fig, path, dpi=150):
+    """Write the figure to ``path`` and close it (pyplot holds every figure until it is closed)."""
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
 def plot_orientation_map(
     result,
     path,
@@ -84,8 +96,7 @@ def plot_orientation_map(
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_fig10(cols, path, *, title="Fig. 10: margin vs incline (fore-aft internal forces only)", annotate=True):
@@ -111,10 +122,8 @@ def plot_fig10(cols, path, *, title="Fig. 10: margin vs incline (fore-aft intern
     ax.set_ylabel("stability margin (N)")
     ax.set_xlim(inc[0], inc[-1])
     ax.set_title(title)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(ax, fontsize=8)
+    _save(fig, path)
 
 
 def plot_comparison(runs, path, *, column="aligned", title=None):
@@ -126,10 +135,8 @@ def plot_comparison(runs, path, *, column="aligned", title=None):
     ax.set_xlabel(r"incline $\theta$ (deg)")
     ax.set_ylabel("stability margin (N)")
     ax.set_title(title or f"multirun comparison: {column}")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(ax, fontsize=8)
+    _save(fig, path)
 
 
 def plot_design(result, base_feet, base_tail, base_angles, path):
@@ -187,10 +194,8 @@ def plot_design(result, base_feet, base_tail, base_angles, path):
     bx.set_xlabel("task incline (deg)")
     bx.set_ylabel("exact margin, HiGHS (N)")
     bx.set_title("margin per task")
-    bx.legend(fontsize=7)
-    bx.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(bx)
+    _save(fig, path)
 
 
 def _poly(ax, xy, **kw):
@@ -225,10 +230,8 @@ def plot_limit_sections(data, sections, path, *, axis, title):
     ax.set_xlabel("tangential force $F_T$ (N)" if axis == "L" else "lateral force $F_L$ (N)")
     ax.set_ylabel("normal force $F_N$ (N); < 0 is adhesion")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(ax)
+    _save(fig, path)
 
 
 def plot_limit_3d(points, verts, path, *, title):
@@ -251,8 +254,7 @@ def plot_limit_3d(points, verts, path, *, title):
     ax.set_ylabel("$F_T$ (N)")
     ax.set_zlabel("$F_N$ (N)")
     ax.set_title(title, fontsize=10)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _eq1_tn_section(adhesion, top):
@@ -302,8 +304,7 @@ def plot_fig11(paths, adhesion, path, *, foot, title):
     ax.set_xlabel(f"tangential force $F_T$ of foot {foot} (N)")
     ax.set_ylabel("normal force $F_N$ (N); < 0 is adhesion")
     ax.set_title("force path: A preload, B end of single stance, C opposite preload, D lift-off", fontsize=9)
-    ax.legend(fontsize=7, loc="upper left")
-    ax.grid(alpha=0.3)
+    _legend_grid(ax, loc="upper left")
     cx = bx.twinx()
     for p in paths:
         dyn = p["case"] == "dynamic"
@@ -328,11 +329,9 @@ def plot_fig11(paths, adhesion, path, *, foot, title):
     bx.plot([], [], color="C3", label="least effort")
     bx.plot([], [], color="k", lw=1.6, label="with inertia")
     bx.plot([], [], color="k", lw=1.0, ls=":", label="quasi-static")
-    bx.legend(fontsize=7, loc="lower left")
-    bx.grid(alpha=0.3)
+    _legend_grid(bx, loc="lower left")
     fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_tradeoff(curves, path, *, title):
@@ -350,10 +349,8 @@ def plot_tradeoff(curves, path, *, title):
     ax.set_xlabel("margin floor (N)")
     ax.set_ylabel("least actuator effort $\\sum F_L^2 + F_T^2$ (N$^2$)")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(ax)
+    _save(fig, path)
 
 
 def plot_grid(coords, margin, path, *, labels, title):
@@ -381,8 +378,7 @@ def plot_grid(coords, margin, path, *, labels, title):
         ax.set_xlabel(labels[1])
         ax.set_ylabel(labels[0])
     ax.set_title(title, fontsize=9)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_active_tail(cols, path, *, title):
@@ -405,10 +401,8 @@ def _finish_incline_plot(fig, ax, path, title, xlabel):
     ax.set_xlabel(xlabel)
     ax.set_ylabel("stability margin (N)")
     ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(ax)
+    _save(fig, path)
 
 
 def plot_head_down(cols, path, *, title):
@@ -423,16 +417,14 @@ def plot_head_down(cols, path, *, title):
     ax.axhline(0.0, color="k", lw=0.8)
     ax.axvline(0.0, color="0.6", lw=0.8, ls=":")
     ax.set_ylabel("stability margin (N)")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    _legend_grid(ax, fontsize=8)
     ax.set_title(title, fontsize=9)
     bx.plot(inc, cols["best_rear_deg"], ".", color="k", ms=3)
     bx.set_ylabel("best rear angle (deg)")
     bx.set_xlabel(r"incline $\theta$ (deg): < 0 head-down (gravity towards the head), 90 wall, 180 ceiling")
     bx.set_yticks([-180, -90, 0, 90, 180])
     bx.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_support_region(data, path, *, title):
@@ -467,8 +459,7 @@ def plot_support_region(data, path, *, title):
     fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=7)
     fig.colorbar(mesh, ax=axes[0, -1]).set_label("stability margin (N)")
     fig.suptitle(title, fontsize=9)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_passive_ankle(cols, rows, path, *, title):
@@ -496,18 +487,15 @@ def plot_tail_study(cols, path, *, title):
     ax.plot(inc, cols["margin_no_tail"], color="C3", ls=":", lw=1.6, label="no tail")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_ylabel("stability margin (N)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _legend_grid(ax)
     ax.set_title(title, fontsize=9)
     bx.plot(inc, cols["front_adhesion_tail"], color="C0", label="with tail (F_N >= 0)")
     bx.plot(inc, cols["front_adhesion_no_tail"], color="C3", ls=":", lw=1.6, label="no tail")
     bx.axhline(0.0, color="k", lw=0.8)
     bx.set_ylabel("least front-limb adhesion\nmax_i (-F_N,i) (N)")
     bx.set_xlabel(r"incline $\theta$ (deg): 0 floor, 90 wall, 180 ceiling")
-    bx.legend(fontsize=7)
-    bx.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(bx)
+    _save(fig, path)
 
 
 def plot_preload(cols, path, *, title, best=None):
@@ -523,15 +511,13 @@ def plot_preload(cols, path, *, title, best=None):
         ax.axvline(best, color="k", lw=0.8, ls="--", label=f"best preload {best:.3g} N (gradient)")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_ylabel("smallest margin over the stride (N)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _legend_grid(ax)
     ax.set_title(title, fontsize=9)
     bx.plot(P, cols["alpha_deg"], color="k")
     bx.set_ylabel(r"$\alpha^*$ (deg)")
     bx.set_xlabel("preload at touchdown (N)")
     bx.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 _TERRAIN_STYLE = {
@@ -549,8 +535,7 @@ def _terrain_axes(ax, curves, key="series"):
         ax.plot(x, np.array(v, float), color=c, ls=ls, marker=".", ms=3, label=f"{label} feet")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel(curves["xlabel"], fontsize=8)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    _legend_grid(ax)
 
 
 def plot_terrain_curves(curves, path, *, title):
@@ -559,8 +544,7 @@ def plot_terrain_curves(curves, path, *, title):
     _terrain_axes(ax, curves)
     ax.set_ylabel("stability margin (N)")
     ax.set_title(title, fontsize=9)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_terrain_pole(curves, path, *, title):
@@ -570,8 +554,7 @@ def plot_terrain_pole(curves, path, *, title):
         _terrain_axes(ax, curves[key])
     axs[0].set_ylabel("stability margin (N)")
     fig.suptitle(title, fontsize=9)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_terrain_rough(curves, path, *, title):
@@ -594,14 +577,12 @@ def plot_terrain_rough(curves, path, *, title):
         bx.plot(x, 100 * np.array(curves["fraction"][label], float), color=c, ls=ls, marker="o", ms=3, label=label)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_ylabel("stability margin (N)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _legend_grid(ax)
     ax.set_title(title, fontsize=9)
     bx.set_ylabel("scenes that hold (%)")
     bx.set_xlabel(curves["xlabel"], fontsize=8)
     bx.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_terrain_overview(all_curves, path):
@@ -622,8 +603,7 @@ def plot_terrain_overview(all_curves, path):
         ax.set_ylabel("margin (N)", fontsize=8)
     for ax in axs.ravel()[len(panels) :]:
         ax.axis("off")
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    _save(fig, path, dpi=130)
 
 
 def _closed(poly):
@@ -673,8 +653,7 @@ def plot_regions(panels, path, *, title):
     ]
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=7)
     fig.suptitle(title, fontsize=9)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_capacity(curves, path, *, title):
@@ -697,8 +676,7 @@ def plot_capacity(curves, path, *, title):
         if keys:
             ax.legend(fontsize=7)
     fig.suptitle(title + " (a gap: unbounded up to the cap, or flagged)", fontsize=9)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_design_region(data, path, *, title):
@@ -724,8 +702,7 @@ def plot_design_region(data, path, *, title):
     bx.set_ylabel(f"outer area, {data['directions']} directions (cm$^2$)")
     bx.grid(alpha=0.3)
     fig.suptitle(title, fontsize=9)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _vals(v):
@@ -756,16 +733,13 @@ def plot_actuation(curves, path, *, title):
         bx.plot(inc, y, "s", ms=2.5, color=c, label=f"rear {mode}")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_ylabel("stability margin (N)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _legend_grid(ax)
     ax.set_title(title, fontsize=9)
     bx.set_yticks(range(len(labels)), [s.replace("_", " ") for s in labels], fontsize=7)
     bx.set_ylabel("limiting joint\n(largest d margin / d tau_max)", fontsize=8)
     bx.set_xlabel(r"incline $\theta$ (deg): 0 floor, 90 wall, 180 ceiling")
-    bx.grid(alpha=0.3)
-    bx.legend(fontsize=7)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(bx)
+    _save(fig, path)
 
 
 def plot_posture(curves, path, *, title):
@@ -784,8 +758,7 @@ def plot_posture(curves, path, *, title):
     ax.axvline(1e3 * curves["nominal_height_m"], color="0.5", lw=0.8, ls=":", label="nominal posture")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_ylabel("stability margin (N)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _legend_grid(ax)
     ax.set_title(title, fontsize=9)
     joints = curves["joints"]
     first = list(joints)[:3]
@@ -793,10 +766,8 @@ def plot_posture(curves, path, *, title):
         bx.plot(h, np.rad2deg(joints[name]), label=name.replace("_", " "))
     bx.set_ylabel("joint angle (deg)")
     bx.set_xlabel("body height above the surface (mm)")
-    bx.legend(fontsize=7)
-    bx.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(bx)
+    _save(fig, path)
 
 
 def plot_motor_sizing(data, path, *, title):
@@ -833,7 +804,5 @@ def plot_motor_sizing(data, path, *, title):
     cx.set_xlabel("Adam step")
     cx.set_ylabel("motor mass (g)")
     cx2.set_ylabel("worst margin (N)", color="C3")
-    cx.legend(fontsize=7, loc="upper right")
-    cx.grid(alpha=0.3)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    _legend_grid(cx, loc="upper right")
+    _save(fig, path)
