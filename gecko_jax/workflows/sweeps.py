@@ -39,46 +39,32 @@ from ..solve import (
     solve_scene_unchecked,
 )
 from ..solve.reference import lp_margin
+from . import specs
 from .specs import (
     _DEFAULT_FIELDS,
     _ROBOT_AXES,
     _STRUCTURE_AXES,
     _VARIABLES,
-    AXIS_UNITS,
-    CALL_POINTS,
-    LATENCY_SWEEP_POINTS,
-    POINT_FIELDS,
-    SCENE_AXIS_UNITS,
-    SCENE_FIELDS,
     GridSpec,
     RunOptions,
     SceneGridSpec,
     _check_fields,
     _run_attrs,
-    grid_axis,
     result_attrs,
 )
 
-__all__ = [
-    "GridSpec",
-    "SceneGridSpec",
-    "RunOptions",
-    "CALL_POINTS",
-    "LATENCY_SWEEP_POINTS",
-    "grid",
-    "grid_as_run",
-    "evaluate",
-    "grid_axis",
-    "check_against_lp",
-    "n_flagged",
-    "best_index",
-    "TIE_N",
-    "AXIS_UNITS",
-    "POINT_FIELDS",
-    "SCENE_AXIS_UNITS",
-    "SCENE_FIELDS",
-    "result_attrs",
-]
+# The rest of specs.__all__, which this module re-exports (below) without using it.
+from .specs import AXIS_UNITS as AXIS_UNITS
+from .specs import CALL_POINTS as CALL_POINTS
+from .specs import LATENCY_SWEEP_POINTS as LATENCY_SWEEP_POINTS
+from .specs import POINT_FIELDS as POINT_FIELDS
+from .specs import SCENE_AXIS_UNITS as SCENE_AXIS_UNITS
+from .specs import SCENE_FIELDS as SCENE_FIELDS
+from .specs import grid_axis as grid_axis
+
+__all__ = ["grid", "grid_as_run", "evaluate", "check_against_lp", "n_flagged", "best_index", "TIE_N"]
+# The specifications and their vocabulary (gecko_jax.workflows.specs) are names of this module too.
+__all__ += specs.__all__
 
 
 def n_flagged(result) -> int:
