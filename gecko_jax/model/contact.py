@@ -20,6 +20,7 @@ all three components) and a ``model`` name (the scene files' ``model`` field).
 Models and the source of their shape:
 
 * :class:`DirectionalAdhesion`: Eq. 1 of Santos et al. (the paper's Fig. 3 fit);
+* :class:`PreloadAdhesion`: Eq. 1 with alpha* set by the attachment preload (the paper's Fig. 3);
 * :class:`Coulomb`: a linearized Coulomb friction cone (inscribed pyramid)
   with the unilateral normal;
 * :class:`Unilateral`: a frictionless point that can only push (StickyBot's tail);
@@ -41,13 +42,14 @@ from jax.core import Tracer
 from .._typing import Leaf
 from ..numerics.pytree import as_leaf, pytree_dataclass
 
+# The models in the order of the list above, then the helpers that take any model.
 __all__ = [
     "DirectionalAdhesion",
-    "PolyhedralLimit",
+    "PreloadAdhesion",
     "Coulomb",
     "Unilateral",
     "Microspine",
-    "PreloadAdhesion",
+    "PolyhedralLimit",
     "model_name",
     "limit_rows",
 ]
