@@ -68,6 +68,16 @@ def _records(case, strategy, step, sol, robot, adh, lat, floor, max_margin):
     return out
 
 
+def _effort_check(reference: str, errors: list, failed: int) -> dict:
+    """Least effort against the QP ``reference``, as a summary's fields: the largest relative effort
+    error and the samples compared (where ours converged), and the samples the reference failed."""
+    return {
+        f"max_rel_effort_minus_{reference}": max(errors) if errors else None,
+        f"{reference}_checked": len(errors),
+        f"{reference}_failed": failed,
+    }
+
+
 def run_climbing_step(cfg: Config, out_dirs):
     from gecko_jax.analyses import gait
     from gecko_jax.solve import reference as ref
@@ -97,7 +107,7 @@ def run_climbing_step(cfg: Config, out_dirs):
     # Independent checks: HiGHS' LP (max margin) and QP (least effort) at every sample;
     # trust-constr, a second QP reference, at ``reference_checks`` random samples per case.
     rng = np.random.default_rng(cfg.seed)
-    err_mm, err_qp, qp_failed, err_le, le_checked, le_failed = [], [], 0, [], 0, 0
+    err_mm, err_qp, qp_failed, err_le, le_failed = [], [], 0, [], 0
     for c in cases.values():
         step, mm, le = c["step"], c["mm"], c["le"]
         exact = np.array(
@@ -118,7 +128,6 @@ def run_climbing_step(cfg: Config, out_dirs):
                 le_failed += 1
             elif np.isfinite(le.effort[i]):
                 err_le.append(abs(float(le.effort[i]) - eff) / max(eff, 1e-12))
-                le_checked += 1
 
     # The smallest margin over the stride against stride frequency. Quasi-static,
     # the poses at a phase of the stride do not depend on the frequency (the body's
@@ -222,12 +231,8 @@ def run_climbing_step(cfg: Config, out_dirs):
         max_abs_margin_minus_highs_N=max(err_mm),
         gap_bound_N=gap,
         highs_checked=2 * int(st.n_samples),
-        max_rel_effort_minus_highs_qp=max(err_qp) if err_qp else None,
-        highs_qp_checked=len(err_qp),
-        highs_qp_failed=qp_failed,
-        max_rel_effort_minus_trust_constr=max(err_le) if err_le else None,
-        trust_constr_checked=le_checked,
-        trust_constr_failed=le_failed,
+        **_effort_check("highs_qp", err_qp, qp_failed),
+        **_effort_check("trust_constr", err_le, le_failed),
         gap_bound_effort_N2=gap_le,
         max_least_minus_max_margin_effort_N2=le_vs_mm,
         min_least_effort_margin_minus_floor_N=le_floor,
