@@ -14,7 +14,7 @@ import numpy as np
 
 from gecko_jax.workflows.sweeps import grid_axis
 
-from .common import json_number, merge_into_json, spread_indices, to_numpy
+from .common import json_number, merge_into_json, spread_indices, summary_of, to_numpy
 from .registry import Experiment
 from .schema import Config, ConfigError
 
@@ -234,9 +234,8 @@ def run_actuation(cfg: Config, out_dirs):
         f"(model {curves['reversed']['paper_model'][0]:.3f}); "
         f"the limiting joint by incline (deg), aligned: {run_text('aligned')}; reversed: {run_text('reversed')}"
     )
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         lateral_internal=e.lateral_internal,
         aligned_negative_deg=fa,
         reversed_negative_deg=fr,
@@ -322,9 +321,8 @@ def run_posture(cfg: Config, out_dirs):
     if worst > _HIGHS_TOL:
         raise RuntimeError(f"posture: the exact margins miss HiGHS by {worst:.2e} N (> {_HIGHS_TOL:g})")
     statement = f"body height {hs[0] * 1e3:.0f}-{hs[-1] * 1e3:.0f} mm (feet fixed, joints by IK): " + "; ".join(found)
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         highs_checked=checked,
         max_highs_diff_N=worst,
         flagged_points=flagged,
@@ -483,9 +481,8 @@ def run_motor_sizing(cfg: Config, out_dirs):
         f"where the first motors to upgrade are the {upgrade} pair ({role_jac[worst_i].max():.3f} N per N m)"
         + (f"; on the wall, the {upgrade_wall} pair ({role_jac[wall[0]].max():.3f} N per N m)" if wall else "")
     )
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         budget_gradient_descent_kg=budget_gd,
         budget_highs_kg=budget_lp,
         budget_gap=budget_gd / budget_lp - 1,

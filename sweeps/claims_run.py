@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import grid_points, intervals, write_table_figure
+from .common import grid_points, intervals, summary_of, write_table_figure
 from .registry import Experiment
 from .schema import Config, gait_step_kwargs
 
@@ -89,9 +89,8 @@ def run_tail_study(cfg: Config, out_dirs):
     row_vs = m["row"] - m["none"]
     sup_vs = m["support"] - m["none"]
     only_tail = np.isfinite(fa_t) & ~np.isfinite(fa_n)
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         front_feet=[f + 1 for f in front],
         tail_reduces_front_adhesion_deg=intervals(inc, reduces),
         max_front_adhesion_reduction_N=float(np.nanmax(red)) if np.any(both) else None,
@@ -221,9 +220,8 @@ def run_preload(cfg: Config, out_dirs):
         gap = float(np.asarray(sol.gap_bound)[k])
     i03 = int(np.argmin(np.abs(P - pc.preload_light)))
     qs = best["quasi_static"]
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         stride_hz=g.stride_hz,
         speed_m_s=g.stride_hz * g.stride_length,
         preload_scale_N=model.preload_scale,

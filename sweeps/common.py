@@ -41,6 +41,23 @@ def run_options(cfg: Config, **overrides):
     return RunOptions(**dict(args, **overrides))
 
 
+def solver_keywords(cfg: Config) -> dict:
+    """The config's :func:`run_options` as the ``settings``, ``dtype``, ``devices`` and ``progress``
+    keywords of the library functions that take them one by one (``workflows.ankles``)."""
+    opts = run_options(cfg)
+    return dict(settings=opts.settings, dtype=opts.dtype, devices=opts.devices, progress=opts.progress)
+
+
+def summary_of(cfg: Config, **fields) -> dict:
+    """A runner's summary: the figure (the experiment's name) and the robot, then ``fields``."""
+    return dict(figure=cfg.experiment.name, robot=cfg.robot.name, **fields)
+
+
+def default_dofs(angle_map) -> dict:
+    """The angle map's DOF values where a grid does not vary them (``defaults_deg``), by DOF name."""
+    return dict(zip(angle_map.names, angle_map.defaults_deg, strict=False))
+
+
 def dof_label(angle_map, name: str) -> str:
     """Axis label of an angle DOF, e.g. ``front foot angle $\\phi_2 = -\\phi_1$ (deg)`` (feet 1-based, as the paper)."""
     j = angle_map.names.index(name)
@@ -69,6 +86,15 @@ class Incomplete(Exception):
             f"run that completes the store (or re-run without sweep.shard)"
         )
         self.status = status
+
+    def summary(self, figure: str) -> dict:
+        """The summary of the job that stopped here: the store and its block counts."""
+        st = self.status
+        summary = dict(figure=figure, status="incomplete", message=str(self), store=st.path)
+        summary.update(
+            (k, getattr(st, k)) for k in ("blocks_done", "blocks_total", "shard", "num_shards", "blocks_computed")
+        )
+        return summary
 
 
 def enable_compile_cache(cfg: Config):

@@ -12,12 +12,14 @@ from gecko_jax.workflows.sweeps import best_index, n_flagged
 from .common import (
     axis_label,
     build,
+    default_dofs,
     grid_coords,
     grid_of,
     intervals,
-    run_options,
+    solver_keywords,
     store_path,
     stored_grid,
+    summary_of,
     write_csv,
     write_dataset,
     write_table_figure,
@@ -58,9 +60,8 @@ def _orientation_map(cfg: Config, out_dirs):
         method="highs",
     )
     band = m >= np.nanmax(m) - 2e-3
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         axes=[ny, nx],
         paper_value_N=e.paper_value,
         paper_text=e.paper_text,
@@ -167,9 +168,8 @@ def _incline_curves(cfg: Config, out_dirs):
     err, err_highs, n_checked = check_curves(cfg, cols, FIG10_COLUMNS[1:])
     rev_pos = inc[cols["reversed"] > 0]
     al_pos = inc[cols["aligned"] > 0]
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         paper_text=e.paper_text,
         margin_at_deg={str(d): {c: at(c, d) for c in FIG10_COLUMNS[1:]} for d in (0, 45, 90, 110, 135, 180)},
         claims=dict(
@@ -223,8 +223,9 @@ def lp_at(cfg: Config, values: dict) -> float:
     return float(gj.lp_margin(robot, adh, float(values.get("incline_deg", e.incline_deg)), ang, lateral_internal=lat))
 
 
-def highs_at_points(cfg: Config, coords: dict, margin_at, arg, n: int, fixed=None):
-    """HiGHS at ``arg`` and ``n`` random grid points: ``max``, ``min`` of ``exact - smoothed`` (N) and the count.
+def highs_at_points(cfg: Config, coords: dict, margin_at, arg, n: int, fixed=None) -> dict:
+    """HiGHS at ``arg`` and ``n`` random grid points, as a summary's fields: ``max``, ``min`` of
+    ``exact - smoothed`` (N) and the count checked.
 
     ``margin_at(index)`` reads the smoothed margin (``nan`` where flagged; those are skipped);
     it must satisfy ``0 <= exact - smoothed <= gap_bound``.
@@ -238,7 +239,11 @@ def highs_at_points(cfg: Config, coords: dict, margin_at, arg, n: int, fixed=Non
             continue
         values = dict(fixed or {}, **{k: float(v[i]) for (k, v), i in zip(coords.items(), ix, strict=False)})
         diffs.append(lp_at(cfg, values) - m)
-    return float(max(diffs)), float(min(diffs)), len(diffs)
+    return dict(
+        max_exact_minus_smoothed_N=float(max(diffs)),
+        min_exact_minus_smoothed_N=float(min(diffs)),
+        highs_checked=len(diffs),
+    )
 
 
 def check_points_lp(cfg: Config, res, n: int, fixed=None):
@@ -278,10 +283,9 @@ def _general_grid(cfg: Config, out_dirs):
         proj[i : i + m.shape[0]] = mm if m.ndim <= 2 else mm.max(axis=tuple(range(2, m.ndim)))
     gap = float(ds.attrs["gap_bound"])
     coords = {d: np.asarray(ds[d].values) for d in dims}
-    hi, lo, n = highs_at_points(cfg, coords, lambda ix: ds["margin"][ix].values, arg, min(e.check_points, 50))
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    checks = highs_at_points(cfg, coords, lambda ix: ds["margin"][ix].values, arg, min(e.check_points, 50))
+    summary = summary_of(
+        cfg,
         axes=dims,
         shape=list(shape),
         points=int(np.prod(shape)),
@@ -290,9 +294,7 @@ def _general_grid(cfg: Config, out_dirs):
         argmax={d: float(coords[d][k]) for d, k in zip(dims, arg, strict=False)},
         min_margin_N=low,
         gap_bound_N=gap,
-        max_exact_minus_smoothed_N=hi,
-        min_exact_minus_smoothed_N=lo,
-        highs_checked=n,
+        **checks,
         flagged_points=flagged,
         all_converged=flagged == 0,
         store=store_path(cfg) if cfg.sweep.store else None,
@@ -343,7 +345,7 @@ def _active_tail(cfg: Config, out_dirs):
     res, cols = incline_grid(cfg)
     inc = cols["incline_deg"]
     out = {"incline_deg": inc}
-    summary = dict(figure=e.name, robot=cfg.robot.name, gap_bound_N=res.attrs["gap_bound"])
+    summary = summary_of(cfg, gap_bound_N=res.attrs["gap_bound"])
     for mode in ("aligned", "reversed"):
         tail, lifted = cols[mode], cols[mode + "_no_tail"]
         # Engaged only where the tail helps by more than the smoothing bias (a tie lifts it).
@@ -367,12 +369,10 @@ def _active_tail(cfg: Config, out_dirs):
             clings_up_to_deg=dict(tail=pos(tail), lifted=pos(lifted), active=pos(out[f"{mode}_active"])),
             margin_at_90_N=dict(tail=float(np.interp(90, inc, tail)), lifted=float(np.interp(90, inc, lifted))),
         )
-    hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 40))
+    checks = check_points_lp(cfg, res, min(e.check_points, 40))
     h = summary["aligned"]["tail_helps_deg"]
     summary.update(
-        max_exact_minus_smoothed_N=hi,
-        min_exact_minus_smoothed_N=lo,
-        highs_checked=n,
+        checks,
         flagged_points=n_flagged(res),
         statement=(
             f"In this model the tail helps (rear aligned) on inclines {h} deg and hinders or does nothing "
@@ -412,10 +412,9 @@ def _head_down(cfg: Config, out_dirs):
         return float(np.interp(deg, inc, out[c]))
 
     hd = inc < 0
-    hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 40))
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    checks = check_points_lp(cfg, res, min(e.check_points, 40))
+    summary = summary_of(
+        cfg,
         best_step_deg=e.best_step_deg,
         margin_at_deg={
             str(dg): {c: at(c, dg) for c in HEAD_DOWN_COLUMNS[1:]} for dg in (-135, -90, -45, 0, 45, 90, 135)
@@ -427,9 +426,7 @@ def _head_down(cfg: Config, out_dirs):
             reversed=intervals(inc, out["reversed"] > 0),
             best=intervals(inc, out["best"] > 0),
         ),
-        max_exact_minus_smoothed_N=hi,
-        min_exact_minus_smoothed_N=lo,
-        highs_checked=n,
+        **checks,
         gap_bound_N=res.attrs["gap_bound"],
         flagged_points=n_flagged(res),
     )
@@ -468,11 +465,7 @@ def _support_region(cfg: Config, out_dirs):
     verts, eqs = support_polygon(robot)
     margins, angles, dofs, rows, gap = [], [], [], [], 0.0
     for inc in s.inclines_deg:
-        vals = (
-            best_dofs(cfg, inc, s.best_step_deg)[0]
-            if s.angles == "best"
-            else dict(zip(am0.names, am0.defaults_deg, strict=False))
-        )
+        vals = best_dofs(cfg, inc, s.best_step_deg)[0] if s.angles == "best" else default_dofs(am0)
         am = dataclasses.replace(am0, defaults_deg=tuple(vals[k] for k in am0.names))
         res = grid_of(cfg, {"com_dx": dx, "com_dy": dy}, incline_deg=inc, angle_map=am, desc=f"{e.name} {inc:g} deg")
         margins.append(res["margin"].values)
@@ -503,8 +496,7 @@ def _support_region(cfg: Config, out_dirs):
             )
         )
         # HiGHS at random COM positions of this incline, with this incline's angles.
-        hi, lo, n = check_points_lp(cfg, res, min(e.check_points, 15), fixed=dict(vals, incline_deg=float(inc)))
-        rows[-1].update(max_exact_minus_smoothed_N=hi, min_exact_minus_smoothed_N=lo, highs_checked=n)
+        rows[-1].update(check_points_lp(cfg, res, min(e.check_points, 15), fixed=dict(vals, incline_deg=float(inc))))
     margin = np.stack(margins)
     data = dict(
         incline_deg=np.asarray(s.inclines_deg, float),
@@ -523,9 +515,8 @@ def _support_region(cfg: Config, out_dirs):
         support_polygon=verts,
         gap_bound=gap,
     )
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         floor_N=s.floor,
         angles=s.angles,
         gap_bound_N=gap,
@@ -567,7 +558,6 @@ def _passive_ankle(cfg: Config, out_dirs):
     from gecko_jax.workflows import ankles, plotting
 
     robot, adh = build(cfg)
-    opts = run_options(cfg)
     e = cfg.experiment
     pa = e.passive_ankle
     am = cfg.angle_map()
@@ -590,10 +580,7 @@ def _passive_ankle(cfg: Config, out_dirs):
         lateral_internal=e.lateral_internal,
         max_iter=pa.max_iter,
         tol_deg=pa.tol_deg,
-        settings=opts.settings,
-        dtype=opts.dtype,
-        devices=opts.devices,
-        progress=opts.progress,
+        **solver_keywords(cfg),
     )
     search = np.arange(-180.0, 180.0, e.best_step_deg)
     opt = grid_of(cfg, {"incline_deg": inc, e.rear_dof: search}, progress=False)
@@ -644,9 +631,8 @@ def _passive_ankle(cfg: Config, out_dirs):
             )
         )
     csv_cols = {k: np.asarray(v, float) for k, v in csv_cols.items()}
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         ankle_feet=feet,
         starts=len(starts),
         tol_deg=pa.tol_deg,

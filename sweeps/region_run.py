@@ -16,7 +16,7 @@ import numpy as np
 
 from gecko_jax.workflows.sweeps import grid_axis, n_flagged
 
-from .common import grid_of, to_numpy
+from .common import default_dofs, grid_of, summary_of, to_numpy
 from .registry import Experiment
 from .schema import Config, shipped_robot
 
@@ -158,7 +158,7 @@ def run_region(cfg: Config, out_dirs):
         if r.angles == "best":
             vals = _best_angles(c, incline, r.best_step_deg)
         else:
-            vals = dict(zip(am0.names, am0.defaults_deg, strict=False))
+            vals = default_dofs(am0)
         am = dataclasses.replace(am0, defaults_deg=tuple(vals[k] for k in am0.names))
         robot, adh = c.robot.robot(), c.adhesion.limit()
         scene = to_numpy(sc.from_robot(robot, adh, incline, am.angles(), lateral_internal=e.lateral_internal))
@@ -184,17 +184,15 @@ def run_region(cfg: Config, out_dirs):
         am = cfg.angle_map()
         robot, adh = cfg.robot.robot(), cfg.adhesion.limit()
         scene = to_numpy(terrain.corner_scene(robot, adh, float(r.corner_deg), foot_angles_deg=am.angles()))
-        vals = dict(zip(am.names, am.defaults_deg, strict=False))
         add(
             scene,
             f"corner_{r.corner_deg:g}",
             f"{cfg.robot.name}, corner {r.corner_deg:g} deg",
             corner_deg=float(r.corner_deg),
-            angles_deg=vals,
+            angles_deg=default_dofs(am),
         )
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         floor_N=r.floor,
         tol=r.tol,
         cases=rows,
@@ -285,9 +283,8 @@ def run_capacity(cfg: Config, out_dirs):
         )
         for kk, v in tool_curves.items()
     }
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         floor_N=k.floor,
         tool_point_m=list(k.tool_point),
         best_tool_force_N={kk: None if v is None else dict(value=v[0], angle_deg=v[1]) for kk, v in best_tool.items()},
@@ -384,9 +381,8 @@ def run_design_region(cfg: Config, out_dirs):
         log=[dict(step=k, area_m2=a) for k, a in log],
         directions=dr.directions,
     )
-    summary = dict(
-        figure=e.name,
-        robot=cfg.robot.name,
+    summary = summary_of(
+        cfg,
         incline_deg=dr.incline_deg,
         floor_N=dr.floor,
         stickybot_area_m2=[R0.area_inner, R0.area_outer],

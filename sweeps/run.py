@@ -33,18 +33,7 @@ def run_experiment(cfg: Config, run_dir: str, store_dir=None, summary_file: str 
         try:
             summary = exp.run(cfg, out_dirs)
         except Incomplete as inc:
-            st = inc.status
-            summary = dict(
-                figure=cfg.experiment.name,
-                status="incomplete",
-                message=str(inc),
-                store=st.path,
-                blocks_done=st.blocks_done,
-                blocks_total=st.blocks_total,
-                shard=st.shard,
-                num_shards=st.num_shards,
-                blocks_computed=st.blocks_computed,
-            )
+            summary = inc.summary(cfg.experiment.name)
         else:
             if cfg.sweep.store:
                 summary.setdefault("store", store_path(cfg))
