@@ -9,8 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..numerics import dense
-from ._kernel import _e_last, _Kernel, _kernel, exact_tol, feasibility_tol
+from ._kernel import _e_last, exact_tol, feasibility_tol
+from ._linear import as_rows
 from .settings import BarrierSettings
 
 
@@ -56,7 +56,7 @@ class _Loop(NamedTuple):
     state: IPState
 
 
-def _warm(B, c, z0, lam0, start: WarmStart, mu_t, kern):
+def _warm(rows, c, z0, lam0, start: WarmStart, mu_t):
     """The start ``(z, lam)`` from a neighbour's barrier point ``start`` (:class:`WarmStart`).
 
     Every row a margin row: lowering ``d`` lifts every slack alike, so the
@@ -67,15 +67,16 @@ def _warm(B, c, z0, lam0, start: WarmStart, mu_t, kern):
     converged (``warm`` False) or not finite keeps the cold start ``(z0, lam0)``:
     from a far neighbour the iteration takes more steps than from cold.
     """
-    zp, lp, warm = start.z, start.lam, start.warm
-    m, K, _ = B.shape
-    sp = kern.matvec(B, zp) + c
+    lp, warm = start.lam, start.warm
+    zp = rows.equilibrate(start.z)
+    m, K, _ = rows.shape
+    sp = rows.matvec(zp) + c
     floor = mu_t / jnp.max(lp, axis=0)
     lower = jnp.minimum(0.0, jnp.min(sp, axis=0) - floor)
     zw = zp.at[-1].add(lower)
     sw = sp - lower  # every row's last column is -1: lowering d lifts each slack by as much
     mu_w = jnp.sum(sw * lp, axis=0) / m
-    rd_w = jnp.max(jnp.abs(kern.rmatvec(B, lp) + _e_last(K, c[0])), axis=0)
+    rd_w = rows.dual_residual(rows.rmatvec(lp) + _e_last(K, c[0]))
     near = (mu_w <= WARM_MU_RATIO * mu_t) & (rd_w <= WARM_DUAL_RESIDUAL)
     ok = warm & near & jnp.all(jnp.isfinite(zw), axis=0) & jnp.all(jnp.isfinite(lp) & (lp > 0), axis=0)
     return jnp.where(ok, zw, z0), jnp.where(ok, lp, lam0)
@@ -90,7 +91,6 @@ class _Constants(NamedTuple):
     dtype: typing.Any
     mu_t: float
     exact: bool
-    reg: float
     eta: float
     stop_dec: float
     gap_tol: jax.Array
@@ -101,12 +101,12 @@ class _Constants(NamedTuple):
     rp_tol: jax.Array
 
 
-def _constants(B, c, settings: BarrierSettings, mask) -> _Constants:
-    """The iteration's constants for rows ``B (m, K, nb)``, ``c (m, nb)`` and margin flags ``mask``."""
-    m, K, nb = B.shape
-    dtype = B.dtype
+def _constants(rows, c, settings: BarrierSettings, mask) -> _Constants:
+    """The iteration's constants for rows ``rows`` (:mod:`._linear`), ``c (m, nb)`` and margin flags ``mask``."""
+    m, K, nb = rows.shape
+    dtype = rows.dtype
     f64 = dtype == jnp.float64
-    scale = 1.0 + jnp.max(jnp.abs(c), axis=0)
+    scale = rows.scale(c)
     return _Constants(
         m=m,
         K=K,
@@ -114,7 +114,6 @@ def _constants(B, c, settings: BarrierSettings, mask) -> _Constants:
         dtype=dtype,
         mu_t=settings.mu_target,
         exact=settings.is_exact,
-        reg=4.0 * K * float(jnp.finfo(dtype).eps),
         eta=0.99 if f64 else 0.95,
         stop_dec=1e-5 if f64 else 0.1,
         gap_tol=0.1 * exact_tol(dtype, scale),
@@ -126,33 +125,35 @@ def _constants(B, c, settings: BarrierSettings, mask) -> _Constants:
     )
 
 
-def _ip_start(B, c, settings: BarrierSettings, mask, kern: _Kernel, start=None):
-    """The iteration's first :class:`IPState` (:func:`interior_point`)."""
-    p = _constants(B, c, settings, mask)
+def _ip_start(rows, c, settings: BarrierSettings, mask, start=None):
+    """The iteration's first :class:`IPState` (:func:`interior_point`); ``rows`` as in :func:`_ip_step`."""
+    p = _constants(rows, c, settings, mask)
+    # The slacks at the origin (d = 0): c itself where z = 0 holds equilibrium.
+    base = c if rows.origin is None else rows.matvec(rows.origin) + c
     K, nb, dtype, mu_t, hard, generic = p.K, p.nb, p.dtype, p.mu_t, p.hard, p.generic
     if generic:
         # No margin rows: a general LP ``max z[-1] s.t. B z + c >= 0`` (the
         # load LPs of gecko_jax.analyses.loads). Start at z = 0 with positive slacks.
-        g = jnp.abs(B[:, -1])
+        g = jnp.abs(rows.B[:, -1])
         d0 = jnp.where(jnp.all(jnp.isfinite(c), axis=0), 0.0, jnp.nan).astype(dtype)
-        s0 = jnp.maximum(c, 1.0)
+        s0 = jnp.maximum(base, 1.0)
         w0 = 1.0 / s0
         lam0 = w0 / jnp.maximum(jnp.sum(g * w0, axis=0), jnp.finfo(dtype).tiny)
     elif hard:
         w = jnp.asarray(np.asarray(mask), dtype)[:, None]
-        d0 = jnp.min(jnp.where(w > 0, c, jnp.inf), axis=0) - 1.0
-        s0 = jnp.where(w > 0, c - d0, jnp.maximum(c, 1.0))
+        d0 = jnp.min(jnp.where(w > 0, base, jnp.inf), axis=0) - 1.0
+        s0 = jnp.where(w > 0, base - d0, jnp.maximum(base, 1.0))
         w0 = 1.0 / s0
         lam0 = w0 / jnp.sum(w * w0, axis=0)
     else:
-        d0 = jnp.min(c, axis=0) - 1.0
+        d0 = jnp.min(base, axis=0) - 1.0
         s0 = None
-        w0 = 1.0 / (c - d0)
+        w0 = 1.0 / (base - d0)
         lam0 = w0 / jnp.sum(w0, axis=0)  # centred (s lam const) with sum lam = 1
-    z0 = jnp.zeros((K, nb), dtype).at[-1].set(d0)
+    z0 = (jnp.zeros((K, nb), dtype) if rows.origin is None else rows.origin).at[-1].set(d0)
     if start is not None and not hard:
-        z0, lam0 = _warm(B, c, z0, lam0, start, mu_t, kern)
-    rd0 = jnp.max(jnp.abs(kern.rmatvec(B, lam0) + p.e), axis=0)
+        z0, lam0 = _warm(rows, c, z0, lam0, start, mu_t)
+    rd0 = rows.dual_residual(rows.rmatvec(lam0) + p.e)
 
     # Carries derived from the data (not fresh constants) stay valid under
     # shard_map, where every carry must vary over the mesh like the data.
@@ -161,31 +162,33 @@ def _ip_start(B, c, settings: BarrierSettings, mask, kern: _Kernel, start=None):
     return IPState(z0, s_init, lam0, rd0, done0, done0.astype(jnp.int32) * 0)
 
 
-def _ip_step(B, c, state: IPState, settings: BarrierSettings, mask, kern: _Kernel) -> IPState:
+def _ip_step(rows, c, state: IPState, settings: BarrierSettings, mask) -> IPState:
     """One predictor-corrector step of every point not done (:func:`interior_point`).
+
+    ``rows``: the form's rows (:mod:`._linear`), ``c (m, nb)`` their offsets.
 
     A point is done once it stops on its test, takes a step that is not
     finite, or has taken ``settings.max_iter`` steps; its state then stays.
     """
-    p = _constants(B, c, settings, mask)
-    m, mu_t, reg, eta, e, hard = p.m, p.mu_t, p.reg, p.eta, p.e, p.hard
+    p = _constants(rows, c, settings, mask)
+    m, mu_t, eta, e, hard = p.m, p.mu_t, p.eta, p.e, p.hard
     z, s_var, lam, rd, done, it = state.z, state.s, state.lam, state.rd, state.done, state.it
     if hard:
         s = s_var
-        rp = kern.matvec(B, z) + c - s
+        rp = rows.matvec(z) + c - s
     else:
-        s = kern.matvec(B, z) + c
+        s = rows.matvec(z) + c
     mu = jnp.sum(s * lam, axis=0) / m
     D = lam / s
-    factor = kern.factor(kern.gram(B, D), reg)
+    factor = rows.factor(D)
     # Predictor: the affine-scaling direction (target mu = 0).
     if hard:
-        Drp = kern.rmatvec(B, D * rp)
-        dz_a = dense.cho_solve(factor, e - Drp)
-        ds_a = kern.matvec(B, dz_a) + rp
+        Drp = rows.rmatvec(D * rp)
+        dz_a = rows.solve(factor, e - Drp)
+        ds_a = rows.matvec(dz_a) + rp
     else:
-        dz_a = dense.cho_solve(factor, e)
-        ds_a = kern.matvec(B, dz_a)
+        dz_a = rows.solve(factor, e)
+        ds_a = rows.matvec(dz_a)
     dl_a = -lam - D * ds_a
     ap = _max_step(s, ds_a, 1.0)
     ad = _max_step(lam, dl_a, 1.0)
@@ -197,13 +200,13 @@ def _ip_step(B, c, state: IPState, settings: BarrierSettings, mask, kern: _Kerne
     # Corrector: H dz = e + B^T w with w = (tau - ds_a dl_a) / s; the dual
     # residual drops out of the right-hand side (infeasible-start form).
     wc = (tau - cor) / s
-    rhs = e + kern.rmatvec(B, wc)
+    rhs = e + rows.rmatvec(wc)
     if hard:
-        dz = dense.cho_solve(factor, rhs - Drp)
-        ds = kern.matvec(B, dz) + rp
+        dz = rows.solve(factor, rhs - Drp)
+        ds = rows.matvec(dz) + rp
     else:
-        dz = dense.cho_solve(factor, rhs)
-        ds = kern.matvec(B, dz)
+        dz = rows.solve(factor, rhs)
+        ds = rows.matvec(dz)
     dl = wc - lam - D * ds
     ap = _max_step(s, ds, eta)
     ad = _max_step(lam, dl, eta)
@@ -213,7 +216,7 @@ def _ip_step(B, c, state: IPState, settings: BarrierSettings, mask, kern: _Kerne
     if hard:
         # Snap to the true slacks as soon as they are all positive: the
         # iterate is then primal feasible (r_p = 0) and stays so.
-        s_true = kern.matvec(B, z_new) + c
+        s_true = rows.matvec(z_new) + c
         snap = jnp.all(s_true > 0, axis=0)
         s_new = jnp.where(snap, s_true, s + ap * ds)
     if p.exact:
@@ -246,6 +249,8 @@ def _ip_step(B, c, state: IPState, settings: BarrierSettings, mask, kern: _Kerne
 def interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = False, start=None):
     """Mehrotra predictor-corrector on ``max d s.t. s = B z + c >= 0`` (``d = z[-1]``).
 
+    ``B``: the rows, a dense ``(m, K, nb)`` (the nullspace form) or a form of :mod:`._linear`.
+
     Dual: ``min lam . c`` s.t. ``B^T lam = -e_d``, ``lam >= 0``. The centering
     target ``sigma mu`` is floored at ``mu_t = 1/t_final``: where the floor
     binds, the corrector's second-order term is dropped and the step is the
@@ -265,11 +270,11 @@ def interior_point(B, c, settings: BarrierSettings, mask=None, small: bool = Fal
 
     Returns ``(z (K, nb), lam (m, nb), iterations (nb,))``.
     """
-    kern = _kernel(small)
-    state = _ip_start(B, c, settings, mask, kern, start)
+    rows = as_rows(B, small)
+    state = _ip_start(rows, c, settings, mask, start)
 
     def body(loop: _Loop) -> _Loop:
-        return _Loop(loop.step + 1, _ip_step(B, c, loop.state, settings, mask, kern))
+        return _Loop(loop.step + 1, _ip_step(rows, c, loop.state, settings, mask))
 
     def cond(loop: _Loop):
         return (loop.step < settings.max_iter) & ~jnp.all(loop.state.done)

@@ -14,6 +14,7 @@ from ._chunk import ChunkResiduals, _chunk_bwd, _chunk_outputs
 from ._form import Static, _chunk_rows
 from ._interior import IPState, _ip_start, _ip_step
 from ._kernel import _Kernel, _kernel
+from ._linear import DenseRows
 from .settings import BarrierSettings
 
 
@@ -91,7 +92,7 @@ def _pool(B, c, start, settings: BarrierSettings, mask, kern: _Kernel):
     def body(carry: _PoolCarry) -> _PoolCarry:
         more = (carry.ptr < total) & (jnp.sum(carry.state.done) >= refill)
         carry = jax.lax.cond(more, load, lambda x: x, carry)
-        return carry._replace(state=_ip_step(carry.B, carry.c, carry.state, settings, mask, kern))
+        return carry._replace(state=_ip_step(DenseRows(carry.B, kern), carry.c, carry.state, settings, mask))
 
     def cond(carry: _PoolCarry):
         return (carry.ptr < total) | ~jnp.all(carry.state.done)
@@ -113,7 +114,7 @@ def _pool_forward(xs, basis, static: Static):
 
     def rows(a):
         B, c, Cp = _chunk_rows(a[0], a[1] if per_point else basis, static)
-        return B, c, Cp, _ip_start(B, c, settings, mask, kern)
+        return B, c, Cp, _ip_start(DenseRows(B, kern), c, settings, mask)
 
     B, c, Cp, start = jax.lax.map(rows, (xs, basis if per_point else None))
     z, lam, it = _pool(B, c, start, settings, mask, kern)
