@@ -27,10 +27,13 @@ __all__ = [
     "GRAVITY",
     "foot_rotation",
     "scene_equilibrium",
+    "equilibrium_batched",
     "scene_load",
     "scene_rows",
     "scene_forces",
     "contact_unknowns",
+    "contact_rows",
+    "contact_wrench",
     "gravity_body",
     "force_basis",
     "equilibrium_matrix",
@@ -173,20 +176,43 @@ def contact_unknowns(c: Contact, xp=jnp):
     return dense.product(R, basis, xp), dense.product(A, basis, xp)
 
 
+def contact_wrench(c: Contact, xp=jnp):
+    """``(6, q)``: the wrench on the body (force, then moment about the COM) of a unit of each
+    of the contact's unknowns (:func:`contact_unknowns`); ``xp`` as in :func:`equilibrium_matrix`."""
+    Bb, _ = contact_unknowns(c, xp)
+    S = _skew(c.position, xp)
+    # A full contact-frame basis has the identity for Bb (contact_unknowns): its moment block is S.
+    moment = S if c.q == 3 and c.basis_frame == "contact" else dense.product(S, Bb, xp)
+    return xp.concatenate([Bb, moment], 0)
+
+
+def contact_rows(c: Contact):
+    """A contact's normalized rows over its unknowns: ``(a_hat (k, q), p_hat (k,))``, each row of
+    unit norm in the contact frame, so ``a_hat u - p_hat`` is the row's distance, N."""
+    _, a = contact_unknowns(c)
+    norms = jnp.linalg.norm(c.A, axis=-1)
+    return a / norms[:, None], c.p / norms
+
+
+def equilibrium_batched(scene: Scene) -> bool:
+    """Whether the equilibrium matrix varies over the batch (static: from the arrays' shapes)."""
+    for c in scene.contacts:
+        if np.ndim(c.position) > 1:
+            return True
+        if c.basis_frame == "body" and np.ndim(c.basis) > 2:
+            return True
+        if c.basis_frame == "contact" and c.q < 3 and (np.ndim(c.rotation) > 2 or np.ndim(c.basis) > 2):
+            return True
+    return False
+
+
 def scene_equilibrium(scene: Scene, xp=jnp):
     """``W (r, nC)`` and ``b (r,)`` with ``W C = b``: the contacts balance gravity, no moment about the COM.
 
     ``r = len(scene.wrench_rows)``; the unknowns ``C`` are stacked contact by contact.
     ``xp``: the array module, as in :func:`equilibrium_matrix` (one unbatched scene with ``numpy``).
     """
-    cols = []
-    for c in scene.contacts:
-        Bb, _ = contact_unknowns(c, xp)
-        S = _skew(c.position, xp)
-        # A full contact-frame basis has the identity for Bb (contact_unknowns): its moment block is S.
-        moment = S if c.q == 3 and c.basis_frame == "contact" else dense.product(S, Bb, xp)
-        cols.append(xp.concatenate([Bb, moment], 0))
-    W = xp.concatenate(cols, 1)
+    W = xp.concatenate([contact_wrench(c, xp) for c in scene.contacts], 1)
     b = scene_load(scene, xp)
     if tuple(scene.wrench_rows) == (0, 1, 2, 3, 4, 5):
         return W, b
@@ -213,15 +239,13 @@ def scene_rows(scene: Scene):
     nC = sum(qs)
     off = 0
     for c, q in zip(scene.contacts, qs, strict=False):
-        _, a = contact_unknowns(c)
-        norms = jnp.linalg.norm(c.A, axis=-1)
-        a = a / norms[:, None]
+        a, p = contact_rows(c)
         blocks.append(
             jnp.concatenate(
                 [jnp.zeros((a.shape[0], off), a.dtype), a, jnp.zeros((a.shape[0], nC - off - q), a.dtype)], 1
             )
         )
-        ps.append(c.p / norms)
+        ps.append(p)
         off += q
     return jnp.concatenate(blocks, 0), jnp.concatenate(ps)
 

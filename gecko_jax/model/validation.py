@@ -16,8 +16,8 @@ from jax.core import Tracer
 
 from .contact import DirectionalAdhesion, limit_rows
 from .robot import Robot
-from .scene import GRAVITY, WRENCH_ROWS, Scene, batch_shape, broadcast_flat
-from .statics import equilibrium_matrix, scene_equilibrium
+from .scene import GRAVITY, WRENCH_ROWS, Scene, batch_shape, broadcast_flat, map_leaves
+from .statics import equilibrium_batched, equilibrium_matrix, scene_equilibrium
 
 __all__ = [
     "is_concrete",
@@ -268,6 +268,14 @@ def _check_rank(scene: Scene, batch) -> None:
             one = jax.tree_util.tree_map(lambda x: np.asarray(x, float), scene.replace(wrench_rows=WRENCH_ROWS))
             W0, b0 = scene_equilibrium(one, xp=np)
             W, b = W0[None], b0[None]
+        elif not equilibrium_batched(scene) and is_concrete(scene):
+            # The batch shares one equilibrium matrix: one scene's on the host, and the loads
+            # (gravity and mass alone) in numpy; an eager vmap would dispatch each operation.
+            one = jax.tree_util.tree_map(lambda x: np.asarray(x, float), scene.replace(wrench_rows=WRENCH_ROWS))
+            one = map_leaves(one, lambda x, core: x[(0,) * (np.ndim(x) - core)])
+            W = scene_equilibrium(one, xp=np)[0][None]
+            g = np.asarray(scene.mass, float)[..., None] * GRAVITY * np.asarray(scene.gravity, float)
+            b = np.concatenate([-g, np.zeros_like(g)], -1).reshape(-1, 6)
         else:
             flat_full = broadcast_flat(scene, batch, dtype).replace(wrench_rows=WRENCH_ROWS)
             W, b = (np.asarray(x) for x in jax.vmap(scene_equilibrium)(flat_full))

@@ -45,6 +45,10 @@ Layout (each module private; this package's names are the seam the analyses use)
 * :mod:`.solution` (public): :class:`SceneSolution`, the solve's output pytree;
 * ``_form``: the problem form: the compile key (:class:`Static`), rows in nullspace
   coordinates, equilibrium bases (built once per solve, cached on the host);
+* ``_block``: the block form: the forces as unknowns, equilibrium as constraints, the
+  Newton system solved contact by contact (``O(n)``; smoothed float64 from
+  :data:`BLOCK_CONTACTS` contacts on, :attr:`BarrierSettings.form`);
+* ``_linear``: the seam both forms implement for the interior point and certificate;
 * ``_kernel``: dense kernels chosen by size, tolerances of each dtype;
 * ``_interior``: the Mehrotra predictor-corrector iteration;
 * ``_certificate``: the weak-duality bracket of any iterate;
@@ -60,13 +64,24 @@ Layout (each module private; this package's names are the seam the analyses use)
 
 from ._certificate import certificate
 from ._compile import LATENCY_OPTIONS, jit_by_size, latency_jit, latency_options, solve_scene_compiled
-from ._form import Static, basis_np, equilibrium_batched, host_basis, kkt_residual, scene_basis, static_of
+from ._form import (
+    BLOCK_CONTACTS,
+    Static,
+    basis_np,
+    equilibrium_batched,
+    form_of,
+    host_basis,
+    kkt_residual,
+    scene_basis,
+    static_of,
+)
 from ._interior import interior_point
 from ._kernel import LATENCY_BATCH, exact_tol, feasibility_tol, is_small
 from ._mixed import refine_indices, solve_mixed_unchecked
 from ._schedule import CHUNK_ELEMENTS, CHUNK_POINTS_ACCELERATOR, chunk_points, solve_scene_unchecked
 from .settings import (
     FLOAT32_MAX_ITER,
+    FORMS,
     METHODS,
     PRECISIONS,
     BarrierSettings,
@@ -82,6 +97,9 @@ __all__ = [
     "SceneSolution",
     "Status",
     "METHODS",
+    "FORMS",
+    "BLOCK_CONTACTS",
+    "form_of",
     "PRECISIONS",
     "FLOAT32_MAX_ITER",
     "check_settings",

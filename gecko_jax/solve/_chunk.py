@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..numerics import dense, implicit
+from . import _block
 from . import _simplex as simplex
 from ._certificate import _vertex_certificate, certificate
 from ._form import Static, _basis_axes, _chunk_rows, _lagrangian, _mask, _shared_product, _theta_rows, kkt_residual
@@ -67,7 +68,27 @@ def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: Static, optimal=None):
     return ChunkOut(value, C, lower, upper, dec, smin, it), (C, z[-1], lam_c.T)
 
 
+def _block_forward(scenes, start, static: Static):
+    """:func:`_chunk_forward` in the block form (:mod:`._block`): no basis; the forces are the unknowns."""
+    settings = static.settings
+    lay = _block.layout(static.structure)
+    rows = _block.BlockRows(*jax.lax.stop_gradient(_block.chunk_groups(scenes, lay)), lay)
+    c = rows.offsets()
+    z, lam, it = interior_point(rows, c, settings, lay.mask, static.small, start)
+    # Rounding moves the iterate off equilibrium by a few ulps a step: back onto it once.
+    z = rows.equilibrate(z)
+    lower, upper, dec, smin, lam_c = certificate(rows, c, z, lam, settings, lay.mask, static.small)
+    C = z[:-1][np.asarray(lay.perm)].T
+    value = lower if settings.is_exact else z[-1]
+    out = ChunkOut(value, C, lower, upper, dec, smin, it)
+    if start is not None:
+        out = out._replace(z=jax.lax.stop_gradient(z), lam=jax.lax.stop_gradient(lam))
+    return out, ChunkResiduals(scenes, None, C, z[-1], lam_c.T, start)
+
+
 def _chunk_forward(scenes, basis, start, static: Static):
+    if static.form == "block":
+        return _block_forward(scenes, start, static)
     B, ct, Cp = _chunk_rows(scenes, basis, static)
     if static.settings.method == "simplex":
         K = B.shape[1]
@@ -136,8 +157,65 @@ def _kkt_point(rows, basis, C, d, static: Static):
     return jnp.concatenate([C, d[None], nu])
 
 
+def _block_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
+    """:func:`_chunk_bwd` in the block form: the same adjoints, the KKT system solved by blocks."""
+    lay = _block.layout(static.structure)
+    perm = np.asarray(lay.perm)
+    settings = static.settings
+    C, d = res.C, res.d
+    z = jnp.concatenate([jnp.zeros_like(C.T).at[perm].set(C.T), d[None]])
+
+    def rows_of(sc):
+        return _block.BlockRows(*_block.chunk_groups(sc, lay), lay)
+
+    if settings.is_exact:
+        # Envelope theorem, as in the nullspace form.
+        # NOTE: forces are LP vertices (piecewise constant); their cotangent is dropped.
+        lam = res.lam.T
+
+        def lagrangian(sc):
+            rows = rows_of(sc)
+            s = rows.matvec(z) + rows.offsets()
+            nu = -jax.lax.stop_gradient(rows.multipliers(lam))
+            return d + jnp.sum(lam * s, axis=0) + jnp.sum(nu * (rows.wrench(z) - rows.b), axis=0)
+
+        _, vjp = jax.vjp(lagrangian, res.scenes)
+        (sc_bar,) = vjp(value_bar)
+        return sc_bar
+    t = settings.t_final
+    rows = _block.BlockRows(*jax.lax.stop_gradient(_block.chunk_groups(res.scenes, lay)), lay)
+    s = rows.matvec(z) + rows.offsets()
+    pos = jnp.all(s > 0, axis=0)
+    s = jnp.where(s > 0, s, 1.0)
+    # The barrier optimum's equality multipliers: A^T (1/s) + E^T nu = 0.
+    nu = -rows.multipliers(1.0 / s)
+    e = jnp.zeros_like(z).at[-1].set(t)
+
+    def residual(x, sc):
+        zz, nn = x
+        rw = rows_of(sc)
+        inv = 1.0 / (rw.matvec(zz) + rw.offsets())
+        r_z = rw.rmatvec(inv) + jnp.concatenate([rw.transpose_wrench(nn), jnp.zeros_like(nn[:1])]) + e
+        return r_z, rw.wrench(zz) - rw.b
+
+    factor = rows.factor(1.0 / (s * s))
+
+    def solve(xb):
+        zb, _ = xb
+        # dF/dx = [[-H, E^T], [E, 0]] (H the barrier Hessian): u = (-y, v) with H y + E^T v = zb, E y = 0.
+        df, dd, dnu = rows.kkt(factor, zb[:-1], zb[-1])
+        u = (-jnp.concatenate([df, dd[None]]), dnu)
+        # A point without a strictly feasible iterate (flagged, margin NaN) gets no gradient.
+        return jax.tree_util.tree_map(lambda v: jnp.where(pos, v, 0.0), u)
+
+    z_bar = jnp.concatenate([jnp.zeros_like(C_bar.T).at[perm].set(C_bar.T), value_bar[None]])
+    return implicit.root_vjp(residual, (z, nu), res.scenes, (z_bar, jnp.zeros_like(nu)), solve)
+
+
 def _chunk_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
     """The chunk's scenes' cotangent from those of its values and forces."""
+    if static.form == "block":
+        return _block_bwd(static, res, value_bar, C_bar)
     scenes, basis, C, d, lam = res.scenes, res.basis, res.C, res.d, res.lam
     settings = static.settings
     bax = _basis_axes(static)

@@ -13,7 +13,7 @@ from ..model.scene import Scene
 from ..model.validation import (
     is_concrete,
 )
-from ._form import equilibrium_batched, host_basis
+from ._form import equilibrium_batched, form_of, host_basis
 from ._kernel import is_small
 from ._schedule import solve_scene_unchecked
 
@@ -172,7 +172,7 @@ def jit_by_size(fn, static_argnames, prepare=None):
 
 def _prepare_scene(scene: Scene, settings, dtype) -> dict:
     """The latency call's host basis of a concrete scene whose equilibrium the batch shares."""
-    if equilibrium_batched(scene):
+    if equilibrium_batched(scene) or form_of(scene.structure(), settings, dtype) == "block":
         return {}
     one = sc.map_leaves(scene, lambda x, core: np.asarray(x, float)[(0,) * (np.ndim(x) - core)])
     return {"basis": host_basis(statics.scene_equilibrium(one, xp=np)[0], dtype)}

@@ -15,6 +15,7 @@ import numpy as np
 from ..model import scene as sc
 from ..model import statics
 from ..model.scene import Scene, Structure
+from ..model.statics import equilibrium_batched
 from ..model.validation import (
     is_concrete,
 )
@@ -32,13 +33,17 @@ class Static:
     shared_basis: bool = True
     #: A call of at most LATENCY_BATCH float64 points: the kernel's loops (:func:`_kernel`).
     small: bool = False
+    #: The problem form, resolved (:attr:`BarrierSettings.form`): ``"nullspace"`` or ``"block"``.
+    form: str = "nullspace"
 
     @property
     def mask(self) -> tuple:
         return self.structure.mask
 
 
-def static_of(scene: Scene, settings: BarrierSettings, shared_basis: bool = True, small: bool = False) -> Static:
+def static_of(
+    scene: Scene, settings: BarrierSettings, shared_basis: bool = True, small: bool = False, dtype=None
+) -> Static:
     structure = scene.structure()
     if settings.method == "simplex" and not all(structure.mask):
         hard = [i for i, flag in enumerate(structure.mask) if not flag]
@@ -47,7 +52,25 @@ def static_of(scene: Scene, settings: BarrierSettings, shared_basis: bool = True
             f"force zero and d = min c, holds no hard row); this scene's rows {hard} are hard rows. "
             "Accepted: method 'interior'"
         )
-    return Static(structure, settings, shared_basis, small)
+    return Static(structure, settings, shared_basis, small, form_of(structure, settings, dtype))
+
+
+#: ``BarrierSettings.form="auto"`` takes the block form from this many contacts on
+#: (benchmarks/contacts.py measures the crossover).
+BLOCK_CONTACTS = 8
+
+
+def form_of(structure: Structure, settings: BarrierSettings, dtype=None) -> str:
+    """The form a solve of ``structure`` in ``dtype`` takes: ``"nullspace"`` or ``"block"``
+    (:attr:`BarrierSettings.form`); ``"auto"`` picks the block form in float64 alone."""
+    if settings.form != "auto":
+        return settings.form
+    # NOTE: in float32 the block form's per-contact factors leave Newton steps a few ulps of
+    # the force scale less accurate than the nullspace form's reduced matrix: on the hard
+    # fuzz (robots scaled 0.2x-5x) 40% of its 9-contact points converged against 100%.
+    if settings.is_exact or settings.refill or dtype is None or jnp.dtype(dtype) != jnp.float64:
+        return "nullspace"
+    return "block" if structure.n_contacts >= BLOCK_CONTACTS else "nullspace"
 
 
 def _mask(static: Static, dtype):
@@ -154,18 +177,6 @@ def _chunk_rows(scenes, basis, static: Static):
     w = _mask(static, G.dtype)
     B = jnp.concatenate([G, jnp.broadcast_to(-w[None, :, None], (nb, m, 1))], -1).transpose(1, 2, 0)
     return B, c.T, Cp
-
-
-def equilibrium_batched(scene: Scene) -> bool:
-    """Whether the equilibrium matrix varies over the batch (static: from the arrays' shapes)."""
-    for c in scene.contacts:
-        if np.ndim(c.position) > 1:
-            return True
-        if c.basis_frame == "body" and np.ndim(c.basis) > 2:
-            return True
-        if c.basis_frame == "contact" and c.q < 3 and (np.ndim(c.rotation) > 2 or np.ndim(c.basis) > 2):
-            return True
-    return False
 
 
 def scene_basis(scene: Scene, flat: Scene, dtype, basis=None, W0=None):

@@ -13,9 +13,10 @@ import jax.numpy as jnp
 from ..model import scene as sc
 from ..model import statics
 from ..model.scene import Scene, Structure
+from . import _block
 from . import _simplex as simplex
 from ._chunk import ChunkOut, _replay_chunk, _solve_chunk
-from ._form import Static, _shared_product, equilibrium_batched, scene_basis, static_of
+from ._form import Static, _shared_product, equilibrium_batched, form_of, scene_basis, static_of
 from ._interior import WarmStart
 from ._kernel import _headroom, _rounding, exact_tol, feasibility_tol, is_small
 from ._pool import POOL_CHUNKS, _solve_pool
@@ -74,9 +75,9 @@ def _solve_runs(flat: Scene, basis, per_point: bool, static: Static, batch: tupl
 
     xs = jax.tree_util.tree_map(runs, flat)
     bs = jax.tree_util.tree_map(runs, basis) if per_point else None
-    K = basis[0].shape[-1] + 1
+    K = _block.layout(static.structure).n_unknowns + 1 if static.form == "block" else basis[0].shape[-1] + 1
     m = static.structure.n_rows
-    tol = static.settings.tolerance(basis[0].dtype)
+    tol = static.settings.tolerance(jax.tree_util.tree_leaves(flat)[0].dtype)
 
     def one_group(x):
         scenes, bases = x
@@ -121,8 +122,12 @@ def solve_scene_unchecked(
     flat = sc.broadcast_flat(scene, batch, dtype)
     # A shared equilibrium matrix is traced once: for the basis and for the residual below.
     W0 = None if equilibrium_batched(scene) else statics.scene_equilibrium(sc.take(flat, 0))[0]
-    basis, per_point = scene_basis(scene, flat, dtype, basis, W0)
-    static = static_of(scene, settings, shared_basis=not per_point, small=is_small(size, dtype))
+    if form_of(scene.structure(), settings, dtype) == "block":
+        # The block form needs no basis (the forces are its unknowns): a given one is not used.
+        basis, per_point = None, False
+    else:
+        basis, per_point = scene_basis(scene, flat, dtype, basis, W0)
+    static = static_of(scene, settings, shared_basis=not per_point, small=is_small(size, dtype), dtype=dtype)
     chunk = chunk_points(size, static.structure, settings)
     if given is not None:
         if settings.is_exact:
@@ -136,7 +141,7 @@ def solve_scene_unchecked(
         # Pad with copies of the last point to whole chunks; one while_loop per chunk,
         # or one per group of chunks in a pool (in equal groups of whole chunks).
         n_chunks = -(-size // chunk)
-        pool = settings.refill and not static.small
+        pool = settings.refill and not static.small and static.form == "nullspace"
         groups = -(-n_chunks // POOL_CHUNKS) if pool else 1
         n_chunks = groups * -(-n_chunks // groups)
         pad = n_chunks * chunk - size

@@ -13,6 +13,10 @@ import numpy as np
 METHODS = ("interior", "simplex")
 
 
+#: The problem forms (:attr:`BarrierSettings.form`).
+FORMS = ("auto", "nullspace", "block")
+
+
 #: float32's default iteration cap (:meth:`BarrierSettings.for_dtype`); float64's is 40.
 FLOAT32_MAX_ITER = 80
 
@@ -78,6 +82,19 @@ class BarrierSettings:
             degenerate vertex can cycle) is flagged. No pool (``refill``). Its
             forces are the vertex's: one optimal distribution where the optimum
             is a face (the interior point's lie inside that face).
+        form: how the interior point stores the LP (the same iterates in exact
+            arithmetic, the same certificate). ``"nullspace"``: in coordinates of
+            the equilibrium's nullspace, one dense Cholesky of ``K x K`` a point
+            and iteration (``K`` about ``3n - 5`` for ``n`` contacts: ``O(n^3)``),
+            fastest on few contacts. ``"block"``: the contact forces themselves,
+            equilibrium as constraints, the Newton system solved contact by contact
+            (``gecko_jax.solve._block``: ``O(n)``), fastest on many; smoothed mode
+            only (exact mode raises). ``"auto"`` (default): ``"block"`` in smoothed
+            float64 from :data:`gecko_jax.solve.BLOCK_CONTACTS` contacts on, else
+            ``"nullspace"`` (float32's Newton steps are steadier in the nullspace form).
+            The exact LP (interior point or simplex), the load LPs and
+            the pool (``refill``) take the nullspace form: with ``form="block"`` the
+            pool is not used.
     """
 
     t_final: float = 2.0e4
@@ -88,6 +105,7 @@ class BarrierSettings:
     warm_start: bool = False
     refill: bool = False
     method: str = "interior"
+    form: str = "auto"
 
     def __post_init__(self):
         if not (self.t_final > 0):
@@ -118,6 +136,18 @@ class BarrierSettings:
             raise ValueError(
                 "BarrierSettings.method 'simplex' solves the exact LP: it needs t_final = inf "
                 f"(BarrierSettings.exact(method='simplex')); got t_final {self.t_final}"
+            )
+        if self.form not in FORMS:
+            raise ValueError(f"BarrierSettings.form must be one of {FORMS}; got {self.form!r}")
+        if self.is_exact and self.form == "block":
+            # NOTE: near an LP vertex a contact's block A^T D A spans ~1/mu^2 (its loose
+            # directions ~mu, its binding rows ~1/mu): formed and factored alone, its loose
+            # directions are lost, which the nullspace form's reduced matrix does not suffer
+            # (docs/solver.md, "The block form").
+            raise ValueError(
+                "BarrierSettings.form 'block' serves smoothed mode (a finite t_final); the exact LP "
+                f"(t_final inf, method {self.method!r}) takes the nullspace form. Accepted: form 'auto' or "
+                "'nullspace' with t_final inf"
             )
         if self.method == "simplex" and self.refill:
             raise ValueError("BarrierSettings.refill serves the interior point; got refill True with method 'simplex'")

@@ -1,0 +1,231 @@
+"""The block form of the margin LP (``gecko_jax.solve._block``, ``BarrierSettings(form="block")``).
+
+References and tolerances:
+
+* the Newton system: numpy's LAPACK solve of the full bordered KKT matrix, assembled
+  column by column from the block form's own products, on random row weights ``D`` in
+  [0.1, 10] (condition numbers ~1e2-1e4): 1e-10 relative (a backward-stable solve of a
+  well-conditioned system, after one refinement step, is accurate to a few hundred ulps);
+* the iterates: the nullspace form's (``form="nullspace"``), the same Newton directions in
+  exact arithmetic; the first four steps agree to 1e-8 N (early iterates are far from the
+  vertex, the systems well conditioned; rounding in the nullspace SVD is ~1e-13);
+* margins: HiGHS (``gecko_jax.solve.reference.lp_scene_margin``, scipy's ``linprog``): a
+  converged smoothed point certifies ``0 <= d* - margin <= 1.125 m / t_final`` (the
+  barrier optimum's gap is ``m / t_final``; the headroom is the decrement tolerance's) plus
+  1e-9 N of rounding;
+* gradients: central finite differences of the margin (smooth in smoothed mode), step 1e-5
+  in the scene's mass and gravity: error ``O(h^2 f''') ~ 1e-9`` plus the barrier point's
+  centring error (decrement <= 1e-3, the converged test): 1e-4 relative.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gecko_jax as gj
+from gecko_jax.model import scene as sc
+from gecko_jax.solve import _block, _form, _interior, _kernel, _linear, reference
+
+ADH = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
+
+
+def ring(n: int, tail: bool = True) -> gj.Robot:
+    a = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    feet = np.stack([0.12 * np.cos(a), 0.2 * np.sin(a), np.zeros(n)], 1)
+    return gj.Robot(feet, 0.37, np.array([0.0, -0.3, 0.0]) if tail else None)
+
+
+def ring_scene(n: int, points: int, seed: int = 0) -> sc.Scene:
+    rng = np.random.default_rng(seed)
+    scene = sc.from_robot(ring(n), ADH, rng.uniform(0, 180, points), rng.uniform(-180, 180, (points, n)))
+    return sc.broadcast_flat(scene, (points,), np.float64)
+
+
+def mixed_scene(points: int, seed: int = 1) -> sc.Scene:
+    """Adhesive feet (4 rows), Coulomb feet with a cap (6 rows), a microspine toe and a tail
+    (1 row, 1 unknown): four groups of different row counts, on a wall."""
+    rng = np.random.default_rng(seed)
+    contacts = []
+    for j in range(4):
+        R = np.asarray(sc.foot_rotation(rng.uniform(-np.pi, np.pi, points)))
+        contacts.append(sc.contact(ADH, [0.1 * (-1) ** j, 0.15 * (j // 2 * 2 - 1), 0.0], R))
+    for j in range(3):
+        contacts.append(sc.contact(gj.Coulomb(0.6, fn_max=5.0), [0.05 * j - 0.05, 0.25, 0.0]))
+    contacts.append(sc.contact(gj.Microspine(15.0, 20.0, 4.0), [0.0, -0.2, 0.0]))
+    contacts.append(sc.contact(gj.Unilateral(), [0.0, -0.3, 0.0]))
+    inc = np.radians(rng.uniform(0, 150, points))
+    gravity = np.stack([np.zeros(points), -np.sin(inc), -np.cos(inc)], 1)
+    scene = sc.Scene(tuple(contacts), gravity, np.full(points, 0.37))
+    return sc.broadcast_flat(scene, (points,), np.float64)
+
+
+def block_rows(scene):
+    lay = _block.layout(scene.structure())
+    return _block.BlockRows(*_block.chunk_groups(scene, lay), lay), lay
+
+
+def dense_kkt(rows):
+    """The block form's ``B (m, K, nb)`` and ``E (r, K - 1, nb)``, column by column from its products."""
+    m, K, nb = rows.shape
+    cols = [jnp.zeros((K, nb)).at[j].set(1.0) for j in range(K)]
+    B = np.stack([np.asarray(rows.matvec(c)) for c in cols], 1)
+    E = np.stack([np.asarray(rows.wrench(c)) for c in cols[:-1]], 1)
+    return B, E
+
+
+@pytest.mark.parametrize("make", [lambda: ring_scene(3, 4), lambda: ring_scene(12, 4), lambda: mixed_scene(4)])
+def test_newton_system_matches_the_bordered_kkt(make):
+    scene = make()
+    rows, _ = block_rows(scene)
+    m, K, nb = rows.shape
+    rng = np.random.default_rng(3)
+    D = rng.uniform(0.1, 10.0, (m, nb))
+    g = rng.normal(size=(K, nb))
+    x = np.asarray(jax.jit(lambda D, g: rows.solve(rows.factor(D), g))(jnp.asarray(D), jnp.asarray(g)))
+    B, E = dense_kkt(rows)
+    r = E.shape[0]
+    for p in range(nb):
+        H = B[:, :, p].T @ (D[:, p, None] * B[:, :, p])
+        Ep = np.concatenate([E[:, :, p], np.zeros((r, 1))], 1)
+        kkt = np.block([[H, Ep.T], [Ep, np.zeros((r, r))]])
+        ref = np.linalg.solve(kkt, np.concatenate([g[:, p], np.zeros(r)]))[:K]
+        assert np.max(np.abs(x[:, p] - ref)) <= 1e-10 * np.max(np.abs(ref))
+
+
+def test_layout_groups_contacts_by_structure_and_maps_back():
+    scene = mixed_scene(2)
+    lay = _block.layout(scene.structure())
+    assert [(g.k, g.q, g.n) for g in lay.groups] == [(4, 3, 4), (6, 3, 3), (5, 3, 1), (1, 1, 1)]
+    assert sorted(lay.perm) == list(range(scene.structure().n_unknowns))
+    assert sorted(lay.row_perm) == list(range(scene.n_rows))
+    # The block form's rows, mapped back, are the scene's own (statics.scene_rows).
+    rows, _ = block_rows(scene)
+    B, _ = dense_kkt(rows)
+    A_hat, _ = jax.vmap(gj.model.statics.scene_rows)(scene)
+    back = B[np.asarray(lay.row_perm)][:, np.asarray(lay.perm)].transpose(2, 0, 1)
+    np.testing.assert_allclose(back, np.asarray(A_hat), rtol=0, atol=1e-15)
+
+
+def test_exact_mode_takes_the_nullspace_form():
+    with pytest.raises(ValueError, match="form 'block' serves smoothed mode"):
+        gj.BarrierSettings.exact(form="block")
+    with pytest.raises(ValueError, match="BarrierSettings.form must be one of"):
+        gj.BarrierSettings(form="dense")
+    st = ring_scene(_form.BLOCK_CONTACTS, 1).structure()
+    small = ring_scene(_form.BLOCK_CONTACTS - 2, 1).structure()
+    assert _form.form_of(st, gj.BarrierSettings(), jnp.float64) == "block"
+    assert _form.form_of(st, gj.BarrierSettings(), jnp.float32) == "nullspace"
+    assert _form.form_of(small, gj.BarrierSettings(), jnp.float64) == "nullspace"
+    assert _form.form_of(st, gj.BarrierSettings.exact()) == "nullspace"
+    assert _form.form_of(st, gj.BarrierSettings(refill=True)) == "nullspace"
+
+
+SMOOTHED = gj.BarrierSettings()
+
+
+def _check_against_highs(scene, sol, settings=SMOOTHED):
+    ref = reference.lp_scene_margin(jax.tree_util.tree_map(np.asarray, scene))
+    conv = np.asarray(sol.converged)
+    assert conv.all()
+    gap = np.asarray(ref) - np.asarray(sol.margin)
+    bound = 1.125 * scene.n_rows / settings.t_final + 1e-9
+    assert np.all(gap >= -1e-9) and np.all(gap <= bound), (gap.min(), gap.max(), bound)
+    assert np.all(np.asarray(sol.lower) <= ref + 1e-9) and np.all(ref <= np.asarray(sol.upper) + 1e-9)
+
+
+def test_margins_of_16_contacts_against_highs():
+    scene = ring_scene(16, 24)
+    _check_against_highs(scene, gj.solve_scene(scene, settings=gj.BarrierSettings(form="block")))
+
+
+def test_mixed_model_scene_against_highs_and_the_nullspace_form():
+    scene = mixed_scene(24)
+    block = gj.solve_scene(scene, settings=gj.BarrierSettings(form="block"))
+    _check_against_highs(scene, block)
+    dense = gj.solve_scene(scene, settings=gj.BarrierSettings(form="nullspace"))
+    np.testing.assert_allclose(np.asarray(block.margin), np.asarray(dense.margin), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(np.asarray(block.iterations), np.asarray(dense.iterations))
+
+
+@pytest.mark.full
+@pytest.mark.parametrize("n", [4, 64])
+def test_margins_against_highs(n):
+    scene = ring_scene(n, 16, seed=n)
+    _check_against_highs(scene, gj.solve_scene(scene, settings=gj.BarrierSettings(form="block")))
+
+
+@pytest.mark.full
+@pytest.mark.parametrize("n", [3, 8, 24, 64])
+def test_first_iterates_match_the_nullspace_form(n):
+    scene = ring_scene(n, 4, seed=n)
+    st = gj.BarrierSettings()
+    rows, lay = block_rows(scene)
+    cb = rows.offsets()
+    static = _form.static_of(scene, st)
+    basis, _ = _form.scene_basis(scene, scene, jnp.float64)
+    Bd, cd, Cp = _form._chunk_rows(scene, basis, static)
+    dense = _linear.DenseRows(Bd, _kernel._kernel(False))
+    mask = np.asarray(static.mask)
+    sb = _interior._ip_start(rows, cb, st, lay.mask)
+    sd = _interior._ip_start(dense, cd, st, mask)
+    N, perm = np.asarray(basis[0]), np.asarray(lay.perm)
+    for _ in range(4):
+        C_block = np.asarray(sb.z[:-1])[perm]
+        C_dense = np.asarray(Cp).T + N @ np.asarray(sd.z[:-1])
+        np.testing.assert_allclose(C_block, C_dense, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(np.asarray(sb.z[-1]), np.asarray(sd.z[-1]), rtol=0, atol=1e-8)
+        sb = _interior._ip_step(rows, cb, sb, st, lay.mask)
+        sd = _interior._ip_step(dense, cd, sd, st, mask)
+
+
+@pytest.mark.full
+def test_gradients_of_16_contacts_against_finite_differences():
+    base = ring_scene(16, 6, seed=5)
+    st = gj.BarrierSettings(form="block")
+
+    def total(mass, tilt):
+        g = base.gravity + tilt * jnp.asarray([1.0, 0.0, 0.0])
+        g = g / jnp.linalg.norm(g, axis=-1, keepdims=True)
+        return jnp.sum(gj.solve_scene(base.replace(mass=mass, gravity=g), settings=st).margin)
+
+    mass = jnp.asarray(base.mass)
+    grad = jax.grad(total, argnums=(0, 1))(mass, 0.0)
+    h = 1e-5
+    for i in range(3):
+        e = jnp.zeros_like(mass).at[i].set(h)
+        fd = (total(mass + e, 0.0) - total(mass - e, 0.0)) / (2 * h)
+        assert abs(float(grad[0][i]) - float(fd)) <= 1e-4 * max(1.0, abs(float(fd)))
+    fd = (total(mass, h) - total(mass, -h)) / (2 * h)
+    assert abs(float(grad[1]) - float(fd)) <= 1e-4 * max(1.0, abs(float(fd)))
+    # The nullspace form's gradient is the same quantity.
+    dense = jax.grad(
+        lambda m: jnp.sum(gj.solve_scene(base.replace(mass=m), settings=gj.BarrierSettings(form="nullspace")).margin)
+    )(mass)
+    np.testing.assert_allclose(np.asarray(grad[0]), np.asarray(dense), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.full
+def test_float32_and_mixed_precision_at_32_contacts():
+    scene = ring_scene(32, 16, seed=7)
+    ref = np.asarray(reference.lp_scene_margin(jax.tree_util.tree_map(np.asarray, scene)))
+    st32 = gj.BarrierSettings.for_dtype(jnp.float32)
+    s32 = gj.solve_scene(
+        scene,
+        settings=gj.BarrierSettings(t_final=st32.t_final, max_iter=st32.max_iter, form="block"),
+        dtype=jnp.float32,
+    )
+    conv = np.asarray(s32.converged)
+    assert conv.mean() >= 0.9
+    gap = ref[conv] - np.asarray(s32.margin, float)[conv]
+    # float32: 2 m / t_final (BarrierSettings.bracket_tol's float32 default) plus 256 ulps of the force scale.
+    bound = 2.0 * scene.n_rows / st32.t_final + 256 * float(jnp.finfo(jnp.float32).eps) * (1 + 0.37 * 9.81 + 3.0)
+    assert np.all(gap >= -bound) and np.all(gap <= bound)
+    mixed = gj.solve_scene(
+        scene,
+        settings=gj.BarrierSettings(t_final=st32.t_final, max_iter=st32.max_iter, form="block"),
+        precision="mixed",
+    )
+    assert np.asarray(mixed.converged).all()
+    gap = ref - np.asarray(mixed.margin)
+    assert np.all(gap >= -1e-6) and np.all(gap <= bound)
