@@ -1,6 +1,6 @@
 """How the margin's cost grows with the number of contacts (issue 42), against warm HiGHS.
 
-    python benchmarks/contacts.py [--feet 4 8 16 32 64 128] [--points 2048] [--repeats 3]
+    python benchmarks/contacts.py [--feet 4 6 8 16 32 64 128] [--points 2048] [--repeats 3]
 
 Ring robots of ``n`` feet (an ellipse of 0.12 m x 0.2 m about the COM, StickyBot's 0.37 kg and
 Table I's adhesion) plus a tail, at random inclines (0-180 deg) and foot angles: one structure
@@ -168,9 +168,11 @@ def best(fn, repeats: int) -> float:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--feet", type=int, nargs="*", default=[4, 8, 16, 32, 64, 128])
+    ap.add_argument("--feet", type=int, nargs="*", default=[4, 6, 8, 16, 32, 64, 128])
     ap.add_argument("--points", type=int, default=2048, help="points a timed call of the block and auto forms")
-    ap.add_argument("--slow-points", type=int, default=128, help="points a call of the nullspace form and the exact LP")
+    ap.add_argument(
+        "--slow-points", type=int, default=128, help="points a call of the nullspace form and the exact LP (n > 8)"
+    )
     ap.add_argument("--peer-points", type=int, default=200, help="LPs a peer loop solves")
     ap.add_argument("--nullspace-max", type=int, default=32, help="largest n the nullspace-form rows run at")
     ap.add_argument("--repeats", type=int, default=3)
@@ -208,9 +210,11 @@ def main():
         ours("smoothed, auto", smooth, args.points)
         ours("smoothed, block", gj.BarrierSettings(form="block"), args.points)
         if n <= args.nullspace_max:
-            ours("smoothed, nullspace", gj.BarrierSettings(form="nullspace"), args.slow_points)
-            ours("exact, interior", gj.BarrierSettings.exact(), args.slow_points)
-            ours("exact, simplex", gj.BarrierSettings.exact(method="simplex"), args.slow_points)
+            # Few contacts: the same points as the block form's rows (the crossover is measured).
+            slow = args.points if n <= 8 else args.slow_points
+            ours("smoothed, nullspace", gj.BarrierSettings(form="nullspace"), slow)
+            ours("exact, interior", gj.BarrierSettings.exact(), slow)
+            ours("exact, simplex", gj.BarrierSettings.exact(method="simplex"), slow)
         for name, loop in (
             ("highspy warm, changeCoeff", highspy_change),
             ("highspy warm, passModel+setBasis", highspy_basis),

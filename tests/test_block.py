@@ -36,10 +36,10 @@ def ring(n: int, tail: bool = True) -> gj.Robot:
     return gj.Robot(feet, 0.37, np.array([0.0, -0.3, 0.0]) if tail else None)
 
 
-def ring_scene(n: int, points: int, seed: int = 0) -> sc.Scene:
+def ring_scene(n: int, points: int, seed: int = 0, flat: bool = True) -> sc.Scene:
     rng = np.random.default_rng(seed)
     scene = sc.from_robot(ring(n), ADH, rng.uniform(0, 180, points), rng.uniform(-180, 180, (points, n)))
-    return sc.broadcast_flat(scene, (points,), np.float64)
+    return sc.broadcast_flat(scene, (points,), np.float64) if flat else scene
 
 
 def mixed_scene(points: int, seed: int = 1) -> sc.Scene:
@@ -158,12 +158,14 @@ def test_margins_against_highs(n):
 @pytest.mark.full
 @pytest.mark.parametrize("n", [3, 8, 24, 64])
 def test_first_iterates_match_the_nullspace_form(n):
-    scene = ring_scene(n, 4, seed=n)
+    raw = ring_scene(n, 4, seed=n, flat=False)
+    scene = sc.broadcast_flat(raw, (4,), np.float64)
     st = gj.BarrierSettings()
     rows, lay = block_rows(scene)
     cb = rows.offsets()
-    static = _form.static_of(scene, st)
-    basis, _ = _form.scene_basis(scene, scene, jnp.float64)
+    static = _form.static_of(raw, st)
+    basis, per_point = _form.scene_basis(raw, scene, jnp.float64)
+    assert not per_point
     Bd, cd, Cp = _form._chunk_rows(scene, basis, static)
     dense = _linear.DenseRows(Bd, _kernel._kernel(False))
     mask = np.asarray(static.mask)

@@ -177,21 +177,23 @@ def contact_unknowns(c: Contact, xp=jnp):
 
 
 def contact_wrench(c: Contact, xp=jnp):
-    """``(6, q)``: the wrench on the body (force, then moment about the COM) of a unit of each
-    of the contact's unknowns (:func:`contact_unknowns`); ``xp`` as in :func:`equilibrium_matrix`."""
+    """``(..., 6, q)``: the wrench on the body (force, then moment about the COM) of a unit of each
+    of the contact's unknowns (:func:`contact_unknowns`); ``xp`` as in :func:`equilibrium_matrix`.
+    Leading axes of the contact's arrays (contacts stacked) carry through."""
     Bb, _ = contact_unknowns(c, xp)
     S = _skew(c.position, xp)
     # A full contact-frame basis has the identity for Bb (contact_unknowns): its moment block is S.
     moment = S if c.q == 3 and c.basis_frame == "contact" else dense.product(S, Bb, xp)
-    return xp.concatenate([Bb, moment], 0)
+    Bb = xp.broadcast_to(Bb, moment.shape[:-2] + Bb.shape[-2:])
+    return xp.concatenate([Bb, moment], -2)
 
 
 def contact_rows(c: Contact):
-    """A contact's normalized rows over its unknowns: ``(a_hat (k, q), p_hat (k,))``, each row of
-    unit norm in the contact frame, so ``a_hat u - p_hat`` is the row's distance, N."""
+    """A contact's normalized rows over its unknowns: ``(a_hat (..., k, q), p_hat (..., k))``, each
+    row of unit norm in the contact frame, so ``a_hat u - p_hat`` is the row's distance, N."""
     _, a = contact_unknowns(c)
     norms = jnp.linalg.norm(c.A, axis=-1)
-    return a / norms[:, None], c.p / norms
+    return a / norms[..., None], c.p / norms
 
 
 def equilibrium_batched(scene: Scene) -> bool:

@@ -102,18 +102,23 @@ class GroupRows(NamedTuple):
 
 
 def _scene_groups(scene: Scene, lay: Layout):
-    """One unbatched scene's groups (contact axis first) and its load ``b (r,)``."""
-    rows = tuple(scene.wrench_rows)
+    """One unbatched scene's groups (contact axis first) and its load ``b (r,)``.
+
+    A group's contacts are stacked into one :class:`Contact` first: its rows and wrenches are
+    then one vectorized computation, so the program does not grow with the contacts.
+    """
+    rows = np.asarray(scene.wrench_rows)
     out = []
     for g in lay.groups:
-        A, p, E = [], [], []
-        for i in g.contacts:
-            c = scene.contacts[i]
-            a, pc = statics.contact_rows(c)
-            A.append(a)
-            p.append(pc)
-            E.append(statics.contact_wrench(c)[np.asarray(rows)])
-        out.append(GroupRows(jnp.stack(A), jnp.stack(p), jnp.stack(E)))
+        cs = [scene.contacts[i] for i in g.contacts]
+        c = cs[0].replace(
+            **{
+                k: jnp.stack([jnp.asarray(getattr(x, k)) for x in cs])
+                for k in ("position", "rotation", "A", "p", "basis")
+            }
+        )
+        a, p = statics.contact_rows(c)
+        out.append(GroupRows(a, p, statics.contact_wrench(c)[:, rows]))
     return tuple(out), statics.scene_load(scene)
 
 
@@ -128,13 +133,13 @@ def chunk_groups(scenes: Scene, lay: Layout):
 
 
 class BlockFactor(NamedTuple):
-    """:meth:`BlockRows.factor`'s pieces: per group the factor of ``H_g = A_g^T D A_g``, ``h_g``,
+    """:meth:`BlockRows.factor`'s pieces: per group the inverse of ``H_g = A_g^T D A_g``, ``h_g``,
     ``H_g^{-1} E_g^T`` and ``H_g^{-1} h_g``; the factor of ``P``, ``P^{-1} u`` and the margin's
     Schur complement ``gamma``."""
 
     H: tuple
     h: tuple
-    YE: tuple  # (q, n, nb, r) each
+    YE: tuple  # (r, q, n, nb) each
     Yh: tuple  # (q, n, nb) each
     P: typing.Any
     Pu: typing.Any  # (r, nb)
@@ -144,6 +149,11 @@ class BlockFactor(NamedTuple):
 
 def _reg(q: int, dtype) -> float:
     return 4.0 * q * float(jnp.finfo(dtype).eps)
+
+
+def _apply(Hinv, g):
+    """``H^{-1} g`` per contact: ``(q, q, n, nb) x (q, n, nb) -> (q, n, nb)``."""
+    return sum(Hinv[:, j] * g[j][None] for j in range(g.shape[0]))
 
 
 def _dot_E(E, y):
@@ -240,16 +250,17 @@ class BlockRows:
         for gr, Dg, wg, g in zip(
             self.groups, self._split_rows(D), self._split_rows(mask * D), self.lay.groups, strict=True
         ):
+            # The block's inverse, column by column: q <= 3, so each later solve is q^2
+            # multiply-adds over the batch, and H^{-1} E^T keeps the batch minor.
             H = dense.cholesky(dense.gram(gr.A, Dg), _reg(g.q, self._dtype))
+            eye = jnp.eye(g.q, dtype=self._dtype)[:, :, None, None] + jnp.zeros_like(Dg[:1])[None]
+            Hinv = jnp.stack([dense.cho_solve(H, eye[:, j]) for j in range(g.q)], 1)  # (q, q, n, nb)
             h = -jnp.sum(gr.A * wg[:, None], axis=0)  # (q, n, nb)
-            Hs.append(H)
+            Hs.append(Hinv)
             hs.append(h)
-            YE.append(dense.cho_solve(H, jnp.moveaxis(gr.E, 0, -1)))
-            Yh.append(dense.cho_solve(H, h))
-        P = sum(
-            jnp.sum(gr.E[:, None] * jnp.moveaxis(Y, -1, 0)[None], axis=(2, 3))
-            for gr, Y in zip(self.groups, YE, strict=True)
-        )
+            YE.append(jnp.sum(Hinv[None] * gr.E[:, None], axis=2))  # (r, q, n, nb)
+            Yh.append(_apply(Hinv, h))
+        P = sum(jnp.sum(gr.E[:, None] * Y[None], axis=(2, 3)) for gr, Y in zip(self.groups, YE, strict=True))
         u = sum(_dot_E(gr.E, Y) for gr, Y in zip(self.groups, Yh, strict=True))
         ch = sum(jnp.sum(h * Y, axis=(0, 1)) for h, Y in zip(hs, Yh, strict=True))
         Pf = dense.cholesky(P, _reg(self.r, self._dtype), unroll=False)
@@ -258,7 +269,7 @@ class BlockRows:
         return BlockFactor(tuple(Hs), tuple(hs), tuple(YE), tuple(Yh), Pf, Pu, gamma, D)
 
     def _kkt_once(self, F: BlockFactor, g_f, g_d, g_e, coupled: bool):
-        t = [dense.cho_solve(H, x) for H, x in zip(F.H, self._split_z(g_f), strict=True)]
+        t = [_apply(Hinv, x) for Hinv, x in zip(F.H, self._split_z(g_f), strict=True)]
         yE = sum(_dot_E(gr.E, x) for gr, x in zip(self.groups, t, strict=True)) - g_e
         if coupled:
             yh = sum(jnp.sum(h * x, axis=(0, 1)) for h, x in zip(F.h, t, strict=True))
@@ -269,7 +280,7 @@ class BlockRows:
             dnu = dense.cho_solve(F.P, yE)
         df = []
         for x, YE, Yh in zip(t, F.YE, F.Yh, strict=True):
-            y = x - jnp.sum(YE * dnu.T[None, None], axis=-1)
+            y = x - jnp.sum(YE * dnu[:, None, None], axis=0)
             df.append(y - Yh * dd if coupled else y)
         return self._flat(df), dd, dnu
 

@@ -35,20 +35,32 @@ CHUNK_ELEMENTS = 65536
 CHUNK_POINTS_ACCELERATOR = 2048
 
 
-def chunk_points(size: int, structure: Structure, settings: BarrierSettings) -> int:
+def chunk_points(size: int, structure: Structure, settings: BarrierSettings, form: str | None = None) -> int:
     """Points per ``while_loop`` for a batch of ``size`` points of one ``structure``:
     ``settings.chunk_size`` if set, else by :data:`CHUNK_ELEMENTS` (CPU; the simplex's
-    :data:`gecko_jax.solve._simplex.CHUNK_ELEMENTS`) over the rows
-    matrix ``B`` (rows x nullspace unknowns and the margin), the batch cut into equal
-    chunks (a multiple of 8 points), so padding stays under 8 points a chunk."""
+    :data:`gecko_jax.solve._simplex.CHUNK_ELEMENTS`) over the working set of a point (the
+    nullspace form's rows matrix ``B``, rows x nullspace unknowns and the margin; the block
+    form's rows and equilibrium columns), the batch cut into equal chunks (a multiple of 8
+    points), so padding stays under 8 points a chunk. ``form``: the solve's
+    (:func:`form_of`; None: float64's)."""
     if settings.chunk_size is not None:
         return int(settings.chunk_size)
     if jax.default_backend() == "cpu":
+        if (form or form_of(structure, settings, jnp.float64)) == "block":
+            # The block form's working set a point: its rows (3 per row), the equilibrium
+            # columns and their solves (2 r per unknown), the blocks' inverses (3 per unknown).
+            per_point = 3 * structure.n_rows + (2 * len(structure.wrench_rows) + 3) * structure.n_unknowns
+            return _equal_chunks(size, max(16, CHUNK_ELEMENTS // per_point))
         unknowns = structure.n_unknowns - len(structure.wrench_rows) + 1
         elements = simplex.CHUNK_ELEMENTS if settings.method == "simplex" else CHUNK_ELEMENTS
         target = max(8, elements // max(1, structure.n_rows * unknowns))
     else:
         target = CHUNK_POINTS_ACCELERATOR
+    return _equal_chunks(size, target)
+
+
+def _equal_chunks(size: int, target: int) -> int:
+    """Points per chunk for chunks of about ``target``: the batch cut into equal chunks (a multiple of 8)."""
     n_chunks = -(-size // target)
     return 8 * -(-size // (8 * n_chunks)) if n_chunks > 1 else size
 
@@ -63,7 +75,7 @@ def _solve_runs(flat: Scene, basis, per_point: bool, static: Static, batch: tupl
     """
     steps = batch[-1]
     lanes = math.prod(batch[:-1])
-    group = chunk_points(lanes, static.structure, dataclasses.replace(static.settings, chunk_size=None))
+    group = chunk_points(lanes, static.structure, dataclasses.replace(static.settings, chunk_size=None), static.form)
     n_groups = -(-lanes // group)
     pad = n_groups * group - lanes
 
@@ -128,7 +140,7 @@ def solve_scene_unchecked(
     else:
         basis, per_point = scene_basis(scene, flat, dtype, basis, W0)
     static = static_of(scene, settings, shared_basis=not per_point, small=is_small(size, dtype), dtype=dtype)
-    chunk = chunk_points(size, static.structure, settings)
+    chunk = chunk_points(size, static.structure, settings, static.form)
     if given is not None:
         if settings.is_exact:
             raise ValueError("given (a replayed solve) serves smoothed settings only: exact mode needs multipliers")
