@@ -195,19 +195,20 @@ class BlockRows:
         """``c = -p (m, nb)`` in the block form's row order."""
         return jnp.concatenate([-gr.p.reshape(-1, self.nb) for gr in self.groups])
 
-    def _split_z(self, z):
+    def _split(self, x, lead):
+        """``x (sum_g lead(g) n_g, ...)`` cut into its groups, each ``(lead(g), n_g, ...)``."""
         out, off = [], 0
         for g in self.lay.groups:
-            out.append(z[off : off + g.q * g.n].reshape((g.q, g.n) + z.shape[1:]))
-            off += g.q * g.n
+            size = lead(g) * g.n
+            out.append(x[off : off + size].reshape((lead(g), g.n) + x.shape[1:]))
+            off += size
         return out
 
+    def _split_z(self, z):
+        return self._split(z, lambda g: g.q)
+
     def _split_rows(self, w):
-        out, off = [], 0
-        for g in self.lay.groups:
-            out.append(w[off : off + g.k * g.n].reshape((g.k, g.n) + w.shape[1:]))
-            off += g.k * g.n
-        return out
+        return self._split(w, lambda g: g.k)
 
     def _flat(self, parts, last=None):
         flat = [x.reshape((-1,) + x.shape[2:]) for x in parts]
