@@ -77,13 +77,13 @@ def _block_forward(scenes, start, static: Static):
     z, lam, it = interior_point(rows, c, settings, lay.mask, static.small, start)
     # Rounding moves the iterate off equilibrium by a few ulps a step: back onto it once.
     z = rows.equilibrate(z)
-    lower, upper, dec, smin, lam_c = certificate(rows, c, z, lam, settings, lay.mask, static.small)
+    lower, upper, dec, smin, _ = certificate(rows, c, z, lam, settings, lay.mask, static.small)
     C = z[:-1][np.asarray(lay.perm)].T
-    value = lower if settings.is_exact else z[-1]
-    out = ChunkOut(value, C, lower, upper, dec, smin, it)
+    # Smoothed mode only (BarrierSettings.form): the value is the barrier point's margin.
+    out = ChunkOut(z[-1], C, lower, upper, dec, smin, it)
     if start is not None:
         out = out._replace(z=jax.lax.stop_gradient(z), lam=jax.lax.stop_gradient(lam))
-    return out, ChunkResiduals(scenes, None, C, z[-1], lam_c.T, start)
+    return out, ChunkResiduals(scenes, None, C, z[-1], None, start)
 
 
 def _chunk_forward(scenes, basis, start, static: Static):
@@ -158,7 +158,8 @@ def _kkt_point(rows, basis, C, d, static: Static):
 
 
 def _block_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
-    """:func:`_chunk_bwd` in the block form: the same adjoints, the KKT system solved by blocks."""
+    """:func:`_chunk_bwd` in the block form: the implicit gradient of the barrier optimum, the
+    KKT system solved by blocks."""
     lay = _block.layout(static.structure)
     perm = np.asarray(lay.perm)
     settings = static.settings
@@ -168,20 +169,7 @@ def _block_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
     def rows_of(sc):
         return _block.BlockRows(*_block.chunk_groups(sc, lay), lay)
 
-    if settings.is_exact:
-        # Envelope theorem, as in the nullspace form.
-        # NOTE: forces are LP vertices (piecewise constant); their cotangent is dropped.
-        lam = res.lam.T
-
-        def lagrangian(sc):
-            rows = rows_of(sc)
-            s = rows.matvec(z) + rows.offsets()
-            nu = -jax.lax.stop_gradient(rows.multipliers(lam))
-            return d + jnp.sum(lam * s, axis=0) + jnp.sum(nu * (rows.wrench(z) - rows.b), axis=0)
-
-        _, vjp = jax.vjp(lagrangian, res.scenes)
-        (sc_bar,) = vjp(value_bar)
-        return sc_bar
+    # Smoothed mode only: the exact LP takes the nullspace form (BarrierSettings.form).
     t = settings.t_final
     rows = _block.BlockRows(*jax.lax.stop_gradient(_block.chunk_groups(res.scenes, lay)), lay)
     s = rows.matvec(z) + rows.offsets()
