@@ -13,6 +13,7 @@ Tolerances, from the solver's own guarantees:
 """
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -575,7 +576,13 @@ def check_mixed(s):
     assert mx.margin.dtype == np.float64 and mx.forces.dtype == np.float64
     for k in ("margin", "lower", "upper", "forces", "decrement", "min_slack", "eq_residual"):
         a, b64, b32 = getattr(mx, k), getattr(f64, k), getattr(f32, k)
-        np.testing.assert_allclose(a[r], b64[r], rtol=1e-12, atol=4e-10, err_msg=k)
+        # The decrement is sqrt(g . H^-1 g / mu): near the barrier point its argument cancels to
+        # its rounding, ~eps, so two solves of one point agree only to sqrt(eps / mu) = 1.1e-6
+        # (mixed's t_final 5e3). The nullspace form repeats its sums bit for bit in any batch; the
+        # block form (9 contacts here) sums over contacts in an order XLA picks per batch shape.
+        t_final = gj.BarrierSettings.for_dtype(jnp.float32).t_final
+        atol = math.sqrt(float(np.finfo(np.float64).eps) * t_final) if k == "decrement" else 4e-10
+        np.testing.assert_allclose(a[r], b64[r], rtol=1e-12, atol=atol, err_msg=k)
         np.testing.assert_array_equal(a[~r], b32[~r].astype(np.float64), err_msg=k)
     np.testing.assert_array_equal(mx.converged[r], f64.converged[r])
     np.testing.assert_array_equal(mx.iterations[r], f64.iterations[r])
