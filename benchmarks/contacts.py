@@ -219,16 +219,19 @@ def main():
             ("highspy warm, changeCoeff", highspy_change),
             ("highspy warm, passModel+setBasis", highspy_basis),
         ):
-            t = best(lambda loop=loop, lps=lps: loop(lps), 1)
+            t = best(lambda loop=loop, lps=lps: loop(lps), args.repeats)
             err = float(np.max(np.abs(loop(lps) - ref)))
             r[name] = (1e6 * t / len(lps), float("nan"), err <= 1e-6, err)
-        t = best(lambda lps=lps: scipy_loop(lps[: max(1, len(lps) // 4)]), 1)
-        r["scipy linprog loop"] = (1e6 * t / max(1, len(lps) // 4), float("nan"), True, 0.0)
+        k = max(1, len(lps) // 4)
+        t = best(lambda lps=lps, k=k: scipy_loop(lps[:k]), args.repeats)
+        err = float(np.max(np.abs(scipy_loop(lps[:k]) - ref[:k])))
+        r["scipy linprog loop"] = (1e6 * t / k, float("nan"), err <= 1e-6, err)
         try:
             fn = qpax_fn(lps)
             t = best(fn, args.repeats)
             q = np.asarray(fn())
-            r["qpax, vmapped"] = (1e6 * t / len(lps), float("nan"), True, float(np.max(np.abs(q - ref))))
+            err = float(np.max(np.abs(q - ref)))
+            r["qpax, vmapped"] = (1e6 * t / len(lps), float("nan"), err <= 1e-6, err)
         except ImportError:
             pass
         rows[n] = r

@@ -210,9 +210,8 @@ class BlockRows:
     def _split_rows(self, w):
         return self._split(w, lambda g: g.k)
 
-    def _flat(self, parts, last=None):
-        flat = [x.reshape((-1,) + x.shape[2:]) for x in parts]
-        return jnp.concatenate(flat + ([] if last is None else [last[None]]))
+    def _flat(self, parts):
+        return jnp.concatenate([x.reshape((-1,) + x.shape[2:]) for x in parts])
 
     def transpose_wrench(self, nu):
         """``E^T nu``: ``(r, nb) -> (nC, nb)`` in the block order."""

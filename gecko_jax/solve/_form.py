@@ -65,9 +65,9 @@ def form_of(structure: Structure, settings: BarrierSettings, dtype=None) -> str:
     (:attr:`BarrierSettings.form`); ``"auto"`` picks the block form in float64 alone."""
     if settings.form != "auto":
         return settings.form
-    # NOTE: in float32 the block form's per-contact factors leave Newton steps a few ulps of
-    # the force scale less accurate than the nullspace form's reduced matrix: on the hard
-    # fuzz (robots scaled 0.2x-5x) 40% of its 9-contact points converged against 100%.
+    # NOTE: in float32 the block form's per-contact factors leave Newton steps less accurate
+    # than the nullspace form's reduced matrix; on the hard fuzz it converges on far fewer
+    # points (docs/solver.md, "Many contacts").
     if settings.is_exact or settings.refill or dtype is None or jnp.dtype(dtype) != jnp.float64:
         return "nullspace"
     return "block" if structure.n_contacts >= BLOCK_CONTACTS else "nullspace"
