@@ -7,7 +7,7 @@ degrees at the interface. Frames and signs: ``docs/model.md``.
 The package is four layers, each importing only those below it (``.ci/run`` checks the order
 with import-linter): :mod:`gecko_jax.model` (robots, contacts, scenes, statics, legs),
 :mod:`gecko_jax.solve` (the one LP engine and the HiGHS reference), :mod:`gecko_jax.analyses`
-(margin, regions and capacities, demand, the step, design) and :mod:`gecko_jax.workflows`
+(margin, regions and capacities, risk, demand, the step, design) and :mod:`gecko_jax.workflows`
 (grids, stores, devices, plotting), over :mod:`gecko_jax.numerics` (dense kernels, the
 implicit adjoint). The names below are the public API.
 """
@@ -20,6 +20,7 @@ from .analyses.capacity import CapacitySolution, capacity
 from .analyses.demand import FrontAdhesion, front_adhesion
 from .analyses.margin import MarginSolution, margin, scene_margin, solve_margin, solve_scene
 from .analyses.regions import Region, region
+from .analyses.risk import Contingency, HoldProbability, chance_margin, contingency, hold_probability
 from .model.contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
 from .model.legs import Leg, LeggedRobot, leg_scene
 from .model.robot import AngleMap, Robot, stickybot, stickybot_angles
@@ -67,6 +68,11 @@ __all__ = [
     "region",
     "CapacitySolution",
     "capacity",
+    "chance_margin",
+    "hold_probability",
+    "HoldProbability",
+    "contingency",
+    "Contingency",
     "lp_support",
     "lp_capacity",
     "Leg",

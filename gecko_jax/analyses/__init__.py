@@ -1,7 +1,7 @@
 """The questions a designer asks, each a problem built from a scene for the one LP engine
 (:mod:`gecko_jax.solve`): the stability margin (:mod:`.margin`), support regions
 (:mod:`.regions`) and load capacities (:mod:`.capacity`) on the load LP (:mod:`.loads`), the
-front limbs' adhesion demand (:mod:`.demand`), the climbing step (:mod:`.gait`),
+front limbs' adhesion demand (:mod:`.demand`), random strength and contact loss (:mod:`.risk`), the climbing step (:mod:`.gait`),
 gradient-based design studies (:mod:`.design`) and choosing among solved poses
 (:mod:`.selection`). Their main functions and solutions are top-level names of
 :mod:`gecko_jax` (``margin``, ``solve_scene``, ``region``, ``capacity``, ...).
@@ -9,12 +9,12 @@ gradient-based design studies (:mod:`.design`) and choosing among solved poses
 
 from typing import TYPE_CHECKING
 
-from . import capacity, demand, loads, margin, regions, selection
+from . import capacity, demand, loads, margin, regions, risk, selection
 
 if TYPE_CHECKING:
     from . import design, gait
 
-__all__ = ["capacity", "demand", "design", "gait", "loads", "margin", "regions", "selection"]
+__all__ = ["capacity", "demand", "design", "gait", "loads", "margin", "regions", "risk", "selection"]
 
 
 def __getattr__(name):

@@ -83,6 +83,10 @@ class DenseRows:
         # The leading (K - 1) block of B^T D B is G^T D G (G = B[:, :-1]): its factor is
         # the leading block of the full one.
         K = self.B.shape[1]
+        if K == 1:
+            # A statically determinate scene: equilibrium fixes the forces, no internal ones
+            # remain, and every multiplier balances (G has no columns).
+            return lam
         G = self.B[:, :-1]
         if factor is None:
             factor = dense.cholesky(self.kern.gram(G, M), self._reg(), unroll=False)

@@ -1,0 +1,333 @@
+"""Risk: how likely a stance is to hold when contact strength is random, and what it keeps when
+contacts are lost (docs/model.md, "Random strength"; issue 43, first part).
+
+The model: a contact's limit rows ``A f >= p`` have random right-hand sides
+``p_j = pbar_j + sigma_j xi_c``, ``sigma_j >= 0`` N per row (``p_std``), one standard normal
+``xi_c`` per contact (a weaker pad, ``xi_c > 0``, is weaker in every row that carries strength),
+contacts independent. Every answer here is the one margin LP (:func:`~.margin.solve_scene`) on
+scenes built from it:
+
+* :func:`chance_margin`: the largest margin such that every contact holds with probability
+  ``>= 1 - eps`` on its own (exact for this model: ``p_j -> pbar_j + sigma_j Phi^-1(1 - eps)``),
+  certified and differentiable as the margin is;
+* :func:`hold_probability`: the **adaptive** probability ``P(margin(xi) >= floor)`` (the robot
+  chooses its forces after the strengths are realized) by Monte Carlo, every sample a certified
+  solve, with Wilson's score interval; :func:`smoothed_hold_probability`, its differentiable
+  estimate on fixed samples;
+* :func:`contingency`: the margin with every set of ``k`` contacts removed (N-k), the worst set
+  named.
+
+Not here yet: the committed probability (forces chosen before the strengths are known, a
+concave ``log Phi`` program), the experiments and the ReachBot case of issue 43.
+"""
+
+from __future__ import annotations
+
+import itertools
+import typing
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import ndtr, ndtri
+
+from ..model import scene as sc
+from ..model.scene import Scene
+from ..model.validation import check_scene, is_concrete
+from ..numerics.pytree import pytree_dataclass
+from ..solve import BarrierSettings
+from ..solve.solution import SceneSolution
+from .margin import solve_scene
+
+__all__ = [
+    "HoldProbability",
+    "Contingency",
+    "MIN_SAMPLES",
+    "check_p_std",
+    "strength_scene",
+    "chance_margin",
+    "hold_probability",
+    "smoothed_hold_probability",
+    "wilson_interval",
+    "contingency",
+]
+
+#: Fewest Monte Carlo samples :func:`hold_probability` takes: below it the binomial interval is
+#: too wide to tell a design from a coin.
+MIN_SAMPLES = 100
+
+
+def check_p_std(scene: Scene, p_std) -> tuple:
+    """``p_std`` as a tuple of float arrays, one ``(k,)`` (or ``(..., k)``) per contact of ``scene``.
+
+    Raises:
+        ValueError: naming the contact and the accepted range, for a wrong count or shape, a
+            value that is not finite or a negative one.
+    """
+    if isinstance(p_std, (str, bytes)) or not isinstance(p_std, typing.Sequence):
+        raise ValueError(
+            f"p_std must be a sequence of one array per contact ({scene.n_contacts}); got {type(p_std).__name__}"
+        )
+    if len(p_std) != scene.n_contacts:
+        raise ValueError(f"p_std must have one entry per contact ({scene.n_contacts}); got {len(p_std)}")
+    out = []
+    for i, (c, s) in enumerate(zip(scene.contacts, p_std, strict=True)):
+        who = f"p_std[{i}] (contact {c.name or i!r})"
+        s = jnp.asarray(s, jnp.result_type(float))
+        if s.ndim == 0 or s.shape[-1] != c.n_rows:
+            raise ValueError(f"{who} must have one sigma per row of the contact ({c.n_rows}); got shape {s.shape}")
+        if not is_concrete(s):
+            out.append(s)
+            continue
+        v = np.asarray(s)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{who} must be finite (N); got {v}")
+        if np.any(v < 0):
+            raise ValueError(f"{who} must be >= 0 N (a standard deviation); got {v}")
+        out.append(s)
+    return tuple(out)
+
+
+def strength_scene(scene: Scene, p_std, xi) -> Scene:
+    """``scene`` with every contact's rows at ``p_j = pbar_j + sigma_j xi_c``.
+
+    Args:
+        scene: the nominal scene (``pbar``: its rows' ``p``), unbatched or batched ``(...)``.
+        p_std: one ``(k,)`` array of sigmas, N, per contact (:func:`check_p_std`).
+        xi: ``(..., n_contacts)`` standard scores, one per contact; its leading axes batch the
+            result (broadcast against the scene's).
+    """
+    xi = jnp.asarray(xi)
+    contacts = tuple(
+        c.replace(p=jnp.asarray(c.p) + jnp.asarray(s) * xi[..., i, None])
+        for i, (c, s) in enumerate(zip(scene.contacts, p_std, strict=True))
+    )
+    return scene.replace(contacts=contacts)
+
+
+def _check_eps(eps):
+    v = np.asarray(eps, float) if is_concrete(eps) else None
+    if v is not None and not np.all((v > 0) & (v < 0.5)):
+        raise ValueError(f"eps must lie in (0, 0.5) (a probability of failure per contact); got {eps}")
+
+
+def chance_margin(scene: Scene, p_std, eps, *, settings: BarrierSettings | None = None, dtype=None) -> SceneSolution:
+    """The largest margin, N, at which every contact holds with probability ``>= 1 - eps``.
+
+    For one normal per contact the chance constraint is exact: a contact holds at forces ``f``
+    with probability ``Phi(min_j (a_j . f - pbar_j) / sigma_j)``, which is ``>= 1 - eps`` iff
+    every row holds at ``p_j = pbar_j + sigma_j Phi^-1(1 - eps)``. So this is the margin LP with
+    those rows, certified (bracket, flags) and differentiable as :func:`solve_scene` is. A margin
+    ``>= 0`` means forces exist with which each contact, on its own, fails with probability at
+    most ``eps``; the joint probability over ``n`` contacts is then at least ``1 - n eps``
+    (Boole's inequality).
+
+    Args:
+        eps: failure probability per contact, in ``(0, 0.5)`` (scalar, or an array that
+            broadcasts against the scene's batch).
+        settings, dtype: as :func:`solve_scene`.
+    """
+    check_scene(scene)
+    p_std = check_p_std(scene, p_std)
+    _check_eps(eps)
+    z = ndtri(1.0 - jnp.asarray(eps, jnp.result_type(float)))
+    xi = jnp.broadcast_to(z[..., None], z.shape + (scene.n_contacts,))
+    return solve_scene(strength_scene(scene, p_std, xi), settings=settings, dtype=dtype)
+
+
+def wilson_interval(successes, trials, confidence: float = 0.95):
+    """Wilson's score interval ``(lo, hi)`` for a binomial proportion (numpy, elementwise)."""
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1); got {confidence}")
+    k = np.asarray(successes, float)
+    n = np.asarray(trials, float)
+    z = float(ndtri(0.5 + confidence / 2.0))
+    p = k / n
+    denom = 1.0 + z**2 / n
+    centre = (p + z**2 / (2 * n)) / denom
+    half = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / denom
+    return np.clip(centre - half, 0.0, 1.0), np.clip(centre + half, 0.0, 1.0)
+
+
+@pytree_dataclass
+class HoldProbability:
+    """:func:`hold_probability`'s answer; every array has the scene's batch shape ``(...)``.
+
+    Attributes:
+        p: the share of samples whose certified margin holds the floor (``lower >= floor``).
+        ci_low, ci_high: Wilson's score interval at ``confidence``; ``ci_high`` counts the
+            undecided samples as holding, so the interval covers them too.
+        holds: samples certified to hold; falls: certified to fail (``upper < floor``);
+            undecided: the rest (the bracket straddles the floor, or not converged).
+        samples: ``S``; seed: the sampler's seed; confidence: the interval's level.
+    """
+
+    p: typing.Any
+    ci_low: typing.Any
+    ci_high: typing.Any
+    holds: typing.Any
+    falls: typing.Any
+    undecided: typing.Any
+    samples: int = 0
+    seed: int = 0
+    confidence: float = 0.95
+
+
+def hold_probability(
+    scene: Scene,
+    p_std,
+    *,
+    floor: float = 0.0,
+    samples: int = 100_000,
+    seed: int = 0,
+    confidence: float = 0.95,
+    settings: BarrierSettings | None = None,
+) -> HoldProbability:
+    """The adaptive probability that the stance holds, ``P(margin(xi) >= floor)``, by Monte Carlo.
+
+    Adaptive: the forces are chosen after the strengths are realized (each sample is its own
+    margin LP), so this is at least any probability of forces chosen beforehand. Every sample
+    is one point of one batched, certified solve (default: the exact LP, whose bracket decides
+    each sample against the floor).
+
+    Args:
+        scene: the nominal stance, unbatched or batched ``(...)`` (``samples`` points each).
+        p_std: one ``(k,)`` array of sigmas per contact, N (:func:`check_p_std`).
+        floor: N; a sample holds when its certified margin is ``>= floor``.
+        samples: Monte Carlo samples per stance, ``>= MIN_SAMPLES``.
+        seed: of ``numpy.random.default_rng``: the same seed draws the same strengths.
+        confidence: the interval's level, in ``(0, 1)``.
+        settings: of the solve; default ``BarrierSettings.exact()``.
+
+    Raises:
+        ValueError: on a bad ``p_std``, floor, sample count or confidence, before any solve.
+    """
+    check_scene(scene)
+    p_std = check_p_std(scene, p_std)
+    if not (isinstance(samples, (int, np.integer)) and samples >= MIN_SAMPLES):
+        raise ValueError(f"samples must be an integer >= {MIN_SAMPLES}; got {samples!r}")
+    if not np.isfinite(floor):
+        raise ValueError(f"floor must be finite (N); got {floor}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1); got {confidence}")
+    settings = BarrierSettings.exact() if settings is None else settings
+    batch = sc.batch_shape(scene)
+    xi = np.random.default_rng(seed).standard_normal((samples,) + batch + (scene.n_contacts,))
+    sol = solve_scene(strength_scene(scene, p_std, xi), settings=settings)
+    lower, upper, ok = (np.asarray(x) for x in (sol.lower, sol.upper, sol.converged))
+    hold = ok & (lower >= floor)
+    fall = ok & (upper < floor)
+    holds, falls = hold.sum(0), fall.sum(0)
+    undecided = samples - holds - falls
+    lo, _ = wilson_interval(holds, samples, confidence)
+    _, hi = wilson_interval(holds + undecided, samples, confidence)
+    return HoldProbability(holds / samples, lo, hi, holds, falls, undecided, samples, seed, confidence)
+
+
+def smoothed_hold_probability(scene: Scene, p_std, xi, *, floor: float = 0.0, tau: float = 0.05, settings=None):
+    """A differentiable estimate of :func:`hold_probability` on fixed samples ``xi (S, ..., n_contacts)``:
+    ``mean_s Phi((margin_s - floor) / tau)``, ``tau`` N.
+
+    The indicator ``1[margin >= floor]`` has no useful gradient; ``Phi(./tau)`` replaces it. Its
+    bias is ``E[Phi((M - floor)/tau)] - P(M >= floor) = (tau^2 / 2) rho'(floor) + O(tau^4)`` for a
+    margin density ``rho`` smooth at the floor (the kernel is symmetric, so the first-order term
+    cancels): it shrinks as ``tau^2``, while the estimator's variance grows as ``tau`` falls.
+    Differentiable with respect to the scene and ``p_std`` (the samples are common random numbers).
+    """
+    check_scene(scene)
+    p_std = check_p_std(scene, p_std)
+    if not tau > 0:
+        raise ValueError(f"tau must be > 0 N; got {tau}")
+    sol = solve_scene(strength_scene(scene, p_std, xi), settings=settings)
+    return jnp.mean(ndtr((sol.margin - floor) / tau), axis=0)
+
+
+@pytree_dataclass
+class Contingency:
+    """:func:`contingency`'s answer for a scene of batch shape ``(...)`` and ``J`` subsets.
+
+    Attributes:
+        margin, lower, upper: ``(J, ...)`` N, the certified margin with the subset removed:
+            ``-inf`` (all three) where the remaining contacts cannot balance the load at all;
+            ``margin`` ``nan`` where a solve did not converge (flagged).
+        converged: ``(J, ...)`` bool.
+        worst: ``(...)`` int, the subset of the smallest margin (index into ``removed``).
+        worst_margin: ``(...)`` N, its margin.
+        removed: static, per subset the removed contacts' indices.
+        names: static, per subset the removed contacts' names.
+    """
+
+    margin: typing.Any
+    lower: typing.Any
+    upper: typing.Any
+    converged: typing.Any
+    worst: typing.Any
+    worst_margin: typing.Any
+    removed: tuple = ()
+    names: tuple = ()
+
+
+def _balances(scene: Scene) -> tuple[bool, bool]:
+    """``(full_rank, in_range)`` of a concrete scene's equilibrium on the host (every batch point)."""
+    from ..model import statics
+
+    flat = sc.broadcast_flat(scene, sc.batch_shape(scene) or (1,), np.float64)
+    W, b = (np.asarray(x) for x in jax.vmap(statics.scene_equilibrium)(flat))
+    sv = np.linalg.svd(W, compute_uv=False)
+    full = bool(np.all(sv[:, -1] > sv[:, :1].T[0] * max(W.shape[1:]) * 1e-10))
+    x = np.stack([np.linalg.lstsq(Wi, bi, rcond=None)[0] for Wi, bi in zip(W, b, strict=True)])
+    resid = np.abs(np.einsum("bij,bj->bi", W, x) - b).max()
+    return full, bool(resid <= 1e-9 * (1.0 + np.abs(b).max()))
+
+
+def contingency(scene: Scene, k: int = 1, *, settings: BarrierSettings | None = None) -> Contingency:
+    """The margin with every set of ``k`` contacts removed (contact loss, N-k).
+
+    Subsets of one structure (which contacts remain, by model and rows) are stacked and solved
+    as one batch. A subset whose remaining contacts cannot balance the load (its equilibrium
+    has no solution) gets ``-inf`` margin and bracket: no force holds it, certified by the
+    equilibrium's least-squares residual. One whose equilibrium is rank-deficient but
+    consistent is not solved (flagged, ``nan``): the solver needs full-rank equilibrium.
+
+    Args:
+        scene: concrete, unbatched or batched ``(...)``.
+        k: contacts removed at once, ``1 <= k < n_contacts``.
+        settings: of the solve; default ``BarrierSettings.exact()``.
+
+    Raises:
+        ValueError: for ``k`` out of range, before any solve.
+    """
+    check_scene(scene)
+    n = scene.n_contacts
+    if not (isinstance(k, (int, np.integer)) and 1 <= k < n):
+        raise ValueError(f"k must be an integer in [1, {n - 1}] (contacts removed of {n}); got {k!r}")
+    settings = BarrierSettings.exact() if settings is None else settings
+    batch = sc.batch_shape(scene)
+    subsets = tuple(itertools.combinations(range(n), k))
+    J = len(subsets)
+    margin = np.full((J,) + batch, np.nan)
+    lower = np.full((J,) + batch, -np.inf)
+    upper = np.full((J,) + batch, np.inf)
+    conv = np.zeros((J,) + batch, bool)
+    groups: dict = {}
+    for j, removed in enumerate(subsets):
+        sub = scene.replace(contacts=tuple(c for i, c in enumerate(scene.contacts) if i not in removed))
+        full, consistent = _balances(sub)
+        if not consistent:
+            margin[j] = lower[j] = upper[j] = -np.inf
+            conv[j] = True
+        elif full:
+            groups.setdefault(sub.structure(), []).append((j, sub))
+    for members in groups.values():
+        idx = [j for j, _ in members]
+        flat = [sc.broadcast_flat(s, batch or (1,), np.float64) for _, s in members]
+        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *flat)  # (J_g, size, ...)
+        sol = solve_scene(stacked, settings=settings)
+        shape = (len(idx),) + batch
+        for out, x in ((margin, sol.margin), (lower, sol.lower), (upper, sol.upper), (conv, sol.converged)):
+            out[idx] = np.asarray(x).reshape(shape)
+    key = np.where(np.isnan(margin), np.inf, margin)
+    worst = np.argmin(key, axis=0)
+    worst_margin = np.take_along_axis(margin, worst[None], 0)[0]
+    names = tuple(tuple(scene.contacts[i].name or str(i) for i in r) for r in subsets)
+    return Contingency(margin, lower, upper, conv, worst, worst_margin, subsets, names)

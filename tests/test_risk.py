@@ -1,0 +1,198 @@
+"""Risk (``gecko_jax.analyses.risk``): random strength, contact loss.
+
+References and tolerances:
+
+* the chance-constrained margin: HiGHS (``gecko_jax.solve.reference.lp_scene_margin``) on the
+  scene with its rows shifted by ``sigma Phi^-1(1 - eps)``, the quantile from scipy
+  (``scipy.stats.norm.ppf``, not jax's ``ndtri``): 1e-6 N (the exact LP's certified tolerance is
+  1e-7 N plus rounding; HiGHS' own is 1e-9);
+* contact loss: HiGHS on every sub-scene built by hand (each subset of contacts removed):
+  1e-6 N; a subset that cannot balance gravity is checked infeasible by scipy's ``linprog``
+  on its equilibrium alone;
+* the Monte Carlo probability: a closed form, ``prod_c Phi(min_j (a_j . f_c - pbar_j) /
+  sigma_j)``, on a statically determinate scene (the forces are fixed by equilibrium, so each
+  contact holds or fails on its own draw): inside the 99.9% Wilson interval of 20,000 samples
+  (the seed is fixed, so the test is deterministic; the interval is the estimator's own
+  error, about 0.011 wide); and sample by sample against HiGHS on the same draws (every
+  certified decision agrees: the margins differ by < 1e-6 N, so only a sample within 1e-6 N of
+  the floor could differ, and the test asserts there is none);
+* Wilson's interval: ``scipy.stats.binomtest(...).proportion_ci(method="wilson")``, 1e-12;
+* gradients: central finite differences, step 1e-4 in a sigma scale: the smoothed margin is
+  smooth, error ``O(h^2)`` ~ 1e-8 plus the barrier point's centring error: 1e-4 relative.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.optimize
+import scipy.stats
+
+import gecko_jax as gj
+from gecko_jax.analyses import risk
+from gecko_jax.model import scene as sc
+from gecko_jax.model import statics
+from gecko_jax.model.scene import Contact, Scene
+from gecko_jax.solve import reference
+
+ADH = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
+
+
+def stickybot(incline):
+    return sc.from_robot(gj.stickybot(), ADH, incline, gj.stickybot_angles(10.0, 180.0), lateral_internal=False)
+
+
+def cap_std(scene, sd):
+    """F_max ~ N(3 N, sd): sigma on each foot's cap row (Eq. 1's last row), none on the tail."""
+    return [np.where(np.arange(c.n_rows) == c.n_rows - 1, sd if c.name != "tail" else 0.0, 0.0) for c in scene.contacts]
+
+
+def shifted(scene, p_std, z):
+    return scene.replace(
+        contacts=tuple(c.replace(p=np.asarray(c.p) + s * z) for c, s in zip(scene.contacts, p_std, strict=True))
+    )
+
+
+@pytest.mark.parametrize("incline", [90.0, 135.0])
+@pytest.mark.parametrize("eps", [0.01, 0.05])
+def test_chance_margin_against_highs_on_shifted_rows(incline, eps):
+    s = stickybot(incline)
+    p_std = cap_std(s, 0.6)
+    sol = risk.chance_margin(s, p_std, eps, settings=gj.BarrierSettings.exact())
+    ref = reference.lp_scene_margin(shifted(s, p_std, scipy.stats.norm.ppf(1 - eps)))
+    assert bool(sol.converged)
+    np.testing.assert_allclose(float(sol.margin), float(ref), atol=1e-6)
+    assert float(sol.lower) <= ref + 1e-9 <= float(sol.upper) + 2e-9
+    # A stricter eps shifts the rows further: the margin falls.
+    looser = risk.chance_margin(s, p_std, 0.25, settings=gj.BarrierSettings.exact())
+    assert float(looser.margin) > float(sol.margin)
+
+
+def _infeasible_equilibrium(scene):
+    W, b = (np.asarray(x) for x in statics.scene_equilibrium(jax.tree_util.tree_map(np.asarray, scene)))
+    res = scipy.optimize.linprog(np.zeros(W.shape[1]), A_eq=W, b_eq=b, bounds=(None, None), method="highs")
+    return res.status == 2
+
+
+@pytest.mark.parametrize("k", [1, pytest.param(2, marks=pytest.mark.full)])
+def test_contingency_against_brute_force_highs(k):
+    s = stickybot(110.0)
+    out = risk.contingency(s, k)
+    assert len(out.removed) == len(out.names) == out.margin.shape[0]
+    for j, removed in enumerate(out.removed):
+        sub = s.replace(contacts=tuple(c for i, c in enumerate(s.contacts) if i not in removed))
+        if np.isneginf(out.margin[j]):
+            assert _infeasible_equilibrium(sub), removed
+            assert np.isneginf(out.upper[j])
+            continue
+        assert out.converged[j]
+        np.testing.assert_allclose(out.margin[j], reference.lp_scene_margin(sub), atol=1e-6)
+    assert out.worst_margin == np.min(out.margin)
+    assert out.margin[out.worst] == out.worst_margin
+
+
+@pytest.mark.full
+def test_contingency_batched_matches_one_by_one():
+    s = sc.from_robot(
+        gj.stickybot(), ADH, np.array([60.0, 120.0]), gj.stickybot_angles(10.0, 180.0), lateral_internal=False
+    )
+    out = risk.contingency(s, 1)
+    assert out.margin.shape == (5, 2) and out.worst.shape == (2,)
+    for b in range(2):
+        one = risk.contingency(sc.take(sc.broadcast_flat(s, (2,), np.float64), b), 1)
+        np.testing.assert_allclose(out.margin[:, b], one.margin, atol=1e-9)
+
+
+def determinate_scene(rng):
+    """Three contacts with two force unknowns each: six unknowns, six equilibrium rows, so
+    equilibrium alone fixes every force; each contact has two limit rows."""
+    while True:
+        pos = rng.uniform(-0.2, 0.2, (3, 3))
+        bases = [np.eye(3)[:, [0, 2]], np.eye(3)[:, [1, 2]], np.eye(3)[:, [0, 1]]]
+        contacts = []
+        for i in range(3):
+            A = rng.normal(size=(2, 3))
+            A /= np.linalg.norm(A, axis=1, keepdims=True)
+            contacts.append(Contact(pos[i], np.eye(3), A, np.zeros(2), bases[i], (True, True), name=f"c{i}"))
+        scene = Scene(tuple(contacts), np.array([0.0, 0.0, -1.0]), 0.5)
+        W, b = (np.asarray(x) for x in statics.scene_equilibrium(scene))
+        if np.linalg.cond(W) < 50:
+            break
+    x = np.linalg.solve(W, b)
+    forces = [bases[i] @ x[2 * i : 2 * i + 2] for i in range(3)]
+    # Place pbar so each row's nominal slack is between 0.5 and 1.5 sigma of its own.
+    sig = [rng.uniform(0.5, 2.0, 2) for _ in range(3)]
+    pbar = [contacts[i].A @ forces[i] - rng.uniform(0.3, 1.5, 2) * sig[i] for i in range(3)]
+    scene = scene.replace(contacts=tuple(c.replace(p=p) for c, p in zip(contacts, pbar, strict=True)))
+    t = [np.min((contacts[i].A @ forces[i] - pbar[i]) / sig[i]) for i in range(3)]
+    return scene, sig, float(np.prod(scipy.stats.norm.cdf(t)))
+
+
+@pytest.mark.full
+def test_hold_probability_against_closed_form_and_highs():
+    scene, sig, closed = determinate_scene(np.random.default_rng(3))
+    hp = risk.hold_probability(scene, sig, samples=20_000, seed=11, confidence=0.999)
+    assert hp.undecided == 0
+    assert hp.ci_low <= closed <= hp.ci_high, (closed, hp.ci_low, hp.ci_high)
+    # Sample by sample against HiGHS on the same draws.
+    xi = np.random.default_rng(11).standard_normal((20_000, 3))[:300]
+    ours = gj.solve_scene(risk.strength_scene(scene, sig, xi), settings=gj.BarrierSettings.exact())
+    ref = reference.lp_scene_margin(risk.strength_scene(scene, sig, xi))
+    assert np.min(np.abs(ref)) > 1e-6
+    np.testing.assert_array_equal(np.asarray(ours.lower) >= 0.0, ref >= 0.0)
+
+
+def test_wilson_interval_against_scipy():
+    for k, n in [(0, 100), (37, 100), (99_000, 100_000), (100, 100)]:
+        lo, hi = risk.wilson_interval(k, n, 0.95)
+        ci = scipy.stats.binomtest(k, n).proportion_ci(0.95, method="wilson")
+        np.testing.assert_allclose([lo, hi], [ci.low, ci.high], atol=1e-12)
+
+
+@pytest.mark.full
+def test_chance_margin_and_smoothed_probability_gradients_against_finite_differences():
+    s = stickybot(120.0)
+    base = cap_std(s, 1.0)
+
+    def chance(scale):
+        return risk.chance_margin(s, [scale * b for b in base], 0.05).margin
+
+    g = float(jax.grad(chance)(0.5))
+    h = 1e-4
+    fd = (float(chance(0.5 + h)) - float(chance(0.5 - h))) / (2 * h)
+    np.testing.assert_allclose(g, fd, rtol=1e-4)
+    assert g < 0  # a wider spread at the same eps lowers the margin
+
+    xi = jnp.asarray(np.random.default_rng(0).standard_normal((200, s.n_contacts)))
+
+    def smooth(scale):
+        return risk.smoothed_hold_probability(s, [scale * b for b in base], xi, floor=0.0, tau=0.05)
+
+    g = float(jax.grad(smooth)(0.5))
+    fd = (float(smooth(0.5 + h)) - float(smooth(0.5 - h))) / (2 * h)
+    np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-6)
+
+
+def test_bad_input_is_named_before_any_solve():
+    s = stickybot(90.0)
+    good = cap_std(s, 0.3)
+    bad_neg = [b.copy() for b in good]
+    bad_neg[1][3] = -0.1
+    with pytest.raises(ValueError, match=r"p_std\[1\].*>= 0"):
+        risk.chance_margin(s, bad_neg, 0.05)
+    bad_nan = [b.copy() for b in good]
+    bad_nan[0][0] = np.nan
+    with pytest.raises(ValueError, match=r"p_std\[0\].*finite"):
+        risk.hold_probability(s, bad_nan)
+    with pytest.raises(ValueError, match="one entry per contact"):
+        risk.chance_margin(s, good[:3], 0.05)
+    with pytest.raises(ValueError, match="one sigma per row"):
+        risk.chance_margin(s, [np.zeros(2)] * 5, 0.05)
+    for eps in (0.0, 0.5, -0.1, 0.7):
+        with pytest.raises(ValueError, match=r"eps must lie in \(0, 0.5\)"):
+            risk.chance_margin(s, good, eps)
+    with pytest.raises(ValueError, match="samples must be an integer >= 100"):
+        risk.hold_probability(s, good, samples=99)
+    for k in (0, 5, 7):
+        with pytest.raises(ValueError, match=r"k must be an integer in \[1, 4\]"):
+            risk.contingency(s, k)
