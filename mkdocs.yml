@@ -53,5 +53,6 @@ nav:
       - "The paper's two claims": claims.md
       - Limit surfaces: limit_surfaces.md
       - Regions and capacities: regions.md
+      - Risk: risk.md
       - Actuated legs from URDF: actuation.md
   - API reference: api.md

@@ -83,13 +83,14 @@ def _model(A, p, W, b, mask):
 
 
 def highspy_change(lps):
-    """One model; each point changes the limit rows' coefficients and the load, then re-solves warm."""
+    """One model; each point changes the limit rows' coefficients and bounds and the load, then re-solves warm."""
     import highspy
 
     h = highspy.Highs()
     h.setOptionValue("output_flag", False)
     out = np.empty(len(lps))
     first = True
+    p_prev = None
     for i, (A, p, W, b, mask) in enumerate(lps):
         if first:
             h.passModel(_model(A, p, W, b, mask)[0])
@@ -99,8 +100,12 @@ def highspy_change(lps):
             for r, c in zip(rr, cc, strict=True):
                 h.changeCoeff(int(r), int(c), float(A[r, c]))
             m = A.shape[0]
+            # The limit rows' bounds where they changed (random strengths: benchmarks/risk.py).
+            for r in np.flatnonzero(p != p_prev):
+                h.changeRowBounds(int(r), float(p[r]), highspy.kHighsInf)
             for r in range(W.shape[0]):
                 h.changeRowBounds(m + r, float(b[r]), float(b[r]))
+        p_prev = p
         h.run()
         ok = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
         out[i] = h.getInfo().objective_function_value * -1.0 if ok else np.nan

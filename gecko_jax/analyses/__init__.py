@@ -1,7 +1,8 @@
 """The questions a designer asks, each a problem built from a scene for the one LP engine
 (:mod:`gecko_jax.solve`): the stability margin (:mod:`.margin`), support regions
 (:mod:`.regions`) and load capacities (:mod:`.capacity`) on the load LP (:mod:`.loads`), the
-front limbs' adhesion demand (:mod:`.demand`), random strength and contact loss (:mod:`.risk`), the climbing step (:mod:`.gait`),
+front limbs' adhesion demand (:mod:`.demand`), random strength and contact loss
+(:mod:`.risk`), the climbing step (:mod:`.gait`),
 gradient-based design studies (:mod:`.design`) and choosing among solved poses
 (:mod:`.selection`). Their main functions and solutions are top-level names of
 :mod:`gecko_jax` (``margin``, ``solve_scene``, ``region``, ``capacity``, ...).
