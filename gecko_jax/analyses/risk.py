@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import ndtr, ndtri
+from jax.typing import ArrayLike, DTypeLike
 
 from ..model import scene as sc
 from ..model.scene import Scene
@@ -57,7 +58,7 @@ __all__ = [
 MIN_SAMPLES = 100
 
 
-def check_p_std(scene: Scene, p_std) -> tuple:
+def check_p_std(scene: Scene, p_std: typing.Sequence[ArrayLike]) -> tuple:
     """``p_std`` as a tuple of float arrays, one ``(k,)`` (or ``(..., k)``) per contact of ``scene``.
 
     Raises:
@@ -88,7 +89,7 @@ def check_p_std(scene: Scene, p_std) -> tuple:
     return tuple(out)
 
 
-def strength_scene(scene: Scene, p_std, xi) -> Scene:
+def strength_scene(scene: Scene, p_std: typing.Sequence[ArrayLike], xi: ArrayLike) -> Scene:
     """``scene`` with every contact's rows at ``p_j = pbar_j + sigma_j xi_c``.
 
     Args:
@@ -111,7 +112,14 @@ def _check_eps(eps):
         raise ValueError(f"eps must lie in (0, 0.5) (a probability of failure per contact); got {eps}")
 
 
-def chance_margin(scene: Scene, p_std, eps, *, settings: BarrierSettings | None = None, dtype=None) -> SceneSolution:
+def chance_margin(
+    scene: Scene,
+    p_std: typing.Sequence[ArrayLike],
+    eps: ArrayLike,
+    *,
+    settings: BarrierSettings | None = None,
+    dtype: DTypeLike | None = None,
+) -> SceneSolution:
     """The largest margin, N, at which every contact holds with probability ``>= 1 - eps``.
 
     For one normal per contact the chance constraint is exact: a contact holds at forces ``f``
@@ -125,7 +133,8 @@ def chance_margin(scene: Scene, p_std, eps, *, settings: BarrierSettings | None 
     Args:
         eps: failure probability per contact, in ``(0, 0.5)`` (scalar, or an array that
             broadcasts against the scene's batch).
-        settings, dtype: as :func:`solve_scene`.
+        settings: as :func:`solve_scene`.
+        dtype: as :func:`solve_scene`.
     """
     check_scene(scene)
     p_std = check_p_std(scene, p_std)
@@ -175,7 +184,7 @@ class HoldProbability:
 
 def hold_probability(
     scene: Scene,
-    p_std,
+    p_std: typing.Sequence[ArrayLike],
     *,
     floor: float = 0.0,
     samples: int = 100_000,
@@ -224,7 +233,15 @@ def hold_probability(
     return HoldProbability(holds / samples, lo, hi, holds, falls, undecided, samples, seed, confidence)
 
 
-def smoothed_hold_probability(scene: Scene, p_std, xi, *, floor: float = 0.0, tau: float = 0.05, settings=None):
+def smoothed_hold_probability(
+    scene: Scene,
+    p_std: typing.Sequence[ArrayLike],
+    xi: ArrayLike,
+    *,
+    floor: float = 0.0,
+    tau: float = 0.05,
+    settings: BarrierSettings | None = None,
+):
     """A differentiable estimate of :func:`hold_probability` on fixed samples ``xi (S, ..., n_contacts)``:
     ``mean_s Phi((margin_s - floor) / tau)``, ``tau`` N.
 
