@@ -10,7 +10,9 @@ loop (``--peer-samples`` of them, cold per LP as scipy is) and HiGHS re-solved w
 highspy (one model, ``changeCoeff``), both on LPs built before the clock starts
 (``benchmarks/contacts.py``). Prints microseconds a sample, the
 ratio, and the probability with its 95% Wilson interval. Both decide every sample alike
-(checked on the peer's samples).
+(checked on the peer's samples). Then the committed probability (forces chosen before the
+strengths are known) of ``--stances`` stances at random inclines in one call, against scipy's
+SLSQP with the exact ``log_ndtr`` stance by stance (``--peer-stances`` of them).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import numpy as np  # noqa: E402
 import gecko_jax as gj  # noqa: E402
 from gecko_jax.analyses import risk  # noqa: E402
 from gecko_jax.model import scene as sc  # noqa: E402
+from gecko_jax.solve import reference  # noqa: E402
 
 ADH = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
 
@@ -38,6 +41,8 @@ def main():
     ap.add_argument("--samples", type=int, default=100_000)
     ap.add_argument("--peer-samples", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--stances", type=int, default=1000, help="stances of the committed probability's call")
+    ap.add_argument("--peer-stances", type=int, default=20, help="stances SLSQP solves")
     args = ap.parse_args()
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPU cores; jax {jax.__version__} on "
@@ -76,6 +81,36 @@ def main():
             f"[{float(hp.ci_low):.4f}, {float(hp.ci_high):.4f}] (Wilson 95%), undecided {int(hp.undecided)}; "
             f"decisions agree with HiGHS on {args.peer_samples}: {agree}"
         )
+    committed(args)
+
+
+def committed(args):
+    """The committed probability of ``--stances`` stances (inclines 60-150 deg) in one call, warm,
+    best of ``--repeats``, against scipy's SLSQP stance by stance (``reference.slsqp_committed``)."""
+    rng = np.random.default_rng(0)
+    inclines = rng.uniform(60.0, 150.0, args.stances)
+    s = sc.from_robot(gj.stickybot(), ADH, inclines, gj.stickybot_angles(10.0, 180.0), lateral_internal=False)
+    p_std = [np.where(np.arange(c.n_rows) == c.n_rows - 1, 0.0 if c.name == "tail" else 0.6, 0.0) for c in s.contacts]
+    cp = risk.committed_probability(s, p_std)  # warm-up (compiles)
+    best = np.inf
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        cp = jax.block_until_ready(risk.committed_probability(s, p_std))
+        best = min(best, time.perf_counter() - t0)
+    flat = sc.broadcast_flat(s, (args.stances,), np.float64)
+    k = args.peer_stances
+    t0 = time.perf_counter()
+    ref = np.array(
+        [reference.slsqp_committed(jax.tree_util.tree_map(np.asarray, sc.take(flat, i)), p_std) for i in range(k)]
+    )
+    peer = (time.perf_counter() - t0) / k
+    err = float(np.max(np.abs(np.asarray(cp.log_p)[:k] - ref)))
+    print(
+        f"committed P(hold), {args.stances} stances in one call: {best:.2f} s = {1e3 * best / args.stances:.2f} ms a "
+        f"stance ({int(np.sum(cp.converged))} converged); scipy SLSQP {1e3 * peer:.1f} ms a stance "
+        f"({peer * args.stances / best:.0f}x); "
+        f"max |log P - SLSQP's| on {k}: {err:.1e}"
+    )
 
 
 if __name__ == "__main__":

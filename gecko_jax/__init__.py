@@ -20,7 +20,15 @@ from .analyses.capacity import CapacitySolution, capacity
 from .analyses.demand import FrontAdhesion, front_adhesion
 from .analyses.margin import MarginSolution, margin, scene_margin, solve_margin, solve_scene
 from .analyses.regions import Region, region
-from .analyses.risk import Contingency, HoldProbability, chance_margin, contingency, hold_probability
+from .analyses.risk import (
+    CommittedProbability,
+    Contingency,
+    HoldProbability,
+    chance_margin,
+    committed_probability,
+    contingency,
+    hold_probability,
+)
 from .model.contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
 from .model.legs import Leg, LeggedRobot, leg_scene
 from .model.robot import AngleMap, Robot, stickybot, stickybot_angles
@@ -69,6 +77,8 @@ __all__ = [
     "CapacitySolution",
     "capacity",
     "chance_margin",
+    "committed_probability",
+    "CommittedProbability",
     "hold_probability",
     "HoldProbability",
     "contingency",

@@ -2,6 +2,10 @@
 
 References and tolerances:
 
+* the committed probability: scipy's SLSQP with scipy's exact ``log_ndtr`` on the epigraph
+  form, from a start that HiGHS finds (``gecko_jax.solve.reference.slsqp_committed``): 1e-6
+  in log P (SLSQP's ftol 1e-14; our bound m mu_final ~ 2e-9); and the closed form
+  ``sum_c log Phi(t_c)`` on a statically determinate scene: 1e-8;
 * the chance-constrained margin: HiGHS (``gecko_jax.solve.reference.lp_scene_margin``) on the
   scene with its rows shifted by ``sigma Phi^-1(1 - eps)``, the quantile from scipy
   (``scipy.stats.norm.ppf``, not jax's ``ndtri``): 1e-6 N (the exact LP's certified tolerance is
@@ -196,3 +200,65 @@ def test_bad_input_is_named_before_any_solve():
     for k in (0, 5, 7):
         with pytest.raises(ValueError, match=r"k must be an integer in \[1, 4\]"):
             risk.contingency(s, k)
+
+
+@pytest.mark.parametrize("incline", [90.0, 120.0, 135.0])
+def test_committed_probability_against_slsqp_and_below_adaptive(incline):
+    s = stickybot(incline)
+    p_std = cap_std(s, 0.6)
+    cp = risk.committed_probability(s, p_std)
+    assert bool(cp.converged)
+    ref = reference.slsqp_committed(s, p_std)
+    # SLSQP's ftol 1e-14 on an objective of order 1, our bound m mu_final = 1.7e-9: 1e-6.
+    np.testing.assert_allclose(float(cp.log_p), ref, atol=1e-6)
+    assert float(cp.log_p) <= float(cp.log_p_upper)
+    # Adaptive >= committed: the committed forces are one choice the adaptive robot may make.
+    hp = risk.hold_probability(s, p_std, samples=2_000, seed=1, confidence=0.999)
+    assert hp.ci_high >= float(cp.p)
+
+
+def test_committed_probability_closed_form_on_a_determinate_scene():
+    # Equilibrium fixes the forces: the committed probability is the product of Phi's.
+    scene, sig, closed = determinate_scene(np.random.default_rng(3))
+    cp = risk.committed_probability(scene, sig)
+    assert bool(cp.converged)
+    np.testing.assert_allclose(float(cp.log_p), np.log(closed), atol=1e-8)
+
+
+@pytest.mark.full
+def test_committed_probability_gradient_against_finite_differences():
+    s = stickybot(110.0)
+    base = cap_std(s, 0.6)
+
+    def f(scale):
+        return risk.committed_probability(s, [scale * b for b in base]).log_p
+
+    g = float(jax.grad(f)(1.0))
+    h = 1e-4
+    fd = (float(f(1.0 + h)) - float(f(1.0 - h))) / (2 * h)
+    # The optimum is accurate to m mu_final ~ 1e-9 in log P: FD error ~1e-9 / 1e-4 plus O(h^2).
+    np.testing.assert_allclose(g, fd, rtol=1e-4)
+    # The mass: a heavier robot is less likely to hold.
+    gm = float(jax.grad(lambda mass: risk.committed_probability(s.replace(mass=mass), base).log_p)(0.37))
+    fdm = (
+        float(risk.committed_probability(s.replace(mass=0.37 + h), base).log_p)
+        - float(risk.committed_probability(s.replace(mass=0.37 - h), base).log_p)
+    ) / (2 * h)
+    np.testing.assert_allclose(gm, fdm, rtol=1e-4)
+    assert gm < 0
+
+
+def test_committed_probability_flags_infeasible_deterministic_rows():
+    # Equilibrium fixes the forces; a deterministic row (sigma 0) that they violate leaves no
+    # committed forces at all: log P = -inf, flagged, never a number.
+    scene, sig, _ = determinate_scene(np.random.default_rng(3))
+    c = scene.contacts[0]
+    W, b = (np.asarray(x) for x in statics.scene_equilibrium(scene))
+    f0 = np.asarray(c.basis) @ np.linalg.solve(W, b)[:2]
+    p = np.asarray(c.p).copy()
+    p[0] = np.asarray(c.A)[0] @ f0 + 0.5  # row 0 now needs 0.5 N more than it can get
+    scene = scene.replace(contacts=(c.replace(p=p),) + scene.contacts[1:])
+    sig = [np.array([0.0, sig[0][1]])] + list(sig[1:])
+    cp = risk.committed_probability(scene, sig)
+    assert not bool(cp.converged)
+    assert np.isneginf(float(cp.log_p)) and float(cp.p) == 0.0

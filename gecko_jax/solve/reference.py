@@ -737,3 +737,60 @@ def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None)
         else:
             w = np.concatenate([float(scene.mass) * d, np.zeros(3)])
     return _load_lp(scene, [w], [1.0], [(None, cap)], floor)
+
+
+# ----------------------------------------------------------------------------
+# The committed hold probability (gecko_jax.analyses.risk), by scipy's SLSQP.
+
+
+def slsqp_committed(scene, p_std):
+    """``log P_hold`` of the committed forces (gecko_jax.analyses.risk.committed_probability) by
+    scipy's SLSQP on the program in epigraph form, with scipy's exact ``log_ndtr``;
+    started from a strictly feasible point that scipy's ``linprog`` finds (HiGHS)."""
+    import scipy.optimize
+    import scipy.special
+
+    from ..model import statics
+
+    A, p = (np.asarray(x) for x in statics.scene_rows(scene))
+    W, b = (np.asarray(x) for x in statics.scene_equilibrium(scene))
+    norms = np.concatenate([np.linalg.norm(np.asarray(c.A), axis=-1) for c in scene.contacts])
+    sig = np.concatenate([np.asarray(s, float) for s in p_std]) / norms
+    owner = np.concatenate([np.full(c.n_rows, i) for i, c in enumerate(scene.contacts)])
+    rand = sig > 0
+    has = sorted({int(o) for o in owner[rand]})
+    nC = A.shape[1]
+    col = {c: i for i, c in enumerate(has)}
+    # Phase one (linprog): max d, every row's distance >= d, the random rows relaxed by 8 sigma.
+    shift = np.where(rand, 8.0 * sig, 0.0)
+    res = scipy.optimize.linprog(
+        np.r_[np.zeros(nC), -1.0],
+        A_ub=np.c_[-A, np.ones(len(p))],
+        b_ub=-(p - shift),
+        A_eq=np.c_[W, np.zeros(len(b))],
+        b_eq=b,
+        bounds=[(None, None)] * nC + [(None, 1.0)],
+        method="highs",
+    )
+    C0 = res.x[:nC]
+    score0 = (A @ C0 - p) / np.where(rand, sig, 1.0)
+    t0 = np.array([score0[rand & (owner == c)].min() - 0.5 for c in has])
+
+    def cons(x):
+        C, t = x[:nC], x[nC:]
+        dist = A @ C - p
+        out = [dist[~rand]]
+        for j in np.flatnonzero(rand):
+            out.append([dist[j] / sig[j] - t[col[int(owner[j])]]])
+        return np.concatenate(out)
+
+    sol = scipy.optimize.minimize(
+        lambda x: -np.sum(scipy.special.log_ndtr(x[nC:])),
+        np.r_[C0, t0],
+        method="SLSQP",
+        constraints=[{"type": "eq", "fun": lambda x: W @ x[:nC] - b}, {"type": "ineq", "fun": cons}],
+        options={"ftol": 1e-14, "maxiter": 2000},
+    )
+    if not sol.success:
+        raise RuntimeError(f"SLSQP did not converge on the committed program: {sol.message}")
+    return -sol.fun
