@@ -6,8 +6,8 @@ StickyBot on the wall (90 deg) and at 135 deg, F_max ~ N(3 N, 0.6 N) on every fo
 ``--samples`` certified exact margins in one call (each sample's strengths drawn, its margin LP
 solved, its bracket compared with the floor 0), warm (after a warm-up call), best of
 ``--repeats``; against ``scipy.optimize.linprog(method="highs")`` on the same draws in a Python
-loop (``--peer-samples`` of them, cold per LP as scipy is) and HiGHS re-solved warm through
-highspy (one model, ``changeCoeff``), both on LPs built before the clock starts
+loop (``--peer-samples`` of them, cold per LP as scipy is; the loop warm-up + best of N)
+and HiGHS re-solved warm through highspy (one model, ``changeCoeff``), both on LPs built before the clock starts
 (``benchmarks/contacts.py``). Prints microseconds a sample, the
 ratio, and the probability with its 95% Wilson interval. Both decide every sample alike
 (checked on the peer's samples). Then the committed probability (forces chosen before the
@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import time
 
 import jax
 
@@ -29,7 +28,7 @@ import contacts  # noqa: E402  (benchmarks/contacts.py: the HiGHS and scipy loop
 import numpy as np  # noqa: E402
 
 import gecko_jax as gj  # noqa: E402
-from gecko_jax.analyses import risk  # noqa: E402
+from gecko_jax.analyses import committed, risk  # noqa: E402
 from gecko_jax.model import scene as sc  # noqa: E402
 from gecko_jax.solve import reference  # noqa: E402
 
@@ -49,67 +48,60 @@ def main():
         f"{jax.devices()[0].platform}; float64; warm-up + best of {args.repeats}"
     )
     for incline in (90.0, 135.0):
-        s = sc.from_robot(gj.stickybot(), ADH, incline, gj.stickybot_angles(10.0, 180.0), lateral_internal=False)
-        p_std = [
-            np.where(np.arange(c.n_rows) == c.n_rows - 1, 0.0 if c.name == "tail" else 0.6, 0.0) for c in s.contacts
-        ]
-        hp = risk.hold_probability(s, p_std, samples=args.samples)  # warm-up (compiles)
-        best = np.inf
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            hp = risk.hold_probability(s, p_std, samples=args.samples)
-            best = min(best, time.perf_counter() - t0)
-        ours = 1e6 * best / args.samples
-        xi = np.random.default_rng(0).standard_normal((args.samples, s.n_contacts))[: args.peer_samples]
-        scenes = risk.strength_scene(s, p_std, xi)
-        flat = jax.tree_util.tree_map(np.asarray, sc.broadcast_flat(scenes, (args.peer_samples,), np.float64))
-        lps = [
-            contacts.dense_lp(jax.tree_util.tree_map(np.asarray, sc.take(flat, i))) for i in range(args.peer_samples)
-        ]
-        peers = {}
-        for name, loop in (("scipy linprog loop", contacts.scipy_loop), ("highspy warm", contacts.highspy_change)):
-            loop(lps[:5])
-            t0 = time.perf_counter()
-            ref = loop(lps)
-            peers[name] = 1e6 * (time.perf_counter() - t0) / args.peer_samples
-        mine = np.asarray(gj.solve_scene(scenes, settings=gj.BarrierSettings.exact()).lower)
-        agree = bool(np.all((mine >= 0) == (ref >= 0)))
-        peer_txt = "; ".join(f"{k} {v:.0f} us a sample ({v / ours:.0f}x)" for k, v in peers.items())
-        print(
-            f"incline {incline:5.1f} deg: {args.samples} samples in {best:.2f} s = {ours:.1f} us a sample; "
-            f"{peer_txt}; P(hold) {float(hp.p):.4f} "
-            f"[{float(hp.ci_low):.4f}, {float(hp.ci_high):.4f}] (Wilson 95%), undecided {int(hp.undecided)}; "
-            f"decisions agree with HiGHS on {args.peer_samples}: {agree}"
-        )
-    committed(args)
+        adaptive(args, incline)
+    committed_row(args)
 
 
-def committed(args):
-    """The committed probability of ``--stances`` stances (inclines 60-150 deg) in one call, warm,
-    best of ``--repeats``, against scipy's SLSQP stance by stance (``reference.slsqp_committed``)."""
-    rng = np.random.default_rng(0)
-    inclines = rng.uniform(60.0, 150.0, args.stances)
-    s = sc.from_robot(gj.stickybot(), ADH, inclines, gj.stickybot_angles(10.0, 180.0), lateral_internal=False)
-    p_std = [np.where(np.arange(c.n_rows) == c.n_rows - 1, 0.0 if c.name == "tail" else 0.6, 0.0) for c in s.contacts]
-    cp = risk.committed_probability(s, p_std)  # warm-up (compiles)
-    best = np.inf
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        cp = jax.block_until_ready(risk.committed_probability(s, p_std))
-        best = min(best, time.perf_counter() - t0)
-    flat = sc.broadcast_flat(s, (args.stances,), np.float64)
-    k = args.peer_stances
-    t0 = time.perf_counter()
-    ref = np.array(
-        [reference.slsqp_committed(jax.tree_util.tree_map(np.asarray, sc.take(flat, i)), p_std) for i in range(k)]
+def cap_std(scene):
+    """F_max ~ N(3 N, 0.6 N): sigma on every foot's cap row (Eq. 1's last row), none on the tail."""
+    return [
+        np.where(np.arange(c.n_rows) == c.n_rows - 1, 0.0 if c.name == "tail" else 0.6, 0.0) for c in scene.contacts
+    ]
+
+
+def adaptive(args, incline):
+    """The adaptive P(hold) of StickyBot at ``incline``: ours and the peers, each warm-up + best of N."""
+    s = sc.from_robot(gj.stickybot(), ADH, incline, gj.stickybot_angles(10.0, 180.0), lateral_internal=False)
+    p_std = cap_std(s)
+    hp = risk.hold_probability(s, p_std, samples=args.samples)
+    best = contacts.best(lambda: risk.hold_probability(s, p_std, samples=args.samples).p, args.repeats)
+    ours = 1e6 * best / args.samples
+    xi = np.random.default_rng(0).standard_normal((args.samples, s.n_contacts))[: args.peer_samples]
+    scenes = risk.strength_scene(s, p_std, xi)
+    flat = jax.tree_util.tree_map(np.asarray, sc.broadcast_flat(scenes, (args.peer_samples,), np.float64))
+    lps = [contacts.dense_lp(jax.tree_util.tree_map(np.asarray, sc.take(flat, i))) for i in range(args.peer_samples)]
+    peers = {}
+    for name, loop in (("scipy linprog loop", contacts.scipy_loop), ("highspy warm", contacts.highspy_change)):
+        peers[name] = 1e6 * contacts.best(lambda loop=loop: loop(lps), args.repeats) / args.peer_samples
+    ref = contacts.highspy_change(lps)
+    mine = np.asarray(gj.solve_scene(scenes, settings=gj.BarrierSettings.exact()).lower)
+    agree = bool(np.all((mine >= 0) == (ref >= 0)))
+    peer_txt = "; ".join(f"{k} {v:.0f} us a sample ({v / ours:.0f}x)" for k, v in peers.items())
+    print(
+        f"incline {incline:5.1f} deg: {args.samples} samples in {best:.2f} s = {ours:.1f} us a sample; "
+        f"{peer_txt}; P(hold) {float(hp.p):.4f} "
+        f"[{float(hp.ci_low):.4f}, {float(hp.ci_high):.4f}] (Wilson 95%), undecided {int(hp.undecided)}; "
+        f"decisions agree with HiGHS on {args.peer_samples}: {agree}"
     )
-    peer = (time.perf_counter() - t0) / k
-    err = float(np.max(np.abs(np.asarray(cp.log_p)[:k] - ref)))
+
+
+def committed_row(args):
+    """The committed probability of ``--stances`` stances (inclines 60-150 deg) in one call against
+    scipy's SLSQP stance by stance (``reference.slsqp_committed``), each warm-up + best of N."""
+    inclines = np.random.default_rng(0).uniform(60.0, 150.0, args.stances)
+    s = sc.from_robot(gj.stickybot(), ADH, inclines, gj.stickybot_angles(10.0, 180.0), lateral_internal=False)
+    p_std = cap_std(s)
+    cp = committed.committed_probability(s, p_std)
+    best = contacts.best(lambda: committed.committed_probability(s, p_std).log_p, args.repeats)
+    flat = sc.broadcast_flat(s, (args.stances,), np.float64)
+    one = [jax.tree_util.tree_map(np.asarray, sc.take(flat, i)) for i in range(args.peer_stances)]
+    ref = np.array([reference.slsqp_committed(x, p_std) for x in one])
+    peer = contacts.best(lambda: [reference.slsqp_committed(x, p_std) for x in one], args.repeats) / len(one)
+    err = float(np.max(np.abs(np.asarray(cp.log_p)[: len(one)] - ref)))
     print(
         f"committed P(hold), {args.stances} stances in one call: {best:.2f} s = {1e3 * best / args.stances:.2f} ms a "
         f"stance ({int(np.sum(cp.converged))} converged); scipy SLSQP {1e3 * peer:.1f} ms a stance "
-        f"({peer * args.stances / best:.0f}x); "
-        f"max |log P - SLSQP's| on {k}: {err:.1e}"
+        f"({peer * args.stances / best:.0f}x); max |log P - SLSQP's| on {len(one)}: {err:.1e}"
     )
 
 

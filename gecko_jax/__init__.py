@@ -17,18 +17,11 @@ from typing import TYPE_CHECKING
 from . import analyses, model, numerics, solve, workflows
 from ._version import __version__
 from .analyses.capacity import CapacitySolution, capacity
+from .analyses.committed import CommittedProbability, committed_probability
 from .analyses.demand import FrontAdhesion, front_adhesion
 from .analyses.margin import MarginSolution, margin, scene_margin, solve_margin, solve_scene
 from .analyses.regions import Region, region
-from .analyses.risk import (
-    CommittedProbability,
-    Contingency,
-    HoldProbability,
-    chance_margin,
-    committed_probability,
-    contingency,
-    hold_probability,
-)
+from .analyses.risk import Contingency, HoldProbability, chance_margin, contingency, hold_probability
 from .model.contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
 from .model.legs import Leg, LeggedRobot, leg_scene
 from .model.robot import AngleMap, Robot, stickybot, stickybot_angles

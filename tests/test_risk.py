@@ -33,7 +33,7 @@ import scipy.optimize
 import scipy.stats
 
 import gecko_jax as gj
-from gecko_jax.analyses import risk
+from gecko_jax.analyses import committed, risk
 from gecko_jax.model import scene as sc
 from gecko_jax.model import statics
 from gecko_jax.model.scene import Contact, Scene
@@ -66,7 +66,8 @@ def test_chance_margin_against_highs_on_shifted_rows(incline, eps):
     ref = reference.lp_scene_margin(shifted(s, p_std, scipy.stats.norm.ppf(1 - eps)))
     assert bool(sol.converged)
     np.testing.assert_allclose(float(sol.margin), float(ref), atol=1e-6)
-    assert float(sol.lower) <= ref + 1e-9 <= float(sol.upper) + 2e-9
+    # The certified bracket holds HiGHS' optimum, to HiGHS' own tolerance (1e-9).
+    assert float(sol.lower) <= ref + 1e-9 and ref <= float(sol.upper) + 1e-9
     # A stricter eps shifts the rows further: the margin falls.
     looser = risk.chance_margin(s, p_std, 0.25, settings=gj.BarrierSettings.exact())
     assert float(looser.margin) > float(sol.margin)
@@ -206,7 +207,7 @@ def test_bad_input_is_named_before_any_solve():
 def test_committed_probability_against_slsqp_and_below_adaptive(incline):
     s = stickybot(incline)
     p_std = cap_std(s, 0.6)
-    cp = risk.committed_probability(s, p_std)
+    cp = committed.committed_probability(s, p_std)
     assert bool(cp.converged)
     ref = reference.slsqp_committed(s, p_std)
     # SLSQP's ftol 1e-14 on an objective of order 1, our bound m mu_final = 1.7e-9: 1e-6.
@@ -217,10 +218,11 @@ def test_committed_probability_against_slsqp_and_below_adaptive(incline):
     assert hp.ci_high >= float(cp.p)
 
 
+@pytest.mark.full
 def test_committed_probability_closed_form_on_a_determinate_scene():
     # Equilibrium fixes the forces: the committed probability is the product of Phi's.
     scene, sig, closed = determinate_scene(np.random.default_rng(3))
-    cp = risk.committed_probability(scene, sig)
+    cp = committed.committed_probability(scene, sig)
     assert bool(cp.converged)
     np.testing.assert_allclose(float(cp.log_p), np.log(closed), atol=1e-8)
 
@@ -231,7 +233,7 @@ def test_committed_probability_gradient_against_finite_differences():
     base = cap_std(s, 0.6)
 
     def f(scale):
-        return risk.committed_probability(s, [scale * b for b in base]).log_p
+        return committed.committed_probability(s, [scale * b for b in base]).log_p
 
     g = float(jax.grad(f)(1.0))
     h = 1e-4
@@ -239,15 +241,16 @@ def test_committed_probability_gradient_against_finite_differences():
     # The optimum is accurate to m mu_final ~ 1e-9 in log P: FD error ~1e-9 / 1e-4 plus O(h^2).
     np.testing.assert_allclose(g, fd, rtol=1e-4)
     # The mass: a heavier robot is less likely to hold.
-    gm = float(jax.grad(lambda mass: risk.committed_probability(s.replace(mass=mass), base).log_p)(0.37))
+    gm = float(jax.grad(lambda mass: committed.committed_probability(s.replace(mass=mass), base).log_p)(0.37))
     fdm = (
-        float(risk.committed_probability(s.replace(mass=0.37 + h), base).log_p)
-        - float(risk.committed_probability(s.replace(mass=0.37 - h), base).log_p)
+        float(committed.committed_probability(s.replace(mass=0.37 + h), base).log_p)
+        - float(committed.committed_probability(s.replace(mass=0.37 - h), base).log_p)
     ) / (2 * h)
     np.testing.assert_allclose(gm, fdm, rtol=1e-4)
     assert gm < 0
 
 
+@pytest.mark.full
 def test_committed_probability_flags_infeasible_deterministic_rows():
     # Equilibrium fixes the forces; a deterministic row (sigma 0) that they violate leaves no
     # committed forces at all: log P = -inf, flagged, never a number.
@@ -259,6 +262,6 @@ def test_committed_probability_flags_infeasible_deterministic_rows():
     p[0] = np.asarray(c.A)[0] @ f0 + 0.5  # row 0 now needs 0.5 N more than it can get
     scene = scene.replace(contacts=(c.replace(p=p),) + scene.contacts[1:])
     sig = [np.array([0.0, sig[0][1]])] + list(sig[1:])
-    cp = risk.committed_probability(scene, sig)
+    cp = committed.committed_probability(scene, sig)
     assert not bool(cp.converged)
     assert np.isneginf(float(cp.log_p)) and float(cp.p) == 0.0

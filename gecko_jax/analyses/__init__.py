@@ -2,7 +2,7 @@
 (:mod:`gecko_jax.solve`): the stability margin (:mod:`.margin`), support regions
 (:mod:`.regions`) and load capacities (:mod:`.capacity`) on the load LP (:mod:`.loads`), the
 front limbs' adhesion demand (:mod:`.demand`), random strength and contact loss
-(:mod:`.risk`), the climbing step (:mod:`.gait`),
+(:mod:`.risk`, :mod:`.committed`), the climbing step (:mod:`.gait`),
 gradient-based design studies (:mod:`.design`) and choosing among solved poses
 (:mod:`.selection`). Their main functions and solutions are top-level names of
 :mod:`gecko_jax` (``margin``, ``solve_scene``, ``region``, ``capacity``, ...).
@@ -10,12 +10,12 @@ gradient-based design studies (:mod:`.design`) and choosing among solved poses
 
 from typing import TYPE_CHECKING
 
-from . import capacity, demand, loads, margin, regions, risk, selection
+from . import capacity, committed, demand, loads, margin, regions, risk, selection
 
 if TYPE_CHECKING:
     from . import design, gait
 
-__all__ = ["capacity", "demand", "design", "gait", "loads", "margin", "regions", "risk", "selection"]
+__all__ = ["capacity", "committed", "demand", "design", "gait", "loads", "margin", "regions", "risk", "selection"]
 
 
 def __getattr__(name):

@@ -740,11 +740,11 @@ def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None)
 
 
 # ----------------------------------------------------------------------------
-# The committed hold probability (gecko_jax.analyses.risk), by scipy's SLSQP.
+# The committed hold probability (gecko_jax.analyses.committed), by scipy's SLSQP.
 
 
 def slsqp_committed(scene, p_std):
-    """``log P_hold`` of the committed forces (gecko_jax.analyses.risk.committed_probability) by
+    """``log P_hold`` of the committed forces (gecko_jax.analyses.committed.committed_probability) by
     scipy's SLSQP on the program in epigraph form, with scipy's exact ``log_ndtr``;
     started from a strictly feasible point that scipy's ``linprog`` finds (HiGHS)."""
     import scipy.optimize
