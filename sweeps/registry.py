@@ -33,6 +33,7 @@ RUNNER_MODULES = (
     "terrain_run",
     "region_run",
     "actuation_run",
+    "risk_run",
 )
 
 

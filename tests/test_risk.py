@@ -265,3 +265,166 @@ def test_committed_probability_flags_infeasible_deterministic_rows():
     cp = committed.committed_probability(scene, sig)
     assert not bool(cp.converged)
     assert np.isneginf(float(cp.log_p)) and float(cp.p) == 0.0
+
+
+def test_strength_std_puts_the_spread_on_each_models_strength_row():
+    # The rows of Eq. 1 and of a microspine toe (their docstrings): the strength row is
+    # F_max - F_T >= 0, Eq. 1's fourth and the toe's fifth; a tail and a friction cone have none.
+    spine = gj.Microspine(f_max=4.0)
+    s = sc.from_robot(gj.stickybot(), [ADH, ADH, spine, spine], 90.0, np.zeros(4))
+    out = risk.strength_std(s, 0.6)
+    for c, sig in zip(s.contacts, out, strict=True):
+        A, p = np.asarray(c.A), np.asarray(c.p)
+        if c.name == "tail":
+            assert not np.any(sig)
+            continue
+        (j,) = np.flatnonzero(sig)
+        np.testing.assert_array_equal(A[j], [0.0, -1.0, 0.0])
+        assert p[j] == -(3.0 if c.model == "directional_adhesion" else 4.0) and sig[j] == 0.6
+    assert [int(np.flatnonzero(x)[0]) for x in out[:4]] == [3, 3, 4, 4]
+    per = risk.strength_std(s, np.array([0.1, 0.2, 0.3, 0.4, 9.0]))  # the tail's value is ignored
+    assert [float(np.max(x)) for x in per] == [0.1, 0.2, 0.3, 0.4, 0.0]
+    for bad, match in (
+        (-0.1, "sd must be finite and >= 0"),
+        (np.nan, "sd must be finite"),
+        (np.ones(3), "one value per contact"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            risk.strength_std(s, bad)
+
+
+def _step_lp_without(robot, step, i, removed):
+    """HiGHS on the step's own LP (``reference.lp_step_margin``, which writes the body's inertia into
+    its equilibrium by hand) at sample ``i`` with contacts ``removed``: a preloading foot as a stance
+    foot, a releasing one gone (step_contingency's model)."""
+    from gecko_jax.analyses import gait
+
+    mode = np.asarray(step.mode).copy()
+    mode[mode == gait.PRELOAD] = gait.STANCE
+    mode[mode == gait.RELEASE] = gait.SWING
+    for name in removed:
+        if name == "tail":
+            robot = robot.replace(tail_position=None)
+        else:
+            mode[i, int(name[4:]) - 1] = gait.SWING
+    return reference.lp_step_margin(robot, ADH, step.replace(mode=mode), i)[0]
+
+
+def test_step_contingency_against_highs_on_the_steps_own_lp():
+    from gecko_jax.analyses import gait
+
+    rb = gj.stickybot()
+    # The climbing step with inertia (a 2 Hz stride: a large d'Alembert load) on the wall.
+    step = gait.trot_step(rb, incline_deg=90.0, stride_hz=2.0, samples_per_phase=2)
+    res = risk.step_contingency(rb, ADH, step, k=1)
+    assert len(res) == step.n_samples
+    four, two = 0, 0
+    for i, out in enumerate(res):
+        holding = np.isin(np.asarray(step.mode)[i], (gait.STANCE, gait.PRELOAD))
+        assert out is not None and len(out.names) == holding.sum() + 1
+        for j, names in enumerate(out.names):
+            ref = _step_lp_without(rb, step, i, names)
+            if np.isneginf(out.margin[j]):
+                assert np.isnan(ref), (i, names)  # HiGHS finds the LP infeasible too
+                continue
+            assert out.converged[j]
+            # The exact LP's certified 1e-7 N and HiGHS' 1e-9 on a margin of order 1 N: 1e-6 N.
+            np.testing.assert_allclose(out.margin[j], ref, atol=1e-6, err_msg=str((i, names)))
+        four += holding.sum() == 4
+        two += holding.sum() == 2
+    assert four and two  # both kinds of phase were checked
+
+
+@pytest.mark.full
+def test_risk_experiments_write_documented_files(tmp_path):
+    """'risk' and 'contingency' end to end (small), their files re-checked from the files alone: the
+    chance margins and critical strength by HiGHS on the written scenes, the committed log P and the
+    safety factor by SLSQP, the subsets' margins by HiGHS."""
+    import json
+
+    from helpers import compose_config
+
+    from gecko_sweeps.run import run_experiment
+
+    small = ["solver.progress=false", f"out_dir={tmp_path}"]
+    cfg = compose_config(
+        [
+            "experiment=risk",
+            "experiment.risk.inclines_deg=[90,135]",
+            "experiment.risk.spreads=[0.0,0.2]",
+            "experiment.risk.eps=[0.05]",
+            "experiment.risk.samples=500",
+            "experiment.risk.highs_checks=2",
+            "experiment.risk.highs_samples=30",
+            *small,
+        ]
+    )
+    s = run_experiment(cfg, str(tmp_path / "risk"))
+    assert s["max_chance_minus_highs_N"] <= 1e-6 and s["monte_carlo_decisions_unlike_highs"] == 0
+    assert s["committed_flagged"] == 0 and s["adaptive_at_least_committed"]
+    data = json.loads((tmp_path / "risk.json").read_text())
+    assert len(data["cases"]) == 4
+    for case in data["cases"]:
+        one = sc.scene_from_dict(case["scene"])
+        p_std = [np.asarray(c["p_std"]) for c in case["scene"]["contacts"]]
+        for ch in case["chance"]:
+            ref = reference.lp_scene_margin(shifted(one, p_std, scipy.stats.norm.ppf(1 - ch["eps"])))
+            np.testing.assert_allclose(ch["margin"], ref, atol=1e-6)
+        assert case["ci"][0] <= case["p_adaptive"] <= case["ci"][1] and case["samples"] == 500
+        assert np.asarray(case["forces_committed"]).shape == (one.n_contacts, 3)
+        if case["spread"] > 0:
+            np.testing.assert_allclose(case["log_p_committed"], reference.slsqp_committed(one, p_std), atol=1e-6)
+    curves = data["curves"]
+    for inc, v in curves["inclines"].items():
+        nominal = sc.scene_from_dict(
+            data["cases"][[c["incline_deg"] for c in data["cases"]].index(float(inc))]["scene"]
+        )
+        mask = [np.asarray(c.A)[:, 1] == -1 for c in nominal.contacts]
+        mask = [m & (c.name != "tail") for m, c in zip(mask, nominal.contacts, strict=True)]
+
+        def at(F, scene=nominal, mask=mask):
+            return scene.replace(
+                contacts=tuple(
+                    c.replace(p=np.where(m, -F, np.asarray(c.p))) for c, m in zip(scene.contacts, mask, strict=True)
+                )
+            )
+
+        # The critical strength: HiGHS' margin crosses the floor (0) there (bisection to 1e-12 N).
+        F = v["critical_f_max_N"]
+        assert reference.lp_scene_margin(at(F * (1 + 1e-6))) >= -1e-9 > reference.lp_scene_margin(at(F * (1 - 1e-6)))
+        # The safety factor: SLSQP's committed probability at F_max ~ N(SF F, 0.2 SF F) is 1 - eps.
+        sf = v["safety_factor"]["0.05"][1]
+        mean = sf * F
+        scaled = at(mean)
+        ref = reference.slsqp_committed(scaled, risk.strength_std(scaled, np.r_[[0.2 * mean] * 4, 0.0]))
+        np.testing.assert_allclose(ref, np.log(0.95), atol=1e-6)
+
+    cfg = compose_config(
+        [
+            "experiment=contingency",
+            "experiment.contingency.inclines.step=45",
+            "experiment.contingency.other_robots=[]",
+            "experiment.contingency.highs_checks=2",
+            "experiment.gait.samples_per_phase=2",
+            *small,
+        ]
+    )
+    s = run_experiment(cfg, str(tmp_path / "contingency"))
+    assert s["max_highs_difference_N"] <= 1e-6 and s["highs_checked_subsets"] > 0
+    data = json.loads((tmp_path / "contingency.json").read_text())
+    assert {c["k"] for c in data["cases"]} == {1, 2}
+    for case in data["cases"][::2]:
+        one = sc.scene_from_dict(case["scene"])
+        names = [c.name for c in one.contacts]
+        for sub in case["subsets"]:
+            rest = one.replace(contacts=tuple(c for c in one.contacts if c.name not in sub["removed"]))
+            assert set(sub["removed"]) <= set(names)
+            if not sub["balances"]:
+                assert _infeasible_equilibrium(rest)
+            else:
+                np.testing.assert_allclose(sub["margin"], reference.lp_scene_margin(rest), atol=1e-6)
+        worst = min(case["subsets"], key=lambda x: -np.inf if not x["balances"] else x["margin"])
+        assert case["worst"]["removed"] == worst["removed"]
+    st = data["step"]
+    assert len(st["t"]) == len(st["worst"]) == len(st["removed_margin"]["foot1"])
+    assert (tmp_path / "risk.png").stat().st_size > 10_000 and (tmp_path / "contingency.png").stat().st_size > 10_000

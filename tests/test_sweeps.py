@@ -99,6 +99,10 @@ def test_solver_config_defaults_to_the_dtypes_settings(overrides, dtype):
         ("experiment=fig11 experiment.gait.duty_factor=0.4", r"experiment\.gait\.duty_factor must lie in \(0\.5, 1\)"),
         ("experiment=fig11 experiment.gait.floor=-1", r"experiment\.gait\.floor must be >= 0"),
         ("experiment=fig11 experiment.gait.pairs=[[0,1],[1,3]]", r"experiment\.gait\.pairs must name distinct"),
+        ("experiment=risk experiment.risk.spreads=[0.1,-0.2]", r"experiment\.risk\.spreads must list .* \[0, 1\)"),
+        ("experiment=risk experiment.risk.eps=[0.5]", r"experiment\.risk\.eps must list probabilities in \(0, 0\.5\)"),
+        ("experiment=risk experiment.risk.samples=99", r"experiment\.risk\.samples must be >= 100"),
+        ("experiment=contingency experiment.contingency.k=[0]", r"experiment\.contingency\.k must list .* \[1, 3\]"),
     ],
 )
 def test_bad_override_names_the_key(override, match):

@@ -15,7 +15,9 @@ scenes built from it:
   solve, with Wilson's score interval; :func:`smoothed_hold_probability`, its differentiable
   estimate on fixed samples;
 * :func:`contingency`: the margin with every set of ``k`` contacts removed (N-k), the worst set
-  named.
+  named; :func:`step_contingency`, the same at every sample of a climbing step;
+* :func:`strength_std`: ``p_std`` for a spread in ``F_max`` (the row that carries a pad's or a
+  toe's strength).
 
 The **committed** probability (the forces chosen before the strengths are known) is a concave
 program of its own: :mod:`.committed`.
@@ -45,13 +47,16 @@ __all__ = [
     "HoldProbability",
     "Contingency",
     "MIN_SAMPLES",
+    "STRENGTH_MODELS",
     "check_p_std",
+    "strength_std",
     "strength_scene",
     "chance_margin",
     "hold_probability",
     "smoothed_hold_probability",
     "wilson_interval",
     "contingency",
+    "step_contingency",
 ]
 
 #: Fewest Monte Carlo samples :func:`hold_probability` takes: below it the binomial interval is
@@ -87,6 +92,47 @@ def check_p_std(scene: Scene, p_std: typing.Sequence[ArrayLike]) -> tuple:
         if np.any(v < 0):
             raise ValueError(f"{who} must be >= 0 N (a standard deviation); got {v}")
         out.append(s)
+    return tuple(out)
+
+
+#: The contact models whose strength is one row ``F_max - F_T >= 0`` (its ``A`` row ``(0, -1, 0)``,
+#: ``p = -F_max``): Eq. 1's cap (directional adhesion) and a microspine toe's ``f_max``.
+STRENGTH_MODELS = ("directional_adhesion", "microspine")
+
+
+def strength_std(scene: Scene, sd: ArrayLike) -> tuple:
+    """``p_std`` for a spread ``sd`` in the strength of every contact that has one.
+
+    ``F_max ~ N(mean, sd)``: the row ``F_max - F_T >= 0`` of each contact of a model in
+    :data:`STRENGTH_MODELS` gets sigma ``sd``; its other rows, and every row of other models
+    (a tail, a friction cone), get 0: deterministic.
+
+    Args:
+        scene: unbatched or batched ``(...)``.
+        sd: N, ``>= 0``: a scalar, or ``(n_contacts,)`` (``(..., n_contacts)`` batched) one per
+            contact (ignored on contacts without a strength row).
+
+    Returns:
+        One ``(k,)`` (``(..., k)``) array of sigmas per contact (:func:`check_p_std`).
+
+    Raises:
+        ValueError: for a negative or non-finite ``sd``, or a strength model without its row.
+    """
+    sd = np.asarray(sd, float)
+    n = scene.n_contacts
+    if sd.ndim and sd.shape[-1] != n:
+        raise ValueError(f"sd must be a scalar or one value per contact ({n}); got shape {sd.shape}")
+    if not np.all(np.isfinite(sd)) or np.any(sd < 0):
+        raise ValueError(f"sd must be finite and >= 0 N (a standard deviation of F_max); got {sd}")
+    out = []
+    for i, c in enumerate(scene.contacts):
+        A = np.asarray(c.A, float).reshape(-1, c.n_rows, 3)[0]
+        row = np.all(np.abs(A - np.array([0.0, -1.0, 0.0])) <= 1e-12, axis=1)
+        if c.model in STRENGTH_MODELS and row.sum() != 1:
+            raise ValueError(f"contact {c.name or i!r} ({c.model}) has no single strength row F_max - F_T >= 0")
+        mask = row if c.model in STRENGTH_MODELS else np.zeros(c.n_rows, bool)
+        s_i = sd[..., i] if sd.ndim else sd
+        out.append(np.asarray(s_i)[..., None] * mask)
     return tuple(out)
 
 
@@ -156,7 +202,11 @@ def wilson_interval(successes, trials, confidence: float = 0.95):
     denom = 1.0 + z**2 / n
     centre = (p + z**2 / (2 * n)) / denom
     half = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / denom
-    return np.clip(centre - half, 0.0, 1.0), np.clip(centre + half, 0.0, 1.0)
+    # At k = 0 (k = n) the lower (upper) end is exactly 0 (1); rounding of centre - half would
+    # leave ~1e-19 and put the estimate outside its own interval.
+    lo = np.where(k == 0, 0.0, np.clip(centre - half, 0.0, 1.0))
+    hi = np.where(k == n, 1.0, np.clip(centre + half, 0.0, 1.0))
+    return lo, hi
 
 
 @pytree_dataclass
@@ -347,3 +397,49 @@ def contingency(scene: Scene, k: int = 1, *, settings: BarrierSettings | None = 
     worst_margin = np.take_along_axis(margin, worst[None], 0)[0]
     names = tuple(tuple(scene.contacts[i].name or str(i) for i in r) for r in subsets)
     return Contingency(margin, lower, upper, conv, worst, worst_margin, subsets, names)
+
+
+def step_contingency(
+    robot, limit, step, *, k: int = 1, lateral_internal: bool = True, settings: BarrierSettings | None = None
+) -> tuple:
+    """The N-k margin at every sample of a climbing step (which foot must not fail when).
+
+    Each sample's scene holds the feet that hold at that instant (``STANCE`` or ``PRELOAD``) and
+    the tail; the body's d'Alembert load ``-m a`` joins gravity's (the contacts supply
+    ``m (a - g)``: one load at the COM, so a scene of mass ``m |g - a| / G`` and that direction).
+
+    NOTE: unlike :func:`~.gait.max_margin`, a preloading foot is an ordinary stance foot here (its
+    compression is not fixed) and a releasing foot is already gone: the question is which of
+    the feet that carry the body may fail.
+
+    Args:
+        robot: :class:`~gecko_jax.Robot`; limit: the feet's contact model (one for every foot);
+        step: a :class:`~.gait.Step` (e.g. :func:`~.gait.trot_step`); k: contacts removed at once.
+
+    Returns:
+        One :class:`Contingency` per sample (``None`` where fewer than ``k + 1`` contacts hold);
+        its ``names`` are the original contacts' (``foot1``, ..., ``tail``).
+    """
+    from . import gait
+
+    mode = np.asarray(step.mode)
+    out = []
+    for i in range(step.n_samples):
+        full = sc.from_robot(
+            robot.replace(foot_positions=np.asarray(step.foot_positions)[i]),
+            limit,
+            float(np.asarray(step.incline_deg)[i]),
+            np.asarray(step.foot_angles_deg)[i],
+            lateral_internal=lateral_internal,
+        )
+        keep = [(mode[i, j] in (gait.STANCE, gait.PRELOAD)) for j in range(step.n_feet)]
+        keep += [True] * (full.n_contacts - step.n_feet)
+        # Gravity and the d'Alembert force both act at the COM: one load of direction g - a / G.
+        g = np.asarray(full.gravity, float) - np.asarray(step.com_accel, float)[i] / statics.GRAVITY
+        scene = full.replace(
+            contacts=tuple(c for c, kept in zip(full.contacts, keep, strict=True) if kept),
+            gravity=g / np.linalg.norm(g),
+            mass=float(full.mass) * float(np.linalg.norm(g)),
+        )
+        out.append(contingency(scene, k, settings=settings) if scene.n_contacts > k else None)
+    return tuple(out)

@@ -313,7 +313,9 @@ def _substitute(L, g):
         )
         return jax.lax.dynamic_update_index_in_dim(y, yi, i, 0)
 
-    zero = jnp.zeros(jnp.broadcast_shapes(g.shape, L.shape[1:]), jnp.result_type(L, g))
+    # Derived from the data (not a fresh constant): under shard_map the loops' carries must vary
+    # over the mesh as their outputs do (a constant start failed inside a sharded sweep).
+    zero = jnp.zeros(jnp.broadcast_shapes(g.shape, L.shape[1:]), jnp.result_type(L, g)) + 0.0 * (g + L[0, 0])
     y = jax.lax.fori_loop(0, K, forward, zero)
 
     def backward(t, x):
