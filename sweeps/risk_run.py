@@ -95,6 +95,62 @@ def _needed_safety_factor(scene, mask, f_crit, spread, eps, sf_max, iterations=4
     return np.where(good & reach, hi, np.nan)
 
 
+def _reachbot_case(r, seed):
+    """The ReachBot case of ``risk.json``: its scene with ``p_std``, the committed tensions and log P (ours,
+    exact), cvxpy's, the adaptive probability and the chance margins."""
+    from scipy.special import log_ndtr
+
+    import gecko_jax as gj
+    from gecko_jax.analyses import committed, risk
+    from gecko_jax.model import cables
+    from gecko_jax.model import scene as sc
+    from gecko_jax.solve import reference
+
+    scene = cables.reachbot_scene()
+    p_std = [np.array([0.0, 0.0, 6.0])] * scene.n_contacts  # strength N(30 N, 6 N) per cable
+    cp = to_numpy(committed.committed_probability(scene, p_std))
+    hp = risk.hold_probability(scene, p_std, floor=r.floor, samples=r.samples, seed=seed)
+    exact = gj.BarrierSettings.exact()
+    chance = [
+        dict(eps=e, margin=json_number(risk.chance_margin(scene, p_std, e, settings=exact).margin)) for e in r.eps
+    ]
+    d = sc.scene_to_dict(scene)
+    for c, x in zip(d["contacts"], p_std, strict=True):
+        c["p_std"] = x.tolist()
+    tensions = np.asarray(cp.forces, float)[:, 2]
+    out = dict(
+        name="reachbot",
+        scene=d,
+        floor=r.floor,
+        log_p_committed=json_number(cp.log_p),
+        log_p_committed_upper=json_number(cp.log_p_upper),
+        p_committed=float(cp.p),
+        committed_converged=bool(cp.converged),
+        forces_committed=np.asarray(cp.forces, float).tolist(),
+        tensions_committed_N=tensions.tolist(),
+        p_adaptive=float(np.asarray(hp.p)),
+        ci=[float(np.asarray(hp.ci_low)), float(np.asarray(hp.ci_high))],
+        undecided=int(np.asarray(hp.undecided)),
+        samples=r.samples,
+        seed=seed,
+        chance=chance,
+        cvxpy=None,
+    )
+    try:
+        value, C = reference.cvxpy_committed(to_numpy(scene), p_std)
+    except ImportError:  # cvxpy is in the test extra, not a dependency
+        value = None
+    if value is not None:
+        t = C  # one unknown per cable: its tension
+        exact_at_t = float(np.sum(log_ndtr((30.0 - t) / 6.0)))
+        out["cvxpy"] = dict(
+            log_p_log_normcdf=value,  # cvxpy's own objective value: its approximation of log Phi
+            log_p_exact_at_its_tensions=exact_at_t,
+            tensions_N=t.tolist(),
+        )
+    return out
+
+
 def run_risk(cfg: Config, out_dirs):
     import jax
 
@@ -187,9 +243,13 @@ def run_risk(cfg: Config, out_dirs):
                 worst_mc += int((ref >= r.floor) != (mine.lower[t] >= r.floor))
             checked += 1
 
+    reachbot = _reachbot_case(r, cfg.seed) if r.reachbot else None
+    if reachbot is not None:
+        cases.append(reachbot)
+
     by_incline = {}
     for i, inc in enumerate(inclines):
-        rows = cases[i * n_sp : (i + 1) * n_sp]
+        rows = cases[i * n_sp : (i + 1) * n_sp]  # the incline cases come first
         sf_avail = f_max / f_crit[i] if f_crit[i] > 0 else float("inf")
         by_incline[f"{inc:g}"] = dict(
             critical_f_max_N=json_number(f_crit[i]),
@@ -212,6 +272,21 @@ def run_risk(cfg: Config, out_dirs):
         ),
     )
     adaptive_ge = all(c["ci"][1] >= c["p_committed"] - 1e-9 for c in cases)
+    if reachbot is not None:
+        rb = reachbot
+        statement_rb = (
+            f" ReachBot (8 cables, N(30 N, 6 N), Mars): committed log P {rb['log_p_committed']:.6f} "
+            f"(P {rb['p_committed']:.4f}), adaptive {rb['p_adaptive']:.4f}"
+            + (
+                ""
+                if rb["cvxpy"] is None
+                else f"; cvxpy's log_normcdf reports {rb['cvxpy']['log_p_log_normcdf']:.6f} at the same tensions "
+                f"(exact there: {rb['cvxpy']['log_p_exact_at_its_tensions']:.6f})"
+            )
+            + "."
+        )
+    else:
+        statement_rb = ""
     j20 = int(np.argmin(np.abs(spreads - 0.2)))
     statement = "; ".join(
         f"{k} deg: P(hold) at a {spreads[j20]:.0%} spread {v['p_committed'][j20]:.3f} committed, "
@@ -235,7 +310,15 @@ def run_risk(cfg: Config, out_dirs):
         highs_checked_cases=checked,
         max_chance_minus_highs_N=worst_chance,
         monte_carlo_decisions_unlike_highs=worst_mc,
-        statement=statement + ".",
+        reachbot=None
+        if reachbot is None
+        else dict(
+            log_p_committed=reachbot["log_p_committed"],
+            tensions_committed_N=reachbot["tensions_committed_N"],
+            p_adaptive=reachbot["p_adaptive"],
+            cvxpy=reachbot["cvxpy"],
+        ),
+        statement=statement + "." + statement_rb,
     )
     title = f"{cfg.robot.name}: F_max ~ N({f_max:g} N, spread x {f_max:g} N) on every foot"
     _write(out_dirs, "risk", doc, "plot_risk", title)

@@ -847,6 +847,7 @@ class RiskConfig:
     max_safety_factor: float = 10.0  # the safety-factor search's upper end
     highs_checks: int = 3  # cases whose chance margins and Monte Carlo decisions HiGHS re-solves
     highs_samples: int = 100  # Monte Carlo samples re-decided by HiGHS per checked case
+    reachbot: bool = True  # ReachBot's case (gecko_jax.model.cables.reachbot_scene) against cvxpy's log_normcdf
 
     def check(self, key: str):
         from gecko_jax.analyses.risk import MIN_SAMPLES

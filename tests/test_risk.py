@@ -363,8 +363,16 @@ def test_risk_experiments_write_documented_files(tmp_path):
     assert s["max_chance_minus_highs_N"] <= 1e-6 and s["monte_carlo_decisions_unlike_highs"] == 0
     assert s["committed_flagged"] == 0 and s["adaptive_at_least_committed"]
     data = json.loads((tmp_path / "risk.json").read_text())
-    assert len(data["cases"]) == 4
-    for case in data["cases"]:
+    assert [c["name"] for c in data["cases"]][-1] == "reachbot" and len(data["cases"]) == 5
+    rb = data["cases"][-1]
+    t_up = 10.4 * 3.71 * np.sqrt(3) / 4  # the closed form of test_reachbot_committed_tensions_...
+    np.testing.assert_allclose(sorted(rb["tensions_committed_N"])[4:], t_up, atol=1e-6)
+    assert rb["scene"]["gravity_magnitude"] == 3.71 and rb["cvxpy"]["log_p_log_normcdf"] < rb["log_p_committed"]
+    one = sc.scene_from_dict(rb["scene"])
+    p_std = [np.asarray(c["p_std"]) for c in rb["scene"]["contacts"]]
+    np.testing.assert_allclose(rb["log_p_committed"], reference.slsqp_committed(one, p_std), atol=1e-6)
+    assert rb["ci"][0] <= rb["p_adaptive"] <= rb["ci"][1] and rb["ci"][1] >= rb["p_committed"]
+    for case in data["cases"][:-1]:
         one = sc.scene_from_dict(case["scene"])
         p_std = [np.asarray(c["p_std"]) for c in case["scene"]["contacts"]]
         for ch in case["chance"]:
@@ -377,7 +385,7 @@ def test_risk_experiments_write_documented_files(tmp_path):
     curves = data["curves"]
     for inc, v in curves["inclines"].items():
         nominal = sc.scene_from_dict(
-            data["cases"][[c["incline_deg"] for c in data["cases"]].index(float(inc))]["scene"]
+            data["cases"][[c.get("incline_deg") for c in data["cases"]].index(float(inc))]["scene"]
         )
         mask = [np.asarray(c.A)[:, 1] == -1 for c in nominal.contacts]
         mask = [m & (c.name != "tail") for m, c in zip(mask, nominal.contacts, strict=True)]
@@ -428,3 +436,36 @@ def test_risk_experiments_write_documented_files(tmp_path):
     st = data["step"]
     assert len(st["t"]) == len(st["worst"]) == len(st["removed_margin"]["foot1"])
     assert (tmp_path / "risk.png").stat().st_size > 10_000 and (tmp_path / "contingency.png").stat().st_size > 10_000
+
+
+@pytest.mark.full
+def test_reachbot_committed_tensions_against_closed_form_slsqp_and_cvxpy():
+    """ReachBot's tension-planner case (gecko_jax.model.cables.reachbot_scene): every cable is radial, so
+    by symmetry the four upper cables share the weight, t = m G sqrt(3) / 4, and the lower four go
+    slack: log P = 4 log Phi((30 - t) / 6) + 4 log Phi(5) (scipy's log_ndtr), 1e-8 (the bound m mu_final
+    ~ 2.4e-9). SLSQP with the exact log Phi: 1e-6 in log P. cvxpy's log_normcdf (ReachBot's own
+    formulation, Clarabel) finds the same tensions (1e-5 N) but reports a log P ~3e-3 lower: its
+    approximation of log Phi, not its optimizer (the exact value at its tensions is ours to 1e-7)."""
+    import scipy.special
+
+    from gecko_jax.model import cables
+
+    s = cables.reachbot_scene()
+    p_std = [np.array([0.0, 0.0, 6.0])] * 8
+    cp = committed.committed_probability(s, p_std)
+    assert bool(cp.converged)
+    t_up = 10.4 * 3.71 * np.sqrt(3) / 4
+    closed = 4 * scipy.special.log_ndtr((30 - t_up) / 6) + 4 * scipy.special.log_ndtr(5.0)
+    np.testing.assert_allclose(float(cp.log_p), closed, atol=1e-8)
+    assert float(cp.log_p) <= closed + 1e-12 <= float(cp.log_p_upper) + 1e-12
+    upper = np.array([np.asarray(c.position)[2] > 0 for c in s.contacts])
+    t = np.asarray(cp.forces)[:, 2]
+    np.testing.assert_allclose(t[upper], t_up, atol=1e-6)
+    np.testing.assert_allclose(t[~upper], 0.0, atol=1e-6)
+    np.testing.assert_allclose(float(cp.log_p), reference.slsqp_committed(s, p_std), atol=1e-6)
+
+    value, t_cvx = reference.cvxpy_committed(s, p_std)  # one unknown per cable: its tension
+    np.testing.assert_allclose(t_cvx, t, atol=1e-5)
+    exact_at_cvx = float(np.sum(scipy.special.log_ndtr((30 - t_cvx) / 6)))
+    np.testing.assert_allclose(exact_at_cvx, closed, atol=1e-7)
+    assert 1e-3 < closed - value < 5e-3  # the approximation's error, as measured

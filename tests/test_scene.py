@@ -323,3 +323,47 @@ def test_one_structure_type_keys_the_solvers_and_the_step():
     A, p = C.limit_rows(TABLE_I_25)
     for lat, want in ((True, st), (False, fore_aft)):
         assert gait._structure(gj.stickybot(), np.asarray(A), np.asarray(p), lat) == want
+
+
+def test_gravity_magnitude_scales_the_load_and_is_written_to_scene_files():
+    # Reference: HiGHS on the scene's LP (reference.lp_scene writes b = -m G g from the scene's own
+    # gravity_magnitude) and the mass-scaled Earth scene: m G' g balances like (m G' / 9.81) kg at
+    # 9.81 m/s^2. 1e-7 N: the exact mode's certified tolerance.
+    rb = gj.stickybot()
+    base = scene.from_robot(rb, TABLE_I_25, 90.0, gj.stickybot_angles(0.0, 90.0))
+    mars = base.replace(gravity_magnitude=3.71)
+    exact = gj.BarrierSettings.exact()
+    m_mars = float(gj.solve_scene(mars, settings=exact).margin)
+    heavy = base.replace(mass=float(base.mass) * 3.71 / scene.GRAVITY)
+    assert abs(m_mars - float(gj.solve_scene(heavy, settings=exact).margin)) <= 1e-7
+    assert abs(m_mars - reference.lp_scene(jax.tree_util.tree_map(np.asarray, mars)).margin) <= 1e-7
+    d = scene.scene_to_dict(jax.tree_util.tree_map(np.asarray, mars))
+    assert d["gravity_magnitude"] == 3.71
+    assert float(scene.scene_from_dict(d).gravity_magnitude) == 3.71
+    del d["gravity_magnitude"]  # a file written before the field: Earth's
+    assert float(scene.scene_from_dict(d).gravity_magnitude) == scene.GRAVITY
+    for bad in (0.0, -1.0, np.nan):
+        with pytest.raises(ValueError, match="scene.gravity_magnitude"):
+            check_scene(base.replace(gravity_magnitude=bad))
+
+
+def test_cable_contacts_pull_along_their_cable_only():
+    from gecko_jax.model import cables, statics
+
+    c = cables.cable_contact([0.5, 0.5, 0.5], [1.5, 1.5, 1.5], 30.0, strength=25.0, name="c")
+    R = np.asarray(c.rotation)
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(R[:, 2], np.ones(3) / np.sqrt(3), atol=1e-12)  # N toward the anchor
+    np.testing.assert_array_equal(np.asarray(c.p), [0.0, -30.0, -25.0])
+    assert c.q == 1 and c.margin_rows == (True, False, True) and c.model == cables.CABLE_MODEL
+    s = cables.reachbot_scene()
+    W, b = (np.asarray(x) for x in statics.scene_equilibrium(s, xp=np))
+    np.testing.assert_allclose(b, [0.0, 0.0, 10.4 * 3.71], atol=1e-12)  # the cables lift its weight on Mars
+    np.testing.assert_allclose(W, np.stack([np.asarray(x.rotation)[:, 2] for x in s.contacts], 1), atol=1e-12)
+    for kw, match in (
+        (dict(position=[0, 0, 0], anchor=[0, 0, 0], t_max=1.0), "must differ"),
+        (dict(position=[0, 0, 0], anchor=[1, 0, 0], t_max=-1.0), "t_max must be finite and > 0"),
+        (dict(position=[0, 0], anchor=[1, 0, 0], t_max=1.0), "must be 3 numbers"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            cables.cable_contact(**kw)

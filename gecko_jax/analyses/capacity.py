@@ -11,7 +11,7 @@ import numpy.typing as npt
 from jax.typing import DTypeLike
 
 from ..model import scene as sc
-from ..model.scene import GRAVITY, Scene
+from ..model.scene import Scene
 from ..model.validation import as_finite, check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
 from .loads import ACTIVE, load_dtype, solve_loads_unchecked
@@ -62,7 +62,8 @@ def capacity_load(scene: Scene, kind: str, direction=None, point=None):
     if kind == "payload":
         r = jnp.asarray(point, g.dtype)
         shape = jnp.broadcast_shapes(r.shape, g.shape)
-        f, r = jnp.broadcast_to(-GRAVITY * g, shape), jnp.broadcast_to(r, shape)
+        gm = jnp.asarray(scene.gravity_magnitude, g.dtype)[..., None]
+        f, r = jnp.broadcast_to(-gm * g, shape), jnp.broadcast_to(r, shape)
         b = jnp.concatenate([f, jnp.cross(r, f)], -1)
     else:
         d = jnp.asarray(direction)
@@ -108,11 +109,12 @@ _capacity_jit = jax.jit(_capacity, static_argnames=("dtype",))
 
 
 def default_cap(scene: Scene, kind: str) -> float:
-    """1e3 times the (largest) weight in N, mass in kg, or GRAVITY in m/s^2: beyond it a capacity is unbounded."""
+    """1e3 times the (largest) weight in N, mass in kg, or gravity in m/s^2: beyond it a capacity is unbounded."""
+    gm = float(np.max(np.asarray(scene.gravity_magnitude)))
     if kind == "acceleration":
-        return 1e3 * GRAVITY
+        return 1e3 * gm
     mass = float(np.max(np.asarray(scene.mass)))
-    return 1e3 * (mass * GRAVITY if kind == "force" else mass)
+    return 1e3 * (mass * gm if kind == "force" else mass)
 
 
 def capacity(
@@ -139,7 +141,7 @@ def capacity(
         floor: N, >= 0.
         cap: the largest value looked for (the kind's unit): a capacity that
             reaches it is reported unbounded (``inf``). Default 1e3 times the
-            weight (N), the mass (kg) or GRAVITY (m/s^2).
+            weight (N), the mass (kg) or the scene's gravity (m/s^2).
 
     A negative value is a load the robot needs the other way (e.g. a lift) to
     hold the floor. ``jax.grad`` of ``value`` flows to the scene, ``direction``,

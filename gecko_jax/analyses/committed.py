@@ -20,7 +20,7 @@ from jax.typing import ArrayLike
 
 from ..model import scene as sc
 from ..model import statics
-from ..model.scene import GRAVITY, Scene
+from ..model.scene import Scene
 from ..model.validation import check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
 from ..solve import BarrierSettings
@@ -232,7 +232,8 @@ def _start(flat: Scene, sig, settings: BarrierSettings):
     use_near = near.converged & (near.lower > 0)
     if is_concrete(use_near) and bool(np.all(np.asarray(use_near))):
         return near.forces_body, use_near
-    load = jnp.max(jnp.abs(jnp.concatenate([jnp.ravel(c.p) for c in flat.contacts]))) + jnp.max(flat.mass) * GRAVITY
+    weight = jnp.max(flat.mass * flat.gravity_magnitude)
+    load = jnp.max(jnp.abs(jnp.concatenate([jnp.ravel(c.p) for c in flat.contacts]))) + weight
     far = solve_scene(relax(lambda s: 1e3 * (1.0 + load)), settings=settings)
     forces = jnp.where(use_near[:, None, None], near.forces_body, far.forces_body)
     return forces, use_near | (far.converged & (far.lower > 0))

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..model import scene as sc
 from ..model import statics
-from ..model.scene import GRAVITY, Scene
+from ..model.scene import Scene
 from ..numerics.pytree import pytree_dataclass
 from ..solve import (
     BarrierSettings,
@@ -241,7 +241,7 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
     eq = jnp.max(jnp.abs(jnp.einsum("bij,bj->bi", W, Cs) - jax.lax.stop_gradient(rhs)), axis=-1)
     f_contact, f_body = jax.vmap(statics.scene_forces)(flat, Cs)
     pmax = jnp.max(jnp.stack([jnp.max(jnp.abs(c.p), axis=-1) for c in flat.contacts]), axis=0)
-    force_scale = jax.lax.stop_gradient(1.0 + flat.mass * GRAVITY + pmax)
+    force_scale = jax.lax.stop_gradient(1.0 + flat.mass * flat.gravity_magnitude + pmax)
     converged = (
         jnp.isfinite(value)
         & jnp.isfinite(upper)

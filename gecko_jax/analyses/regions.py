@@ -22,10 +22,10 @@ must supply:
 * **Tool force** ``s`` (N) that the robot applies at a body-frame ``point``
   along unit ``direction`` (e.g. a drill pushed into the wall): the world
   pushes back, so ``beta = (d, point x d)``.
-* **Payload** ``s`` (kg) hung at ``point``: a load ``s GRAVITY g`` there,
-  ``beta = -(GRAVITY g, point x GRAVITY g)``.
+* **Payload** ``s`` (kg) hung at ``point``: a load ``s G g`` there (``G`` the scene's
+  ``gravity_magnitude``), ``beta = -(G g, point x G g)``.
 * **Acceleration** ``s`` (m/s^2) of the COM along unit ``direction`` (no
-  rotation): the contacts supply ``mass (a - GRAVITY g)``, ``beta = (mass d, 0)``.
+  rotation): the contacts supply ``mass (a - G g)``, ``beta = (mass d, 0)``.
 
 Each LP is solved by the margin solver's interior point (``solver``'s general
 mode, exact), batched, with a certified bracket (``lower``: a primal point
@@ -45,7 +45,7 @@ import numpy.typing as npt
 from jax.typing import DTypeLike
 
 from ..model import scene as sc
-from ..model.scene import GRAVITY, Scene
+from ..model.scene import Scene
 from ..model.validation import as_finite, check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
 from .loads import ACTIVE, load_dtype, solve_loads_unchecked
@@ -149,7 +149,7 @@ def default_box(scene: Scene, plane=DEFAULT_PLANE, margin_m: float = 0.15) -> np
 
 def _com_beta(scene, plane):
     """``(..., 2, r)``: the wrench the contacts must add per metre of COM shift along each plane axis."""
-    F = -jnp.asarray(scene.mass)[..., None] * GRAVITY * jnp.asarray(scene.gravity)
+    F = -(jnp.asarray(scene.mass) * jnp.asarray(scene.gravity_magnitude))[..., None] * jnp.asarray(scene.gravity)
     cols = [jnp.concatenate([jnp.zeros_like(F), jnp.cross(plane[j], F)], -1) for j in range(2)]
     return jnp.stack(cols, -2)[..., np.asarray(scene.wrench_rows)]
 

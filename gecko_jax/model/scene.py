@@ -9,8 +9,9 @@ reference LP and the experiments share (docs: ``docs/model.md``, "Scenes"):
   frame (N), a ``basis`` of the force it can carry, and per row whether the
   row counts in the margin (``margin_rows``) or is a hard constraint;
 * ``gravity``: the unit direction of gravity in the body frame;
-* ``mass``: kg. The contacts balance ``-mass * GRAVITY * gravity`` and no
-  moment about the COM.
+* ``mass``: kg; ``gravity_magnitude``: m/s^2 (default :data:`GRAVITY`, Earth's; Mars' 3.71
+  for a planetary climber). The contacts balance ``-mass * gravity_magnitude * gravity`` and
+  no moment about the COM.
 
 Today's robot on one plane (``Robot`` + incline + foot angles phi) is one
 instance, :func:`from_robot`: feet rotated by phi about Z, gravity
@@ -190,17 +191,20 @@ class Scene:
             moment x, y, z). A row that no contact can load and that gravity
             does not load (0 = 0) must be dropped: fore-aft-only StickyBot drops
             force x (docs/model.md, "Equilibrium").
+        gravity_magnitude: ``(...)`` m/s^2, > 0 (default :data:`GRAVITY`).
     """
 
     contacts: tuple
     gravity: Leaf
     mass: Leaf
     wrench_rows: tuple = WRENCH_ROWS
+    gravity_magnitude: Leaf = GRAVITY
 
     def __post_init__(self):
         object.__setattr__(self, "contacts", tuple(self.contacts))
         object.__setattr__(self, "gravity", as_leaf(self.gravity))
         object.__setattr__(self, "mass", as_leaf(self.mass))
+        object.__setattr__(self, "gravity_magnitude", as_leaf(self.gravity_magnitude))
         object.__setattr__(self, "wrench_rows", tuple(int(r) for r in self.wrench_rows))
 
     @property
@@ -374,7 +378,11 @@ def _leaf_batch(name, x, core):
 
 def batch_shape(scene: Scene) -> tuple:
     """The broadcast batch shape of a scene's arrays."""
-    shapes = [_leaf_batch("gravity", scene.gravity, 1), _leaf_batch("mass", scene.mass, 0)]
+    shapes = [
+        _leaf_batch("gravity", scene.gravity, 1),
+        _leaf_batch("mass", scene.mass, 0),
+        _leaf_batch("gravity_magnitude", scene.gravity_magnitude, 0),
+    ]
     for c in scene.contacts:
         for k, core in _CORE_NDIM.items():
             shapes.append(_leaf_batch(f"contact {c.name!r} {k}", getattr(c, k), core))
@@ -387,7 +395,12 @@ def batch_shape(scene: Scene) -> tuple:
 def map_leaves(scene: Scene, fn) -> Scene:
     """Apply ``fn(x, core_ndim)`` to every array of the scene."""
     cs = tuple(c.replace(**{k: fn(getattr(c, k), core) for k, core in _CORE_NDIM.items()}) for c in scene.contacts)
-    return scene.replace(contacts=cs, gravity=fn(scene.gravity, 1), mass=fn(scene.mass, 0))
+    return scene.replace(
+        contacts=cs,
+        gravity=fn(scene.gravity, 1),
+        mass=fn(scene.mass, 0),
+        gravity_magnitude=fn(scene.gravity_magnitude, 0),
+    )
 
 
 def broadcast_flat(scene: Scene, batch: tuple, dtype=None) -> Scene:
@@ -455,6 +468,7 @@ def scene_to_dict(scene: Scene, forces=None) -> dict:
     """
     out = dict(
         gravity_body=np.asarray(scene.gravity, float).tolist(),
+        gravity_magnitude=float(scene.gravity_magnitude),
         mass=float(scene.mass),
         lateral_internal=scene.lateral_internal,
         contacts=[],
@@ -509,4 +523,5 @@ def scene_from_dict(d: dict) -> Scene:
             )
         )
     rows = tuple(d.get("wrench_rows", WRENCH_ROWS))
-    return Scene(tuple(contacts), np.asarray(d["gravity_body"], float), float(d["mass"]), rows)
+    g = float(d.get("gravity_magnitude", GRAVITY))  # files written before the field: Earth's
+    return Scene(tuple(contacts), np.asarray(d["gravity_body"], float), float(d["mass"]), rows, g)

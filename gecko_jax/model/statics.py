@@ -223,7 +223,7 @@ def scene_equilibrium(scene: Scene, xp=jnp):
 
 def scene_load(scene: Scene, xp=jnp):
     """``b (r,)`` of :func:`scene_equilibrium` alone: minus gravity's wrench on the COM (its moment vanishes)."""
-    g = scene.mass * GRAVITY * scene.gravity
+    g = scene.mass * scene.gravity_magnitude * scene.gravity
     b = xp.concatenate([-g, xp.zeros_like(g)], -1)
     if tuple(scene.wrench_rows) == (0, 1, 2, 3, 4, 5):
         return b

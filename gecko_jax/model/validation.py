@@ -213,12 +213,17 @@ def check_scene(scene: Scene) -> None:
     gn = np.linalg.norm(g, axis=-1)
     if np.any(np.abs(gn - 1.0) > 1e-6):
         raise ValueError(
-            f"scene.gravity must be a unit vector (|g| = 1 to 1e-6; the load is mass * {GRAVITY} * g); "
+            f"scene.gravity must be a unit vector (|g| = 1 to 1e-6; the load is mass * gravity_magnitude * g); "
             f"got |g| = {float(gn.ravel()[np.argmax(np.abs(gn - 1.0).ravel())])}"
         )
     mass = as_finite("scene.mass", scene.mass)
     if np.any(mass <= 0):
         raise ValueError(f"scene.mass must be > 0 kg; got {float(mass.min())}")
+    gm = as_finite("scene.gravity_magnitude", scene.gravity_magnitude)
+    if np.any(gm <= 0):
+        raise ValueError(
+            f"scene.gravity_magnitude must be > 0 m/s^2 (default {GRAVITY}, Earth's); got {float(gm.min())}"
+        )
     n_margin = 0
     for j, c in enumerate(scene.contacts):
         who = f"contacts[{j}] ({c.name or 'unnamed'})"
@@ -274,7 +279,8 @@ def _check_rank(scene: Scene, batch) -> None:
             one = jax.tree_util.tree_map(lambda x: np.asarray(x, float), scene.replace(wrench_rows=WRENCH_ROWS))
             one = map_leaves(one, lambda x, core: x[(0,) * (np.ndim(x) - core)])
             W = scene_equilibrium(one, xp=np)[0][None]
-            g = np.asarray(scene.mass, float)[..., None] * GRAVITY * np.asarray(scene.gravity, float)
+            weight = np.asarray(scene.mass, float) * np.asarray(scene.gravity_magnitude, float)
+            g = weight[..., None] * np.asarray(scene.gravity, float)
             b = np.concatenate([-g, np.zeros_like(g)], -1).reshape(-1, 6)
         else:
             flat_full = broadcast_flat(scene, batch, dtype).replace(wrench_rows=WRENCH_ROWS)

@@ -9,6 +9,7 @@ with the redundant X force balance this creates).
 from __future__ import annotations
 
 import dataclasses
+import typing
 import warnings
 
 import numpy as np
@@ -268,7 +269,7 @@ def _scene_constraints(scene, nv, idx_d=None, floor=0.0):
             e[k] = 1.0
             A_eq[:3, 3 * j + k] = e
             A_eq[3:, 3 * j + k] = np.cross(r, e)
-    b_eq[:3] = -float(scene.mass) * _G * np.asarray(scene.gravity, float)
+    b_eq[:3] = -float(scene.mass) * float(scene.gravity_magnitude) * np.asarray(scene.gravity, float)
     eqs, eq_rhs = [A_eq], [b_eq]
     rows, rhs = [], []
     for j, c in enumerate(cs):
@@ -689,7 +690,7 @@ def com_wrench(scene, plane):
     Moving the COM to ``c`` keeps the contacts' total force ``F`` and asks them for the moment
     ``c x F`` about the old COM (no moment about ``c``).
     """
-    F = -float(scene.mass) * _G * np.asarray(scene.gravity, float)
+    F = -float(scene.mass) * float(scene.gravity_magnitude) * np.asarray(scene.gravity, float)
     P = np.asarray(plane, float)
     return [np.concatenate([np.zeros(3), np.cross(P[j], F)]) for j in range(2)]
 
@@ -727,7 +728,7 @@ def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None)
     ``>= floor`` (HiGHS; conventions of :func:`gecko_jax.analyses.capacity.capacity`); ``cap`` bounds the value."""
     g = np.asarray(scene.gravity, float)
     if kind == "payload":
-        f = -_G * g
+        f = -float(scene.gravity_magnitude) * g
         w = np.concatenate([f, np.cross(np.asarray(point, float), f)])
     else:
         d = np.asarray(direction, float)
@@ -794,3 +795,35 @@ def slsqp_committed(scene, p_std):
     if not sol.success:
         raise RuntimeError(f"SLSQP did not converge on the committed program: {sol.message}")
     return -sol.fun
+
+
+def cvxpy_committed(scene, p_std):
+    """The committed program as ReachBot's planner writes it (``reachbot_manipulation``'s
+    ``tension_planner.py`` and ``metrics.py``): cvxpy's ``log_normcdf``, a quadratic approximation of
+    ``log Phi``, on the epigraph form (one score per contact with random rows), by Clarabel.
+
+    Returns ``(value, C)``: cvxpy's objective (its approximate ``log P``) and the unknowns it chose
+    (:func:`gecko_jax.model.statics.scene_rows`' columns). Needs cvxpy (the test extra).
+    """
+    import cvxpy as cp
+
+    from ..model import statics
+
+    A, p = (np.asarray(x, float) for x in statics.scene_rows(scene))
+    W, b = (np.asarray(x, float) for x in statics.scene_equilibrium(scene))
+    norms = np.concatenate([np.linalg.norm(np.asarray(c.A), axis=-1) for c in scene.contacts])
+    sig = np.concatenate([np.asarray(s, float) for s in p_std]) / norms
+    owner = np.concatenate([np.full(c.n_rows, i) for i, c in enumerate(scene.contacts)])
+    rand = sig > 0
+    has = sorted({int(o) for o in owner[rand]})
+    C = cp.Variable(A.shape[1])
+    t = cp.Variable(len(has))
+    cons = [W @ C == b, A[~rand] @ C >= p[~rand]]
+    for k, c in enumerate(has):
+        rows = rand & (owner == c)
+        cons.append((A[rows] @ C - p[rows]) / sig[rows] >= t[k])
+    prob = cp.Problem(cp.Maximize(cp.sum(cp.log_normcdf(t))), cons)
+    prob.solve(solver=cp.CLARABEL)
+    if prob.status != cp.OPTIMAL:
+        raise RuntimeError(f"cvxpy did not solve the committed program: {prob.status}")
+    return float(typing.cast(float, prob.value)), np.asarray(C.value, float)
