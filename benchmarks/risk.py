@@ -98,11 +98,68 @@ def committed_row(args):
     ref = np.array([reference.slsqp_committed(x, p_std) for x in one])
     peer = contacts.best(lambda: [reference.slsqp_committed(x, p_std) for x in one], args.repeats) / len(one)
     err = float(np.max(np.abs(np.asarray(cp.log_p)[: len(one)] - ref)))
+    cvx = cvxpy_peer(one, p_std, args.repeats)
+    cvx_txt = (
+        ""
+        if cvx is None
+        else f"; cvxpy (ReachBot's log_normcdf, DPP-parameterized, Clarabel) {1e3 * cvx[0]:.1f} ms a stance "
+        f"({cvx[0] * args.stances / best:.0f}x), its log P (exact log Phi at its forces) within {cvx[1]:.1e} "
+        "of SLSQP's, "
+        f"its own objective off by up to {cvx[2]:.1e}"
+    )
     print(
         f"committed P(hold), {args.stances} stances in one call: {best:.2f} s = {1e3 * best / args.stances:.2f} ms a "
         f"stance ({int(np.sum(cp.converged))} converged); scipy SLSQP {1e3 * peer:.1f} ms a stance "
-        f"({peer * args.stances / best:.0f}x); max |log P - SLSQP's| on {len(one)}: {err:.1e}"
+        f"({peer * args.stances / best:.0f}x); max |log P - SLSQP's| on {len(one)}: {err:.1e}{cvx_txt}"
     )
+    return ref
+
+
+def cvxpy_peer(scenes, p_std, repeats):
+    """cvxpy's per-stance solve as ReachBot plans (``tension_planner.py``: one problem, its load a DPP
+    parameter, re-solved per stance; every stance here shares its equilibrium matrix and rows, the load
+    changes with the incline): ``(seconds a stance, max |exact log P at its forces - SLSQP's|, max
+    |its objective - exact|)``, warm-up + best of N; None without cvxpy."""
+    try:
+        import cvxpy as cp
+    except ImportError:
+        return None
+    import scipy.special
+
+    from gecko_jax.model import statics
+
+    A, p = (np.asarray(x) for x in statics.scene_rows(scenes[0]))
+    W = np.asarray(statics.scene_equilibrium(scenes[0])[0])
+    loads = [np.asarray(statics.scene_equilibrium(x)[1]) for x in scenes]
+    norms = np.concatenate([np.linalg.norm(np.asarray(c.A), axis=-1) for c in scenes[0].contacts])
+    sig = np.concatenate([np.asarray(x, float) for x in p_std]) / norms
+    owner = np.concatenate([np.full(c.n_rows, i) for i, c in enumerate(scenes[0].contacts)])
+    rand = sig > 0
+    has = sorted({int(o) for o in owner[rand]})
+    b = cp.Parameter(W.shape[0])
+    C, t = cp.Variable(A.shape[1]), cp.Variable(len(has))
+    cons = [W @ C == b, A[~rand] @ C >= p[~rand]]
+    cons += [
+        (A[rand & (owner == c)] @ C - p[rand & (owner == c)]) / sig[rand & (owner == c)] >= t[k]
+        for k, c in enumerate(has)
+    ]
+    prob = cp.Problem(cp.Maximize(cp.sum(cp.log_normcdf(t))), cons)
+
+    def solve_all():
+        out = []
+        for load in loads:
+            b.value = load
+            prob.solve(solver=cp.CLARABEL)
+            score = (A @ C.value - p) / np.where(rand, sig, 1.0)
+            exact = sum(float(scipy.special.log_ndtr(score[rand & (owner == c)].min())) for c in has)
+            out.append((exact, float(prob.value)))
+        return out
+
+    res = solve_all()
+    secs = contacts.best(solve_all, repeats) / len(scenes)
+    exact = np.array([r[0] for r in res])
+    ref = np.array([reference.slsqp_committed(x, p_std) for x in scenes])
+    return secs, float(np.max(np.abs(exact - ref))), float(np.max(np.abs(np.array([r[1] for r in res]) - exact)))
 
 
 if __name__ == "__main__":

@@ -1,10 +1,11 @@
-"""Experiment kinds 'risk' and 'contingency' (gecko_jax.analyses.risk and .committed).
+"""Experiment kinds 'risk', 'contingency' and 'design_risk' (gecko_jax.analyses.risk, .committed, .design).
 
 'risk' writes ``risk.json`` (per incline and spread: the scene with each contact's ``p_std``, the
 committed probability and forces, the adaptive probability with its interval, the chance
 margins) and ``risk.png``; 'contingency' writes ``contingency.json`` (per robot, incline and
 k: every removed subset's margin, the worst named; the step's N-1 through the cycle) and
-``contingency.png``.
+``contingency.png``; 'design_risk' writes ``design_risk.json`` (StickyBot, the max-margin design and the
+design that maximizes the committed P(hold), each checked per incline) and ``design_risk.png``.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from tqdm.auto import tqdm
 
 from .common import default_dofs, grid_points, intervals, json_number, spread_indices, summary_of, to_numpy
 from .registry import Experiment
-from .schema import Config, gait_step_kwargs, shipped_robot
+from .schema import Config, design_space, gait_step_kwargs, shipped_robot
 
 RISK_FILE = "risk.json"
 CONTINGENCY_FILE = "contingency.json"
@@ -483,7 +484,100 @@ def run_contingency(cfg: Config, out_dirs):
     return summary
 
 
+def run_design_risk(cfg: Config, out_dirs):
+    """The max-margin design (design.optimize, from StickyBot's geometry with its best 15 deg angles)
+    against the design that maximizes the committed P(hold) (design.optimize_committed, from the
+    max-margin one), with StickyBot itself: each checked by the committed probability, the adaptive
+    one (Monte Carlo) and the exact margin, per incline."""
+    import jax.numpy as jnp
+
+    from gecko_jax.analyses import design as D
+    from gecko_jax.analyses import risk
+    from gecko_jax.model import scene as sc
+
+    from .design_run import baseline
+
+    r = cfg.experiment.design_risk
+    space = dataclasses.replace(design_space(cfg), inclines_deg=tuple(float(x) for x in r.inclines_deg))
+    sb_space, sb = baseline(cfg, space)
+    ang, _, _ = D.grid_angles(sb_space, sb, 15.0)
+    sb = dataclasses.replace(sb, angles=jnp.asarray(ang))
+    mm, mm_log = D.optimize(
+        space, sb, steps=r.margin_steps, learning_rate=cfg.experiment.design.learning_rate, log_every=r.margin_steps
+    )
+    pd, pd_log = D.optimize_committed(
+        space, mm, r.spread, steps=r.steps, learning_rate=r.learning_rate, progress=cfg.solver.progress
+    )
+
+    def check(sp, design, name):
+        robot, adh, angles = D.build(sp, design)
+        inc = np.asarray(sp.inclines_deg)
+        scene = to_numpy(sc.from_robot(robot, adh, inc, angles, lateral_internal=sp.lateral_internal))
+        flat = sc.broadcast_flat(scene, (len(inc),))
+        hp = []
+        for i in range(len(inc)):
+            one = to_numpy(sc.take(flat, i))
+            hp.append(
+                risk.hold_probability(
+                    one, risk.strength_std(one, r.spread * sp.f_max), samples=r.samples, seed=cfg.seed
+                )
+            )
+        log_p = np.asarray(D.committed_log_p(sp, design, r.spread))
+        return dict(
+            name=name,
+            foot_positions=np.asarray(robot.foot_positions).tolist(),
+            tail_position=None if robot.tail_position is None else np.asarray(robot.tail_position).tolist(),
+            alpha_deg=float(adh.alpha_deg),
+            foot_angles_deg=np.asarray(angles).tolist(),
+            margin_lp=np.asarray(D.exact_margins(sp, design)).tolist(),
+            log_p_committed=[json_number(x) for x in log_p],
+            p_committed=np.exp(log_p).tolist(),
+            p_adaptive=[float(np.asarray(h.p)) for h in hp],
+            ci=[[float(np.asarray(h.ci_low)), float(np.asarray(h.ci_high))] for h in hp],
+            constraint_violation=D.constraint_violation(sp, design),
+        )
+
+    designs = [check(sb_space, sb, cfg.robot.name), check(space, mm, "max_margin"), check(space, pd, "max_p_hold")]
+    doc = dict(
+        inclines_deg=list(space.inclines_deg),
+        spread=r.spread,
+        f_max_N=space.f_max,
+        samples=r.samples,
+        seed=cfg.seed,
+        designs=designs,
+        log=dict(max_margin=mm_log, max_p_hold=pd_log),
+    )
+
+    def joint(d):
+        return float(np.prod(d["p_committed"]))
+
+    summary = summary_of(
+        cfg,
+        inclines_deg=list(space.inclines_deg),
+        spread=r.spread,
+        designs={
+            d["name"]: dict(
+                worst_margin_lp=float(min(d["margin_lp"])),
+                p_committed=d["p_committed"],
+                p_adaptive=d["p_adaptive"],
+                p_committed_every_incline=joint(d),
+            )
+            for d in designs
+        },
+        statement=(
+            f"Maximizing P(hold) ({r.spread:.0%} spread in F_max) instead of the margin: committed P(hold) at "
+            f"every incline {joint(designs[2]):.3f} against {joint(designs[1]):.3f} (max margin) and "
+            f"{joint(designs[0]):.3f} ({cfg.robot.name}); worst exact margin {min(designs[2]['margin_lp']):.3f} "
+            f"against {min(designs[1]['margin_lp']):.3f} and {min(designs[0]['margin_lp']):.3f} N."
+        ),
+    )
+    title = f"Designs for P(hold), F_max ~ N({space.f_max:g} N, {r.spread:.0%}) on every foot"
+    _write(out_dirs, "design_risk", doc, "plot_design_risk", title)
+    return summary
+
+
 EXPERIMENTS = (
     Experiment("risk", run_risk, sections=("risk",)),
     Experiment("contingency", run_contingency, sections=("contingency", "gait")),
+    Experiment("design_risk", run_design_risk, sections=("design_risk", "design")),
 )

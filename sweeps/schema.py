@@ -895,6 +895,31 @@ class ContingencyConfig:
 
 
 @dataclass
+class DesignRiskConfig:
+    """Designs that maximize the committed P(hold) (gecko_jax.analyses.design.optimize_committed; kind
+    'design_risk'), against the max-margin design; the design space is experiment.design's."""
+
+    inclines_deg: list[float] = field(default_factory=lambda: [90.0, 110.0, 135.0])
+    spread: float = 0.2  # sd / mean of every foot's F_max
+    margin_steps: int = 60  # Adam steps of the max-margin design (design.optimize), from StickyBot's
+    steps: int = 40  # Adam steps of the P(hold) design, from the max-margin one
+    learning_rate: float = 0.01
+    samples: int = 100_000  # Monte Carlo samples per design and incline
+
+    def check(self, key: str):
+        from gecko_jax.analyses.risk import MIN_SAMPLES
+
+        if not self.inclines_deg or any(not -180 <= x <= 180 for x in self.inclines_deg):
+            raise ConfigError(f"{key}.inclines_deg must list inclines in [-180, 180] deg; got {self.inclines_deg}")
+        if not 0 < self.spread < 1:
+            raise ConfigError(f"{key}.spread must lie in (0, 1) (sd / mean); got {self.spread}")
+        if self.margin_steps < 1 or self.steps < 1 or not self.learning_rate > 0:
+            raise ConfigError(f"{key}: need margin_steps >= 1, steps >= 1 and learning_rate > 0")
+        if self.samples < MIN_SAMPLES:
+            raise ConfigError(f"{key}.samples must be >= {MIN_SAMPLES}; got {self.samples}")
+
+
+@dataclass
 class ExperimentConfig:
     name: str = "fig8"
     kind: str = "orientation_map"
@@ -926,6 +951,7 @@ class ExperimentConfig:
     actuation: ActuationConfig = field(default_factory=ActuationConfig)
     risk: RiskConfig = field(default_factory=RiskConfig)
     contingency: ContingencyConfig = field(default_factory=ContingencyConfig)
+    design_risk: DesignRiskConfig = field(default_factory=DesignRiskConfig)
 
     def __post_init__(self):
         self.axes = {str(k): _axis(f"experiment.axes.{k}", v) for k, v in self.axes.items()}

@@ -183,3 +183,42 @@ def test_envelope_excluding_layouts_fails_at_start():
                     overrides=["experiment=design_overhang", "experiment.design.envelope=[0.02,0.02]"],
                 )
             )
+
+
+def _design_scene(space, design, task):
+    """One task's scene of a design, built from the design's plain numbers (not from D.build's arrays)."""
+    import gecko_jax as gj
+    from gecko_jax.model import scene as sc
+
+    robot, adh, ang = D.build(space, design)
+    rb = gj.Robot(np.asarray(robot.foot_positions), float(space.mass), np.asarray(robot.tail_position))
+    limit = gj.DirectionalAdhesion(space.mu, float(adh.alpha_deg), space.f_max)
+    s = sc.from_robot(
+        rb, limit, space.inclines_deg[task], np.asarray(ang)[task], lateral_internal=space.lateral_internal
+    )
+    return jax.tree_util.tree_map(np.asarray, s)
+
+
+@pytest.mark.full
+def test_optimize_committed_raises_the_committed_probability_checked_by_slsqp():
+    """Adam on sum_tasks log P(hold) (the committed probability, 20% spread in F_max) from StickyBot's
+    geometry: the best iterate is never worse than the start, and its log P per task is SLSQP's with
+    the exact log Phi on the scene rebuilt from the design (1e-6: SLSQP's ftol 1e-14, our bound ~2e-9)."""
+    import gecko_jax as gj
+    from gecko_jax.analyses import risk
+    from gecko_jax.solve import reference
+
+    space = D.DesignSpace(inclines_deg=(90.0, 135.0), lateral_internal=False, tail_range=None)
+    fp = np.asarray(gj.stickybot().foot_positions)
+    start = D.Design(jnp.asarray(fp[[0, 3], :2]), jnp.zeros((2, 2)), jnp.asarray(25.0), jnp.asarray(-0.47))
+    ang, _, _ = D.grid_angles(space, start, 15.0)
+    start = dataclasses.replace(start, angles=jnp.asarray(ang))
+    best, log = D.optimize_committed(space, start, 0.2, steps=6, learning_rate=0.01)
+    assert log[0]["sum_log_p"] is not None and len(log) == 7
+    got = np.asarray(D.committed_log_p(space, best, 0.2))
+    assert np.sum(got) >= log[0]["sum_log_p"] - 1e-12
+    assert np.sum(got) > log[0]["sum_log_p"] + 1e-3  # it moved: the start is not a stationary point
+    for task in range(space.n_tasks):
+        s = _design_scene(space, best, task)
+        ref = reference.slsqp_committed(s, risk.strength_std(s, 0.2 * space.f_max))
+        np.testing.assert_allclose(got[task], ref, atol=1e-6)

@@ -435,6 +435,32 @@ def test_risk_experiments_write_documented_files(tmp_path):
         assert case["worst"]["removed"] == worst["removed"]
     st = data["step"]
     assert len(st["t"]) == len(st["worst"]) == len(st["removed_margin"]["foot1"])
+
+    cfg = compose_config(
+        [
+            "experiment=design_risk",
+            "experiment.design_risk.margin_steps=4",
+            "experiment.design_risk.steps=3",
+            "experiment.design_risk.samples=500",
+            *small,
+        ]
+    )
+    s = run_experiment(cfg, str(tmp_path / "design_risk"))
+    data = json.loads((tmp_path / "design_risk.json").read_text())
+    assert [d["name"] for d in data["designs"]] == ["stickybot", "max_margin", "max_p_hold"]
+    # The P(hold) design starts from the max-margin one and keeps its best iterate.
+    assert np.sum(data["designs"][2]["log_p_committed"]) >= np.sum(data["designs"][1]["log_p_committed"]) - 1e-12
+    for d in data["designs"]:
+        rb = gj.Robot(np.asarray(d["foot_positions"]), 0.45, np.asarray(d["tail_position"]))
+        limit = gj.DirectionalAdhesion(1.0, d["alpha_deg"], data["f_max_N"])
+        for task, inc in enumerate(data["inclines_deg"]):
+            one = sc.from_robot(rb, limit, inc, np.asarray(d["foot_angles_deg"])[task], lateral_internal=False)
+            one = jax.tree_util.tree_map(np.asarray, one)
+            ref = reference.slsqp_committed(one, risk.strength_std(one, data["spread"] * data["f_max_N"]))
+            np.testing.assert_allclose(d["log_p_committed"][task], ref, atol=1e-6)
+            np.testing.assert_allclose(d["margin_lp"][task], reference.lp_scene_margin(one), atol=1e-6)
+            assert d["ci"][task][0] <= d["p_adaptive"][task] <= d["ci"][task][1]
+            assert d["ci"][task][1] >= d["p_committed"][task]  # adaptive >= committed
     assert (tmp_path / "risk.png").stat().st_size > 10_000 and (tmp_path / "contingency.png").stat().st_size > 10_000
 
 

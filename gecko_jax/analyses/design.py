@@ -40,6 +40,8 @@ __all__ = [
     "best_angles",
     "constraint_violation",
     "softmin",
+    "committed_log_p",
+    "optimize_committed",
 ]
 
 
@@ -396,6 +398,54 @@ def optimize(
                     softmin=f"{float(soft):.4f} N", exact_worst=f"{log[-1]['exact_worst']:.4f} N", refresh=False
                 )
     bar.close()
+    return best, log
+
+
+def committed_log_p(space: DesignSpace, design: Design, spread: float):
+    """``(tasks,)`` the committed ``log P(hold)`` of every task (:mod:`.committed`) with every foot's
+    ``F_max ~ N(f_max, spread f_max)`` (Eq. 1's cap row; the tail deterministic); ``-inf`` where the
+    deterministic rows cannot all hold."""
+    from ..model import scene as sc
+    from .committed import committed_probability
+
+    robot, adh, ang = build(space, design)
+    scene = sc.from_robot(robot, adh, jnp.asarray(space.inclines_deg), ang, lateral_internal=space.lateral_internal)
+    cap = jnp.asarray([0.0, 0.0, 0.0, spread * space.f_max])  # DirectionalAdhesion's rows: the cap is the 4th
+    p_std = [cap if c.model == "directional_adhesion" else jnp.zeros(c.n_rows) for c in scene.contacts]
+    return committed_probability(scene, p_std).log_p
+
+
+def optimize_committed(
+    space: DesignSpace, start: Design, spread: float, *, steps=40, learning_rate=0.01, progress=False
+):
+    """Adam ascent of ``sum_tasks log P(hold)`` (the committed probability that the design holds at
+    every task, the tasks independent: :func:`committed_log_p`) with projection after each step, from
+    ``start`` (a design that holds at every task: elsewhere ``log P = -inf`` and there is no gradient).
+
+    Eager (the committed solve's phase one runs on the host). Returns ``(best design, log)``: the
+    best iterate by its ``sum log P``; ``log`` per step its ``sum log P``.
+    """
+    import optax
+    from tqdm.auto import tqdm
+
+    opt = optax.adam(learning_rate)
+    z = _to_z(project(space, start))
+    state = opt.init(typing.cast(typing.Any, z))
+
+    def value(zz):
+        return jnp.sum(committed_log_p(space, _from_z(zz), spread))
+
+    best, best_val, log = _from_z(z), -np.inf, []
+    for k in tqdm(range(steps + 1), desc="design for P(hold)", unit="step", disable=not progress):
+        val, g = jax.value_and_grad(value)(z)
+        val = float(val)
+        log.append(dict(step=k, sum_log_p=val if np.isfinite(val) else None))
+        if np.isfinite(val) and val > best_val:
+            best, best_val = _from_z(z), val
+        if k == steps or not np.isfinite(val) or not all(np.all(np.isfinite(x)) for x in jax.tree_util.tree_leaves(g)):
+            break  # a step left the feasible stances (or the last step): keep the best iterate
+        upd, state = opt.update(jax.tree_util.tree_map(lambda a: -a, g), state, z)
+        z = _to_z(project(space, _from_z(typing.cast(Design, optax.apply_updates(z, upd)))))
     return best, log
 
 

@@ -36,12 +36,16 @@ from jax.typing import ArrayLike, DTypeLike
 
 from ..model import scene as sc
 from ..model import statics
+from ..model.robot import Robot
 from ..model.scene import Scene
 from ..model.validation import check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
 from ..solve import BarrierSettings
 from ..solve.solution import SceneSolution
 from .margin import solve_scene
+
+if typing.TYPE_CHECKING:
+    from .gait import Step
 
 __all__ = [
     "HoldProbability",
@@ -400,7 +404,13 @@ def contingency(scene: Scene, k: int = 1, *, settings: BarrierSettings | None = 
 
 
 def step_contingency(
-    robot, limit, step, *, k: int = 1, lateral_internal: bool = True, settings: BarrierSettings | None = None
+    robot: Robot,
+    limit: typing.Any,
+    step: Step,
+    *,
+    k: int = 1,
+    lateral_internal: bool = True,
+    settings: BarrierSettings | None = None,
 ) -> tuple:
     """The N-k margin at every sample of a climbing step (which foot must not fail when).
 
@@ -413,8 +423,12 @@ def step_contingency(
     the feet that carry the body may fail.
 
     Args:
-        robot: :class:`~gecko_jax.Robot`; limit: the feet's contact model (one for every foot);
-        step: a :class:`~.gait.Step` (e.g. :func:`~.gait.trot_step`); k: contacts removed at once.
+        robot: the robot (its nominal foot positions are the step's).
+        limit: the feet's contact model (one for every foot).
+        step: a :class:`~.gait.Step` (e.g. :func:`~.gait.trot_step`).
+        k: contacts removed at once.
+        lateral_internal: as in :func:`~gecko_jax.model.scene.from_robot`.
+        settings: of the solves; default ``BarrierSettings.exact()``.
 
     Returns:
         One :class:`Contingency` per sample (``None`` where fewer than ``k + 1`` contacts hold);

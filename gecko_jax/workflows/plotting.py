@@ -39,6 +39,7 @@ __all__ = [
     "plot_motor_sizing",
     "plot_risk",
     "plot_contingency",
+    "plot_design_risk",
 ]
 
 
@@ -889,5 +890,41 @@ def plot_contingency(doc, path, *, title):
         ax.set_title(f"climbing step, {st['incline_deg']:g} deg, {st['stride_hz']:g} Hz", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    _save(fig, path)
+
+
+def plot_design_risk(doc, path, *, title):
+    """Left: the designs' feet (and tails); right: their committed (bars) and adaptive (markers, Wilson
+    interval) P(hold) per incline, the exact worst margin in the legend."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10.5, 4.2), constrained_layout=True)
+    designs = doc["designs"]
+    inc = doc["inclines_deg"]
+    width = 0.8 / len(designs)
+    for n, d in enumerate(designs):
+        color = f"C{n}"
+        feet = np.asarray(d["foot_positions"])
+        ms = 10 - 2.5 * n  # larger first: coincident feet stay visible
+        ax.plot(feet[:, 0], feet[:, 1], "s", color=color, ms=ms, label=d["name"])
+        if d["tail_position"] is not None:
+            ax.plot(d["tail_position"][0], d["tail_position"][1], "^", color=color, ms=ms)
+        x = np.arange(len(inc)) + (n - (len(designs) - 1) / 2) * width
+        label = f"{d['name']} (worst margin {min(d['margin_lp']):.3f} N)"
+        bx.bar(x, d["p_committed"], width, color=color, alpha=0.6, label=label)
+        p = np.asarray(d["p_adaptive"])
+        ci = np.asarray(d["ci"])
+        bx.errorbar(x, p, yerr=np.maximum([p - ci[:, 0], ci[:, 1] - p], 0.0), fmt="o", ms=3, color=color, capsize=2)
+    ax.set_aspect("equal")
+    ax.set_xlim(-0.3, 0.3)
+    ax.set_xlabel("x, lateral (m)")
+    ax.set_ylabel("y, fore-aft (m)")
+    ax.set_title("feet (squares) and tail (triangle)", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    bx.set_xticks(np.arange(len(inc)), [f"{x:g} deg" for x in inc])
+    bx.set_ylabel("P(hold): committed (bars), adaptive (markers)")
+    bx.set_ylim(0, 1.05)
+    bx.legend(fontsize=7)
+    bx.grid(alpha=0.3, axis="y")
     fig.suptitle(title, fontsize=9)
     _save(fig, path)
