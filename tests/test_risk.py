@@ -495,3 +495,41 @@ def test_reachbot_committed_tensions_against_closed_form_slsqp_and_cvxpy():
     exact_at_cvx = float(np.sum(scipy.special.log_ndtr((30 - t_cvx) / 6)))
     np.testing.assert_allclose(exact_at_cvx, closed, atol=1e-7)
     assert 1e-3 < closed - value < 5e-3  # the approximation's error, as measured
+
+
+@pytest.mark.full
+def test_committed_probability_against_slsqp_on_random_scenes():
+    """Random four-footed robots with tails (tests/helpers.random_robot), random Eq. 1 surfaces, inclines
+    and foot angles, each foot's F_max spread 10-50%: one batched call against SLSQP with the exact log
+    Phi stance by stance (1e-6 in log P, as above). A stance whose deterministic rows cannot all hold
+    gets -inf, flagged: HiGHS finds no margin > 0 for those rows alone (the random rows set far aside)."""
+    from helpers import random_adhesion, random_robot
+
+    rng = np.random.default_rng(11)
+    scenes, stds = [], []
+    for _ in range(10):
+        s = sc.from_robot(
+            random_robot(rng, n_feet=4, tail=True),
+            random_adhesion(rng),
+            float(rng.uniform(0.0, 150.0)),
+            rng.uniform(-180.0, 180.0, 4),
+            lateral_internal=False,
+        )
+        s = jax.tree_util.tree_map(np.asarray, s)
+        scenes.append(s)
+        f_max = -float(np.asarray(s.contacts[0].p)[3])
+        stds.append(risk.strength_std(s, rng.uniform(0.1, 0.5, 5) * f_max))
+    batch = sc.stack_scenes(scenes)
+    p_std = [np.stack([x[i] for x in stds]) for i in range(5)]
+    cp = committed.committed_probability(batch, p_std)
+    feasible = 0
+    for i, (s, sig) in enumerate(zip(scenes, stds, strict=True)):
+        if np.isneginf(float(cp.log_p[i])):
+            assert not bool(cp.converged[i])
+            far = shifted(s, [np.where(x > 0, 1.0, 0.0) for x in sig], -1e3)
+            assert reference.lp_scene_margin(far) <= 1e-9
+            continue
+        assert bool(cp.converged[i])
+        np.testing.assert_allclose(float(cp.log_p[i]), reference.slsqp_committed(s, sig), atol=1e-6)
+        feasible += 1
+    assert feasible >= 5  # most random stances hold: the comparison is not vacuous
