@@ -116,48 +116,31 @@ def committed_row(args):
 
 
 def cvxpy_peer(scenes, p_std, repeats):
-    """cvxpy's per-stance solve as ReachBot plans (``tension_planner.py``: one problem, its load a DPP
-    parameter, re-solved per stance; every stance here shares its equilibrium matrix and rows, the load
-    changes with the incline): ``(seconds a stance, max |exact log P at its forces - SLSQP's|, max
-    |its objective - exact|)``, warm-up + best of N; None without cvxpy."""
+    """cvxpy's per-stance solve as ReachBot plans (``reference.cvxpy_committed_problem``: one problem,
+    its load a DPP parameter, re-solved per stance; every stance here shares its equilibrium matrix
+    and rows, the load changes with the incline): ``(seconds a stance, max |exact log P at its forces -
+    SLSQP's|, max |its objective - exact|)``, warm-up + best of N; None without cvxpy."""
     try:
         import cvxpy as cp
     except ImportError:
         return None
-    import scipy.special
-
     from gecko_jax.model import statics
 
-    A, p = (np.asarray(x) for x in statics.scene_rows(scenes[0]))
-    W = np.asarray(statics.scene_equilibrium(scenes[0])[0])
+    prob, b, C = reference.cvxpy_committed_problem(scenes[0], p_std)
     loads = [np.asarray(statics.scene_equilibrium(x)[1]) for x in scenes]
-    norms = np.concatenate([np.linalg.norm(np.asarray(c.A), axis=-1) for c in scenes[0].contacts])
-    sig = np.concatenate([np.asarray(x, float) for x in p_std]) / norms
-    owner = np.concatenate([np.full(c.n_rows, i) for i, c in enumerate(scenes[0].contacts)])
-    rand = sig > 0
-    has = sorted({int(o) for o in owner[rand]})
-    b = cp.Parameter(W.shape[0])
-    C, t = cp.Variable(A.shape[1]), cp.Variable(len(has))
-    cons = [W @ C == b, A[~rand] @ C >= p[~rand]]
-    cons += [
-        (A[rand & (owner == c)] @ C - p[rand & (owner == c)]) / sig[rand & (owner == c)] >= t[k]
-        for k, c in enumerate(has)
-    ]
-    prob = cp.Problem(cp.Maximize(cp.sum(cp.log_normcdf(t))), cons)
 
     def solve_all():
         out = []
         for load in loads:
             b.value = load
             prob.solve(solver=cp.CLARABEL)
-            score = (A @ C.value - p) / np.where(rand, sig, 1.0)
-            exact = sum(float(scipy.special.log_ndtr(score[rand & (owner == c)].min())) for c in has)
-            out.append((exact, float(prob.value)))
+            out.append((np.array(C.value), float(prob.value)))
         return out
 
     res = solve_all()
     secs = contacts.best(solve_all, repeats) / len(scenes)
-    exact = np.array([r[0] for r in res])
+    # Off the clock: the exact log P of its forces, and SLSQP's optimum.
+    exact = np.array([reference.committed_log_p_at(x, p_std, r[0]) for x, r in zip(scenes, res, strict=True)])
     ref = np.array([reference.slsqp_committed(x, p_std) for x in scenes])
     return secs, float(np.max(np.abs(exact - ref))), float(np.max(np.abs(np.array([r[1] for r in res]) - exact)))
 

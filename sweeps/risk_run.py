@@ -99,7 +99,6 @@ def _needed_safety_factor(scene, mask, f_crit, spread, eps, sf_max, iterations=4
 def _reachbot_case(r, seed):
     """The ReachBot case of ``risk.json``: its scene with ``p_std``, the committed tensions and log P (ours,
     exact), cvxpy's, the adaptive probability and the chance margins."""
-    from scipy.special import log_ndtr
 
     import gecko_jax as gj
     from gecko_jax.analyses import committed, risk
@@ -142,12 +141,10 @@ def _reachbot_case(r, seed):
     except ImportError:  # cvxpy is in the test extra, not a dependency
         value = None
     if value is not None:
-        t = C  # one unknown per cable: its tension
-        exact_at_t = float(np.sum(log_ndtr((30.0 - t) / 6.0)))
         out["cvxpy"] = dict(
             log_p_log_normcdf=value,  # cvxpy's own objective value: its approximation of log Phi
-            log_p_exact_at_its_tensions=exact_at_t,
-            tensions_N=t.tolist(),
+            log_p_exact_at_its_tensions=reference.committed_log_p_at(to_numpy(scene), p_std, C),
+            tensions_N=C.tolist(),  # one unknown per cable: its tension
         )
     return out
 

@@ -744,6 +744,31 @@ def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None)
 # The committed hold probability (gecko_jax.analyses.committed), by scipy's SLSQP.
 
 
+def _committed_rows(scene, p_std):
+    """The committed program's data in :func:`gecko_jax.model.statics.scene_rows`' unknowns ``C``: rows
+    ``A C >= p`` (unit rows), equilibrium ``W C = b``, each row's sigma in the unit rows' scale, its
+    contact, whether it is random, and the contacts that have a random row."""
+    from ..model import statics
+
+    A, p = (np.asarray(x, float) for x in statics.scene_rows(scene))
+    W, b = (np.asarray(x, float) for x in statics.scene_equilibrium(scene))
+    norms = np.concatenate([np.linalg.norm(np.asarray(c.A), axis=-1) for c in scene.contacts])
+    sig = np.concatenate([np.asarray(s, float) for s in p_std]) / norms
+    owner = np.concatenate([np.full(c.n_rows, i) for i, c in enumerate(scene.contacts)])
+    rand = sig > 0
+    return A, p, W, b, sig, owner, rand, sorted({int(o) for o in owner[rand]})
+
+
+def committed_log_p_at(scene, p_std, C) -> float:
+    """The exact ``log P_hold`` (scipy's ``log_ndtr``) of the unknowns ``C`` (``scene_rows``' columns):
+    ``sum_c log Phi(min_j (a_j . f_c - pbar_j) / sigma_j)`` over the contacts with random rows."""
+    import scipy.special
+
+    A, p, _, _, sig, owner, rand, has = _committed_rows(scene, p_std)
+    score = (A @ np.asarray(C, float) - p) / np.where(rand, sig, 1.0)
+    return float(sum(scipy.special.log_ndtr(score[rand & (owner == c)].min()) for c in has))
+
+
 def slsqp_committed(scene, p_std):
     """``log P_hold`` of the committed forces (gecko_jax.analyses.committed.committed_probability) by
     scipy's SLSQP on the program in epigraph form, with scipy's exact ``log_ndtr``;
@@ -751,15 +776,7 @@ def slsqp_committed(scene, p_std):
     import scipy.optimize
     import scipy.special
 
-    from ..model import statics
-
-    A, p = (np.asarray(x) for x in statics.scene_rows(scene))
-    W, b = (np.asarray(x) for x in statics.scene_equilibrium(scene))
-    norms = np.concatenate([np.linalg.norm(np.asarray(c.A), axis=-1) for c in scene.contacts])
-    sig = np.concatenate([np.asarray(s, float) for s in p_std]) / norms
-    owner = np.concatenate([np.full(c.n_rows, i) for i, c in enumerate(scene.contacts)])
-    rand = sig > 0
-    has = sorted({int(o) for o in owner[rand]})
+    A, p, W, b, sig, owner, rand, has = _committed_rows(scene, p_std)
     nC = A.shape[1]
     col = {c: i for i, c in enumerate(has)}
     # Phase one (linprog): max d, every row's distance >= d, the random rows relaxed by 8 sigma.
@@ -797,32 +814,35 @@ def slsqp_committed(scene, p_std):
     return -sol.fun
 
 
-def cvxpy_committed(scene, p_std):
+def cvxpy_committed_problem(scene, p_std):
     """The committed program as ReachBot's planner writes it (``reachbot_manipulation``'s
     ``tension_planner.py`` and ``metrics.py``): cvxpy's ``log_normcdf``, a quadratic approximation of
-    ``log Phi``, on the epigraph form (one score per contact with random rows), by Clarabel.
+    ``log Phi``, on the epigraph form (one score per contact with random rows), its load a DPP
+    parameter so that one problem re-solves warm for another load (the planner re-solves so).
 
-    Returns ``(value, C)``: cvxpy's objective (its approximate ``log P``) and the unknowns it chose
-    (:func:`gecko_jax.model.statics.scene_rows`' columns). Needs cvxpy (the test extra).
+    Returns ``(problem, b, C)``: the ``cvxpy.Problem``, the load ``Parameter`` (set to the scene's) and
+    the unknowns' ``Variable`` (:func:`gecko_jax.model.statics.scene_rows`' columns). Needs cvxpy (the
+    test extra).
     """
     import cvxpy as cp
 
-    from ..model import statics
-
-    A, p = (np.asarray(x, float) for x in statics.scene_rows(scene))
-    W, b = (np.asarray(x, float) for x in statics.scene_equilibrium(scene))
-    norms = np.concatenate([np.linalg.norm(np.asarray(c.A), axis=-1) for c in scene.contacts])
-    sig = np.concatenate([np.asarray(s, float) for s in p_std]) / norms
-    owner = np.concatenate([np.full(c.n_rows, i) for i, c in enumerate(scene.contacts)])
-    rand = sig > 0
-    has = sorted({int(o) for o in owner[rand]})
+    A, p, W, b0, sig, owner, rand, has = _committed_rows(scene, p_std)
+    b = cp.Parameter(W.shape[0], value=b0)
     C = cp.Variable(A.shape[1])
     t = cp.Variable(len(has))
     cons = [W @ C == b, A[~rand] @ C >= p[~rand]]
     for k, c in enumerate(has):
         rows = rand & (owner == c)
         cons.append((A[rows] @ C - p[rows]) / sig[rows] >= t[k])
-    prob = cp.Problem(cp.Maximize(cp.sum(cp.log_normcdf(t))), cons)
+    return cp.Problem(cp.Maximize(cp.sum(cp.log_normcdf(t))), cons), b, C
+
+
+def cvxpy_committed(scene, p_std):
+    """:func:`cvxpy_committed_problem` solved by Clarabel: ``(value, C)``, cvxpy's objective (its
+    approximate ``log P``) and the unknowns it chose."""
+    import cvxpy as cp
+
+    prob, _, C = cvxpy_committed_problem(scene, p_std)
     prob.solve(solver=cp.CLARABEL)
     if prob.status != cp.OPTIMAL:
         raise RuntimeError(f"cvxpy did not solve the committed program: {prob.status}")
