@@ -52,17 +52,10 @@ def main():
     committed_row(args)
 
 
-def cap_std(scene):
-    """F_max ~ N(3 N, 0.6 N): sigma on every foot's cap row (Eq. 1's last row), none on the tail."""
-    return [
-        np.where(np.arange(c.n_rows) == c.n_rows - 1, 0.0 if c.name == "tail" else 0.6, 0.0) for c in scene.contacts
-    ]
-
-
 def adaptive(args, incline):
     """The adaptive P(hold) of StickyBot at ``incline``: ours and the peers, each warm-up + best of N."""
     s = sc.from_robot(gj.stickybot(), ADH, incline, gj.stickybot_angles(10.0, 180.0), lateral_internal=False)
-    p_std = cap_std(s)
+    p_std = risk.strength_std(s, 0.6)  # F_max ~ N(3 N, 0.6 N) on every foot, the tail deterministic
     hp = risk.hold_probability(s, p_std, samples=args.samples)
     best = contacts.best(lambda: risk.hold_probability(s, p_std, samples=args.samples).p, args.repeats)
     ours = 1e6 * best / args.samples
@@ -90,7 +83,7 @@ def committed_row(args):
     scipy's SLSQP stance by stance (``reference.slsqp_committed``), each warm-up + best of N."""
     inclines = np.random.default_rng(0).uniform(60.0, 150.0, args.stances)
     s = sc.from_robot(gj.stickybot(), ADH, inclines, gj.stickybot_angles(10.0, 180.0), lateral_internal=False)
-    p_std = cap_std(s)
+    p_std = risk.strength_std(s, 0.6)  # F_max ~ N(3 N, 0.6 N) on every foot, the tail deterministic
     cp = committed.committed_probability(s, p_std)
     best = contacts.best(lambda: committed.committed_probability(s, p_std).log_p, args.repeats)
     flat = sc.broadcast_flat(s, (args.stances,), np.float64)

@@ -22,9 +22,6 @@ from .common import default_dofs, grid_points, intervals, json_number, spread_in
 from .registry import Experiment
 from .schema import Config, design_space, gait_step_kwargs, shipped_robot
 
-RISK_FILE = "risk.json"
-CONTINGENCY_FILE = "contingency.json"
-
 
 def _write(out_dirs, name, doc, plot, title):
     from gecko_jax.workflows import plotting
@@ -56,16 +53,15 @@ def _critical_strength(scene, mask, floor, f_hi, iterations=50):
     exact = gj.BarrierSettings.exact()
 
     def holds(F):
-        sol = gj.solve_scene(_with_strength(scene, mask, F), settings=exact)
-        return np.asarray(sol.lower) >= floor, np.asarray(sol.upper) < floor
+        return np.asarray(gj.solve_scene(_with_strength(scene, mask, F), settings=exact).lower) >= floor
 
     n = len(np.asarray(scene.mass).reshape(-1))
     lo, hi = np.zeros(n), np.full(n, f_hi)
-    ok_hi, _ = holds(hi)
-    ok_lo, _ = holds(np.full(n, 1e-9))
+    ok_hi = holds(hi)
+    ok_lo = holds(np.full(n, 1e-9))
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        ok, _ = holds(mid)
+        ok = holds(mid)
         lo, hi = np.where(ok, lo, mid), np.where(ok, mid, hi)
     return np.where(ok_lo, 0.0, np.where(ok_hi, hi, np.inf))
 
@@ -96,6 +92,39 @@ def _needed_safety_factor(scene, mask, f_crit, spread, eps, sf_max, iterations=4
     return np.where(good & reach, hi, np.nan)
 
 
+def _scene_dict(scene, p_std) -> dict:
+    """The scene file fields of an unbatched scene, each contact with its ``p_std`` (N per row)."""
+    from gecko_jax.model import scene as sc
+
+    d = sc.scene_to_dict(scene)
+    for c, x in zip(d["contacts"], p_std, strict=True):
+        c["p_std"] = np.asarray(x, float).tolist()
+    return d
+
+
+def _case(name, scene, p_std, cp, hp, chance, floor, **extra):
+    """One case of ``risk.json`` (the issue's fields): ``scene`` (unbatched, numpy) with each contact's
+    ``p_std``, the committed answer ``cp`` (unbatched), the adaptive ``hp`` and ``chance`` (``{eps:
+    margin}``)."""
+    return dict(
+        name=name,
+        **extra,
+        scene=_scene_dict(scene, p_std),
+        floor=floor,
+        log_p_committed=json_number(cp.log_p),
+        log_p_committed_upper=json_number(cp.log_p_upper),
+        p_committed=float(cp.p),
+        committed_converged=bool(cp.converged),
+        forces_committed=np.asarray(cp.forces, float).tolist(),
+        p_adaptive=float(np.asarray(hp.p)),
+        ci=[float(np.asarray(hp.ci_low)), float(np.asarray(hp.ci_high))],
+        undecided=int(np.asarray(hp.undecided)),
+        samples=int(hp.samples),
+        seed=int(hp.seed),
+        chance=[dict(eps=e, margin=json_number(m)) for e, m in chance.items()],
+    )
+
+
 def _reachbot_case(r, seed):
     """The ReachBot case of ``risk.json``: its scene with ``p_std``, the committed tensions and log P (ours,
     exact), cvxpy's, the adaptive probability and the chance margins."""
@@ -103,47 +132,25 @@ def _reachbot_case(r, seed):
     import gecko_jax as gj
     from gecko_jax.analyses import committed, risk
     from gecko_jax.model import cables
-    from gecko_jax.model import scene as sc
     from gecko_jax.solve import reference
 
-    scene = cables.reachbot_scene()
-    p_std = [np.array([0.0, 0.0, 6.0])] * scene.n_contacts  # strength N(30 N, 6 N) per cable
+    scene = to_numpy(cables.reachbot_scene())
+    p_std = risk.strength_std(scene, 6.0)  # strength N(30 N, 6 N) per cable
     cp = to_numpy(committed.committed_probability(scene, p_std))
     hp = risk.hold_probability(scene, p_std, floor=r.floor, samples=r.samples, seed=seed)
     exact = gj.BarrierSettings.exact()
-    chance = [
-        dict(eps=e, margin=json_number(risk.chance_margin(scene, p_std, e, settings=exact).margin)) for e in r.eps
-    ]
-    d = sc.scene_to_dict(scene)
-    for c, x in zip(d["contacts"], p_std, strict=True):
-        c["p_std"] = x.tolist()
-    tensions = np.asarray(cp.forces, float)[:, 2]
-    out = dict(
-        name="reachbot",
-        scene=d,
-        floor=r.floor,
-        log_p_committed=json_number(cp.log_p),
-        log_p_committed_upper=json_number(cp.log_p_upper),
-        p_committed=float(cp.p),
-        committed_converged=bool(cp.converged),
-        forces_committed=np.asarray(cp.forces, float).tolist(),
-        tensions_committed_N=tensions.tolist(),
-        p_adaptive=float(np.asarray(hp.p)),
-        ci=[float(np.asarray(hp.ci_low)), float(np.asarray(hp.ci_high))],
-        undecided=int(np.asarray(hp.undecided)),
-        samples=r.samples,
-        seed=seed,
-        chance=chance,
-        cvxpy=None,
-    )
+    chance = {e: float(risk.chance_margin(scene, p_std, e, settings=exact).margin) for e in r.eps}
+    out = _case("reachbot", scene, p_std, cp, hp, chance, r.floor)
+    out["tensions_committed_N"] = np.asarray(cp.forces, float)[:, 2].tolist()  # F_N along each cable
+    out["cvxpy"] = None
     try:
-        value, C = reference.cvxpy_committed(to_numpy(scene), p_std)
+        value, C = reference.cvxpy_committed(scene, p_std)
     except ImportError:  # cvxpy is in the test extra, not a dependency
         value = None
     if value is not None:
         out["cvxpy"] = dict(
             log_p_log_normcdf=value,  # cvxpy's own objective value: its approximation of log Phi
-            log_p_exact_at_its_tensions=reference.committed_log_p_at(to_numpy(scene), p_std, C),
+            log_p_exact_at_its_tensions=reference.committed_log_p_at(scene, p_std, C),
             tensions_N=C.tolist(),  # one unknown per cable: its tension
         )
     return out
@@ -201,28 +208,17 @@ def run_risk(cfg: Config, out_dirs):
     for b in range(n_inc * n_sp):
         i, j = divmod(b, n_sp)
         one = to_numpy(sc.take(cases_scene, b))
-        d = sc.scene_to_dict(one)
-        for c, x in zip(d["contacts"], p_std, strict=True):
-            c["p_std"] = np.asarray(x[b], float).tolist()
-        hp = adaptive[b]
         cases.append(
-            dict(
-                name=f"{cfg.robot.name}_{inclines[i]:g}_spread{spreads[j]:g}",
+            _case(
+                f"{cfg.robot.name}_{inclines[i]:g}_spread{spreads[j]:g}",
+                one,
+                [x[b] for x in p_std],
+                jax.tree_util.tree_map(lambda x, b=b: x[b], cp),
+                adaptive[b],
+                {e: float(chance[e].margin[b]) for e in r.eps},
+                r.floor,
                 incline_deg=float(inclines[i]),
                 spread=float(spreads[j]),
-                scene=d,
-                floor=r.floor,
-                log_p_committed=json_number(cp.log_p[b]) if np.isfinite(cp.log_p[b]) else None,
-                log_p_committed_upper=json_number(cp.log_p_upper[b]),
-                p_committed=float(cp.p[b]),
-                committed_converged=bool(cp.converged[b]),
-                forces_committed=np.asarray(cp.forces[b], float).tolist(),
-                p_adaptive=float(np.asarray(hp.p)),
-                ci=[float(np.asarray(hp.ci_low)), float(np.asarray(hp.ci_high))],
-                undecided=int(np.asarray(hp.undecided)),
-                samples=r.samples,
-                seed=cfg.seed,
-                chance=[dict(eps=e, margin=json_number(chance[e].margin[b])) for e in r.eps],
             )
         )
         if b in check_idx:
@@ -352,57 +348,57 @@ def run_contingency(cfg: Config, out_dirs):
     ]
     check_at = set(spread_indices(len(inclines), k.highs_checks).tolist()) if k.highs_checks else set()
     for label, c in robots:
-        intact, per_k = [], {kk: dict(worst=[], worst_removed=[], subsets={}) for kk in k.k}
-        bar = tqdm(inclines, desc=f"contingency: {label}", unit="incline", disable=not cfg.solver.progress)
-        for ii, inc in enumerate(bar):
-            inc = float(inc)
-            scene, vals = _robot_scene(c, inc, k.angles, k.best_step_deg)
-            intact.append(json_number(gj.solve_scene(scene, settings=gj.BarrierSettings.exact()).margin))
-            for kk in k.k:
-                if kk >= scene.n_contacts:
-                    continue
-                res = risk.contingency(scene, kk)
+        # Each incline's best angles differ, the structure does not: one batch (n_inc,) per robot.
+        bar = tqdm(inclines, desc=f"contingency: {label} angles", unit="incline", disable=not cfg.solver.progress)
+        built = [_robot_scene(c, float(inc), k.angles, k.best_step_deg) for inc in bar]
+        batch = sc.stack_scenes([one for one, _ in built])
+        intact = [json_number(m) for m in np.asarray(gj.solve_scene(batch, settings=gj.BarrierSettings.exact()).margin)]
+        per_k = {}
+        for kk in k.k:
+            if kk >= batch.n_contacts:
+                continue
+            res = risk.contingency(batch, kk)  # (J, n_inc)
+            worst_m = [json_number(m) for m in res.worst_margin]
+            per_k[kk] = dict(worst=worst_m, worst_removed=[list(res.names[int(w)]) for w in res.worst])
+            for ii, inc in enumerate(inclines):
+                scene = to_numpy(sc.take(batch, ii))
                 subsets = [
                     dict(
                         removed=list(names),
-                        margin=json_number(res.margin[j]),
-                        balances=bool(res.margin[j] != -np.inf),
-                        converged=bool(res.converged[j]),
+                        margin=json_number(res.margin[j, ii]),
+                        balances=bool(res.margin[j, ii] != -np.inf),
+                        converged=bool(res.converged[j, ii]),
                     )
                     for j, names in enumerate(res.names)
                 ]
-                w = int(res.worst)
-                per_k[kk]["worst"].append(json_number(res.worst_margin))
-                per_k[kk]["worst_removed"].append(list(res.names[w]))
-                for s in subsets:
-                    per_k[kk]["subsets"].setdefault("+".join(s["removed"]), []).append(s["margin"])
                 cases.append(
                     dict(
                         name=f"{label}_{inc:g}_n-{kk}",
                         robot=label,
-                        incline_deg=inc,
-                        angles_deg=vals,
+                        incline_deg=float(inc),
+                        angles_deg=built[ii][1],
                         scene=sc.scene_to_dict(scene),
                         k=kk,
-                        intact_margin=intact[-1],
+                        intact_margin=intact[ii],
                         subsets=subsets,
                         worst=dict(
-                            removed=list(res.names[w]),
-                            margin=json_number(res.worst_margin),
-                            balances=bool(res.worst_margin != -np.inf),
+                            removed=per_k[kk]["worst_removed"][ii],
+                            margin=worst_m[ii],
+                            balances=bool(res.worst_margin[ii] != -np.inf),
                         ),
                     )
                 )
-                if ii in check_at:
-                    for j, removed in enumerate(res.removed):
-                        sub = scene.replace(contacts=tuple(x for q, x in enumerate(scene.contacts) if q not in removed))
-                        ref = reference.lp_scene(sub).margin
-                        mine = float(res.margin[j])
-                        if np.isfinite(ref) and np.isfinite(mine):
-                            worst = max(worst, abs(ref - mine))
-                        elif not (np.isinf(mine) and not np.isfinite(ref)):
-                            worst = float("inf")  # one says infeasible, the other does not
-                        checked += 1
+                if ii not in check_at:
+                    continue
+                for j, removed in enumerate(res.removed):
+                    sub = scene.replace(contacts=tuple(x for q, x in enumerate(scene.contacts) if q not in removed))
+                    ref = reference.lp_scene(sub).margin
+                    mine = float(res.margin[j, ii])
+                    if np.isfinite(ref) and np.isfinite(mine):
+                        worst = max(worst, abs(ref - mine))
+                    elif not (np.isinf(mine) and not np.isfinite(ref)):
+                        worst = float("inf")  # one says infeasible, the other does not
+                    checked += 1
         curves[label] = dict(inclines=inclines.tolist(), intact=intact, k={str(kk): v for kk, v in per_k.items()})
 
     step_doc = None
@@ -511,14 +507,12 @@ def run_design_risk(cfg: Config, out_dirs):
         inc = np.asarray(sp.inclines_deg)
         scene = to_numpy(sc.from_robot(robot, adh, inc, angles, lateral_internal=sp.lateral_internal))
         flat = sc.broadcast_flat(scene, (len(inc),))
-        hp = []
+        hp, scenes = [], []
         for i in range(len(inc)):
             one = to_numpy(sc.take(flat, i))
-            hp.append(
-                risk.hold_probability(
-                    one, risk.strength_std(one, r.spread * sp.f_max), samples=r.samples, seed=cfg.seed
-                )
-            )
+            p_std = risk.strength_std(one, r.spread * sp.f_max)
+            hp.append(risk.hold_probability(one, p_std, samples=r.samples, seed=cfg.seed))
+            scenes.append(_scene_dict(one, p_std))  # what every number of the design below is computed from
         log_p = np.asarray(D.committed_log_p(sp, design, r.spread))
         return dict(
             name=name,
@@ -532,6 +526,7 @@ def run_design_risk(cfg: Config, out_dirs):
             p_adaptive=[float(np.asarray(h.p)) for h in hp],
             ci=[[float(np.asarray(h.ci_low)), float(np.asarray(h.ci_high))] for h in hp],
             constraint_violation=D.constraint_violation(sp, design),
+            scenes=scenes,
         )
 
     designs = [check(sb_space, sb, cfg.robot.name), check(space, mm, "max_margin"), check(space, pd, "max_p_hold")]
@@ -539,6 +534,9 @@ def run_design_risk(cfg: Config, out_dirs):
         inclines_deg=list(space.inclines_deg),
         spread=r.spread,
         f_max_N=space.f_max,
+        mass_kg=space.mass,
+        mu=space.mu,
+        lateral_internal=space.lateral_internal,
         samples=r.samples,
         seed=cfg.seed,
         designs=designs,

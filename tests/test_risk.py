@@ -34,6 +34,7 @@ import scipy.stats
 
 import gecko_jax as gj
 from gecko_jax.analyses import committed, risk
+from gecko_jax.analyses.selection import TIE_N
 from gecko_jax.model import scene as sc
 from gecko_jax.model import statics
 from gecko_jax.model.scene import Contact, Scene
@@ -92,8 +93,11 @@ def test_contingency_against_brute_force_highs(k):
             continue
         assert out.converged[j]
         np.testing.assert_allclose(out.margin[j], reference.lp_scene_margin(sub), atol=1e-6)
-    assert out.worst_margin == np.min(out.margin)
+    # The worst is the first subset within TIE_N (1e-9 N) of the smallest margin: ties between
+    # mirror-image subsets are decided by order, not rounding.
+    assert np.min(out.margin) <= out.worst_margin <= np.min(out.margin) + TIE_N
     assert out.margin[out.worst] == out.worst_margin
+    assert np.all(out.margin[: out.worst] > out.worst_margin + TIE_N)
 
 
 @pytest.mark.full
@@ -431,8 +435,9 @@ def test_risk_experiments_write_documented_files(tmp_path):
                 assert _infeasible_equilibrium(rest)
             else:
                 np.testing.assert_allclose(sub["margin"], reference.lp_scene_margin(rest), atol=1e-6)
-        worst = min(case["subsets"], key=lambda x: -np.inf if not x["balances"] else x["margin"])
-        assert case["worst"]["removed"] == worst["removed"]
+        key = [-np.inf if not x["balances"] else x["margin"] for x in case["subsets"]]
+        first = next(i for i, v in enumerate(key) if v <= min(key) + TIE_N)  # ties go to the first
+        assert case["worst"]["removed"] == case["subsets"][first]["removed"]
     st = data["step"]
     assert len(st["t"]) == len(st["worst"]) == len(st["removed_margin"]["foot1"])
 
@@ -451,11 +456,18 @@ def test_risk_experiments_write_documented_files(tmp_path):
     # The P(hold) design starts from the max-margin one and keeps its best iterate.
     assert np.sum(data["designs"][2]["log_p_committed"]) >= np.sum(data["designs"][1]["log_p_committed"]) - 1e-12
     for d in data["designs"]:
-        rb = gj.Robot(np.asarray(d["foot_positions"]), 0.45, np.asarray(d["tail_position"]))
-        limit = gj.DirectionalAdhesion(1.0, d["alpha_deg"], data["f_max_N"])
+        # The design rebuilt from the file's own numbers, and the scenes the file writes for it.
+        rb = gj.Robot(np.asarray(d["foot_positions"]), data["mass_kg"], np.asarray(d["tail_position"]))
+        limit = gj.DirectionalAdhesion(data["mu"], d["alpha_deg"], data["f_max_N"])
         for task, inc in enumerate(data["inclines_deg"]):
-            one = sc.from_robot(rb, limit, inc, np.asarray(d["foot_angles_deg"])[task], lateral_internal=False)
+            ang = np.asarray(d["foot_angles_deg"])[task]
+            one = sc.from_robot(rb, limit, inc, ang, lateral_internal=data["lateral_internal"])
             one = jax.tree_util.tree_map(np.asarray, one)
+            written = sc.scene_from_dict(d["scenes"][task])
+            for a, b in zip(one.contacts, written.contacts, strict=True):
+                np.testing.assert_allclose(np.asarray(b.A), np.asarray(a.A), atol=1e-12)
+                np.testing.assert_allclose(np.asarray(b.p), np.asarray(a.p), atol=1e-12)
+                np.testing.assert_allclose(np.asarray(b.position), np.asarray(a.position), atol=1e-12)
             ref = reference.slsqp_committed(one, risk.strength_std(one, data["spread"] * data["f_max_N"]))
             np.testing.assert_allclose(d["log_p_committed"][task], ref, atol=1e-6)
             np.testing.assert_allclose(d["margin_lp"][task], reference.lp_scene_margin(one), atol=1e-6)

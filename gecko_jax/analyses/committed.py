@@ -115,9 +115,22 @@ class _State(typing.NamedTuple):
     it: typing.Any
 
 
-def _solve_one(scene: Scene, p_std, C0):
+class _Optimum(typing.NamedTuple):
+    """:func:`_solve_one`'s answer: the unknowns ``C``, the scores ``t``, the rows' multipliers ``lam``,
+    the last squared Newton decrement ``dec``, the objective ``value`` at ``t`` and ``has`` (the
+    contacts with a random row)."""
+
+    C: typing.Any
+    t: typing.Any
+    lam: typing.Any
+    dec: typing.Any
+    value: typing.Any
+    has: typing.Any
+
+
+def _solve_one(scene: Scene, p_std, C0) -> _Optimum:
     """The barrier solve of one scene from forces ``C0 (nC,)`` that hold every deterministic row
-    strictly: ``(C, t, lam, dec)``."""
+    strictly."""
     rows = _rows(scene, p_std)
     # Equilibrium's nullspace: C = C0 + N y.
     N = jnp.linalg.svd(rows.W)[2][rows.W.shape[0] :].T
@@ -188,7 +201,8 @@ def _solve_one(scene: Scene, p_std, C0):
     share = rows.onehot.T @ jnp.where(rows.rand, lam, 0.0)
     dphi = jax.grad(lambda tt: jnp.sum(log_ndtr(tt)))(t)
     scale = jnp.where(rows.has & (share > 0), dphi / jnp.where(share > 0, share, 1.0), 1.0)
-    return C, t, jnp.where(rows.rand, lam * (rows.onehot @ scale), lam), st.dec
+    lam = jnp.where(rows.rand, lam * (rows.onehot @ scale), lam)
+    return _Optimum(C, t, lam, st.dec, rows.objective(t), rows.has)
 
 
 @jax.jit
@@ -279,17 +293,15 @@ def committed_probability(
     held = jax.lax.stop_gradient
     forces0, feasible = _start(held(flat), held(sig), settings)
     C0 = jax.vmap(_unknowns)(held(flat), forces0)
-    C, t, lam, dec = (held(x) for x in _solve_batch(held(flat), held(sig), C0))
-    L = jax.vmap(_lagrangian)(flat, sig, C, t, lam)
-    value = jax.vmap(lambda s, sg, tt: _rows(s, sg).objective(tt))(held(flat), held(sig), t)
-    log_p = jnp.where(feasible, value + (L - held(L)), -jnp.inf)
-    has = jax.vmap(lambda s, sg: _rows(s, sg).has)(held(flat), held(sig))
+    opt = jax.tree_util.tree_map(held, _solve_batch(held(flat), held(sig), C0))
+    L = jax.vmap(_lagrangian)(flat, sig, opt.C, opt.t, opt.lam)
+    log_p = jnp.where(feasible, opt.value + (L - held(L)), -jnp.inf)
     out = CommittedProbability(
         log_p,
         jnp.exp(log_p),
         log_p + scene.n_rows * MU_FINAL,
-        jax.vmap(lambda s, CC: statics.scene_forces(s, CC)[0])(held(flat), C),
-        jnp.where(has, t, jnp.inf),
-        feasible & (dec <= CONVERGED) & jnp.isfinite(value),
+        jax.vmap(lambda s, CC: statics.scene_forces(s, CC)[0])(held(flat), opt.C),
+        jnp.where(opt.has, opt.t, jnp.inf),
+        feasible & (opt.dec <= CONVERGED) & jnp.isfinite(opt.value),
     )
     return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)

@@ -407,12 +407,11 @@ def committed_log_p(space: DesignSpace, design: Design, spread: float):
     deterministic rows cannot all hold."""
     from ..model import scene as sc
     from .committed import committed_probability
+    from .risk import strength_std
 
     robot, adh, ang = build(space, design)
     scene = sc.from_robot(robot, adh, jnp.asarray(space.inclines_deg), ang, lateral_internal=space.lateral_internal)
-    cap = jnp.asarray([0.0, 0.0, 0.0, spread * space.f_max])  # DirectionalAdhesion's rows: the cap is the 4th
-    p_std = [cap if c.model == "directional_adhesion" else jnp.zeros(c.n_rows) for c in scene.contacts]
-    return committed_probability(scene, p_std).log_p
+    return committed_probability(scene, strength_std(scene, spread * space.f_max)).log_p
 
 
 def optimize_committed(

@@ -1,5 +1,5 @@
 """Risk: how likely a stance is to hold when contact strength is random, and what it keeps when
-contacts are lost (docs/model.md, "Random strength"; issue 43, first part).
+contacts are lost (docs/model.md, "Random strength"; docs/risk.md).
 
 The model: a contact's limit rows ``A f >= p`` have random right-hand sides
 ``p_j = pbar_j + sigma_j xi_c``, ``sigma_j >= 0`` N per row (``p_std``), one standard normal
@@ -43,6 +43,7 @@ from ..numerics.pytree import pytree_dataclass
 from ..solve import BarrierSettings
 from ..solve.solution import SceneSolution
 from .margin import solve_scene
+from .selection import best_index
 
 if typing.TYPE_CHECKING:
     from .gait import Step
@@ -51,7 +52,7 @@ __all__ = [
     "HoldProbability",
     "Contingency",
     "MIN_SAMPLES",
-    "STRENGTH_MODELS",
+    "STRENGTH_ROWS",
     "check_p_std",
     "strength_std",
     "strength_scene",
@@ -99,17 +100,24 @@ def check_p_std(scene: Scene, p_std: typing.Sequence[ArrayLike]) -> tuple:
     return tuple(out)
 
 
-#: The contact models whose strength is one row ``F_max - F_T >= 0`` (its ``A`` row ``(0, -1, 0)``,
-#: ``p = -F_max``): Eq. 1's cap (directional adhesion) and a microspine toe's ``f_max``.
-STRENGTH_MODELS = ("directional_adhesion", "microspine")
+#: The contact models whose strength is one row, by model: ``{model: (row index, its A row)}``, the
+#: row ``strength - (force along A's axis) >= 0`` with ``p = -strength``: Eq. 1's cap ``F_max - F_T``
+#: (directional adhesion), a microspine toe's ``f_max - F_T``, a cable's pull-out ``strength - F_N``
+#: (:mod:`gecko_jax.model.cables`).
+STRENGTH_ROWS = {
+    "directional_adhesion": (3, (0.0, -1.0, 0.0)),
+    "microspine": (4, (0.0, -1.0, 0.0)),
+    "cable": (2, (0.0, 0.0, -1.0)),
+}
 
 
 def strength_std(scene: Scene, sd: ArrayLike) -> tuple:
     """``p_std`` for a spread ``sd`` in the strength of every contact that has one.
 
-    ``F_max ~ N(mean, sd)``: the row ``F_max - F_T >= 0`` of each contact of a model in
-    :data:`STRENGTH_MODELS` gets sigma ``sd``; its other rows, and every row of other models
-    (a tail, a friction cone), get 0: deterministic.
+    ``F_max ~ N(mean, sd)``: the strength row of each contact of a model in
+    :data:`STRENGTH_ROWS` gets sigma ``sd``; its other rows, and every row of other models
+    (a tail, a friction cone), get 0: deterministic. The rows are known by model, so the scene
+    may be traced (a design's gradient); a concrete one is checked to have that row there.
 
     Args:
         scene: unbatched or batched ``(...)``.
@@ -120,7 +128,8 @@ def strength_std(scene: Scene, sd: ArrayLike) -> tuple:
         One ``(k,)`` (``(..., k)``) array of sigmas per contact (:func:`check_p_std`).
 
     Raises:
-        ValueError: for a negative or non-finite ``sd``, or a strength model without its row.
+        ValueError: for a negative or non-finite ``sd``, or a strength model without its row (a
+            cable without its optional strength row, say).
     """
     sd = np.asarray(sd, float)
     n = scene.n_contacts
@@ -130,11 +139,15 @@ def strength_std(scene: Scene, sd: ArrayLike) -> tuple:
         raise ValueError(f"sd must be finite and >= 0 N (a standard deviation of F_max); got {sd}")
     out = []
     for i, c in enumerate(scene.contacts):
-        A = np.asarray(c.A, float).reshape(-1, c.n_rows, 3)[0]
-        row = np.all(np.abs(A - np.array([0.0, -1.0, 0.0])) <= 1e-12, axis=1)
-        if c.model in STRENGTH_MODELS and row.sum() != 1:
-            raise ValueError(f"contact {c.name or i!r} ({c.model}) has no single strength row F_max - F_T >= 0")
-        mask = row if c.model in STRENGTH_MODELS else np.zeros(c.n_rows, bool)
+        mask = np.zeros(c.n_rows, bool)
+        if c.model in STRENGTH_ROWS:
+            j, a = STRENGTH_ROWS[c.model]
+            known = j < c.n_rows and (
+                not is_concrete(c.A) or np.allclose(np.asarray(c.A, float).reshape(-1, c.n_rows, 3)[:, j], a)
+            )
+            if not known:
+                raise ValueError(f"contact {c.name or i!r} ({c.model}) has no strength row {j} with A = {a}")
+            mask[j] = True
         s_i = sd[..., i] if sd.ndim else sd
         out.append(np.asarray(s_i)[..., None] * mask)
     return tuple(out)
@@ -323,7 +336,8 @@ class Contingency:
             ``-inf`` (all three) where the remaining contacts cannot balance the load at all;
             ``margin`` ``nan`` where a solve did not converge (flagged).
         converged: ``(J, ...)`` bool.
-        worst: ``(...)`` int, the subset of the smallest margin (index into ``removed``).
+        worst: ``(...)`` int, the subset of the smallest margin (index into ``removed``; the
+            first of those within :data:`~.selection.TIE_N` of it).
         worst_margin: ``(...)`` N, its margin.
         removed: static, per subset the removed contacts' indices.
         names: static, per subset the removed contacts' names.
@@ -339,25 +353,26 @@ class Contingency:
     names: tuple = ()
 
 
-def _balances(scene: Scene) -> tuple[bool, bool]:
-    """``(full_rank, in_range)`` of a concrete scene's equilibrium on the host (every batch point)."""
-    flat = sc.broadcast_flat(scene, sc.batch_shape(scene) or (1,), np.float64)
+def _balances(flat: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """``(full_rank, in_range)``, ``(B,)`` bool each, of a concrete flat-batched scene's equilibrium
+    on the host, point by point."""
     W, b = (np.asarray(x) for x in jax.vmap(statics.scene_equilibrium)(flat))
     sv = np.linalg.svd(W, compute_uv=False)
-    full = bool(np.all(sv[:, -1] > sv[:, 0] * max(W.shape[1:]) * 1e-10))
+    full = sv[:, -1] > sv[:, 0] * max(W.shape[1:]) * 1e-10
     x = np.einsum("bij,bj->bi", np.linalg.pinv(W), b)  # least squares, every point at once
-    resid = np.abs(np.einsum("bij,bj->bi", W, x) - b).max()
-    return full, bool(resid <= 1e-9 * (1.0 + np.abs(b).max()))
+    resid = np.abs(np.einsum("bij,bj->bi", W, x) - b).max(-1)
+    return full, resid <= 1e-9 * (1.0 + np.abs(b).max(-1))
 
 
 def contingency(scene: Scene, k: int = 1, *, settings: BarrierSettings | None = None) -> Contingency:
     """The margin with every set of ``k`` contacts removed (contact loss, N-k).
 
-    Subsets of one structure (which contacts remain, by model and rows) are stacked and solved
-    as one batch. A subset whose remaining contacts cannot balance the load (its equilibrium
-    has no solution) gets ``-inf`` margin and bracket: no force holds it, certified by the
-    equilibrium's least-squares residual. One whose equilibrium is rank-deficient but
-    consistent is not solved (flagged, ``nan``): the solver needs full-rank equilibrium.
+    The points of subsets of one structure (which contacts remain, by model and rows) are stacked
+    and solved as one batch. A point whose remaining contacts cannot balance the load (its
+    equilibrium has no solution) gets ``-inf`` margin and bracket: no force holds it, certified
+    by the equilibrium's least-squares residual. One whose equilibrium is rank-deficient but
+    consistent is not solved (flagged, ``nan``): the solver needs full-rank equilibrium. Each
+    point of a batched scene is decided on its own.
 
     Args:
         scene: concrete, unbatched or batched ``(...)``.
@@ -373,31 +388,35 @@ def contingency(scene: Scene, k: int = 1, *, settings: BarrierSettings | None = 
         raise ValueError(f"k must be an integer in [1, {n - 1}] (contacts removed of {n}); got {k!r}")
     settings = BarrierSettings.exact() if settings is None else settings
     batch = sc.batch_shape(scene)
+    size = int(np.prod(batch, dtype=int))
+    flat = jax.tree_util.tree_map(np.asarray, sc.broadcast_flat(scene, (size,), np.float64))
     subsets = tuple(itertools.combinations(range(n), k))
     J = len(subsets)
-    margin = np.full((J,) + batch, np.nan)
-    lower = np.full((J,) + batch, -np.inf)
-    upper = np.full((J,) + batch, np.inf)
-    conv = np.zeros((J,) + batch, bool)
+    # (J, size) while filled; reshaped to (J, ...) at the end.
+    margin = np.full((J, size), np.nan)
+    lower = np.full((J, size), -np.inf)
+    upper = np.full((J, size), np.inf)
+    conv = np.zeros((J, size), bool)
     groups: dict = {}
     for j, removed in enumerate(subsets):
-        sub = scene.replace(contacts=tuple(c for i, c in enumerate(scene.contacts) if i not in removed))
+        sub = flat.replace(contacts=tuple(c for i, c in enumerate(flat.contacts) if i not in removed))
         full, consistent = _balances(sub)
-        if not consistent:
-            margin[j] = lower[j] = upper[j] = -np.inf
-            conv[j] = True
-        elif full:
-            groups.setdefault(sub.structure(), []).append((j, sub))
+        margin[j, ~consistent] = lower[j, ~consistent] = upper[j, ~consistent] = -np.inf
+        conv[j, ~consistent] = True
+        points = np.flatnonzero(consistent & full)
+        if len(points):
+            groups.setdefault(sub.structure(), []).append((j, points, sc.take(sub, points)))
     for members in groups.values():
-        idx = [j for j, _ in members]
-        flat = [sc.broadcast_flat(s, batch or (1,), np.float64) for _, s in members]
-        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *flat)  # (J_g, size, ...)
+        stacked = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *(s for _, _, s in members))
         sol = solve_scene(stacked, settings=settings)
-        shape = (len(idx),) + batch
-        for out, x in ((margin, sol.margin), (lower, sol.lower), (upper, sol.upper), (conv, sol.converged)):
-            out[idx] = np.asarray(x).reshape(shape)
-    key = np.where(np.isnan(margin), np.inf, margin)
-    worst = np.argmin(key, axis=0)
+        at = np.cumsum([0] + [len(pts) for _, pts, _ in members])
+        for (j, pts, _), a, e in zip(members, at[:-1], at[1:], strict=True):
+            for out, x in ((margin, sol.margin), (lower, sol.lower), (upper, sol.upper), (conv, sol.converged)):
+                out[j, pts] = np.asarray(x)[a:e]
+    margin, lower, upper, conv = (x.reshape((J,) + batch) for x in (margin, lower, upper, conv))
+    # The first subset within TIE_N of the smallest margin: mirror-image subsets tie, and rounding
+    # must not pick between them (a flagged, nan, subset is never the worst).
+    worst = np.asarray(best_index(-margin, axis=0))
     worst_margin = np.take_along_axis(margin, worst[None], 0)[0]
     names = tuple(tuple(scene.contacts[i].name or str(i) for i in r) for r in subsets)
     return Contingency(margin, lower, upper, conv, worst, worst_margin, subsets, names)
@@ -416,7 +435,8 @@ def step_contingency(
 
     Each sample's scene holds the feet that hold at that instant (``STANCE`` or ``PRELOAD``) and
     the tail; the body's d'Alembert load ``-m a`` joins gravity's (the contacts supply
-    ``m (a - g)``: one load at the COM, so a scene of mass ``m |g - a| / G`` and that direction).
+    ``m (a - g)``: one load at the COM, so a scene whose gravity is ``g - a``). Samples with the
+    same feet holding are solved as one batch.
 
     NOTE: unlike :func:`~.gait.max_margin`, a preloading foot is an ordinary stance foot here (its
     compression is not fixed) and a releasing foot is already gone: the question is which of
@@ -437,23 +457,47 @@ def step_contingency(
     from . import gait
 
     mode = np.asarray(step.mode)
-    out = []
+    holding = np.isin(mode, (gait.STANCE, gait.PRELOAD))
+    groups: dict = {}
     for i in range(step.n_samples):
-        full = sc.from_robot(
-            robot.replace(foot_positions=np.asarray(step.foot_positions)[i]),
-            limit,
-            float(np.asarray(step.incline_deg)[i]),
-            np.asarray(step.foot_angles_deg)[i],
-            lateral_internal=lateral_internal,
+        groups.setdefault(tuple(holding[i]), []).append(i)
+    out: list = [None] * step.n_samples
+    for held, idx in groups.items():
+        full = sc.stack_scenes(
+            [
+                sc.from_robot(
+                    robot.replace(foot_positions=np.asarray(step.foot_positions)[i]),
+                    limit,
+                    float(np.asarray(step.incline_deg)[i]),
+                    np.asarray(step.foot_angles_deg)[i],
+                    lateral_internal=lateral_internal,
+                )
+                for i in idx
+            ]
         )
-        keep = [(mode[i, j] in (gait.STANCE, gait.PRELOAD)) for j in range(step.n_feet)]
-        keep += [True] * (full.n_contacts - step.n_feet)
-        # Gravity and the d'Alembert force both act at the COM: one load of direction g - a / G.
-        g = np.asarray(full.gravity, float) - np.asarray(step.com_accel, float)[i] / statics.GRAVITY
+        keep = list(held) + [True] * (full.n_contacts - step.n_feet)
+        # Gravity and the d'Alembert force both act at the COM: one load m G (g - a / G), its
+        # direction and magnitude the scene's gravity.
+        G = np.asarray(full.gravity_magnitude, float)[:, None]
+        g = np.asarray(full.gravity, float) - np.asarray(step.com_accel, float)[idx] / G
+        norm = np.linalg.norm(g, axis=-1)
         scene = full.replace(
             contacts=tuple(c for c, kept in zip(full.contacts, keep, strict=True) if kept),
-            gravity=g / np.linalg.norm(g),
-            mass=float(full.mass) * float(np.linalg.norm(g)),
+            gravity=g / norm[:, None],
+            gravity_magnitude=G[:, 0] * norm,
         )
-        out.append(contingency(scene, k, settings=settings) if scene.n_contacts > k else None)
+        if scene.n_contacts <= k:
+            continue
+        res = contingency(scene, k, settings=settings)
+        for s_, i in enumerate(idx):
+            out[i] = Contingency(
+                res.margin[:, s_],
+                res.lower[:, s_],
+                res.upper[:, s_],
+                res.converged[:, s_],
+                res.worst[s_],
+                res.worst_margin[s_],
+                res.removed,
+                res.names,
+            )
     return tuple(out)

@@ -19,20 +19,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import Contact, Scene
+from .scene import Contact, Scene, frame_from_normal
 
 __all__ = ["CABLE_MODEL", "cable_contact", "reachbot_scene"]
 
 #: The ``model`` name of a cable contact in scene files.
 CABLE_MODEL = "cable"
-
-
-def _frame(d):
-    """A rotation whose third column (N) is the unit vector ``d``."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    L = np.cross(helper, d)
-    L /= np.linalg.norm(L)
-    return np.stack([L, np.cross(d, L), d], 1)
 
 
 def cable_contact(position, anchor, t_max: float, *, strength: float | None = None, name: str = "cable") -> Contact:
@@ -62,9 +54,12 @@ def cable_contact(position, anchor, t_max: float, *, strength: float | None = No
     if strength is not None:
         A.append([0.0, 0.0, -1.0])
         p.append(-float(strength))
+    # The contact frame's N along the cable; T (unused: the force has no tangential part) along any
+    # axis not parallel to it.
+    helper = [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 * length else [0.0, 1.0, 0.0]
     return Contact(
         r,
-        _frame(d / length),
+        np.asarray(frame_from_normal(d, helper), float),
         np.asarray(A),
         np.asarray(p),
         np.array([[0.0], [0.0], [1.0]]),

@@ -741,7 +741,8 @@ def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None)
 
 
 # ----------------------------------------------------------------------------
-# The committed hold probability (gecko_jax.analyses.committed), by scipy's SLSQP.
+# The committed hold probability (gecko_jax.analyses.committed): its exact value at given forces,
+# scipy's SLSQP, and cvxpy as ReachBot's planner writes it.
 
 
 def _committed_rows(scene, p_std):

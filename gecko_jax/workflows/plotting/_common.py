@@ -44,11 +44,8 @@ def _closed(poly):
     return np.vstack([poly, poly[:1]]) if len(poly) else poly
 
 
-def _nan(v):
-    return np.array([np.nan if x is None else x for x in v], float)
-
-
 def _vals(v):
+    """A list with ``None`` for a missing value (JSON's null) as a float array with ``nan`` there."""
     return np.array([np.nan if x is None else x for x in v], float)
 
 

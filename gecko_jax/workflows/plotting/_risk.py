@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import _nan, _save, plt
+from ._common import _save, _vals, plt
 
 
 def plot_risk(doc, path, *, title):
@@ -24,13 +24,13 @@ def plot_risk(doc, path, *, title):
             x, p, yerr=np.maximum([p - ci[:, 0], ci[:, 1] - p], 0.0), fmt="o", ms=3, color=color, capsize=2
         )
         for k, (e, m) in enumerate(v["chance_margin_N"].items()):
-            axes[1].plot(x, _nan(m), styles[k % 4], color=color, label=f"{inc} deg, eps = {float(e):.0%}")
+            axes[1].plot(x, _vals(m), styles[k % 4], color=color, label=f"{inc} deg, eps = {float(e):.0%}")
         e0 = next(iter(v["safety_factor"]))
-        axes[2].plot(x, _nan(v["safety_factor"][e0]), color=color, marker="o", ms=3, label=f"{inc} deg, needed")
+        axes[2].plot(x, _vals(v["safety_factor"][e0]), color=color, marker="o", ms=3, label=f"{inc} deg, needed")
         if v["deterministic_reserve"] is not None:
             axes[2].axhline(v["deterministic_reserve"], color=color, lw=0.8, ls=":", label=f"{inc} deg, reserve")
     e0 = next(iter(cv["safety_factor_boole"]))
-    axes[2].plot(x, _nan(cv["safety_factor_boole"][e0]), "k--", lw=1, label="Boole bound")
+    axes[2].plot(x, _vals(cv["safety_factor_boole"][e0]), "k--", lw=1, label="Boole bound")
     axes[0].set_ylabel("P(hold) (markers: adaptive, Monte Carlo)")
     axes[1].set_ylabel("chance-constrained margin (N)")
     axes[1].axhline(0.0, color="k", lw=0.8)
@@ -54,9 +54,9 @@ def plot_contingency(doc, path, *, title):
     for ax, label in zip(axes, robots, strict=False):
         c = doc["curves"][label]
         x = c["inclines"]
-        ax.plot(x, _nan(c["intact"]), "k-", lw=1.6, label="intact")
+        ax.plot(x, _vals(c["intact"]), "k-", lw=1.6, label="intact")
         for kk, v in c["k"].items():
-            ax.plot(x, _nan(v["worst"]), marker="o", ms=3, label=f"N-{kk}, worst subset")
+            ax.plot(x, _vals(v["worst"]), marker="o", ms=3, label=f"N-{kk}, worst subset")
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_xlabel("incline (deg)")
         ax.set_ylabel("margin (N)")
@@ -68,7 +68,7 @@ def plot_contingency(doc, path, *, title):
         ax = axes[-1]
         t = np.asarray(st["t"], float)
         for n, (name, m) in enumerate(st["removed_margin"].items()):
-            ax.plot(t, _nan(m), marker=".", ms=3, color=f"C{n}", label=f"{name} lost")
+            ax.plot(t, _vals(m), marker=".", ms=3, color=f"C{n}", label=f"{name} lost")
             falls = np.array([b is False for b in st["balances"][name]])
             # Where no force balances the rest, the robot falls if this contact fails: crosses at 0.
             ax.plot(t[falls], np.zeros(falls.sum()) - 0.01 * n, "x", ms=3, color=f"C{n}")
