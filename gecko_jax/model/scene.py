@@ -498,23 +498,65 @@ def scene_to_dict(scene: Scene, forces=None) -> dict:
     return out
 
 
-def scene_from_dict(d: dict) -> Scene:
-    """Inverse of :func:`scene_to_dict` (and the reader of the terrain/region files' ``scene`` fields)."""
+def _field(d: dict, key: str, where: str, shape: tuple, default=None):
+    """``d[key]`` as a float array of ``shape`` (``None`` entries: any length), or a ValueError naming it."""
+    if key not in d:
+        if default is not None:
+            return np.asarray(default, float)
+        raise ValueError(f"{where}: the field {key!r} is missing")
+    try:
+        x = np.asarray(d[key], float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}.{key}: must be numbers of shape {_shape_text(shape)}; got {d[key]!r:.60}") from None
+    if x.ndim != len(shape) or any(n is not None and n != m for n, m in zip(shape, x.shape, strict=True)):
+        raise ValueError(f"{where}.{key}: must have shape {_shape_text(shape)}; got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{where}.{key}: must be finite; got {x.tolist()}")
+    return x
+
+
+def _shape_text(shape: tuple) -> str:
+    return "(" + ", ".join("k" if n is None else str(n) for n in shape) + ("," if len(shape) == 1 else "") + ")"
+
+
+def scene_from_dict(d: dict, where: str = "scene") -> Scene:
+    """Inverse of :func:`scene_to_dict` (and the reader of the terrain/region files' ``scene`` fields).
+
+    ``where`` names the scene in errors (a data file's case, say).
+
+    Raises:
+        ValueError: naming ``where`` and the field, for a missing field or one of the wrong type or
+            shape (the scene itself is checked by :func:`~gecko_jax.model.validation.check_scene`
+            when it is solved).
+    """
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: a scene is a mapping of its fields; got {type(d).__name__}")
+    cs = d.get("contacts")
+    if not isinstance(cs, list) or not cs or not all(isinstance(c, dict) for c in cs):
+        got = "nothing" if cs is None else repr(cs)[:60]
+        raise ValueError(f"{where}.contacts: must be a non-empty list of contacts (mappings); got {got}")
     contacts = []
-    for j, c in enumerate(d["contacts"]):
-        k = len(c["rows"])
+    for j, c in enumerate(cs):
+        at = f"{where}.contacts[{j}]" + (f" ({c['name']!r})" if "name" in c else "")
+        A = _field(c, "rows", at, (None, 3))
+        k = len(A)
         flags = c.get("margin_rows", True)
-        flags = (bool(flags),) * k if isinstance(flags, bool) else tuple(bool(f) for f in flags)
-        if "basis_body" in c:
-            basis, frame = np.asarray(c["basis_body"], float), "body"
+        if isinstance(flags, bool):
+            flags = (flags,) * k
+        elif isinstance(flags, list) and len(flags) == k and all(isinstance(f, bool) for f in flags):
+            flags = tuple(flags)
         else:
-            basis, frame = np.asarray(c["force_basis"], float), "contact"
+            raise ValueError(f"{at}.margin_rows: must be true, false or {k} booleans (one per row); got {flags!r:.60}")
+        if "basis_body" in c:
+            basis, frame = _field(c, "basis_body", at, (3, None)), "body"
+        else:
+            basis, frame = _field(c, "force_basis", at, (3, None)), "contact"
         contacts.append(
             Contact(
-                np.asarray(c["position"], float),
-                np.asarray(c["rotation"], float),
-                np.asarray(c["rows"], float),
-                np.asarray(c["p"], float),
+                _field(c, "position", at, (3,)),
+                _field(c, "rotation", at, (3, 3)),
+                A,
+                _field(c, "p", at, (k,)),
                 basis,
                 flags,
                 frame,
@@ -522,6 +564,10 @@ def scene_from_dict(d: dict) -> Scene:
                 str(c.get("model", "polyhedral")),
             )
         )
-    rows = tuple(d.get("wrench_rows", WRENCH_ROWS))
-    g = float(d.get("gravity_magnitude", GRAVITY))  # files written before the field: Earth's
-    return Scene(tuple(contacts), np.asarray(d["gravity_body"], float), float(d["mass"]), rows, g)
+    rows = d.get("wrench_rows", WRENCH_ROWS)
+    if not isinstance(rows, (list, tuple)) or not all(isinstance(r, int) and 0 <= r < 6 for r in rows):
+        raise ValueError(f"{where}.wrench_rows: must be a list of row indices in 0..5; got {rows!r:.60}")
+    # Files written before the gravity_magnitude field: Earth's.
+    g = float(_field(d, "gravity_magnitude", where, (), default=GRAVITY))
+    mass = float(_field(d, "mass", where, ()))
+    return Scene(tuple(contacts), _field(d, "gravity_body", where, (3,)), mass, tuple(rows), g)

@@ -1,0 +1,272 @@
+"""The live view: a viser server (a local web page) that draws a :class:`~._geometry.Drawing` and
+re-solves the margin as its sliders move.
+
+NOTE: viser rather than meshcat: viser ships its built web client inside the wheel (no download
+at run time, nothing outside 127.0.0.1), has GUI sliders, dropdowns and text on the page with
+Python callbacks (meshcat has no GUI controls of its own), and meshes, arrows, frames, lines and
+labels as scene nodes.
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+import threading
+
+import numpy as np
+
+from . import _geometry, _params
+from ._cases import ViewCase, ViewError
+
+
+def check_port(host: str, port: int) -> int:
+    """``port`` if it is free on ``host`` (0: a free one, chosen now), else a :class:`ViewError`."""
+    if not isinstance(port, int) or not 0 <= port <= 65535:
+        raise ViewError(f"port must be an integer in 0..65535 (0: any free port); got {port!r}")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind((host, port))
+        except OSError as err:
+            if err.errno == errno.EADDRINUSE:
+                raise ViewError(
+                    f"port {port} on {host} is in use; give another with --port, or --port 0 for a free one"
+                ) from None
+            raise ViewError(f"cannot serve on {host}:{port}: {err.strerror}") from None
+        return int(s.getsockname()[1])
+
+
+def solve(scene, settings=None):
+    """``(forces (n, 3), answer)`` of :func:`gecko_jax.solve_scene` on one unbatched scene."""
+    from ...analyses.margin import solve_scene
+
+    sol = solve_scene(scene, settings=settings)
+    answer = dict(
+        margin=float(sol.margin),
+        lower=float(sol.lower),
+        upper=float(sol.upper),
+        gap_bound=float(sol.gap_bound),
+        converged=bool(sol.converged),
+    )
+    return np.asarray(sol.forces, float), answer
+
+
+def _wxyz(R):
+    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
+    R = np.asarray(R, float)
+    t = np.trace(R)
+    if t > 0:
+        w = np.sqrt(1 + t) / 2
+        return np.array(
+            [w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)]
+        )
+    i = int(np.argmax(np.diag(R)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    r = np.sqrt(1 + R[i, i] - R[j, j] - R[k, k])
+    q = np.zeros(4)
+    q[1 + i] = r / 2
+    q[1 + j] = (R[j, i] + R[i, j]) / (2 * r)
+    q[1 + k] = (R[k, i] + R[i, k]) / (2 * r)
+    q[0] = (R[k, j] - R[j, k]) / (2 * r)
+    return q
+
+
+def _rgb(c) -> np.ndarray:
+    """``(3,)`` uint8 of a 0-1 RGB color."""
+    return np.round(255 * np.asarray(c, float)).astype(np.uint8)
+
+
+class Viewer:
+    """A served 3D view of cases (one shown at a time), with sliders that re-solve it.
+
+    ``url`` is the page (``http://HOST:PORT/``); :meth:`close` stops the server. ``text`` is
+    what the page's answer panel shows now; ``scene`` and ``forces`` what it draws.
+    """
+
+    def __init__(self, cases, *, params=(), host: str = "127.0.0.1", port: int = 0, settings=None, verbose=True):
+        try:
+            import viser
+        except ImportError:  # pragma: no cover - viser is in the view and test extras
+            raise ViewError("the 3D view needs viser: pip install 'gecko_jax[view]'") from None
+        if not cases:
+            raise ViewError("nothing to view: no cases")
+        self.cases = tuple(cases)
+        self._series = {}
+        for c in self.cases:
+            self._series.setdefault(c.series or c.name, []).append(c)
+        self._param_specs = tuple(params)
+        for spec in self._param_specs:  # named before anything is served
+            _params.leaf(_params._np(self.cases[0].scene), spec)
+        self._settings = settings
+        self._lock = threading.Lock()
+        port = check_port(host, port)
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.url = f"http://{host}:{self.server.get_port()}/"
+        # Nothing leaves 127.0.0.1: no share tunnel.
+        self.server.gui.configure_theme(show_share_button=False, control_width="large")
+        self.server.scene.set_up_direction("+z")
+        self._camera_set = False
+        self._nodes: list = []
+        self._sliders: list = []
+        self.text: tuple = ()
+        gui = self.server.gui
+        self._answer = gui.add_markdown("")
+        self._status = gui.add_markdown("")
+        names = list(self._series)
+        self._case = gui.add_dropdown("case", names, initial_value=names[0])
+        self._time = None
+        self._case.on_update(lambda _: self._select(self._case.value))
+        self._verbose = verbose
+        self._select(names[0])
+
+    # -- state -------------------------------------------------------------
+
+    def _select(self, series: str):
+        with self._lock:
+            members = self._series[series]
+            if self._time is not None:
+                self._time.remove()
+                self._time = None
+            if len(members) > 1:
+                self._time = self.server.gui.add_slider("sample (time)", 0, len(members) - 1, 1, 0)
+                self._time.on_update(lambda _: self._show_sample())
+            self._current = members[0]
+            self._build_sliders()
+        self._refresh(use_file=True)
+
+    def _show_sample(self):
+        assert self._time is not None
+        self._current = self._series[self._case.value][int(self._time.value)]
+        self._refresh(use_file=True)
+
+    def _build_sliders(self):
+        for s in self._sliders:
+            s.remove()
+        case = self._current
+        s0 = _params._np(case.scene)
+        self._params = _params.defaults(s0) + tuple(_params.leaf(s0, spec) for spec in self._param_specs)
+        self._sliders = []
+        for par in self._params:
+            h = self.server.gui.add_slider(
+                f"{par.name} ({par.unit})" if par.unit else par.name, par.lo, par.hi, par.step, par.initial
+            )
+            h.on_update(lambda _: self._refresh(use_file=False))
+            self._sliders.append(h)
+
+    def values(self) -> dict:
+        """``{slider name: value}`` of the sliders now."""
+        return {p.name: float(s.value) for p, s in zip(self._params, self._sliders, strict=True)}
+
+    def set(self, name: str, value: float):
+        """Move the slider ``name`` (as a user would; the view re-solves)."""
+        for p, s in zip(self._params, self._sliders, strict=True):
+            if p.name == name:
+                s.value = value
+                self._refresh(use_file=False)
+                return
+        raise ViewError(f"no slider {name!r}; the sliders: {[p.name for p in self._params]}")
+
+    def _refresh(self, use_file: bool):
+        with self._lock:
+            case: ViewCase = self._current
+            at_file = all(
+                abs(float(s.value) - p.initial) < 1e-12 for p, s in zip(self._params, self._sliders, strict=True)
+            )
+            scene = _params.apply_all(case.scene, self._params, [s.value for s in self._sliders])
+            if (use_file or at_file) and case.forces is not None:
+                forces, answer, how = case.forces, dict(case.answer or {}), f"as {case.name} in its file"
+            else:
+                self._status.content = "*solving (the first solve of a scene structure compiles: a few seconds)*"
+                try:
+                    forces, answer = solve(scene, self._settings)
+                    how = "solved now (gecko_jax.solve_scene)"
+                except ValueError as err:
+                    forces, answer, how = None, {}, f"not solved: {err}"
+            self.scene, self.forces = scene, forces
+            ok = forces is not None and np.all(np.isfinite(forces))
+            drawing = _geometry.draw(scene, forces if ok else None, answer=answer, region=case.region, load=case.load)
+            self.text = drawing.text
+            self._answer.content = "  \n".join(
+                f"**{line}**" if line.startswith("margin") else line for line in drawing.text
+            )
+            self._status.content = f"*{how}*"
+            self._draw(drawing)
+
+    # -- drawing -----------------------------------------------------------
+
+    def _draw(self, d: _geometry.Drawing):
+        sc = self.server.scene
+        for h in reversed(self._nodes):  # children before their parent
+            h.remove()
+        nodes: list = [sc.add_frame("/world", wxyz=_wxyz(d.world_from_body), show_axes=False)]
+        size = max(float(np.max(np.ptp(np.vstack([m.vertices for m in d.meshes]), axis=0))), 0.05)
+        for m in d.meshes:
+            nodes.append(
+                sc.add_mesh_simple(
+                    f"/world/{m.name}", m.vertices, m.faces, color=_rgb(m.color), opacity=m.opacity, side="double"
+                )
+            )
+        for a in d.arrows:
+            length = float(np.linalg.norm(a.end - a.start))
+            if length < 1e-9:
+                continue
+            nodes.append(
+                sc.add_arrows(
+                    f"/world/{a.name}",
+                    np.array([[a.start, a.end]]),
+                    _rgb(a.color),
+                    shaft_radius=0.004 * size,
+                    head_radius=0.01 * size,
+                    head_length=min(0.03 * size, 0.4 * length),
+                )
+            )
+        for line in d.lines:
+            pts = np.vstack([line.points, line.points[:1]]) if line.closed else line.points
+            nodes.append(
+                sc.add_line_segments(f"/world/{line.name}", np.stack([pts[:-1], pts[1:]], 1), _rgb(line.color))
+            )
+        for fr in d.frames:
+            nodes.append(
+                sc.add_frame(
+                    f"/world/{fr.name}",
+                    wxyz=_wxyz(fr.rotation),
+                    position=fr.position,
+                    axes_length=0.08 * size,
+                    axes_radius=0.004 * size,
+                )
+            )
+            nodes.append(
+                sc.add_label(f"/world/{fr.name}/label", fr.name.split("/")[-1], position=(0.0, 0.0, 0.02 * size))
+            )
+        self._nodes = nodes
+        if not self._camera_set:
+            self._aim(d)
+
+    def _aim(self, d: _geometry.Drawing):
+        """The first camera: from the side the contacts face, 25 deg above, the whole scene in view."""
+        W = d.world_from_body
+        P = np.vstack([m.vertices for m in d.meshes]) @ W.T
+        centre = 0.5 * (P.min(0) + P.max(0))
+        extent = float(np.max(np.ptp(P, axis=0)))
+        n = np.mean([fr.rotation[:, 2] for fr in d.frames], axis=0) @ W.T
+        horiz = np.array([n[0], n[1], 0.0])
+        if np.linalg.norm(horiz) < 0.3:  # a floor or a ceiling: from the side, higher up
+            look = np.array([0.6, -0.8, 1.2])
+        else:
+            h = horiz / np.linalg.norm(horiz)
+            look = h + np.array([0.0, 0.0, 0.47])  # tan 25 deg
+        look = look / np.linalg.norm(look)
+        cam = self.server.initial_camera
+        cam.look_at = tuple(centre)
+        cam.position = tuple(centre + 1.6 * extent * look)
+        cam.up = (0.0, 0.0, 1.0)
+        self._camera_set = True
+
+    def close(self):
+        """Stop serving."""
+        self.server.stop()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
