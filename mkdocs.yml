@@ -55,4 +55,5 @@ nav:
       - Regions and capacities: regions.md
       - Risk: risk.md
       - Actuated legs from URDF: actuation.md
+      - Seeing it (3D view): view.md
   - API reference: api.md

@@ -346,6 +346,28 @@ def test_snapshot_is_a_picture(tmp_path):
     assert img.shape[0] > 400 and img.var() > 100.0
 
 
+def test_viewer_re_solves_and_refines_the_region_for_a_moved_slider():
+    """The server's own API (no browser): a slider moved gives solve_scene's margin at the new value,
+    and the refined region is gecko_jax.region's for the moved scene, not the file's."""
+    path = os.path.join(FIGURES, "region.json")
+    raw = {c["name"]: c for c in json.load(open(path))["cases"]}
+    name = next(n for n, c in raw.items() if abs(c["incline_deg"] - 90.0) < 1e-9)
+    with v.view(path, case=name, port=0, block=False) as viewer:
+        assert viewer.values()["incline"] == pytest.approx(90.0, abs=1e-9)
+        assert "region" not in " ".join(viewer.text)  # the file's region, drawn as it is
+        viewer.set("incline", 100.0)
+        moved = sc.scene_from_dict(raw[name]["scene"]).replace(gravity=sc.gravity_from_incline(np.deg2rad(100.0)))
+        want = float(gj.solve_scene(moved).margin)
+        assert viewer.text[0] == f"margin: {want:.6f} N"
+        assert any("refine it again" in t for t in viewer.text)
+        viewer.refine_region()
+        ref = gj.region(moved, plane=raw[name]["plane"], box=raw[name]["box"], floor=raw[name]["floor"])
+        assert any(t.startswith("region refined now") for t in viewer.text)
+        assert np.allclose(viewer._region_now[2], ref.inner, atol=1e-12)
+        viewer.set("incline", 90.0)  # back at the file's parameters: the file's region again
+        assert not any("region" in t for t in viewer.text)
+
+
 # ----------------------------------------------------------------------------
 # The served page, in a real browser.
 

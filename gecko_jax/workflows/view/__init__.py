@@ -7,7 +7,8 @@
   flags; sliders (incline, a turn of the feet, the COM offset, alpha*, F_max, any scalar leaf
   named) re-solve it live; a dropdown picks the case and a time slider steps through a
   climbing step. ``gecko-view`` is its command line.
-* :func:`snapshot` draws the same to a PNG with matplotlib (no browser).
+* :func:`snapshot` draws the same to a PNG with matplotlib (no browser), or, with
+  ``browser=True``, the live page itself rendered by headless Chromium (Playwright).
 * :func:`draw` (the arrays drawn), :func:`contact_polytope`, :func:`load_cases`.
 
 Units: N, m; the drawing is in the body frame turned so that gravity points down.
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from ._browser import chromium_path, screenshot
 from ._cases import ViewCase, ViewError, cases_of, load_cases, load_file, pick
 from ._geometry import Binding, Drawing, Polytope, binding_row, contact_polytope, draw, row_distances, world_from_body
 from ._params import Parameter
@@ -42,6 +44,8 @@ __all__ = [
     "cases_of",
     "pick",
     "check_port",
+    "chromium_path",
+    "screenshot",
 ]
 
 
@@ -123,16 +127,24 @@ def view(
     return viewer
 
 
-def snapshot(what, path: str, *, case: str | None = None, solution=None, solve: bool = True, **render_kw) -> str:
+def snapshot(
+    what, path: str, *, case: str | None = None, solution=None, solve: bool = True, browser: bool = False, **render_kw
+) -> str:
     """A PNG of one case (the file's forces, or a fresh solve where it has none and ``solve``).
 
-    Returns ``path``.
+    ``browser``: the served page itself, rendered by headless Chromium (needs Playwright and a
+    ``chromium``); else a matplotlib drawing of the same arrays. Returns ``path``.
     """
     from ._render import render
     from ._server import solve as solve_scene
 
     cases = _as_cases(what, solution)
     c = pick(cases, case) if case is not None else cases[0]
+    if browser:
+        from ._browser import screenshot
+
+        with Viewer((c,), port=0, verbose=False) as viewer:
+            return screenshot(viewer.url, path)
     forces, answer = c.forces, dict(c.answer or {})
     if forces is None and solve:
         forces, answer = solve_scene(c.scene)

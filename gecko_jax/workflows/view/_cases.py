@@ -30,7 +30,9 @@ class ViewCase(NamedTuple):
     ``t`` the time of this one (s; ``nan`` outside a series). ``forces (n, 3)``: contact-frame
     forces the file holds (N), or ``None``. ``answer``: the file's scalar results (margin,
     gap_bound, value, converged, ...). ``region``: ``(plane (2, 3), inner (P, 2), outer (Q, 2))``.
-    ``load``: ``(point (3,), direction (3,), value N)``.
+    ``load``: ``(point (3,), direction (3,), value N)``. ``region_query``: the file's region
+    question ``{"plane", "box", "floor"}``, so that the view can refine the region again for a
+    changed scene.
     """
 
     name: str
@@ -41,6 +43,7 @@ class ViewCase(NamedTuple):
     load: tuple | None = None
     series: str = ""
     t: float = float("nan")
+    region_query: dict | None = None
 
 
 # The scalar fields of a case that the view prints.
@@ -85,8 +88,10 @@ def cases_of(data: dict, source: str = "data") -> tuple[ViewCase, ...]:
             scene = sc.scene_from_dict(fields, where=f"{source}: case {name!r}")
         except ValueError as err:
             raise ViewError(str(err)) from None
+        region = _region(c, name, source)
+        query = dict(plane=region[0], box=c.get("box"), floor=float(c.get("floor", 0.0))) if region else None
         out.append(
-            ViewCase(name, scene, _forces(c, fields, scene), _answer(c), _region(c, name, source), _load(c, scene))
+            ViewCase(name, scene, _forces(c, fields, scene), _answer(c), region, _load(c, scene), region_query=query)
         )
     if not out:
         raise ViewError(f"{source}: holds no scenes (no case has 'contacts' or a 'scene')")

@@ -444,7 +444,7 @@ def draw(
         d = d / np.linalg.norm(d)
         pt = np.asarray(point, float)
         arrows.append(Arrow("load", pt, pt + scale * float(value) * d, COLORS["load"], float(value)))
-    text = _text(answer, bind)
+    text = _text(answer, bind) + (f"drawn at {scale * 1000:.3g} mm per N; limit polytopes clipped at {clip:.3g} N",)
     return Drawing(tuple(meshes), tuple(arrows), tuple(lines), tuple(frames), text, world_from_body(g), scale, bind)
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from ...analyses.risk import STRENGTH_ROWS
 from ...model.contact import DirectionalAdhesion
+from ...model.scene import Scene
 from ._cases import ViewError
 
 
@@ -33,7 +34,7 @@ class Parameter(NamedTuple):
     apply: Callable
 
 
-def _np(scene):
+def _np(scene: Scene) -> Scene:
     """The scene with every array on the host (numpy): the sliders edit it there."""
     import jax
 
@@ -222,7 +223,7 @@ def defaults(scene) -> tuple[Parameter, ...]:
     return tuple(p for p in out if p is not None)
 
 
-def apply_all(scene, params, values) -> object:
+def apply_all(scene: Scene, params, values) -> Scene:
     """``scene`` with every parameter at its value (in order)."""
     s = _np(scene)
     for par, v in zip(params, values, strict=True):

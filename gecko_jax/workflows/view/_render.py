@@ -78,8 +78,7 @@ def render(
     fig.text(
         0.98,
         0.02,
-        f"arrows and limit polytopes: {drawing.scale * 1000:.1f} mm per N\n"
-        "red-yellow-green: each foot's least row distance",
+        "force arrows: red-yellow-green by each contact's least row distance",
         fontsize=7,
         ha="right",
         va="bottom",

@@ -130,6 +130,7 @@ class Viewer:
                 self._time = self.server.gui.add_slider("sample (time)", 0, len(members) - 1, 1, 0)
                 self._time.on_update(lambda _: self._show_sample())
             self._current = members[0]
+            self._region_now = None
             self._build_sliders()
         self._refresh(use_file=True)
 
@@ -142,6 +143,14 @@ class Viewer:
         for s in self._sliders:
             s.remove()
         case = self._current
+        for h in getattr(self, "_region_controls", ()):
+            h.remove()
+        self._region_controls: tuple = ()
+        if case.region_query is not None:
+            button = self.server.gui.add_button("refine the region again (certified)")
+            bar = self.server.gui.add_progress_bar(0.0, visible=False, animated=True)
+            button.on_click(lambda _: self.refine_region())
+            self._region_controls = (button, bar)
         s0 = _params._np(case.scene)
         self._params = _params.defaults(s0) + tuple(_params.leaf(s0, spec) for spec in self._param_specs)
         self._sliders = []
@@ -165,13 +174,41 @@ class Viewer:
                 return
         raise ViewError(f"no slider {name!r}; the sliders: {[p.name for p in self._params]}")
 
+    def refine_region(self):
+        """The robust support region of the scene now (:func:`gecko_jax.region` with the file's plane,
+        box and floor), drawn in place of the file's; the page shows a progress bar meanwhile."""
+        from ...analyses.regions import Region, region
+
+        case = self._current
+        if case.region_query is None:
+            raise ViewError(f"case {case.name!r} holds no region")
+        bar = self._region_controls[1]
+        bar.visible = True
+        self._status.content = "*refining the support region (the first refine of a structure compiles) ...*"
+        values = [float(s.value) for s in self._sliders]
+        scene = _params.apply_all(case.scene, self._params, values)
+        q = case.region_query
+        try:
+            R = region(scene, plane=q["plane"], box=q["box"], floor=q["floor"])  # an unbatched scene: one Region
+            assert isinstance(R, Region)
+        finally:
+            bar.visible = False
+        self._region_now = (values, np.asarray(R.plane), R.inner, R.outer, R.status, R.area_inner, R.area_outer)
+        self._refresh(use_file=False)
+
     def _refresh(self, use_file: bool):
         with self._lock:
             case: ViewCase = self._current
-            at_file = all(
-                abs(float(s.value) - p.initial) < 1e-12 for p, s in zip(self._params, self._sliders, strict=True)
-            )
-            scene = _params.apply_all(case.scene, self._params, [s.value for s in self._sliders])
+            values = [float(s.value) for s in self._sliders]
+            at_file = all(abs(v - p.initial) < 1e-12 for p, v in zip(self._params, values, strict=True))
+            scene = _params.apply_all(case.scene, self._params, values)
+            region, region_note = case.region, None
+            if self._region_now is not None and self._region_now[0] == values:
+                _, plane, inner, outer, status, a_in, a_out = self._region_now
+                region = (plane, inner, outer)
+                region_note = f"region refined now: {status}, area {a_in:.4g} to {a_out:.4g} m^2 (inner, outer)"
+            elif case.region is not None and not (use_file or at_file):
+                region, region_note = None, "region: the file's holds at its own parameters; refine it again"
             if (use_file or at_file) and case.forces is not None:
                 forces, answer, how = case.forces, dict(case.answer or {}), f"as {case.name} in its file"
             else:
@@ -183,11 +220,9 @@ class Viewer:
                     forces, answer, how = None, {}, f"not solved: {err}"
             self.scene, self.forces = scene, forces
             ok = forces is not None and np.all(np.isfinite(forces))
-            drawing = _geometry.draw(scene, forces if ok else None, answer=answer, region=case.region, load=case.load)
-            self.text = drawing.text
-            self._answer.content = "  \n".join(
-                f"**{line}**" if line.startswith("margin") else line for line in drawing.text
-            )
+            drawing = _geometry.draw(scene, forces if ok else None, answer=answer, region=region, load=case.load)
+            self.text = drawing.text + ((region_note,) if region_note else ())
+            self._answer.content = "  \n".join(f"**{t}**" if t.startswith("margin") else t for t in self.text)
             self._status.content = f"*{how}*"
             self._draw(drawing)
 
@@ -214,8 +249,8 @@ class Viewer:
                     f"/world/{a.name}",
                     np.array([[a.start, a.end]]),
                     _rgb(a.color),
-                    shaft_radius=0.004 * size,
-                    head_radius=0.01 * size,
+                    shaft_radius=0.007 * size,
+                    head_radius=0.016 * size,
                     head_length=min(0.03 * size, 0.4 * length),
                 )
             )
@@ -230,8 +265,8 @@ class Viewer:
                     f"/world/{fr.name}",
                     wxyz=_wxyz(fr.rotation),
                     position=fr.position,
-                    axes_length=0.08 * size,
-                    axes_radius=0.004 * size,
+                    axes_length=0.04 * size,
+                    axes_radius=0.002 * size,
                 )
             )
             nodes.append(
@@ -253,11 +288,13 @@ class Viewer:
             look = np.array([0.6, -0.8, 1.2])
         else:
             h = horiz / np.linalg.norm(horiz)
-            look = h + np.array([0.0, 0.0, 0.47])  # tan 25 deg
+            c, s = np.cos(np.deg2rad(35.0)), np.sin(np.deg2rad(35.0))  # 35 deg to one side
+            h = np.array([c * h[0] - s * h[1], s * h[0] + c * h[1], 0.0])
+            look = h + np.array([0.0, 0.0, 0.47])  # tan 25 deg above
         look = look / np.linalg.norm(look)
         cam = self.server.initial_camera
         cam.look_at = tuple(centre)
-        cam.position = tuple(centre + 1.6 * extent * look)
+        cam.position = tuple(centre + 1.15 * extent * look)
         cam.up = (0.0, 0.0, 1.0)
         self._camera_set = True
 
