@@ -23,7 +23,6 @@ References and tolerances:
 
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -42,7 +41,7 @@ from gecko_jax.workflows.view import _geometry, _params
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FIGURES = os.path.join(ROOT, "figures")
-CHROMIUM = os.environ.get("GECKO_CHROMIUM", shutil.which("chromium") or "/usr/bin/chromium")
+CHROMIUM = v.chromium_path()
 
 
 def _np(scene):
@@ -373,24 +372,13 @@ def test_viewer_re_solves_and_refines_the_region_for_a_moved_slider():
 
 
 def _browser():
-    if not os.path.exists(CHROMIUM):
+    if CHROMIUM is None:
         if os.environ.get("GECKO_REQUIRE_BROWSER"):
-            pytest.fail(f"no chromium at {CHROMIUM} (.ci/run installs Debian's chromium)")
-        pytest.skip(f"no chromium at {CHROMIUM}: apt-get install chromium (or set GECKO_CHROMIUM)")
+            pytest.fail("no chromium on the PATH (.ci/run installs Debian's chromium)")
+        pytest.skip("no chromium on the PATH: apt-get install chromium (or set GECKO_CHROMIUM)")
     from playwright.sync_api import sync_playwright
 
     return sync_playwright()
-
-
-# Chromium as root in a closed network: no sandbox, no background connections, a fresh profile.
-_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 
 
 @pytest.mark.full
@@ -399,7 +387,7 @@ def test_page_in_a_real_browser_draws_and_re_solves():
     viewer = v.view(scene, port=0, block=False)
     try:
         with _browser() as pw:
-            browser = pw.chromium.launch(executable_path=CHROMIUM, args=_ARGS)
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=list(v.CHROMIUM_ARGS))
             page = browser.new_page(viewport={"width": 1100, "height": 760})
             page.goto(viewer.url)
             page.wait_for_selector("canvas", timeout=60_000)

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from ._browser import chromium_path, screenshot
+from ._browser import CHROMIUM_ARGS, chromium_path, screenshot
 from ._cases import ViewCase, ViewError, cases_of, load_cases, load_file, pick
 from ._geometry import Binding, Drawing, Polytope, binding_row, contact_polytope, draw, row_distances, world_from_body
 from ._params import Parameter
-from ._server import Viewer, check_port
+from ._server import Viewer, answer_of, check_port
 
 __all__ = [
     "view",
@@ -45,6 +45,8 @@ __all__ = [
     "pick",
     "check_port",
     "chromium_path",
+    "CHROMIUM_ARGS",
+    "answer_of",
     "screenshot",
 ]
 
@@ -61,14 +63,7 @@ def _as_cases(what, solution=None) -> tuple:
         if solution is not None:
             import numpy as np
 
-            forces = np.asarray(solution.forces, float)
-            answer = dict(
-                margin=float(solution.margin),
-                lower=float(solution.lower),
-                upper=float(solution.upper),
-                gap_bound=float(solution.gap_bound),
-                converged=bool(solution.converged),
-            )
+            forces, answer = np.asarray(solution.forces, float), answer_of(solution)
         return (ViewCase("scene", what, forces, answer),)
     if isinstance(what, Sequence) and all(isinstance(c, ViewCase) for c in what):
         return tuple(what)

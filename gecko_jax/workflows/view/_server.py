@@ -35,19 +35,23 @@ def check_port(host: str, port: int) -> int:
         return int(s.getsockname()[1])
 
 
-def solve(scene, settings=None):
-    """``(forces (n, 3), answer)`` of :func:`gecko_jax.solve_scene` on one unbatched scene."""
-    from ...analyses.margin import solve_scene
-
-    sol = solve_scene(scene, settings=settings)
-    answer = dict(
+def answer_of(sol) -> dict:
+    """What the page prints of a :class:`~gecko_jax.SceneSolution` of one unbatched scene."""
+    return dict(
         margin=float(sol.margin),
         lower=float(sol.lower),
         upper=float(sol.upper),
         gap_bound=float(sol.gap_bound),
         converged=bool(sol.converged),
     )
-    return np.asarray(sol.forces, float), answer
+
+
+def solve(scene, settings=None):
+    """``(forces (n, 3), answer)`` of :func:`gecko_jax.solve_scene` on one unbatched scene."""
+    from ...analyses.margin import solve_scene
+
+    sol = solve_scene(scene, settings=settings)
+    return np.asarray(sol.forces, float), answer_of(sol)
 
 
 def _wxyz(R):
