@@ -1,7 +1,8 @@
 """The questions a designer asks, each a problem built from a scene for the one LP engine
 (:mod:`gecko_jax.solve`): the stability margin (:mod:`.margin`), support regions
 (:mod:`.regions`) and load capacities (:mod:`.capacity`) on the load LP (:mod:`.loads`), the
-front limbs' adhesion demand (:mod:`.demand`), random strength and contact loss
+front limbs' adhesion demand (:mod:`.demand`), a moving body (:mod:`.motion`: the gravito-inertial
+margin, feasible accelerations, the fastest safe motion along a path), random strength and contact loss
 (:mod:`.risk`, :mod:`.committed`), the climbing step (:mod:`.gait`),
 gradient-based design studies (:mod:`.design`) and choosing among solved poses
 (:mod:`.selection`). Their main functions and solutions are top-level names of
@@ -10,12 +11,24 @@ gradient-based design studies (:mod:`.design`) and choosing among solved poses
 
 from typing import TYPE_CHECKING
 
-from . import capacity, committed, demand, loads, margin, regions, risk, selection
+from . import capacity, committed, demand, loads, margin, motion, regions, risk, selection
 
 if TYPE_CHECKING:
     from . import design, gait
 
-__all__ = ["capacity", "committed", "demand", "design", "gait", "loads", "margin", "regions", "risk", "selection"]
+__all__ = [
+    "capacity",
+    "committed",
+    "demand",
+    "design",
+    "gait",
+    "loads",
+    "margin",
+    "motion",
+    "regions",
+    "risk",
+    "selection",
+]
 
 
 def __getattr__(name):

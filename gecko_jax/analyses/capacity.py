@@ -17,7 +17,7 @@ from ..numerics.pytree import pytree_dataclass
 from .loads import ACTIVE, load_dtype, solve_loads_unchecked
 from .regions import check_direction, check_floor
 
-__all__ = ["CapacitySolution", "CAPACITY_KINDS", "capacity", "capacity_load", "default_cap"]
+__all__ = ["CapacitySolution", "CAPACITY_KINDS", "capacity", "capacity_load", "load_capacity", "default_cap"]
 
 #: The capacities :func:`capacity` computes, with the unit of each value.
 CAPACITY_KINDS = {"force": "N", "payload": "kg", "acceleration": "m/s^2"}
@@ -79,8 +79,10 @@ def capacity_load(scene: Scene, kind: str, direction=None, point=None):
     return b[..., rows][..., None, :]
 
 
-def _capacity(scene, beta, floor, cap, dtype):
-    """``beta (..., 1, r)`` and ``floor (...)`` already broadcast to the batch by :func:`capacity`."""
+def load_capacity(scene, beta, floor, cap, dtype):
+    """The largest ``t`` (up to ``cap``) of a load ``t beta`` that keeps every margin row ``>= floor``
+    (no input checks; jittable): ``beta (..., 1, r)`` over the scene's wrench rows and ``floor
+    (...)`` already broadcast to the batch (:func:`capacity`, :func:`~.motion.accel_capacity`)."""
     one = jnp.ones(floor.shape + (1,), dtype)
     sol = solve_loads_unchecked(scene, beta, one, -one[..., None], cap * one, 0.0 * one, floor, dtype)
     m = scene.n_rows
@@ -105,7 +107,7 @@ def _capacity(scene, beta, floor, cap, dtype):
 
 
 # One compilation per scene structure serves every kind: the kind only changes beta.
-_capacity_jit = jax.jit(_capacity, static_argnames=("dtype",))
+_capacity_jit = jax.jit(load_capacity, static_argnames=("dtype",))
 
 
 def default_cap(scene: Scene, kind: str) -> float:

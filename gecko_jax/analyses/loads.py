@@ -241,7 +241,9 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
     eq = jnp.max(jnp.abs(jnp.einsum("bij,bj->bi", W, Cs) - jax.lax.stop_gradient(rhs)), axis=-1)
     f_contact, f_body = jax.vmap(statics.scene_forces)(flat, Cs)
     pmax = jnp.max(jnp.stack([jnp.max(jnp.abs(c.p), axis=-1) for c in flat.contacts]), axis=0)
-    force_scale = jax.lax.stop_gradient(1.0 + flat.mass * flat.gravity_magnitude + pmax)
+    force_scale = jax.lax.stop_gradient(
+        1.0 + flat.mass * flat.gravity_magnitude + jnp.max(jnp.abs(flat.inertial), axis=-1) + pmax
+    )
     converged = (
         jnp.isfinite(value)
         & jnp.isfinite(upper)

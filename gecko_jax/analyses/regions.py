@@ -60,6 +60,8 @@ __all__ = [
     "region",
     "default_box",
     "support_unchecked",
+    "load_support_unchecked",
+    "project",
     "shift_com",
     "check_plane",
     "check_box",
@@ -150,6 +152,7 @@ def default_box(scene: Scene, plane=DEFAULT_PLANE, margin_m: float = 0.15) -> np
 def _com_beta(scene, plane):
     """``(..., 2, r)``: the wrench the contacts must add per metre of COM shift along each plane axis."""
     F = -(jnp.asarray(scene.mass) * jnp.asarray(scene.gravity_magnitude))[..., None] * jnp.asarray(scene.gravity)
+    F = F + jnp.asarray(scene.inertial)[..., :3]  # the inertial force acts at the COM too
     cols = [jnp.concatenate([jnp.zeros_like(F), jnp.cross(plane[j], F)], -1) for j in range(2)]
     return jnp.stack(cols, -2)[..., np.asarray(scene.wrench_rows)]
 
@@ -183,11 +186,12 @@ class SupportSolution:
     converged: jax.Array
 
 
-def support_unchecked(scene, directions, plane, box, floor, dtype):
-    """:func:`support` without input checks (jittable), for a batch of scenes too.
+def load_support_unchecked(scene, beta, directions, box, floor, dtype):
+    """The support function of any two load scalars' feasible set within a box (no input checks; jittable).
 
-    ``scene`` of batch shape ``S``; ``directions (S..., K, 2)``; ``plane (2, 3)``; ``box (S..., 4)``;
-    ``floor`` broadcasts to ``S``. Every field of the result has shape ``S + (K,)``.
+    ``scene`` of batch shape ``S``; ``beta (S..., 2, r)`` the wrench each load scalar adds (over the
+    scene's wrench rows); ``directions (S..., K, 2)``; ``box (S..., 4)`` ``[y1_min, y1_max,
+    y2_min, y2_max]``; ``floor`` broadcasts to ``S``. Every field of the result has shape ``S + (K,)``.
     """
     u = directions / jnp.linalg.norm(directions, axis=-1, keepdims=True)
 
@@ -196,7 +200,7 @@ def support_unchecked(scene, directions, plane, box, floor, dtype):
         return jnp.expand_dims(x, x.ndim - core) if x.ndim > core else x
 
     scene = sc.map_leaves(scene, with_k)
-    beta = _com_beta(scene, jnp.asarray(plane, dtype))
+    beta = with_k(beta, 2)
     box = jnp.asarray(box, dtype)
     e = jnp.stack([-box[..., 0], box[..., 1], -box[..., 2], box[..., 3]], -1)[..., None, :]
     y0 = jnp.stack([0.5 * (box[..., 0] + box[..., 1]), 0.5 * (box[..., 2] + box[..., 3])], -1)[..., None, :]
@@ -207,7 +211,18 @@ def support_unchecked(scene, directions, plane, box, floor, dtype):
     return SupportSolution(sol.value, sol.upper, sol.y, clipped, sol.converged)
 
 
+def support_unchecked(scene, directions, plane, box, floor, dtype):
+    """:func:`support` without input checks (jittable), for a batch of scenes too.
+
+    ``scene`` of batch shape ``S``; ``directions (S..., K, 2)``; ``plane (2, 3)``; ``box (S..., 4)``;
+    ``floor`` broadcasts to ``S``. Every field of the result has shape ``S + (K,)``.
+    """
+    beta = _com_beta(sc.map_leaves(scene, lambda x, core: jnp.asarray(x, dtype)), jnp.asarray(plane, dtype))
+    return load_support_unchecked(scene, beta, directions, box, floor, dtype)
+
+
 _support_jit = jax.jit(support_unchecked, static_argnames=("dtype",))
+_load_support_jit = jax.jit(load_support_unchecked, static_argnames=("dtype",))
 
 
 def support(
@@ -352,7 +367,8 @@ class Region:
             (the gap is still above tol) or ``"empty"`` (no direction found a
             COM that holds the floor: the region within the box is empty, or
             every solve failed; the polygons are then empty).
-        plane, box, floor, tol, rounds: as asked and used.
+        plane, box, floor, tol, rounds: as asked and used (``plane`` is ``None`` for a
+            projection of other loads, :func:`project`: its coordinates are the loads').
     """
 
     inner: np.ndarray
@@ -366,7 +382,7 @@ class Region:
     clipped: np.ndarray
     converged: np.ndarray
     status: str
-    plane: np.ndarray
+    plane: np.ndarray | None
     box: np.ndarray
     floor: float
     tol: float
@@ -383,6 +399,8 @@ class Region:
 
     def com(self, uv) -> np.ndarray:
         """Body-frame COM offsets (m) of plane coordinates ``uv (..., 2)``."""
+        if self.plane is None:
+            raise ValueError("a projection of loads (project) has no COM plane")
         return np.asarray(uv, float) @ self.plane
 
 
@@ -419,10 +437,7 @@ def region(
     check_scene(scene)
     P = check_plane(plane)
     floor = check_floor(floor)
-    if not (0 < tol < 1):
-        raise ValueError(f"tol must lie in (0, 1) (a fraction of the outer area); got {tol}")
-    if int(per_round) < 4 or int(max_rounds) < 1:
-        raise ValueError(f"need per_round >= 4 and max_rounds >= 1; got {per_round}, {max_rounds}")
+    _check_rounds(tol, per_round, max_rounds)
     dtype = load_dtype(dtype, scene)
     shape = sc.batch_shape(scene)
     n = int(np.prod(shape, dtype=int))
@@ -433,6 +448,55 @@ def region(
     else:
         b = np.asarray(box, float)
         boxes = np.stack([check_box(bb) for bb in np.broadcast_to(b, (n, 4)).reshape(n, 4)])
+    beta = np.asarray(_com_beta(flat, jnp.asarray(P)))
+    out = _project(flat, beta, boxes, floor, tol, per_round, max_rounds, dtype, P)
+    return out if shape else out[0]
+
+
+def project(
+    scene: Scene,
+    beta: npt.ArrayLike,
+    box: npt.ArrayLike,
+    *,
+    floor: float = 0.0,
+    tol: float = 0.01,
+    per_round: int = 16,
+    max_rounds: int = 12,
+    dtype: DTypeLike | None = None,
+) -> Region | list[Region]:
+    """The feasible set of two load scalars ``y`` (``W C = b0 + beta^T y``, every margin row ``>= floor``)
+    within ``box``, as certified inner and outer polygons: :func:`region`'s projection for any load.
+
+    Args:
+        scene: unbatched or batched ``S`` (then a list of ``prod(S)`` polygons, refined together).
+        beta: ``(2, 6)`` (or ``(S..., 2, 6)``) the wrench (force, moment about the COM; body
+            frame) each load scalar asks the contacts for, per unit of it.
+        box: ``[y1_min, y1_max, y2_min, y2_max]`` in the loads' units (or ``(S..., 4)``).
+
+    Returns:
+        :class:`Region` (``plane`` is ``None``; the coordinates are ``y``) or a list of them.
+    """
+    check_scene(scene)
+    floor = check_floor(floor)
+    _check_rounds(tol, per_round, max_rounds)
+    dtype = load_dtype(dtype, scene)
+    shape = sc.batch_shape(scene)
+    n = int(np.prod(shape, dtype=int))
+    flat = jax.tree_util.tree_map(np.asarray, sc.broadcast_flat(scene, shape) if shape else scene)
+    B = as_finite("beta", beta)
+    if B.shape[-2:] != (2, 6):
+        raise ValueError(f"beta must have shape (..., 2, 6) (two load scalars' wrenches, N and N m); got {B.shape}")
+    B = np.broadcast_to(B, (n, 2, 6)).reshape(n, 2, 6)[..., np.asarray(scene.wrench_rows)]
+    b = np.asarray(box, float)
+    boxes = np.stack([check_box(bb) for bb in np.broadcast_to(b, (n, 4)).reshape(n, 4)])
+    out = _project(flat, B if shape else B[0], boxes, floor, tol, per_round, max_rounds, dtype, None)
+    return out if shape else out[0]
+
+
+def _project(flat, beta, boxes, floor, tol, per_round, max_rounds, dtype, plane):
+    """The rounds of :func:`region` and :func:`project`: every scene's new directions solved in one batch."""
+    shape = sc.batch_shape(flat)
+    n = len(boxes)
     ang = 2 * np.pi * np.arange(per_round) / per_round
     first = np.stack([np.cos(ang), np.sin(ang)], 1)
     state = [_RegionState(boxes[i]) for i in range(n)]
@@ -442,16 +506,22 @@ def region(
         if not live:
             break
         batch = np.stack([_pad(new[i] if state[i].status is None else first[:1], per_round) for i in range(n)])
-        arg = (flat, jnp.asarray(batch if shape else batch[0], dtype), P, boxes if shape else boxes[0], floor)
-        sol = jax.tree_util.tree_map(np.asarray, _support_jit(*arg, dtype=dtype))
+        arg = (flat, beta, jnp.asarray(batch if shape else batch[0], dtype), boxes if shape else boxes[0], floor)
+        sol = jax.tree_util.tree_map(np.asarray, _load_support_jit(*arg, dtype=dtype))
         if not shape:
             sol = jax.tree_util.tree_map(lambda x: x[None], sol)
         for i in live:
             new[i] = state[i].update(
                 batch[i][: len(new[i])], jax.tree_util.tree_map(lambda x, i=i: x[i], sol), tol, per_round, rnd
             )
-    out = [st.result(P, floor, tol) for st in state]
-    return out if shape else out[0]
+    return [st.result(plane, floor, tol) for st in state]
+
+
+def _check_rounds(tol, per_round, max_rounds):
+    if not (0 < tol < 1):
+        raise ValueError(f"tol must lie in (0, 1) (a fraction of the outer area); got {tol}")
+    if int(per_round) < 4 or int(max_rounds) < 1:
+        raise ValueError(f"need per_round >= 4 and max_rounds >= 1; got {per_round}, {max_rounds}")
 
 
 def _pad(d, k):

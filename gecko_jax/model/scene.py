@@ -11,7 +11,10 @@ reference LP and the experiments share (docs: ``docs/model.md``, "Scenes"):
 * ``gravity``: the unit direction of gravity in the body frame;
 * ``mass``: kg; ``gravity_magnitude``: m/s^2 (default :data:`GRAVITY`, Earth's; Mars' 3.71
   for a planetary climber). The contacts balance ``-mass * gravity_magnitude * gravity`` and
-  no moment about the COM.
+  no moment about the COM;
+* ``inertial``: the body's rate of change of momentum, ``(m a, I alpha + omega x I omega)`` (N,
+  N m; body frame, about the COM; default zero: quasi-static), which the contacts supply on top
+  (:mod:`gecko_jax.analyses.motion` builds it from a body state).
 
 Today's robot on one plane (``Robot`` + incline + foot angles phi) is one
 instance, :func:`from_robot`: feet rotated by phi about Z, gravity
@@ -192,6 +195,9 @@ class Scene:
             does not load (0 = 0) must be dropped: fore-aft-only StickyBot drops
             force x (docs/model.md, "Equilibrium").
         gravity_magnitude: ``(...)`` m/s^2, > 0 (default :data:`GRAVITY`).
+        inertial: ``(..., 6)`` N and N m, the wrench the contacts supply beyond gravity's balance:
+            the body's ``(m a, I alpha + omega x I omega)`` about the COM, body frame (default 0).
+            Its components on dropped ``wrench_rows`` must be 0.
     """
 
     contacts: tuple
@@ -199,12 +205,14 @@ class Scene:
     mass: Leaf
     wrench_rows: tuple = WRENCH_ROWS
     gravity_magnitude: Leaf = GRAVITY
+    inertial: Leaf = dataclasses.field(default_factory=lambda: np.zeros(6))
 
     def __post_init__(self):
         object.__setattr__(self, "contacts", tuple(self.contacts))
         object.__setattr__(self, "gravity", as_leaf(self.gravity))
         object.__setattr__(self, "mass", as_leaf(self.mass))
         object.__setattr__(self, "gravity_magnitude", as_leaf(self.gravity_magnitude))
+        object.__setattr__(self, "inertial", as_leaf(self.inertial))
         object.__setattr__(self, "wrench_rows", tuple(int(r) for r in self.wrench_rows))
 
     @property
@@ -382,6 +390,7 @@ def batch_shape(scene: Scene) -> tuple:
         _leaf_batch("gravity", scene.gravity, 1),
         _leaf_batch("mass", scene.mass, 0),
         _leaf_batch("gravity_magnitude", scene.gravity_magnitude, 0),
+        _leaf_batch("inertial", scene.inertial, 1),
     ]
     for c in scene.contacts:
         for k, core in _CORE_NDIM.items():
@@ -400,6 +409,7 @@ def map_leaves(scene: Scene, fn) -> Scene:
         gravity=fn(scene.gravity, 1),
         mass=fn(scene.mass, 0),
         gravity_magnitude=fn(scene.gravity_magnitude, 0),
+        inertial=fn(scene.inertial, 1),
     )
 
 
@@ -447,8 +457,14 @@ def rotate_scene(scene: Scene, R) -> Scene:
 
     if scene.wrench_rows != WRENCH_ROWS:
         raise ValueError("rotate_scene needs all six wrench rows (a dropped row is tied to the body's axes)")
+    w = jnp.asarray(scene.inertial)
+    inertial = jnp.concatenate(
+        [jnp.einsum("ij,...j->...i", R, w[..., :3]), jnp.einsum("ij,...j->...i", R, w[..., 3:])], -1
+    )
     return scene.replace(
-        contacts=tuple(rot_contact(c) for c in scene.contacts), gravity=jnp.einsum("ij,...j->...i", R, scene.gravity)
+        contacts=tuple(rot_contact(c) for c in scene.contacts),
+        gravity=jnp.einsum("ij,...j->...i", R, scene.gravity),
+        inertial=inertial,
     )
 
 
@@ -495,6 +511,9 @@ def scene_to_dict(scene: Scene, forces=None) -> dict:
         out["contacts"].append(d)
     if scene.wrench_rows != WRENCH_ROWS:
         out["wrench_rows"] = list(scene.wrench_rows)
+    w = np.asarray(scene.inertial, float)
+    if np.any(w != 0):
+        out["inertial"] = w.tolist()
     return out
 
 
@@ -570,4 +589,5 @@ def scene_from_dict(d: dict, where: str = "scene") -> Scene:
     # Files written before the gravity_magnitude field: Earth's.
     g = float(_field(d, "gravity_magnitude", where, (), default=GRAVITY))
     mass = float(_field(d, "mass", where, ()))
-    return Scene(tuple(contacts), _field(d, "gravity_body", where, (3,)), mass, tuple(rows), g)
+    inertial = _field(d, "inertial", where, (6,), default=np.zeros(6))  # absent: quasi-static
+    return Scene(tuple(contacts), _field(d, "gravity_body", where, (3,)), mass, tuple(rows), g, inertial)

@@ -222,9 +222,10 @@ def scene_equilibrium(scene: Scene, xp=jnp):
 
 
 def scene_load(scene: Scene, xp=jnp):
-    """``b (r,)`` of :func:`scene_equilibrium` alone: minus gravity's wrench on the COM (its moment vanishes)."""
+    """``b (r,)`` of :func:`scene_equilibrium` alone: minus gravity's wrench on the COM (its moment
+    vanishes) plus the body's rate of change of momentum (``scene.inertial``)."""
     g = scene.mass * scene.gravity_magnitude * scene.gravity
-    b = xp.concatenate([-g, xp.zeros_like(g)], -1)
+    b = xp.concatenate([-g, xp.zeros_like(g)], -1) + scene.inertial
     if tuple(scene.wrench_rows) == (0, 1, 2, 3, 4, 5):
         return b
     return b[np.asarray(scene.wrench_rows)]

@@ -224,6 +224,17 @@ def check_scene(scene: Scene) -> None:
         raise ValueError(
             f"scene.gravity_magnitude must be > 0 m/s^2 (default {GRAVITY}, Earth's); got {float(gm.min())}"
         )
+    w = as_finite("scene.inertial", scene.inertial)
+    if w.shape[-1:] != (6,):
+        raise ValueError(
+            f"scene.inertial must have shape (..., 6) (N, N m: m a, I alpha + omega x I omega); got {w.shape}"
+        )
+    dropped = [r for r in WRENCH_ROWS if r not in scene.wrench_rows]
+    if dropped and np.any(w[..., dropped] != 0):
+        raise ValueError(
+            f"scene.inertial must be 0 on the dropped wrench rows {dropped} (no contact can supply them); "
+            f"got {w[..., dropped].reshape(-1, len(dropped))[0].tolist()}"
+        )
     n_margin = 0
     for j, c in enumerate(scene.contacts):
         who = f"contacts[{j}] ({c.name or 'unnamed'})"

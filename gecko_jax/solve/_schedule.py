@@ -191,7 +191,7 @@ def solve_scene_unchecked(
     f_contact, f_body = jax.vmap(statics.scene_forces)(flat, C)
     m = scene.n_rows
     pmax = jnp.max(jnp.stack([jnp.max(jnp.abs(c.p), axis=-1) for c in flat.contacts]), axis=0)
-    force_scale = 1.0 + flat.mass * flat.gravity_magnitude + pmax
+    force_scale = 1.0 + flat.mass * flat.gravity_magnitude + jnp.max(jnp.abs(flat.inertial), axis=-1) + pmax
     allowance = _rounding(dtype, force_scale)
     eq_tol = feasibility_tol(dtype) * force_scale
     # Smoothed: upper - margin <= m/t certifies d* - m/t <= margin <= d*

@@ -36,6 +36,7 @@ __all__ = [
     "highs_qp_step_effort",
     "LoadLP",
     "lp_support",
+    "lp_load",
     "lp_capacity",
     "load_polytope",
     "com_wrench",
@@ -270,6 +271,7 @@ def _scene_constraints(scene, nv, idx_d=None, floor=0.0):
             A_eq[:3, 3 * j + k] = e
             A_eq[3:, 3 * j + k] = np.cross(r, e)
     b_eq[:3] = -float(scene.mass) * float(scene.gravity_magnitude) * np.asarray(scene.gravity, float)
+    b_eq += np.asarray(scene.inertial, float)
     eqs, eq_rhs = [A_eq], [b_eq]
     rows, rhs = [], []
     for j, c in enumerate(cs):
@@ -691,12 +693,14 @@ def com_wrench(scene, plane):
     ``c x F`` about the old COM (no moment about ``c``).
     """
     F = -float(scene.mass) * float(scene.gravity_magnitude) * np.asarray(scene.gravity, float)
+    F = F + np.asarray(scene.inertial, float)[:3]  # the inertial force acts at the COM too
     P = np.asarray(plane, float)
     return [np.concatenate([np.zeros(3), np.cross(P[j], F)]) for j in range(2)]
 
 
-def _load_lp(scene, wrench, objective, bounds, floor):
-    """``max objective . y`` over :func:`load_polytope` with ``bounds`` on ``y``."""
+def lp_load(scene, wrench, objective, bounds, floor=0.0) -> LoadLP:
+    """``max objective . y`` over :func:`load_polytope` with ``bounds`` on ``y`` (``[(lo, hi), ...]``,
+    ``None`` for none): HiGHS on the load LP, the wrenches (6-vectors per unit ``y_j``) as given."""
     n = len(scene.contacts)
     A_ub, b_ub, A_eq, b_eq = load_polytope(scene, wrench, floor)
     cost = np.zeros(A_ub.shape[1])
@@ -720,7 +724,7 @@ def lp_support(scene, direction, plane, box, floor=0.0) -> LoadLP:
     wrench = com_wrench(scene, plane)
     u = np.asarray(direction, float)
     u = u / np.linalg.norm(u)
-    return _load_lp(scene, wrench, u, [(box[0], box[1]), (box[2], box[3])], floor)
+    return lp_load(scene, wrench, u, [(box[0], box[1]), (box[2], box[3])], floor)
 
 
 def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None) -> LoadLP:
@@ -737,7 +741,7 @@ def lp_capacity(scene, kind, *, direction=None, point=None, floor=0.0, cap=None)
             w = np.concatenate([d, np.cross(np.asarray(point, float), d)])
         else:
             w = np.concatenate([float(scene.mass) * d, np.zeros(3)])
-    return _load_lp(scene, [w], [1.0], [(None, cap)], floor)
+    return lp_load(scene, [w], [1.0], [(None, cap)], floor)
 
 
 # ----------------------------------------------------------------------------
