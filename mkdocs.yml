@@ -55,5 +55,6 @@ nav:
       - Regions and capacities: regions.md
       - Risk: risk.md
       - Actuated legs from URDF: actuation.md
+      - Moving: motion.md
       - Seeing it (3D view): view.md
   - API reference: api.md

@@ -15,11 +15,11 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import time
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
+import contacts  # noqa: E402  (benchmarks/contacts.py: best of N, warm)
 import numpy as np  # noqa: E402
 
 import gecko_jax as gj  # noqa: E402
@@ -28,14 +28,8 @@ from gecko_jax.solve import reference  # noqa: E402
 from gecko_jax.workflows import view as v  # noqa: E402
 
 
-def best(fn, repeats):
-    fn()
-    out = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return 1e3 * min(out)
+def _ms(fn, repeats):
+    return 1e3 * contacts.best(fn, repeats)
 
 
 def main():
@@ -46,12 +40,12 @@ def main():
     one = jax.tree_util.tree_map(np.asarray, scene)
     sol = gj.solve_scene(scene)
     forces = np.asarray(sol.forces)
-    t_solve = best(lambda: jax.block_until_ready(gj.solve_scene(scene).margin), args.repeats)
-    t_highs = best(lambda: reference.lp_scene(one), args.repeats)
-    t_draw = best(lambda: v.draw(one, forces), args.repeats)
+    t_solve = _ms(lambda: jax.block_until_ready(gj.solve_scene(scene).margin), args.repeats)
+    t_highs = _ms(lambda: reference.lp_scene(one), args.repeats)
+    t_draw = _ms(lambda: v.draw(one, forces), args.repeats)
     values = iter(np.tile([95.0, 100.0], 10_000))
     with v.Viewer((v.ViewCase("wall", scene),), port=0, verbose=False) as viewer:
-        t_move = best(lambda: viewer.set("incline", next(values)), args.repeats)
+        t_move = _ms(lambda: viewer.set("incline", next(values)), args.repeats)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}, float64")
     print(
         f"solve_scene (smoothed, warm): {t_solve:8.3f} ms   HiGHS (scipy linprog): {t_highs:8.3f} ms   "

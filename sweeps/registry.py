@@ -34,6 +34,7 @@ RUNNER_MODULES = (
     "region_run",
     "actuation_run",
     "risk_run",
+    "motion_run",
 )
 
 

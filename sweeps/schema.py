@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 from gecko_jax.model.robot import STICKYBOT_FOOT_POSITIONS, STICKYBOT_MASS, STICKYBOT_TAIL_POSITION
 from gecko_jax.solve import BarrierSettings
 
+from .motion_sections import MotionConfig
 from .sections import (
     ActuationConfig,
     CapacityConfig,
@@ -318,6 +319,7 @@ class ExperimentConfig:
     risk: RiskConfig = field(default_factory=RiskConfig)
     contingency: ContingencyConfig = field(default_factory=ContingencyConfig)
     design_risk: DesignRiskConfig = field(default_factory=DesignRiskConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
 
     def __post_init__(self):
         self.axes = {str(k): _axis(f"experiment.axes.{k}", v) for k, v in self.axes.items()}

@@ -274,3 +274,73 @@ def test_bad_input_is_named():
     hand = _np(scene).replace(inertial=np.array([0.0, 0.0, 0.0, 0.0, 0.0, np.nan]))
     with pytest.raises(ValueError, match="inertial"):
         gj.solve_scene(hand)
+
+
+def test_motion_config_errors_are_named():
+    from helpers import compose_config
+
+    from gecko_sweeps.schema import ConfigError
+
+    for override, match in [
+        ("experiment.motion.floor=-1", "floor must be >= 0"),
+        ("experiment.motion.grid_points=1", "grid_points must be >= 2"),
+        ("experiment.motion.inertia_box=[0.1,0.2]", "inertia_box"),
+        ("experiment.motion.turn_deg=0", "turn_deg"),
+    ]:
+        with pytest.raises(ConfigError, match=match):
+            compose_config(["experiment=yaw_turn", override])
+
+
+@pytest.mark.full
+def test_motion_experiments_write_documented_files(tmp_path):
+    """'accel', 'transition' and 'yaw_turn' end to end (small), motion.json re-checked from the file
+    alone: each acceleration case by HiGHS' load LP with the wrench written from its scene, inertia
+    and direction; each path point by HiGHS on its scene with the wrench written from its mass,
+    inertia and body state (Newton-Euler): the point's margin within 1e-6 N, and >= floor - 1e-6 N."""
+    import json
+
+    from helpers import compose_config
+
+    from gecko_sweeps.run import run_experiment
+
+    small = ["solver.progress=false", f"out_dir={tmp_path}", "experiment.motion.grid_points=13"]
+    for kind, extra in [
+        ("accel", ["experiment.motion.inclines.step=45", "experiment.motion.slice_inclines_deg=[90]"]),
+        ("transition", []),
+        ("yaw_turn", []),
+    ]:
+        s = run_experiment(compose_config([f"experiment={kind}", *small, *extra]), str(tmp_path / kind))
+        assert s["statement"]
+    data = json.load(open(tmp_path / "motion.json"))
+    assert set(data["curves"]) == {"accel", "transition", "yaw_turn"} and (tmp_path / "motion.png").exists()
+    paths = [c for c in data["cases"] if "points" in c]
+    accels = [c for c in data["cases"] if "points" not in c]
+    assert {c["name"] for c in paths} == {"transition_floor_to_wall", "transition_wall_to_ceiling", "yaw_turn_wall"}
+    for c in accels:
+        scene = sc.scene_from_dict(c["scene"])
+        J = np.asarray(c["inertia"])
+        lin = np.asarray(c.get("direction", [0.0, 0.0, 0.0]), float)
+        ang = np.asarray(c.get("angular_direction", [0.0, 0.0, 0.0]), float)
+        w = np.concatenate([float(scene.mass) * lin, J @ ang])
+        ref = reference.lp_load(scene, [w], [1.0], [(None, 1e3 * sc.GRAVITY)], c["floor"]).value
+        if c["value"] is None:
+            assert not np.isfinite(ref) or ref == pytest.approx(1e3 * sc.GRAVITY)
+        else:
+            assert abs(c["value"] - ref) < 1e-6 * max(1.0, abs(ref)), c["name"]
+    checked = 0
+    for c in paths:
+        if c["duration"] is None:
+            assert c["name"] == "transition_wall_to_ceiling"  # no speed holds: the stance fails at rest
+            continue
+        assert c["duration_lower"] <= c["duration"] * (1 + 1e-8)
+        J = np.asarray(c["inertia"])
+        for pt in c["points"]:
+            scene = sc.scene_from_dict(pt["scene"])
+            w = _newton_euler(c["mass"], J, pt["a"], np.asarray(pt["omega"]), np.asarray(pt["alpha"]))
+            ref = reference.lp_scene(scene.replace(inertial=w)).margin
+            assert abs(ref - pt["margin"]) < 1e-6 and ref >= c["floor"] - 1e-6
+            checked += 1
+        # The duration from the file's own profile: sum of 2 ds / (sdot_i + sdot_i+1).
+        s_, sd = np.asarray(c["s"]), np.asarray(c["sdot"])
+        assert abs(np.sum(2 * np.diff(s_) / (sd[:-1] + sd[1:])) - c["duration"]) < 1e-9 * c["duration"]
+    assert checked >= 26

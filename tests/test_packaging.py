@@ -76,8 +76,13 @@ def test_wheel_runs_an_experiment_from_an_empty_directory(wheel_venv, tmp_path):
         env=env,
     ).stdout.split()
     assert all(str(venv) in w for w in where), where
-    for cmd in ("gecko-reproduce", "gecko-compare"):  # the other entry points import and parse
+    for cmd in ("gecko-reproduce", "gecko-compare", "gecko-view"):  # the other entry points import and parse
         assert "usage" in _run([str(venv / "bin" / cmd), "--help"], cwd=work, env=env).stdout
+    # The view's subpackage ships: gecko-view reads a data file (no server: --list).
+    listed = _run(
+        [str(venv / "bin" / "gecko-view"), os.path.join(ROOT, "figures", "region.json"), "--list"], cwd=work, env=env
+    ).stdout
+    assert "stickybot_90" in listed
     # A user's own config dir joins the search path beside the packaged configs.
     user = tmp_path / "my_configs" / "robot"
     user.mkdir(parents=True)

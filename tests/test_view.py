@@ -488,3 +488,15 @@ def test_cli_serves_prints_its_url_and_names_bad_input(tmp_path):
     )
     assert run.returncode == 0, run.stderr[-2000:]
     assert out.stat().st_size > 10_000
+
+
+def test_motion_paths_open_as_series_with_their_wrench():
+    """motion.json's path points: each a series member whose scene carries the wrench of its body state;
+    its exact margin is the point's (HiGHS, 1e-6 N)."""
+    data = json.load(open(os.path.join(FIGURES, "motion.json")))
+    cases = v.load_cases(os.path.join(FIGURES, "motion.json"))
+    path = next(c for c in data["cases"] if c["name"] == "transition_floor_to_wall")
+    series = [c for c in cases if c.series == path["name"]]
+    assert len(series) == len(path["points"]) and [c.t for c in series] == path["s"]
+    for c, pt in list(zip(series, path["points"], strict=True))[::4]:
+        assert abs(reference.lp_scene(_np(c.scene)).margin - pt["margin"]) < 1e-6

@@ -346,7 +346,13 @@ def _vee(S):
     return jnp.stack([S[..., 2, 1], S[..., 0, 2], S[..., 1, 0]], -1)
 
 
-def body_path(pose, stances, s, mass, inertia) -> PathWrenches:
+def body_path(
+    pose: typing.Callable,
+    stances: typing.Sequence,
+    s: npt.ArrayLike,
+    mass: float,
+    inertia: npt.ArrayLike,
+) -> PathWrenches:
     """A :class:`PathWrenches` from a world-frame pose and a stance schedule.
 
     Args:
@@ -356,7 +362,9 @@ def body_path(pose, stances, s, mass, inertia) -> PathWrenches:
         stances: ``[(s_end, world_scene), ...]`` in order: grid points with ``s <= s_end`` stand on
             that segment's contacts, given in the world frame (positions, frames; gravity
             ``(0, 0, -1)``); the last segment must reach ``s[-1]``.
-        s: ``(N,)`` grid, strictly increasing. mass: kg. inertia: ``(3, 3)`` kg m^2, body frame.
+        s: ``(N,)`` grid, strictly increasing.
+        mass: kg.
+        inertia: ``(3, 3)`` kg m^2, body frame, about the COM.
     """
     s = as_finite("s", s)
     if s.ndim != 1 or len(s) < 2 or np.any(np.diff(s) <= 0):
@@ -419,15 +427,28 @@ def _check_smooth(P, Rs, dP, W, s):
         )
 
 
-def path_wrenches(scenes, s, mass, inertia, p_prime, p_second, w_s, w_s_prime, R) -> PathWrenches:
+def path_wrenches(
+    scenes: typing.Sequence,
+    s: npt.ArrayLike,
+    mass: float,
+    inertia: npt.ArrayLike,
+    p_prime: npt.ArrayLike,
+    p_second: npt.ArrayLike,
+    w_s: npt.ArrayLike,
+    w_s_prime: npt.ArrayLike,
+    R: npt.ArrayLike,
+) -> PathWrenches:
     """:class:`PathWrenches` from the path's derivatives along ``s`` (``N`` grid points).
 
     Args:
         scenes: ``N`` unbatched scenes, the body-frame stance at each grid point.
         s: ``(N,)`` increasing path parameter.
-        mass: kg; ``inertia (3, 3)`` kg m^2 (body frame, about the COM).
-        p_prime, p_second: ``(N, 3)`` ``dp/ds``, ``d^2p/ds^2`` of the COM's world position (m).
-        w_s, w_s_prime: ``(N, 3)`` the body-frame angular velocity per unit ``s`` and its ``s``-derivative.
+        mass: kg.
+        inertia: ``(3, 3)`` kg m^2 (body frame, about the COM).
+        p_prime: ``(N, 3)`` ``dp/ds`` of the COM's world position (m).
+        p_second: ``(N, 3)`` ``d^2p/ds^2``.
+        w_s: ``(N, 3)`` the body-frame angular velocity per unit ``s``.
+        w_s_prime: ``(N, 3)`` its ``s``-derivative.
         R: ``(N, 3, 3)`` world-from-body rotations.
     """
     J = jnp.asarray(check_inertia(inertia) if is_concrete(inertia) else inertia)

@@ -1,10 +1,11 @@
 """Figures: the paper's Figs. 8-11 from sweep results, the studies beside them, terrain, regions,
-legs and risk, and a multirun comparison (one module per topic, every figure a public name here).
+legs, risk and motion, and a multirun comparison (one module per topic, every figure a public name here).
 
 The only subpackage that imports matplotlib (with the non-interactive Agg backend).
 """
 
 from ._legs import plot_actuation, plot_motor_sizing, plot_posture
+from ._motion import plot_accel, plot_motion_overview, plot_transition, plot_yaw_turn
 from ._paper import (
     plot_comparison,
     plot_design,
@@ -36,6 +37,10 @@ from ._terrain import (
 )
 
 __all__ = [
+    "plot_accel",
+    "plot_transition",
+    "plot_yaw_turn",
+    "plot_motion_overview",
     "plot_orientation_map",
     "plot_fig10",
     "plot_comparison",

@@ -71,15 +71,15 @@ def _as_cases(what, solution=None) -> tuple:
 
 
 def view(
-    what,
-    solution=None,
+    what: object,
+    solution: object = None,
     *,
     case: str | None = None,
     params: Sequence[str] = (),
     host: str = "127.0.0.1",
     port: int = 8080,
     block: bool = True,
-    settings=None,
+    settings: object = None,
 ) -> Viewer:
     """Serve a 3D view of ``what`` in the browser until stopped (Ctrl-C), or return it (``block=False``).
 
@@ -91,7 +91,8 @@ def view(
         case: the case (or series) of a file to show first; the others stay in the dropdown.
         params: extra sliders, each a scalar leaf (``"mass"``, ``"foot1.p[3]=-6:-1"``; see
             :func:`gecko_jax.workflows.view._params.leaf`).
-        host, port: where to serve (127.0.0.1: this machine only; port 0: a free one).
+        host: where to serve (127.0.0.1: this machine only).
+        port: the port (0: a free one).
         block: serve until interrupted (True), or return the running :class:`Viewer`.
         settings: the solver's :class:`~gecko_jax.BarrierSettings` for the live re-solves.
 

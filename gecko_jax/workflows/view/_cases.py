@@ -81,6 +81,9 @@ def cases_of(data: dict, source: str = "data") -> tuple[ViewCase, ...]:
         if not isinstance(c, dict):
             raise ViewError(f"{source}: case {i} is not a mapping")
         name = str(c.get("name", f"case{i}"))
+        if isinstance(c.get("points"), list):  # a path of motion.json: one series, stepped along s
+            out += _path_cases(c, name, source)
+            continue
         fields = c["scene"] if "scene" in c else c if "contacts" in c else None
         if fields is None:
             continue
@@ -150,6 +153,27 @@ def _load(c: dict, scene):
         return np.asarray(c["point"], float), g, float(value) * float(scene.gravity_magnitude)
     # Acceleration (m/s^2) along the direction: the contacts supply m a more, drawn at the COM.
     return np.zeros(3), np.asarray(c["direction"], float), float(value) * float(scene.mass)
+
+
+def _path_cases(c: dict, name: str, source: str) -> list:
+    """A motion path's grid points: each point's scene with the wrench its body state asks for
+    (``m a``, ``I alpha + omega x I omega``), the point's margin as the file gives it."""
+    out = []
+    try:
+        J, mass = np.asarray(c["inertia"], float).reshape(3, 3), float(c["mass"])
+        for k, pt in enumerate(c["points"]):
+            scene = sc.scene_from_dict(pt["scene"], where=f"{source}: case {name!r} point {k}")
+            w = np.asarray(pt["omega"], float)
+            wrench = np.concatenate(
+                [mass * np.asarray(pt["a"], float), J @ np.asarray(pt["alpha"], float) + np.cross(w, J @ w)]
+            )
+            answer = {"s": c["s"][k], "sdot": c["sdot"][k], "margin": pt.get("margin")}
+            out.append(
+                ViewCase(f"{name}_{k}", scene.replace(inertial=wrench), None, answer, series=name, t=float(c["s"][k]))
+            )
+    except (KeyError, TypeError, ValueError) as err:
+        raise ViewError(f"{source}: case {name!r}: {err}") from None
+    return out
 
 
 def _step_cases(samples: list, source: str) -> tuple[ViewCase, ...]:

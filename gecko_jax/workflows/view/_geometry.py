@@ -12,8 +12,11 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+from ...model.scene import Scene
 
 #: RGB (0-1) of what the view draws.
 COLORS = dict(
@@ -349,14 +352,14 @@ def _box(name, lo, hi, color, opacity=0.9):
 
 
 def draw(
-    scene,
-    forces=None,
+    scene: Scene,
+    forces: npt.ArrayLike | None = None,
     *,
-    answer=None,
+    answer: dict | None = None,
     scale: float | None = None,
     clip: float | None = None,
-    region=None,
-    load=None,
+    region: tuple | None = None,
+    load: tuple | None = None,
 ) -> Drawing:
     """The drawing of one unbatched scene and, optionally, its solution.
 
