@@ -344,3 +344,19 @@ def test_motion_experiments_write_documented_files(tmp_path):
         s_, sd = np.asarray(c["s"]), np.asarray(c["sdot"])
         assert abs(np.sum(2 * np.diff(s_) / (sd[:-1] + sd[1:])) - c["duration"]) < 1e-9 * c["duration"]
     assert checked >= 26
+
+
+def test_moving_margin_gradient_in_the_state_against_finite_differences():
+    """d margin / d (a, omega, alpha) of the smoothed margin: central differences, step 1e-5; the
+    smoothed margin is smooth, so the difference quotient's error is O(h^2) plus the solve's ~1e-9
+    noise / h: 1e-4 relative to the gradient's size."""
+    scene = _stickybot(100.0)
+    state = jnp.array([0.2, 0.3, -0.1, 0.5, -0.3, 1.5, 2.0, -1.0, 3.0])
+
+    def margin(x):
+        return motion.motion_margin(scene, INERTIA, x[:3], x[3:6], x[6:]).margin
+
+    g = np.asarray(jax.grad(margin)(state))
+    e = 1e-5
+    fd = np.array([(margin(state + e * np.eye(9)[k]) - margin(state - e * np.eye(9)[k])) / (2 * e) for k in range(9)])
+    assert np.max(np.abs(g - fd)) < 1e-4 * max(1.0, np.max(np.abs(fd)))
