@@ -33,8 +33,13 @@ def _exact():
 
 
 def _inertia(cfg: Config):
+    """The body's inertia about its COM: the URDF's links (at the zero posture) where the robot has a
+    URDF, else the assumed box ``experiment.motion.inertia_box`` of the robot's mass."""
     from gecko_jax.analyses import motion
+    from gecko_jax.model.urdf import urdf_inertia
 
+    if cfg.robot.urdf is not None:
+        return urdf_inertia(cfg.robot.urdf_path())[2]
     return motion.box_inertia(float(cfg.robot.mass), cfg.experiment.motion.inertia_box)
 
 
@@ -362,10 +367,17 @@ def run_yaw_turn(cfg: Config, out_dirs):
     case, curve, _ = _solve_path(cfg, f"{cfg.experiment.name}_wall", pose, [(1.0, world)], 0.0)
     curve["yaw_rate"] = [json_number(v) for v in np.asarray(curve["sdot"], float) * turn]
     curve["turn_deg"] = m.turn_deg
-    statement = (
-        f"a {m.turn_deg:g} deg turn in place on the wall at {m.floor} N takes {curve['duration_lower']:.3f}-"
-        f"{curve['duration']:.3f} s, peak yaw rate {np.nanmax(np.asarray(curve['yaw_rate'], float)):.2f} rad/s"
-    )
+    if curve["duration"] is None:
+        q = np.array([np.nan if v is None else v for v in curve["quasi_static_margin"]], float)
+        statement = (
+            f"no {m.turn_deg:g} deg turn in place on the wall holds {m.floor} N: at rest the margin falls to "
+            f"{np.nanmin(q):.3f} N on the way"
+        )
+    else:
+        statement = (
+            f"a {m.turn_deg:g} deg turn in place on the wall at {m.floor} N takes {curve['duration_lower']:.3f}-"
+            f"{curve['duration']:.3f} s, peak yaw rate {np.nanmax(np.asarray(curve['yaw_rate'], float)):.2f} rad/s"
+        )
     from gecko_jax.workflows import plotting
 
     _write(cfg, out_dirs, [case], {"wall": curve}, statement, plotting.plot_yaw_turn)

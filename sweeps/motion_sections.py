@@ -12,8 +12,9 @@ from .sections import ConfigError, GridConfig
 class MotionConfig:
     """A moving StickyBot (gecko_jax.analyses.motion): its accelerations, transitions and turns.
 
-    The body's inertia is ``inertia_box`` (a uniform box of the robot's mass, edge lengths in m:
-    an assumption, the paper gives none). Paths are sampled on ``grid_points`` points; the speed
+    The body's inertia is the URDF's (its links at the zero posture, ``gecko_jax.model.urdf.
+    urdf_inertia``) where the robot has one, else ``inertia_box`` (a uniform box of the robot's mass,
+    edge lengths in m: an assumption, the paper gives none). Paths are sampled on ``grid_points`` points; the speed
     profile is TOPP-RA's on the certified polygons of ``(sddot, sdot^2)`` within ``|sddot| <=
     u_max`` and ``sdot^2 <= x_max`` (1/s^2).
     """

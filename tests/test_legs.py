@@ -457,3 +457,27 @@ def test_torque_rows_on_a_terrain_scene_against_highs(sticky):
     ref = reference.lp_scene(corner, body_rows=rows).margin
     assert abs(float(sol.margin) - ref) <= EXACT_TOL
     assert ref < reference.lp_scene(corner).margin - 0.01
+
+
+def test_urdf_inertia_against_the_parallel_axis_theorem_by_hand(tmp_path):
+    """Two links, one fixed to the other 0.3 m along x and turned 90 deg about z: the total inertia
+    about the common COM written out by hand (the rotated tensor, then m (|d|^2 I - d d^T)), 1e-12."""
+    from gecko_jax.model.urdf import urdf_inertia
+
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(
+        """<robot name="two">
+  <link name="a"><inertial><mass value="1.0"/><origin xyz="0 0 0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.03"/></inertial></link>
+  <link name="b"><inertial><mass value="2.0"/><origin xyz="0 0 0"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.003"/></inertial></link>
+  <joint name="ab" type="fixed"><parent link="a"/><child link="b"/>
+    <origin xyz="0.3 0 0" rpy="0 0 1.5707963267948966"/></joint>
+</robot>"""
+    )
+    m, c, inertia = urdf_inertia(str(urdf))
+    assert m == 3.0 and np.allclose(c, [0.2, 0.0, 0.0], atol=1e-15)
+    # b's tensor turned 90 deg about z swaps its x and y; d_a = -0.2 x, d_b = 0.1 x.
+    want = np.diag([0.01, 0.02, 0.03]) + np.diag([0.002, 0.001, 0.003])
+    want += 1.0 * np.diag([0.0, 0.04, 0.04]) + 2.0 * np.diag([0.0, 0.01, 0.01])
+    assert np.allclose(inertia, want, atol=1e-12)

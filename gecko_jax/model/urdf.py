@@ -23,7 +23,7 @@ import numpy as np
 
 from .legs import Leg, LeggedRobot
 
-__all__ = ["load_urdf"]
+__all__ = ["load_urdf", "urdf_inertia"]
 
 _MOVING = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
 
@@ -207,3 +207,45 @@ def load_urdf(
             raise ValueError(f"tail: link {tail!r} is moved by joint {owner!r}; the tail must be fixed to the body")
         tail_p = T[:3, 3].copy()
     return LeggedRobot(tuple(legs), body_m, body_s / body_m, tail_p, name or robot.name)
+
+
+def urdf_inertia(path: str) -> tuple[float, np.ndarray, np.ndarray]:
+    """The whole robot's ``(mass (kg), com (3,), inertia (3, 3))`` at its zero posture (every joint at 0),
+    in the root link's frame; the inertia about the total COM (kg m^2), each link's ``<inertia>``
+    turned into the root frame and moved by the parallel-axis theorem.
+
+    Raises:
+        ValueError: a file that does not parse, more than one root, or no link with mass.
+    """
+    robot = _parse(path)
+    parent_joint = {j.child: j for j in robot.joints}
+    roots = [lk.name for lk in robot.links if lk.name not in parent_joint]
+    if len(roots) != 1:
+        raise ValueError(f"urdf: {path!r} must have one root link; found {roots}")
+
+    def pose(link):
+        T = np.eye(4)
+        while link in parent_joint:
+            j = parent_joint[link]
+            T = _origin(j) @ T
+            link = j.parent
+        return T
+
+    masses, coms, tensors = [], [], []
+    for lk in robot.links:
+        if lk.inertial is None or lk.inertial.mass is None or not float(lk.inertial.mass) > 0:
+            continue
+        T = pose(lk.name) @ _origin(lk.inertial)
+        In = np.asarray(lk.inertial.inertia if lk.inertial.inertia is not None else np.zeros((3, 3)), float)
+        masses.append(float(lk.inertial.mass))
+        coms.append(T[:3, 3])
+        tensors.append(T[:3, :3] @ In @ T[:3, :3].T)
+    if not masses:
+        raise ValueError(f"urdf: {path!r} has no link with a mass > 0")
+    m = np.array(masses)
+    c = np.sum(m[:, None] * np.array(coms), 0) / m.sum()
+    inertia = np.zeros((3, 3))
+    for mi, ci, Ii in zip(m, coms, tensors, strict=True):
+        d = ci - c
+        inertia += Ii + mi * (d @ d * np.eye(3) - np.outer(d, d))
+    return float(m.sum()), c, inertia

@@ -327,13 +327,17 @@ def _lp2(G, h, c, tol):
     return jnp.max(val)
 
 
-def topp_unchecked(G, h, s, x_end: float = 0.0, tol: float = 1e-9) -> Profile:
+def topp_unchecked(G, h, s, x_end: float = 0.0, tol: float = 1e-8) -> Profile:
     """TOPP-RA (backward controllable sets, forward greedy pass) on polygons ``{(u, x) : G_i (u, x) <= h_i}``.
 
     ``G (N, k, 2)``, ``h (N, k)``, ``s (N,)``; from rest (``x_0 = 0``) to ``x_N = x_end``. Jittable and
-    differentiable in ``G``, ``h`` (through the binding vertices; piecewise smooth).
+    differentiable in ``G``, ``h`` (through the binding vertices; piecewise smooth). ``tol`` (relative
+    to the polygons' size, ``1 + max |h|``): how far outside a polygon a point may lie and count (a
+    certified inner polygon's primal points sit ~1e-9 inside its true edge, rest ``x = 0`` included).
     """
-    G, h, s = jnp.asarray(G), jnp.asarray(h), jnp.asarray(s, G.dtype)
+    G, h = jnp.asarray(G), jnp.asarray(h)
+    s = jnp.asarray(s, G.dtype)
+    tol = tol * (1.0 + jax.lax.stop_gradient(jnp.max(jnp.abs(h))))
     dt = jnp.diff(s)
     big = jnp.asarray(1e12, G.dtype)
     zero_x = jnp.array([[0.0, -1.0]], G.dtype)  # -x <= 0

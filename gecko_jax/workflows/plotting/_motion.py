@@ -84,7 +84,7 @@ def plot_yaw_turn(cv, path, *, title):
         ax.set_xlabel("yaw (deg)")
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=7)
-    fig.suptitle(f"{title}: {c['duration']:.3f} s")
+    fig.suptitle(f"{title}: {c['duration']:.3f} s" if c["duration"] is not None else f"{title}: no safe profile")
     _save(fig, path)
 
 
