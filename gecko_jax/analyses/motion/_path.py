@@ -337,7 +337,7 @@ def topp_unchecked(G, h, s, x_end: float = 0.0, tol: float = 1e-8) -> Profile:
     """
     G, h = jnp.asarray(G), jnp.asarray(h)
     s = jnp.asarray(s, G.dtype)
-    tol = tol * (1.0 + jax.lax.stop_gradient(jnp.max(jnp.abs(h))))
+    tol_abs = tol * (1.0 + jax.lax.stop_gradient(jnp.max(jnp.abs(h))))
     dt = jnp.diff(s)
     big = jnp.asarray(1e12, G.dtype)
     zero_x = jnp.array([[0.0, -1.0]], G.dtype)  # -x <= 0
@@ -347,16 +347,16 @@ def topp_unchecked(G, h, s, x_end: float = 0.0, tol: float = 1e-8) -> Profile:
         strip = jnp.array([[2.0, 1.0], [-2.0, -1.0]], G.dtype) * jnp.array([[d, 1.0], [d, 1.0]], G.dtype)
         GG = jnp.concatenate([Gi, strip, zero_x])
         hh = jnp.concatenate([hi_, jnp.stack([hi_next, -lo_next]), jnp.zeros(1, G.dtype)])
-        top = _lp2(GG, hh, jnp.array([0.0, 1.0], G.dtype), tol)
-        bottom = -_lp2(GG, hh, jnp.array([0.0, -1.0], G.dtype), tol)
+        top = _lp2(GG, hh, jnp.array([0.0, 1.0], G.dtype), tol_abs)
+        bottom = -_lp2(GG, hh, jnp.array([0.0, -1.0], G.dtype), tol_abs)
         return bottom, top
 
     # The last grid point: x_N = x_end must lie in polygon N's x-range.
     last = jnp.concatenate([G[-1], zero_x])
     last_h = jnp.concatenate([h[-1], jnp.zeros(1, G.dtype)])
-    top_n = _lp2(last, last_h, jnp.array([0.0, 1.0], G.dtype), tol)
-    bot_n = -_lp2(last, last_h, jnp.array([0.0, -1.0], G.dtype), tol)
-    ok_n = (bot_n <= x_end + tol) & (x_end <= top_n + tol)
+    top_n = _lp2(last, last_h, jnp.array([0.0, 1.0], G.dtype), tol_abs)
+    bot_n = -_lp2(last, last_h, jnp.array([0.0, -1.0], G.dtype), tol_abs)
+    ok_n = (bot_n <= x_end + tol_abs) & (x_end <= top_n + tol_abs)
     K_n = jnp.stack([jnp.asarray(x_end, G.dtype), jnp.asarray(x_end, G.dtype)])
 
     def back(K_next, inp):
@@ -366,7 +366,7 @@ def topp_unchecked(G, h, s, x_end: float = 0.0, tol: float = 1e-8) -> Profile:
 
     _, Ks = jax.lax.scan(back, K_n, (G[:-1], h[:-1], dt), reverse=True)
     K = jnp.concatenate([Ks, K_n[None]])
-    feasible = ok_n & jnp.all(K[:, 0] <= K[:, 1] + tol) & (K[0, 0] <= tol)
+    feasible = ok_n & jnp.all(K[:, 0] <= K[:, 1] + tol_abs) & (K[0, 0] <= tol_abs)
 
     def fwd(x, inp):
         Gi, hi_, d, K_next = inp
