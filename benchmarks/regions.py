@@ -35,7 +35,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import gecko_jax as gj  # noqa: E402
-from gecko_jax.analyses import regions  # noqa: E402
+from gecko_jax.analyses import polygons, regions  # noqa: E402
 from gecko_jax.model import scene as sc  # noqa: E402
 from gecko_jax.solve import reference  # noqa: E402
 
@@ -110,7 +110,7 @@ def batched(args):
         # does not clip ours (pypoman has no box: it stops at 10 m)
         diff = max(
             (
-                abs(R.area_inner - regions._area(regions._hull(v))) / R.area_outer
+                abs(R.area_inner - polygons.area(polygons.hull(v))) / R.area_outer
                 for R, v in zip(Rs, verts, strict=True)
                 if not R.any_clipped
             ),
@@ -152,8 +152,8 @@ def main():
             rows.append((f"gecko_jax region, tol {tol:g} (inner polygon)", t, R.area_inner, R.inner))
         for unit, label in ((1.0, "pypoman bretl, as shipped"), (1e-4, "pypoman bretl, output in 1e-4 m")):
             t, v = best_of(lambda s=scene, f=floor, u=unit: pypoman_region(s, f, u), args.repeats)
-            hull = regions._hull(v)
-            rows.append((label, t, regions._area(hull), hull))
+            hull = polygons.hull(v)
+            rows.append((label, t, polygons.area(hull), hull))
         for label, t, area, poly in rows:
             print(
                 f"{label:42s} {t:10.4f} {1 / t:10.1f} {t_ref / t:10.2f} {area:12.6e} "

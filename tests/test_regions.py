@@ -23,7 +23,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import gecko_jax as gj
-from gecko_jax.analyses import capacity, regions
+from gecko_jax.analyses import capacity, polygons, regions
 from gecko_jax.model import scene as sc
 from gecko_jax.solve import reference
 
@@ -212,7 +212,7 @@ def test_static_equilibrium_polygon_equals_pypoman():
         hp = float(np.max(verts @ u))
         assert np.max(R.inner @ u) <= hp + SUPPORT_TOL
         assert np.max(R.outer @ u) >= hp - SUPPORT_TOL
-    area_p = regions._area(regions._hull(verts))
+    area_p = polygons.area(polygons.hull(verts))
     assert R.area_inner - 1e-6 <= area_p <= R.area_outer + 1e-6
 
 
@@ -235,8 +235,8 @@ def test_flat_ground_region_contains_the_support_polygon(xy, mu):
     """On level ground with floor 0 the static-equilibrium polygon contains the feet's convex hull
     (equal for pure friction; adhesive feet that can pull make it larger)."""
     pts = np.asarray(xy).reshape(4, 2)
-    hull = regions._hull(pts)
-    assume(regions._area(hull) >= 4e-3)  # a sliver stance: its region is a sliver too, and ill-posed
+    hull = polygons.hull(pts)
+    assume(polygons.area(hull) >= 4e-3)  # a sliver stance: its region is a sliver too, and ill-posed
     # Two feet within 1 mm of each other (hypothesis found (0, 0) and (0, 1e-7)), or a foot within
     # 1 mm of the segment between two others (three nearly collinear feet; found in .ci/run:
     # (6e-8, 0), (0, 0.133), (0.125, 0), (0, 0.1875)): the refinement runs out of edges to split
@@ -336,7 +336,7 @@ def test_region_experiments_write_documented_files(tmp_path):
         P, box = np.asarray(case["plane"]), np.asarray(case["box"])
         inner, outer = np.asarray(case["inner"]), np.asarray(case["outer"])
         assert P.shape == (2, 3) and box.shape == (4,) and inner.shape[1] == 2 == outer.shape[1]
-        assert abs(regions._area(inner) - case["area_inner"]) <= 1e-12
+        assert abs(polygons.area(inner) - case["area_inner"]) <= 1e-12
         # counter-clockwise
         assert np.sum(inner[:, 0] * np.roll(inner[:, 1], -1) - np.roll(inner[:, 0], -1) * inner[:, 1]) > 0
         for u in _ref_directions(6):

@@ -11,7 +11,7 @@ gradient-based design studies (:mod:`.design`) and choosing among solved poses
 
 from typing import TYPE_CHECKING
 
-from . import capacity, committed, demand, loads, margin, motion, regions, risk, selection
+from . import capacity, committed, demand, loads, margin, motion, polygons, regions, risk, selection
 
 if TYPE_CHECKING:
     from . import design, gait
@@ -25,6 +25,7 @@ __all__ = [
     "loads",
     "margin",
     "motion",
+    "polygons",
     "regions",
     "risk",
     "selection",

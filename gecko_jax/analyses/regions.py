@@ -48,6 +48,7 @@ from ..model import scene as sc
 from ..model.scene import Scene
 from ..model.validation import as_finite, check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
+from . import polygons
 from .loads import ACTIVE, load_dtype, solve_loads_unchecked
 
 __all__ = [
@@ -157,14 +158,6 @@ def _com_beta(scene, plane):
     return jnp.stack(cols, -2)[..., np.asarray(scene.wrench_rows)]
 
 
-# The box as rows E y + e >= 0: u >= u_min, u <= u_max, v >= v_min, v <= v_max.
-_BOX_E = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-
-
-def _box_e(box):
-    return np.array([-box[0], box[1], -box[2], box[3]])
-
-
 @pytree_dataclass
 class SupportSolution:
     """The region's support function in ``K`` directions (plane coordinates).
@@ -205,7 +198,7 @@ def load_support_unchecked(scene, beta, directions, box, floor, dtype):
     e = jnp.stack([-box[..., 0], box[..., 1], -box[..., 2], box[..., 3]], -1)[..., None, :]
     y0 = jnp.stack([0.5 * (box[..., 0] + box[..., 1]), 0.5 * (box[..., 2] + box[..., 3])], -1)[..., None, :]
     floor = jnp.broadcast_to(jnp.asarray(floor, dtype)[..., None], u.shape[:-1])
-    sol = solve_loads_unchecked(scene, beta, u, _BOX_E, e, y0, floor, dtype)
+    sol = solve_loads_unchecked(scene, beta, u, polygons.BOX_ROWS, e, y0, floor, dtype)
     m = scene.n_rows
     clipped = jnp.max(sol.multipliers[..., m:], axis=-1) > ACTIVE
     return SupportSolution(sol.value, sol.upper, sol.y, clipped, sol.converged)
@@ -280,71 +273,6 @@ def region_area(scene: Scene, directions, *, plane=DEFAULT_PLANE, box=None, floo
     return polygon_area(
         jnp.asarray(directions), support(scene, directions, plane=plane, box=box, floor=floor, dtype=dtype).value
     )
-
-
-def _hull(points):
-    """Convex hull, counter-clockwise (Andrew's monotone chain), collinear points dropped."""
-    pts = sorted(set(map(tuple, np.round(np.asarray(points, float), 15))))
-    if len(pts) < 3:
-        return np.asarray(pts, float).reshape(-1, 2)
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower, upper = [], []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 1e-18:
-            lower.pop()
-        lower.append(p)
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 1e-18:
-            upper.pop()
-        upper.append(p)
-    return np.asarray(lower[:-1] + upper[:-1], float)
-
-
-def _area(poly):
-    if len(poly) < 3:
-        return 0.0
-    x, y = poly[:, 0], poly[:, 1]
-    return float(0.5 * abs(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
-
-
-def _clip(poly, u, h):
-    """Convex polygon ``poly`` (ccw) cut by ``u . y <= h`` (Sutherland-Hodgman, one half-plane)."""
-    out = []
-    n = len(poly)
-    for i in range(n):
-        a, b = poly[i], poly[(i + 1) % n]
-        fa, fb = u @ a - h, u @ b - h
-        if fa <= 0:
-            out.append(a)
-        if (fa < 0 < fb) or (fb < 0 < fa):
-            out.append(a + (b - a) * (fa / (fa - fb)))
-    return np.asarray(out, float).reshape(-1, 2)
-
-
-def _outer(box, dirs, upper, interior=None):
-    """The box cut by ``u_k . y <= upper_k``: Qhull's half-space intersection about a strictly interior
-    point (the inner polygon's centroid), else one half-plane at a time."""
-    if interior is not None:
-        from scipy.spatial import HalfspaceIntersection
-
-        hs = np.concatenate(
-            [np.concatenate([dirs, -upper[:, None]], 1), np.concatenate([_BOX_E, -_box_e(box)[:, None]], 1)]
-        )
-        hs[-4:, :2] *= -1.0
-        if np.all(hs[:, :2] @ interior + hs[:, 2] < -1e-12):
-            try:
-                return _hull(HalfspaceIntersection(hs, interior).intersections)
-            except Exception:  # noqa: BLE001 -- a Qhull precision error: fall back to exact clipping
-                pass
-    poly = np.array([[box[0], box[2]], [box[1], box[2]], [box[1], box[3]], [box[0], box[3]]])
-    for u, h in zip(dirs, upper, strict=True):
-        poly = _clip(poly, u, h)
-        if len(poly) == 0:
-            break
-    return poly
 
 
 @dataclasses.dataclass(frozen=True)
@@ -554,17 +482,19 @@ class _RegionState:
         # Only certified directions enter the polygons; a flagged one (a degenerate optimum the
         # interior point could not certify) is retried 1e-3 rad off, where any direction serves.
         ok = self.ok
-        self.inner = _hull(self.pts[ok])
+        self.inner = polygons.hull(self.pts[ok])
         centre = self.inner.mean(0) if len(self.inner) >= 3 else None
-        self.outer = _outer(self.box, self.dirs[ok], self.up[ok], centre)
-        self.a_in, self.a_out = _area(self.inner), _area(self.outer)
+        self.outer = polygons.outer(self.box, self.dirs[ok], self.up[ok], centre)
+        self.a_in, self.a_out = polygons.area(self.inner), polygons.area(self.outer)
         if self.a_out - self.a_in <= tol * self.a_out:
             self.status = "ok"
             return dirs[:0]
         failed = dirs[~s.converged[:k]]
         ang = np.arctan2(failed[:, 1], failed[:, 0]) + 1e-3
         retry = np.stack([np.cos(ang), np.sin(ang)], 1)
-        new = np.concatenate([retry, _refine(self.inner, self.outer, self.dirs, per_round)])[:per_round]
+        new = np.concatenate([retry, polygons.refine_directions(self.inner, self.outer, self.dirs, per_round)])[
+            :per_round
+        ]
         if len(new) == 0:
             self.status = "max_rounds"
         return new
@@ -589,26 +519,3 @@ class _RegionState:
             tol=float(tol),
             rounds=self.rounds,
         )
-
-
-def _refine(inner, outer, dirs, k):
-    """Up to ``k`` new directions: the outward normals of the inner edges with the most outer area beyond them."""
-    if len(inner) < 3:
-        ang = np.linspace(0, 2 * np.pi, 2 * len(dirs) + 1)[1::2][:k]
-        return np.stack([np.cos(ang), np.sin(ang)], 1)
-    a, b = inner, np.roll(inner, -1, 0)
-    edge = b - a
-    length = np.linalg.norm(edge, axis=1)
-    n = np.stack([edge[:, 1], -edge[:, 0]], 1) / np.maximum(length, 1e-300)[:, None]
-    depth = np.max(outer @ n.T, axis=0) - np.sum(n * a, axis=1)
-    score = 0.5 * length * depth
-    known = np.arctan2(dirs[:, 1], dirs[:, 0])
-    picks = []
-    for i in np.argsort(-score):
-        if score[i] <= 1e-14 or len(picks) == k:
-            break
-        ang = np.arctan2(n[i, 1], n[i, 0])
-        if np.min(np.abs(np.angle(np.exp(1j * (known - ang))))) < 1e-9:
-            continue
-        picks.append(n[i])
-    return np.asarray(picks, float).reshape(-1, 2)
