@@ -18,20 +18,18 @@ from gecko_jax.model.robot import STICKYBOT_FOOT_POSITIONS, STICKYBOT_MASS, STIC
 from gecko_jax.solve import BarrierSettings
 
 from .motion_sections import MotionConfig
+from .risk_sections import ContingencyConfig, DesignRiskConfig, RiskConfig
 from .sections import (
     ActuationConfig,
     CapacityConfig,
     ConfigError,
-    ContingencyConfig,
     DesignConfig,
     DesignRegionConfig,
-    DesignRiskConfig,
     GaitConfig,
     LimitSurfaceConfig,
     PassiveAnkleConfig,
     PreloadConfig,
     RegionConfig,
-    RiskConfig,
     SupportRegionConfig,
     TailStudyConfig,
     TerrainConfig,
