@@ -324,6 +324,7 @@ def run_design_region(cfg: Config, out_dirs):
     import jax.numpy as jnp
 
     from gecko_jax.analyses import design as D
+    from gecko_jax.analyses import design_region as DR
     from gecko_jax.analyses import regions
     from gecko_jax.workflows import plotting
 
@@ -350,9 +351,9 @@ def run_design_region(cfg: Config, out_dirs):
         else np.array([2 * i if i % 2 == 0 else 2 * i + 1 for i in range(space.n_free)])
     )
     start = dataclasses.replace(sb, angles=jnp.asarray(phi[free][None, :]))
-    s0 = to_numpy(D.region_scene(space, start))
+    s0 = to_numpy(DR.region_scene(space, start))
     box = regions.default_box(s0, margin_m=0.15)
-    best, log = D.optimize_region(
+    best, log = DR.optimize_region(
         space,
         start,
         floor=dr.floor,
@@ -363,7 +364,7 @@ def run_design_region(cfg: Config, out_dirs):
         progress=cfg.solver.progress,
     )
     R0 = regions.region(s0, box=box, floor=dr.floor)
-    s1 = to_numpy(D.region_scene(space, best))
+    s1 = to_numpy(DR.region_scene(space, best))
     R1 = regions.region(s1, box=box, floor=dr.floor)
     worst0, n0 = _highs_check(s0, R0, 24)
     worst1, n1 = _highs_check(s1, R1, 24)

@@ -4,7 +4,7 @@
 front limbs' adhesion demand (:mod:`.demand`), a moving body (:mod:`.motion`: the gravito-inertial
 margin, feasible accelerations, the fastest safe motion along a path), random strength and contact loss
 (:mod:`.risk`, :mod:`.committed`), the climbing step (:mod:`.gait`),
-gradient-based design studies (:mod:`.design`) and choosing among solved poses
+gradient-based design studies (:mod:`.design`, :mod:`.design_region`) and choosing among solved poses
 (:mod:`.selection`). Their main functions and solutions are top-level names of
 :mod:`gecko_jax` (``margin``, ``solve_scene``, ``region``, ``capacity``, ...).
 """
@@ -14,13 +14,14 @@ from typing import TYPE_CHECKING
 from . import capacity, committed, demand, loads, margin, motion, polygons, regions, risk, selection
 
 if TYPE_CHECKING:
-    from . import design, gait
+    from . import design, design_region, gait
 
 __all__ = [
     "capacity",
     "committed",
     "demand",
     "design",
+    "design_region",
     "gait",
     "loads",
     "margin",
@@ -34,7 +35,7 @@ __all__ = [
 
 def __getattr__(name):
     # The step and the design studies load optax and compile programs of their own: on first use.
-    if name in ("gait", "design"):
+    if name in ("gait", "design", "design_region"):
         import importlib
 
         return importlib.import_module(f"{__name__}.{name}")
