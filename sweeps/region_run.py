@@ -26,7 +26,7 @@ _EDGE_TOL = 1e-9
 
 
 def _best_angles(cfg: Config, incline: float, step: float):
-    from .grid_run import best_dofs
+    from .studies_run import best_dofs
 
     return best_dofs(cfg, incline, step)[0]
 

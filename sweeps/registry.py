@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 #: The modules (of this package) that declare experiments; their kinds are listed in this order.
 RUNNER_MODULES = (
     "grid_run",
+    "studies_run",
     "design_run",
     "limit_run",
     "gait_run",

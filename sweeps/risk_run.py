@@ -322,7 +322,7 @@ def run_risk(cfg: Config, out_dirs):
 def _robot_scene(c: Config, incline: float, angles: str, step: float):
     from gecko_jax.model import scene as sc
 
-    from .grid_run import best_dofs
+    from .studies_run import best_dofs
 
     am0 = c.angle_map()
     vals = best_dofs(c, incline, step)[0] if angles == "best" else default_dofs(am0)
