@@ -44,7 +44,7 @@ def main():
     t_highs = _ms(lambda: reference.lp_scene(one), args.repeats)
     t_draw = _ms(lambda: v.draw(one, forces), args.repeats)
     values = iter(np.tile([95.0, 100.0], 10_000))
-    with v.Viewer((v.ViewCase("wall", scene),), port=0, verbose=False) as viewer:
+    with v.Viewer((v.ViewCase("wall", scene),), port=0) as viewer:
         t_move = _ms(lambda: viewer.set("incline", next(values)), args.repeats)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__}, float64")
     print(

@@ -233,14 +233,23 @@ def _solve_path(cfg: Config, name, pose, stances, length_m):
     u = np.concatenate([prof.u, [0.0]]) if bool(prof.feasible) else np.full(len(s), np.nan)
     x = prof.x if bool(prof.feasible) else np.full(len(s), np.nan)
 
+    groups: dict = {}
+    for i, one in enumerate(path.scenes):
+        groups.setdefault(one.structure(), []).append(i)
+
     def margins(uu, xx):
-        out, bind = [], []
-        for i, one in enumerate(path.scenes):
-            w = uu[i] * wu[i] + xx[i] * wx[i]
-            sol = to_numpy(gj.solve_scene(one.replace(inertial=w), settings=_exact()))
-            out.append(float(sol.lower))
-            bind.append(binding_row(one, sol.forces) if np.all(np.isfinite(sol.forces)) else None)
-        return np.array(out), bind
+        """The exact margin (certified lower end) and binding row at every grid point with the wrench of
+        ``(sddot, sdot^2) = (uu, xx)``: one batched solve per stance structure."""
+        out, bind = np.full(len(s), np.nan), [None] * len(s)
+        for idx in groups.values():
+            batch = sc.stack_scenes([path.scenes[i] for i in idx])
+            w = uu[idx, None] * wu[idx] + xx[idx, None] * wx[idx]
+            sol = to_numpy(gj.solve_scene(batch.replace(inertial=w), settings=_exact()))
+            for k, i in enumerate(idx):
+                out[i] = float(sol.lower[k])
+                if np.all(np.isfinite(sol.forces[k])):
+                    bind[i] = binding_row(path.scenes[i], sol.forces[k])
+        return out, bind
 
     held, bind = margins(np.nan_to_num(u), np.nan_to_num(x))
     quasi, _ = margins(np.zeros(len(s)), np.zeros(len(s)))

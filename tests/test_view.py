@@ -236,11 +236,14 @@ def test_step_samples_balance_their_rebuilt_scenes():
         one = c.scene
         fb = np.array([np.asarray(k.rotation) @ f for k, f in zip(one.contacts, c.forces, strict=True)])
         X = np.array([np.asarray(k.position) for k in one.contacts])
-        load = float(one.mass) * float(one.gravity_magnitude) * np.asarray(one.gravity)
-        # Gravity and the d'Alembert force in one: m (G g - a).
-        want = s["mass"] * (9.81 * np.asarray(sc.gravity_from_incline(np.deg2rad(s["incline_deg"]))) - s["com_accel"])
-        assert np.allclose(load, want, atol=1e-12)
-        assert np.max(np.abs(fb.sum(0) + load)) < 1e-6
+        # The contacts supply m (a - G g): the scene's gravity and its inertial wrench, from its fields.
+        want = s["mass"] * (
+            np.asarray(s["com_accel"]) - 9.81 * np.asarray(sc.gravity_from_incline(np.deg2rad(s["incline_deg"])))
+        )
+        grav = -float(one.mass) * float(one.gravity_magnitude) * np.asarray(one.gravity)
+        load = np.concatenate([grav, np.zeros(3)]) + np.asarray(one.inertial)
+        assert np.allclose(load[:3], want, atol=1e-12) and np.allclose(load[3:], 0.0)
+        assert np.max(np.abs(fb.sum(0) - load[:3])) < 1e-6
         assert np.max(np.abs(np.cross(X, fb).sum(0))) < 1e-6
         assert c.t == s["t"] and c.answer["margin"] == s["margin"]
 

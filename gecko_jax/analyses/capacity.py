@@ -79,7 +79,7 @@ def capacity_load(scene: Scene, kind: str, direction=None, point=None):
     return b[..., rows][..., None, :]
 
 
-def load_capacity(scene, beta, floor, cap, dtype):
+def _load_capacity(scene, beta, floor, cap, dtype):
     """The largest ``t`` (up to ``cap``) of a load ``t beta`` that keeps every margin row ``>= floor``
     (no input checks; jittable): ``beta (..., 1, r)`` over the scene's wrench rows and ``floor
     (...)`` already broadcast to the batch (:func:`capacity`, :func:`~.motion.accel_capacity`)."""
@@ -106,8 +106,9 @@ def load_capacity(scene, beta, floor, cap, dtype):
     )
 
 
-# One compilation per scene structure serves every kind: the kind only changes beta.
-_capacity_jit = jax.jit(load_capacity, static_argnames=("dtype",))
+# One compilation per scene structure serves every kind (the kind only changes beta), and the
+# accelerations of a moving body (:mod:`.motion`) too.
+load_capacity = jax.jit(_load_capacity, static_argnames=("dtype",))
 
 
 def default_cap(scene: Scene, kind: str) -> float:
@@ -179,4 +180,4 @@ def capacity(
     batch = jnp.broadcast_shapes(sc.batch_shape(scene), beta.shape[:-2], jnp.shape(floor))
     beta = jnp.broadcast_to(beta, batch + beta.shape[-2:])
     floors = jnp.broadcast_to(jnp.asarray(floor, dtype), batch)
-    return _capacity_jit(scene, beta, floors, float(cap), dtype=dtype)
+    return load_capacity(scene, beta, floors, float(cap), dtype=dtype)

@@ -434,9 +434,8 @@ def step_contingency(
     """The N-k margin at every sample of a climbing step (which foot must not fail when).
 
     Each sample's scene holds the feet that hold at that instant (``STANCE`` or ``PRELOAD``) and
-    the tail; the body's d'Alembert load ``-m a`` joins gravity's (the contacts supply
-    ``m (a - g)``: one load at the COM, so a scene whose gravity is ``g - a``). Samples with the
-    same feet holding are solved as one batch.
+    the tail; the contacts also supply the body's ``m a`` (the scene's ``inertial`` wrench, so
+    they supply ``m (a - g)``). Samples with the same feet holding are solved as one batch.
 
     NOTE: unlike :func:`~.gait.max_margin`, a preloading foot is an ordinary stance foot here (its
     compression is not fixed) and a releasing foot is already gone: the question is which of
@@ -476,15 +475,11 @@ def step_contingency(
             ]
         )
         keep = list(held) + [True] * (full.n_contacts - step.n_feet)
-        # Gravity and the d'Alembert force both act at the COM: one load m G (g - a / G), its
-        # direction and magnitude the scene's gravity.
-        G = np.asarray(full.gravity_magnitude, float)[:, None]
-        g = np.asarray(full.gravity, float) - np.asarray(step.com_accel, float)[idx] / G
-        norm = np.linalg.norm(g, axis=-1)
+        # The body's m a (body frame) on top of gravity: the scene's inertial wrench.
+        a = np.asarray(step.com_accel, float)[idx]
+        inertial = np.concatenate([np.asarray(full.mass, float)[:, None] * a, np.zeros_like(a)], -1)
         scene = full.replace(
-            contacts=tuple(c for c, kept in zip(full.contacts, keep, strict=True) if kept),
-            gravity=g / norm[:, None],
-            gravity_magnitude=G[:, 0] * norm,
+            contacts=tuple(c for c, kept in zip(full.contacts, keep, strict=True) if kept), inertial=inertial
         )
         if scene.n_contacts <= k:
             continue

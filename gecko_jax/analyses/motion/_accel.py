@@ -68,10 +68,7 @@ def accel_capacity(
     batch = jnp.broadcast_shapes(sc.batch_shape(scene), beta.shape[:-2], jnp.shape(floor))
     beta = jnp.broadcast_to(beta, batch + beta.shape[-2:])
     floors = jnp.broadcast_to(jnp.asarray(floor, dtype), batch)
-    return _accel_jit(scene, beta, floors, float(cap), dtype=dtype)
-
-
-_accel_jit = jax.jit(load_capacity, static_argnames=("dtype",))
+    return load_capacity(scene, beta, floors, float(cap), dtype=dtype)
 
 
 def accel_slice(

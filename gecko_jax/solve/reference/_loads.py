@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 from scipy.optimize import linprog
 
-from ._scene import _scene_constraints
+from ._scene import scene_constraints
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,7 +29,7 @@ def load_polytope(scene, wrench, floor=0.0):
     """
     n = len(scene.contacts)
     nv = 3 * n + len(wrench)
-    A_eq, b_eq, A_ub, b_ub = _scene_constraints(scene, nv, None, floor)
+    A_eq, b_eq, A_ub, b_ub = scene_constraints(scene, nv, None, floor)
     for j, w in enumerate(wrench):
         A_eq[:6, 3 * n + j] = -np.asarray(w, float)
     return A_ub, b_ub, A_eq, b_eq

@@ -38,7 +38,7 @@ class LPSolution:
     ineq_marginals: np.ndarray
 
 
-def _rot(phi):
+def rot_z(phi):
     c, s = np.cos(phi), np.sin(phi)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -89,7 +89,7 @@ def lp_solve(
 
     rows, rhs = [], []
     for i in range(n):
-        R = _rot(phis[i])
+        R = rot_z(phis[i])
         for a, p in zip(A_f, p_f, strict=False):
             nrm = np.linalg.norm(a)
             row = np.zeros(nv)
@@ -132,7 +132,7 @@ def lp_solve(
         )
     x = res.x
     fb = x[: 3 * n].reshape(n, 3)
-    ff = np.stack([_rot(phis[i]).T @ fb[i] for i in range(n)])
+    ff = np.stack([rot_z(phis[i]).T @ fb[i] for i in range(n)])
     return LPSolution(
         margin=float(x[idx_d]),
         forces_body=fb,

@@ -34,7 +34,7 @@ def lp_scene(scene, body_rows=None) -> SceneLP:
     n = len(cs)
     nv = 3 * n + 1
     idx_d = nv - 1
-    A_eq, b_eq, A_ub, b_ub = _scene_constraints(scene, nv, idx_d)
+    A_eq, b_eq, A_ub, b_ub = scene_constraints(scene, nv, idx_d)
     if body_rows:
         extra, extra_rhs = _body_rows(body_rows, n, nv, idx_d)
         A_ub, b_ub = np.vstack([A_ub, extra]), np.concatenate([b_ub, extra_rhs])
@@ -48,7 +48,7 @@ def lp_scene(scene, body_rows=None) -> SceneLP:
     return SceneLP(float(res.x[idx_d]), fc, int(res.status), str(res.message))
 
 
-def _scene_constraints(scene, nv, idx_d=None, floor=0.0):
+def scene_constraints(scene, nv, idx_d=None, floor=0.0):
     """A scene's LP over body-frame forces (3 per contact, first in ``nv`` variables), in HiGHS' form.
 
     ``A_eq x = b_eq``: the six wrench rows, then each contact's force held in
@@ -185,7 +185,7 @@ def lp_min_torques(scenes, jacobians, weights, floor) -> TorqueLP:
     col = 0
     for s in scenes:
         nc = len(s.contacts)
-        A_eq, b_eq, A_ub, b_ub = _scene_constraints(s, 3 * nc, None, floor)
+        A_eq, b_eq, A_ub, b_ub = scene_constraints(s, 3 * nc, None, floor)
         for M, rhs, dest, dest_rhs in ((A_eq, b_eq, eqs, eq_rhs), (A_ub, b_ub, ubs, ub_rhs)):
             out = np.zeros((M.shape[0], nv))
             out[:, col : col + 3 * nc] = M  # this scene's forces; the shared limits are the last nj columns

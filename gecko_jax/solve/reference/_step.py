@@ -9,7 +9,7 @@ from scipy.optimize import linprog
 
 from ...model.contact import limit_rows
 from ...model.statics import GRAVITY as _G
-from ._robot import _rot
+from ._robot import rot_z
 
 _SWING, _STANCE, _PRELOAD, _RELEASE = 0, 1, 2, 3
 
@@ -61,7 +61,7 @@ def _step_constraints(robot, limit, step, i, lateral_internal):
 
     margin_rows, margin_rhs, hard_rows, hard_rhs = [], [], [], []
     for j in range(n):
-        R = _rot(phis[j])
+        R = rot_z(phis[j])
         if mode[j] in (_STANCE, _PRELOAD):
             for a, p in zip(*rows_of[j], strict=False):
                 nrm = np.linalg.norm(a)

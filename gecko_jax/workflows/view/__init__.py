@@ -139,7 +139,7 @@ def snapshot(
     if browser:
         from ._browser import screenshot
 
-        with Viewer((c,), port=0, verbose=False) as viewer:
+        with Viewer((c,), port=0) as viewer:
             return screenshot(viewer.url, path)
     forces, answer = c.forces, dict(c.answer or {})
     if forces is None and solve:

@@ -177,8 +177,9 @@ def _path_cases(c: dict, name: str, source: str) -> list:
 
 
 def _step_cases(samples: list, source: str) -> tuple[ViewCase, ...]:
-    """The climbing step's samples: each the scene of its attached feet and tail, loaded by gravity and
-    the d'Alembert force ``-m a`` (one load at the COM), with the step's own forces and margin."""
+    """The climbing step's samples: each the scene of its attached feet and tail, its contacts
+    supplying the body's ``m a`` too (the scene's ``inertial`` wrench), with the step's own forces
+    and margin."""
     from ...model.robot import Robot
 
     out = []
@@ -205,13 +206,9 @@ def _step_cases(samples: list, source: str) -> tuple[ViewCase, ...]:
         forces = [ff[j] for j in range(len(att)) if att[j]]
         if tail is not None:
             forces.append(np.array([0.0, 0.0, float(s.get("tail_force") or 0.0)]))
-        G = float(full.gravity_magnitude)
-        g = np.asarray(full.gravity, float) - a / G
-        norm = float(np.linalg.norm(g))
         scene = full.replace(
             contacts=tuple(c for c, k in zip(full.contacts, keep, strict=True) if k),
-            gravity=g / norm,
-            gravity_magnitude=G * norm,
+            inertial=np.concatenate([float(s["mass"]) * a, np.zeros(3)]),  # the body's m a (body frame)
         )
         answer = {k: s[k] for k in ("margin", "converged", "effort") if s.get(k) is not None}
         answer["t"] = float(s["t"])

@@ -158,6 +158,7 @@ def leaf(scene, spec: str) -> Parameter:
     Raises:
         ViewError: naming the spec for an unknown contact, field or index, or a bad range.
     """
+    scene = _np(scene)
     name, _, rng = spec.partition("=")
     name = name.strip()
     if name in ("mass", "gravity_magnitude"):

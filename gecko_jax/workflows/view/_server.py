@@ -86,7 +86,7 @@ class Viewer:
     what the page's answer panel shows now; ``scene`` and ``forces`` what it draws.
     """
 
-    def __init__(self, cases, *, params=(), host: str = "127.0.0.1", port: int = 0, settings=None, verbose=True):
+    def __init__(self, cases, *, params=(), host: str = "127.0.0.1", port: int = 0, settings=None):
         try:
             import viser
         except ImportError:  # pragma: no cover - viser is in the view and test extras
@@ -99,7 +99,7 @@ class Viewer:
             self._series.setdefault(c.series or c.name, []).append(c)
         self._param_specs = tuple(params)
         for spec in self._param_specs:  # named before anything is served
-            _params.leaf(_params._np(self.cases[0].scene), spec)
+            _params.leaf(self.cases[0].scene, spec)
         self._settings = settings
         self._lock = threading.Lock()
         port = check_port(host, port)
@@ -119,7 +119,6 @@ class Viewer:
         self._case = gui.add_dropdown("case", names, initial_value=names[0])
         self._time = None
         self._case.on_update(lambda _: self._select(self._case.value))
-        self._verbose = verbose
         self._select(names[0])
 
     # -- state -------------------------------------------------------------
@@ -155,8 +154,9 @@ class Viewer:
             bar = self.server.gui.add_progress_bar(0.0, visible=False, animated=True)
             button.on_click(lambda _: self.refine_region())
             self._region_controls = (button, bar)
-        s0 = _params._np(case.scene)
-        self._params = _params.defaults(s0) + tuple(_params.leaf(s0, spec) for spec in self._param_specs)
+        self._params = _params.defaults(case.scene) + tuple(
+            _params.leaf(case.scene, spec) for spec in self._param_specs
+        )
         self._sliders = []
         for par in self._params:
             h = self.server.gui.add_slider(
