@@ -24,6 +24,7 @@ from .analyses.regions import Region, region
 from .analyses.risk import Contingency, HoldProbability, chance_margin, contingency, hold_probability
 from .model.contact import Coulomb, DirectionalAdhesion, Microspine, PolyhedralLimit, PreloadAdhesion, Unilateral
 from .model.legs import Leg, LeggedRobot, leg_scene
+from .model.pads import Pad, tiled_pad
 from .model.robot import AngleMap, Robot, stickybot, stickybot_angles
 from .model.scene import Contact, Scene
 from .model.urdf import load_urdf
@@ -49,6 +50,8 @@ __all__ = [
     "Microspine",
     "PreloadAdhesion",
     "Contact",
+    "Pad",
+    "tiled_pad",
     "Scene",
     "SceneSolution",
     "Status",

@@ -97,7 +97,7 @@ class _Rows(typing.NamedTuple):
 
 def _rows(scene: Scene, p_std) -> _Rows:
     A, p = statics.scene_rows(scene)
-    norms = jnp.concatenate([jnp.linalg.norm(jnp.asarray(c.A), axis=-1) for c in scene.contacts])
+    norms = jnp.concatenate([statics.row_norms(c) for c in scene.contacts])
     sig = jnp.concatenate([jnp.asarray(s, A.dtype) for s in p_std]) / norms
     owner = np.concatenate([np.full(c.n_rows, i) for i, c in enumerate(scene.contacts)])
     onehot = jnp.asarray(owner[:, None] == np.arange(scene.n_contacts)[None], A.dtype)

@@ -1,5 +1,6 @@
 """What the world is: robots, contact models and limit surfaces, scenes and scene files, statics
-(equilibrium and the stacked limit rows), terrain builders, cables (ReachBot), actuated legs and URDF, validation.
+(equilibrium and the stacked limit rows), terrain builders, cables (ReachBot), pads (area contacts
+of tiles), actuated legs and URDF, validation.
 
 Units are SI (N, m, kg) with angles in degrees at every interface; frames: ``docs/model.md``.
 Nothing here solves an optimization problem: :mod:`gecko_jax.solve` does, for the analyses.
@@ -9,12 +10,24 @@ The classes a user builds (``Robot``, ``Scene``, the contact models) are also to
 
 from typing import TYPE_CHECKING
 
-from . import cables, contact, legs, robot, scene, statics, terrain, urdf, validation
+from . import cables, contact, legs, pads, robot, scene, statics, terrain, urdf, validation
 
 if TYPE_CHECKING:
     from . import limit_surface
 
-__all__ = ["cables", "contact", "legs", "limit_surface", "robot", "scene", "statics", "terrain", "urdf", "validation"]
+__all__ = [
+    "cables",
+    "contact",
+    "legs",
+    "limit_surface",
+    "pads",
+    "robot",
+    "scene",
+    "statics",
+    "terrain",
+    "urdf",
+    "validation",
+]
 
 
 def __getattr__(name):

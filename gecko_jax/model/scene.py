@@ -31,6 +31,9 @@ a foot, the normal alone for a frictionless point. ``"body"`` is the body
 frame, for a constraint of the robot's actuation rather than of the contact:
 StickyBot's fore-aft-only legs fix the body-frame ``f_x``, not the foot's
 ``F_L``. Scene files always write the basis in the contact frame.
+``"wrench"`` is an area contact that carries a moment too (a pad,
+:mod:`gecko_jax.model.pads`): its ``(6, q)`` basis gives the force and the moment about its
+point, both in its frame, and its rows are over that wrench.
 """
 
 from __future__ import annotations
@@ -95,11 +98,14 @@ class Contact:
         position: ``(..., 3)`` contact point, body frame, m (relative to the COM).
         rotation: ``(..., 3, 3)`` columns L, T, N of the contact frame in the body frame.
         A: ``(..., k, 3)`` limit rows over (F_L, F_T, F_N) in the contact frame; no zero row.
+            A wrench contact's ``(..., k, 6)`` are over its wrench (F_L, F_T, F_N, M_L, M_T, M_N)
+            and already in N (``gecko_jax.model.statics.row_norms``).
         p: ``(..., k)`` N.
-        basis: ``(..., 3, q)`` force basis (``1 <= q <= 3``, rank q), in ``basis_frame``.
+        basis: ``(..., 3, q)`` force basis (``1 <= q <= 3``, rank q), in ``basis_frame``; a wrench
+            contact's ``(..., 6, q)`` (``1 <= q <= 6``).
         margin_rows: static, one bool per row: True rows count in the margin
             (their distance, N, is maximized), False rows are hard constraints.
-        basis_frame: static, ``"contact"`` or ``"body"`` (see the module docstring).
+        basis_frame: static, ``"contact"``, ``"body"`` or ``"wrench"`` (see the module docstring).
         name: static label.
         model: static model name (``directional_adhesion``, ``coulomb``, ...).
     """
@@ -118,8 +124,8 @@ class Contact:
         for k in ("position", "rotation", "A", "p", "basis"):
             object.__setattr__(self, k, as_leaf(getattr(self, k)))
         object.__setattr__(self, "margin_rows", tuple(bool(m) for m in self.margin_rows))
-        if self.basis_frame not in ("contact", "body"):
-            raise ValueError(f"Contact.basis_frame must be 'contact' or 'body'; got {self.basis_frame!r}")
+        if self.basis_frame not in ("contact", "body", "wrench"):
+            raise ValueError(f"Contact.basis_frame must be 'contact', 'body' or 'wrench'; got {self.basis_frame!r}")
 
     @property
     def n_rows(self) -> int:
@@ -506,6 +512,8 @@ def scene_to_dict(scene: Scene, forces=None) -> dict:
         )
         if c.basis_frame == "body":
             d["basis_body"] = np.asarray(c.basis, float).tolist()
+        if c.basis_frame == "wrench":
+            d["basis_wrench"] = d.pop("force_basis")
         if forces is not None:
             d["force"] = np.asarray(forces[j], float).tolist()
         out["contacts"].append(d)
@@ -557,7 +565,13 @@ def scene_from_dict(d: dict, where: str = "scene") -> Scene:
     contacts = []
     for j, c in enumerate(cs):
         at = f"{where}.contacts[{j}]" + (f" ({c['name']!r})" if "name" in c else "")
-        A = _field(c, "rows", at, (None, 3))
+        if "tiles" in c:
+            from .pads import pad_from_dict  # pads builds on this module's Contact
+
+            contacts.extend(pad_from_dict(c, at).contacts())
+            continue
+        wrench = "basis_wrench" in c
+        A = _field(c, "rows", at, (None, 6 if wrench else 3))
         k = len(A)
         flags = c.get("margin_rows", True)
         if isinstance(flags, bool):
@@ -568,6 +582,8 @@ def scene_from_dict(d: dict, where: str = "scene") -> Scene:
             raise ValueError(f"{at}.margin_rows: must be true, false or {k} booleans (one per row); got {flags!r:.60}")
         if "basis_body" in c:
             basis, frame = _field(c, "basis_body", at, (3, None)), "body"
+        elif wrench:
+            basis, frame = _field(c, "basis_wrench", at, (6, None)), "wrench"
         else:
             basis, frame = _field(c, "force_basis", at, (3, None)), "contact"
         contacts.append(

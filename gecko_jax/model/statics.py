@@ -34,6 +34,8 @@ __all__ = [
     "contact_unknowns",
     "contact_rows",
     "contact_wrench",
+    "row_norms",
+    "scene_moments",
     "gravity_body",
     "force_basis",
     "equilibrium_matrix",
@@ -164,9 +166,15 @@ def contact_unknowns(c: Contact, xp=jnp):
     A full contact-frame basis (q = 3) is replaced by body-frame unknowns
     (the same span): the equilibrium matrix then does not depend on the
     contact's rotation, which enters its rows alone (``R a`` per row).
+    A wrench contact (``basis_frame == "wrench"``, a pad) gives ``(6, q)``: the body-frame force
+    and moment about the contact point of a unit of each unknown.
     ``xp``: the array module, as in :func:`equilibrium_matrix`.
     """
     R, basis, A = xp.asarray(c.rotation), xp.asarray(c.basis), xp.asarray(c.A)
+    if c.basis_frame == "wrench":
+        return xp.concatenate([dense.product(R, basis[..., :3, :], xp), dense.product(R, basis[..., 3:, :], xp)], -2), (
+            dense.product(A, basis, xp)
+        )
     if c.basis_frame == "body":
         return basis, dense.product(_rotate_rows(R, A, xp), basis, xp)
     if c.q == 3:
@@ -182,17 +190,33 @@ def contact_wrench(c: Contact, xp=jnp):
     Leading axes of the contact's arrays (contacts stacked) carry through."""
     Bb, _ = contact_unknowns(c, xp)
     S = _skew(c.position, xp)
+    if c.basis_frame == "wrench":
+        force = Bb[..., :3, :]
+        return xp.concatenate([force, dense.product(S, force, xp) + Bb[..., 3:, :]], -2)
     # A full contact-frame basis has the identity for Bb (contact_unknowns): its moment block is S.
     moment = S if c.q == 3 and c.basis_frame == "contact" else dense.product(S, Bb, xp)
     Bb = xp.broadcast_to(Bb, moment.shape[:-2] + Bb.shape[-2:])
     return xp.concatenate([Bb, moment], -2)
 
 
+def row_norms(c: Contact, xp=jnp):
+    """``(..., k)``: what a contact's rows are divided by to measure a distance in N.
+
+    A point contact's row ``a`` (over its force, N) by its norm. A wrench contact's rows are in N
+    as given: a pad's are its tiles' unit rows composed with its load model
+    (:mod:`gecko_jax.model.pads`), and a norm over force and moment together would mix units.
+    """
+    A = xp.asarray(c.A)
+    if c.basis_frame == "wrench":
+        return xp.ones(A.shape[:-1], A.dtype)
+    return xp.linalg.norm(A, axis=-1)
+
+
 def contact_rows(c: Contact):
     """A contact's normalized rows over its unknowns: ``(a_hat (..., k, q), p_hat (..., k))``, each
-    row of unit norm in the contact frame, so ``a_hat u - p_hat`` is the row's distance, N."""
+    row's ``a_hat u - p_hat`` its distance, N (:func:`row_norms`)."""
     _, a = contact_unknowns(c)
-    norms = jnp.linalg.norm(c.A, axis=-1)
+    norms = row_norms(c)
     return a / norms[..., None], c.p / norms
 
 
@@ -204,6 +228,8 @@ def equilibrium_batched(scene: Scene) -> bool:
         if c.basis_frame == "body" and np.ndim(c.basis) > 2:
             return True
         if c.basis_frame == "contact" and c.q < 3 and (np.ndim(c.rotation) > 2 or np.ndim(c.basis) > 2):
+            return True
+        if c.basis_frame == "wrench" and (np.ndim(c.rotation) > 2 or np.ndim(c.basis) > 2):
             return True
     return False
 
@@ -254,14 +280,19 @@ def scene_rows(scene: Scene):
 
 
 def scene_forces(scene: Scene, C):
-    """Contact forces from the stacked unknowns ``C (nC,)``: ``(contact frame (n, 3), body frame (n, 3))``, N."""
+    """Contact forces from the stacked unknowns ``C (nC,)``: ``(contact frame (n, 3), body frame (n, 3))``, N.
+
+    A wrench contact's (a pad's) force is its resultant; :func:`scene_moments` gives its moment."""
     fb, fc = [], []
     off = 0
     for c in scene.contacts:
         Bb, _ = contact_unknowns(c)
         u = C[off : off + c.q]
         off += c.q
-        if c.basis_frame == "contact" and c.q < 3:
+        if c.basis_frame == "wrench":
+            fc.append(dense.product(c.basis[..., :3, :], u))
+            fb.append(dense.product(Bb[..., :3, :], u))
+        elif c.basis_frame == "contact" and c.q < 3:
             fc.append(dense.product(c.basis, u))
             fb.append(dense.product(Bb, u))
         else:
@@ -269,3 +300,15 @@ def scene_forces(scene: Scene, C):
             fb.append(f)
             fc.append(dense.product(jnp.swapaxes(c.rotation, -1, -2), f))
     return jnp.stack(fc), jnp.stack(fb)
+
+
+def scene_moments(scene: Scene, C):
+    """``(n, 3)``: each contact's moment about its own point, N m, in its own frame, from ``C (nC,)``
+    (zero for a point contact; a pad's couple)."""
+    out = []
+    off = 0
+    for c in scene.contacts:
+        u = C[off : off + c.q]
+        off += c.q
+        out.append(dense.product(c.basis[..., 3:, :], u) if c.basis_frame == "wrench" else jnp.zeros(3, C.dtype))
+    return jnp.stack(out)

@@ -252,8 +252,12 @@ def check_scene(scene: Scene) -> None:
             )
         A = as_finite(f"{who}.A", c.A)
         p = as_finite(f"{who}.p", c.p)
-        if A.ndim < 2 or A.shape[-1] != 3 or A.shape[-2] == 0:
-            raise ValueError(f"{who} has no rows: A must have shape (..., k >= 1, 3); got {A.shape}")
+        width = 6 if c.basis_frame == "wrench" else 3
+        if A.ndim < 2 or A.shape[-1] != width or A.shape[-2] == 0:
+            if A.ndim >= 2 and A.shape[-2] == 0:
+                raise ValueError(f"{who} has no rows: A must have shape (..., k >= 1, {width}); got {A.shape}")
+            over = "the contact wrench (a wrench contact)" if width == 6 else "the contact force"
+            raise ValueError(f"{who}.A must have shape (..., k >= 1, {width}) (rows over {over}); got {A.shape}")
         if p.shape[-1:] != A.shape[-2:-1]:
             raise ValueError(f"{who}.p must have shape (..., k) = (..., {A.shape[-2]}); got {p.shape}")
         zero = np.nonzero(np.any(np.linalg.norm(A, axis=-1).reshape(-1, A.shape[-2]) < 1e-12, axis=0))[0]
@@ -265,8 +269,10 @@ def check_scene(scene: Scene) -> None:
             raise ValueError(f"{who}.margin_rows must have one flag per row ({A.shape[-2]}); got {len(c.margin_rows)}")
         n_margin += sum(c.margin_rows)
         b = as_finite(f"{who}.basis", c.basis)
-        if b.ndim < 2 or b.shape[-2] != 3 or not 1 <= b.shape[-1] <= 3:
-            raise ValueError(f"{who}.basis (force_basis) must have shape (..., 3, q) with 1 <= q <= 3; got {b.shape}")
+        if b.ndim < 2 or b.shape[-2] != width or not 1 <= b.shape[-1] <= width:
+            raise ValueError(
+                f"{who}.basis (force_basis) must have shape (..., {width}, q) with 1 <= q <= {width}; got {b.shape}"
+            )
         sv = np.linalg.svd(b.reshape((-1,) + b.shape[-2:]), compute_uv=False)
         if np.any(sv[:, -1] < 1e-9 * np.maximum(sv[:, 0], 1e-300)):
             raise ValueError(f"{who}.basis (force_basis) must have rank q = {b.shape[-1]} (independent columns)")

@@ -189,6 +189,7 @@ def solve_scene_unchecked(
     )
     eq = jnp.max(jnp.abs(WC - b), axis=-1)
     f_contact, f_body = jax.vmap(statics.scene_forces)(flat, C)
+    moments = jax.vmap(statics.scene_moments)(flat, C)
     m = scene.n_rows
     pmax = jnp.max(jnp.stack([jnp.max(jnp.abs(c.p), axis=-1) for c in flat.contacts]), axis=0)
     force_scale = 1.0 + flat.mass * flat.gravity_magnitude + jnp.max(jnp.abs(flat.inertial), axis=-1) + pmax
@@ -222,6 +223,7 @@ def solve_scene_unchecked(
         upper=rs(upper),
         forces=rs(f_contact, (n, 3)),
         forces_body=rs(f_body, (n, 3)),
+        moments=rs(moments, (n, 3)),
         gap_bound=jnp.full(batch, gap, dtype),
         eq_residual=rs(eq),
         decrement=rs(dec),

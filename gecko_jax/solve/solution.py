@@ -39,6 +39,8 @@ class SceneSolution:
         forces: ``(..., n_contacts, 3)`` each contact's force of the surface on
             the robot in its own frame (F_L, F_T, F_N), N.
         forces_body: ``(..., n_contacts, 3)`` the same in the body frame, N.
+        moments: ``(..., n_contacts, 3)`` each contact's moment about its own point in its own
+            frame, N m: zero for a point contact, a pad's couple (:mod:`gecko_jax.model.pads`).
         gap_bound, eq_residual, decrement, min_slack, iterations, converged, refined:
             as in :class:`MarginSolution`.
     """
@@ -48,6 +50,7 @@ class SceneSolution:
     upper: jax.Array
     forces: jax.Array
     forces_body: jax.Array
+    moments: jax.Array
     gap_bound: jax.Array
     eq_residual: jax.Array
     decrement: jax.Array

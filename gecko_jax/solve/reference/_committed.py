@@ -15,7 +15,7 @@ def _committed_rows(scene, p_std):
 
     A, p = (np.asarray(x, float) for x in statics.scene_rows(scene))
     W, b = (np.asarray(x, float) for x in statics.scene_equilibrium(scene))
-    norms = np.concatenate([np.linalg.norm(np.asarray(c.A), axis=-1) for c in scene.contacts])
+    norms = np.concatenate([statics.row_norms(c, np) for c in scene.contacts])
     sig = np.concatenate([np.asarray(s, float) for s in p_std]) / norms
     owner = np.concatenate([np.full(c.n_rows, i) for i, c in enumerate(scene.contacts)])
     rand = sig > 0

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 from scipy.optimize import linprog
 
-from ._scene import scene_constraints
+from ._scene import scene_constraints, scene_unknowns
 
 
 @dataclasses.dataclass(frozen=True)
@@ -21,17 +21,18 @@ class LoadLP:
 
 
 def load_polytope(scene, wrench, floor=0.0):
-    """The load LP's polyhedron over ``x = (f_1 .. f_n body frame, y_1 .. y_k)`` in the standard form of
+    """The load LP's polyhedron over ``x = (f_1 .. f_n body frame, y_1 .. y_k)`` (a wrench contact's
+    ``f_j`` its force and moment, :func:`scene_constraints`) in the standard form of
     HiGHS and of projection tools (pypoman): ``A_ub x <= b_ub``, ``A_eq x = b_eq``.
 
     The contacts balance gravity plus ``sum_j y_j wrench[j]`` (6-vectors: the wrench the contacts must
     add per unit ``y_j``); every margin row ``>= floor``, hard rows ``>= 0``.
     """
-    n = len(scene.contacts)
-    nv = 3 * n + len(wrench)
+    nF = scene_unknowns(scene)
+    nv = nF + len(wrench)
     A_eq, b_eq, A_ub, b_ub = scene_constraints(scene, nv, None, floor)
     for j, w in enumerate(wrench):
-        A_eq[:6, 3 * n + j] = -np.asarray(w, float)
+        A_eq[:6, nF + j] = -np.asarray(w, float)
     return A_ub, b_ub, A_eq, b_eq
 
 
@@ -50,22 +51,22 @@ def com_wrench(scene, plane):
 def lp_load(scene, wrench, objective, bounds, floor=0.0) -> LoadLP:
     """``max objective . y`` over :func:`load_polytope` with ``bounds`` on ``y`` (``[(lo, hi), ...]``,
     ``None`` for none): HiGHS on the load LP, the wrenches (6-vectors per unit ``y_j``) as given."""
-    n = len(scene.contacts)
+    n = scene_unknowns(scene)
     A_ub, b_ub, A_eq, b_eq = load_polytope(scene, wrench, floor)
     cost = np.zeros(A_ub.shape[1])
-    cost[3 * n :] = -np.asarray(objective, float)
+    cost[n:] = -np.asarray(objective, float)
     res = linprog(
         cost,
         A_ub=A_ub,
         b_ub=b_ub,
         A_eq=A_eq,
         b_eq=b_eq,
-        bounds=[(None, None)] * (3 * n) + list(bounds),
+        bounds=[(None, None)] * n + list(bounds),
         method="highs",
     )
     if res.status != 0:
         return LoadLP(np.nan, np.full(len(objective), np.nan), int(res.status), str(res.message))
-    return LoadLP(float(-res.fun), res.x[3 * n :], int(res.status), str(res.message))
+    return LoadLP(float(-res.fun), res.x[n:], int(res.status), str(res.message))
 
 
 def lp_support(scene, direction, plane, box, floor=0.0) -> LoadLP:

@@ -32,7 +32,7 @@ def lp_scene(scene, body_rows=None) -> SceneLP:
     check_scene(scene)
     cs = scene.contacts
     n = len(cs)
-    nv = 3 * n + 1
+    nv = scene_unknowns(scene) + 1
     idx_d = nv - 1
     A_eq, b_eq, A_ub, b_ub = scene_constraints(scene, nv, idx_d)
     if body_rows:
@@ -43,13 +43,26 @@ def lp_scene(scene, body_rows=None) -> SceneLP:
     res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=[(None, None)] * nv, method="highs")
     if res.status != 0:
         return SceneLP(np.nan, np.full((n, 3), np.nan), int(res.status), str(res.message))
-    fb = res.x[: 3 * n].reshape(n, 3)
+    offs = np.concatenate([[0], np.cumsum(contact_widths(scene))]).astype(int)
+    fb = np.stack([res.x[offs[j] : offs[j] + 3] for j in range(n)])
     fc = np.stack([np.asarray(c.rotation, float).T @ fb[j] for j, c in enumerate(cs)])
     return SceneLP(float(res.x[idx_d]), fc, int(res.status), str(res.message))
 
 
+def contact_widths(scene) -> list:
+    """The reference's unknowns per contact: 3 (its body-frame force) or 6 (a wrench contact's
+    body-frame force and moment about its point)."""
+    return [6 if c.basis_frame == "wrench" else 3 for c in scene.contacts]
+
+
+def scene_unknowns(scene) -> int:
+    """How many of the first variables :func:`scene_constraints` takes: the contacts' forces (and moments)."""
+    return sum(contact_widths(scene))
+
+
 def scene_constraints(scene, nv, idx_d=None, floor=0.0):
-    """A scene's LP over body-frame forces (3 per contact, first in ``nv`` variables), in HiGHS' form.
+    """A scene's LP over body-frame forces (3 per contact; 6 per wrench contact: force and moment
+    about its point), the first :func:`scene_unknowns` of ``nv`` variables, in HiGHS' form.
 
     ``A_eq x = b_eq``: the six wrench rows, then each contact's force held in
     its basis' span. ``A_ub x <= b_ub``: every limit row's distance ``>= d``
@@ -57,14 +70,18 @@ def scene_constraints(scene, nv, idx_d=None, floor=0.0):
     ``idx_d`` is None, ``>= 0`` on a hard row.
     """
     cs = scene.contacts
+    widths = contact_widths(scene)
+    offs = np.concatenate([[0], np.cumsum(widths)]).astype(int)
     A_eq, b_eq = np.zeros((6, nv)), np.zeros(6)
     for j, c in enumerate(cs):
         r = np.asarray(c.position, float)
         for k in range(3):
             e = np.zeros(3)
             e[k] = 1.0
-            A_eq[:3, 3 * j + k] = e
-            A_eq[3:, 3 * j + k] = np.cross(r, e)
+            A_eq[:3, offs[j] + k] = e
+            A_eq[3:, offs[j] + k] = np.cross(r, e)
+            if widths[j] == 6:
+                A_eq[3 + k, offs[j] + 3 + k] = 1.0  # the wrench contact's own moment
     b_eq[:3] = -float(scene.mass) * float(scene.gravity_magnitude) * np.asarray(scene.gravity, float)
     b_eq += np.asarray(scene.inertial, float)
     eqs, eq_rhs = [A_eq], [b_eq]
@@ -72,19 +89,23 @@ def scene_constraints(scene, nv, idx_d=None, floor=0.0):
     for j, c in enumerate(cs):
         R = np.asarray(c.rotation, float)
         basis = np.asarray(c.basis, float)
-        span = basis if c.basis_frame == "body" else R @ basis
+        wj, o = widths[j], offs[j]
+        # A wrench contact's force and moment both turn with its frame.
+        Rw = R if wj == 3 else np.kron(np.eye(2), R)
+        span = basis if c.basis_frame == "body" else Rw @ basis
         # The force lies in the span: it is orthogonal to the span's complement.
         U, S, _ = np.linalg.svd(span, full_matrices=True)
         perp = U[:, span.shape[1] :]
         for v in perp.T:
             row = np.zeros(nv)
-            row[3 * j : 3 * j + 3] = v
+            row[o : o + wj] = v
             eqs.append(row[None])
             eq_rhs.append(np.zeros(1))
         for a, p, flag in zip(np.asarray(c.A, float), np.asarray(c.p, float), c.margin_rows, strict=False):
-            nrm = np.linalg.norm(a)
+            # A wrench contact's rows are in N as given (statics.row_norms says why).
+            nrm = np.linalg.norm(a) if wj == 3 else 1.0
             row = np.zeros(nv)
-            row[3 * j : 3 * j + 3] = -(R @ a) / nrm
+            row[o : o + wj] = -(Rw @ a) / nrm
             if idx_d is not None:
                 row[idx_d] = 1.0 if flag else 0.0
             rows.append(row)
@@ -179,6 +200,8 @@ def lp_min_torques(scenes, jacobians, weights, floor) -> TorqueLP:
     w = np.asarray(weights, float)
     if w.shape != (nj,):
         raise ValueError(f"weights needs one weight per joint ({nj}); got shape {w.shape}")
+    if any(c.basis_frame == "wrench" for s in scenes for c in s.contacts):
+        raise ValueError("lp_torque_design: legs carry point contacts; a scene has a wrench contact (a pad)")
     nF = sum(3 * len(s.contacts) for s in scenes)
     nv = nF + nj
     eqs, eq_rhs, ubs, ub_rhs = [], [], [], []

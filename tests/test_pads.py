@@ -1,0 +1,430 @@
+"""Pads (``gecko_jax.model.pads``): area contacts of tiles with a load model.
+
+References and tolerances:
+
+* the contact wrench cone: Caron, Pham and Nakamura (ICRA 2015, arXiv 1501.04719), the 16
+  inequalities for a rectangle with Coulomb pyramids ``|f_x|, |f_y| <= mu f_z`` at its corners
+  (pymanoid's ``Contact.wrench_inequalities`` writes the same 16), typed here from the paper.
+  Our ``free`` pad of four Coulomb corner tiles (4 facets: the pyramid ``mu / sqrt(2)``) against
+  them on the section ``f_z <= 1`` (the cone is unbounded): support functions in 200 random
+  directions by HiGHS on both sides, 1e-9 (both are small exact LPs); every generator of ours
+  satisfies the 16 to 1e-12; every vertex of Caron's section (pypoman's cdd enumeration) is a
+  wrench our tiles realize (HiGHS feasibility, 1e-9);
+* ``free``: HiGHS (``reference.lp_scene``) on the scene with every tile a point contact built
+  by ``scene.contact`` (not through the pad): 1e-6 N (the exact mode's certified tolerance);
+* ``elastic``: the closed forms of a rigid plate on a Winkler foundation (equal tile forces under
+  a pull at the centroid; ``f_t = F/n + M y_t / sum y^2`` under a moment about L), 1e-9
+  relative; its LP against HiGHS written here over the backing's displacement (6 unknowns a
+  pad, ``f_t = K_t (delta + theta x r_t)``), not over the wrench the library uses: 1e-6 N;
+* ``shared``: equal tile forces summing to the pad's force (1e-12 relative), and its LP against
+  HiGHS written here over one force a pad: 1e-6 N;
+* gradients (pad size, one tile's stiffness, the pad's position and turn) against central
+  finite differences of the smoothed margin, step 1e-6 of the parameter's scale: 2e-5
+  relative (the smoothed margin is smooth; its solve stops at a Newton decrement of ~1e-9 N);
+* one compilation per pad structure: a second pad of the same structure (other positions,
+  stiffness, rows) traces no new program (jax's trace events).
+"""
+
+import contextlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+import gecko_jax as gj
+from gecko_jax.model import pads, statics
+from gecko_jax.model import scene as sc
+from gecko_jax.solve import reference
+
+EXACT = gj.BarrierSettings.exact()
+ADH = gj.DirectionalAdhesion(mu=1.0, alpha_deg=25.0, f_max=3.0 / 9)
+CORNERS = [(0.1, 0.1), (-0.1, 0.1), (0.1, -0.1), (-0.1, -0.1)]
+
+
+def _four_pads(load_model, rng=None, stiffness=(1e4, 1e4), turn=0.0):
+    out = []
+    for i, (x, y) in enumerate(CORNERS):
+        k = stiffness if rng is None else rng.uniform(0.5, 2.0, (6, 2)) * 1e4
+        angle = turn if rng is None else rng.uniform(-0.6, 0.6)
+        out.append(
+            pads.tiled_pad(
+                ADH,
+                (0.03, 0.02),
+                (3, 2),
+                position=(x, y, 0.0),
+                load_model=load_model,
+                stiffness=k,
+                tile_angle_rad=angle,
+                name=f"pad{i}",
+            )
+        )
+    return out
+
+
+def _scene(pad_list, incline_deg=100.0, mass=0.3):
+    cs = sum((p.contacts() for p in pad_list), ())
+    return sc.Scene(cs, sc.gravity_from_incline(np.deg2rad(incline_deg)), mass)
+
+
+# ----------------------------------------------------------------------------
+# The contact wrench cone (Caron et al. 2015).
+
+
+def _caron_rows(X, Y, mu):
+    """``F w <= 0``: Caron, Pham and Nakamura's 16 faces, ``w = (f, tau)`` at the rectangle's centre."""
+    rows = [
+        [-1, 0, -mu, 0, 0, 0],
+        [1, 0, -mu, 0, 0, 0],
+        [0, -1, -mu, 0, 0, 0],
+        [0, 1, -mu, 0, 0, 0],
+        [0, 0, -Y, -1, 0, 0],
+        [0, 0, -Y, 1, 0, 0],
+        [0, 0, -X, 0, -1, 0],
+        [0, 0, -X, 0, 1, 0],
+    ]
+    for a in (-1, 1):
+        for b in (-1, 1):
+            # tau_z <= mu (X + Y) f_z - |Y f_x + mu tau_x| - |X f_y + mu tau_y|
+            rows.append([a * Y, b * X, -(X + Y) * mu, a * mu, b * mu, 1])
+            # -tau_z <= mu (X + Y) f_z - |Y f_x - mu tau_x| - |X f_y - mu tau_y|
+            rows.append([a * Y, b * X, -(X + Y) * mu, -a * mu, -b * mu, -1])
+    return np.array(rows, float)
+
+
+def _corner_pad(X, Y, mu, limit=None):
+    """Tiles at the rectangle's corners ``(+-X, +-Y)``: a 2 x 2 grid of cells ``2X x 2Y`` has its
+    cell centres there."""
+    limit = gj.Coulomb(mu) if limit is None else limit
+    return pads.tiled_pad(limit, (4 * X, 4 * Y), (2, 2), load_model="free", name="cwc")
+
+
+def _tile_lp(pad_list, section=True):
+    """Our pad's wrench set in HiGHS' form over the tiles' unknowns: ``W = G u``, rows ``a u >= p``."""
+    cs = sum((p.contacts() for p in pad_list), ())
+    G = np.concatenate([np.asarray(statics.contact_wrench(c, np)) for c in cs], 1)
+    rows = [np.asarray(statics.contact_rows(c)[0]) for c in cs]
+    ps = [np.asarray(statics.contact_rows(c)[1]) for c in cs]
+    nu = G.shape[1]
+    A_ub = np.zeros((sum(len(p) for p in ps), nu))
+    off_r = off_u = 0
+    for a, p in zip(rows, ps, strict=True):
+        A_ub[off_r : off_r + len(p), off_u : off_u + a.shape[1]] = -a
+        off_r, off_u = off_r + len(p), off_u + a.shape[1]
+    b_ub = -np.concatenate(ps)
+    if section:
+        A_ub, b_ub = np.vstack([A_ub, G[2][None]]), np.concatenate([b_ub, [1.0]])
+    return G, A_ub, b_ub
+
+
+@pytest.mark.parametrize("X,Y,mu", [(0.05, 0.02, 0.7), (0.01, 0.03, 0.4)])
+def test_free_corner_pad_is_carons_wrench_cone(X, Y, mu):
+    pad = _corner_pad(X, Y, mu)
+    F = _caron_rows(X, Y, mu / np.sqrt(2.0))  # Coulomb(mu, 4 facets) is the pyramid mu / sqrt(2)
+    G, A_ub, b_ub = _tile_lp([pad])
+    rng = np.random.default_rng(0)
+    for c in rng.standard_normal((200, 6)):
+        ours = linprog(-(c @ G), A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * G.shape[1], method="highs")
+        theirs = linprog(
+            -c,
+            A_ub=np.vstack([F, np.eye(6)[2]]),
+            b_ub=np.concatenate([np.zeros(16), [1.0]]),
+            bounds=[(None, None)] * 6,
+            method="highs",
+        )
+        assert ours.status == theirs.status == 0
+        assert abs(ours.fun - theirs.fun) <= 1e-9 * (1 + abs(theirs.fun))
+    # Ours in theirs: every generator (a corner's pyramid edge at f_z = 1, with its moment).
+    for c in pad.contacts():
+        Bw = np.asarray(statics.contact_wrench(c, np))
+        for e in [(1, 0), (-1, 0), (0, 1), (0, -1)]:
+            f = np.array([e[0] * mu / np.sqrt(2), e[1] * mu / np.sqrt(2), 1.0])
+            assert np.max(F @ (Bw @ f)) <= 1e-12
+    # Theirs in ours: every vertex of the section is a wrench the four tiles realize.
+    import pypoman
+
+    verts = pypoman.compute_polytope_vertices(np.vstack([F, np.eye(6)[2]]), np.concatenate([np.zeros(16), [1.0]]))
+    assert len(verts) >= 9
+    for v in verts:
+        res = linprog(
+            np.zeros(G.shape[1]),
+            A_ub=A_ub[:-1],
+            b_ub=b_ub[:-1],
+            A_eq=G,
+            b_eq=v,
+            bounds=[(None, None)] * G.shape[1],
+            method="highs",
+        )
+        assert res.status == 0, v
+        assert np.abs(G @ res.x - v).max() <= 1e-9
+
+
+def test_adhesive_corner_pad_admits_pull_and_is_bounded():
+    """With adhesion rows the cone becomes a polytope: it holds a pull (total ``f_z < 0``) and is
+    bounded (``F_max``), unlike Caron's cone (``f_z >= 0``, unbounded)."""
+    pad = _corner_pad(0.02, 0.01, 1.0, ADH)
+    G, A_ub, b_ub = _tile_lp([pad], section=False)
+    free = [(None, None)] * G.shape[1]
+    pull = linprog(G[2], A_ub=A_ub, b_ub=b_ub, bounds=free, method="highs")  # min f_z
+    assert pull.status == 0 and pull.fun < -0.1  # adhesion: a pull of more than 0.1 N
+    # Eq. 1's F_max caps each tile's F_T: the pad's shear along T is at most 4 F_max.
+    shear = linprog(-G[1], A_ub=A_ub, b_ub=b_ub, bounds=free, method="highs")
+    assert shear.status == 0 and abs(-shear.fun - 4 * float(ADH.f_max)) <= 1e-9
+    F = _caron_rows(0.02, 0.01, 1.0 / np.sqrt(2))
+    assert np.max(F @ (G @ pull.x)) > 0  # the pull lies outside the friction cone
+
+
+# ----------------------------------------------------------------------------
+# The three load models against hand-written LPs and closed forms.
+
+
+def test_free_pad_equals_its_tiles_as_point_contacts():
+    pad_list = _four_pads("free", np.random.default_rng(1))
+    s = _scene(pad_list)
+    points = []
+    for p in pad_list:
+        for i in range(p.n_tiles):
+            lim = gj.PolyhedralLimit(np.asarray(p.A)[i], np.asarray(p.p)[i])
+            points.append(sc.contact(lim, np.asarray(p.tile_positions)[i], np.asarray(p.tile_rotations)[i]))
+    ref = reference.lp_scene(sc.Scene(tuple(points), s.gravity, s.mass))
+    sol = gj.solve_scene(s, settings=EXACT)
+    assert ref.status == 0 and bool(sol.converged)
+    assert abs(float(sol.lower) - ref.margin) <= 1e-6
+
+
+def _pull_scene(pad, force, moment):
+    """One pad alone at the COM: its wrench must be ``(force, moment)`` (body frame, about its point)."""
+    limit_free = pad.replace(
+        A=np.broadcast_to(np.vstack([np.eye(3), -np.eye(3)]), (pad.n_tiles, 6, 3)).copy(),
+        p=np.full((pad.n_tiles, 6), -100.0),
+        margin_rows=(True,) * 6,
+    )
+    inertial = np.concatenate([np.asarray(force, float), np.asarray(moment, float)])
+    return limit_free, sc.Scene(
+        limit_free.contacts(),
+        np.array([0.0, 0.0, -1.0]),
+        1e-3,
+        sc.WRENCH_ROWS,
+        9.81,
+        inertial - np.array([0, 0, 1e-3 * 9.81, 0, 0, 0]),
+    )
+
+
+def test_elastic_pad_closed_forms_pull_and_moment():
+    pad = pads.tiled_pad(ADH, (0.04, 0.03), (4, 3), load_model="elastic", stiffness=(2e4, 5e4))
+    y = np.asarray(pad.tile_positions)[:, 1]
+    for F, M in [((0.0, 0.0, -2.0), (0.0, 0.0, 0.0)), ((0.0, 0.0, -2.0), (0.03, 0.0, 0.0))]:
+        box, s = _pull_scene(pad, F, M)
+        sol = gj.solve_scene(s, settings=EXACT)
+        assert bool(sol.converged)
+        tf = np.asarray(pads.tile_forces(box, sol.forces[0], sol.moments[0]))
+        want = F[2] / pad.n_tiles + M[0] * y / np.sum(y * y)
+        np.testing.assert_allclose(tf[:, 2], want, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(tf[:, :2], 0.0, atol=1e-12)
+        np.testing.assert_allclose(np.sum(tf, 0), F, atol=1e-12)
+
+
+def _displacement_lp(s, pad_list):
+    """HiGHS over each elastic pad's backing displacement ``(delta, theta)``: ``f_t = K_t (delta + theta x r_t)``."""
+    nv = 6 * len(pad_list) + 1
+    A_eq = np.zeros((6, nv))
+    rows, rhs = [], []
+    for j, p in enumerate(pad_list):
+        x = np.asarray(p.tile_positions)
+        r = x - np.asarray(p.position)
+        for t in range(p.n_tiles):
+            Rt = np.asarray(p.tile_rotations)[t]
+            ks, kn = np.asarray(p.stiffness)[t]
+            K = Rt @ np.diag([ks, ks, kn]) @ Rt.T
+            skew = np.array([[0, -r[t, 2], r[t, 1]], [r[t, 2], 0, -r[t, 0]], [-r[t, 1], r[t, 0], 0]])
+            KJ = K @ np.hstack([np.eye(3), -skew])  # body force per displacement
+            A_eq[:3, 6 * j : 6 * j + 6] += KJ
+            A_eq[3:, 6 * j : 6 * j + 6] += np.cross(x[t], KJ.T).T
+            for a, pp in zip(np.asarray(p.A)[t], np.asarray(p.p)[t], strict=True):
+                nrm = np.linalg.norm(a)
+                row = np.zeros(nv)
+                row[6 * j : 6 * j + 6] = -(a @ Rt.T @ KJ) / nrm
+                row[-1] = 1.0
+                rows.append(row)
+                rhs.append(-pp / nrm)
+    b = np.concatenate([-float(s.mass) * 9.81 * np.asarray(s.gravity), np.zeros(3)])
+    cost = np.zeros(nv)
+    cost[-1] = -1.0
+    # Displacements are ~1e-5 m: scale the columns so HiGHS' tolerances see forces.
+    scale = np.ones(nv)
+    scale[:-1] = 1e-4
+    res = linprog(
+        cost,
+        A_ub=np.array(rows) * scale,
+        b_ub=np.array(rhs),
+        A_eq=A_eq * scale,
+        b_eq=b,
+        bounds=[(None, None)] * nv,
+        method="highs",
+    )
+    assert res.status == 0
+    return -res.fun
+
+
+def test_elastic_pads_lp_against_highs_over_displacements():
+    pad_list = _four_pads("elastic", np.random.default_rng(2))
+    s = _scene(pad_list, incline_deg=100.0)
+    sol = gj.solve_scene(s, settings=EXACT)
+    assert bool(sol.converged)
+    assert abs(float(sol.lower) - _displacement_lp(s, pad_list)) <= 1e-6
+    assert abs(float(sol.lower) - reference.lp_scene(s).margin) <= 1e-6
+
+
+def test_shared_pads_equal_tile_forces_and_lp_against_highs():
+    pad_list = _four_pads("shared", np.random.default_rng(3))
+    s = _scene(pad_list, incline_deg=120.0)
+    sol = gj.solve_scene(s, settings=EXACT)
+    assert bool(sol.converged)
+    # HiGHS over one force per pad (pad frame = body frame here), every tile's rows on it.
+    nv = 3 * len(pad_list) + 1
+    A_eq = np.zeros((6, nv))
+    rows, rhs = [], []
+    for j, p in enumerate(pad_list):
+        x = np.asarray(p.tile_positions)
+        A_eq[:3, 3 * j : 3 * j + 3] = p.n_tiles * np.eye(3)
+        A_eq[3:, 3 * j : 3 * j + 3] = sum(np.cross(xt, np.eye(3)).T for xt in x).T.T
+        for t in range(p.n_tiles):
+            Rt = np.asarray(p.tile_rotations)[t]
+            for a, pp in zip(np.asarray(p.A)[t], np.asarray(p.p)[t], strict=True):
+                nrm = np.linalg.norm(a)
+                row = np.zeros(nv)
+                row[3 * j : 3 * j + 3] = -(a @ Rt.T) / nrm
+                row[-1] = 1.0
+                rows.append(row)
+                rhs.append(-pp / nrm)
+    b = np.concatenate([-float(s.mass) * 9.81 * np.asarray(s.gravity), np.zeros(3)])
+    cost = np.zeros(nv)
+    cost[-1] = -1.0
+    res = linprog(
+        cost, A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=A_eq, b_eq=b, bounds=[(None, None)] * nv, method="highs"
+    )
+    assert res.status == 0 and abs(float(sol.lower) + res.fun) <= 1e-6
+    for j, p in enumerate(pad_list):
+        tf = np.asarray(pads.tile_forces(p, sol.forces[j], sol.moments[j]))  # tile frames
+        body = np.einsum("tij,tj->ti", np.asarray(p.tile_rotations), tf)
+        np.testing.assert_allclose(body, np.broadcast_to(body[0], body.shape), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(body.sum(0), np.asarray(sol.forces_body[j]), rtol=1e-12, atol=1e-14)
+
+
+def test_load_models_order_free_elastic_shared():
+    """The feasible sets nest (free contains elastic; elastic's uniform-stiffness, symmetric pads
+    contain shared's), so the exact margins order free >= elastic >= shared."""
+    d = {lm: float(gj.solve_scene(_scene(_four_pads(lm), 130.0), settings=EXACT).lower) for lm in pads.LOAD_MODELS}
+    assert d["free"] >= d["elastic"] - 1e-9 >= d["shared"] - 2e-9
+
+
+# ----------------------------------------------------------------------------
+# Gradients, compilations, files, errors.
+
+
+def test_gradients_size_stiffness_pose_against_finite_differences():
+    base = _four_pads("elastic", np.random.default_rng(4))
+
+    def margin(theta):
+        scale, k0, dx, turn = theta[0], theta[1], theta[2], theta[3]
+        out = []
+        for i, p in enumerate(base):
+            c, s_ = jnp.cos(turn), jnp.sin(turn)
+            Rz = jnp.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+            pos = jnp.asarray(p.position) + (jnp.array([dx, 0.0, 0.0]) if i == 0 else 0.0)
+            tiles = pos + scale * (jnp.asarray(p.tile_positions) - jnp.asarray(p.position)) @ Rz.T
+            k = jnp.asarray(p.stiffness).at[0, 1].multiply(k0) if i == 1 else jnp.asarray(p.stiffness)
+            out.append(
+                p.replace(
+                    position=pos,
+                    tile_positions=tiles,
+                    rotation=Rz @ jnp.asarray(p.rotation),
+                    tile_rotations=jnp.einsum("ij,tjk->tik", Rz, jnp.asarray(p.tile_rotations)),
+                    stiffness=k,
+                )
+            )
+        return gj.solve_scene(_scene(out, 110.0)).margin
+
+    theta = jnp.array([1.0, 1.0, 0.0, 0.1])
+    g = np.asarray(jax.grad(margin)(theta))
+    for j in range(4):
+        h = 1e-6
+        e = np.zeros(4)
+        e[j] = h
+        fd = (float(margin(theta + e)) - float(margin(theta - e))) / (2 * h)
+        assert abs(g[j] - fd) <= 2e-5 * max(1e-2, abs(fd)), (j, g[j], fd)
+
+
+@contextlib.contextmanager
+def _traces():
+    events = []
+
+    def listen(name, *_args, **_kw):
+        if name == "/jax/core/compile/jaxpr_trace_duration":
+            events.append(name)
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        yield events
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+
+
+def test_one_compilation_per_pad_structure():
+    a = _scene(_four_pads("elastic", np.random.default_rng(5)), 95.0)
+    b = _scene(_four_pads("elastic", np.random.default_rng(6)), 140.0)
+    assert a.structure() == b.structure()
+    gj.solve_scene(a)
+    with _traces() as events:
+        sol = gj.solve_scene(b)
+    assert bool(sol.converged) and events == []
+
+
+def test_pad_file_round_trip():
+    for lm in pads.LOAD_MODELS:
+        p = _four_pads(lm, np.random.default_rng(7))[0]
+        d = sc.scene_to_dict(_scene([p] + _four_pads("shared")[1:]))
+        d["contacts"] = [pads.pad_to_dict(p)] + [c for c in d["contacts"] if not c["name"].startswith("pad0")]
+        s = sc.scene_from_dict(d)
+        want = p.contacts()
+        for c, w in zip(s.contacts[: len(want)], want, strict=True):
+            for key in ("position", "rotation", "A", "p", "basis"):
+                np.testing.assert_array_equal(np.asarray(getattr(c, key)), np.asarray(getattr(w, key)))
+            assert (c.name, c.basis_frame, c.margin_rows) == (w.name, w.basis_frame, w.margin_rows)
+
+
+def _bad(**change):
+    good = pads.tiled_pad(ADH, (0.02, 0.02), (2, 2))
+    fields = {
+        k: np.asarray(getattr(good, k))
+        for k in ("position", "rotation", "tile_positions", "tile_rotations", "A", "p", "stiffness")
+    }
+    meta = dict(load_model="elastic", name="bad", model=good.model, margin_rows=good.margin_rows)
+    for k, v in change.items():
+        (meta if k in meta else fields)[k] = v
+    return lambda: pads.Pad(**fields, **meta)
+
+
+@pytest.mark.parametrize(
+    "change,match",
+    [
+        (dict(tile_positions=np.array([[0.0, 0, 0], [0.01, 0, 0], [0.02, 0, 0], [0.03, 0, 0]])), "collinear"),
+        (dict(stiffness=np.array([[1e4, 1e4], [1e4, 0.0], [1e4, 1e4], [1e4, 1e4]])), "stiffness must be > 0"),
+        (dict(tile_positions=np.array([[0.0, 0, 0], [0.01, 0, 0], [0.0, 0.01, 0.002], [0.01, 0.01, 0]])), "off it"),
+        (dict(load_model="glued"), "load_model must be one of"),
+        (
+            dict(
+                tile_positions=np.zeros((2, 3)),
+                stiffness=np.ones((2, 2)),
+                tile_rotations=np.stack([np.eye(3)] * 2),
+                A=np.ones((2, 5, 3)),
+                p=np.zeros((2, 5)),
+            ),
+            "at least 3 tiles",
+        ),
+    ],
+)
+def test_bad_pads_named_before_any_solve(change, match):
+    with pytest.raises(ValueError, match=match):
+        _bad(**change)()
