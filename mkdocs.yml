@@ -56,5 +56,6 @@ nav:
       - Risk: risk.md
       - Actuated legs from URDF: actuation.md
       - Moving: motion.md
+      - Pads, not points: pads.md
       - Seeing it (3D view): view.md
   - API reference: api.md

@@ -36,6 +36,7 @@ RUNNER_MODULES = (
     "actuation_run",
     "risk_run",
     "motion_run",
+    "pads_run",
 )
 
 

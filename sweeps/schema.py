@@ -18,6 +18,7 @@ from gecko_jax.model.robot import STICKYBOT_FOOT_POSITIONS, STICKYBOT_MASS, STIC
 from gecko_jax.solve import BarrierSettings
 
 from .motion_sections import MotionConfig
+from .pads_sections import PadsConfig
 from .risk_sections import ContingencyConfig, DesignRiskConfig, RiskConfig
 from .sections import (
     ActuationConfig,
@@ -318,6 +319,7 @@ class ExperimentConfig:
     contingency: ContingencyConfig = field(default_factory=ContingencyConfig)
     design_risk: DesignRiskConfig = field(default_factory=DesignRiskConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
+    pads: PadsConfig = field(default_factory=PadsConfig)
 
     def __post_init__(self):
         self.axes = {str(k): _axis(f"experiment.axes.{k}", v) for k, v in self.axes.items()}

@@ -428,3 +428,82 @@ def _bad(**change):
 def test_bad_pads_named_before_any_solve(change, match):
     with pytest.raises(ValueError, match=match):
         _bad(**change)()
+
+
+# ----------------------------------------------------------------------------
+# The experiments.
+
+
+@pytest.mark.parametrize(
+    "override,match",
+    [
+        ("experiment.pads.load_models=[glued]", "load_models"),
+        ("experiment.pads.sides=[4,2]", "sides"),
+        ("experiment.pads.stiffness=[1e4,0]", "stiffness"),
+        ("experiment.pads.loss_fraction=1.5", "loss_fraction"),
+        ("experiment.pads.pull_ratio=-0.1", "pull_ratio"),
+    ],
+)
+def test_bad_pad_configs_are_named(override, match):
+    from helpers import compose_config
+
+    from gecko_sweeps.sections import ConfigError
+
+    with pytest.raises(ConfigError, match=match):
+        compose_config(["experiment=pad_scaling", override])
+
+
+@pytest.mark.full
+def test_pad_experiments_write_documented_files(tmp_path):
+    """The four kinds end to end (small), pads.json re-checked from the file alone: every case's
+    scene (pads read back by ``scene_from_dict``) by HiGHS (``reference.lp_scene``), its margin
+    within 1e-6 N; every pad's tile forces (tile frames, from the file) hold the case's margin on
+    every tile row to 1e-6 N and sum to a wrench the other contacts balance (HiGHS' margin is the
+    same LP)."""
+    import json
+
+    from helpers import compose_config
+
+    from gecko_sweeps.run import run_experiment
+
+    small = ["solver.progress=false", f"out_dir={tmp_path}"]
+    for kind, extra in [
+        ("pad_scaling", ["experiment.pads.sides=[2,4,8]", "experiment.pads.draws=2"]),
+        ("pads", ["experiment.pads.inclines.step=45"]),
+        ("gripper", []),
+        ("tile_loss", ["experiment.pads.loss_draws=6", "experiment.pads.loss_grid=[4,4]"]),
+    ]:
+        s = run_experiment(compose_config([f"experiment={kind}", *small, *extra]), str(tmp_path / kind))
+        assert s["statement"]
+    data = json.load(open(tmp_path / "pads.json"))
+    assert set(data["curves"]) == {"pad_scaling", "pads", "gripper", "tile_loss"}
+    assert (tmp_path / "pads.png").exists()
+    assert data["curves"]["pad_scaling"]["exponent"]["shared"] == pytest.approx(0.0, abs=1e-6)
+    checked = 0
+    for c in data["cases"]:
+        scene = sc.scene_from_dict(c["scene"], where=c["name"])
+        ref = reference.lp_scene(scene)
+        assert ref.status == 0 and abs(ref.margin - c["margin"]) <= 1e-6, c["name"]
+        entries = {d["name"]: d for d in c["scene"]["contacts"] if "tiles" in d}
+        for name, tf in c["tile_forces"].items():
+            tiles = entries[name]["tiles"]
+            assert len(tf) == len(tiles)
+            for t, f in zip(tiles, tf, strict=True):
+                A, p = np.asarray(t["rows"]), np.asarray(t["p"])
+                d = (A @ np.asarray(f) - p) / np.linalg.norm(A, axis=1)
+                assert d.min() >= c["margin"] - 1e-6, (c["name"], name)
+        checked += 1
+    assert checked >= 10
+
+
+def test_view_draws_a_scene_with_pads():
+    """gecko-view's drawing of a pad scene: the binding row's distance (the pads' rows read the moment)
+    is the exact margin (HiGHS, 1e-6 N); a pad draws no force polytope of its own."""
+    from gecko_jax.workflows.view import _geometry, _server
+
+    s = _scene(_four_pads("elastic", np.random.default_rng(8)), 100.0)
+    w, answer = _server.solve(s, EXACT)
+    assert w.shape == (s.n_contacts, 6) and answer["converged"]
+    d = _geometry.draw(s, w, answer=answer)
+    assert d.binding is not None and abs(d.binding.distance - reference.lp_scene(s).margin) <= 1e-6
+    assert not any(m.name.startswith("limits/pad") for m in d.meshes)

@@ -247,7 +247,8 @@ def solve_loads_unchecked(scene: Scene, beta, u, E, e, y0, floor, dtype) -> Load
     converged = (
         jnp.isfinite(value)
         & jnp.isfinite(upper)
-        & (width_t <= exact_tol(dtype, force_scale))
+        # A dual bound below the primal point's value (width < 0) certifies nothing: an infeasible LP's iterates.
+        & (jnp.abs(width_t) <= exact_tol(dtype, force_scale))
         & (smin > 0)
         & (eq <= feasibility_tol(dtype) * force_scale)
     )

@@ -3,7 +3,7 @@
 A :class:`Pad` is a planar patch of tiles (positions on the pad's plane, body frame, m), each
 tile with its own limit rows ``A f >= p`` in its own frame (any contact model of
 :mod:`gecko_jax.model.contact`). How the pad's wrench is shared among its tiles is its
-``load_model`` (docs/model.md, "Pads"):
+``load_model`` (docs/pads.md):
 
 * ``"free"``: any distribution (the exact Minkowski sum of the tiles' limits, the contact wrench
   cone for friction). The tiles' forces are the unknowns: the pad becomes one point contact
@@ -43,6 +43,7 @@ __all__ = [
     "LOAD_MODELS",
     "Pad",
     "tiled_pad",
+    "toe_pad",
     "check_pad",
     "tile_forces",
     "pad_tile_forces",
@@ -270,24 +271,13 @@ def tiled_pad(
     pad's L and T), centred on ``position`` (body frame, m), each tile the contact model
     ``tile_limit`` turned by ``tile_angle_rad`` about the normal. ``stiffness``: each tile's
     (shear, normal) in N/m, or ``(n, 2)`` per tile (tiles ordered along L first)."""
-    nx, ny = (int(g) for g in grid)
-    a, b = (float(s) for s in size)
-    if nx < 1 or ny < 1:
-        raise ValueError(f"tiled_pad: grid must be two counts >= 1; got {grid}")
-    if not (a > 0 and b > 0):
-        raise ValueError(f"tiled_pad: size must be two lengths > 0 m; got {size}")
     R = np.eye(3) if rotation is None else np.asarray(rotation, float)
-    u = (np.arange(nx) + 0.5) / nx - 0.5
-    v = (np.arange(ny) + 0.5) / ny - 0.5
-    uu, vv = np.meshgrid(u * a, v * b, indexing="xy")
-    local = np.stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)], -1)
     pos = np.asarray(position, float)
-    tiles = pos + local @ R.T
+    tiles = _grid_tiles(size, grid, pos, R)
     n = tiles.shape[0]
-    A, p = tile_limit.rows(xp=np) if _takes_xp(tile_limit) else tile_limit.rows()
-    A, p = np.asarray(A, float), np.asarray(p, float)
+    A, p = _tile_rows(tile_limit)
     k = np.broadcast_to(np.asarray(stiffness, float), (n, 2))
-    flags = (bool(margin_rows),) * A.shape[0] if isinstance(margin_rows, bool) else tuple(margin_rows)
+    flags = _flags(margin_rows, A.shape[0])
     Rt = np.broadcast_to(_rot_about_normal(R, tile_angle_rad), (n, 3, 3))
     return Pad(
         pos,
@@ -302,6 +292,81 @@ def tiled_pad(
         model_name(tile_limit),
         flags,
     )
+
+
+def toe_pad(
+    tile_limit,
+    *,
+    toes: int = 4,
+    spread_deg: float = 90.0,
+    radius: float = 0.03,
+    toe_size=(0.01, 0.04),
+    toe_grid=(1, 4),
+    position=(0.0, 0.0, 0.0),
+    rotation=None,
+    load_model: str = "elastic",
+    stiffness=(1.0e4, 1.0e4),
+    margin_rows=True,
+    name: str = "foot",
+) -> Pad:
+    """A foot of ``toes`` straight toes fanned over ``spread_deg`` about the foot's T axis (StickyBot's
+    foot: four toes spanning 90 deg, each a 4 cm^2 patch loaded along its own length; the paper's
+    Fig. 2), as one pad. Toe ``j`` points at ``beta_j`` from T (evenly over the spread), its centre
+    ``radius`` (m) out along it, ``toe_size = (width, length)`` m in ``toe_grid`` tiles, each tile's
+    T along its toe. The tiles are shifted so that their centroid is ``position`` (the point
+    foot's contact point). ``stiffness`` as in :func:`tiled_pad` (tiles toe by toe)."""
+    if int(toes) < 1:
+        raise ValueError(f"toe_pad: toes must be >= 1; got {toes}")
+    R = np.eye(3) if rotation is None else np.asarray(rotation, float)
+    betas = np.deg2rad(np.linspace(-spread_deg / 2, spread_deg / 2, int(toes))) if toes > 1 else np.zeros(1)
+    pos = np.asarray(position, float)
+    x, Rt = [], []
+    for b in betas:
+        Rb = _rot_about_normal(np.eye(3), b)  # the toe's frame in the foot's
+        x.append(_grid_tiles(toe_size, toe_grid, radius * Rb[:, 1], Rb))
+        Rt.append(np.broadcast_to(R @ Rb, (len(x[-1]), 3, 3)))
+    local = np.concatenate(x)
+    local = local - local.mean(0)
+    n = local.shape[0]
+    A, p = _tile_rows(tile_limit)
+    return Pad(
+        pos,
+        R,
+        pos + local @ R.T,
+        np.concatenate(Rt),
+        np.broadcast_to(A, (n,) + A.shape).copy(),
+        np.broadcast_to(p, (n,) + p.shape).copy(),
+        np.broadcast_to(np.asarray(stiffness, float), (n, 2)).copy(),
+        load_model,
+        name,
+        model_name(tile_limit),
+        _flags(margin_rows, A.shape[0]),
+    )
+
+
+def _grid_tiles(size, grid, position, R) -> np.ndarray:
+    """``(nx ny, 3)`` the centres of a ``grid`` of equal cells filling ``size`` (m, along ``R``'s L
+    and T) about ``position``, L first."""
+    nx, ny = (int(g) for g in grid)
+    a, b = (float(v) for v in size)
+    if nx < 1 or ny < 1:
+        raise ValueError(f"grid must be two tile counts >= 1; got {grid}")
+    if not (a > 0 and b > 0):
+        raise ValueError(f"size must be two lengths > 0 m; got {size}")
+    u = ((np.arange(nx) + 0.5) / nx - 0.5) * a
+    v = ((np.arange(ny) + 0.5) / ny - 0.5) * b
+    uu, vv = np.meshgrid(u, v, indexing="xy")
+    local = np.stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)], -1)
+    return np.asarray(position, float) + local @ np.asarray(R, float).T
+
+
+def _tile_rows(limit):
+    A, p = limit.rows(xp=np) if _takes_xp(limit) else limit.rows()
+    return np.asarray(A, float), np.asarray(p, float)
+
+
+def _flags(margin_rows, k: int) -> tuple:
+    return (bool(margin_rows),) * k if isinstance(margin_rows, (bool, np.bool_)) else tuple(margin_rows)
 
 
 def _takes_xp(limit) -> bool:
@@ -329,7 +394,7 @@ def tile_forces(pad: Pad, force, moment):
 
 def pad_to_dict(pad: Pad) -> dict:
     """A pad as a scene file's contact entry (the terrain files' fields plus ``tiles``,
-    ``load_model`` and ``stiffness``: docs/model.md, "Pads")."""
+    ``load_model`` and ``stiffness``: docs/pads.md)."""
     k = np.asarray(pad.stiffness, float)
     same = bool(np.all(k == k[0]))
     return dict(

@@ -208,7 +208,8 @@ def solve_scene_unchecked(
     lower = jnp.where(eq <= eq_tol, lower, -jnp.inf)
     # A simplex vertex has zero slacks on its working set (to rounding); an interior point none.
     held = smin >= -allowance if settings.method == "simplex" else smin > 0
-    converged = jnp.isfinite(value) & jnp.isfinite(upper) & (width <= width_tol) & held & (eq <= eq_tol)
+    # A bound below the primal point's value certifies nothing (width < 0: an infeasible LP's iterates).
+    converged = jnp.isfinite(value) & jnp.isfinite(upper) & (jnp.abs(width) <= width_tol) & held & (eq <= eq_tol)
     if not settings.is_exact:
         converged = converged & (dec <= settings.tolerance(dtype))
 

@@ -1,11 +1,12 @@
 """Figures: the paper's Figs. 8-11 from sweep results, the studies beside them, terrain, regions,
-legs, risk and motion, and a multirun comparison (one module per topic, every figure a public name here).
+legs, risk, motion and pads, and a multirun comparison (one module per topic, every figure a public name here).
 
 The only subpackage that imports matplotlib (with the non-interactive Agg backend).
 """
 
 from ._legs import plot_actuation, plot_motor_sizing, plot_posture
 from ._motion import plot_accel, plot_motion_overview, plot_transition, plot_yaw_turn
+from ._pads import plot_gripper, plot_pad_feet, plot_pad_scaling, plot_pads_overview, plot_tile_loss
 from ._paper import (
     plot_comparison,
     plot_design,
@@ -41,6 +42,11 @@ __all__ = [
     "plot_transition",
     "plot_yaw_turn",
     "plot_motion_overview",
+    "plot_pad_scaling",
+    "plot_pad_feet",
+    "plot_gripper",
+    "plot_tile_loss",
+    "plot_pads_overview",
     "plot_orientation_map",
     "plot_fig10",
     "plot_comparison",

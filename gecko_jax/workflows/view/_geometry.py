@@ -121,11 +121,22 @@ def row_distances(A, p, force) -> np.ndarray:
     return (A @ np.asarray(force, float) - np.asarray(p, float)) / np.linalg.norm(A, axis=1)
 
 
+def contact_distances(contact, wrench) -> np.ndarray:
+    """``(k,)`` a contact's row distances (N) at its contact-frame force ``(3,)``, or force and moment
+    ``(6,)``: a wrench contact's (a pad's) rows are over both, and already in N."""
+    w = np.asarray(wrench, float)
+    if contact.basis_frame == "wrench":
+        full = w if w.shape[-1] == 6 else np.concatenate([w, np.zeros(3)])
+        return np.asarray(contact.A, float) @ full - np.asarray(contact.p, float)
+    return row_distances(contact.A, contact.p, w[:3])
+
+
 def binding_row(scene, forces) -> Binding:
-    """The margin row with the least distance over every contact, at contact-frame ``forces (n, 3)`` (N)."""
+    """The margin row with the least distance over every contact, at contact-frame ``forces (n, 3)`` (N)
+    or ``(n, 6)`` (each contact's force and moment, N m: the scene has a pad)."""
     best = None
     for j, c in enumerate(scene.contacts):
-        d = row_distances(c.A, c.p, forces[j])
+        d = contact_distances(c, forces[j])
         for i, (di, counts) in enumerate(zip(d, c.margin_rows, strict=True)):
             if counts and (best is None or di < best.distance):
                 best = Binding(j, c.name, i, float(di))
@@ -365,7 +376,8 @@ def draw(
 
     Args:
         scene: :class:`~gecko_jax.model.scene.Scene`, unbatched.
-        forces: ``(n_contacts, 3)`` contact-frame forces (N) of a solution, or ``None``.
+        forces: ``(n_contacts, 3)`` contact-frame forces (N) of a solution, or ``(n_contacts, 6)``
+            with each contact's moment (N m; :func:`solve` gives them for a scene with pads), or ``None``.
         answer: optional mapping of what to print: ``margin``, ``lower``, ``upper``,
             ``gap_bound``, ``converged`` (and any other ``name: value``).
         scale: m per N of arrows and polytopes; default a quarter of the least contact spacing
@@ -379,7 +391,8 @@ def draw(
     """
     contacts = scene.contacts
     X = np.array([np.asarray(c.position, float) for c in contacts])
-    f = None if forces is None else np.asarray(forces, float).reshape(len(contacts), 3)
+    w = None if forces is None else np.asarray(forces, float).reshape(len(contacts), -1)
+    f = None if w is None else w[:, :3]
     if clip is None:
         largest = max([float(np.max(np.abs(np.asarray(c.p, float)))) for c in contacts] + [1.0])
         if f is not None and np.all(np.isfinite(f)):
@@ -392,21 +405,22 @@ def draw(
         spacing = float(np.median(nearest[np.isfinite(nearest) & (nearest > 1e-6)])) if len(X) > 1 else 0.2
         scale = 0.35 * spacing / clip
     finite = f is not None and np.all(np.isfinite(f))
-    bind = binding_row(scene, f) if finite else None
+    bind = binding_row(scene, w) if finite else None
     meshes = list(surfaces(scene))
     arrows, lines, frames = [], [], []
     feet = [i for i, c in enumerate(contacts) if c.name != "tail"] or list(range(len(contacts)))
     lo, hi = X[feet].min(0), X[feet].max(0)
     half = 0.3 * (hi - lo)
     meshes.append(_box("body", (-half[0], -half[1], -0.01), (half[0], half[1], 0.01), COLORS["body"]))
-    dists = [row_distances(c.A, c.p, f[j]) for j, c in enumerate(contacts)] if finite and f is not None else None
+    dists = [contact_distances(c, w[j]) for j, c in enumerate(contacts)] if finite and w is not None else None
     best = max(float(np.max(d)) for d in dists) if dists else 1.0
     for j, c in enumerate(contacts):
         R = np.asarray(c.rotation, float)
         lines.append(Polyline(f"legs/{c.name}", np.array([[0.0, 0.0, 0.0], X[j]]), COLORS["leg"]))
         frames.append(Frame(f"frames/{c.name}", X[j], R))
         try:
-            poly = contact_polytope(c.A, c.p, contact_basis(c), clip)
+            # A pad's force set depends on its moment: it has no polytope of its own to draw.
+            poly = None if c.basis_frame == "wrench" else contact_polytope(c.A, c.p, contact_basis(c), clip)
         except ValueError:
             poly = None
         is_bound = bind is not None and bind.contact == j

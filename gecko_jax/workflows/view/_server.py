@@ -47,11 +47,15 @@ def answer_of(sol) -> dict:
 
 
 def solve(scene, settings=None):
-    """``(forces (n, 3), answer)`` of :func:`gecko_jax.solve_scene` on one unbatched scene."""
+    """``(forces (n, 3), answer)`` of :func:`gecko_jax.solve_scene` on one unbatched scene (``(n, 6)``
+    with the moments where the scene has a pad)."""
     from ...analyses.margin import solve_scene
 
     sol = solve_scene(scene, settings=settings)
-    return np.asarray(sol.forces, float), answer_of(sol)
+    f = np.asarray(sol.forces, float)
+    if any(c.basis_frame == "wrench" for c in scene.contacts):
+        f = np.concatenate([f, np.asarray(sol.moments, float)], -1)  # pads: their rows read the moment too
+    return f, answer_of(sol)
 
 
 def _wxyz(R):
