@@ -225,6 +225,26 @@ def test_elastic_pad_closed_forms_pull_and_moment():
         np.testing.assert_allclose(np.sum(tf, 0), F, atol=1e-12)
 
 
+def _tile_margin_rows(p, t, cols, M, nv, rows, rhs):
+    """Tile ``t``'s rows ``d <= (a R_t^T M x - p) / |a|`` over the variables ``x[cols]`` (``M``: body-frame
+    tile force per variable), the margin ``d`` last."""
+    Rt = np.asarray(p.tile_rotations)[t]
+    for a, pp in zip(np.asarray(p.A)[t], np.asarray(p.p)[t], strict=True):
+        nrm = np.linalg.norm(a)
+        row = np.zeros(nv)
+        row[cols] = -(a @ Rt.T @ M) / nrm
+        row[-1] = 1.0
+        rows.append(row)
+        rhs.append(-pp / nrm)
+
+
+def _load_and_cost(s, nv):
+    """Gravity's wrench the contacts balance, and ``max d`` (the last variable) as HiGHS' cost."""
+    cost = np.zeros(nv)
+    cost[-1] = -1.0
+    return np.concatenate([-float(s.mass) * 9.81 * np.asarray(s.gravity), np.zeros(3)]), cost
+
+
 def _displacement_lp(s, pad_list):
     """HiGHS over each elastic pad's backing displacement ``(delta, theta)``: ``f_t = K_t (delta + theta x r_t)``."""
     nv = 6 * len(pad_list) + 1
@@ -241,16 +261,8 @@ def _displacement_lp(s, pad_list):
             KJ = K @ np.hstack([np.eye(3), -skew])  # body force per displacement
             A_eq[:3, 6 * j : 6 * j + 6] += KJ
             A_eq[3:, 6 * j : 6 * j + 6] += np.cross(x[t], KJ.T).T
-            for a, pp in zip(np.asarray(p.A)[t], np.asarray(p.p)[t], strict=True):
-                nrm = np.linalg.norm(a)
-                row = np.zeros(nv)
-                row[6 * j : 6 * j + 6] = -(a @ Rt.T @ KJ) / nrm
-                row[-1] = 1.0
-                rows.append(row)
-                rhs.append(-pp / nrm)
-    b = np.concatenate([-float(s.mass) * 9.81 * np.asarray(s.gravity), np.zeros(3)])
-    cost = np.zeros(nv)
-    cost[-1] = -1.0
+            _tile_margin_rows(p, t, slice(6 * j, 6 * j + 6), KJ, nv, rows, rhs)
+    b, cost = _load_and_cost(s, nv)
     # Displacements are ~1e-5 m: scale the columns so HiGHS' tolerances see forces.
     scale = np.ones(nv)
     scale[:-1] = 1e-4
@@ -288,19 +300,10 @@ def test_shared_pads_equal_tile_forces_and_lp_against_highs():
     for j, p in enumerate(pad_list):
         x = np.asarray(p.tile_positions)
         A_eq[:3, 3 * j : 3 * j + 3] = p.n_tiles * np.eye(3)
-        A_eq[3:, 3 * j : 3 * j + 3] = sum(np.cross(xt, np.eye(3)).T for xt in x).T.T
+        A_eq[3:, 3 * j : 3 * j + 3] = sum(np.cross(xt, np.eye(3)).T for xt in x)  # sum of [x_t]x
         for t in range(p.n_tiles):
-            Rt = np.asarray(p.tile_rotations)[t]
-            for a, pp in zip(np.asarray(p.A)[t], np.asarray(p.p)[t], strict=True):
-                nrm = np.linalg.norm(a)
-                row = np.zeros(nv)
-                row[3 * j : 3 * j + 3] = -(a @ Rt.T) / nrm
-                row[-1] = 1.0
-                rows.append(row)
-                rhs.append(-pp / nrm)
-    b = np.concatenate([-float(s.mass) * 9.81 * np.asarray(s.gravity), np.zeros(3)])
-    cost = np.zeros(nv)
-    cost[-1] = -1.0
+            _tile_margin_rows(p, t, slice(3 * j, 3 * j + 3), np.eye(3), nv, rows, rhs)
+    b, cost = _load_and_cost(s, nv)
     res = linprog(
         cost, A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=A_eq, b_eq=b, bounds=[(None, None)] * nv, method="highs"
     )
@@ -507,3 +510,15 @@ def test_view_draws_a_scene_with_pads():
     d = _geometry.draw(s, w, answer=answer)
     assert d.binding is not None and abs(d.binding.distance - reference.lp_scene(s).margin) <= 1e-6
     assert not any(m.name.startswith("limits/pad") for m in d.meshes)
+
+
+def test_risk_strength_on_pads():
+    """A ``free`` pad's tiles are contacts with their own strength rows (tile-level random strength);
+    a wrench pad's rows are composed with its load map, which ``strength_std`` refuses by name."""
+    from gecko_jax.analyses import risk
+
+    free = _scene(_four_pads("free"))
+    std = risk.strength_std(free, 0.01)
+    assert len(std) == free.n_contacts and all(int(np.count_nonzero(s)) == 1 for s in std)
+    with pytest.raises(ValueError, match="is a pad"):
+        risk.strength_std(_scene(_four_pads("elastic")), 0.01)

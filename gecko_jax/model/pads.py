@@ -35,8 +35,9 @@ import numpy as np
 from .._typing import Leaf
 from ..numerics import dense
 from ..numerics.pytree import as_leaf, pytree_dataclass
+from . import statics
 from .contact import model_name
-from .scene import Contact
+from .scene import Contact, read_field
 from .validation import is_concrete
 
 __all__ = [
@@ -54,12 +55,6 @@ __all__ = [
 
 #: The load models a pad may have.
 LOAD_MODELS = ("free", "elastic", "shared")
-
-
-def _skew(r):
-    z = jnp.zeros_like(r[..., 0])
-    x, y, w = r[..., 0], r[..., 1], r[..., 2]
-    return jnp.stack([jnp.stack([z, -w, y], -1), jnp.stack([w, z, -x], -1), jnp.stack([-y, x, z], -1)], -2)
 
 
 @pytree_dataclass(meta=("load_model", "name", "model", "margin_rows"))
@@ -128,7 +123,7 @@ class Pad:
         moment about its point), ``K_t J_t G^-1``: the elastic foundation's share (``"elastic"``)."""
         r = jnp.asarray(self.offsets())
         eye = jnp.broadcast_to(jnp.eye(3, dtype=r.dtype), r.shape[:-1] + (3, 3))
-        J = jnp.concatenate([eye, -_skew(r)], -1)  # (n, 3, 6): displacement at the tile
+        J = jnp.concatenate([eye, -statics.skew(r)], -1)  # (n, 3, 6): displacement at the tile
         Rt, st = jnp.asarray(self.tile_rotations), jnp.asarray(self.stiffness)
         k = jnp.stack([st[:, 0], st[:, 0], st[:, 1]], -1)
         K = dense.product(Rt * k[:, None, :], jnp.swapaxes(Rt, -1, -2))  # R diag(k) R^T
@@ -164,7 +159,7 @@ class Pad:
         if self.load_model == "shared":
             c = jnp.mean(self.offsets(), 0) @ Rp  # centroid, pad frame
             eye = jnp.eye(3, dtype=a.dtype)
-            basis = float(n) * jnp.concatenate([eye, _skew(c)], 0)  # (6, 3): unknown f, pad frame
+            basis = float(n) * jnp.concatenate([eye, statics.skew(c)], 0)  # (6, 3): unknown f, pad frame
             # Rows over the pad-frame wrench: each tile's force is the pad's force over n.
             rows = jnp.concatenate([dense.product(a_body, Rp) / n, jnp.zeros((n, k, 3), a.dtype)], -1)
         else:
@@ -423,18 +418,16 @@ def pad_to_dict(pad: Pad) -> dict:
 
 def pad_from_dict(d: dict, where: str = "pad") -> Pad:
     """Inverse of :func:`pad_to_dict`; ``where`` names the entry in errors."""
-    from .scene import _field
-
     tiles = d.get("tiles")
     if not isinstance(tiles, list) or not tiles or not all(isinstance(t, dict) for t in tiles):
         raise ValueError(f"{where}.tiles: must be a non-empty list of tiles (mappings); got {repr(tiles)[:60]}")
-    pos = [_field(t, "position", f"{where}.tiles[{i}]", (3,)) for i, t in enumerate(tiles)]
-    rot = [_field(t, "rotation", f"{where}.tiles[{i}]", (3, 3)) for i, t in enumerate(tiles)]
-    A = [_field(t, "rows", f"{where}.tiles[{i}]", (None, 3)) for i, t in enumerate(tiles)]
+    pos = [read_field(t, "position", f"{where}.tiles[{i}]", (3,)) for i, t in enumerate(tiles)]
+    rot = [read_field(t, "rotation", f"{where}.tiles[{i}]", (3, 3)) for i, t in enumerate(tiles)]
+    A = [read_field(t, "rows", f"{where}.tiles[{i}]", (None, 3)) for i, t in enumerate(tiles)]
     k = len(A[0])
     if any(len(a) != k for a in A):
         raise ValueError(f"{where}.tiles: every tile needs the same number of rows; got {[len(a) for a in A]}")
-    p = [_field(t, "p", f"{where}.tiles[{i}]", (k,)) for i, t in enumerate(tiles)]
+    p = [read_field(t, "p", f"{where}.tiles[{i}]", (k,)) for i, t in enumerate(tiles)]
     st = d.get("stiffness", {"shear": 1.0e4, "normal": 1.0e4})
     entries = st if isinstance(st, list) else [st] * len(tiles)
     if len(entries) != len(tiles) or not all(isinstance(e, dict) for e in entries):
@@ -443,8 +436,8 @@ def pad_from_dict(d: dict, where: str = "pad") -> Pad:
     flags = d.get("margin_rows", True)
     flags = (flags,) * k if isinstance(flags, bool) else tuple(flags)
     return Pad(
-        _field(d, "position", where, (3,)),
-        _field(d, "rotation", where, (3, 3)),
+        read_field(d, "position", where, (3,)),
+        read_field(d, "rotation", where, (3, 3)),
         np.stack(pos),
         np.stack(rot),
         np.stack(A),

@@ -62,6 +62,7 @@ __all__ = [
     "from_robot",
     "scene_to_dict",
     "scene_from_dict",
+    "read_field",
     "batch_shape",
     "map_leaves",
     "take",
@@ -525,7 +526,7 @@ def scene_to_dict(scene: Scene, forces=None) -> dict:
     return out
 
 
-def _field(d: dict, key: str, where: str, shape: tuple, default=None):
+def read_field(d: dict, key: str, where: str, shape: tuple, default=None):
     """``d[key]`` as a float array of ``shape`` (``None`` entries: any length), or a ValueError naming it."""
     if key not in d:
         if default is not None:
@@ -571,7 +572,7 @@ def scene_from_dict(d: dict, where: str = "scene") -> Scene:
             contacts.extend(pad_from_dict(c, at).contacts())
             continue
         wrench = "basis_wrench" in c
-        A = _field(c, "rows", at, (None, 6 if wrench else 3))
+        A = read_field(c, "rows", at, (None, 6 if wrench else 3))
         k = len(A)
         flags = c.get("margin_rows", True)
         if isinstance(flags, bool):
@@ -581,17 +582,17 @@ def scene_from_dict(d: dict, where: str = "scene") -> Scene:
         else:
             raise ValueError(f"{at}.margin_rows: must be true, false or {k} booleans (one per row); got {flags!r:.60}")
         if "basis_body" in c:
-            basis, frame = _field(c, "basis_body", at, (3, None)), "body"
+            basis, frame = read_field(c, "basis_body", at, (3, None)), "body"
         elif wrench:
-            basis, frame = _field(c, "basis_wrench", at, (6, None)), "wrench"
+            basis, frame = read_field(c, "basis_wrench", at, (6, None)), "wrench"
         else:
-            basis, frame = _field(c, "force_basis", at, (3, None)), "contact"
+            basis, frame = read_field(c, "force_basis", at, (3, None)), "contact"
         contacts.append(
             Contact(
-                _field(c, "position", at, (3,)),
-                _field(c, "rotation", at, (3, 3)),
+                read_field(c, "position", at, (3,)),
+                read_field(c, "rotation", at, (3, 3)),
                 A,
-                _field(c, "p", at, (k,)),
+                read_field(c, "p", at, (k,)),
                 basis,
                 flags,
                 frame,
@@ -603,7 +604,7 @@ def scene_from_dict(d: dict, where: str = "scene") -> Scene:
     if not isinstance(rows, (list, tuple)) or not all(isinstance(r, int) and 0 <= r < 6 for r in rows):
         raise ValueError(f"{where}.wrench_rows: must be a list of row indices in 0..5; got {rows!r:.60}")
     # Files written before the gravity_magnitude field: Earth's.
-    g = float(_field(d, "gravity_magnitude", where, (), default=GRAVITY))
-    mass = float(_field(d, "mass", where, ()))
-    inertial = _field(d, "inertial", where, (6,), default=np.zeros(6))  # absent: quasi-static
-    return Scene(tuple(contacts), _field(d, "gravity_body", where, (3,)), mass, tuple(rows), g, inertial)
+    g = float(read_field(d, "gravity_magnitude", where, (), default=GRAVITY))
+    mass = float(read_field(d, "mass", where, ()))
+    inertial = read_field(d, "inertial", where, (6,), default=np.zeros(6))  # absent: quasi-static
+    return Scene(tuple(contacts), read_field(d, "gravity_body", where, (3,)), mass, tuple(rows), g, inertial)

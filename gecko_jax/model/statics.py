@@ -35,6 +35,7 @@ __all__ = [
     "contact_rows",
     "contact_wrench",
     "row_norms",
+    "skew",
     "scene_moments",
     "gravity_body",
     "force_basis",
@@ -66,7 +67,7 @@ _LEVI_CIVITA = -np.array(
 )
 
 
-def _skew(r, xp=jnp):
+def skew(r, xp=jnp):
     """``(..., 3) -> (..., 3, 3)``: the cross-product matrix of ``r``."""
     # One product and one sum with exact 0/+-1 weights (the same numbers as placing
     # the components one by one): the equilibrium is traced in every solve, and
@@ -88,7 +89,7 @@ def equilibrium_matrix(foot_positions, tail_position, lateral_internal: bool, xp
     keep = slice(0, 3) if lateral_internal else slice(1, 3)
     cols = []
     for n in range(foot_positions.shape[0]):
-        block = xp.concatenate([eye, _skew(foot_positions[n], xp)], 0)[:, keep]
+        block = xp.concatenate([eye, skew(foot_positions[n], xp)], 0)[:, keep]
         cols.append(block)
     if tail_position is not None:
         ez = xp.asarray([0.0, 0.0, 1.0], dtype=foot_positions.dtype)
@@ -189,7 +190,7 @@ def contact_wrench(c: Contact, xp=jnp):
     of the contact's unknowns (:func:`contact_unknowns`); ``xp`` as in :func:`equilibrium_matrix`.
     Leading axes of the contact's arrays (contacts stacked) carry through."""
     Bb, _ = contact_unknowns(c, xp)
-    S = _skew(c.position, xp)
+    S = skew(c.position, xp)
     if c.basis_frame == "wrench":
         force = Bb[..., :3, :]
         return xp.concatenate([force, dense.product(S, force, xp) + Bb[..., 3:, :]], -2)
