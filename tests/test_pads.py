@@ -522,3 +522,25 @@ def test_risk_strength_on_pads():
     assert len(std) == free.n_contacts and all(int(np.count_nonzero(s)) == 1 for s in std)
     with pytest.raises(ValueError, match="is a pad"):
         risk.strength_std(_scene(_four_pads("elastic")), 0.01)
+
+
+def test_legs_refuse_a_wrench_pad_by_name():
+    """A leg's torque rows are over its foot's force alone (the legs model no rotational Jacobian):
+    ``legs.actuate`` names a wrench pad before any solve."""
+    import os
+
+    from gecko_jax.model import legs, urdf
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    robot = urdf.load_urdf(
+        os.path.join(root, "configs", "robot", "stickybot_legs.urdf"),
+        ["fr_foot", "fl_foot", "rl_foot", "rr_foot"],
+        tail="tail_tip",
+    )
+    q = tuple(np.zeros(leg.n_joints) for leg in robot.legs)
+    point = legs.leg_scene(robot, q, ADH, 90.0, np.zeros(4))
+    foot = point.contacts[0]
+    pad = pads.tiled_pad(ADH, (0.02, 0.02), (2, 2), position=np.asarray(foot.position), load_model="elastic")
+    s = point.replace(contacts=pad.contacts() + point.contacts[1:])
+    with pytest.raises(ValueError, match="is a pad"):
+        legs.actuate(s, robot, q)

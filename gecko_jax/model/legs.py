@@ -349,6 +349,14 @@ def actuate(scene: Scene, robot: LeggedRobot, q, *, torque_margin: bool = True, 
     check_posture(robot, q)
     if scene.n_contacts < robot.n_feet:
         raise ValueError(f"scene has {scene.n_contacts} contacts; the robot's {robot.n_feet} legs need one each")
+    pads = [i for i in range(robot.n_feet) if scene.contacts[i].basis_frame == "wrench"]
+    if pads:
+        c = scene.contacts[pads[0]]
+        raise ValueError(
+            f"scene.contacts[{pads[0]}] ({c.name!r}) is a pad (a wrench contact): a leg's torque rows need its "
+            "foot's rotational Jacobian too, which the legs do not model yet; carry a pad built with "
+            "load_model='free' (its tiles are point contacts) or a point foot"
+        )
     feet, Js, com = _kinematics(robot, _q(q))
     if tol is not None and is_concrete(scene, feet, com):
         for i, leg in enumerate(robot.legs):
