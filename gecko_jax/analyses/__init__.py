@@ -3,7 +3,7 @@
 (:mod:`.regions`) and load capacities (:mod:`.capacity`) on the load LP (:mod:`.loads`), the
 front limbs' adhesion demand (:mod:`.demand`), a moving body (:mod:`.motion`: the gravito-inertial
 margin, feasible accelerations, the fastest safe motion along a path), random strength and contact loss
-(:mod:`.risk`, :mod:`.committed`), the climbing step (:mod:`.gait`),
+(:mod:`.risk`, :mod:`.committed`), the climbing step (:mod:`.steps` what it is, :mod:`.gait` its forces),
 gradient-based design studies (:mod:`.design`, :mod:`.design_region`) and choosing among solved poses
 (:mod:`.selection`). Their main functions and solutions are top-level names of
 :mod:`gecko_jax` (``margin``, ``solve_scene``, ``region``, ``capacity``, ...).
@@ -11,7 +11,7 @@ gradient-based design studies (:mod:`.design`, :mod:`.design_region`) and choosi
 
 from typing import TYPE_CHECKING
 
-from . import capacity, committed, demand, loads, margin, motion, polygons, regions, risk, selection
+from . import capacity, committed, demand, loads, margin, motion, polygons, regions, risk, selection, steps
 
 if TYPE_CHECKING:
     from . import design, design_region, gait
@@ -30,6 +30,7 @@ __all__ = [
     "regions",
     "risk",
     "selection",
+    "steps",
 ]
 
 

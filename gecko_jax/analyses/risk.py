@@ -46,7 +46,7 @@ from .margin import solve_scene
 from .selection import best_index
 
 if typing.TYPE_CHECKING:
-    from .gait import Step
+    from .steps import Step
 
 __all__ = [
     "HoldProbability",
