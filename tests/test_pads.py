@@ -524,23 +524,90 @@ def test_risk_strength_on_pads():
         risk.strength_std(_scene(_four_pads("elastic")), 0.01)
 
 
-def test_legs_refuse_a_wrench_pad_by_name():
-    """A leg's torque rows are over its foot's force alone (the legs model no rotational Jacobian):
-    ``legs.actuate`` names a wrench pad before any solve."""
+def _sticky_legs():
     import os
 
-    from gecko_jax.model import legs, urdf
+    from gecko_jax.model import urdf
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    robot = urdf.load_urdf(
+    return urdf.load_urdf(
         os.path.join(root, "configs", "robot", "stickybot_legs.urdf"),
         ["fr_foot", "fl_foot", "rl_foot", "rr_foot"],
         tail="tail_tip",
     )
-    q = tuple(np.zeros(leg.n_joints) for leg in robot.legs)
-    point = legs.leg_scene(robot, q, ADH, 90.0, np.zeros(4))
-    foot = point.contacts[0]
-    pad = pads.tiled_pad(ADH, (0.02, 0.02), (2, 2), position=np.asarray(foot.position), load_model="elastic")
-    s = point.replace(contacts=pad.contacts() + point.contacts[1:])
-    with pytest.raises(ValueError, match="is a pad"):
-        legs.actuate(s, robot, q)
+
+
+def test_rotational_jacobian_against_finite_differences():
+    """``legs.rotational_jacobians``: each column is the last link's angular velocity per joint rate,
+    against central differences of ``leg_kinematics``' rotations (step 1e-6 rad): 1e-8."""
+    from gecko_jax.model import legs
+
+    robot = _sticky_legs()
+    rng = np.random.default_rng(9)
+    q = tuple(rng.uniform(-0.3, 0.3, leg.n_joints) for leg in robot.legs)
+    Jw = legs.rotational_jacobians(robot, q)
+    for i, leg in enumerate(robot.legs):
+        for k in range(leg.n_joints):
+            e = np.zeros(leg.n_joints)
+            e[k] = 1e-6
+            Rp = np.asarray(legs.leg_kinematics(leg, q[i] + e)[2][-1])
+            Rm = np.asarray(legs.leg_kinematics(leg, q[i] - e)[2][-1])
+            R0 = np.asarray(legs.leg_kinematics(leg, q[i])[2][-1])
+            W = (Rp - Rm) @ R0.T / 2e-6  # skew(omega)
+            omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
+            np.testing.assert_allclose(np.asarray(Jw[i])[:, k], omega, atol=1e-8)
+
+
+def test_legs_carry_pads_against_highs_with_torques_from_the_mechanics():
+    """Legs holding elastic pads rigidly: the torque rows read the pad's moment through the rotational
+    Jacobian. HiGHS on the pad scene with torque rows written here from the mechanics, ``tau = J^T F +
+    J_omega^T M`` (body frame, M about the foot), each at distance ``(tau_max -+ tau) / |J_k|``: the
+    margins agree to 1e-6 N; the solution's own torques keep every torque row's distance >= the margin."""
+    from gecko_jax.model import legs
+
+    robot = _sticky_legs()
+    q = legs.zero_posture(robot)
+    scale = 0.3  # torque limits low enough that they bind
+    robot = legs.with_tau_max(robot, [scale * np.asarray(leg.tau_max) for leg in robot.legs])
+    base = sc.from_robot(legs.robot_at(robot, q), ADH, 100.0, np.zeros(4), tail="support")
+    feet = [
+        pads.tiled_pad(ADH, (0.02, 0.03), (2, 3), position=np.asarray(c.position), load_model="elastic", name=c.name)
+        for c in base.contacts[:4]
+    ]
+    bare = base.replace(contacts=sum((f.contacts() for f in feet), ()) + base.contacts[4:])
+    s = legs.actuate(bare, robot, q)
+    sol = gj.solve_scene(s, settings=EXACT)
+    assert bool(sol.converged)
+    J, Jw = legs.jacobians(robot, q), legs.rotational_jacobians(robot, q)
+    nv = reference.scene_unknowns(bare) + 1
+    A_eq, b_eq, A_ub, b_ub = reference.scene_constraints(bare, nv, nv - 1)
+    rows, rhs = [A_ub], [b_ub]
+    for i, leg in enumerate(robot.legs):
+        Ji, Jwi = np.asarray(J[i]), np.asarray(Jw[i])
+        for k in range(leg.n_joints):
+            nrm = np.linalg.norm(Ji[:, k])
+            for sign in (1.0, -1.0):
+                row = np.zeros(nv)
+                row[6 * i : 6 * i + 3] = sign * Ji[:, k] / nrm
+                row[6 * i + 3 : 6 * i + 6] = sign * Jwi[:, k] / nrm
+                row[-1] = 1.0
+                rows.append(row[None])
+                rhs.append(np.array([float(np.asarray(leg.tau_max)[k]) / nrm]))
+    cost = np.zeros(nv)
+    cost[-1] = -1.0
+    res = linprog(
+        cost,
+        A_ub=np.vstack(rows),
+        b_ub=np.concatenate(rhs),
+        A_eq=A_eq,
+        b_eq=b_eq,
+        bounds=[(None, None)] * nv,
+        method="highs",
+    )
+    assert res.status == 0 and abs(float(sol.lower) + res.fun) <= 1e-6
+    for i, leg in enumerate(robot.legs):
+        R = np.asarray(s.contacts[i].rotation)
+        F, M = R @ np.asarray(sol.forces[i]), R @ np.asarray(sol.moments[i])
+        tau = np.asarray(J[i]).T @ F + np.asarray(Jw[i]).T @ M
+        d = (np.asarray(leg.tau_max) - np.abs(tau)) / np.linalg.norm(np.asarray(J[i]), axis=0)
+        assert d.min() >= float(sol.lower) - 1e-6

@@ -51,9 +51,11 @@ __all__ = [
     "leg_kinematics",
     "foot_positions",
     "jacobians",
+    "rotational_jacobians",
     "center_of_mass",
     "total_mass",
     "torque_rows",
+    "wrench_torque_rows",
     "leg_scene",
     "robot_at",
     "actuate",
@@ -229,6 +231,27 @@ def _jacobian(leg: Leg, origins, axes, foot):
     return jnp.stack(cols, -1)
 
 
+def _rotational(leg: Leg, axes):
+    """``(..., 3, n)``: the last link's angular velocity per unit joint rate (a revolute joint's axis;
+    a prismatic joint turns nothing), root axes, rad/rad."""
+    z = jnp.zeros_like(axes[..., 0, :])
+    return jnp.stack([axes[..., k, :] if kind == "revolute" else z for k, kind in enumerate(leg.joint_types)], -1)
+
+
+def _rotational_chains(robot: LeggedRobot, q):
+    return tuple(_rotational(leg, leg_kinematics(leg, qi)[1]) for leg, qi in zip(robot.legs, q, strict=True))
+
+
+_rotational_jacobians = jax.jit(_rotational_chains)
+
+
+def rotational_jacobians(robot: LeggedRobot, q) -> tuple:
+    """One ``(..., 3, n_i)`` per leg: ``d omega_foot / d q_dot`` in the root (= body) axes, rad/rad
+    (zero columns for prismatic joints). With :func:`jacobians` it maps a wrench ``(F, M)`` at the
+    foot (M about the foot point) to joint torques, ``tau = J^T F + J_omega^T M``."""
+    return _rotational_jacobians(robot, _q(q))
+
+
 def _chains(robot: LeggedRobot, q):
     """Feet ``(..., n_feet, 3)``, Jacobians (one ``(..., 3, n_i)`` per leg) and the COM ``(..., 3)``: one pass."""
     feet, Js = [], []
@@ -295,6 +318,27 @@ def _point_robot(robot: LeggedRobot, feet, com, tail: str):
 # Torque rows and the scene.
 
 
+def wrench_torque_rows(J, J_omega, tau_max, rotation):
+    """The rows of ``|J_k . F + J_omega_k . M| <= tau_max_k`` over a wrench contact's (a pad's)
+    contact-frame wrench ``(f, m)`` (``F = R f``, ``M = R m``, M about the foot point): ``A (..., 2n, 6)``,
+    ``p (..., 2n)``, each row divided by ``|J_k|`` so that its distance is in N, a point foot's
+    (:func:`torque_rows`): the force at the foot that would use up the torque's reserve."""
+    R = jnp.asarray(rotation)
+    a = jnp.concatenate(
+        [
+            jnp.einsum("...ji,...jk->...ki", R, jnp.asarray(J)),
+            jnp.einsum("...ji,...jk->...ki", R, jnp.asarray(J_omega)),
+        ],
+        -1,
+    )  # (..., n, 6)
+    nrm = jnp.linalg.norm(jnp.asarray(J), axis=-2)  # (..., n)
+    a = a / nrm[..., None]
+    A = jnp.stack([-a, a], -2).reshape(a.shape[:-2] + (2 * a.shape[-2], 6))
+    tm = jnp.asarray(tau_max) / nrm
+    p = -jnp.stack([tm, tm], -1).reshape(tm.shape[:-1] + (2 * tm.shape[-1],))
+    return A, p
+
+
 def torque_rows(J, tau_max, rotation):
     """The rows ``A f >= p`` of ``|J_k . F| <= tau_max_k`` over the contact-frame force ``f``.
 
@@ -336,8 +380,9 @@ def actuate(scene: Scene, robot: LeggedRobot, q, *, torque_margin: bool = True, 
 
     Contact ``i`` gets leg ``i``'s ``2 n_i`` torque rows (:func:`torque_rows`)
     after its own rows, whatever its contact model and surface (a terrain
-    scene's corner or pole included); ``torque_margin``: they count in the
-    margin (default) or are hard rows. ``tol`` (m): each such contact must sit
+    scene's corner or pole included; a pad's over its force and moment, :func:`wrench_torque_rows`:
+    the pad is held rigidly by the leg's last link, so its moment loads the joints too);
+    ``torque_margin``: they count in the margin (default) or are hard rows. ``tol`` (m): each such contact must sit
     where the leg puts its foot, relative to the COM at ``q``, to this distance
     (None: not checked); :func:`posture_for` finds the posture that does.
 
@@ -349,14 +394,6 @@ def actuate(scene: Scene, robot: LeggedRobot, q, *, torque_margin: bool = True, 
     check_posture(robot, q)
     if scene.n_contacts < robot.n_feet:
         raise ValueError(f"scene has {scene.n_contacts} contacts; the robot's {robot.n_feet} legs need one each")
-    pads = [i for i in range(robot.n_feet) if scene.contacts[i].basis_frame == "wrench"]
-    if pads:
-        c = scene.contacts[pads[0]]
-        raise ValueError(
-            f"scene.contacts[{pads[0]}] ({c.name!r}) is a pad (a wrench contact): a leg's torque rows need its "
-            "foot's rotational Jacobian too, which the legs do not model yet; carry a pad built with "
-            "load_model='free' (its tiles are point contacts) or a point foot"
-        )
     feet, Js, com = _kinematics(robot, _q(q))
     if tol is not None and is_concrete(scene, feet, com):
         for i, leg in enumerate(robot.legs):
@@ -368,15 +405,22 @@ def actuate(scene: Scene, robot: LeggedRobot, q, *, torque_margin: bool = True, 
                     f"{leg.foot!r} at q (relative to the COM); accepted: {tol:g} m (legs.posture_for finds q)"
                 )
     _check_jacobians(robot, Js)
-    return _with_torque_rows(scene, robot, Js, torque_margin)
+    pads = any(scene.contacts[i].basis_frame == "wrench" for i in range(robot.n_feet))
+    Jws = rotational_jacobians(robot, q) if pads else None
+    return _with_torque_rows(scene, robot, Js, torque_margin, Jws)
 
 
-def _with_torque_rows(scene: Scene, robot: LeggedRobot, Js, torque_margin: bool) -> Scene:
-    """The scene with leg ``i``'s torque rows after contact ``i``'s own (``Js`` checked by the caller)."""
+def _with_torque_rows(scene: Scene, robot: LeggedRobot, Js, torque_margin: bool, Jws=None) -> Scene:
+    """The scene with leg ``i``'s torque rows after contact ``i``'s own (``Js`` checked by the caller;
+    ``Jws`` the rotational Jacobians, needed where a leg carries a pad: its moment loads the joints too)."""
     contacts = list(scene.contacts)
     for i, (leg, J) in enumerate(zip(robot.legs, Js, strict=True)):
         c: Contact = contacts[i]
-        At, pt = torque_rows(J, leg.tau_max, c.rotation)
+        if c.basis_frame == "wrench":
+            assert Jws is not None
+            At, pt = wrench_torque_rows(J, Jws[i], leg.tau_max, c.rotation)
+        else:
+            At, pt = torque_rows(J, leg.tau_max, c.rotation)
         A0, p0 = jnp.asarray(c.A), jnp.asarray(c.p)
         # Rows and limits broadcast to one batch shape: scenes that differ only in which of them vary
         # (inclines, or torque limits) then share one compilation of the solver.

@@ -1,7 +1,7 @@
 """Exact reference: the margin LP solved with scipy's HiGHS (``linprog(method="highs")``).
 
 Built independently of :mod:`gecko_jax.model.statics` and the JAX solver: plain
-numpy, all three force components per foot kept as unknowns, and fore-aft-only
+numpy, all three force components per foot kept as unknowns (a pad's force and moment), and fore-aft-only
 actuation imposed as explicit equalities ``f_x = 0`` (HiGHS' presolve deals
 with the redundant X force balance this creates).
 """
@@ -16,6 +16,8 @@ from ._scene import (
     lp_min_torques,
     lp_scene,
     lp_scene_margin,
+    scene_constraints,
+    scene_unknowns,
     strip_torque_rows,
     torque_body_rows,
 )
@@ -28,6 +30,8 @@ __all__ = [
     "lp_margin",
     "lp_scene",
     "lp_scene_margin",
+    "scene_constraints",
+    "scene_unknowns",
     "torque_body_rows",
     "strip_torque_rows",
     "lp_actuated_scene",
