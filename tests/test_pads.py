@@ -611,3 +611,73 @@ def test_legs_carry_pads_against_highs_with_torques_from_the_mechanics():
         tau = np.asarray(J[i]).T @ F + np.asarray(Jw[i]).T @ M
         d = (np.asarray(leg.tau_max) - np.abs(tau)) / np.linalg.norm(np.asarray(J[i]), axis=0)
         assert d.min() >= float(sol.lower) - 1e-6
+
+
+def test_step_with_pad_feet_against_highs():
+    """The climbing step with elastic and shared pad feet: every sample without a releasing foot against
+    HiGHS on its own LP written here (the attached pads placed at their feet, a preloading pad's normal
+    force held by an equality, the d'Alembert load): within the step's gap bound ``m / t_final``; the
+    preload held to 1e-9 N and a swinging pad carries nothing (1e-9 N)."""
+    from gecko_jax.analyses import gait
+
+    robot = gj.stickybot()
+    tile = gj.DirectionalAdhesion(1.0, 25.0, 0.5)
+    step = gait.trot_step(robot, incline_deg=90.0, foot_angles_deg=[-10.0, 10.0, 0.0, 0.0], samples_per_phase=4)
+    modes = np.asarray(step.mode)
+    for lm in ("elastic", "shared"):
+        foot = pads.tiled_pad(tile, (0.02, 0.03), (2, 3), load_model=lm, name="foot")
+        sol = gait.max_margin(robot, foot, step)
+        assert np.all(np.asarray(sol.status) == 0)
+        fn = np.asarray(sol.forces_foot)[..., 2]
+        pre = modes == gait.PRELOAD
+        np.testing.assert_allclose(fn[pre], np.asarray(step.preload)[pre], atol=1e-9)
+        assert np.max(np.abs(np.asarray(sol.forces_body)[modes == gait.SWING])) <= 1e-9
+        checked = 0
+        for i in range(step.n_samples):
+            if np.any(modes[i] == gait.RELEASE):
+                continue
+            x, phi = np.asarray(step.foot_positions)[i], np.deg2rad(np.asarray(step.foot_angles_deg)[i])
+            cs = []
+            for j in range(4):
+                if modes[i, j] == gait.SWING:
+                    continue
+                R = np.asarray(sc.foot_rotation(phi[j]))
+                placed = foot.replace(
+                    position=x[j],
+                    rotation=R,
+                    tile_positions=x[j] + np.asarray(foot.tile_positions) @ R.T,
+                    tile_rotations=np.einsum("ij,tjk->tik", R, np.asarray(foot.tile_rotations)),
+                    name=f"foot{j + 1}",
+                )
+                cs.append((j, placed.contacts()[0]))
+            tail = sc.contact(gj.Unilateral(), robot.tail_position, name="tail")
+            s = sc.Scene(
+                tuple(c for _, c in cs) + (tail,),
+                sc.gravity_from_incline(np.deg2rad(float(step.incline_deg[i]))),
+                robot.mass,
+                inertial=np.concatenate([robot.mass * np.asarray(step.com_accel)[i], np.zeros(3)]),
+            )
+            nv = reference.scene_unknowns(s) + 1
+            A_eq, b_eq, A_ub, b_ub = reference.scene_constraints(s, nv, nv - 1)
+            eqs, rhs = [A_eq], [b_eq]
+            for jj, (j, _) in enumerate(cs):
+                if modes[i, j] == gait.PRELOAD:  # the pad's body-frame z force (its normal) held
+                    row = np.zeros(nv)
+                    row[6 * jj + 2] = 1.0
+                    eqs.append(row[None])
+                    rhs.append([float(np.asarray(step.preload)[i, j])])
+            cost = np.zeros(nv)
+            cost[-1] = -1.0
+            res = linprog(
+                cost,
+                A_ub=A_ub,
+                b_ub=b_ub,
+                A_eq=np.vstack(eqs),
+                b_eq=np.concatenate(rhs),
+                bounds=[(None, None)] * nv,
+                method="highs",
+            )
+            assert res.status == 0
+            assert abs(-res.fun - float(sol.margin[i])) <= float(sol.gap_bound[i]), (lm, i)
+            checked += 1
+        assert checked >= 10

@@ -37,7 +37,9 @@ import numpy as np
 from ..model import scene as sc
 from ..model import statics
 from ..model.contact import PolyhedralLimit
+from ..model.pads import Pad
 from ..model.robot import Robot
+from ..model.scene import Scene
 from ..model.validation import check_limit, check_robot, is_concrete
 from ..numerics.pytree import pytree_dataclass
 from ..solve.barrier_qp import QP, QPSettings, affine_point, solve_qp
@@ -170,13 +172,41 @@ class StepSolution:
 # One sample as a switchable-row QP over x = (C, d).
 
 
-def _structure(robot: Robot, A, p, lateral_internal: bool) -> sc.Structure:
-    """The structure of every sample's scene (:func:`gecko_jax.model.scene.from_robot`): one compilation each."""
+def _structure(robot: Robot, A, p, lateral_internal: bool, foot_pad: Pad | None = None) -> sc.Structure:
+    """The structure of every sample's scene (:func:`gecko_jax.model.scene.from_robot`, its feet pads where
+    ``foot_pad`` is given): one compilation each."""
     n = robot.n_feet
     limit = PolyhedralLimit(A, p) if np.ndim(A) == 2 else [PolyhedralLimit(A[i], p[i]) for i in range(n)]
     tail = None if robot.tail_position is None else np.zeros(3)
     template = Robot(np.zeros((n, 3)), 1.0, tail)
-    return sc.from_robot(template, limit, 0.0, np.zeros(n), lateral_internal=lateral_internal, tail="row").structure()
+    scene = sc.from_robot(template, limit, 0.0, np.zeros(n), lateral_internal=lateral_internal, tail="row")
+    if foot_pad is not None:
+        scene = _with_pad_feet(scene, foot_pad, np.zeros((n, 3)), np.zeros(n), np)
+    return scene.structure()
+
+
+def _placed_pad(pad: Pad, position, phi_rad, name: str, xp=jnp) -> Pad:
+    """``pad`` (built in its foot's frame, about the origin) at a foot ``position`` turned by ``phi_rad`` about Z."""
+    R = statics.foot_rotation(phi_rad) if xp is jnp else np.asarray(statics.foot_rotation(phi_rad))
+    return pad.replace(
+        position=xp.asarray(position) + R @ xp.asarray(pad.position),
+        rotation=R @ xp.asarray(pad.rotation),
+        tile_positions=xp.asarray(position) + xp.asarray(pad.tile_positions) @ R.T,
+        tile_rotations=xp.einsum("ij,tjk->tik", R, xp.asarray(pad.tile_rotations)),
+        name=name,
+    )
+
+
+def _with_pad_feet(scene: Scene, pad: Pad, positions, phi_rad, xp=jnp) -> Scene:
+    """The scene with every foot (the contacts before the tail) replaced by ``pad`` placed at it."""
+    n = positions.shape[0]
+    feet = tuple(_placed_pad(pad, positions[i], phi_rad[i], f"foot{i + 1}", xp).contacts()[0] for i in range(n))
+    return scene.replace(contacts=feet + tuple(scene.contacts[n:]))
+
+
+def _normal_scale(lay: sc.Structure, foot_pad) -> float:
+    """A foot's normal force per unit of its normal unknown: a shared pad's unknown is one tile's force."""
+    return float(foot_pad.n_tiles) if foot_pad is not None and foot_pad.load_model == "shared" else 1.0
 
 
 def _has_tail(st: sc.Structure) -> bool:
@@ -188,7 +218,7 @@ def _n_feet(st: sc.Structure) -> int:
 
 
 def _q(st: sc.Structure) -> int:
-    """Force unknowns per foot (3, or 2 fore-aft only)."""
+    """Unknowns per foot (3, or 2 fore-aft only; a pad foot's: 6 elastic, 3 shared)."""
     return st.contacts[0][1]
 
 
@@ -210,8 +240,12 @@ def _sample_rows(sample, robot, A, p, lay: sc.Structure):
     scene = sc.from_robot(
         body, limit, sample["incline_deg"], sample["foot_angles_deg"], lateral_internal=lay.lateral_internal, tail="row"
     )
+    foot_pad = robot.get("foot_pad")
+    if foot_pad is not None:
+        scene = _with_pad_feet(scene, foot_pad, sample["foot_positions"], jnp.deg2rad(sample["foot_angles_deg"]))
     A_hat, p_hat = statics.scene_rows(scene)  # (n k [+ 1], nc): feet, then the tail's F_N >= 0
-    k = A.shape[-2]
+    k = lay.contacts[0][0]
+    nz = _normal_scale(lay, foot_pad)
     blocks = A_hat[: n * k, : n * q]
 
     def pad(M, width):
@@ -226,8 +260,9 @@ def _sample_rows(sample, robot, A, p, lay: sc.Structure):
     Gm = jnp.concatenate([A_hat, -jnp.ones((A_hat.shape[0], 1), dt)], 1)
 
     # Release rows: the foot's force in release * (limit surface, F_N <= cap).
-    zi = q - 1  # the body-frame z unknown of a foot
-    cap_rows = jnp.zeros((n, n * q), dt).at[jnp.arange(n), jnp.arange(n) * q + zi].set(-1.0)
+    # The unknown of a foot's normal force: its body-frame z, or a pad's contact-frame N (the same axis).
+    zi = q - 1 if foot_pad is None else 2
+    cap_rows = jnp.zeros((n, n * q), dt).at[jnp.arange(n), jnp.arange(n) * q + zi].set(-nz)
     Gh = jnp.concatenate([blocks, cap_rows])
     hh = jnp.concatenate([jnp.repeat(rel, k) * p_hat[: n * k], -rel * sample["release_cap"]])
     releasing = (mode == RELEASE) & (rel > 0)
@@ -241,7 +276,7 @@ def _sample_rows(sample, robot, A, p, lay: sc.Structure):
     b = inertia[np.asarray(scene.wrench_rows)] + b_grav
     zero_all = (mode == SWING) | ((mode == RELEASE) & (rel <= 0))
     fix = jnp.repeat(zero_all, q) | (jnp.repeat(mode == PRELOAD, q) & (jnp.arange(n * q) % q == zi))
-    fix_val = jnp.where(jnp.arange(n * q) % q == zi, jnp.repeat(jnp.where(mode == PRELOAD, pre, 0.0), q), 0.0)
+    fix_val = jnp.where(jnp.arange(n * q) % q == zi, jnp.repeat(jnp.where(mode == PRELOAD, pre / nz, 0.0), q), 0.0)
     Efix = pad(jnp.eye(n * q, dtype=dt), int(_has_tail(lay)))
     E = jnp.concatenate([W, Efix], 0)
     E = jnp.concatenate([pad(E, 1), jnp.zeros((1, nc + 1), dt).at[0, -1].set(1.0)], 0)
@@ -302,7 +337,7 @@ def _solve_sample(sample, robot, A, p, lay: sc.Structure, settings: GaitSettings
     inplane = (
         jnp.zeros(nc + 1, dt)
         .at[: _n_feet(lay) * _q(lay)]
-        .set(jnp.tile(jnp.asarray([1.0] * (_q(lay) - 1) + [0.0], dt), _n_feet(lay)))
+        .set(jnp.tile(_inplane_weights(lay, robot.get("foot_pad"), dt), _n_feet(lay)))
     )
     sol = solve_qp(QP(zeros, 2.0 * inplane, Gmh, hmh, wmh, r["E"], r["e"], r["act"]), x3, qs)
     solved = jnp.where(sol.converged, Status.SOLVED, Status.NOT_CONVERGED)
@@ -313,10 +348,26 @@ def _solve_sample(sample, robot, A, p, lay: sc.Structure, settings: GaitSettings
     return phase_out(sol, jnp.sum(inplane * sol.x * sol.x), iters, status), prior
 
 
-def _unpack(x, phi_deg, lay: sc.Structure):
+def _inplane_weights(lay: sc.Structure, foot_pad, dt):
+    """``(q,)`` a foot's effort weights on its unknowns: its in-plane force squared (a pad's F_L, F_T; a
+    shared pad's unknown is one tile's force, n of them); moments and the normal weigh nothing."""
+    q = _q(lay)
+    if foot_pad is None:
+        return jnp.asarray([1.0] * (q - 1) + [0.0], dt)
+    nz = _normal_scale(lay, foot_pad)
+    return jnp.asarray([nz * nz, nz * nz] + [0.0] * (q - 2), dt)
+
+
+def _unpack(x, phi_deg, lay: sc.Structure, foot_pad=None):
     C = x[..., : lay.n_unknowns]
-    feet, tail = statics.unpack_forces(C, _n_feet(lay), _has_tail(lay), lay.lateral_internal)
     R = statics.foot_rotation(jnp.deg2rad(phi_deg))
+    if foot_pad is not None:
+        n, q = _n_feet(lay), _q(lay)
+        # A pad foot's first three unknowns are its force in its frame (L, T, N turned by phi about Z).
+        foot = _normal_scale(lay, foot_pad) * C[..., : n * q].reshape(C.shape[:-1] + (n, q))[..., :3]
+        tail = C[..., -1] if _has_tail(lay) else jnp.zeros(C.shape[:-1], C.dtype)
+        return jnp.einsum("...fij,...fj->...fi", R, foot), foot, tail
+    feet, tail = statics.unpack_forces(C, _n_feet(lay), _has_tail(lay), lay.lateral_internal)
     return feet, jnp.sum(R * feet[..., :, None], axis=-2), tail
 
 
@@ -326,7 +377,7 @@ def _solve_unchecked(robot_arrays, A, p, samples, lay: sc.Structure, settings: G
         return _solve_sample(sample, rob, A, p, lay, settings, pr)
 
     out, aux = jax.vmap(one)(samples, prior)
-    feet, feet_foot, tail = _unpack(out["x"], samples["foot_angles_deg"], lay)
+    feet, feet_foot, tail = _unpack(out["x"], samples["foot_angles_deg"], lay, robot_arrays.get("foot_pad"))
     ok = out["status"] == Status.SOLVED
 
     def nan(v):
@@ -377,7 +428,16 @@ def _limit_rows(limit, n_feet):
 
 def _prepare(robot, limit, step, lateral_internal, floor, least):
     check_robot(robot, lateral_internal)
-    A, p = _limit_rows(limit, robot.n_feet)
+    foot_pad = limit if isinstance(limit, Pad) else None
+    if foot_pad is not None:
+        if foot_pad.load_model == "free" or not lateral_internal:
+            raise ValueError(
+                "limit: a pad foot in the step must be load_model 'elastic' or 'shared' (one contact a foot) with "
+                f"lateral_internal=True; got {foot_pad.load_model!r}, lateral_internal={lateral_internal}"
+            )
+        A, p = jnp.asarray(foot_pad.A)[0], jnp.asarray(foot_pad.p)[0]
+    else:
+        A, p = _limit_rows(limit, robot.n_feet)
     check_step(robot, step, lateral_internal, floor)
     if not jax.config.read("jax_enable_x64"):
         raise ValueError(
@@ -405,7 +465,9 @@ def _prepare(robot, limit, step, lateral_internal, floor, least):
     robot_arrays = dict(
         mass=cast(robot.mass), tail_position=None if robot.tail_position is None else cast(robot.tail_position)
     )
-    lay = _structure(robot, A, p, bool(lateral_internal))
+    if foot_pad is not None:
+        robot_arrays["foot_pad"] = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dt), foot_pad)
+    lay = _structure(robot, A, p, bool(lateral_internal), foot_pad)
     return robot_arrays, cast(A), cast(p), samples, lay
 
 
@@ -436,7 +498,9 @@ def max_margin(
     ``robot`` gives the mass and tail; ``step.foot_positions`` replaces its
     foot positions sample by sample. ``limit``: the feet's contact limit
     (``DirectionalAdhesion`` or ``PolyhedralLimit``), or a list of one per
-    foot (each with the same number of rows). ``value`` is the
+    foot (each with the same number of rows), or a :class:`~gecko_jax.model.pads.Pad` built in a
+    foot's own frame about the origin (``elastic`` or ``shared``): every foot that pad, placed at
+    the foot and turned by its angle (its preload and release act on the pad's normal force). ``value`` is the
     smoothed margin ``d_t`` (differentiable); ``margin`` the margin the
     returned forces hold, within ``gap_bound`` N of the exact LP margin.
     """
