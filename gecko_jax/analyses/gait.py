@@ -276,7 +276,8 @@ def _sample_rows(sample, robot, A, p, lay: sc.Structure):
     b = inertia[np.asarray(scene.wrench_rows)] + b_grav
     zero_all = (mode == SWING) | ((mode == RELEASE) & (rel <= 0))
     fix = jnp.repeat(zero_all, q) | (jnp.repeat(mode == PRELOAD, q) & (jnp.arange(n * q) % q == zi))
-    fix_val = jnp.where(jnp.arange(n * q) % q == zi, jnp.repeat(jnp.where(mode == PRELOAD, pre / nz, 0.0), q), 0.0)
+    held = pre if foot_pad is None else pre / nz  # (point feet: the very program as before pads)
+    fix_val = jnp.where(jnp.arange(n * q) % q == zi, jnp.repeat(jnp.where(mode == PRELOAD, held, 0.0), q), 0.0)
     Efix = pad(jnp.eye(n * q, dtype=dt), int(_has_tail(lay)))
     E = jnp.concatenate([W, Efix], 0)
     E = jnp.concatenate([pad(E, 1), jnp.zeros((1, nc + 1), dt).at[0, -1].set(1.0)], 0)
