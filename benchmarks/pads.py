@@ -63,7 +63,7 @@ def main():
     exact = gj.BarrierSettings.exact()
     print(
         f"{'feet':>8} {'contacts':>8} {'rows':>6} {'smoothed us':>12} {'exact us':>10} {'highspy us':>11} "
-        f"{'exact/highspy':>14} {'max |d - d_highs| N':>20}"
+        f"{'highspy/exact':>14} {'max |d - d_highs| N':>20}"
     )
     for model in ("point", "shared", "elastic", "free"):
         s = scenes(model, inclines)

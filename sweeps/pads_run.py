@@ -537,7 +537,7 @@ def run_tile_loss(cfg: Config, out_dirs):
     statement = (
         f"tile_loss: a {nx}x{ny}-tile pad losing {k} tiles at random ({p.loss_draws} draws): {parts}. "
         f"No draw fails catastrophically (Hawkes et al. 2015); beyond the lost tiles' share ({share:.2f} kept) "
-        + ", ".join(f"{m} loses up to {e:.3f} more" for m, e in extra.items())
+        + ", ".join(f"{m} loses up to {max(e, 0.0):.3f} more" for m, e in extra.items())
         + " (a rigid backing's load shifts to the side the lost tiles leave)"
     )
     _write(cfg, out_dirs, cases, curves, statement, plotting.plot_tile_loss)
