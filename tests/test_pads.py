@@ -43,17 +43,25 @@ ADH = gj.DirectionalAdhesion(mu=1.0, alpha_deg=25.0, f_max=3.0 / 9)
 CORNERS = [(0.1, 0.1), (-0.1, 0.1), (0.1, -0.1), (-0.1, -0.1)]
 
 
-def _four_pads(load_model, rng=None, stiffness=(1e4, 1e4), turn=0.0):
+def _four_pads(load_model, rng=None, stiffness=(1e4, 1e4), turn=0.0, tilt=False):
+    """Four pads at the corners; ``rng``: random stiffness and tile turns; ``tilt``: each pad on its own
+    plane (normal up to ~20 deg off Z), so that a pad's frame is not the body's."""
     out = []
     for i, (x, y) in enumerate(CORNERS):
         k = stiffness if rng is None else rng.uniform(0.5, 2.0, (6, 2)) * 1e4
         angle = turn if rng is None else rng.uniform(-0.6, 0.6)
+        R = None
+        if tilt:
+            assert rng is not None
+            normal = np.array([*rng.uniform(-0.35, 0.35, 2), 1.0])
+            R = np.asarray(sc.frame_from_normal(normal, np.array([0.0, 1.0, 0.0])))
         out.append(
             pads.tiled_pad(
                 ADH,
                 (0.03, 0.02),
                 (3, 2),
                 position=(x, y, 0.0),
+                rotation=R,
                 load_model=load_model,
                 stiffness=k,
                 tile_angle_rad=angle,
@@ -280,7 +288,7 @@ def _displacement_lp(s, pad_list):
 
 
 def test_elastic_pads_lp_against_highs_over_displacements():
-    pad_list = _four_pads("elastic", np.random.default_rng(2))
+    pad_list = _four_pads("elastic", np.random.default_rng(2), tilt=True)
     s = _scene(pad_list, incline_deg=100.0)
     sol = gj.solve_scene(s, settings=EXACT)
     assert bool(sol.converged)
@@ -289,11 +297,11 @@ def test_elastic_pads_lp_against_highs_over_displacements():
 
 
 def test_shared_pads_equal_tile_forces_and_lp_against_highs():
-    pad_list = _four_pads("shared", np.random.default_rng(3))
+    pad_list = _four_pads("shared", np.random.default_rng(3), tilt=True)
     s = _scene(pad_list, incline_deg=120.0)
     sol = gj.solve_scene(s, settings=EXACT)
     assert bool(sol.converged)
-    # HiGHS over one force per pad (pad frame = body frame here), every tile's rows on it.
+    # HiGHS over one body-frame force per pad (every tile's), every tile's rows on it (tiles' own frames).
     nv = 3 * len(pad_list) + 1
     A_eq = np.zeros((6, nv))
     rows, rhs = [], []
@@ -318,8 +326,8 @@ def test_shared_pads_equal_tile_forces_and_lp_against_highs():
 def test_load_models_order_free_elastic_shared():
     """The feasible sets nest (free contains elastic; elastic's uniform-stiffness, symmetric pads
     contain shared's), so the exact margins order free >= elastic >= shared."""
-    d = {lm: float(gj.solve_scene(_scene(_four_pads(lm), 130.0), settings=EXACT).lower) for lm in pads.LOAD_MODELS}
-    assert d["free"] >= d["elastic"] - 1e-9 >= d["shared"] - 2e-9
+    d = {lm: reference.lp_scene(_scene(_four_pads(lm), 130.0)).margin for lm in pads.LOAD_MODELS}
+    assert d["free"] >= d["elastic"] - 1e-9 >= d["shared"] - 2e-9  # HiGHS' margins, its tolerance ~1e-9 N
 
 
 # ----------------------------------------------------------------------------
@@ -569,15 +577,24 @@ def test_legs_carry_pads_against_highs_with_torques_from_the_mechanics():
     q = legs.zero_posture(robot)
     scale = 0.3  # torque limits low enough that they bind
     robot = legs.with_tau_max(robot, [scale * np.asarray(leg.tau_max) for leg in robot.legs])
-    base = sc.from_robot(legs.robot_at(robot, q), ADH, 100.0, np.zeros(4), tail="support")
-    feet = [
-        pads.tiled_pad(ADH, (0.02, 0.03), (2, 3), position=np.asarray(c.position), load_model="elastic", name=c.name)
+    base = sc.from_robot(legs.robot_at(robot, q), ADH, 100.0, np.array([25.0, -25.0, 160.0, -160.0]), tail="support")
+    feet = [  # each pad turned with its foot: its frame is not the body's
+        pads.tiled_pad(
+            ADH,
+            (0.02, 0.03),
+            (2, 3),
+            position=np.asarray(c.position),
+            rotation=np.asarray(c.rotation),
+            load_model="elastic",
+            name=c.name,
+        )
         for c in base.contacts[:4]
     ]
     bare = base.replace(contacts=sum((f.contacts() for f in feet), ()) + base.contacts[4:])
     s = legs.actuate(bare, robot, q)
     sol = gj.solve_scene(s, settings=EXACT)
     assert bool(sol.converged)
+    assert float(gj.solve_scene(bare, settings=EXACT).lower) > float(sol.lower) + 1e-3  # the torque rows bind
     J, Jw = legs.jacobians(robot, q), legs.rotational_jacobians(robot, q)
     nv = reference.scene_unknowns(bare) + 1
     A_eq, b_eq, A_ub, b_ub = reference.scene_constraints(bare, nv, nv - 1)
@@ -614,10 +631,12 @@ def test_legs_carry_pads_against_highs_with_torques_from_the_mechanics():
 
 
 def test_step_with_pad_feet_against_highs():
-    """The climbing step with elastic and shared pad feet: every sample without a releasing foot against
-    HiGHS on its own LP written here (the attached pads placed at their feet, a preloading pad's normal
-    force held by an equality, the d'Alembert load): within the step's gap bound ``m / t_final``; the
-    preload held to 1e-9 N and a swinging pad carries nothing (1e-9 N)."""
+    """The climbing step with elastic and shared pad feet: every sample against HiGHS on its own LP
+    written here (the attached pads placed at their feet; a preloading pad's normal force held by an
+    equality; a releasing pad's rows hard, scaled by its release factor, with ``F_N <= release * cap``;
+    the d'Alembert load): within the step's gap bound ``m / t_final``; the preload held to 1e-9 N and a
+    swinging pad carries nothing (1e-9 N). Least effort at half the max margin: its objective (the
+    weighted unknowns, a shared pad's ``n^2``) equals the effort of its forces within its gap bound."""
     from gecko_jax.analyses import gait
 
     robot = gj.stickybot()
@@ -633,13 +652,12 @@ def test_step_with_pad_feet_against_highs():
         np.testing.assert_allclose(fn[pre], np.asarray(step.preload)[pre], atol=1e-9)
         assert np.max(np.abs(np.asarray(sol.forces_body)[modes == gait.SWING])) <= 1e-9
         checked = 0
+        rel = np.asarray(step.release)
         for i in range(step.n_samples):
-            if np.any(modes[i] == gait.RELEASE):
-                continue
             x, phi = np.asarray(step.foot_positions)[i], np.deg2rad(np.asarray(step.foot_angles_deg)[i])
             cs = []
             for j in range(4):
-                if modes[i, j] == gait.SWING:
+                if modes[i, j] == gait.SWING or (modes[i, j] == gait.RELEASE and rel[i, j] <= 0):
                     continue
                 R = np.asarray(sc.foot_rotation(phi[j]))
                 placed = foot.replace(
@@ -649,7 +667,15 @@ def test_step_with_pad_feet_against_highs():
                     tile_rotations=np.einsum("ij,tjk->tik", R, np.asarray(foot.tile_rotations)),
                     name=f"foot{j + 1}",
                 )
-                cs.append((j, placed.contacts()[0]))
+                c = placed.contacts()[0]
+                if modes[i, j] == gait.RELEASE:  # release * (its rows, F_N <= cap), outside the margin
+                    cap = float(np.asarray(step.release_cap))
+                    c = c.replace(
+                        A=np.vstack([np.asarray(c.A), [[0.0, 0.0, -1.0, 0.0, 0.0, 0.0]]]),
+                        p=np.concatenate([rel[i, j] * np.asarray(c.p), [-rel[i, j] * cap]]),
+                        margin_rows=(False,) * (c.n_rows + 1),
+                    )
+                cs.append((j, c))
             tail = sc.contact(gj.Unilateral(), robot.tail_position, name="tail")
             s = sc.Scene(
                 tuple(c for _, c in cs) + (tail,),
@@ -680,4 +706,55 @@ def test_step_with_pad_feet_against_highs():
             assert res.status == 0
             assert abs(-res.fun - float(sol.margin[i])) <= float(sol.gap_bound[i]), (lm, i)
             checked += 1
-        assert checked >= 10
+        assert checked == step.n_samples and np.any(modes == gait.RELEASE)
+        floor = 0.5 * float(np.min(np.asarray(sol.margin)))
+        le = gait.least_effort(robot, foot, step, floor)
+        assert np.all(np.asarray(le.status) == 0)
+        np.testing.assert_allclose(np.asarray(le.value), np.asarray(le.effort), atol=float(le.gap_bound[0]) + 1e-9)
+        assert np.all(np.asarray(le.margin) >= floor - 1e-9)  # the floor is a constraint of the effort QP
+
+
+def test_committed_probability_on_pads_against_slsqp():
+    """The committed hold probability of a scene with elastic pads, a random strength on each pad's
+    tiles' F_max rows given by hand (one sigma per row, tile by tile): against scipy's SLSQP with the
+    exact log_ndtr (``reference.slsqp_committed``), 1e-6 in log P (risk's tolerance)."""
+    pad_list = _four_pads("elastic", np.random.default_rng(10))
+    s = _scene(pad_list, 90.0)
+    # Eq. 1's cap F_max - F_T >= 0 is each tile's row 3 (of 4): a sigma of 0.1 N on it (F_max 0.33 N).
+    p_std = [np.tile([0.0, 0.0, 0.0, 0.1], p.n_tiles) for p in pad_list]
+    cp = gj.committed_probability(s, p_std)
+    assert bool(cp.converged)
+    ref = reference.slsqp_committed(s, p_std)
+    assert -20.0 < ref < -1e-6 and abs(float(cp.log_p) - ref) <= 1e-6  # a probability strictly inside (0, 1)
+
+
+def test_rotated_pad_scene_keeps_its_margin():
+    """``rotate_scene`` turns a pad's frame, not its contact-frame wrench basis: HiGHS' margin unchanged (1e-9 N)."""
+    s = _scene(_four_pads("elastic", np.random.default_rng(11), tilt=True), 110.0)
+    c, s_ = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ np.array([[1.0, 0, 0], [0, c, -s_], [0, s_, c]])
+    turned = jax.tree_util.tree_map(np.asarray, sc.rotate_scene(s, R))
+    assert abs(reference.lp_scene(turned).margin - reference.lp_scene(s).margin) <= 1e-9
+
+
+def test_misuse_of_pads_is_named():
+    """A scene whose pad contact changed since it was built is not written as that pad; a step's pad
+    template off its foot's plane is refused; a pad's row distances need its moment."""
+    from gecko_jax.analyses import gait
+    from gecko_jax.workflows.view import _geometry
+
+    pad_list = _four_pads("elastic")
+    s = _scene(pad_list)
+    c0 = s.contacts[0]
+    moved = s.replace(contacts=(c0.replace(p=np.asarray(c0.p) - 0.1),) + s.contacts[1:])
+    with pytest.raises(ValueError, match="not what the pad builds"):
+        pads.pad_scene_to_dict(moved, pad_list)
+    assert pads.pad_scene_to_dict(s, pad_list)["contacts"][0]["load_model"] == "elastic"
+    tilted = pads.tiled_pad(
+        ADH, (0.02, 0.02), (2, 2), rotation=np.asarray(sc.frame_from_normal([0.3, 0, 1.0], [0, 1.0, 0]))
+    )
+    step = gait.trot_step(gj.stickybot(), samples_per_phase=2)
+    with pytest.raises(ValueError, match="built in its foot's frame"):
+        gait.max_margin(gj.stickybot(), tilted, step)
+    with pytest.raises(ValueError, match="reads its moment too|rows read its moment"):
+        _geometry.contact_distances(c0, np.zeros(3))

@@ -211,13 +211,21 @@ def _solve_batch(flat: Scene, sig, C0):
     return jax.vmap(_solve_one)(flat, sig, C0)
 
 
-def _unknowns(scene: Scene, forces_body):
-    """The stacked unknowns ``C (nC,)`` of body-frame contact forces ``(n, 3)`` (each basis has full column rank)."""
+def _unknowns(scene: Scene, wrenches_body):
+    """The stacked unknowns ``C (nC,)`` of body-frame contact forces and moments ``(n, 6)`` (the moment a
+    pad's, about its point; each basis has full column rank)."""
     out = []
-    for c, f in zip(scene.contacts, forces_body, strict=True):
+    for c, w in zip(scene.contacts, wrenches_body, strict=True):
         Bb, _ = statics.contact_unknowns(c)
+        f = w if c.basis_frame == "wrench" else w[:3]
         out.append(jnp.linalg.solve(Bb.T @ Bb, Bb.T @ f))
     return jnp.concatenate(out)
+
+
+def _wrenches(flat: Scene, sol):
+    """``(B, n, 6)`` each contact's body-frame force and moment (about its point) of a flat batch's solution."""
+    R = jnp.stack([jnp.broadcast_to(c.rotation, sol.moments.shape[:1] + (3, 3)) for c in flat.contacts], 1)
+    return jnp.concatenate([sol.forces_body, jnp.einsum("bnij,bnj->bni", R, sol.moments)], -1)
 
 
 def _lagrangian(scene: Scene, p_std, C, t, lam):
@@ -245,11 +253,11 @@ def _start(flat: Scene, sig, settings: BarrierSettings):
     near = solve_scene(relax(lambda s: 8.0 * s), settings=settings)
     use_near = near.converged & (near.lower > 0)
     if is_concrete(use_near) and bool(np.all(np.asarray(use_near))):
-        return near.forces_body, use_near
+        return _wrenches(flat, near), use_near
     weight = jnp.max(flat.mass * flat.gravity_magnitude)
     load = jnp.max(jnp.abs(jnp.concatenate([jnp.ravel(c.p) for c in flat.contacts]))) + weight
     far = solve_scene(relax(lambda s: 1e3 * (1.0 + load)), settings=settings)
-    forces = jnp.where(use_near[:, None, None], near.forces_body, far.forces_body)
+    forces = jnp.where(use_near[:, None, None], _wrenches(flat, near), _wrenches(flat, far))
     return forces, use_near | (far.converged & (far.lower > 0))
 
 

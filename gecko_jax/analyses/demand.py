@@ -45,7 +45,9 @@ def demand_scene(scene: Scene, front: Sequence[int]) -> Scene:
         c = c.replace(margin_rows=(False,) * c.n_rows)
         if j in front:
             A = jnp.asarray(c.A)
-            row = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0], A.dtype), A.shape[:-2] + (1, 3))
+            # F_N >= 0 (a pad's rows are over its wrench, the normal force its third component).
+            e_n = np.eye(A.shape[-1])[2]
+            row = jnp.broadcast_to(jnp.asarray(e_n, A.dtype), A.shape[:-2] + (1, A.shape[-1]))
             p = jnp.asarray(c.p)
             c = c.replace(
                 A=jnp.concatenate([A, row], -2),

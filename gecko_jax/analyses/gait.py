@@ -365,7 +365,9 @@ def _unpack(x, phi_deg, lay: sc.Structure, foot_pad=None):
     if foot_pad is not None:
         n, q = _n_feet(lay), _q(lay)
         # A pad foot's first three unknowns are its force in its frame (L, T, N turned by phi about Z).
-        foot = _normal_scale(lay, foot_pad) * C[..., : n * q].reshape(C.shape[:-1] + (n, q))[..., :3]
+        pad_frame = _normal_scale(lay, foot_pad) * C[..., : n * q].reshape(C.shape[:-1] + (n, q))[..., :3]
+        # The pad's frame in the foot's is a turn about Z (checked in _prepare): (F_L, F_T, F_N) in the foot's.
+        foot = jnp.einsum("ij,...fj->...fi", jnp.asarray(foot_pad.rotation), pad_frame)
         tail = C[..., -1] if _has_tail(lay) else jnp.zeros(C.shape[:-1], C.dtype)
         return jnp.einsum("...fij,...fj->...fi", R, foot), foot, tail
     feet, tail = statics.unpack_forces(C, _n_feet(lay), _has_tail(lay), lay.lateral_internal)
@@ -435,6 +437,15 @@ def _prepare(robot, limit, step, lateral_internal, floor, least):
             raise ValueError(
                 "limit: a pad foot in the step must be load_model 'elastic' or 'shared' (one contact a foot) with "
                 f"lateral_internal=True; got {foot_pad.load_model!r}, lateral_internal={lateral_internal}"
+            )
+        R0 = np.asarray(foot_pad.rotation, float)
+        flat_ = np.abs(np.asarray(foot_pad.tile_positions, float)[:, 2]).max() + abs(
+            float(np.asarray(foot_pad.position)[2])
+        )
+        if np.abs(R0[:, 2] - np.array([0.0, 0.0, 1.0])).max() > 1e-9 or flat_ > 1e-12:
+            raise ValueError(
+                "limit: a pad foot for the step is built in its foot's frame: its normal rotation[:, 2] must be "
+                f"+Z and its tiles on z = 0 (the foot's plane); got normal {R0[:, 2].tolist()}, |z| up to {flat_:.3g} m"
             )
         A, p = jnp.asarray(foot_pad.A)[0], jnp.asarray(foot_pad.p)[0]
     else:

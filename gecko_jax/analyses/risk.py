@@ -140,7 +140,7 @@ def strength_std(scene: Scene, sd: ArrayLike) -> tuple:
     out = []
     for i, c in enumerate(scene.contacts):
         mask = np.zeros(c.n_rows, bool)
-        if c.basis_frame == "wrench" and (not sd.ndim or np.any(sd[..., i] > 0)):
+        if c.basis_frame == "wrench" and np.any((sd if not sd.ndim else sd[..., i]) > 0):
             raise ValueError(
                 f"contact {c.name or i!r} is a pad ({c.model}): its tiles' strength rows are composed with its load "
                 "map, so strength_std cannot find them; give its p_std by hand (one sigma per row, tile by tile), "

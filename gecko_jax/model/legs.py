@@ -319,6 +319,8 @@ def _point_robot(robot: LeggedRobot, feet, com, tail: str):
 
 
 def wrench_torque_rows(J, J_omega, tau_max, rotation):
+    # NOTE: a joint on the foot's own axis (J_k = 0) is refused by actuate even under a pad, whose
+    # moment would load it through J_omega_k: its row's distance in N (over |J_k|) is undefined.
     """The rows of ``|J_k . F + J_omega_k . M| <= tau_max_k`` over a wrench contact's (a pad's)
     contact-frame wrench ``(f, m)`` (``F = R f``, ``M = R m``, M about the foot point): ``A (..., 2n, 6)``,
     ``p (..., 2n)``, each row divided by ``|J_k|`` so that its distance is in N, a point foot's
@@ -506,7 +508,8 @@ def posture_for(robot: LeggedRobot, positions, q0=None, *, tol: float = 1e-10, m
 
 
 def joint_torques(robot: LeggedRobot, q, forces_body) -> tuple:
-    """``tau_i = J_i^T F_i`` per leg, ``(..., n_i)`` N m, from body-frame contact forces ``(..., n_contacts, 3)``."""
+    """``tau_i = J_i^T F_i`` per leg, ``(..., n_i)`` N m, from body-frame contact forces ``(..., n_contacts, 3)``
+    (point feet; a pad's moment adds ``J_omega_i^T M_i``, :func:`rotational_jacobians`)."""
     return _torques(jacobians(robot, q), forces_body)
 
 
@@ -516,7 +519,8 @@ def _torques(Js, forces_body):
 
 
 def torque_distances(robot: LeggedRobot, q, forces_body) -> tuple:
-    """Each joint's distance to its torque limit as a foot force, ``(tau_max - |tau|) / |J_k|`` per leg, N."""
+    """Each joint's distance to its torque limit as a foot force, ``(tau_max - |tau|) / |J_k|`` per leg, N
+    (point feet, as :func:`joint_torques`)."""
     Js = jacobians(robot, q)
     return tuple(
         (jnp.asarray(leg.tau_max) - jnp.abs(tau)) / jnp.linalg.norm(J, axis=-2)

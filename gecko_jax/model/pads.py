@@ -221,7 +221,8 @@ def check_pad(pad: Pad) -> None:
     r = x - x.mean(0)
     size = float(np.sqrt(np.mean(np.sum(r * r, -1))))
     off = np.abs((x - np.asarray(pad.position, float)) @ R[:, 2])
-    if off.max() > 1e-9 * max(size, 1e-3):
+    # Relative to the pad's size and distance from the COM: rounded file values or float32 leaves.
+    if off.max() > 1e-7 * (size + float(np.linalg.norm(np.asarray(pad.position, float)))) + 1e-12:
         i = int(np.argmax(off))
         raise ValueError(
             f"{who}: tiles must lie on the pad's plane (through position, normal rotation[:, 2]); "
@@ -434,7 +435,14 @@ def pad_from_dict(d: dict, where: str = "pad") -> Pad:
         raise ValueError(f"{where}.stiffness: one {{'shear', 'normal'}} (N/m) for the pad or one per tile")
     stiff = np.array([[float(e.get("shear", np.nan)), float(e.get("normal", np.nan))] for e in entries])
     flags = d.get("margin_rows", True)
-    flags = (flags,) * k if isinstance(flags, bool) else tuple(flags)
+    if isinstance(flags, bool):
+        flags = (flags,) * k
+    elif isinstance(flags, list) and len(flags) == k and all(isinstance(f, bool) for f in flags):
+        flags = tuple(flags)
+    else:
+        raise ValueError(
+            f"{where}.margin_rows: must be true, false or {k} booleans (one per tile row); got {flags!r:.60}"
+        )
     return Pad(
         read_field(d, "position", where, (3,)),
         read_field(d, "rotation", where, (3, 3)),
@@ -482,7 +490,22 @@ def pad_scene_to_dict(scene, pad_list) -> dict:
     d = scene_to_dict(scene)
     owner = {}
     for p in pad_list:
-        for i in _pad_indices(scene, p):
+        built = p.contacts()
+        for i, c in zip(_pad_indices(scene, p), built, strict=True):
+            mine = scene.contacts[i]
+            same = all(
+                np.shape(getattr(mine, k)) == np.shape(getattr(c, k))
+                and np.allclose(
+                    np.asarray(getattr(mine, k), float), np.asarray(getattr(c, k), float), rtol=1e-12, atol=1e-15
+                )
+                for k in ("position", "rotation", "A", "p", "basis")
+            )
+            if not same or mine.margin_rows != c.margin_rows:
+                raise ValueError(
+                    f"pad {p.name!r}: the scene's contact {mine.name!r} is not what the pad builds (its rows, "
+                    "bounds, pose or flags changed since, e.g. a leg's torque rows or a moved COM); write the "
+                    "scene with scene_to_dict instead"
+                )
             owner[i] = p
     out, done = [], set()
     for i, c in enumerate(d["contacts"]):

@@ -455,7 +455,8 @@ def rotate_scene(scene: Scene, R) -> Scene:
     R = jnp.asarray(R)
 
     def rot_contact(c: Contact) -> Contact:
-        b = c.basis if c.basis_frame == "contact" else jnp.einsum("ij,...jq->...iq", R, c.basis)
+        # A contact-frame basis (a pad's wrench basis too) turns with its contact's rotation.
+        b = c.basis if c.basis_frame in ("contact", "wrench") else jnp.einsum("ij,...jq->...iq", R, c.basis)
         return c.replace(
             position=jnp.einsum("ij,...j->...i", R, c.position),
             rotation=jnp.einsum("ij,...jk->...ik", R, c.rotation),

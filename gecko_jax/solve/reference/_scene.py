@@ -36,7 +36,8 @@ def lp_scene(scene, body_rows=None) -> SceneLP:
     idx_d = nv - 1
     A_eq, b_eq, A_ub, b_ub = scene_constraints(scene, nv, idx_d)
     if body_rows:
-        extra, extra_rhs = _body_rows(body_rows, n, nv, idx_d)
+        offs = np.concatenate([[0], np.cumsum(contact_widths(scene))]).astype(int)
+        extra, extra_rhs = _body_rows(body_rows, n, nv, idx_d, offs)
         A_ub, b_ub = np.vstack([A_ub, extra]), np.concatenate([b_ub, extra_rhs])
     cost = np.zeros(nv)
     cost[idx_d] = -1.0
@@ -125,8 +126,9 @@ def torque_body_rows(J, tau_max):
     return np.vstack([J.T, -J.T]), np.concatenate([t, t])
 
 
-def _body_rows(body_rows, n, nv, idx_d):
-    """Rows ``d - (h_i - g_i . F) / |g_i| <= 0`` of :func:`lp_scene`'s ``body_rows``, in HiGHS' form."""
+def _body_rows(body_rows, n, nv, idx_d, offsets):
+    """Rows ``d - (h_i - g_i . F) / |g_i| <= 0`` of :func:`lp_scene`'s ``body_rows``, in HiGHS' form
+    (``offsets``: each contact's first variable; a row reads a contact's body-frame force)."""
     rows, rhs = [], []
     for j, (G, h) in body_rows.items():
         if not 0 <= int(j) < n:
@@ -134,7 +136,7 @@ def _body_rows(body_rows, n, nv, idx_d):
         for g, hi in zip(np.asarray(G, float), np.asarray(h, float), strict=True):
             nrm = np.linalg.norm(g)
             row = np.zeros(nv)
-            row[3 * int(j) : 3 * int(j) + 3] = g / nrm
+            row[offsets[int(j)] : offsets[int(j)] + 3] = g / nrm
             row[idx_d] = 1.0
             rows.append(row)
             rhs.append(hi / nrm)
@@ -164,6 +166,12 @@ def lp_actuated_scene(scene, jacobians, tau_max) -> SceneLP:
     on contact ``i`` (:func:`torque_body_rows`), so the reference shares no row with the solver's scene.
     """
     Js = [np.asarray(J, float) for J in jacobians]
+    pads = [i for i in range(len(Js)) if scene.contacts[i].basis_frame == "wrench"]
+    if pads:
+        raise ValueError(
+            f"lp_actuated_scene: contact {pads[0]} is a pad, whose torques read its moment too "
+            "(J_omega^T M); write those rows by hand (tests/test_pads.py does)"
+        )
     rows = {i: torque_body_rows(J, t) for i, (J, t) in enumerate(zip(Js, tau_max, strict=True))}
     return lp_scene(strip_torque_rows(scene, [J.shape[1] for J in Js]), body_rows=rows)
 
@@ -201,7 +209,7 @@ def lp_min_torques(scenes, jacobians, weights, floor) -> TorqueLP:
     if w.shape != (nj,):
         raise ValueError(f"weights needs one weight per joint ({nj}); got shape {w.shape}")
     if any(c.basis_frame == "wrench" for s in scenes for c in s.contacts):
-        raise ValueError("lp_torque_design: legs carry point contacts; a scene has a wrench contact (a pad)")
+        raise ValueError("lp_min_torques: legs carry point contacts here; a scene has a wrench contact (a pad)")
     nF = sum(3 * len(s.contacts) for s in scenes)
     nv = nF + nj
     eqs, eq_rhs, ubs, ub_rhs = [], [], [], []

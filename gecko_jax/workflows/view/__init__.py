@@ -64,6 +64,8 @@ def _as_cases(what, solution=None) -> tuple:
             import numpy as np
 
             forces, answer = np.asarray(solution.forces, float), answer_of(solution)
+            if any(c.basis_frame == "wrench" for c in what.contacts):
+                forces = np.concatenate([forces, np.asarray(solution.moments, float)], -1)  # pads read it
         return (ViewCase("scene", what, forces, answer),)
     if isinstance(what, Sequence) and all(isinstance(c, ViewCase) for c in what):
         return tuple(what)

@@ -126,8 +126,11 @@ def contact_distances(contact, wrench) -> np.ndarray:
     ``(6,)``: a wrench contact's (a pad's) rows are over both, and already in N."""
     w = np.asarray(wrench, float)
     if contact.basis_frame == "wrench":
-        full = w if w.shape[-1] == 6 else np.concatenate([w, np.zeros(3)])
-        return np.asarray(contact.A, float) @ full - np.asarray(contact.p, float)
+        if w.shape[-1] != 6:
+            raise ValueError(
+                f"contact {contact.name!r} is a pad: its rows read its moment too; give its force and moment (6,)"
+            )
+        return np.asarray(contact.A, float) @ w - np.asarray(contact.p, float)
     return row_distances(contact.A, contact.p, w[:3])
 
 
