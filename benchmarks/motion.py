@@ -76,7 +76,7 @@ def main():
     t = time.perf_counter()
     polys = motion.path_polygons(path, floor=0.1, u_max=400.0, x_max=400.0)
     t_poly_cold = time.perf_counter() - t
-    t_poly = _ms(lambda: motion.path_polygons(path, floor=0.1, u_max=400.0, x_max=400.0), 1)
+    t_poly = _ms(lambda: motion.path_polygons(path, floor=0.1, u_max=400.0, x_max=400.0), args.repeats)
     inner = [p.inner for p in polys]
     k = max(len(p) for p in inner)
     Gh = [motion.h_form(p, k) for p in inner]

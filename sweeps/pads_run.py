@@ -75,27 +75,19 @@ def _stiffness(cfg: Config, n: int, rng) -> np.ndarray:
     return factor * np.asarray(p.stiffness, float)
 
 
-def _pad_case(name, scene, pad_list, sol, i=None, **extra):
+def _pad_case(name, scene, pad_list, sol, **extra):
+    """One unbatched scene's case: its scene (pads as pads), exact margin, gap and every pad's tile forces."""
     from gecko_jax.model import pads
-    from gecko_jax.model import scene as sc
 
-    one = scene if i is None else to_numpy(sc.take(sc.broadcast_flat(scene, sc.batch_shape(scene)), i))
-    s1 = sol if i is None else _take(sol, i)
     return dict(
         name=name,
-        scene=pads.pad_scene_to_dict(one, pad_list),
-        margin=json_number(float(s1.lower)),
-        gap_bound=json_number(float(s1.upper) - float(s1.lower)),
-        converged=bool(s1.converged),
-        tile_forces={p.name: np.asarray(pads.pad_tile_forces(one, s1, p), float).tolist() for p in pad_list},
+        scene=pads.pad_scene_to_dict(scene, pad_list),
+        margin=json_number(float(sol.lower)),
+        gap_bound=json_number(float(sol.upper) - float(sol.lower)),
+        converged=bool(sol.converged),
+        tile_forces={p.name: np.asarray(pads.pad_tile_forces(scene, sol, p), float).tolist() for p in pad_list},
         **extra,
     )
-
-
-def _take(sol, i):
-    import jax
-
-    return jax.tree_util.tree_map(lambda x: np.asarray(x)[i], sol)
 
 
 def _one_pad_scene(pad):
@@ -145,6 +137,7 @@ def run_pad_scaling(cfg: Config, out_dirs):
     d = _load_direction(p.pull_ratio)
     rng = np.random.default_rng(p.seed)
     areas, stress, band, checks = [], {m: [] for m in p.load_models}, [], []
+    draws_kpa: dict = {m: [] for m in p.load_models}  # each size's values, draw by draw
     cases = []
     for side in tqdm(p.sides, desc="pad_scaling", leave=False):
         n = side * side
@@ -154,6 +147,7 @@ def run_pad_scaling(cfg: Config, out_dirs):
         for m in p.load_models:
             if m == "free" and n > p.free_max_tiles:
                 stress[m].append(None)
+                draws_kpa[m].append([])
                 continue
             draws = p.draws if m == "elastic" else 1
             pad_list = [
@@ -167,6 +161,7 @@ def run_pad_scaling(cfg: Config, out_dirs):
             v = np.atleast_1d(np.where(sol.converged & ~sol.unbounded, sol.value, np.nan))
             per_area = v / (n * a_t) / 1e3  # kPa
             stress[m].append(float(np.mean(per_area)))
+            draws_kpa[m].append(per_area.tolist())
             if m == "elastic":
                 band.append([float(np.min(per_area)), float(np.max(per_area))])
             if len(checks) < p.highs_checks * len(p.load_models) and n <= 64:
@@ -174,22 +169,17 @@ def run_pad_scaling(cfg: Config, out_dirs):
                     _one_pad_scene(pad_list[0]), [np.concatenate([d, np.zeros(3)])], [1.0], [(None, cap)]
                 ).value
                 checks.append(abs(float(v[0]) - ref) / max(1.0, abs(ref)))
-            if side == p.sides[0]:
+            if n <= p.free_max_tiles:
+                # The capacity's own scene (the pad alone, its tiny weight), so the file re-derives it.
                 import gecko_jax as gj
 
-                load = 0.5 * float(v[0])
-                held = _one_pad_scene(pad_list[0]).replace(gravity=-d, mass=load / sc.GRAVITY)
-                msol = to_numpy(gj.solve_scene(held, settings=_exact()))
-                cases.append(
-                    _pad_case(
-                        f"{cfg.experiment.name}_{m}_{side}x{side}",
-                        held,
-                        pad_list[:1],
-                        msol,
-                        load_N=load,
-                        area_cm2=n * a_t * 1e4,
-                    )
+                one = _one_pad_scene(pad_list[0])
+                msol = to_numpy(gj.solve_scene(one, settings=_exact()))
+                case = _pad_case(f"{cfg.experiment.name}_{m}_{side}x{side}", one, pad_list[:1], msol)
+                case.update(
+                    capacity_N=json_number(float(v[0])), direction=d.tolist(), cap_N=cap, area_cm2=n * a_t * 1e4
                 )
+                cases.append(case)
     A = np.asarray(areas)
     exps = {}
     for m, ys in stress.items():
@@ -201,7 +191,15 @@ def run_pad_scaling(cfg: Config, out_dirs):
     curves = dict(
         area_cm2=(A * 1e4).tolist(),
         stress_kpa=stress,
+        stress_kpa_draws=draws_kpa,
         elastic_band=band,
+        # The sizes above free_max_tiles have no case (up to 40,000 tiles): each is the pad
+        # tiled_pad(tile, (side * tile_mm,) * 2, (side, side)) of these rows, its stiffness drawn
+        # by numpy's default_rng(seed), size by size and model by model in this order.
+        tile=dict(rows=np.asarray(lim.rows(xp=np)[0]).tolist(), p=np.asarray(lim.rows(xp=np)[1]).tolist()),
+        sides=list(p.sides),
+        direction=d.tolist(),
+        seed=p.seed,
         exponent=exps,
         hawkes=HAWKES_EXPONENTS,
         decades=decades,
@@ -263,9 +261,11 @@ def run_pads(cfg: Config, out_dirs):
     robot, adh = cfg.robot.robot(), cfg.adhesion.limit()
     inclines = grid_points(p.inclines)
     am = cfg.angle_map()
+    # Every incline's scene is a case's scene with its gravity_body (the contacts do not change).
     curves = dict(inclines_deg=inclines.tolist(), margin={}, normalized={}, max_incline={})
     cases, worst, n_checked = [], 0.0, 0
     g = sc.gravity_from_incline(np.deg2rad(inclines))
+    curves["gravity_body"] = np.asarray(g, float).tolist()
     for rear, value in (("aligned", 0.0), ("reversed", 180.0)):
         angles = am.angles({cfg.experiment.rear_dof: value})
         point = to_numpy(sc.from_robot(robot, adh, 90.0, angles, lateral_internal=True, tail="support"))
@@ -296,18 +296,8 @@ def run_pads(cfg: Config, out_dirs):
             for inc in p.case_inclines_deg:
                 i = int(np.argmin(np.abs(inclines - inc)))
                 one = to_numpy(sc.take(sc.broadcast_flat(scene, (len(inclines),)), i))
-                s1 = _take(sol, i)
-                if m is None:
-                    case = dict(
-                        name=f"{cfg.experiment.name}_{key}_{inclines[i]:g}",
-                        scene=sc.scene_to_dict(one),
-                        margin=json_number(float(s1.lower)),
-                        gap_bound=json_number(float(s1.upper) - float(s1.lower)),
-                        converged=bool(s1.converged),
-                        tile_forces={},
-                    )
-                else:
-                    case = _pad_case(f"{cfg.experiment.name}_{key}_{inclines[i]:g}", one, pad_list, s1)
+                s1 = sc.take(sol, i)
+                case = _pad_case(f"{cfg.experiment.name}_{key}_{inclines[i]:g}", one, pad_list, s1)
                 case.update(incline_deg=float(inclines[i]), rear=rear, load_model=label, element_f_max=f_el)
                 cases.append(case)
                 if n_checked < p.highs_checks * 8:
@@ -421,14 +411,21 @@ def run_gripper(cfg: Config, out_dirs):
                 ref = reference.lp_load(held, [w], [1.0], [(None, cap)]).value
                 if v is not None and np.isfinite(ref):
                     worst = max(worst, abs(v - ref) / max(1.0, abs(ref)))
-            if pad_list and np.isfinite(pull):
+            if np.isfinite(pull):
+                # The case holds the moments' scene (the preload as its weight); the pull-out's is the same
+                # scene with pull_out_mass_kg: each value re-derives from the file with its wrench.
                 held = scene.replace(mass=p.moment_preload * pull / sc.GRAVITY)
                 msol = to_numpy(gj.solve_scene(held, settings=_exact()))
-                cases.append(
-                    _pad_case(
-                        f"{cfg.experiment.name}_{tile}_{model}", held, pad_list, msol, pull_N=p.moment_preload * pull
-                    )
+                case = _pad_case(
+                    f"{cfg.experiment.name}_{tile}_{model}", held, pad_list, msol, pull_N=p.moment_preload * pull
                 )
+                case.update(
+                    capacities=row,
+                    wrenches={k: w.tolist() for k, w in _GRIP_LOADS.items()},
+                    pull_out_mass_kg=float(np.asarray(scene.mass)),
+                    cap=cap,
+                )
+                cases.append(case)
             table[f"{tile}_{model}"] = row
     curves = dict(
         table=table,
@@ -478,28 +475,26 @@ def run_tile_loss(cfg: Config, out_dirs):
     rng = np.random.default_rng(p.seed)
     lost = [np.sort(rng.choice(n, k, replace=False)) for _ in range(p.loss_draws)]
     stiff = np.asarray(p.stiffness, float)
-    curves = dict(n_tiles=n, lost=k, draws=p.loss_draws, kept={}, margin={}, intact={})
+    # Each draw re-derives from the file: the intact pad (intact_pad), its lost tile indices, the load
+    # direction (pads_run._tile_loss_pad rebuilds the damaged pad: the rigid backing keeps its point, the
+    # tendon's is the surviving centroid; the pad alone at the COM, load_N along direction for the margin).
+    curves = dict(
+        n_tiles=n,
+        lost=k,
+        draws=p.loss_draws,
+        kept={},
+        margin={},
+        intact={},
+        intact_pad={},
+        lost_tiles=[idx.tolist() for idx in lost],
+        direction=d.tolist(),
+        load_fraction=p.loss_load,
+    )
     cases = []
     for m in [x for x in p.load_models if x != "free"]:
         intact = pads.tiled_pad(lim, size, (nx, ny), load_model=m, stiffness=stiff, name="pad")
         c0 = float(_capacities(_one_pad_scene(intact), d, 2.0 * n * float(lim.f_max)).value)
-        damaged = []
-        for idx in lost:
-            keep = np.setdiff1d(np.arange(n), idx)
-            x = np.asarray(intact.tile_positions)[keep]
-            # A rigid backing keeps its attachment (the intact centroid); an ideal tendon's resultant
-            # passes through the surviving tiles' centroid (it carries no moment).
-            point = np.asarray(intact.position) if m == "elastic" else x.mean(0)
-            damaged.append(
-                intact.replace(
-                    position=point,
-                    tile_positions=x,
-                    tile_rotations=np.asarray(intact.tile_rotations)[keep],
-                    A=np.asarray(intact.A)[keep],
-                    p=np.asarray(intact.p)[keep],
-                    stiffness=stiff[None].repeat(n - k, 0),
-                )
-            )
+        damaged = [_tile_loss_pad(intact, idx) for idx in lost]
         scenes = sc.stack_scenes([_shift_to_com(q) for q in damaged])
         sol = _capacities(scenes, d, 2.0 * n * float(lim.f_max))
         kept = np.where(sol.converged, sol.value, np.nan) / c0
@@ -514,13 +509,14 @@ def run_tile_loss(cfg: Config, out_dirs):
         curves["kept"][m] = kept.tolist()
         curves["margin"][m] = margin.tolist()
         curves["intact"][m] = dict(capacity_N=c0, margin_N=float(s0.lower))
+        curves["intact_pad"][m] = pads.pad_to_dict(intact)
         worst = int(np.nanargmin(margin))
         cases.append(
             _pad_case(
                 f"{cfg.experiment.name}_{m}_worst",
                 sc.take(sc.broadcast_flat(held, (p.loss_draws,)), worst),
                 [_shift_to_com_pad(damaged[worst])],
-                _take(ms, worst),
+                sc.take(ms, worst),
                 lost=lost[worst].tolist(),
                 load_N=load,
             )
@@ -542,6 +538,19 @@ def run_tile_loss(cfg: Config, out_dirs):
     )
     _write(cfg, out_dirs, cases, curves, statement, plotting.plot_tile_loss)
     return summary_of(cfg, statement=statement)
+
+
+def _tile_loss_pad(intact, lost):
+    """``intact`` without the tiles ``lost``. A rigid backing (elastic) keeps its attachment, the intact
+    pad's point; an ideal tendon's resultant (shared) passes through the surviving tiles' centroid (it
+    carries no moment), which becomes the pad's point."""
+    keep = np.setdiff1d(np.arange(intact.n_tiles), lost)
+    x = np.asarray(intact.tile_positions)[keep]
+    return intact.replace(
+        position=np.asarray(intact.position) if intact.load_model == "elastic" else x.mean(0),
+        tile_positions=x,
+        **{f: np.asarray(getattr(intact, f))[keep] for f in ("tile_rotations", "A", "p", "stiffness")},
+    )
 
 
 def _shift_to_com_pad(pad):

@@ -383,13 +383,31 @@ def _traces():
 
 
 def test_one_compilation_per_pad_structure():
-    a = _scene(_four_pads("elastic", np.random.default_rng(5)), 95.0)
-    b = _scene(_four_pads("elastic", np.random.default_rng(6)), 140.0)
+    """A pad structure no other test builds (5 x 3 tiles, ``name`` "solo"): its first solve traces (the
+    listener sees it), a second pad of that structure with other values traces nothing."""
+
+    def solo(seed, incline):
+        rng = np.random.default_rng(seed)
+        pl = [
+            pads.tiled_pad(
+                ADH,
+                (0.03, 0.02),
+                (5, 3),
+                position=(x, y, 0.0),
+                stiffness=rng.uniform(0.5, 2.0, (15, 2)) * 1e4,
+                name=f"solo{i}",
+            )
+            for i, (x, y) in enumerate(CORNERS)
+        ]
+        return _scene(pl, incline)
+
+    a, b = solo(5, 95.0), solo(6, 140.0)
     assert a.structure() == b.structure()
-    gj.solve_scene(a)
+    with _traces() as first:
+        gj.solve_scene(a)
     with _traces() as events:
         sol = gj.solve_scene(b)
-    assert bool(sol.converged) and events == []
+    assert first and bool(sol.converged) and events == []
 
 
 def test_pad_file_round_trip():
@@ -505,6 +523,46 @@ def test_pad_experiments_write_documented_files(tmp_path):
                 assert d.min() >= c["margin"] - 1e-6, (c["name"], name)
         checked += 1
     assert checked >= 10
+    # The curves from the file's own fields (HiGHS' load LP, 1e-6 relative: its tolerance at loads of
+    # order 1 N; the margins 1e-6 N).
+    cases = {c["name"]: c for c in data["cases"]}
+    for c in data["cases"]:
+        if "capacity_N" in c:  # pad_scaling: the pad alone, its largest load along direction
+            w = np.concatenate([c["direction"], np.zeros(3)])
+            ref = reference.lp_load(sc.scene_from_dict(c["scene"]), [w], [1.0], [(None, c["cap_N"])]).value
+            assert abs(ref - c["capacity_N"]) <= 1e-6 * max(1.0, ref), c["name"]
+        if "capacities" in c:  # gripper: each load's capacity on the case's scene (pull-out: its own mass)
+            s = sc.scene_from_dict(c["scene"])
+            for load, v in c["capacities"].items():
+                if load == "moment_x_Nm" and v == 0.0 and 3 not in s.wrench_rows:
+                    continue  # the jaws cannot twist about their line: the row is dropped
+                one = s.replace(mass=c["pull_out_mass_kg"]) if load == "pull_out_N" else s
+                ref = reference.lp_load(one, [np.asarray(c["wrenches"][load])], [1.0], [(None, c["cap"])]).value
+                assert abs(ref - v) <= 1e-6 * max(1.0, abs(ref)), (c["name"], load)
+    cv = data["curves"]["pads"]
+    i = 1  # an incline that is no case's (the cases are at 90 and 135 deg)
+    for key in ("point_aligned", "elastic_reversed"):
+        name = next(n for n in cases if n.startswith(f"pads_{key}_"))
+        s = sc.scene_from_dict(cases[name]["scene"]).replace(gravity=np.asarray(cv["gravity_body"][i]))
+        assert abs(reference.lp_scene(s).margin - cv["margin"][key][i]) <= 1e-6
+    tl = data["curves"]["tile_loss"]
+    for m, entry in tl["intact_pad"].items():
+        intact = pads.pad_from_dict(entry)
+        c0 = tl["intact"][m]["capacity_N"]
+        for j in (0, len(tl["lost_tiles"]) - 1):
+            keep = np.setdiff1d(np.arange(intact.n_tiles), tl["lost_tiles"][j])
+            x = np.asarray(intact.tile_positions)[keep]
+            point = np.asarray(intact.position) if m == "elastic" else x.mean(0)
+            hurt = intact.replace(
+                position=point - point,
+                tile_positions=x - point,
+                **{f: np.asarray(getattr(intact, f))[keep] for f in ("tile_rotations", "A", "p", "stiffness")},
+            )
+            rows = (0, 1, 2) if m == "shared" else sc.WRENCH_ROWS
+            s = sc.Scene(hurt.contacts(), np.array([0.0, 0.0, -1.0]), 1e-6, rows)
+            w = np.concatenate([tl["direction"], np.zeros(3)])
+            ref = reference.lp_load(s, [w], [1.0], [(None, 2.0 * c0)]).value
+            assert abs(ref / c0 - tl["kept"][m][j]) <= 1e-6, (m, j)
 
 
 def test_view_draws_a_scene_with_pads():

@@ -219,7 +219,7 @@ def _n_feet(st: sc.Structure) -> int:
 
 def _q(st: sc.Structure) -> int:
     """Unknowns per foot (3, or 2 fore-aft only; a pad foot's: 6 elastic, 3 shared)."""
-    return st.contacts[0][1]
+    return st.contacts[0].q
 
 
 def _sample_rows(sample, robot, A, p, lay: sc.Structure):
@@ -244,7 +244,7 @@ def _sample_rows(sample, robot, A, p, lay: sc.Structure):
     if foot_pad is not None:
         scene = _with_pad_feet(scene, foot_pad, sample["foot_positions"], jnp.deg2rad(sample["foot_angles_deg"]))
     A_hat, p_hat = statics.scene_rows(scene)  # (n k [+ 1], nc): feet, then the tail's F_N >= 0
-    k = lay.contacts[0][0]
+    k = lay.contacts[0].n_rows
     nz = _normal_scale(lay, foot_pad)
     blocks = A_hat[: n * k, : n * q]
 

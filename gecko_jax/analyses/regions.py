@@ -362,20 +362,13 @@ def region(
         ValueError: on a bad scene, plane (not two orthonormal vectors), box
             (min >= max), floor (< 0 or not finite) or tol, before any solve.
     """
-    check_scene(scene)
     P = check_plane(plane)
-    floor = check_floor(floor)
-    _check_rounds(tol, per_round, max_rounds)
-    dtype = load_dtype(dtype, scene)
-    shape = sc.batch_shape(scene)
-    n = int(np.prod(shape, dtype=int))
-    flat = jax.tree_util.tree_map(np.asarray, sc.broadcast_flat(scene, shape) if shape else scene)
+    floor, dtype, shape, n, flat = _checked_flat(scene, floor, tol, per_round, max_rounds, dtype)
     if box is None:
         ones = [jax.tree_util.tree_map(np.asarray, sc.take(flat, i)) for i in range(n)] if shape else [flat]
         boxes = np.stack([default_box(o, P) for o in ones])
     else:
-        b = np.asarray(box, float)
-        boxes = np.stack([check_box(bb) for bb in np.broadcast_to(b, (n, 4)).reshape(n, 4)])
+        boxes = _checked_boxes(box, n)
     beta = np.asarray(_com_beta(flat, jnp.asarray(P)))
     out = _project(flat, beta, boxes, floor, tol, per_round, max_rounds, dtype, P)
     return out if shape else out[0]
@@ -404,21 +397,31 @@ def project(
     Returns:
         :class:`Region` (``plane`` is ``None``; the coordinates are ``y``) or a list of them.
     """
+    floor, dtype, shape, n, flat = _checked_flat(scene, floor, tol, per_round, max_rounds, dtype)
+    B = as_finite("beta", beta)
+    if B.shape[-2:] != (2, 6):
+        raise ValueError(f"beta must have shape (..., 2, 6) (two load scalars' wrenches, N and N m); got {B.shape}")
+    B = np.broadcast_to(B, (n, 2, 6)).reshape(n, 2, 6)[..., np.asarray(scene.wrench_rows)]
+    boxes = _checked_boxes(box, n)
+    out = _project(flat, B if shape else B[0], boxes, floor, tol, per_round, max_rounds, dtype, None)
+    return out if shape else out[0]
+
+
+def _checked_flat(scene, floor, tol, per_round, max_rounds, dtype):
+    """:func:`region`'s and :func:`project`'s checks, then the scene flat on the host:
+    ``(floor, dtype, batch shape, batch size, flat scene)``."""
     check_scene(scene)
     floor = check_floor(floor)
     _check_rounds(tol, per_round, max_rounds)
     dtype = load_dtype(dtype, scene)
     shape = sc.batch_shape(scene)
-    n = int(np.prod(shape, dtype=int))
     flat = jax.tree_util.tree_map(np.asarray, sc.broadcast_flat(scene, shape) if shape else scene)
-    B = as_finite("beta", beta)
-    if B.shape[-2:] != (2, 6):
-        raise ValueError(f"beta must have shape (..., 2, 6) (two load scalars' wrenches, N and N m); got {B.shape}")
-    B = np.broadcast_to(B, (n, 2, 6)).reshape(n, 2, 6)[..., np.asarray(scene.wrench_rows)]
-    b = np.asarray(box, float)
-    boxes = np.stack([check_box(bb) for bb in np.broadcast_to(b, (n, 4)).reshape(n, 4)])
-    out = _project(flat, B if shape else B[0], boxes, floor, tol, per_round, max_rounds, dtype, None)
-    return out if shape else out[0]
+    return floor, dtype, shape, int(np.prod(shape, dtype=int)), flat
+
+
+def _checked_boxes(box, n: int) -> np.ndarray:
+    """``(n, 4)`` one checked box per scene of the batch, ``box`` broadcast."""
+    return np.stack([check_box(bb) for bb in np.broadcast_to(np.asarray(box, float), (n, 4)).reshape(n, 4)])
 
 
 def _project(flat, beta, boxes, floor, tol, per_round, max_rounds, dtype, plane):

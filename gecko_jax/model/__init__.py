@@ -10,7 +10,7 @@ The classes a user builds (``Robot``, ``Scene``, the contact models) are also to
 
 from typing import TYPE_CHECKING
 
-from . import cables, contact, legs, pads, robot, scene, statics, terrain, urdf, validation
+from . import cables, contact, legs, pads, robot, scene, statics, structure, terrain, urdf, validation
 
 if TYPE_CHECKING:
     from . import limit_surface
@@ -24,6 +24,7 @@ __all__ = [
     "robot",
     "scene",
     "statics",
+    "structure",
     "terrain",
     "urdf",
     "validation",

@@ -36,7 +36,7 @@ from .._typing import Leaf
 from ..numerics import dense
 from ..numerics.pytree import as_leaf, pytree_dataclass
 from . import statics
-from .contact import model_name
+from .contact import limit_rows, model_name
 from .scene import Contact, read_field
 from .validation import is_concrete
 
@@ -134,8 +134,7 @@ class Pad:
 
     def contacts(self) -> tuple:
         """The pad as the scene's contacts: one per tile (``"free"``) or one wrench contact."""
-        a, p = self.unit_rows()
-        n, k = a.shape[0], a.shape[1]
+        n = self.n_tiles
         if self.load_model == "free":
             x, Rt, A, p0 = (jnp.asarray(v) for v in (self.tile_positions, self.tile_rotations, self.A, self.p))
             return tuple(
@@ -144,7 +143,7 @@ class Pad:
                     Rt[i],
                     A[i],
                     p0[i],
-                    jnp.eye(3, dtype=a.dtype),
+                    jnp.eye(3, dtype=A.dtype),
                     self.margin_rows,
                     "contact",
                     f"{self.name}/{i}",
@@ -152,6 +151,8 @@ class Pad:
                 )
                 for i in range(n)
             )
+        a, p = self.unit_rows()
+        k = a.shape[1]
         Rp = self.rotation
         # Tile rows over a body-frame force: a_t R_t^T (rows "R a" as in statics).
         a_body = dense.product(a, jnp.swapaxes(self.tile_rotations, -1, -2))  # (n, k, 3)
@@ -357,21 +358,12 @@ def _grid_tiles(size, grid, position, R) -> np.ndarray:
 
 
 def _tile_rows(limit):
-    A, p = limit.rows(xp=np) if _takes_xp(limit) else limit.rows()
+    A, p = limit_rows(limit)
     return np.asarray(A, float), np.asarray(p, float)
 
 
 def _flags(margin_rows, k: int) -> tuple:
     return (bool(margin_rows),) * k if isinstance(margin_rows, (bool, np.bool_)) else tuple(margin_rows)
-
-
-def _takes_xp(limit) -> bool:
-    import inspect
-
-    try:
-        return "xp" in inspect.signature(limit.rows).parameters
-    except (TypeError, ValueError):
-        return False
 
 
 def tile_forces(pad: Pad, force, moment):
@@ -460,12 +452,12 @@ def pad_from_dict(d: dict, where: str = "pad") -> Pad:
 
 def _pad_indices(scene, pad: Pad) -> list:
     """The indices of ``pad``'s contacts in ``scene`` (found by name: ``name`` or ``name/i``)."""
-    names = [c.name for c in scene.contacts]
+    index = {c.name: i for i, c in enumerate(scene.contacts)}
     want = [f"{pad.name}/{i}" for i in range(pad.n_tiles)] if pad.load_model == "free" else [pad.name]
-    missing = [w for w in want if w not in names]
+    missing = [w for w in want if w not in index]
     if missing:
         raise ValueError(f"pad {pad.name!r}: the scene has no contact {missing[0]!r} (build it from pad.contacts())")
-    return [names.index(w) for w in want]
+    return [index[w] for w in want]
 
 
 def pad_tile_forces(scene, solution, pad: Pad):

@@ -48,6 +48,7 @@ import numpy as np
 from .._typing import Leaf
 from ..numerics.pytree import as_leaf, pytree_dataclass
 from .contact import Unilateral, model_name
+from .structure import ContactStructure, Structure
 
 __all__ = [
     "GRAVITY",
@@ -140,55 +141,6 @@ class Contact:
         return dataclasses.replace(self, **changes)
 
 
-@dataclasses.dataclass(frozen=True)
-class Structure:
-    """A scene's static structure: what one compilation of a solver covers (hashable, never traced).
-
-    Every solver and the step's planner key their compilations on it (with
-    their settings); :meth:`Scene.structure` gives it.
-
-    Attributes:
-        wrench_rows: the equilibrium rows kept (of force x, y, z, moment x, y, z).
-        contacts: per contact ``(n_rows, q, basis_frame, margin_rows, name)``:
-            its limit rows, force unknowns, basis frame, margin flags (one per
-            row) and label (:func:`from_robot` names its tail ``"tail"``).
-    """
-
-    wrench_rows: tuple
-    contacts: tuple
-
-    @property
-    def n_contacts(self) -> int:
-        return len(self.contacts)
-
-    @property
-    def n_rows(self) -> int:
-        return sum(c[0] for c in self.contacts)
-
-    @property
-    def n_unknowns(self) -> int:
-        """Force unknowns over all contacts (the length of ``C``)."""
-        return sum(c[1] for c in self.contacts)
-
-    @property
-    def mask(self) -> tuple:
-        """One float per row, contact by contact: 1.0 for a margin row, 0.0 for a hard row."""
-        return tuple(float(f) for c in self.contacts for f in c[3])
-
-    @property
-    def has_hard(self) -> bool:
-        return not all(self.mask)
-
-    @property
-    def lateral_internal(self) -> bool:
-        """False when some contact's force is confined by a body-frame (actuation) basis."""
-        return not any(c[2] == "body" for c in self.contacts)
-
-    @property
-    def names(self) -> tuple:
-        return tuple(c[4] for c in self.contacts)
-
-
 @pytree_dataclass(meta=("wrench_rows",))
 class Scene:
     """Contacts, gravity and mass: one margin problem (or a batch of one structure).
@@ -243,7 +195,8 @@ class Scene:
     def structure(self) -> Structure:
         """Static structure (hashable): what one compilation of the solver covers."""
         return Structure(
-            self.wrench_rows, tuple((c.n_rows, c.q, c.basis_frame, c.margin_rows, c.name) for c in self.contacts)
+            self.wrench_rows,
+            tuple(ContactStructure(c.n_rows, c.q, c.basis_frame, c.margin_rows, c.name) for c in self.contacts),
         )
 
     def replace(self, **changes) -> Scene:

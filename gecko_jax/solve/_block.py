@@ -75,8 +75,10 @@ def layout(structure: Structure) -> Layout:
     """The :class:`Layout` of a structure: contacts grouped by ``(rows, unknowns, margin flags)``, and
     apart where a wrench contact's (a pad's) ``(6, q)`` basis and 6-wide rows cannot stack with a point's."""
     keys: dict = {}
-    for i, (k, q, frame, flags, _) in enumerate(structure.contacts):
-        keys.setdefault((k, q, tuple(float(f) for f in flags), frame == "wrench"), []).append(i)
+    for i, c in enumerate(structure.contacts):
+        keys.setdefault((c.n_rows, c.q, tuple(float(f) for f in c.margin_rows), c.basis_frame == "wrench"), []).append(
+            i
+        )
     groups = tuple(Group(tuple(idx), k, q, flags) for (k, q, flags, _), idx in keys.items())
     z_of: dict = {}
     row_of: dict = {}
