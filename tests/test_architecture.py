@@ -3,8 +3,9 @@
 import-linter (``lint-imports``, run by ``.ci/run``; contracts in ``pyproject.toml``) checks that
 each layer imports only the layers below it and that a private module is imported only from
 inside its package. These tests add what it does not check: no module imports a private
-*name* (``_x``) from another subpackage, and every module's ``__all__`` names exist; and, for
-the tests, that no test module imports another (shared helpers live in ``tests/helpers.py``).
+*name* (``_x``) from another subpackage, every module's ``__all__`` names exist and no module
+passes :data:`MAX_LINES`; and, for the tests, that no test module imports another (shared helpers
+live in ``tests/helpers.py``).
 Reference: the source itself, parsed with :mod:`ast`; no tolerance (a rule holds or it does not).
 """
 
@@ -74,6 +75,31 @@ def test_the_rule_sees_a_crossing(tmp_path):
         "gecko_jax/model/probe.py:1 imports _mask from gecko_jax.solve._form",
         "sweeps/probe.py:1 imports _arr from gecko_jax.model.scene",
     ]
+
+
+#: Issue 41's bound on a module of the package or of the experiments: one concept a module.
+MAX_LINES = 600
+
+
+def _long_modules(root: pathlib.Path = ROOT, limit: int = MAX_LINES):
+    files = sorted((root / "gecko_jax").rglob("*.py")) + sorted((root / "sweeps").rglob("*.py"))
+    for path in files:
+        n = len(path.read_text().splitlines())
+        if n > limit:
+            yield f"{path.relative_to(root)}: {n} lines"
+
+
+def test_no_module_passes_the_line_bound():
+    assert list(_long_modules()) == []
+
+
+def test_the_line_bound_sees_a_long_module(tmp_path):
+    """The count is not vacuous: a module one line over the bound is reported, one at it is not."""
+    (tmp_path / "sweeps").mkdir()
+    (tmp_path / "gecko_jax" / "model").mkdir(parents=True)
+    (tmp_path / "gecko_jax" / "model" / "long.py").write_text("x = 1\n" * (MAX_LINES + 1))
+    (tmp_path / "sweeps" / "at.py").write_text("x = 1\n" * MAX_LINES)
+    assert list(_long_modules(tmp_path)) == [f"gecko_jax/model/long.py: {MAX_LINES + 1} lines"]
 
 
 def _test_module_imports(tests: pathlib.Path = ROOT / "tests"):

@@ -305,7 +305,7 @@ def test_one_structure_type_keys_the_solvers_and_the_step():
     """``Scene.structure()`` is what every compilation keys on: equal for two problems of one
     shape (other numbers, batches), different where a row flag or a basis differs, and the same
     object the step's planner (``gait``) builds for its samples' scenes."""
-    from gecko_jax.analyses import gait
+    from gecko_jax.analyses import _step_qp
     from gecko_jax.model import statics
 
     angles = np.asarray(gj.stickybot_angles(0.0, 180.0))
@@ -322,7 +322,7 @@ def test_one_structure_type_keys_the_solvers_and_the_step():
     assert fore_aft != st and not fore_aft.lateral_internal and fore_aft.n_unknowns == 4 * 2 + 1
     A, p = C.limit_rows(TABLE_I_25)
     for lat, want in ((True, st), (False, fore_aft)):
-        assert gait._structure(gj.stickybot(), np.asarray(A), np.asarray(p), lat) == want
+        assert _step_qp.step_structure(gj.stickybot(), np.asarray(A), np.asarray(p), lat) == want
 
 
 def test_gravity_magnitude_scales_the_load_and_is_written_to_scene_files():

@@ -18,6 +18,7 @@ import numpy as np
 from ..model import scene as sc
 from ..model import statics
 from ..model.scene import Scene
+from ..numerics import implicit
 from ..numerics.pytree import pytree_dataclass
 from ..solve import (
     BarrierSettings,
@@ -173,8 +174,7 @@ def _solve_loads_bwd(static, res, cts: _LoadOut):
             in_axes=(0, 0, 0, 0, 0, 0, pax),
         )(scn, bt, fl, C, y, lam_n, pinv)
 
-    _, vjp = jax.vjp(lag, scenes, beta, floor)
-    sc_bar, beta_bar, floor_bar = vjp(value_bar)
+    sc_bar, beta_bar, floor_bar = implicit.envelope_vjp(lambda th: lag(*th), (scenes, beta, floor), value_bar)
     zeros = jax.tree_util.tree_map(jnp.zeros_like, basis)
     # NOTE: direction, box and cap are not differentiated (their cotangents are zero): the value's
     # dependence on them is piecewise and the library's uses hold them fixed.

@@ -219,8 +219,7 @@ def _chunk_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
         def envelope(sc):
             return jax.vmap(lag, in_axes=(0, bax, 0, 0, 0))(sc, basis, C, d, lam)
 
-        _, vjp = jax.vjp(envelope, scenes)
-        (sc_bar,) = vjp(value_bar)
+        sc_bar = implicit.envelope_vjp(envelope, scenes, value_bar)
     else:
         t = settings.t_final
         nC = C.shape[1]
