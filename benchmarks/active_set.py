@@ -25,7 +25,7 @@ Columns: the exact solve's mean iterations; the share certified by the point's o
 set (what any guess can reach), by its predecessor's, and, for every other point along
 the last axis, by either neighbour's (a two-pass layout: solve the even points, guess the
 odd ones); the share of steps (last-axis indices) at which every run is certified: the
-warm-start layout (``BarrierSettings(warm_start=True)``, a step's runs side by side) saves
+warm-start layout (``Schedule(warm_start=True)``, a step's runs side by side) saves
 its step's interior-point loop only at those steps, since the loop runs until its slowest
 point stops. Counts, not timings: no row is timed.
 """

@@ -3,8 +3,8 @@
     python benchmarks/simplex.py [--batch 40960] [--robot stickybot|hexapod] [--repeats 5]
 
 ``gecko_jax.margin`` with ``BarrierSettings.exact(method="simplex")`` at several
-``chunk_size`` values (points a ``while_loop``), the solver's own choice
-(``chunk_size=None``: :func:`gecko_jax.solve.chunk_points`) and the exact interior point at
+``Schedule.loop_points`` values (points a ``while_loop``), the solver's own choice
+(``loop_points=None``: :func:`gecko_jax.solve.chunk_points`) and the exact interior point at
 its own choice beside it, on ``throughput.py``'s random configurations; one process pinned to
 ``--cores`` cores, each row compiled once, then timed in interleaved rounds after a warm-up
 pass, best of ``--repeats``. Also the pivots a point takes and a chunk takes (its slowest
@@ -48,15 +48,17 @@ def main():
     inc = jnp.asarray(rng.uniform(0, 180, n))
     ang = jnp.asarray(rng.uniform(-180, 180, (n, robot.n_feet)))
     structure = scene.from_robot(robot, ADH, 0.0, np.zeros(robot.n_feet)).structure()
-    rows = [(f"simplex, chunks of {k}", gj.BarrierSettings.exact(method="simplex", chunk_size=k)) for k in ARGS.chunks]
     own = gj.BarrierSettings.exact(method="simplex")
     interior = gj.BarrierSettings.exact()
-    rows.append((f"simplex, its own chunks ({solver.chunk_points(n, structure, own)})", own))
-    rows.append((f"interior point, its own chunks ({solver.chunk_points(n, structure, interior)})", interior))
+    rows = [(f"simplex, chunks of {k}", own, gj.Schedule(loop_points=k)) for k in ARGS.chunks]
+    rows.append((f"simplex, its own chunks ({solver.chunk_points(n, structure, own)})", own, gj.Schedule()))
+    rows.append(
+        (f"interior point, its own chunks ({solver.chunk_points(n, structure, interior)})", interior, gj.Schedule())
+    )
     rounds = Rounds()
     fns = []
-    for _, settings in rows:
-        f = jax.jit(lambda i, a, s=settings: gj.solve_margin(robot, ADH, i, a, settings=s))
+    for _, settings, schedule in rows:
+        f = jax.jit(lambda i, a, s=settings, h=schedule: gj.solve_margin(robot, ADH, i, a, settings=s, schedule=h))
         fns.append(f)
         rounds.add(lambda f=f: jax.block_until_ready(f(inc, ang)))
     rounds.run(ARGS.repeats)
@@ -67,10 +69,10 @@ def main():
         f"best of {ARGS.repeats} interleaved rounds after a warm-up"
     )
     print(f"{'row':<44}{'us a point':>11}{'steps a point':>14}{'a chunk':>9}{'flagged':>9}{'max |d - interior|':>20}")
-    for k, ((name, settings), f) in enumerate(zip(rows, fns, strict=True)):
+    for k, ((name, settings, schedule), f) in enumerate(zip(rows, fns, strict=True)):
         sol = f(inc, ang)
         it = np.asarray(sol.iterations)
-        chunk = solver.chunk_points(n, structure, settings)
+        chunk = solver.chunk_points(n, structure, settings, schedule=schedule)
         per_chunk = it[: n - n % chunk].reshape(-1, chunk).max(1).mean()
         diff = np.nanmax(np.abs(np.asarray(sol.margin) - np.asarray(ref.margin)))
         print(

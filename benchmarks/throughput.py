@@ -16,7 +16,7 @@ speed reaches every row alike. Rows:
   smoothed margin (default settings) and the exact LP mode (the interior point,
   and float64 also the simplex: ``BarrierSettings.exact(method="simplex")``), on one host
   device and split over all host devices (one per core); float64 and float32
-  smoothed also in a pool of slots (``BarrierSettings(refill=True)``, opt-in:
+  smoothed also in a pool of slots (``Schedule(refill=True)``, opt-in:
   it adds compile time), for the pool's ratio over chunks in the same run;
 * published peers, where installed (``pip install -e ".[bench]"``): qpax
   (batched differentiable JAX interior point, the LP as a QP with ``Q = 0``)
@@ -37,7 +37,6 @@ one pinned to a core), so a per-core figure needs ``--cores 1``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
 import os
 import platform
@@ -223,11 +222,13 @@ def highspy_loop(lp, inc, ang):
     return out
 
 
-def jax_fns(dtype, settings, devices):
-    def f(i, a):
-        return gj.margin(ROBOT, ADH, i, a, settings=settings, dtype=dtype)
+def jax_fns(dtype, settings, devices, schedule=None):
+    kw = dict(settings=settings, schedule=schedule, dtype=dtype)
 
-    g = jax.grad(lambda i, a: jnp.nansum(gj.margin(ROBOT, ADH, i, a, settings=settings, dtype=dtype)), argnums=(0, 1))
+    def f(i, a):
+        return gj.margin(ROBOT, ADH, i, a, **kw)
+
+    g = jax.grad(lambda i, a: jnp.nansum(gj.margin(ROBOT, ADH, i, a, **kw)), argnums=(0, 1))
     if devices > 1:
         from jax.sharding import Mesh
         from jax.sharding import PartitionSpec as P
@@ -298,16 +299,19 @@ def main():
     binc, bang = problems(args.batch, seed=1)
     binc[: args.check], bang[: args.check] = inc[: args.check], ang[: args.check]
 
-    # "pool": BarrierSettings.refill on, a stopped point's slot taking the batch's next point,
+    # "pool": Schedule.refill on, a stopped point's slot taking the batch's next point,
     # for the pool's ratio over the default's chunks in the same run.
     def smoothed(dtype, refill=False):
-        return dataclasses.replace(gj.BarrierSettings.for_dtype(dtype), refill=refill)
+        return gj.BarrierSettings.for_dtype(dtype), gj.Schedule(refill=refill)
 
-    modes = [  # (row name, the settings of a dtype; None: no row, the exact mode is float64 only)
+    def exact(settings):
+        return lambda dtype: (settings, gj.Schedule()) if dtype == jnp.float64 else None
+
+    modes = [  # (row name, the (settings, schedule) of a dtype; None: no row, the exact mode is float64 only)
         ("smoothed", smoothed),
         ("smoothed pool", functools.partial(smoothed, refill=True)),
-        ("exact LP", lambda dtype: gj.BarrierSettings.exact() if dtype == jnp.float64 else None),
-        ("exact LP simplex", lambda dtype: SIMPLEX if dtype == jnp.float64 else None),
+        ("exact LP", exact(gj.BarrierSettings.exact())),
+        ("exact LP simplex", exact(SIMPLEX)),
     ]
     device_counts = sorted({1, n_dev})
     pairs = []  # (forward row, gradient row): the note's grad/fwd
@@ -319,7 +323,7 @@ def main():
             if st is None:
                 continue
             for dev in device_counts:
-                f, g = jax_fns(dtype, st, dev)
+                f, g = jax_fns(dtype, st[0], dev, schedule=st[1])
                 out = np.asarray(f(i, a), float)
                 err = float(np.nanmax(np.abs(out[: args.check] - ref)))
                 flagged = float(np.mean(np.isnan(out)))

@@ -1,4 +1,4 @@
-"""Warm starts along a grid axis (``BarrierSettings(warm_start=True)``), measured in one process.
+"""Warm starts along a grid axis (``Schedule(warm_start=True)``), measured in one process.
 
     python benchmarks/warm_start.py [--repeats 5] [--lp 1000] [--cores K]
 
@@ -56,8 +56,8 @@ from throughput import ADH, ROBOT, DenseLP, problems, scipy_loop  # noqa: E402
 import gecko_jax as gj  # noqa: E402
 from gecko_jax.solve import reference  # noqa: E402
 
-COLD = gj.BarrierSettings()
-WARM = gj.BarrierSettings(warm_start=True)
+COLD = gj.Schedule()
+WARM = gj.Schedule(warm_start=True)
 
 
 def grids():
@@ -99,8 +99,8 @@ def main():
         inc_j, ang_j = jnp.asarray(inc), jnp.asarray(ang)
         size = inc.size
 
-        def solver(settings, lateral=lateral):
-            return jax.jit(lambda i, a: gj.solve_margin(ROBOT, ADH, i, a, lateral_internal=lateral, settings=settings))
+        def solver(schedule, lateral=lateral):
+            return jax.jit(lambda i, a: gj.solve_margin(ROBOT, ADH, i, a, lateral_internal=lateral, schedule=schedule))
 
         fns = {"cold": solver(COLD), "warm": solver(WARM)}
         sols = {k: jax.block_until_ready(f(inc_j, ang_j)) for k, f in fns.items()}  # warm-up (compiles)

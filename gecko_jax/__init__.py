@@ -28,7 +28,7 @@ from .model.pads import Pad, tiled_pad
 from .model.robot import AngleMap, Robot, stickybot, stickybot_angles
 from .model.scene import Contact, Scene
 from .model.urdf import load_urdf
-from .solve.settings import BarrierSettings
+from .solve.settings import BarrierSettings, Schedule
 from .solve.solution import SceneSolution, Status
 from .workflows.devices import use_host_devices
 
@@ -61,6 +61,7 @@ __all__ = [
     "front_adhesion",
     "lp_scene",
     "BarrierSettings",
+    "Schedule",
     "MarginSolution",
     "margin",
     "solve_margin",

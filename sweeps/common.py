@@ -31,6 +31,7 @@ def run_options(cfg: Config, **overrides):
 
     args = dict(
         settings=cfg.solver.settings(),
+        schedule=cfg.solver.schedule(),
         dtype=cfg.solver.dtype,
         precision=cfg.solver.precision,
         chunk_size=cfg.solver.chunk_size,

@@ -15,7 +15,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from gecko_jax.model.robot import STICKYBOT_FOOT_POSITIONS, STICKYBOT_MASS, STICKYBOT_TAIL_POSITION
-from gecko_jax.solve import BarrierSettings
+from gecko_jax.solve import BarrierSettings, Schedule
 
 from .motion_sections import MotionConfig
 from .pads_sections import PadsConfig
@@ -39,6 +39,7 @@ from .sections import (
 
 # Defaults live in the library; the schema reads them rather than copying them.
 _BARRIER = BarrierSettings()
+_SCHEDULE = Schedule()
 
 __all__ = ["Config", "ConfigError", "ExperimentConfig", "design_space", "gait_step_kwargs", "shipped_robot", "validate"]
 
@@ -237,18 +238,19 @@ class AdhesionConfig:
 
 @dataclass
 class SolverConfig:
-    """gecko_jax.BarrierSettings plus where and how to run (dtype, devices, progress)."""
+    """gecko_jax.BarrierSettings (what each point computes) and gecko_jax.Schedule (how a call's
+    points are solved), plus where and how to run (dtype, calls, devices, progress)."""
 
     dtype: str = "float64"
     t_final: float | None = None  # None: the dtype's default (2e4 float64, 5e3 float32); .inf: exact LP
     max_iter: int | None = None  # None: the dtype's default (40 float64, 80 float32)
     chunk_size: int = 2048  # points per solver call
-    loop_chunk: int | None = None  # points per while_loop (BarrierSettings.chunk_size); None: cache-sized
+    loop_chunk: int | None = None  # points per while_loop (Schedule.loop_points); None: cache-sized
     devices: int | None = None  # None: all jax.devices() (one host device per core)
     progress: bool = True
     precision: str | None = None  # "mixed": float32, then float64 at the points float32 flags
-    warm_start: bool = _BARRIER.warm_start  # each point from its predecessor on the grid's last axis (smoothed mode)
-    refill: bool = _BARRIER.refill  # one pool of slots per call (BarrierSettings.refill): pays past ~10^6 points
+    warm_start: bool = _SCHEDULE.warm_start  # each point from its predecessor on the grid's last axis (smoothed mode)
+    refill: bool = _SCHEDULE.refill  # one pool of slots per call (Schedule.refill): pays past ~10^6 points
     method: str = _BARRIER.method  # the exact LP's solver: "interior" or "simplex" (BarrierSettings.method)
 
     def __post_init__(self):
@@ -263,9 +265,9 @@ class SolverConfig:
         if self.devices is not None and self.devices < 1:
             raise ConfigError(f"solver.devices must be >= 1 or null (all); got {self.devices}")
         try:
-            self.settings()
+            self.schedule()
         except ValueError as e:
-            raise ConfigError("solver." + str(e).replace("BarrierSettings.", "")) from None
+            raise ConfigError("solver." + str(e).replace("BarrierSettings.", "").replace("Schedule.", "")) from None
 
     def settings(self):
         import gecko_jax as gj
@@ -276,13 +278,24 @@ class SolverConfig:
         settings = gj.BarrierSettings(
             t_final=base.t_final if self.t_final is None else float(self.t_final),
             max_iter=base.max_iter if self.max_iter is None else self.max_iter,
-            chunk_size=None if self.loop_chunk is None else int(self.loop_chunk),
-            warm_start=bool(self.warm_start),
-            refill=bool(self.refill),
             method=str(self.method),
         )
         check_settings(settings, first)
         return settings
+
+    def schedule(self):
+        """The :class:`gecko_jax.Schedule` of ``loop_chunk``, ``warm_start`` and ``refill``, checked
+        against :meth:`settings` (raises ``ValueError`` naming the field)."""
+        import gecko_jax as gj
+        from gecko_jax.solve import check_schedule
+
+        schedule = gj.Schedule(
+            loop_points=None if self.loop_chunk is None else int(self.loop_chunk),
+            warm_start=bool(self.warm_start),
+            refill=bool(self.refill),
+        )
+        check_schedule(schedule, self.settings())
+        return schedule
 
 
 @dataclass

@@ -32,7 +32,7 @@ def _models(cfg: Config):
 def _solve(cfg: Config, batch):
     import gecko_jax as gj
 
-    return gj.solve_scene(batch, settings=cfg.solver.settings(), dtype=cfg.solver.dtype)
+    return gj.solve_scene(batch, settings=cfg.solver.settings(), schedule=cfg.solver.schedule(), dtype=cfg.solver.dtype)
 
 
 def _check_highs(batch, sol, idx):

@@ -118,7 +118,7 @@ def test_exact_mode_takes_the_nullspace_form():
     assert _form.form_of(st, gj.BarrierSettings(), jnp.float32) == "nullspace"
     assert _form.form_of(small, gj.BarrierSettings(), jnp.float64) == "nullspace"
     assert _form.form_of(st, gj.BarrierSettings.exact()) == "nullspace"
-    assert _form.form_of(st, gj.BarrierSettings(refill=True)) == "nullspace"
+    assert _form.form_of(st, gj.BarrierSettings(), jnp.float64, gj.Schedule(refill=True)) == "nullspace"
 
 
 SMOOTHED = gj.BarrierSettings()

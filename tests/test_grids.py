@@ -70,13 +70,13 @@ def test_grid_equals_direct_margin_calls():
 
 @pytest.mark.full
 def test_warm_started_grid_equals_the_cold_one():
-    # settings.warm_start: each call holds whole runs of the last axis (rear), solved along
+    # Schedule.warm_start: each call holds whole runs of the last axis (rear), solved along
     # it; structure axes (tail) run apart. Reference: the cold grid and direct margin calls.
     rb, am = gj.stickybot(), AngleMap.stickybot()
     axes = {"tail": [1, 0], "front": np.arange(0.0, 91.0, 30.0), "rear": np.arange(0.0, 181.0, 10.0)}
     spec = sweeps.GridSpec(rb, TABLE_I_25, axes, angle_map=am, incline_deg=90.0, fields=["iterations"])
     cold = sweeps.grid(spec, QUIET)
-    warm = sweeps.grid(spec, sweeps.RunOptions(settings=gj.BarrierSettings(warm_start=True), progress=False))
+    warm = sweeps.grid(spec, sweeps.RunOptions(schedule=gj.Schedule(warm_start=True), progress=False))
     assert bool(warm["converged"].all()) and bool(cold["converged"].all())
     # The same barrier point (rounding: measured 5e-15 N on Fig. 8's map).
     np.testing.assert_allclose(warm["margin"].values, cold["margin"].values, rtol=0, atol=1e-9)

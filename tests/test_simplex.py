@@ -177,7 +177,6 @@ def test_the_pivot_cap_flags_and_never_returns_a_number():
     [
         ({"method": "lp"}, "method must be one of"),
         ({"method": "simplex", "t_final": 2e4}, "needs t_final = inf"),
-        ({"method": "simplex", "t_final": float("inf"), "refill": True}, "refill serves the interior point"),
     ],
 )
 def test_bad_method_settings_name_the_field(kw, match):

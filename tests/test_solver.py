@@ -229,8 +229,7 @@ def test_chunked_equals_unchunked():
     rb = gj.stickybot()
     rng = np.random.default_rng(2)
     inc, ang = rng.uniform(0, 180, 50), rng.uniform(-180, 180, (50, 4))
-    small = dataclasses.replace(gj.BarrierSettings(), chunk_size=16)
-    a = gj.margin(rb, TABLE_I_25, inc, ang, settings=small)
+    a = gj.margin(rb, TABLE_I_25, inc, ang, schedule=gj.Schedule(loop_points=16))
     b = gj.margin(rb, TABLE_I_25, inc, ang)
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-12)
 
@@ -252,7 +251,7 @@ def _solutions_equal(a, b):
     ],
 )
 def test_pool_refill_equals_the_chunk_by_chunk_solve(kind, monkeypatch):
-    """A batch of several chunks runs in one pool of ``chunk_size`` slots (``refill=True``,
+    """A batch of several chunks runs in one pool of ``loop_points`` slots (``refill=True``,
     opt-in), a stopped point's slot taking the next point. Law: every point takes the
     same steps from the same start as in its own chunk, so the pool equals the chunk-by-chunk
     solve (``refill=False``, the default, each chunk's ``while_loop`` on its own) bit for bit: margins,
@@ -275,26 +274,26 @@ def test_pool_refill_equals_the_chunk_by_chunk_solve(kind, monkeypatch):
     if kind == "groups":
         monkeypatch.setattr(_schedule, "POOL_CHUNKS", 16)
         size = 8
-    pool, chunks = (dataclasses.replace(base, chunk_size=size, refill=r) for r in (True, False))
+    pool, chunks = (gj.Schedule(loop_points=size, refill=r) for r in (True, False))
     if kind == "per-point basis":
         cases = [c for c in random_cases(seed=12, count=4000) if structure(c) == (4, True, True)]
         _, batch = grouped_scenes(cases[:n])[0]
         assert gj.model.scene.batch_shape(batch)[0] > solver.LATENCY_BATCH
-        a, b = (gj.solve_scene(batch, settings=s) for s in (pool, chunks))
+        a, b = (gj.solve_scene(batch, settings=base, schedule=s) for s in (pool, chunks))
         _solutions_equal(a, b)
         assert int(np.max(np.asarray(a.iterations))) > int(np.min(np.asarray(a.iterations)))
         return
     rb = gj.stickybot(tail_formulation="support") if kind == "hard rows" else gj.stickybot()
-    a, b = (gj.solve_margin(rb, TABLE_I_25, inc, ang, settings=s) for s in (pool, chunks))
+    a, b = (gj.solve_margin(rb, TABLE_I_25, inc, ang, settings=base, schedule=s) for s in (pool, chunks))
     _solutions_equal(a, b)
     assert int(np.sum(np.asarray(a.converged))) > 0.9 * n
     if kind != "margin rows":
-        _pool_gradient_equals_the_chunks(rb, inc, ang, pool, chunks)
+        _pool_gradient_equals_the_chunks(rb, inc, ang, pool, chunks, base)
 
 
-def _pool_gradient_equals_the_chunks(rb, inc, ang, pool, chunks):
-    def total(angles, settings):
-        return jnp.sum(jnp.nan_to_num(gj.margin(rb, TABLE_I_25, inc, angles, settings=settings)))
+def _pool_gradient_equals_the_chunks(rb, inc, ang, pool, chunks, settings=None):
+    def total(angles, schedule):
+        return jnp.sum(jnp.nan_to_num(gj.margin(rb, TABLE_I_25, inc, angles, settings=settings, schedule=schedule)))
 
     grads = [np.asarray(jax.jit(jax.grad(total), static_argnums=1)(jnp.asarray(ang), s)) for s in (pool, chunks)]
     assert np.any(grads[0] != 0.0)
@@ -313,16 +312,16 @@ def test_pool_refill_gradient_equals_the_chunk_by_chunk_gradient():
     rng = np.random.default_rng(5)
     n = solver.LATENCY_BATCH + 44
     inc, ang = rng.uniform(0, 180, n), rng.uniform(-180, 180, (n, 4))
-    pool, chunks = (dataclasses.replace(gj.BarrierSettings(), chunk_size=16, refill=r) for r in (True, False))
+    pool, chunks = (gj.Schedule(loop_points=16, refill=r) for r in (True, False))
     _pool_gradient_equals_the_chunks(gj.stickybot(), inc, ang, pool, chunks)
 
 
 @pytest.mark.parametrize("size", [1, 200, 481, 482, 2048, 40_000, 100_003])
 def test_cache_sized_chunks_cover_the_batch_evenly(size):
-    """``chunk_points`` with ``chunk_size=None`` (CPU): chunks of at most CHUNK_ELEMENTS
+    """``chunk_points`` with ``loop_points=None`` (CPU): chunks of at most CHUNK_ELEMENTS
     elements of B (StickyBot: 17 rows x 8 unknowns = 481 points, plus the rounding to 8),
     equal, covering the batch, and padded by fewer than 8 points a chunk; one chunk
-    (unpadded) when the batch fits; a set chunk_size is taken as it is."""
+    (unpadded) when the batch fits; a set ``Schedule.loop_points`` is taken as it is."""
     from gecko_jax import solve as solver
     from gecko_jax.model import scene
 
@@ -335,7 +334,7 @@ def test_cache_sized_chunks_cover_the_batch_evenly(size):
         assert chunk == size
     else:
         assert chunk % 8 == 0 and chunk <= target + 8 and n_chunks * chunk - size < 8 * n_chunks
-    assert solver.chunk_points(size, structure, gj.BarrierSettings(chunk_size=300)) == 300
+    assert solver.chunk_points(size, structure, gj.BarrierSettings(), schedule=gj.Schedule(loop_points=300)) == 300
 
 
 def test_latency_and_throughput_paths_agree():
@@ -666,9 +665,9 @@ def test_bad_precision_names_the_field(kw, match):
 
 
 # ----------------------------------------------------------------------------
-# Warm starts along the batch's last axis (BarrierSettings.warm_start).
+# Warm starts along the batch's last axis (Schedule.warm_start).
 
-WARM = gj.BarrierSettings(warm_start=True)
+WARM = gj.Schedule(warm_start=True)
 
 
 def _orientation_map(step_front=10.0, step_rear=5.0):
@@ -681,7 +680,7 @@ def _orientation_map(step_front=10.0, step_rear=5.0):
 def test_warm_start_solves_the_same_barrier_point_in_fewer_iterations():
     rb, ang = gj.stickybot(), _orientation_map()
     cold = gj.solve_margin(rb, TABLE_I_25, 90.0, ang)
-    warm = gj.solve_margin(rb, TABLE_I_25, 90.0, ang, settings=WARM)
+    warm = gj.solve_margin(rb, TABLE_I_25, 90.0, ang, schedule=WARM)
     assert np.all(np.asarray(warm.converged)) and np.all(np.asarray(cold.converged))
     # Both stop a full Newton step after a decrement of 1e-5 at the same barrier point: their
     # margins differ by rounding (measured 5e-15 N on Fig. 8's full map), far below 1e-9 N.
@@ -703,11 +702,11 @@ def test_warm_start_gradient_equals_the_cold_one():
     # the two agree to the points' rounding (measured 6.6e-13 of a gradient of 160).
     ang = jnp.asarray(_orientation_map(30.0, 15.0))
 
-    def total(fp, settings):
-        return jnp.sum(gj.margin(gj.stickybot(foot_positions=fp), TABLE_I_25, 90.0, ang, settings=settings))
+    def total(fp, schedule):
+        return jnp.sum(gj.margin(gj.stickybot(foot_positions=fp), TABLE_I_25, 90.0, ang, schedule=schedule))
 
     fp = jnp.asarray(gj.model.robot.STICKYBOT_FOOT_POSITIONS)
-    g_cold = np.asarray(jax.grad(total)(fp, gj.BarrierSettings()))
+    g_cold = np.asarray(jax.grad(total)(fp, gj.Schedule()))
     g_warm = np.asarray(jax.jit(jax.grad(total), static_argnums=1)(fp, WARM))
     np.testing.assert_allclose(g_warm, g_cold, rtol=0, atol=1e-8 * np.abs(g_cold).max())
 
@@ -718,7 +717,7 @@ def test_warm_start_from_far_neighbours_falls_back_to_cold():
     rng = np.random.default_rng(21)
     inc, ang = rng.uniform(0, 180, (4, 40)), rng.uniform(-180, 180, (4, 40, 4))
     cold = gj.solve_margin(gj.stickybot(), TABLE_I_25, inc, ang)
-    warm = gj.solve_margin(gj.stickybot(), TABLE_I_25, inc, ang, settings=WARM)
+    warm = gj.solve_margin(gj.stickybot(), TABLE_I_25, inc, ang, schedule=WARM)
     np.testing.assert_array_equal(np.asarray(warm.converged), np.asarray(cold.converged))
     np.testing.assert_array_equal(np.asarray(warm.iterations), np.asarray(cold.iterations))
     np.testing.assert_allclose(np.asarray(warm.margin), np.asarray(cold.margin), rtol=0, atol=1e-12)
@@ -727,11 +726,57 @@ def test_warm_start_from_far_neighbours_falls_back_to_cold():
 @pytest.mark.parametrize(
     "kw, match",
     [
-        (dict(t_final=float("inf"), warm_start=True), r"warm_start needs smoothed mode"),
-        (dict(warm_start=1), r"warm_start must be True or False"),
-        (dict(refill="yes"), r"refill must be True or False"),
+        (dict(warm_start=1), r"Schedule.warm_start must be True or False"),
+        (dict(refill="yes"), r"Schedule.refill must be True or False"),
+        (dict(loop_points=0), r"Schedule.loop_points must be an integer >= 1 or None"),
+        (dict(loop_points=True), r"Schedule.loop_points must be an integer >= 1 or None"),
     ],
 )
-def test_bad_warm_start_names_the_field(kw, match):
+def test_bad_schedule_names_the_field(kw, match):
     with pytest.raises(ValueError, match=match):
-        gj.BarrierSettings(**kw)
+        gj.Schedule(**kw)
+
+
+def test_a_schedule_the_settings_cannot_run_is_refused_before_any_solve():
+    """A warm start asks for the smoothed barrier point (its neighbour's start); the exact LP
+    refuses it, as the simplex refuses the pool, naming both fields, from every entry point."""
+    exact = gj.BarrierSettings.exact()
+    with pytest.raises(ValueError, match=r"Schedule.warm_start needs smoothed mode"):
+        gj.solve_margin(gj.stickybot(), TABLE_I_25, 90.0, np.zeros(4), settings=exact, schedule=WARM)
+    scene = gj.model.scene.from_robot(gj.stickybot(), TABLE_I_25, 90.0, np.zeros(4))
+    simplex = gj.BarrierSettings.exact(method="simplex")
+    with pytest.raises(ValueError, match=r"Schedule.refill serves the interior point"):
+        gj.solve_scene(scene, settings=simplex, schedule=gj.Schedule(refill=True))
+    with pytest.raises(TypeError, match=r"schedule must be a gecko_jax.Schedule"):
+        gj.solve_scene(scene, schedule=gj.BarrierSettings())
+
+
+def test_every_solution_speaks_the_one_status():
+    """Every solution type answers ``status`` in :class:`gecko_jax.solve.Status` codes. Reference:
+    the solution's own certificate flag (``converged``): an engine solve proves its value or
+    nothing, so ``SOLVED`` where converged and ``NOT_CONVERGED`` elsewhere (a 2-iteration cap
+    leaves every point unproven); the step keeps its own field (it also names infeasible
+    releases and unreachable floors)."""
+    from gecko_jax.analyses import capacity, committed, gait, loads, regions, risk
+    from gecko_jax.solve import Certified, Status, barrier_qp
+
+    kinds = (
+        gj.SceneSolution,
+        gj.MarginSolution,
+        loads.LoadSolution,
+        capacity.CapacitySolution,
+        regions.SupportSolution,
+        committed.CommittedProbability,
+        risk.Contingency,
+        barrier_qp.QPSolution,
+    )
+    assert all(issubclass(k, Certified) for k in kinds)
+    assert "status" in {f.name for f in dataclasses.fields(gait.StepSolution)}
+    inc, ang = np.array([90.0, 150.0]), np.zeros((2, 4))
+    ok = gj.solve_margin(gj.stickybot(), TABLE_I_25, inc, ang)
+    capped = gj.solve_margin(gj.stickybot(), TABLE_I_25, inc, ang, settings=gj.BarrierSettings(max_iter=2))
+    assert np.all(np.asarray(ok.converged)) and not np.any(np.asarray(capped.converged))
+    np.testing.assert_array_equal(np.asarray(ok.status), int(Status.SOLVED))
+    np.testing.assert_array_equal(np.asarray(capped.status), int(Status.NOT_CONVERGED))
+    traced = jax.jit(lambda i: gj.solve_margin(gj.stickybot(), TABLE_I_25, i, ang).status)(jnp.asarray(inc))
+    assert traced.dtype == jnp.int32 and np.array_equal(np.asarray(traced), np.asarray(ok.status))

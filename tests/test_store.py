@@ -5,7 +5,6 @@ References: the in-memory ``sweeps.grid`` (the same blocks give the same bits), 
 (a resumed store must equal it bit for bit), and the single-process run (the sharded store must equal it).
 """
 
-import dataclasses
 import importlib.util
 import os
 import signal
@@ -91,12 +90,11 @@ def test_spec_and_options_are_checked_on_construction():
         sweeps.grid(gj.stickybot())
     o = sweeps.RunOptions(precision="mixed")  # resolved: float64 results, float32's settings
     assert o.dtype == np.float64 and o.settings == gj.BarrierSettings.for_dtype(np.float32)
-    # Calls of CALL_POINTS points by default; a solver chunk set in the settings sizes them instead.
-    assert o.chunk_size == sweeps.CALL_POINTS and o.settings.chunk_size is None
-    fixed = dataclasses.replace(gj.BarrierSettings(), chunk_size=300)
-    assert sweeps.RunOptions(settings=fixed).chunk_size == 300
-    with pytest.raises(ValueError, match=r"BarrierSettings.chunk_size must be an integer >= 1 or None"):
-        gj.BarrierSettings(chunk_size=0)
+    # Calls of CALL_POINTS points by default; a solver loop set in the schedule sizes them instead.
+    assert o.chunk_size == sweeps.CALL_POINTS and o.schedule == gj.Schedule()
+    assert sweeps.RunOptions(schedule=gj.Schedule(loop_points=300)).chunk_size == 300
+    with pytest.raises(ValueError, match=r"Schedule.warm_start needs smoothed mode"):
+        sweeps.RunOptions(settings=gj.BarrierSettings.exact(), schedule=gj.Schedule(warm_start=True))
 
 
 def test_complete_store_opens_with_plain_xarray_silently(tmp_path):

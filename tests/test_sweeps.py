@@ -58,9 +58,11 @@ def test_solver_config_defaults_to_the_dtypes_settings(overrides, dtype):
     got = compose_config(overrides).solver.settings()
     assert (got.max_iter, got.t_final) == (want.max_iter, want.t_final)
     assert compose_config([*overrides, "solver.max_iter=12"]).solver.settings().max_iter == 12
-    # The booleans reach the settings as given (defaults off).
-    assert (got.warm_start, got.refill) == (False, False)
-    assert compose_config([*overrides, "solver.refill=true"]).solver.settings().refill is True
+    # The booleans reach the schedule as given (defaults off), loop_chunk its loops.
+    sched = compose_config(overrides).solver.schedule()
+    assert sched == gj.Schedule(loop_points=None, warm_start=False, refill=False)
+    assert compose_config([*overrides, "solver.refill=true"]).solver.schedule().refill is True
+    assert compose_config([*overrides, "solver.loop_chunk=64"]).solver.schedule().loop_points == 64
 
 
 @pytest.mark.parametrize(
@@ -269,11 +271,11 @@ diff(sweeps.evaluate(rb, ad, inc, ang, options=opts(1, 64)), sweeps.evaluate(rb,
 spec = sweeps.GridSpec(rb, ad, {"com_dx": np.linspace(-0.1, 0.1, 7), "incline_deg": [30.0, 160.0], "f_max": [2.0, 3.0]})
 diff(sweeps.grid(spec, opts(1, 8)), sweeps.grid(spec, opts(2, 8)))
 # Warm starts along an orientation map's last axis (the scan's carries under shard_map).
-warm = gj.BarrierSettings(warm_start=True)
+warm = gj.Schedule(warm_start=True)
 am = gj.AngleMap.stickybot()
 axes = {"front": [0.0, 30.0], "rear": np.arange(0.0, 181.0, 20.0)}
 spec = sweeps.GridSpec(rb, ad, axes, angle_map=am, incline_deg=90.0)
-diff(sweeps.grid(spec, opts(1, 64)), sweeps.grid(spec, dataclasses.replace(opts(2, 64), settings=warm)))
+diff(sweeps.grid(spec, opts(1, 64)), sweeps.grid(spec, dataclasses.replace(opts(2, 64), schedule=warm)))
 """
 
 

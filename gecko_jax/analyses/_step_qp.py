@@ -33,7 +33,7 @@ class GaitSettings:
             ``m / t_final`` (N for the margin, N^2 for the effort; ``m`` active rows).
         max_iter: Newton steps per phase (feasibility, max margin, least effort).
         growth: factor of the barrier schedule (t grows by it once centred).
-        chunk_size: samples per compiled solve: every call is cut into (padded)
+        chunk_samples: samples per compiled solve: every call is cut into (padded)
             chunks of this size, so steps of any length share one compilation.
         phase1_eps: weight (1/N^2 relative to the feasibility margin, N) of
             the small proximal term that keeps the feasibility phase's Newton
@@ -44,12 +44,12 @@ class GaitSettings:
     max_iter: int = 400
     growth: float = 10.0
     phase1_eps: float = 1e-6
-    chunk_size: int = 64
+    chunk_samples: int = 64
 
     def __post_init__(self):
         QPSettings(t_final=self.t_final, max_iter=self.max_iter, growth=self.growth)
-        if int(self.chunk_size) < 1:
-            raise ValueError(f"GaitSettings.chunk_size must be >= 1; got {self.chunk_size}")
+        if int(self.chunk_samples) < 1:
+            raise ValueError(f"GaitSettings.chunk_samples must be >= 1; got {self.chunk_samples}")
         if not self.phase1_eps > 0:
             raise ValueError(f"GaitSettings.phase1_eps must be > 0; got {self.phase1_eps}")
 

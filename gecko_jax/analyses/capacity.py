@@ -14,6 +14,7 @@ from ..model import scene as sc
 from ..model.scene import Scene
 from ..model.validation import as_finite, check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
+from ..solve import Certified
 from .loads import ACTIVE, load_dtype, solve_loads_unchecked
 from .regions import check_direction, check_floor
 
@@ -28,7 +29,7 @@ CAPACITY_KINDS = {"force": "N", "payload": "kg", "acceleration": "m/s^2"}
 
 
 @pytree_dataclass
-class CapacitySolution:
+class CapacitySolution(Certified):
     """The largest load at which every margin row still holds ``>= floor``; batch shape ``(...)`` in front.
 
     Attributes:

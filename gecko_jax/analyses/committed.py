@@ -23,7 +23,7 @@ from ..model import statics
 from ..model.scene import Scene
 from ..model.validation import check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
-from ..solve import BarrierSettings
+from ..solve import BarrierSettings, Certified
 from .margin import solve_scene
 from .risk import check_p_std
 
@@ -46,7 +46,7 @@ CONVERGED = 1e-16
 
 
 @pytree_dataclass
-class CommittedProbability:
+class CommittedProbability(Certified):
     """:func:`committed_probability`'s answer; every array has the scene's batch shape ``(...)`` in front.
 
     Attributes:

@@ -155,7 +155,7 @@ def _prepare(robot, limit, step, lateral_internal, floor, least):
 def _run(args, settings: GaitSettings, least: bool) -> StepSolution:
     robot_arrays, A, p, samples, lay = args
     S = samples["mode"].shape[0]
-    c = int(settings.chunk_size)
+    c = int(settings.chunk_samples)
     n_chunks = -(-S // c)
     pad = n_chunks * c - S
     # Whole chunks (the last padded with copies of the last sample): one compilation per layout.

@@ -22,6 +22,7 @@ from ..numerics import implicit
 from ..numerics.pytree import pytree_dataclass
 from ..solve import (
     BarrierSettings,
+    Certified,
     Static,
     certificate,
     check_settings,
@@ -186,7 +187,7 @@ _solve_loads.defvjp(_solve_loads_fwd, _solve_loads_bwd)
 
 
 @pytree_dataclass
-class LoadSolution:
+class LoadSolution(Certified):
     """One batch of load LPs (``(...)`` the batch shape in front of every array).
 
     Attributes:

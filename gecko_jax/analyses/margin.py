@@ -31,10 +31,13 @@ from ..model.validation import (
 from ..numerics.pytree import pytree_dataclass
 from ..solve import (
     BarrierSettings,
+    Certified,
     SceneSolution,
+    Schedule,
     host_basis,
     jit_by_size,
     resolve_dtype,
+    resolve_schedule,
     resolve_settings,
     solve_mixed_unchecked,
     solve_scene_compiled,
@@ -45,7 +48,7 @@ __all__ = ["MarginSolution", "solve_margin", "margin", "solve_scene", "scene_mar
 
 
 @pytree_dataclass
-class MarginSolution:
+class MarginSolution(Certified):
     """Result of :func:`solve_margin`; every array has the batch shape ``(...)`` in front.
 
     Attributes:
@@ -97,6 +100,7 @@ def solve_scene(
     scene: Scene,
     *,
     settings: BarrierSettings | None = None,
+    schedule: Schedule | None = None,
     dtype: DTypeLike | None = None,
     precision: str | None = None,
 ) -> SceneSolution:
@@ -111,6 +115,8 @@ def solve_scene(
     Args:
         scene: :class:`gecko_jax.model.scene.Scene`, validated by :func:`gecko_jax.model.validation.check_scene`.
         settings: :class:`BarrierSettings`; default by dtype (smoothed).
+        schedule: :class:`Schedule` (how the batch runs: loops, warm starts, the pool); default
+            ``Schedule()``.
         dtype: float dtype; default float64 where enabled.
         precision: ``"mixed"``: solve in float32, re-solve in float64 exactly
             the points float32 flags (:func:`solve_mixed_unchecked`; returns
@@ -122,9 +128,12 @@ def solve_scene(
     check_scene(scene)
     if precision == "mixed":
         _, settings = resolve_settings(settings, dtype, precision)
-        return solve_mixed_unchecked(scene, settings)
+        return solve_mixed_unchecked(scene, settings, resolve_schedule(schedule, settings))
     dtype, settings = resolve_settings(settings, resolve_dtype(dtype, scene.gravity), precision)
-    return solve_scene_compiled(math.prod(sc.batch_shape(scene)), scene, settings=settings, dtype=dtype)
+    schedule = resolve_schedule(schedule, settings)
+    return solve_scene_compiled(
+        math.prod(sc.batch_shape(scene)), scene, settings=settings, dtype=dtype, schedule=schedule
+    )
 
 
 def scene_margin(scene: Scene, **kwargs):
@@ -178,7 +187,18 @@ def _margin_solution(sol: SceneSolution, robot) -> MarginSolution:
 
 
 def solve_batch_unchecked(
-    robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None, given=None, aux=False
+    robot,
+    A,
+    p,
+    incline_deg,
+    foot_angles_deg,
+    lateral_internal,
+    settings,
+    dtype,
+    basis=None,
+    given=None,
+    aux=False,
+    schedule: Schedule = Schedule(),
 ) -> typing.Any:
     """The batch solve behind :func:`solve_margin`, without input checks (callers validate).
 
@@ -188,28 +208,39 @@ def solve_batch_unchecked(
     numpy so that no LAPACK call runs under ``vmap``.
     """
     scene = _robot_scene(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, dtype)
-    sol = solve_scene_unchecked(scene, settings, dtype, basis, given, aux)
+    sol = solve_scene_unchecked(scene, settings, dtype, basis, given, aux, schedule)
     if aux:
         return _margin_solution(sol[0], robot), sol[1]
     return _margin_solution(sol, robot)
 
 
 def _margin_batch_unchecked(
-    robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis=None, given=None, aux=False
+    robot,
+    A,
+    p,
+    incline_deg,
+    foot_angles_deg,
+    lateral_internal,
+    settings,
+    dtype,
+    basis=None,
+    given=None,
+    aux=False,
+    schedule: Schedule = Schedule(),
 ):
     # The margin alone: its compilations (and gradient's) drop the forces and diagnostics.
     sol = solve_batch_unchecked(
-        robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis, given, aux
+        robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis, given, aux, schedule
     )
     return (sol[0].margin, sol[1]) if aux else sol.margin
 
 
-def _prepare_robot(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype) -> dict:
+def _prepare_robot(robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, schedule=None) -> dict:
     """The latency call's host basis of a concrete robot (its equilibrium is the batch's)."""
     return {"basis": host_basis(robot_equilibrium(robot_key(robot, lateral_internal)), dtype)}
 
 
-_robot_statics = ("lateral_internal", "settings", "dtype")
+_robot_statics = ("lateral_internal", "settings", "dtype", "schedule")
 
 
 _solve_batch = jit_by_size(solve_batch_unchecked, static_argnames=_robot_statics, prepare=_prepare_robot)
@@ -229,6 +260,7 @@ def solve_margin(
     *,
     lateral_internal: bool = True,
     settings: BarrierSettings | None = None,
+    schedule: Schedule | None = None,
     dtype: DTypeLike | None = None,
     precision: str | None = None,
 ) -> MarginSolution:
@@ -246,6 +278,7 @@ def solve_margin(
             fixed to 0 (StickyBot's fore-aft-only actuation).
         settings: :class:`BarrierSettings`; default ``BarrierSettings.for_dtype(dtype)``
             (smoothed margin); ``BarrierSettings.exact()`` for the exact LP margin.
+        schedule: :class:`Schedule`, how the batch runs (default ``Schedule()``).
         dtype: float dtype of the solve; default inferred from the angle
             inputs (float64 needs ``jax_enable_x64``).
         precision: ``"mixed"``: solve in float32 and re-solve in float64
@@ -259,12 +292,14 @@ def solve_margin(
     Raises:
         ValueError: on invalid inputs (checked on concrete values, before any solve).
     """
-    sol = _solve_robot(robot, adhesion, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, precision)
+    sol = _solve_robot(
+        robot, adhesion, incline_deg, foot_angles_deg, lateral_internal, settings, schedule, dtype, precision
+    )
     return typing.cast(MarginSolution, sol)
 
 
 def _solve_robot(
-    robot, adhesion, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, precision, only=False
+    robot, adhesion, incline_deg, foot_angles_deg, lateral_internal, settings, schedule, dtype, precision, only=False
 ):
     """:func:`solve_margin`; ``only``: the margin array alone (:func:`margin`)."""
     check_robot(robot, lateral_internal)
@@ -273,12 +308,14 @@ def _solve_robot(
     A, p = limit_rows(adhesion)
     if precision == "mixed":
         _, settings = resolve_settings(settings, dtype, precision)
+        schedule = resolve_schedule(schedule, settings)
         scene = _robot_scene_jit(
             robot, A, p, incline_deg, foot_angles_deg, lateral_internal=bool(lateral_internal), dtype=jnp.float64
         )
-        sol = _margin_solution(solve_mixed_unchecked(scene, settings), robot)
+        sol = _margin_solution(solve_mixed_unchecked(scene, settings, schedule), robot)
         return sol.margin if only else sol
     dtype, settings = resolve_settings(settings, resolve_dtype(dtype, incline_deg, foot_angles_deg), precision)
+    schedule = resolve_schedule(schedule, settings)
     size = math.prod(np.broadcast_shapes(np.shape(incline_deg), np.shape(foot_angles_deg)[:-1]))
     return (_margin_batch if only else _solve_batch)(
         size,
@@ -290,6 +327,7 @@ def _solve_robot(
         lateral_internal=bool(lateral_internal),
         settings=settings,
         dtype=dtype,
+        schedule=schedule,
     )
 
 
@@ -301,6 +339,7 @@ def margin(
     *,
     lateral_internal: bool = True,
     settings: BarrierSettings | None = None,
+    schedule: Schedule | None = None,
     dtype: DTypeLike | None = None,
     precision: str | None = None,
 ):
@@ -312,5 +351,5 @@ def margin(
     gradient of the smoothed margin, or the dual gradient of d* in exact mode.
     """
     return _solve_robot(
-        robot, adhesion, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, precision, only=True
+        robot, adhesion, incline_deg, foot_angles_deg, lateral_internal, settings, schedule, dtype, precision, only=True
     )

@@ -48,6 +48,7 @@ from ..model import scene as sc
 from ..model.scene import Scene
 from ..model.validation import as_finite, check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
+from ..solve import Certified
 from . import polygons
 from .loads import ACTIVE, load_dtype, solve_loads_unchecked
 
@@ -159,7 +160,7 @@ def _com_beta(scene, plane):
 
 
 @pytree_dataclass
-class SupportSolution:
+class SupportSolution(Certified):
     """The region's support function in ``K`` directions (plane coordinates).
 
     Attributes:

@@ -41,7 +41,7 @@ from ..model.scene import Scene
 from ..model.validation import check_scene, is_concrete
 from ..numerics.pytree import pytree_dataclass
 from ..solve import BarrierSettings
-from ..solve.solution import SceneSolution
+from ..solve.solution import Certified, SceneSolution
 from .margin import solve_scene
 from .selection import best_index
 
@@ -334,7 +334,7 @@ def smoothed_hold_probability(
 
 
 @pytree_dataclass
-class Contingency:
+class Contingency(Certified):
     """:func:`contingency`'s answer for a scene of batch shape ``(...)`` and ``J`` subsets.
 
     Attributes:

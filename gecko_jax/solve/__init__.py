@@ -41,7 +41,8 @@ one; ``vmap`` of the public functions still works (e.g. over robots).
 
 Layout (each module private; this package's names are the seam the analyses use):
 
-* :mod:`.settings` (public): :class:`BarrierSettings`, dtype and precision resolution;
+* :mod:`.settings` (public): :class:`BarrierSettings` (what is computed), :class:`Schedule` (how a
+  batch runs), dtype and precision resolution;
 * :mod:`.solution` (public): :class:`SceneSolution`, the solve's output pytree;
 * ``_form``: the problem form: the compile key (:class:`Static`), rows in nullspace
   coordinates, equilibrium bases (built once per solve, cached on the host);
@@ -78,6 +79,7 @@ from ._form import (
 from ._interior import interior_point
 from ._kernel import LATENCY_BATCH, exact_tol, feasibility_tol, is_small
 from ._mixed import refine_indices, solve_mixed_unchecked
+from ._pool import POOL_CHUNKS
 from ._schedule import CHUNK_ELEMENTS, CHUNK_POINTS_ACCELERATOR, chunk_points, solve_scene_unchecked
 from .settings import (
     FLOAT32_MAX_ITER,
@@ -85,16 +87,24 @@ from .settings import (
     METHODS,
     PRECISIONS,
     BarrierSettings,
+    Schedule,
     check_precision,
+    check_schedule,
     check_settings,
     resolve_dtype,
+    resolve_schedule,
     resolve_settings,
 )
-from .solution import SceneSolution, Status
+from .solution import Certified, SceneSolution, Status
 
 __all__ = [
     "BarrierSettings",
+    "Schedule",
+    "check_schedule",
+    "resolve_schedule",
+    "POOL_CHUNKS",
     "SceneSolution",
+    "Certified",
     "Status",
     "METHODS",
     "FORMS",

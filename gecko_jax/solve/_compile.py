@@ -16,6 +16,7 @@ from ..model.validation import (
 from ._form import equilibrium_batched, form_of, host_basis
 from ._kernel import is_small
 from ._schedule import solve_scene_unchecked
+from .settings import Schedule
 
 #: XLA:CPU options of the latency path. XLA's loop emitters compile the solver's many small
 #: fusions faster than its (default) fusion emitters and run small batches as fast (large
@@ -170,12 +171,14 @@ def jit_by_size(fn, static_argnames, prepare=None):
     return call
 
 
-def _prepare_scene(scene: Scene, settings, dtype) -> dict:
+def _prepare_scene(scene: Scene, settings, dtype, schedule=Schedule()) -> dict:
     """The latency call's host basis of a concrete scene whose equilibrium the batch shares."""
-    if equilibrium_batched(scene) or form_of(scene.structure(), settings, dtype) == "block":
+    if equilibrium_batched(scene) or form_of(scene.structure(), settings, dtype, schedule) == "block":
         return {}
     one = sc.map_leaves(scene, lambda x, core: np.asarray(x, float)[(0,) * (np.ndim(x) - core)])
     return {"basis": host_basis(statics.scene_equilibrium(one, xp=np)[0], dtype)}
 
 
-solve_scene_compiled = jit_by_size(solve_scene_unchecked, static_argnames=("settings", "dtype"), prepare=_prepare_scene)
+solve_scene_compiled = jit_by_size(
+    solve_scene_unchecked, static_argnames=("settings", "dtype", "schedule"), prepare=_prepare_scene
+)

@@ -20,13 +20,13 @@ from ..model.validation import (
     is_concrete,
 )
 from ..numerics import dense
-from .settings import BarrierSettings
+from .settings import BarrierSettings, Schedule
 
 
 @dataclasses.dataclass(frozen=True)
 class Static:
-    """What one compilation covers: the scene's structure, the settings, and whether the batch
-    shares one equilibrium basis."""
+    """What one compilation covers: the scene's structure, the settings and schedule, and whether
+    the batch shares one equilibrium basis."""
 
     structure: Structure
     settings: BarrierSettings
@@ -35,6 +35,7 @@ class Static:
     small: bool = False
     #: The problem form, resolved (:attr:`BarrierSettings.form`): ``"nullspace"`` or ``"block"``.
     form: str = "nullspace"
+    schedule: Schedule = Schedule()
 
     @property
     def mask(self) -> tuple:
@@ -42,7 +43,12 @@ class Static:
 
 
 def static_of(
-    scene: Scene, settings: BarrierSettings, shared_basis: bool = True, small: bool = False, dtype=None
+    scene: Scene,
+    settings: BarrierSettings,
+    shared_basis: bool = True,
+    small: bool = False,
+    dtype=None,
+    schedule: Schedule = Schedule(),
 ) -> Static:
     structure = scene.structure()
     if settings.method == "simplex" and not all(structure.mask):
@@ -52,7 +58,7 @@ def static_of(
             f"force zero and d = min c, holds no hard row); this scene's rows {hard} are hard rows. "
             "Accepted: method 'interior'"
         )
-    return Static(structure, settings, shared_basis, small, form_of(structure, settings, dtype))
+    return Static(structure, settings, shared_basis, small, form_of(structure, settings, dtype, schedule), schedule)
 
 
 #: ``BarrierSettings.form="auto"`` takes the block form from this many contacts on
@@ -60,15 +66,16 @@ def static_of(
 BLOCK_CONTACTS = 8
 
 
-def form_of(structure: Structure, settings: BarrierSettings, dtype=None) -> str:
+def form_of(structure: Structure, settings: BarrierSettings, dtype=None, schedule: Schedule = Schedule()) -> str:
     """The form a solve of ``structure`` in ``dtype`` takes: ``"nullspace"`` or ``"block"``
-    (:attr:`BarrierSettings.form`); ``"auto"`` picks the block form in float64 alone."""
+    (:attr:`BarrierSettings.form`); ``"auto"`` picks the block form in float64 alone, not in
+    the pool (:attr:`Schedule.refill`)."""
     if settings.form != "auto":
         return settings.form
     # NOTE: in float32 the block form's per-contact factors leave Newton steps less accurate
     # than the nullspace form's reduced matrix; on the hard fuzz it converges on far fewer
     # points (docs/solver.md, "Many contacts").
-    if settings.is_exact or settings.refill or dtype is None or jnp.dtype(dtype) != jnp.float64:
+    if settings.is_exact or schedule.refill or dtype is None or jnp.dtype(dtype) != jnp.float64:
         return "nullspace"
     return "block" if structure.n_contacts >= BLOCK_CONTACTS else "nullspace"
 

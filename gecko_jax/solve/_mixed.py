@@ -19,7 +19,7 @@ from ..model.validation import (
 from ._compile import solve_scene_compiled
 from ._form import _basis, equilibrium_batched
 from ._schedule import solve_scene_unchecked
-from .settings import BarrierSettings
+from .settings import BarrierSettings, Schedule
 from .solution import SceneSolution
 
 #: Traced inputs (under ``jit``/``grad``) cannot size the re-solve from the
@@ -50,8 +50,8 @@ def _cast_solution(sol: SceneSolution) -> SceneSolution:
     return jax.tree_util.tree_map(_as_float64, sol)
 
 
-@functools.partial(jax.jit, static_argnames=("settings",))
-def _refine(scene: Scene, sol32: SceneSolution, idx, settings: BarrierSettings) -> SceneSolution:
+@functools.partial(jax.jit, static_argnames=("settings", "schedule"))
+def _refine(scene: Scene, sol32: SceneSolution, idx, settings: BarrierSettings, schedule: Schedule) -> SceneSolution:
     """``sol32`` (float32, the scene's batch shape) with the flat points ``idx`` re-solved in float64."""
     f64 = jnp.float64
     batch = sc.batch_shape(scene)
@@ -62,8 +62,8 @@ def _refine(scene: Scene, sol32: SceneSolution, idx, settings: BarrierSettings) 
     # equilibrium is shared, else the points' own (computed for the re-solved points only).
     basis = None if equilibrium_batched(scene) else _basis(statics.scene_equilibrium(sc.take(flat, 0))[0])
     # The gathered points are not neighbours: each starts cold.
-    cold = dataclasses.replace(settings, warm_start=False)
-    sol64 = solve_scene_unchecked(sc.take(flat, idx), cold, f64, basis)
+    cold = dataclasses.replace(schedule, warm_start=False)
+    sol64 = solve_scene_unchecked(sc.take(flat, idx), settings, f64, basis, schedule=cold)
     take = ~out.converged[idx]  # False only where a traced fill points at an unflagged point
 
     def merge(old, new):
@@ -75,16 +75,16 @@ def _refine(scene: Scene, sol32: SceneSolution, idx, settings: BarrierSettings) 
     return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
 
 
-def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings) -> SceneSolution:
+def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings, schedule: Schedule = Schedule()) -> SceneSolution:
     """Solve in float32; re-solve in float64 exactly the points float32 flags.
 
     Every returned array is float64. At a refined point (``refined`` True)
     every field is the float64 solve's, with the same settings and the same
     equilibrium basis as a float64 solve of the whole scene (started cold,
-    whatever ``settings.warm_start`` says); elsewhere the float32 solve's, cast.
+    whatever ``schedule.warm_start`` says); elsewhere the float32 solve's, cast.
     """
     size = math.prod(sc.batch_shape(scene))
-    sol32 = solve_scene_compiled(size, scene, settings=settings, dtype=jnp.float32)
+    sol32 = solve_scene_compiled(size, scene, settings=settings, dtype=jnp.float32, schedule=schedule)
     flagged = ~sol32.converged.reshape(size)
     if is_concrete(flagged):
         found = np.flatnonzero(np.asarray(flagged))
@@ -94,4 +94,4 @@ def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings) -> SceneSolut
     else:
         cap = _bucket(max(1, math.ceil(MIXED_CAPACITY * size)))
         idx = jnp.nonzero(flagged, size=cap, fill_value=jnp.argmax(flagged))[0]
-    return _refine(scene, sol32, idx, settings=settings)
+    return _refine(scene, sol32, idx, settings=settings, schedule=schedule)

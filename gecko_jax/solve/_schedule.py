@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import typing
@@ -20,11 +19,11 @@ from ._form import Static, _shared_product, equilibrium_batched, form_of, scene_
 from ._interior import WarmStart
 from ._kernel import _headroom, _rounding, exact_tol, feasibility_tol, is_small
 from ._pool import POOL_CHUNKS, _solve_pool
-from .settings import BarrierSettings
+from .settings import BarrierSettings, Schedule
 from .solution import SceneSolution
 
 #: Elements of a chunk's row matrix ``B`` (rows x unknowns x points) when
-#: ``BarrierSettings.chunk_size`` is None, on CPU: every iteration passes over
+#: ``Schedule.loop_points`` is None, on CPU: every iteration passes over
 #: ``B`` several times, so a chunk whose arrays stay in a core's L2 cache runs faster than
 #: a large fixed chunk (docs/solver.md, "Chunks"). 65,536 elements: 481 StickyBot points,
 #: 187 of the hexapod.
@@ -35,18 +34,20 @@ CHUNK_ELEMENTS = 65536
 CHUNK_POINTS_ACCELERATOR = 2048
 
 
-def chunk_points(size: int, structure: Structure, settings: BarrierSettings, form: str | None = None) -> int:
+def chunk_points(
+    size: int, structure: Structure, settings: BarrierSettings, form: str | None = None, schedule: Schedule = Schedule()
+) -> int:
     """Points per ``while_loop`` for a batch of ``size`` points of one ``structure``:
-    ``settings.chunk_size`` if set, else by :data:`CHUNK_ELEMENTS` (CPU; the simplex's
+    ``schedule.loop_points`` if set, else by :data:`CHUNK_ELEMENTS` (CPU; the simplex's
     :data:`gecko_jax.solve._simplex.CHUNK_ELEMENTS`) over the working set of a point (the
     nullspace form's rows matrix ``B``, rows x nullspace unknowns and the margin; the block
     form's rows and equilibrium columns), the batch cut into equal chunks (a multiple of 8
     points), so padding stays under 8 points a chunk. ``form``: the solve's
     (:func:`form_of`; None: float64's)."""
-    if settings.chunk_size is not None:
-        return int(settings.chunk_size)
+    if schedule.loop_points is not None:
+        return int(schedule.loop_points)
     if jax.default_backend() == "cpu":
-        if (form or form_of(structure, settings, jnp.float64)) == "block":
+        if (form or form_of(structure, settings, jnp.float64, schedule)) == "block":
             # The block form's working set a point: its rows (3 per row), the equilibrium
             # columns and their solves (2 r per unknown), the blocks' inverses (3 per unknown).
             per_point = 3 * structure.n_rows + (2 * len(structure.wrench_rows) + 3) * structure.n_unknowns
@@ -66,7 +67,7 @@ def _equal_chunks(size: int, target: int) -> int:
 
 
 def _solve_runs(flat: Scene, basis, per_point: bool, static: Static, batch: tuple):
-    """The chunk's outputs for a batch solved along its last axis (``BarrierSettings.warm_start``).
+    """The chunk's outputs for a batch solved along its last axis (:attr:`Schedule.warm_start`).
 
     The ``lanes = prod(batch[:-1])`` runs (C order: run ``l`` holds the flat
     points ``l * steps ... (l + 1) * steps - 1``) are solved side by side,
@@ -75,7 +76,7 @@ def _solve_runs(flat: Scene, basis, per_point: bool, static: Static, batch: tupl
     """
     steps = batch[-1]
     lanes = math.prod(batch[:-1])
-    group = chunk_points(lanes, static.structure, dataclasses.replace(static.settings, chunk_size=None), static.form)
+    group = chunk_points(lanes, static.structure, static.settings, static.form)
     n_groups = -(-lanes // group)
     pad = n_groups * group - lanes
 
@@ -118,7 +119,13 @@ def _solve_runs(flat: Scene, basis, per_point: bool, static: Static, batch: tupl
 
 
 def solve_scene_unchecked(
-    scene: Scene, settings: BarrierSettings, dtype, basis=None, given=None, aux: bool = False
+    scene: Scene,
+    settings: BarrierSettings,
+    dtype,
+    basis=None,
+    given=None,
+    aux: bool = False,
+    schedule: Schedule = Schedule(),
 ) -> typing.Any:
     """The batch solve behind :func:`solve_scene`, without input checks (callers validate).
 
@@ -134,18 +141,20 @@ def solve_scene_unchecked(
     flat = sc.broadcast_flat(scene, batch, dtype)
     # A shared equilibrium matrix is traced once: for the basis and for the residual below.
     W0 = None if equilibrium_batched(scene) else statics.scene_equilibrium(sc.take(flat, 0))[0]
-    if form_of(scene.structure(), settings, dtype) == "block":
+    if form_of(scene.structure(), settings, dtype, schedule) == "block":
         # The block form needs no basis (the forces are its unknowns): a given one is not used.
         basis, per_point = None, False
     else:
         basis, per_point = scene_basis(scene, flat, dtype, basis, W0)
-    static = static_of(scene, settings, shared_basis=not per_point, small=is_small(size, dtype), dtype=dtype)
-    chunk = chunk_points(size, static.structure, settings, static.form)
+    static = static_of(
+        scene, settings, shared_basis=not per_point, small=is_small(size, dtype), dtype=dtype, schedule=schedule
+    )
+    chunk = chunk_points(size, static.structure, settings, static.form, schedule)
     if given is not None:
         if settings.is_exact:
             raise ValueError("given (a replayed solve) serves smoothed settings only: exact mode needs multipliers")
         out = _replay_chunk(flat, basis, ChunkOut(*given), static)
-    elif settings.warm_start and len(batch) > 0 and batch[-1] > 1 and all(static.mask):
+    elif schedule.warm_start and len(batch) > 0 and batch[-1] > 1 and all(static.mask):
         out = _solve_runs(flat, basis, per_point, static, batch)
     elif size <= chunk:
         out = _solve_chunk(flat, basis, None, static)
@@ -153,7 +162,7 @@ def solve_scene_unchecked(
         # Pad with copies of the last point to whole chunks; one while_loop per chunk,
         # or one per group of chunks in a pool (in equal groups of whole chunks).
         n_chunks = -(-size // chunk)
-        pool = settings.refill and not static.small and static.form == "nullspace"
+        pool = schedule.refill and not static.small and static.form == "nullspace"
         groups = -(-n_chunks // POOL_CHUNKS) if pool else 1
         n_chunks = groups * -(-n_chunks // groups)
         pad = n_chunks * chunk - size

@@ -41,6 +41,7 @@ import jax.numpy as jnp
 
 from ..numerics import dense, implicit
 from ..numerics.pytree import pytree_dataclass
+from .solution import Certified
 
 __all__ = ["QP", "QPSettings", "QPSolution", "solve_qp", "residual", "affine_point", "matvec"]
 
@@ -139,7 +140,7 @@ class QPSettings:
 
 
 @pytree_dataclass
-class QPSolution:
+class QPSolution(Certified):
     """Result of :func:`solve_qp`.
 
     Attributes:

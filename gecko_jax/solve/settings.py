@@ -1,4 +1,6 @@
-"""What is computed and how it runs: :class:`BarrierSettings`, the exact LP's methods, dtype and precision."""
+"""What is computed and how it runs, apart: :class:`BarrierSettings` (the value asked for, its
+tolerances and the algorithm that finds it) and :class:`Schedule` (how a batch is cut into loops and
+started: the same values certified either way); the exact LP's methods, dtype and precision."""
 
 from __future__ import annotations
 
@@ -23,7 +25,8 @@ FLOAT32_MAX_ITER = 80
 
 @dataclasses.dataclass(frozen=True)
 class BarrierSettings:
-    """Static settings of the margin solve (hashable; never traced).
+    """What the margin solve computes, and by which algorithm (hashable; never traced). How a
+    batch of solves runs (loops, warm starts, the pool) is a :class:`Schedule`.
 
     Attributes:
         t_final: barrier parameter of the returned point, 1/N; the smoothing
@@ -47,30 +50,6 @@ class BarrierSettings:
             ``None`` is 1e-7 N plus the allowance. Exact mode needs float64:
             in float32 the LP's own conditioning leaves its last digits to
             rounding.
-        chunk_size: points solved together (one ``while_loop``); bounds
-            memory and keeps each pass over the chunk in cache. ``None``
-            (default) sizes it by the problem (:func:`chunk_points`): on CPU
-            the chunk's row matrix within :data:`CHUNK_ELEMENTS`, the batch
-            cut into equal chunks.
-        warm_start: ``False`` (default): every point starts cold. ``True``:
-            the batch is solved along its last axis, each point started
-            from its predecessor's barrier point on that axis (continuation;
-            the other axes side by side, in chunks sized as ``chunk_size =
-            None`` would size them). It pays where the last axis is a fine
-            grid axis (docs/solver.md, "Warm starts"). Smoothed mode only; a
-            structure with hard rows, or a batch with no axis, starts every
-            point cold. It changes where the iteration starts, not what is
-            certified.
-        refill: ``False`` (default): a batch of several chunks is solved
-            chunk by chunk, each chunk's loop waiting on its slowest point.
-            ``True``: in one pool of ``chunk_size`` slots, a slot whose point
-            has stopped taking the batch's next point (:func:`_pool`; groups
-            of at most :data:`POOL_CHUNKS` chunks). Every point takes the same
-            steps from the same start either way (the same numbers, bit for
-            bit); the pool runs faster but takes longer to compile, so it pays
-            where one compilation serves very many points (docs/solver.md, "A
-            pool of slots"). A call on the
-            latency path (:data:`LATENCY_BATCH`) keeps its chunks.
         method: the exact LP's solver. ``"interior"`` (default): the interior
             point, driven to the LP optimum. ``"simplex"``: a batched primal
             simplex (``gecko_jax.solve._simplex``), exact mode only, for structures
@@ -79,7 +58,7 @@ class BarrierSettings:
             structures (docs/solver.md, "The simplex"), in its
             own small chunks (:func:`chunk_points`); a point that does not reach
             the optimum within ``K + max_iter`` pivots (``K`` unknowns; a
-            degenerate vertex can cycle) is flagged. No pool (``refill``). Its
+            degenerate vertex can cycle) is flagged. No pool (:attr:`Schedule.refill`). Its
             forces are the vertex's: one optimal distribution where the optimum
             is a face (the interior point's lie inside that face).
         form: how the interior point stores the LP (the same iterates in exact
@@ -93,39 +72,23 @@ class BarrierSettings:
             float64 from :data:`gecko_jax.solve.BLOCK_CONTACTS` contacts on, else
             ``"nullspace"`` (float32's Newton steps are steadier in the nullspace form).
             The exact LP (interior point or simplex), the load LPs and
-            the pool (``refill``) take the nullspace form: with ``form="block"`` the
-            pool is not used.
+            the pool (:attr:`Schedule.refill`) take the nullspace form: with ``form="block"``
+            the pool is not used.
     """
 
     t_final: float = 2.0e4
     max_iter: int = 40
     decrement_tol: float | None = None
     bracket_tol: float | None = None
-    chunk_size: int | None = None
-    warm_start: bool = False
-    refill: bool = False
     method: str = "interior"
     form: str = "auto"
 
     def __post_init__(self):
         if not (self.t_final > 0):
             raise ValueError(f"BarrierSettings.t_final must be > 0 (1/N) or math.inf (exact LP); got {self.t_final}")
-        for name in ("max_iter", "chunk_size"):
-            v = getattr(self, name)
-            if v is None and name == "chunk_size":
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                accepted = "an integer >= 1" + (" or None" if name == "chunk_size" else "")
-                raise ValueError(f"BarrierSettings.{name} must be {accepted}; got {v!r}")
-        for name in ("warm_start", "refill"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ValueError(f"BarrierSettings.{name} must be True or False; got {getattr(self, name)!r}")
-        if self.warm_start and self.is_exact:
-            raise ValueError(
-                "BarrierSettings.warm_start needs smoothed mode (a finite t_final): the exact LP's "
-                "iterations from a neighbour's point, which lies near a vertex, stop on points the "
-                f"certificate rejects (docs/solver.md, 'Warm starts'); got t_final inf, warm_start {self.warm_start}"
-            )
+        v = self.max_iter
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"BarrierSettings.max_iter must be an integer >= 1; got {v!r}")
         for name in ("decrement_tol", "bracket_tol"):
             v = getattr(self, name)
             if v is not None and not v > 0:
@@ -149,8 +112,6 @@ class BarrierSettings:
                 f"(t_final inf, method {self.method!r}) takes the nullspace form. Accepted: form 'auto' or "
                 "'nullspace' with t_final inf"
             )
-        if self.method == "simplex" and self.refill:
-            raise ValueError("BarrierSettings.refill serves the interior point; got refill True with method 'simplex'")
 
     @classmethod
     def for_dtype(cls, dtype) -> BarrierSettings:
@@ -187,6 +148,76 @@ class BarrierSettings:
         if self.decrement_tol is not None:
             return float(self.decrement_tol)
         return 1e-3 if jnp.dtype(dtype) == jnp.float64 else 0.25
+
+
+@dataclasses.dataclass(frozen=True)
+class Schedule:
+    """How a batch of margin solves runs, never what it computes (hashable; never traced): every
+    point is certified by the same test whatever the schedule.
+
+    Attributes:
+        loop_points: points solved together (one ``while_loop``); bounds
+            memory and keeps each pass over the loop's points in cache. ``None``
+            (default) sizes it by the problem (:func:`gecko_jax.solve.chunk_points`): on CPU
+            the loop's row matrix within :data:`gecko_jax.solve.CHUNK_ELEMENTS`, the batch
+            cut into equal loops.
+        warm_start: ``False`` (default): every point starts cold. ``True``:
+            the batch is solved along its last axis, each point started
+            from its predecessor's barrier point on that axis (continuation;
+            the other axes side by side, in loops sized as ``loop_points =
+            None`` would size them). It pays where the last axis is a fine
+            grid axis (docs/solver.md, "Warm starts"). Smoothed mode only; a
+            structure with hard rows, or a batch with no axis, starts every
+            point cold. It changes where the iteration starts, not what is
+            certified.
+        refill: ``False`` (default): a batch of several loops is solved
+            loop by loop, each waiting on its slowest point.
+            ``True``: in one pool of ``loop_points`` slots, a slot whose point
+            has stopped taking the batch's next point (groups
+            of at most :data:`gecko_jax.solve.POOL_CHUNKS` loops). Every point takes the same
+            steps from the same start either way (the same numbers, bit for
+            bit); the pool runs faster but takes longer to compile, so it pays
+            where one compilation serves very many points (docs/solver.md, "A
+            pool of slots"). A call on the latency path (:data:`gecko_jax.solve.LATENCY_BATCH`)
+            keeps its loops. The interior point's only (not the simplex's).
+    """
+
+    loop_points: int | None = None
+    warm_start: bool = False
+    refill: bool = False
+
+    def __post_init__(self):
+        v = self.loop_points
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1):
+            raise ValueError(f"Schedule.loop_points must be an integer >= 1 or None; got {v!r}")
+        for name in ("warm_start", "refill"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"Schedule.{name} must be True or False; got {getattr(self, name)!r}")
+
+
+def resolve_schedule(schedule: Schedule | None, settings: BarrierSettings) -> Schedule:
+    """``schedule`` (``None``: the default :class:`Schedule`), checked against ``settings``
+    (:func:`check_schedule`)."""
+    schedule = Schedule() if schedule is None else schedule
+    check_schedule(schedule, settings)
+    return schedule
+
+
+def check_schedule(schedule: Schedule, settings: BarrierSettings) -> None:
+    """Raise for a schedule the settings' algorithm cannot run: ``TypeError`` for another type,
+    ``ValueError`` naming both fields."""
+    if not isinstance(schedule, Schedule):
+        raise TypeError(f"schedule must be a gecko_jax.Schedule; got {type(schedule).__name__}")
+    if schedule.warm_start and settings.is_exact:
+        raise ValueError(
+            "Schedule.warm_start needs smoothed mode (a finite BarrierSettings.t_final): the exact LP's "
+            "iterations from a neighbour's point, which lies near a vertex, stop on points the "
+            "certificate rejects (docs/solver.md, 'Warm starts'); got t_final inf, warm_start True"
+        )
+    if schedule.refill and settings.method == "simplex":
+        raise ValueError(
+            "Schedule.refill serves the interior point; got refill True with BarrierSettings.method 'simplex'"
+        )
 
 
 def resolve_dtype(dtype, *arrays):

@@ -5,8 +5,10 @@ and :class:`Status`, the one vocabulary of why a point has no certified value.
 from __future__ import annotations
 
 import enum
+import typing
 
 import jax
+import jax.numpy as jnp
 
 from ..numerics.pytree import pytree_dataclass
 
@@ -14,9 +16,11 @@ from ..numerics.pytree import pytree_dataclass
 class Status(enum.IntEnum):
     """Why a point of a solution has, or has not, a certified value.
 
-    Every solution's ``converged`` flag is ``status == Status.SOLVED``; a solution that can fail
-    in more than one way (the climbing step's :class:`~gecko_jax.analyses.gait.StepSolution`)
-    also carries the code, an integer array of these values.
+    Every solution's ``converged`` flag is ``status == Status.SOLVED``, and every solution has a
+    ``status``: an integer array of these values. A solve whose certificate either holds or not
+    (the LP engine's margin and load LPs, the barrier QP, the risk programs: :class:`Certified`)
+    reports ``SOLVED`` or ``NOT_CONVERGED``; one that can fail in more than one way (the climbing
+    step's :class:`~gecko_jax.analyses.gait.StepSolution`) carries its code as a field.
     """
 
     #: Solved: the value is certified (its bracket or gap bound holds).
@@ -29,8 +33,23 @@ class Status(enum.IntEnum):
     NOT_CONVERGED = 3
 
 
+class Certified:
+    """A solution whose points are certified or not (its ``converged`` field): its :class:`Status`.
+
+    The engine's certificate proves a value (a bracket, a gap bound) or proves nothing; it does not
+    prove infeasibility, so a point that is not ``SOLVED`` is ``NOT_CONVERGED``.
+    """
+
+    converged: typing.Any
+
+    @property
+    def status(self) -> jax.Array:
+        """``(...)`` int32 :class:`Status` codes: ``SOLVED`` where ``converged``, else ``NOT_CONVERGED``."""
+        return jnp.where(jnp.asarray(self.converged), int(Status.SOLVED), int(Status.NOT_CONVERGED)).astype(jnp.int32)
+
+
 @pytree_dataclass
-class SceneSolution:
+class SceneSolution(Certified):
     """Result of :func:`solve_scene`; every array has the scene's batch shape ``(...)`` in front.
 
     Attributes:

@@ -25,7 +25,9 @@ from ..model.scene import Scene, batch_shape, scene_to_dict
 from ..model.validation import check_limit, check_problem, check_robot, check_scene
 from ..solve import (
     BarrierSettings,
+    Schedule,
     is_small,
+    resolve_schedule,
     resolve_settings,
 )
 
@@ -348,9 +350,10 @@ LATENCY_SWEEP_POINTS = 1 << 16
 
 @dataclasses.dataclass(frozen=True)
 class RunOptions:
-    """How a sweep runs (never what it computes): solver settings, precision, chunks, devices, progress.
+    """How a sweep runs: solver settings (what each point computes), precision, the solver's
+    schedule, calls, devices, progress.
 
-    Validated and resolved on construction: ``settings`` and ``chunk_size``
+    Validated and resolved on construction: ``settings``, ``schedule`` and ``chunk_size``
     hold the values used, ``devices`` the count of JAX devices.
 
     Attributes:
@@ -359,7 +362,9 @@ class RunOptions:
         dtype: float dtype of the solve (float64 needs ``jax_enable_x64``).
         precision: ``"mixed"``: each chunk in float32, its flagged points again
             in float64 (results float64; the field ``refined`` marks them).
-        chunk_size: points per solver call (default ``settings.chunk_size``
+        schedule: :class:`gecko_jax.Schedule`, how each call's points are solved (loops, warm
+            starts along the grid's last axis, the pool); default ``Schedule()``.
+        chunk_size: points per solver call (default ``schedule.loop_points``
             if set, else :data:`CALL_POINTS`); every chunk has this padded
             size, so one compilation serves them all. The solver cuts each
             call into its own cache-sized chunks (:func:`gecko_jax.solve.chunk_points`).
@@ -377,6 +382,7 @@ class RunOptions:
     settings: BarrierSettings | None = None
     dtype: typing.Any = "float64"
     precision: str | None = None
+    schedule: Schedule | None = None
     chunk_size: int | None = None
     devices: int | None = None
     progress: bool = True
@@ -388,9 +394,11 @@ class RunOptions:
         dtype, settings = resolve_settings(self.settings, dtype, self.precision)
         object.__setattr__(self, "dtype", dtype)
         object.__setattr__(self, "settings", settings)
+        schedule = resolve_schedule(self.schedule, settings)
+        object.__setattr__(self, "schedule", schedule)
         chunk = self.chunk_size
         if chunk is None:
-            chunk = CALL_POINTS if settings.chunk_size is None else settings.chunk_size
+            chunk = CALL_POINTS if schedule.loop_points is None else schedule.loop_points
         if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
             raise ValueError(f"chunk_size must be an integer >= 1 point; got {self.chunk_size!r}")
         object.__setattr__(self, "chunk_size", int(chunk))
@@ -446,8 +454,10 @@ class RunOptions:
     def describe(self) -> dict:
         """What decides the numbers, as plain JSON types (what a store records)."""
         s = typing.cast(BarrierSettings, self.settings)  # resolved on construction
+        h = typing.cast(Schedule, self.schedule)
         return dict(
             settings={f.name: _plain(getattr(s, f.name)) for f in dataclasses.fields(s)},
+            schedule={f.name: _plain(getattr(h, f.name)) for f in dataclasses.fields(h)},
             dtype=self.dtype.name,
             precision=self.precision,
             chunk_size=self.chunk_size,

@@ -33,6 +33,7 @@ from ..model.scene import map_leaves
 from ..model.validation import check_limit, check_problem, check_robot, flatten_problem
 from ..solve import (
     BarrierSettings,
+    Schedule,
     basis_np,
     latency_jit,
     refine_indices,
@@ -127,24 +128,32 @@ def _jit_on_devices(local, batched, n_out, n_devices, latency=False):
 
 @functools.cache
 def _compiled(
-    lateral_internal, settings, dtype, n_devices, fields=_DEFAULT_FIELDS, precision=None, run=1, latency=False
+    lateral_internal,
+    settings,
+    schedule,
+    dtype,
+    n_devices,
+    fields=_DEFAULT_FIELDS,
+    precision=None,
+    run=1,
+    latency=False,
 ):
     """A chunk's solve; ``run > 1``: its points are runs of ``run`` along the grid's last axis
-    (``settings.warm_start``: each point started from its predecessor in the run)."""
+    (``schedule.warm_start``: each point started from its predecessor in the run)."""
     if precision == "mixed":
-        f32 = _compiled(lateral_internal, settings, jnp.dtype(jnp.float32), n_devices, fields, run=run)
+        f32 = _compiled(lateral_internal, settings, schedule, jnp.dtype(jnp.float32), n_devices, fields, run=run)
         # The re-run's gathered points are not neighbours: one run each (cold).
-        f64 = _compiled(lateral_internal, settings, jnp.dtype(jnp.float64), n_devices, fields)
+        f64 = _compiled(lateral_internal, settings, schedule, jnp.dtype(jnp.float64), n_devices, fields)
         return _mixed(f32, f64, _POINT_ARGS, fields, n_devices)
 
     # jax.jit retraces by itself for a new robot structure (tail or not, feet count).
     def local(robot, A, p, inc, ang):
         if run == 1:  # the cold chunk: one flat batch
-            sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
+            sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype, schedule=schedule)
             return tuple(getattr(sol, f) for f in fields)
         n = inc.shape[0]
         inc, ang = inc.reshape(-1, run), ang.reshape((-1, run) + ang.shape[1:])
-        sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype)
+        sol = solve_batch_unchecked(robot, A, p, inc, ang, lateral_internal, settings, dtype, schedule=schedule)
         return tuple(getattr(sol, f).reshape((n,) + getattr(sol, f).shape[2:]) for f in fields)
 
     return _jit_on_devices(local, _POINT_ARGS, len(fields), n_devices, latency)
@@ -155,6 +164,7 @@ def _compiled_robots(
     has_tail,
     lateral_internal,
     settings,
+    schedule,
     dtype,
     n_devices,
     fields=_DEFAULT_FIELDS,
@@ -164,7 +174,9 @@ def _compiled_robots(
 ):
     if precision == "mixed":
         f32, f64 = (
-            _compiled_robots(has_tail, lateral_internal, settings, jnp.dtype(d), n_devices, fields, tail_formulation)
+            _compiled_robots(
+                has_tail, lateral_internal, settings, schedule, jnp.dtype(d), n_devices, fields, tail_formulation
+            )
             for d in (jnp.float32, jnp.float64)
         )
         return _mixed(f32, f64, _ROBOT_ARGS, fields, n_devices)
@@ -173,7 +185,9 @@ def _compiled_robots(
     # structure (feet count, tail, actuation mode) for any COM, mass or surface.
     def one(fp, tp, mass, A, p, inc, phi, N, pinv):
         robot = Robot(fp, mass, tp if has_tail else None, tail_formulation)
-        sol = solve_batch_unchecked(robot, A, p, inc, phi, lateral_internal, settings, dtype, basis=(N, pinv))
+        sol = solve_batch_unchecked(
+            robot, A, p, inc, phi, lateral_internal, settings, dtype, basis=(N, pinv), schedule=schedule
+        )
         return tuple(getattr(sol, f) for f in fields)
 
     return _jit_on_devices(jax.vmap(one), _ROBOT_ARGS, len(fields), n_devices, latency)
@@ -270,7 +284,7 @@ def evaluate(
     return xr.Dataset(data, coords=coords, attrs=dict(spec_attrs, gap_bound=gap))
 
 
-#: Runs per solver call of a warm-started sweep (``settings.warm_start``): the solver
+#: Runs per solver call of a warm-started sweep (``Schedule.warm_start``): the solver
 #: steps through a call's runs side by side, so a call holds at least a cache-sized chunk of them.
 WARM_LANES = 512
 
@@ -279,12 +293,13 @@ def _evaluate_points(robot, adhesion, inc, ang, lateral_internal, fields, option
     """Points ``inc (B,)``, ``ang (B, n)`` of one robot (checked); returns ``({name: (B, ...)}, gap bound)``.
 
     ``run``: the length of the grid's last axis (``B`` a multiple of it, C order). With
-    ``settings.warm_start`` every call holds whole runs, solved along them.
+    ``schedule.warm_start`` every call holds whole runs, solved along them.
     """
     o = options
     sfields = _solve_fields(fields)
-    settings = typing.cast(BarrierSettings, o.settings)  # resolved on construction
-    warm = settings.warm_start and run > 1 and inc.shape[0] % run == 0
+    warm = (
+        typing.cast(Schedule, o.schedule).warm_start and run > 1
+    )  # resolved on construction and inc.shape[0] % run == 0
     run = run if warm else 1
     A, p = limit_rows(adhesion)
     chunk = o.padded_chunk
@@ -292,7 +307,9 @@ def _evaluate_points(robot, adhesion, inc, ang, lateral_internal, fields, option
         lanes = min(WARM_LANES, inc.shape[0] // run)
         devices = typing.cast(int, o.devices)  # resolved on construction
         chunk = run * devices * -(-lanes // devices)
-    fn = _compiled(lateral_internal, o.settings, o.dtype, o.devices, sfields, o.precision, run, o.latency_at(chunk))
+    fn = _compiled(
+        lateral_internal, o.settings, o.schedule, o.dtype, o.devices, sfields, o.precision, run, o.latency_at(chunk)
+    )
 
     def inputs(start, stop, pad):
         ci = np.concatenate([inc[start:stop], np.repeat(inc[stop - 1 : stop], pad)])
@@ -409,14 +426,16 @@ def _rotated_gravity(g, roll_deg, pitch_deg):
 
 
 @functools.cache
-def _compiled_scene(settings, dtype, n_devices, fields, precision=None, latency=False):
+def _compiled_scene(settings, schedule, dtype, n_devices, fields, precision=None, latency=False):
     if precision == "mixed":
-        f32, f64 = (_compiled_scene(settings, jnp.dtype(d), n_devices, fields) for d in (jnp.float32, jnp.float64))
+        f32, f64 = (
+            _compiled_scene(settings, schedule, jnp.dtype(d), n_devices, fields) for d in (jnp.float32, jnp.float64)
+        )
         return _mixed(f32, f64, _SCENE_ARGS, fields, n_devices)
 
     # One compilation per scene structure (jax.jit retraces for a new one) for any gravity or mass.
     def local(scene, gravity, mass):
-        sol = solve_scene_unchecked(scene.replace(gravity=gravity, mass=mass), settings, dtype)
+        sol = solve_scene_unchecked(scene.replace(gravity=gravity, mass=mass), settings, dtype, schedule=schedule)
         return tuple(getattr(sol, f) for f in fields)
 
     return _jit_on_devices(local, _SCENE_ARGS, len(fields), n_devices, latency)
@@ -434,7 +453,7 @@ def _scene_values(spec: SceneGridSpec, options: RunOptions):
     pitch = mesh.get("pitch_deg", np.zeros(shape)).reshape(-1)
     gravity = _rotated_gravity(g0, roll, pitch) if {"roll_deg", "pitch_deg"} & set(ax) else np.tile(g0, (roll.size, 1))
     mass = mesh.get("mass", np.full(shape, float(np.asarray(spec.scene.mass)))).reshape(-1)
-    fn = _compiled_scene(o.settings, o.dtype, o.devices, sfields, o.precision, o.latency)
+    fn = _compiled_scene(o.settings, o.schedule, o.dtype, o.devices, sfields, o.precision, o.latency)
     template = map_leaves(spec.scene, lambda x, core: np.asarray(x, float))
 
     def inputs(start, stop, pad):
@@ -461,6 +480,7 @@ def _evaluate_robots(robot, adhesion, raxes, inc, ang, lateral_internal, fields,
         has_tail,
         lateral_internal,
         o.settings,
+        o.schedule,
         o.dtype,
         o.devices,
         sfields,
