@@ -214,24 +214,10 @@ def solve_batch_unchecked(
     return _margin_solution(sol, robot)
 
 
-def _margin_batch_unchecked(
-    robot,
-    A,
-    p,
-    incline_deg,
-    foot_angles_deg,
-    lateral_internal,
-    settings,
-    dtype,
-    basis=None,
-    given=None,
-    aux=False,
-    schedule: Schedule = Schedule(),
-):
-    # The margin alone: its compilations (and gradient's) drop the forces and diagnostics.
-    sol = solve_batch_unchecked(
-        robot, A, p, incline_deg, foot_angles_deg, lateral_internal, settings, dtype, basis, given, aux, schedule
-    )
+def _margin_batch_unchecked(*args, aux=False, **kwargs):
+    """:func:`solve_batch_unchecked`'s margin alone (its arguments): its compilations (and its
+    gradient's) drop the forces and diagnostics."""
+    sol = solve_batch_unchecked(*args, aux=aux, **kwargs)
     return (sol[0].margin, sol[1]) if aux else sol.margin
 
 

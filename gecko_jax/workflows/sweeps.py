@@ -128,15 +128,7 @@ def _jit_on_devices(local, batched, n_out, n_devices, latency=False):
 
 @functools.cache
 def _compiled(
-    lateral_internal,
-    settings,
-    schedule,
-    dtype,
-    n_devices,
-    fields=_DEFAULT_FIELDS,
-    precision=None,
-    run=1,
-    latency=False,
+    lateral_internal, settings, schedule, dtype, n_devices, fields=_DEFAULT_FIELDS, precision=None, run=1, latency=False
 ):
     """A chunk's solve; ``run > 1``: its points are runs of ``run`` along the grid's last axis
     (``schedule.warm_start``: each point started from its predecessor in the run)."""
