@@ -43,10 +43,12 @@ def run_options(cfg: Config, **overrides):
 
 
 def solver_keywords(cfg: Config) -> dict:
-    """The config's :func:`run_options` as the ``settings``, ``dtype``, ``devices`` and ``progress``
-    keywords of the library functions that take them one by one (``workflows.ankles``)."""
+    """The config's :func:`run_options` as the ``settings``, ``schedule``, ``dtype``, ``devices`` and
+    ``progress`` keywords of the library functions that take them one by one (``workflows.ankles``)."""
     opts = run_options(cfg)
-    return dict(settings=opts.settings, dtype=opts.dtype, devices=opts.devices, progress=opts.progress)
+    return dict(
+        settings=opts.settings, schedule=opts.schedule, dtype=opts.dtype, devices=opts.devices, progress=opts.progress
+    )
 
 
 def summary_of(cfg: Config, **fields) -> dict:

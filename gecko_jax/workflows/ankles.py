@@ -85,6 +85,7 @@ def passive_fixed_point(
     max_step_deg: float = 20.0,
     fd_step_deg: float = 1e-3,
     settings=None,
+    schedule=None,
     dtype=None,
     devices=None,
     progress: bool = True,
@@ -102,6 +103,8 @@ def passive_fixed_point(
         incline_deg: ``(k,)`` inclines, deg.
         starts_deg: ``(k, s, a)`` or ``(s, a)`` initial angles of the ``a`` ankle feet, deg.
         feet: the ankle feet (0-based); the other feet follow ``angle_map``'s DOF defaults.
+        settings, schedule, dtype, devices, progress: as in
+            :class:`gecko_jax.workflows.sweeps.RunOptions` (each Newton step's batch is one call).
     """
     feet = [int(f) for f in feet]
     angle_map = AngleMap.free(robot.n_feet) if angle_map is None else angle_map
@@ -128,6 +131,7 @@ def passive_fixed_point(
     incs = np.broadcast_to(inc[None, :, None], (len(probes), k, s))
     options = RunOptions(
         settings=settings,
+        schedule=schedule,
         dtype="float64" if dtype is None else dtype,
         devices=devices,
         progress=False,
