@@ -267,7 +267,9 @@ class SolverConfig:
         try:
             self.schedule()
         except ValueError as e:
-            raise ConfigError("solver." + str(e).replace("BarrierSettings.", "").replace("Schedule.", "")) from None
+            # The library's names, as the config's keys.
+            msg = str(e).replace("Schedule.loop_points", "loop_chunk").replace("BarrierSettings.", "")
+            raise ConfigError("solver." + msg.replace("Schedule.", "")) from None
 
     def settings(self):
         import gecko_jax as gj

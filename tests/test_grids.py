@@ -306,6 +306,21 @@ def test_scene_grid_roll_is_the_incline_and_mass_the_robots():
         np.testing.assert_allclose(res["forces_body"].values[:, j, 4, 2], sol.tail_force, rtol=0, atol=1e-8)
 
 
+def test_scene_grid_starts_every_point_cold_and_records_its_schedule():
+    """A scene grid's chunks are flat (no grid axis to continue along): a warm schedule must not
+    chain its points (bit for bit the cold grid: margins and iterations), and the grid records the
+    schedule it ran with beside its settings. Reference: the same grid with the default schedule."""
+    import json
+
+    spec = sweeps.SceneGridSpec(_wall_scene(), {"roll_deg": np.arange(0.0, 181.0, 5.0)}, fields=("iterations",))
+    cold = sweeps.grid(spec, QUIET)
+    warm = sweeps.grid(spec, sweeps.RunOptions(schedule=gj.Schedule(warm_start=True), progress=False))
+    np.testing.assert_array_equal(warm["margin"].values, cold["margin"].values)
+    np.testing.assert_array_equal(warm["iterations"].values, cold["iterations"].values)
+    assert json.loads(warm.attrs["solver_schedule"]) == {"loop_points": None, "warm_start": True, "refill": False}
+    assert json.loads(cold.attrs["solver_schedule"])["warm_start"] is False
+
+
 def test_scene_grid_turns_gravity_and_agrees_with_highs():
     # References: scipy's Rotation for R = Ry(pitch) Rx(roll) (the body sees R^T g), and HiGHS
     # (lp_scene) at every point: 0 <= d* - smoothed <= gap_bound, plus HiGHS's 1e-9 and rounding (SLACK).

@@ -65,6 +65,16 @@ def test_solver_config_defaults_to_the_dtypes_settings(overrides, dtype):
     assert compose_config([*overrides, "solver.loop_chunk=64"]).solver.schedule().loop_points == 64
 
 
+def test_a_bad_loop_chunk_names_the_config_key():
+    # The library says Schedule.loop_points; the config's key is solver.loop_chunk.
+    from gecko_sweeps.schema import ConfigError, SolverConfig
+
+    with pytest.raises(ConfigError, match=r"^solver\.loop_chunk must be an integer >= 1 or None; got 0$"):
+        SolverConfig(loop_chunk=0)
+    with pytest.raises(ConfigError, match=r"^solver\.warm_start needs smoothed mode"):
+        SolverConfig(t_final=float("inf"), warm_start=True)
+
+
 @pytest.mark.parametrize(
     "override, match",
     [

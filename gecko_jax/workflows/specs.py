@@ -469,15 +469,20 @@ def result_attrs(spec: GridSpec | SceneGridSpec, options: RunOptions) -> dict:
     """The attributes every grid result carries (in memory or in a store), as strings and numbers.
 
     The spec's (:meth:`GridSpec.attrs`: ``robot``, ``contact_surface``, ``angle_map`` as JSON, ...;
-    :meth:`SceneGridSpec.attrs`: ``scene``), ``solver_settings`` (JSON), ``dtype``, ``precision``
-    (``"mixed"`` or the one dtype of the solve) and ``package_version``.
+    :meth:`SceneGridSpec.attrs`: ``scene``), ``solver_settings`` and ``solver_schedule`` (JSON),
+    ``dtype``, ``precision`` (``"mixed"`` or the one dtype of the solve) and ``package_version``.
     """
     return dict(package_version=__version__, **spec.attrs(), **_run_attrs(options))
 
 
 def _run_attrs(options: RunOptions) -> dict:
     o = options.describe()
-    return dict(solver_settings=json.dumps(o["settings"]), dtype=o["dtype"], precision=options.precision or o["dtype"])
+    return dict(
+        solver_settings=json.dumps(o["settings"]),
+        solver_schedule=json.dumps(o["schedule"]),
+        dtype=o["dtype"],
+        precision=options.precision or o["dtype"],
+    )
 
 
 def grid_axis(start: float, stop: float, step: float) -> np.ndarray:

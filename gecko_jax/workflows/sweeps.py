@@ -14,6 +14,7 @@ call these functions, and the paper's figures are configs over
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import typing
@@ -131,7 +132,11 @@ def _compiled(
     lateral_internal, settings, schedule, dtype, n_devices, fields=_DEFAULT_FIELDS, precision=None, run=1, latency=False
 ):
     """A chunk's solve; ``run > 1``: its points are runs of ``run`` along the grid's last axis
-    (``schedule.warm_start``: each point started from its predecessor in the run)."""
+    (``schedule.warm_start``: each point started from its predecessor in the run). ``run == 1``:
+    the points are no run (a flat chunk, or mixed precision's gathered points), each started cold."""
+    if run == 1 and schedule.warm_start:
+        # A flat chunk's neighbours are not a grid axis's: the solver would chain them all.
+        schedule = dataclasses.replace(schedule, warm_start=False)
     if precision == "mixed":
         f32 = _compiled(lateral_internal, settings, schedule, jnp.dtype(jnp.float32), n_devices, fields, run=run)
         # The re-run's gathered points are not neighbours: one run each (cold).
@@ -289,9 +294,8 @@ def _evaluate_points(robot, adhesion, inc, ang, lateral_internal, fields, option
     """
     o = options
     sfields = _solve_fields(fields)
-    warm = (
-        typing.cast(Schedule, o.schedule).warm_start and run > 1
-    )  # resolved on construction and inc.shape[0] % run == 0
+    schedule = typing.cast(Schedule, o.schedule)  # resolved on construction
+    warm = schedule.warm_start and run > 1 and inc.shape[0] % run == 0
     run = run if warm else 1
     A, p = limit_rows(adhesion)
     chunk = o.padded_chunk
@@ -419,6 +423,8 @@ def _rotated_gravity(g, roll_deg, pitch_deg):
 
 @functools.cache
 def _compiled_scene(settings, schedule, dtype, n_devices, fields, precision=None, latency=False):
+    # A scene grid's flat chunks are no grid axis: every point starts cold.
+    schedule = dataclasses.replace(schedule, warm_start=False)
     if precision == "mixed":
         f32, f64 = (
             _compiled_scene(settings, schedule, jnp.dtype(d), n_devices, fields) for d in (jnp.float32, jnp.float64)
