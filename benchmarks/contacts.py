@@ -9,7 +9,9 @@ per ``n``. Per point (microseconds, warm, best of ``--repeats`` after a warm-up 
 * ``gecko_jax.solve_scene`` smoothed (the default, ``t_final = 2e4``) in each form
   (``BarrierSettings.form``): ``nullspace`` (one dense Cholesky a point and iteration),
   ``block`` (per-contact blocks) and ``auto`` (the default's own choice);
-* the exact LP in the nullspace form, interior point and simplex;
+* the exact LP in the nullspace form, interior point and simplex, and in the block form (its
+  barrier point, then a crossover to the vertex: ``BarrierSettings.exact(form="block")``, up to
+  ``--crossover-max`` feet);
 * HiGHS through ``highspy``, re-solved warm from Python: one model whose coefficients and
   bounds change point to point (``changeCoeff``), and a model passed anew each point with the
   previous point's basis (``passModel`` + ``setBasis``);
@@ -180,6 +182,7 @@ def main():
     )
     ap.add_argument("--peer-points", type=int, default=200, help="LPs a peer loop solves")
     ap.add_argument("--nullspace-max", type=int, default=32, help="largest n the nullspace-form rows run at")
+    ap.add_argument("--crossover-max", type=int, default=64, help="largest n the exact block form's row runs at")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     print(
@@ -214,6 +217,14 @@ def main():
         smooth = gj.BarrierSettings()
         ours("smoothed, auto", smooth, args.points)
         ours("smoothed, block", gj.BarrierSettings(form="block"), args.points)
+        if n <= args.crossover_max:
+            # The exact LP in the block form: its barrier point, then a crossover to the vertex
+            # (one dense K x K inverse a point: O(n^3) once, not every iteration).
+            ours(
+                "exact, block + crossover",
+                gj.BarrierSettings.exact(form="block"),
+                args.slow_points if n > 8 else args.points,
+            )
         if n <= args.nullspace_max:
             # Few contacts: the same points as the block form's rows (the crossover is measured).
             slow = args.points if n <= 8 else args.slow_points

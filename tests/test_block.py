@@ -108,8 +108,8 @@ def test_layout_groups_contacts_by_structure_and_maps_back():
 
 
 def test_exact_mode_takes_the_nullspace_form():
-    with pytest.raises(ValueError, match="form 'block' serves smoothed mode"):
-        gj.BarrierSettings.exact(form="block")
+    with pytest.raises(ValueError, match="form 'block' in exact mode is its own method"):
+        gj.BarrierSettings.exact(form="block", method="simplex")
     with pytest.raises(ValueError, match="BarrierSettings.form must be one of"):
         gj.BarrierSettings(form="dense")
     st = ring_scene(_form.BLOCK_CONTACTS, 1).structure()
@@ -231,3 +231,93 @@ def test_float32_and_mixed_precision_at_32_contacts():
     assert np.asarray(mixed.converged).all()
     gap = ref - np.asarray(mixed.margin)
     assert np.all(gap >= -1e-6) and np.all(gap <= bound)
+
+
+# ----------------------------------------------------------------------------
+# The exact LP in the block form: a barrier point, then a crossover to its vertex (_crossover).
+#
+# Reference: HiGHS (lp_scene_margin) at every point. A certified vertex is the LP optimum to
+# rounding (its bracket's width is the vertex certificate's, ~1e-13 N), so 1e-9 N covers HiGHS's
+# own feasibility tolerance; the simplex's vertex (the same LP, another method) to 1e-9 N too.
+
+EXACT_BLOCK = gj.BarrierSettings.exact(form="block")
+
+
+def _check_exact_against_highs(scene, sol, share=1.0):
+    ref = np.asarray(reference.lp_scene_margin(jax.tree_util.tree_map(np.asarray, scene)))
+    conv = np.asarray(sol.converged)
+    assert conv.mean() >= share, conv.mean()
+    np.testing.assert_allclose(np.asarray(sol.margin)[conv], ref[conv], rtol=0, atol=1e-9)
+    assert np.all(np.isnan(np.asarray(sol.margin)[~conv]))
+    width = np.asarray(sol.upper - sol.lower)[conv]
+    assert np.all(width <= 1e-7), width.max()
+
+
+@pytest.mark.parametrize("n", [4, 16])
+def test_exact_block_crossover_against_highs(n):
+    scene = ring_scene(n, 48, seed=7)
+    sol = gj.solve_scene(scene, settings=EXACT_BLOCK)
+    _check_exact_against_highs(scene, sol)
+    simplex = gj.solve_scene(scene, settings=gj.BarrierSettings.exact(method="simplex"))
+    np.testing.assert_allclose(np.asarray(sol.margin), np.asarray(simplex.margin), rtol=0, atol=1e-9)
+
+
+def test_exact_block_hands_what_its_crossover_does_not_certify_to_the_simplex(monkeypatch):
+    """A barrier point far from the optimal face (t = 30: its slacks do not tell the binding rows
+    apart) gives the crossover wrong working sets. Alone, the crossover flags those points (NaN,
+    never a wrong number); the solve re-solves them by the simplex (up to its capacity), so more
+    come back certified, each HiGHS's optimum. Each solve is traced afresh (its own jit), so it
+    sees the patched constants."""
+    from gecko_jax.solve import _crossover, _schedule
+
+    monkeypatch.setattr(_crossover, "CROSSOVER_T_FINAL", 30.0)
+    monkeypatch.setattr(_schedule, "CROSSOVER_CAPACITY", 0.5)
+    scene = ring_scene(5, 64, seed=8)
+
+    def solve():
+        return jax.jit(lambda s: _schedule.solve_scene_unchecked(s, EXACT_BLOCK, jnp.float64))(scene)
+
+    full = solve()
+    with monkeypatch.context() as m:
+        m.setattr(_schedule, "_resolve_flagged", lambda sol, *args: sol)
+        alone = solve()
+    n_alone, n_full = int(np.sum(np.asarray(alone.converged))), int(np.sum(np.asarray(full.converged)))
+    assert n_alone < 64 and n_full > n_alone, (n_alone, n_full)
+    _check_exact_against_highs(scene, alone, share=0.0)
+    # Every flagged point up to the capacity (32) comes back from the simplex, certified.
+    assert n_full == min(64, n_alone + 32), (n_alone, n_full)
+    _check_exact_against_highs(scene, full, share=0.0)
+
+
+def test_exact_block_refuses_a_hard_row_before_any_solve():
+    scene = sc.from_robot(gj.stickybot(tail_formulation="support"), ADH, 90.0, np.zeros(4))
+    with pytest.raises(ValueError, match="form 'block' in exact mode needs every row a margin row"):
+        gj.solve_scene(scene, settings=EXACT_BLOCK)
+
+
+@pytest.mark.full
+@pytest.mark.parametrize("n", [32, 64])
+def test_exact_block_crossover_against_highs_at_scale(n):
+    # Measured on these 64 points: the crossover alone certifies 98.4% (32 feet) and 96.9% (64);
+    # the simplex re-solve brings 32 feet to all, and at 64 feet its own pivot cap (K + max_iter)
+    # leaves those two flagged. Every certified point is HiGHS's optimum.
+    scene = ring_scene(n, 64, seed=9)
+    _check_exact_against_highs(scene, gj.solve_scene(scene, settings=EXACT_BLOCK), share=0.95)
+
+
+@pytest.mark.full
+def test_exact_block_gradient_is_the_nullspace_forms():
+    """The envelope gradient of d* (the vertex's multipliers, the nullspace form's adjoint) w.r.t.
+    the scene's mass and gravity equals the nullspace form's exact gradient: the same optimum's
+    multipliers (a nondegenerate vertex's are unique), to 1e-7 relative."""
+    scene = ring_scene(16, 8, seed=10)
+
+    def total(mass, gravity, settings):
+        return jnp.nansum(gj.solve_scene(scene.replace(mass=mass, gravity=gravity), settings=settings).margin)
+
+    args = (jnp.asarray(scene.mass), jnp.asarray(scene.gravity))
+    grad = jax.jit(jax.grad(total, argnums=(0, 1)), static_argnums=2)
+    a = grad(*args, EXACT_BLOCK)
+    b = grad(*args, gj.BarrierSettings.exact())
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-7, atol=1e-9)

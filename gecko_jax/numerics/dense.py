@@ -54,6 +54,7 @@ __all__ = [
     "cholesky",
     "cho_solve",
     "spd_solve",
+    "inverse",
     "pivot_floor",
 ]
 
@@ -331,3 +332,34 @@ def _substitute(L, g):
 def spd_solve(H, g, reg=0.0, unroll: bool | None = None):
     """Solve ``H x = g`` for symmetric positive definite ``H (K, K, *b)`` (one factorization)."""
     return cho_solve(cholesky(H, reg, unroll), g)
+
+
+def inverse(A):
+    """``A^{-1}`` of square ``A (K, K, *b)`` by Gauss-Jordan elimination with partial pivoting.
+
+    One ``fori_loop`` over the ``K`` columns (the program does not grow with ``K``), each step a
+    rank-one update of the ``(K, 2K)`` tableau ``[A | I]`` over the batch: ``O(K^3)`` a point, no
+    library call (LAPACK's custom calls under XLA:CPU's loops are avoided throughout the package).
+    A singular ``A`` (a zero pivot column) gives non-finite entries.
+    """
+    K = A.shape[0]
+    batch = A.shape[2:]
+    eye = jnp.broadcast_to(jnp.eye(K, dtype=A.dtype).reshape((K, K) + (1,) * len(batch)), (K, K) + batch)
+    T = jnp.concatenate([A, eye], axis=1)  # (K, 2K, *b)
+    rows = jnp.arange(K).reshape((K,) + (1,) * len(batch))
+
+    def step(k, T):
+        col = jax.lax.dynamic_index_in_dim(T, k, axis=1, keepdims=False)  # (K, *b)
+        # The pivot: the largest entry of column k at or below row k.
+        p = jnp.argmax(jnp.where(rows >= k, jnp.abs(col), -1.0), axis=0)  # (*b)
+        row_k = jax.lax.dynamic_index_in_dim(T, k, axis=0, keepdims=False)  # (2K, *b)
+        row_p = jnp.take_along_axis(T, p[None, None], axis=0)[0]  # (2K, *b)
+        at_k, at_p = rows == k, rows == p[None]
+        T = jnp.where(at_k[:, None], row_p[None], jnp.where(at_p[:, None], row_k[None], T))
+        piv = jax.lax.dynamic_index_in_dim(T, k, axis=0, keepdims=False)  # (2K, *b): the pivot row
+        piv = piv / jax.lax.dynamic_index_in_dim(piv, k, axis=0, keepdims=False)[None]
+        factor = jax.lax.dynamic_index_in_dim(T, k, axis=1, keepdims=False)  # (K, *b)
+        T = T - factor[:, None] * piv[None]
+        return jnp.where(at_k[:, None], piv[None], T)
+
+    return jax.lax.fori_loop(0, K, step, T)[:, K:]

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..numerics import dense, implicit
-from . import _block
+from . import _block, _crossover
 from . import _simplex as simplex
 from ._certificate import _vertex_certificate, certificate
 from ._form import Static, _basis_axes, _chunk_rows, _lagrangian, _mask, _shared_product, _theta_rows, kkt_residual
@@ -55,9 +55,9 @@ class ChunkResiduals(NamedTuple):
 
 def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: Static, optimal=None):
     """A chunk's :class:`ChunkOut` from its iterate, and the adjoint's residuals ``(C, d, lam)``;
-    ``optimal``: the simplex's flags."""
+    ``optimal``: a vertex's flags (the simplex's, the crossover's): its certificate is the vertex's."""
     settings = static.settings
-    if settings.method == "simplex":
+    if optimal is not None:
         lower, upper, dec, smin, lam_c = _vertex_certificate(B, c, z, lam, optimal, _kernel(static.small))
     else:
         lower, upper, dec, smin, lam_c = certificate(B, c, z, lam, settings, np.asarray(static.mask), static.small)
@@ -86,8 +86,23 @@ def _block_forward(scenes, start, static: Static):
     return out, ChunkResiduals(scenes, None, C, z[-1], None, start)
 
 
+def _crossover_forward(scenes, basis, static: Static):
+    """The exact LP in the block form: its barrier point, then the vertex of its least slacks
+    (:mod:`._crossover`), in the nullspace form's coordinates, certified as a simplex vertex."""
+    C0, it = _crossover.barrier_forces(scenes, static)
+    B, ct, Cp = _chunk_rows(scenes, basis, static)
+    N = basis[0]
+    y = jnp.einsum("ij,bi->jb", N, C0 - Cp) if static.shared_basis else jnp.einsum("bij,bi->jb", N, C0 - Cp)
+    z0 = jnp.concatenate([y, jnp.min(jnp.einsum("mkb,kb->mb", B[:, :-1], y) + ct, axis=0)[None]])
+    z, lam, pivots, optimal = _crossover.vertex(B, ct, z0, _crossover.CROSSOVER_PIVOTS)
+    out, (C, d, lam_c) = _chunk_outputs(B, ct, Cp, basis, z, lam, it + pivots, static, optimal)
+    return out, ChunkResiduals(scenes, basis, C, d, lam_c, None)
+
+
 def _chunk_forward(scenes, basis, start, static: Static):
     if static.form == "block":
+        if static.settings.is_exact:
+            return _crossover_forward(scenes, basis, static)
         return _block_forward(scenes, start, static)
     B, ct, Cp = _chunk_rows(scenes, basis, static)
     if static.settings.method == "simplex":
@@ -202,7 +217,7 @@ def _block_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
 
 def _chunk_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
     """The chunk's scenes' cotangent from those of its values and forces."""
-    if static.form == "block":
+    if static.form == "block" and not static.settings.is_exact:
         return _block_bwd(static, res, value_bar, C_bar)
     scenes, basis, C, d, lam = res.scenes, res.basis, res.C, res.d, res.lam
     settings = static.settings

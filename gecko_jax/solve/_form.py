@@ -58,7 +58,15 @@ def static_of(
             f"force zero and d = min c, holds no hard row); this scene's rows {hard} are hard rows. "
             "Accepted: method 'interior'"
         )
-    return Static(structure, settings, shared_basis, small, form_of(structure, settings, dtype, schedule), schedule)
+    form = form_of(structure, settings, dtype, schedule)
+    if settings.is_exact and form == "block" and not all(structure.mask):
+        hard = [i for i, flag in enumerate(structure.mask) if not flag]
+        raise ValueError(
+            "BarrierSettings.form 'block' in exact mode needs every row a margin row (its vertex is "
+            f"certified as the simplex's); this scene's rows {hard} are hard rows. Accepted: form "
+            "'auto' or 'nullspace'"
+        )
+    return Static(structure, settings, shared_basis, small, form, schedule)
 
 
 #: ``BarrierSettings.form="auto"`` takes the block form from this many contacts on

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import typing
@@ -141,8 +142,9 @@ def solve_scene_unchecked(
     flat = sc.broadcast_flat(scene, batch, dtype)
     # A shared equilibrium matrix is traced once: for the basis and for the residual below.
     W0 = None if equilibrium_batched(scene) else statics.scene_equilibrium(sc.take(flat, 0))[0]
-    if form_of(scene.structure(), settings, dtype, schedule) == "block":
+    if form_of(scene.structure(), settings, dtype, schedule) == "block" and not settings.is_exact:
         # The block form needs no basis (the forces are its unknowns): a given one is not used.
+        # (Its exact mode's crossover certifies its vertex in the nullspace coordinates.)
         basis, per_point = None, False
     else:
         basis, per_point = scene_basis(scene, flat, dtype, basis, W0)
@@ -216,7 +218,8 @@ def solve_scene_unchecked(
     # The primal point certifies ``lower`` only if it holds equilibrium.
     lower = jnp.where(eq <= eq_tol, lower, -jnp.inf)
     # A simplex vertex has zero slacks on its working set (to rounding); an interior point none.
-    held = smin >= -allowance if settings.method == "simplex" else smin > 0
+    vertex = settings.method == "simplex" or (static.form == "block" and settings.is_exact)
+    held = smin >= -allowance if vertex else smin > 0
     # A bound below the primal point's value certifies nothing (width < 0: an infeasible LP's iterates).
     converged = jnp.isfinite(value) & jnp.isfinite(upper) & (jnp.abs(width) <= width_tol) & held & (eq <= eq_tol)
     if not settings.is_exact:
@@ -242,4 +245,32 @@ def solve_scene_unchecked(
         converged=rs(converged),
         refined=jnp.zeros(batch, bool),
     )
+    if static.form == "block" and settings.is_exact and given is None:
+        sol = _resolve_flagged(sol, flat, basis, per_point, settings, dtype, batch)
     return (sol, out) if aux else sol
+
+
+#: The share of a batch the exact block form's crossover may leave to the simplex (a traced
+#: batch's fixed capacity; beyond it a point stays flagged, never wrong).
+CROSSOVER_CAPACITY = 0.0625
+
+
+def _resolve_flagged(sol: SceneSolution, flat: Scene, basis, per_point: bool, settings, dtype, batch):
+    """``sol`` of the exact block form with the points its crossover did not certify re-solved by the
+    simplex in the nullspace form (the same basis), every field theirs; at most
+    :data:`CROSSOVER_CAPACITY` of the batch (a power of two: a few compilations)."""
+    size = math.prod(batch)
+    flagged = ~sol.converged.reshape(size)
+    cap = 1 << max(0, math.ceil(CROSSOVER_CAPACITY * size) - 1).bit_length()
+    idx = jnp.nonzero(flagged, size=cap, fill_value=jnp.argmax(flagged))[0]
+    sub = jax.tree_util.tree_map(lambda b: b[idx], basis) if per_point else basis
+    simplex = dataclasses.replace(settings, method="simplex", form="nullspace")
+    again = solve_scene_unchecked(sc.take(flat, idx), simplex, dtype, sub)
+    take = flagged[idx]  # False only where the fill points at a certified point
+
+    def merge(old, new):
+        old = old.reshape((size,) + old.shape[len(batch) :])
+        keep = take.reshape(take.shape + (1,) * (new.ndim - 1))
+        return old.at[idx].set(jnp.where(keep, new, old[idx])).reshape(batch + old.shape[1:])
+
+    return jax.tree_util.tree_map(merge, sol, again)

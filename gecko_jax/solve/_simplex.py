@@ -39,10 +39,13 @@ Every array is batch-minor, ``(..., nb)``, as in :mod:`gecko_jax.numerics.dense`
 
 from __future__ import annotations
 
+import typing
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
-__all__ = ["vertex", "CHUNK_ELEMENTS", "TOL"]
+__all__ = ["vertex", "Start", "CHUNK_ELEMENTS", "TOL"]
 
 #: Below this a multiplier counts as zero and a direction's row product as no block
 #: (float64; the rows are in N over unit directions, the unknowns in N).
@@ -55,11 +58,24 @@ TOL = 1e-12
 CHUNK_ELEMENTS = 2176
 
 
-def vertex(B, c, max_pivots: int):
+class Start(NamedTuple):
+    """A vertex to start from (:func:`vertex`), batch-minor: ``z (K, nb)``, the inverse ``M (K, K, nb)``
+    of its working rows (``M[:, j]`` moves position ``j``'s slack alone), ``row_of (K, nb)`` the row
+    at each position, and ``done (nb,)``: points that need no pivot (their start is taken as it is)."""
+
+    z: typing.Any
+    M: typing.Any
+    row_of: typing.Any
+    done: typing.Any
+
+
+def vertex(B, c, max_pivots: int, start: Start | None = None):
     """The optimal vertex of ``max z[-1] s.t. B z + c >= 0`` for every point of a chunk.
 
     ``B (m, K, nb)``, ``c (m, nb)``: every row a margin row (``B[:, -1] = -1``).
     ``max_pivots``: the cap on pivots, the ``K`` that leave the artificial start included.
+    ``start``: a feasible vertex of real rows (no artificial one) to pivot from instead
+    (:class:`Start`: the crossover's, :mod:`._crossover`).
 
     Returns ``(z (K, nb), lam (m, nb), pivots (nb,), optimal (nb,))``: the vertex, its row
     multipliers (zero off the working set, ``B^T lam = -e_K`` to rounding), the pivots taken,
@@ -129,17 +145,31 @@ def vertex(B, c, max_pivots: int):
     # Every per-point start derives from the data (done0: False unless c is not finite), so
     # that under shard_map it varies over the mesh as the loop's outputs do.
     done0 = ~jnp.isfinite(z[-1])
-    state = (
-        1,
-        z,
-        c - z[-1],
-        M,
-        (pos < K - 1) & (done0 | ~done0)[None],
-        at_first,
-        jnp.where(pos == K - 1, first[None], 0).astype(jnp.int32),
-        done0,
-        done0.astype(jnp.int32) * 0 + 1,
-    )
+    if start is None:
+        state = (
+            1,
+            z,
+            c - z[-1],
+            M,
+            (pos < K - 1) & (done0 | ~done0)[None],
+            at_first,
+            jnp.where(pos == K - 1, first[None], 0).astype(jnp.int32),
+            done0,
+            done0.astype(jnp.int32) * 0 + 1,
+        )
+    else:
+        in_w = jnp.any(rows[:, None] == start.row_of[None], axis=1)  # (m, nb)
+        state = (
+            0,
+            start.z,
+            jnp.sum(B * start.z[None], axis=1) + c,
+            start.M,
+            jnp.zeros((K, nb), bool) & start.done[None],
+            in_w,
+            start.row_of.astype(jnp.int32),
+            start.done,
+            start.done.astype(jnp.int32) * 0,
+        )
     state = jax.lax.while_loop(lambda q: (q[0] < max_pivots) & ~jnp.all(q[7]), body, state)
     _, z, _, M, art, _, row_of, _, pivots = state
     at_row = (rows[:, None] == row_of[None]) & ~art[None]  # (m, K, nb): row i holds position j

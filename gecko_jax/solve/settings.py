@@ -67,13 +67,15 @@ class BarrierSettings:
             and iteration (``K`` about ``3n - 5`` for ``n`` contacts: ``O(n^3)``),
             fastest on few contacts. ``"block"``: the contact forces themselves,
             equilibrium as constraints, the Newton system solved contact by contact
-            (``gecko_jax.solve._block``: ``O(n)``), fastest on many; smoothed mode
-            only (exact mode raises). ``"auto"`` (default): ``"block"`` in smoothed
-            float64 from :data:`gecko_jax.solve.BLOCK_CONTACTS` contacts on, else
-            ``"nullspace"`` (float32's Newton steps are steadier in the nullspace form).
-            The exact LP (interior point or simplex), the load LPs and
-            the pool (:attr:`Schedule.refill`) take the nullspace form: with ``form="block"``
-            the pool is not used.
+            (``gecko_jax.solve._block``: ``O(n)``), fastest on many. In exact mode the block
+            form stops at a barrier point and crosses over to its vertex
+            (``gecko_jax.solve._crossover``: one dense ``K x K`` factor a point, once), every row
+            a margin row; points it does not certify are re-solved by the simplex.
+            ``"auto"`` (default): ``"block"`` in smoothed float64 from
+            :data:`gecko_jax.solve.BLOCK_CONTACTS` contacts on, else ``"nullspace"`` (float32's
+            Newton steps are steadier in the nullspace form). ``"auto"`` keeps the exact LP, the
+            load LPs and the pool (:attr:`Schedule.refill`) in the nullspace form: with
+            ``form="block"`` the pool is not used.
     """
 
     t_final: float = 2.0e4
@@ -102,15 +104,11 @@ class BarrierSettings:
             )
         if self.form not in FORMS:
             raise ValueError(f"BarrierSettings.form must be one of {FORMS}; got {self.form!r}")
-        if self.is_exact and self.form == "block":
-            # NOTE: near an LP vertex a contact's block A^T D A spans ~1/mu^2 (its loose
-            # directions ~mu, its binding rows ~1/mu): formed and factored alone, its loose
-            # directions are lost, which the nullspace form's reduced matrix does not suffer
-            # (docs/solver.md, "The block form").
+        if self.is_exact and self.form == "block" and self.method == "simplex":
             raise ValueError(
-                "BarrierSettings.form 'block' serves smoothed mode (a finite t_final); the exact LP "
-                f"(t_final inf, method {self.method!r}) takes the nullspace form. Accepted: form 'auto' or "
-                "'nullspace' with t_final inf"
+                "BarrierSettings.form 'block' in exact mode is its own method (a barrier point, then a "
+                "crossover to its vertex); got method 'simplex'. Accepted: method 'interior' with form "
+                "'block', or method 'simplex' with form 'auto' or 'nullspace'"
             )
 
     @classmethod
