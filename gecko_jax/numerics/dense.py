@@ -335,31 +335,36 @@ def spd_solve(H, g, reg=0.0, unroll: bool | None = None):
 
 
 def inverse(A):
-    """``A^{-1}`` of square ``A (K, K, *b)`` by Gauss-Jordan elimination with partial pivoting.
+    """``A^{-1}`` of square ``A (K, K, *b)`` by Gauss-Jordan elimination in place, with partial pivoting.
 
-    One ``fori_loop`` over the ``K`` columns (the program does not grow with ``K``), each step a
-    rank-one update of the ``(K, 2K)`` tableau ``[A | I]`` over the batch: ``O(K^3)`` a point, no
-    library call (LAPACK's custom calls under XLA:CPU's loops are avoided throughout the package).
-    A singular ``A`` (a zero pivot column) gives non-finite entries.
+    One ``fori_loop`` over the ``K`` columns (the program does not grow with ``K``), each step one
+    rank-one update of the ``K x K`` array over the batch: ``O(K^3)`` a point, no library call
+    (LAPACK's custom calls under XLA:CPU's loops are avoided throughout the package). Column ``k``
+    is eliminated at the unused row of its largest entry, without moving rows: the exchange
+    leaves ``A^{-1}`` with its rows and columns permuted by the pivot rows ``P``,
+    ``A^{-1}[i, j] = T[P[i], P^{-1}[j]]``, undone by two gathers at the end. A singular ``A``
+    gives non-finite entries, or entries of order ``1/eps`` where its last pivot is rounding (as
+    LAPACK's): a caller checks what it solves.
     """
     K = A.shape[0]
     batch = A.shape[2:]
-    eye = jnp.broadcast_to(jnp.eye(K, dtype=A.dtype).reshape((K, K) + (1,) * len(batch)), (K, K) + batch)
-    T = jnp.concatenate([A, eye], axis=1)  # (K, 2K, *b)
     rows = jnp.arange(K).reshape((K,) + (1,) * len(batch))
+    cols = rows.reshape((1, K) + (1,) * len(batch))
 
-    def step(k, T):
+    def step(k, carry):
+        T, used, perm = carry
         col = jax.lax.dynamic_index_in_dim(T, k, axis=1, keepdims=False)  # (K, *b)
-        # The pivot: the largest entry of column k at or below row k.
-        p = jnp.argmax(jnp.where(rows >= k, jnp.abs(col), -1.0), axis=0)  # (*b)
-        row_k = jax.lax.dynamic_index_in_dim(T, k, axis=0, keepdims=False)  # (2K, *b)
-        row_p = jnp.take_along_axis(T, p[None, None], axis=0)[0]  # (2K, *b)
-        at_k, at_p = rows == k, rows == p[None]
-        T = jnp.where(at_k[:, None], row_p[None], jnp.where(at_p[:, None], row_k[None], T))
-        piv = jax.lax.dynamic_index_in_dim(T, k, axis=0, keepdims=False)  # (2K, *b): the pivot row
-        piv = piv / jax.lax.dynamic_index_in_dim(piv, k, axis=0, keepdims=False)[None]
-        factor = jax.lax.dynamic_index_in_dim(T, k, axis=1, keepdims=False)  # (K, *b)
-        T = T - factor[:, None] * piv[None]
-        return jnp.where(at_k[:, None], piv[None], T)
+        p = jnp.argmax(jnp.where(used, -1.0, jnp.abs(col)), axis=0)  # (*b): the pivot row
+        at_p = rows == p[None]
+        inv_a = 1.0 / jnp.sum(jnp.where(at_p, col, 0.0), axis=0)
+        r = jnp.sum(jnp.where(at_p[:, None], T, 0.0), axis=0) * inv_a[None]  # the pivot row, scaled
+        r = jnp.where(rows == k, inv_a[None], r)
+        f = jnp.where(at_p, 0.0, col)  # (K, *b): every other row's multiple of it
+        T = jnp.where(cols == k, -f[:, None] * inv_a[None, None], T - f[:, None] * r[None])
+        T = jnp.where(at_p[:, None], r[None], T)
+        return T, used | at_p, jnp.where(rows == k, p[None].astype(perm.dtype), perm)
 
-    return jax.lax.fori_loop(0, K, step, T)[:, K:]
+    start = (A, jnp.zeros((K,) + batch, bool), jnp.zeros((K,) + batch, jnp.int32))
+    T, _, perm = jax.lax.fori_loop(0, K, step, start)
+    T = jnp.take_along_axis(T, perm[:, None], axis=0)
+    return jnp.take_along_axis(T, jnp.argsort(perm, axis=0)[None], axis=1)
