@@ -103,8 +103,9 @@ def passive_fixed_point(
         incline_deg: ``(k,)`` inclines, deg.
         starts_deg: ``(k, s, a)`` or ``(s, a)`` initial angles of the ``a`` ankle feet, deg.
         feet: the ankle feet (0-based); the other feet follow ``angle_map``'s DOF defaults.
-        settings, schedule, dtype, devices, progress: as in
-            :class:`gecko_jax.workflows.sweeps.RunOptions` (each Newton step's batch is one call).
+
+    ``settings``, ``schedule``, ``dtype``, ``devices`` and ``progress`` are
+    :class:`gecko_jax.workflows.sweeps.RunOptions`' (each Newton step's batch is one call).
     """
     feet = [int(f) for f in feet]
     angle_map = AngleMap.free(robot.n_feet) if angle_map is None else angle_map
