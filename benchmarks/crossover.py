@@ -6,8 +6,9 @@ vertex certifies, by the barrier parameter it starts from.
 Ring robots of ``n`` feet plus a tail (``contacts.py``'s problems, seed 9), the exact LP in
 the block form with ``gecko_jax.solve._crossover.CROSSOVER_T_FINAL`` set to each ``--t`` and the
 simplex re-solve of the flagged points switched off, so the share is the crossover's alone; the
-barrier solve's iterations and pivots (mean and largest), and the time a point (one warm call,
-each ``t`` its own compilation). Every certified margin is checked against HiGHS (1e-9 N).
+barrier solve's iterations and pivots (mean and largest), and the time a point (each ``t`` its
+own compilation: a warm-up call, then the best of ``--repeats``). Every certified margin is
+checked against HiGHS (1e-9 N).
 """
 
 from __future__ import annotations
@@ -36,10 +37,11 @@ def main():
     ap.add_argument("--feet", type=int, nargs="*", default=[16, 32, 64])
     ap.add_argument("--points", type=int, default=64)
     ap.add_argument("--t", type=float, nargs="*", default=[1e5, 1e6, 1e7, 3e7])
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPU cores; jax {jax.__version__}; float64; "
-        f"{args.points} points a size; the crossover alone (no simplex re-solve)"
+        f"{args.points} points a size; the crossover alone (no simplex re-solve); warm-up + best of {args.repeats}"
     )
     _schedule._resolve_flagged = lambda sol, *a: sol
     settings = gj.BarrierSettings.exact(form="block")
@@ -49,10 +51,12 @@ def main():
         for t in args.t:
             _crossover.CROSSOVER_T_FINAL = t
             solve = jax.jit(lambda s: _schedule.solve_scene_unchecked(s, settings, jnp.float64))
-            jax.block_until_ready(solve(scene).margin)
-            t0 = time.perf_counter()
-            sol = jax.block_until_ready(solve(scene))
-            el = time.perf_counter() - t0
+            sol = jax.block_until_ready(solve(scene))  # warm-up (compiles)
+            el = np.inf
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                jax.block_until_ready(solve(scene).margin)
+                el = min(el, time.perf_counter() - t0)
             conv = np.asarray(sol.converged)
             err = np.max(np.abs(np.asarray(sol.margin)[conv] - ref[conv]), initial=0.0)
             it = np.asarray(sol.iterations)

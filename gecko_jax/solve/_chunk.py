@@ -93,7 +93,9 @@ def _crossover_forward(scenes, basis, static: Static):
     B, ct, Cp = _chunk_rows(scenes, basis, static)
     N = basis[0]
     y = jnp.einsum("ij,bi->jb", N, C0 - Cp) if static.shared_basis else jnp.einsum("bij,bi->jb", N, C0 - Cp)
-    z0 = jnp.concatenate([y, jnp.min(jnp.einsum("mkb,kb->mb", B[:, :-1], y) + ct, axis=0)[None]])
+    # d = 0: every row is a margin row, so d shifts every slack alike and the order of the
+    # slacks, all the crossover reads, does not depend on it.
+    z0 = jnp.concatenate([y, jnp.zeros_like(y[:1])])
     z, lam, pivots, optimal = _crossover.vertex(B, ct, z0, _crossover.CROSSOVER_PIVOTS)
     out, (C, d, lam_c) = _chunk_outputs(B, ct, Cp, basis, z, lam, it + pivots, static, optimal)
     return out, ChunkResiduals(scenes, basis, C, d, lam_c, None)

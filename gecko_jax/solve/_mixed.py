@@ -18,7 +18,7 @@ from ..model.validation import (
 )
 from ._compile import solve_scene_compiled
 from ._form import _basis, equilibrium_batched
-from ._schedule import solve_scene_unchecked
+from ._schedule import bucket, flagged_points, replace_points, solve_scene_unchecked
 from .settings import BarrierSettings, Schedule
 from .solution import SceneSolution
 
@@ -28,16 +28,11 @@ from .solution import SceneSolution
 MIXED_CAPACITY = 0.0625
 
 
-def _bucket(n: int) -> int:
-    # Re-solves of a power-of-two size: a few compilations cover every count.
-    return 0 if n == 0 else 1 << (n - 1).bit_length()
-
-
 def refine_indices(found, multiple: int = 1) -> np.ndarray:
     """The flagged flat indices ``found`` (numpy, non-empty) padded to a power of two
     (rounded up to a multiple of ``multiple``, e.g. the devices) with copies of the first:
     its duplicates scatter the same values, and a few re-solve sizes cover every count."""
-    cap = -(-_bucket(found.size) // multiple) * multiple
+    cap = -(-bucket(found.size) // multiple) * multiple
     return np.concatenate([found, np.full(cap - found.size, found[0])])
 
 
@@ -64,13 +59,7 @@ def _refine(scene: Scene, sol32: SceneSolution, idx, settings: BarrierSettings, 
     # The gathered points are not neighbours: each starts cold.
     cold = dataclasses.replace(schedule, warm_start=False)
     sol64 = solve_scene_unchecked(sc.take(flat, idx), settings, f64, basis, schedule=cold)
-    take = ~out.converged[idx]  # False only where a traced fill points at an unflagged point
-
-    def merge(old, new):
-        keep = take.reshape(take.shape + (1,) * (new.ndim - 1))
-        return old.at[idx].set(jnp.where(keep, new, old[idx]))
-
-    out = jax.tree_util.tree_map(merge, out, sol64)
+    out, take = replace_points(out, idx, sol64)
     out = dataclasses.replace(out, refined=out.refined.at[idx].set(take))
     return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
 
@@ -92,6 +81,5 @@ def solve_mixed_unchecked(scene: Scene, settings: BarrierSettings, schedule: Sch
             return _cast_solution(sol32)
         idx = jnp.asarray(refine_indices(found))
     else:
-        cap = _bucket(max(1, math.ceil(MIXED_CAPACITY * size)))
-        idx = jnp.nonzero(flagged, size=cap, fill_value=jnp.argmax(flagged))[0]
+        idx = flagged_points(flagged, MIXED_CAPACITY)
     return _refine(scene, sol32, idx, settings=settings, schedule=schedule)

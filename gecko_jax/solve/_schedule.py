@@ -260,17 +260,35 @@ def _resolve_flagged(sol: SceneSolution, flat: Scene, basis, per_point: bool, se
     simplex in the nullspace form (the same basis), every field theirs; at most
     :data:`CROSSOVER_CAPACITY` of the batch (a power of two: a few compilations)."""
     size = math.prod(batch)
-    flagged = ~sol.converged.reshape(size)
-    cap = 1 << max(0, math.ceil(CROSSOVER_CAPACITY * size) - 1).bit_length()
-    idx = jnp.nonzero(flagged, size=cap, fill_value=jnp.argmax(flagged))[0]
+    out = jax.tree_util.tree_map(lambda x: x.reshape((size,) + x.shape[len(batch) :]), sol)
+    idx = flagged_points(~out.converged, CROSSOVER_CAPACITY)
     sub = jax.tree_util.tree_map(lambda b: b[idx], basis) if per_point else basis
     simplex = dataclasses.replace(settings, method="simplex", form="nullspace")
     again = solve_scene_unchecked(sc.take(flat, idx), simplex, dtype, sub)
-    take = flagged[idx]  # False only where the fill points at a certified point
+    out, _ = replace_points(out, idx, again)
+    return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
 
-    def merge(old, new):
-        old = old.reshape((size,) + old.shape[len(batch) :])
-        keep = take.reshape(take.shape + (1,) * (new.ndim - 1))
-        return old.at[idx].set(jnp.where(keep, new, old[idx])).reshape(batch + old.shape[1:])
 
-    return jax.tree_util.tree_map(merge, sol, again)
+def bucket(n: int) -> int:
+    """``n`` rounded up to a power of two (0 stays 0): re-solves of a few sizes, a few compilations."""
+    return 0 if n == 0 else 1 << (n - 1).bit_length()
+
+
+def flagged_points(flagged, share: float):
+    """The flat indices of the ``flagged (size,)`` points of a traced batch, room for ``share`` of it
+    (at least one point; :func:`bucket`), padded with the first flagged one (or point 0)."""
+    cap = bucket(max(1, math.ceil(share * flagged.shape[0])))
+    return jnp.nonzero(flagged, size=cap, fill_value=jnp.argmax(flagged))[0]
+
+
+def replace_points(out: SceneSolution, idx, new: SceneSolution):
+    """``out`` (flat) with every field of its flagged points ``idx`` taken from ``new`` (their
+    re-solve); returns it and ``take (len(idx),)``: False only where a padding index points at a
+    point that was not flagged, which keeps its own values."""
+    take = ~out.converged[idx]
+
+    def merge(old, fresh):
+        keep = take.reshape(take.shape + (1,) * (fresh.ndim - 1))
+        return old.at[idx].set(jnp.where(keep, fresh, old[idx]))
+
+    return jax.tree_util.tree_map(merge, out, new), take
