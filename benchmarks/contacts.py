@@ -219,7 +219,7 @@ def main():
         ours("smoothed, block", gj.BarrierSettings(form="block"), args.points)
         if n <= args.crossover_max:
             # The exact LP in the block form: its barrier point, then a crossover to the vertex
-            # (one dense K x K inverse a point: O(n^3) once, not every iteration).
+            # (solved contact by contact, O(n)), the points it leaves re-solved by the simplex.
             ours(
                 "exact, block + crossover",
                 gj.BarrierSettings.exact(form="block"),

@@ -25,7 +25,7 @@ import pytest
 
 import gecko_jax as gj
 from gecko_jax.model import scene as sc
-from gecko_jax.solve import _block, _form, _interior, _kernel, _linear, reference
+from gecko_jax.solve import _block, _crossover, _form, _interior, _kernel, _linear, _schedule, reference
 
 ADH = gj.DirectionalAdhesion(1.0, 25.0, 3.0)
 
@@ -253,7 +253,7 @@ def _check_exact_against_highs(scene, sol, share=1.0):
     assert np.all(width <= 1e-7), width.max()
 
 
-@pytest.mark.parametrize("n", [4, 16])
+@pytest.mark.parametrize("n", [4, pytest.param(16, marks=pytest.mark.full)])
 def test_exact_block_crossover_against_highs(n):
     scene = ring_scene(n, 48, seed=7)
     sol = gj.solve_scene(scene, settings=EXACT_BLOCK)
@@ -268,8 +268,6 @@ def test_exact_block_hands_what_its_crossover_does_not_certify_to_the_simplex(mo
     never a wrong number); the solve re-solves them by the simplex (up to its capacity), so more
     come back certified, each HiGHS's optimum. Each solve is traced afresh (its own jit), so it
     sees the patched constants."""
-    from gecko_jax.solve import _crossover, _schedule
-
     monkeypatch.setattr(_crossover, "CROSSOVER_T_FINAL", 30.0)
     monkeypatch.setattr(_schedule, "CROSSOVER_CAPACITY", 0.5)
     scene = ring_scene(5, 64, seed=8)
@@ -287,6 +285,92 @@ def test_exact_block_hands_what_its_crossover_does_not_certify_to_the_simplex(mo
     # Every flagged point up to the capacity (32) comes back from the simplex, certified.
     assert n_full == min(64, n_alone + 32), (n_alone, n_full)
     _check_exact_against_highs(scene, full, share=0.0)
+
+
+def _planted_vertex(counts, nb=6, seed=0, extra=0):
+    """A block-form LP of ``len(counts)`` contacts (4 unit rows over 3 unknowns each, every row a
+    margin row, 6 equilibrium rows) with a vertex ``z*`` planted on a working set of ``counts[c]``
+    rows of contact ``c`` (``3 n + 1 - 6 + extra`` in all; slack 0 there, 0.5-1.5 N on the others), and a
+    point ``z0`` 1e-6 off it, so that its rows of least slack are the working set; returns
+    ``(rows, z*, z0, _crossover.vertex(rows, z0))``."""
+    rng = np.random.default_rng(seed)
+    k, q, n, r = 4, 3, len(counts), 6
+    assert sum(counts) == q * n + 1 - r + extra
+    A = rng.normal(size=(k, q, n, nb))
+    A /= np.linalg.norm(A, axis=1, keepdims=True)
+    E = rng.normal(size=(r, q, n, nb))
+    f = rng.normal(size=(q, n, nb))
+    d = rng.normal(size=nb)
+    work = np.zeros((k, n, nb), bool)
+    for c, count in enumerate(counts):
+        work[:count, c] = True
+    slack = np.where(work, 0.0, rng.uniform(0.5, 1.5, (k, n, nb)))
+    p = np.einsum("kqnb,qnb->knb", A, f) - d - slack
+    b = np.einsum("rqnb,qnb->rb", E, f)
+    lay = _block.Layout((_block.Group(tuple(range(n)), k, q, (1.0,) * k),), r, (), ())
+    args = tuple(jnp.asarray(x) for x in (A, p, E, b))
+    rows = _block.BlockRows((_block.GroupRows(*args[:3]),), args[3], lay)
+    z_star = np.concatenate([f.reshape(q * n, nb), d[None]])
+    z0 = z_star + 1e-6 * rng.normal(size=z_star.shape)
+
+    @jax.jit
+    def vertex(A, p, E, b, z):
+        # One compiled program (op by op, the crossover's many small operations take seconds).
+        return _crossover.vertex(_block.BlockRows((_block.GroupRows(A, p, E),), b, lay), z)
+
+    return rows, z_star, z0, vertex(*args, jnp.asarray(z0))
+
+
+@pytest.mark.parametrize("counts", [(3, 2, 2, 0), (4, 2, 1, 0)], ids=["independent", "a-dependent-row"])
+def test_crossover_vertex_is_the_dense_solve_of_its_working_rows(counts):
+    """``_crossover.vertex`` (contact by contact: Gram-Schmidt, an ``(r + 1) x (r + 1)`` normal
+    system) against numpy's LU solve of the dense square system ``[B_W; E 0] z = (-c_W, b)`` and
+    of its transpose for the multipliers (``B_W^T lam + [E^T; 0] nu = -e``), on a planted vertex:
+    with a contact whose 4 working rows over 3 unknowns leave an equation in ``d`` alone, and
+    without. The systems' condition is below 1e4 here: agreement to 1e-10 (a backward-stable
+    solve gives ~1e-12; the normal system squares the condition, which the refinement step
+    undoes)."""
+    rows, z_star, z0, v = _planted_vertex(counts)
+    assert np.asarray(v.solved).all()
+    B, E = dense_kkt(rows)
+    c = np.asarray(rows.offsets())
+    m, K, nb = B.shape
+    r = E.shape[0]
+    s0 = np.einsum("mkb,kb->mb", B, z0) + c
+    for j in range(nb):
+        W = np.argsort(s0[:, j])[: K - r]
+        M = np.concatenate([B[W, :, j], np.concatenate([E[:, :, j], np.zeros((r, 1))], 1)])
+        assert np.linalg.cond(M) < 1e4
+        z = np.linalg.solve(M, np.concatenate([-c[W, j], np.asarray(rows.b)[:, j]]))
+        np.testing.assert_allclose(z, z_star[:, j], rtol=0, atol=1e-10)
+        np.testing.assert_allclose(np.asarray(v.z)[:, j], z, rtol=0, atol=1e-10)
+        lam = np.zeros(m)
+        lam[W] = np.linalg.solve(M.T, -np.eye(K)[-1])[: K - r]
+        np.testing.assert_allclose(np.asarray(v.lam)[:, j], lam, rtol=0, atol=1e-10 * np.abs(lam).max())
+
+
+def test_crossover_vertex_grows_its_working_set_past_a_redundant_row():
+    """A degenerate planted vertex: 11 rows at zero slack where 10 determine it (two contacts with
+    4 rows over 3 unknowns, each a row that fixes ``d``, consistent with each other). Whichever 10
+    are the least slacks, ``_crossover.vertex`` finds the planted point: with both rows that fix
+    ``d`` among them it keeps one and takes the 11th row instead (``WORKING_ROUNDS``). Reference:
+    the planted ``z*``; 1e-10 as above."""
+    _, z_star, _, v = _planted_vertex((4, 4, 3, 0, 0), extra=1)
+    assert np.asarray(v.solved).all()
+    np.testing.assert_allclose(np.asarray(v.z), z_star, rtol=0, atol=1e-10)
+
+
+def test_exact_block_mixed_model_scene_against_highs(monkeypatch):
+    """Adhesive, capped Coulomb, microspine and tail contacts (four row counts): a degenerate
+    optimum (a capped Coulomb foot's four pyramid faces meet in one point, so more rows are tight
+    than the vertex needs, and its working rows' own multipliers can be negative). The crossover
+    grows its working set past the redundant rows and purifies the barrier's multipliers. Measured,
+    the crossover alone: 31 of these 32 points, and 64 of 64 with ``mixed_scene(64, seed=2)``
+    (12.5% before either step); every certified margin HiGHS's."""
+    monkeypatch.setattr(_schedule, "_resolve_flagged", lambda sol, *args: sol)
+    scene = mixed_scene(32, seed=2)
+    sol = jax.jit(lambda s: _schedule.solve_scene_unchecked(s, EXACT_BLOCK, jnp.float64))(scene)
+    _check_exact_against_highs(scene, sol, share=0.95)
 
 
 def test_exact_block_refuses_a_hard_row_before_any_solve():

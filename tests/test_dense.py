@@ -230,26 +230,3 @@ def test_root_vjp_matches_jaxopt():
     den = 3 * y**2 + theta[0]
     np.testing.assert_allclose(np.asarray(ours[0]), np.asarray(-ybar * y / den), rtol=1e-12)
     np.testing.assert_allclose(np.asarray(ours[1]), np.asarray(ybar / den), rtol=1e-12)
-
-
-@pytest.mark.parametrize("K", [1, 5, 40])
-def test_inverse_against_numpy(K):
-    """``dense.inverse`` (Gauss-Jordan in place, partial pivoting) against numpy's LAPACK inverse:
-    random matrices, one that needs pivoting (a permuted triangle: a zero leading entry) and a
-    singular one (a repeated row: its last pivot is rounding, so its inverse is non-finite or
-    of order 1/eps, as LAPACK's), batch-minor. A backward-stable inverse of a matrix of
-    condition ``kappa`` is accurate to ``~K kappa eps`` relative: 1e-10 for these (kappa <= 1e4)."""
-    rng = np.random.default_rng(K)
-    A = rng.normal(size=(K, K, 4))
-    tri = np.triu(rng.uniform(1.0, 2.0, (K, K)))
-    A[:, :, 1] = tri[rng.permutation(K)]
-    if K > 1:
-        A[:, :, 3] = A[:, :, 2]
-        A[1, :, 3] = A[0, :, 3]
-    inv = np.asarray(dense.inverse(jnp.asarray(A)))
-    for b in range(3 if K > 1 else 4):
-        ref = np.linalg.inv(A[:, :, b])
-        assert np.linalg.cond(A[:, :, b]) < 1e4
-        np.testing.assert_allclose(inv[:, :, b], ref, rtol=0, atol=1e-10 * np.abs(ref).max())
-    if K > 1:
-        assert not np.all(np.abs(inv[:, :, 3]) < 1e12)

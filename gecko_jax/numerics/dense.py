@@ -54,7 +54,6 @@ __all__ = [
     "cholesky",
     "cho_solve",
     "spd_solve",
-    "inverse",
     "pivot_floor",
 ]
 
@@ -332,39 +331,3 @@ def _substitute(L, g):
 def spd_solve(H, g, reg=0.0, unroll: bool | None = None):
     """Solve ``H x = g`` for symmetric positive definite ``H (K, K, *b)`` (one factorization)."""
     return cho_solve(cholesky(H, reg, unroll), g)
-
-
-def inverse(A):
-    """``A^{-1}`` of square ``A (K, K, *b)`` by Gauss-Jordan elimination in place, with partial pivoting.
-
-    One ``fori_loop`` over the ``K`` columns (the program does not grow with ``K``), each step one
-    rank-one update of the ``K x K`` array over the batch: ``O(K^3)`` a point, no library call
-    (LAPACK's custom calls under XLA:CPU's loops are avoided throughout the package). Column ``k``
-    is eliminated at the unused row of its largest entry, without moving rows: the exchange
-    leaves ``A^{-1}`` with its rows and columns permuted by the pivot rows ``P``,
-    ``A^{-1}[i, j] = T[P[i], P^{-1}[j]]``, undone by two gathers at the end. A singular ``A``
-    gives non-finite entries, or entries of order ``1/eps`` where its last pivot is rounding (as
-    LAPACK's): a caller checks what it solves.
-    """
-    K = A.shape[0]
-    batch = A.shape[2:]
-    rows = jnp.arange(K).reshape((K,) + (1,) * len(batch))
-    cols = rows.reshape((1, K) + (1,) * len(batch))
-
-    def step(k, carry):
-        T, used, perm = carry
-        col = jax.lax.dynamic_index_in_dim(T, k, axis=1, keepdims=False)  # (K, *b)
-        p = jnp.argmax(jnp.where(used, -1.0, jnp.abs(col)), axis=0)  # (*b): the pivot row
-        at_p = rows == p[None]
-        inv_a = 1.0 / jnp.sum(jnp.where(at_p, col, 0.0), axis=0)
-        r = jnp.sum(jnp.where(at_p[:, None], T, 0.0), axis=0) * inv_a[None]  # the pivot row, scaled
-        r = jnp.where(rows == k, inv_a[None], r)
-        f = jnp.where(at_p, 0.0, col)  # (K, *b): every other row's multiple of it
-        T = jnp.where(cols == k, -f[:, None] * inv_a[None, None], T - f[:, None] * r[None])
-        T = jnp.where(at_p[:, None], r[None], T)
-        return T, used | at_p, jnp.where(rows == k, p[None].astype(perm.dtype), perm)
-
-    start = (A, jnp.zeros((K,) + batch, bool), jnp.zeros((K,) + batch, jnp.int32))
-    T, _, perm = jax.lax.fori_loop(0, K, step, start)
-    T = jnp.take_along_axis(T, perm[:, None], axis=0)
-    return jnp.take_along_axis(T, jnp.argsort(perm, axis=0)[None], axis=1)

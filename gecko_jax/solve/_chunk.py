@@ -86,25 +86,21 @@ def _block_forward(scenes, start, static: Static):
     return out, ChunkResiduals(scenes, None, C, z[-1], None, start)
 
 
-def _crossover_forward(scenes, basis, static: Static):
-    """The exact LP in the block form: its barrier point, then the vertex of its least slacks
-    (:mod:`._crossover`), in the nullspace form's coordinates, certified as a simplex vertex."""
-    C0, it = _crossover.barrier_forces(scenes, static)
-    B, ct, Cp = _chunk_rows(scenes, basis, static)
-    N = basis[0]
-    y = jnp.einsum("ij,bi->jb", N, C0 - Cp) if static.shared_basis else jnp.einsum("bij,bi->jb", N, C0 - Cp)
-    # d = 0: every row is a margin row, so d shifts every slack alike and the order of the
-    # slacks, all the crossover reads, does not depend on it.
-    z0 = jnp.concatenate([y, jnp.zeros_like(y[:1])])
-    z, lam, pivots, optimal = _crossover.vertex(B, ct, z0, _crossover.CROSSOVER_PIVOTS)
-    out, (C, d, lam_c) = _chunk_outputs(B, ct, Cp, basis, z, lam, it + pivots, static, optimal)
-    return out, ChunkResiduals(scenes, basis, C, d, lam_c, None)
+def _crossover_forward(scenes, static: Static):
+    """The exact LP in the block form: its barrier point, then the vertex of its least slacks,
+    by blocks (:mod:`._crossover`), certified as a vertex; no basis."""
+    rows, z0, lam0, it = _crossover.barrier_point(scenes, static)
+    v = _crossover.purify(rows, _crossover.vertex(rows, z0), lam0)
+    lower, upper, smin = _crossover.certificate(rows, v)
+    C = _crossover.forces(rows, v.z)
+    out = ChunkOut(lower, C, lower, upper, jnp.zeros_like(smin), smin, it)
+    return out, ChunkResiduals(scenes, None, C, v.z[-1], v.lam.T, None)
 
 
 def _chunk_forward(scenes, basis, start, static: Static):
     if static.form == "block":
         if static.settings.is_exact:
-            return _crossover_forward(scenes, basis, static)
+            return _crossover_forward(scenes, static)
         return _block_forward(scenes, start, static)
     B, ct, Cp = _chunk_rows(scenes, basis, static)
     if static.settings.method == "simplex":
@@ -217,9 +213,30 @@ def _block_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
     return implicit.root_vjp(residual, (z, nu), res.scenes, (z_bar, jnp.zeros_like(nu)), solve)
 
 
+def _block_envelope_bwd(static: Static, res: ChunkResiduals, value_bar):
+    """:func:`_chunk_bwd` of the exact block form: the envelope gradient at the crossover's vertex,
+    ``dL/dtheta`` of ``L = d + lam . s + nu . (E f - b)`` with ``nu`` from ``A^T lam + E^T nu = 0``."""
+    lay = _block.layout(static.structure)
+    perm = np.asarray(lay.perm)
+    z = jnp.concatenate([jnp.zeros_like(res.C.T).at[perm].set(res.C.T), res.d[None]])
+    lam = res.lam.T
+    rows = _block.BlockRows(*jax.lax.stop_gradient(_block.chunk_groups(res.scenes, lay)), lay)
+    nu = jax.lax.stop_gradient(-rows.multipliers(lam))
+
+    def envelope(sc):
+        rw = _block.BlockRows(*_block.chunk_groups(sc, lay), lay)
+        slack = rw.matvec(z) + rw.offsets()
+        return z[-1] + jnp.sum(lam * slack, axis=0) + jnp.sum(nu * (rw.wrench(z) - rw.b), axis=0)
+
+    # NOTE: forces are LP vertices (piecewise constant); their cotangent is dropped.
+    return implicit.envelope_vjp(envelope, res.scenes, value_bar)
+
+
 def _chunk_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
     """The chunk's scenes' cotangent from those of its values and forces."""
-    if static.form == "block" and not static.settings.is_exact:
+    if static.form == "block":
+        if static.settings.is_exact:
+            return _block_envelope_bwd(static, res, value_bar)
         return _block_bwd(static, res, value_bar, C_bar)
     scenes, basis, C, d, lam = res.scenes, res.basis, res.C, res.d, res.lam
     settings = static.settings

@@ -142,9 +142,8 @@ def solve_scene_unchecked(
     flat = sc.broadcast_flat(scene, batch, dtype)
     # A shared equilibrium matrix is traced once: for the basis and for the residual below.
     W0 = None if equilibrium_batched(scene) else statics.scene_equilibrium(sc.take(flat, 0))[0]
-    if form_of(scene.structure(), settings, dtype, schedule) == "block" and not settings.is_exact:
+    if form_of(scene.structure(), settings, dtype, schedule) == "block":
         # The block form needs no basis (the forces are its unknowns): a given one is not used.
-        # (Its exact mode's crossover certifies its vertex in the nullspace coordinates.)
         basis, per_point = None, False
     else:
         basis, per_point = scene_basis(scene, flat, dtype, basis, W0)
@@ -246,7 +245,7 @@ def solve_scene_unchecked(
         refined=jnp.zeros(batch, bool),
     )
     if static.form == "block" and settings.is_exact and given is None:
-        sol = _resolve_flagged(sol, flat, basis, per_point, settings, dtype, batch)
+        sol = _resolve_flagged(sol, flat, settings, dtype, batch)
     return (sol, out) if aux else sol
 
 
@@ -255,17 +254,33 @@ def solve_scene_unchecked(
 CROSSOVER_CAPACITY = 0.0625
 
 
-def _resolve_flagged(sol: SceneSolution, flat: Scene, basis, per_point: bool, settings, dtype, batch):
+#: Points the exact block form's simplex re-solve takes at a time: a loop runs as many such
+#: groups as there are flagged points (up to the capacity), so a batch pays for the points it
+#: flags, not for the capacity.
+RESOLVE_POINTS = 2
+
+
+def _resolve_flagged(sol: SceneSolution, flat: Scene, settings, dtype, batch):
     """``sol`` of the exact block form with the points its crossover did not certify re-solved by the
-    simplex in the nullspace form (the same basis), every field theirs; at most
-    :data:`CROSSOVER_CAPACITY` of the batch (a power of two: a few compilations)."""
+    simplex in the nullspace form (their own bases), every field theirs; at most
+    :data:`CROSSOVER_CAPACITY` of the batch, :data:`RESOLVE_POINTS` at a time."""
     size = math.prod(batch)
     out = jax.tree_util.tree_map(lambda x: x.reshape((size,) + x.shape[len(batch) :]), sol)
-    idx = flagged_points(~out.converged, CROSSOVER_CAPACITY)
-    sub = jax.tree_util.tree_map(lambda b: b[idx], basis) if per_point else basis
     simplex = dataclasses.replace(settings, method="simplex", form="nullspace")
-    again = solve_scene_unchecked(sc.take(flat, idx), simplex, dtype, sub)
-    out, _ = replace_points(out, idx, again)
+    flagged = ~out.converged
+    idx = flagged_points(flagged, CROSSOVER_CAPACITY)
+    group = min(RESOLVE_POINTS, idx.shape[0])
+    count = jnp.minimum(jnp.sum(flagged), idx.shape[0])
+
+    def resolve(i, out):
+        sub = jax.lax.dynamic_slice_in_dim(idx, i * group, group)
+        return replace_points(out, sub, solve_scene_unchecked(sc.take(flat, sub), simplex, dtype))[0]
+
+    def body(i, out):
+        # A fixed trip count (reverse-mode differentiable); the groups past the flagged points skip.
+        return jax.lax.cond(i * group < count, resolve, lambda _, o: o, i, out)
+
+    out = jax.lax.fori_loop(0, idx.shape[0] // group, body, out)
     return jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
 
 

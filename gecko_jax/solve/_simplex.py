@@ -45,7 +45,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-__all__ = ["vertex", "Start", "CHUNK_ELEMENTS", "TOL"]
+__all__ = ["vertex", "CHUNK_ELEMENTS", "TOL"]
 
 #: Below this a multiplier counts as zero and a direction's row product as no block
 #: (float64; the rows are in N over unit directions, the unknowns in N).
@@ -58,24 +58,28 @@ TOL = 1e-12
 CHUNK_ELEMENTS = 2176
 
 
-class Start(NamedTuple):
-    """A vertex to start from (:func:`vertex`), batch-minor: ``z (K, nb)``, the inverse ``M (K, K, nb)``
-    of its working rows (``M[:, j]`` moves position ``j``'s slack alone), ``row_of (K, nb)`` the row
-    at each position, and ``done (nb,)``: points that need no pivot (their start is taken as it is)."""
+class _Pivots(NamedTuple):
+    """The pivot loop's carry, batch-minor: ``step``, the vertex ``z (K, nb)`` and its slacks
+    ``s (m, nb)``, the working rows' inverse ``M (K, K, nb)``, ``art (K, nb)`` the positions still
+    artificial, ``in_w (m, nb)`` the working rows, ``row_of (K, nb)`` the row at each position,
+    ``done (nb,)`` and the ``pivots (nb,)`` each point took."""
 
+    step: typing.Any
     z: typing.Any
+    s: typing.Any
     M: typing.Any
+    art: typing.Any
+    in_w: typing.Any
     row_of: typing.Any
     done: typing.Any
+    pivots: typing.Any
 
 
-def vertex(B, c, max_pivots: int, start: Start | None = None):
+def vertex(B, c, max_pivots: int):
     """The optimal vertex of ``max z[-1] s.t. B z + c >= 0`` for every point of a chunk.
 
     ``B (m, K, nb)``, ``c (m, nb)``: every row a margin row (``B[:, -1] = -1``).
     ``max_pivots``: the cap on pivots, the ``K`` that leave the artificial start included.
-    ``start``: a feasible vertex of real rows (no artificial one) to pivot from instead
-    (:class:`Start`: the crossover's, :mod:`._crossover`).
 
     Returns ``(z (K, nb), lam (m, nb), pivots (nb,), optimal (nb,))``: the vertex, its row
     multipliers (zero off the working set, ``B^T lam = -e_K`` to rounding), the pivots taken,
@@ -93,8 +97,8 @@ def vertex(B, c, max_pivots: int, start: Start | None = None):
     M = jnp.where((pos == K - 1)[:, :, None] & jnp.ones((1, K, 1), bool), g[None], eye)
     z = jnp.zeros((K, nb), B.dtype).at[-1].set(jnp.min(c, axis=0))
 
-    def body(state):
-        step, z, s, M, art, in_w, row_of, done, pivots = state
+    def body(state: _Pivots) -> _Pivots:
+        z, s, M, art, in_w, row_of, done = state.z, state.s, state.M, state.art, state.in_w, state.row_of, state.done
         gain = M[-1]
         # An artificial row with any gain leaves first (in its gaining direction); one with
         # none only when no other position gains, below; a real row only where it gains.
@@ -140,38 +144,24 @@ def vertex(B, c, max_pivots: int, start: Start | None = None):
         in_w = jnp.where(move, (in_w | at_i) & ~left, in_w)
         row_of = jnp.where(move & at_j, i[None].astype(row_of.dtype), row_of)
         art = art & ~(move & at_j)
-        return step + 1, z, s, M, art, in_w, row_of, done | optimal | unbounded, pivots + move
+        return _Pivots(state.step + 1, z, s, M, art, in_w, row_of, done | optimal | unbounded, state.pivots + move)
 
     # Every per-point start derives from the data (done0: False unless c is not finite), so
     # that under shard_map it varies over the mesh as the loop's outputs do.
     done0 = ~jnp.isfinite(z[-1])
-    if start is None:
-        state = (
-            1,
-            z,
-            c - z[-1],
-            M,
-            (pos < K - 1) & (done0 | ~done0)[None],
-            at_first,
-            jnp.where(pos == K - 1, first[None], 0).astype(jnp.int32),
-            done0,
-            done0.astype(jnp.int32) * 0 + 1,
-        )
-    else:
-        in_w = jnp.any(rows[:, None] == start.row_of[None], axis=1)  # (m, nb)
-        state = (
-            0,
-            start.z,
-            jnp.sum(B * start.z[None], axis=1) + c,
-            start.M,
-            jnp.zeros((K, nb), bool) & start.done[None],
-            in_w,
-            start.row_of.astype(jnp.int32),
-            start.done,
-            start.done.astype(jnp.int32) * 0,
-        )
-    state = jax.lax.while_loop(lambda q: (q[0] < max_pivots) & ~jnp.all(q[7]), body, state)
-    _, z, _, M, art, _, row_of, _, pivots = state
+    state = _Pivots(
+        step=1,
+        z=z,
+        s=c - z[-1],
+        M=M,
+        art=(pos < K - 1) & (done0 | ~done0)[None],
+        in_w=at_first,
+        row_of=jnp.where(pos == K - 1, first[None], 0).astype(jnp.int32),
+        done=done0,
+        pivots=done0.astype(jnp.int32) * 0 + 1,
+    )
+    state = jax.lax.while_loop(lambda q: (q.step < max_pivots) & ~jnp.all(q.done), body, state)
+    z, M, art, row_of, pivots = state.z, state.M, state.art, state.row_of, state.pivots
     at_row = (rows[:, None] == row_of[None]) & ~art[None]  # (m, K, nb): row i holds position j
     # The steps' rounding leaves the working rows' slacks at ~1e-13 N, not zero: one step of
     # iterative refinement, z - M s_W, puts the vertex on them to rounding again.

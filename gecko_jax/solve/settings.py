@@ -69,7 +69,7 @@ class BarrierSettings:
             equilibrium as constraints, the Newton system solved contact by contact
             (``gecko_jax.solve._block``: ``O(n)``), fastest on many. In exact mode the block
             form stops at a barrier point and crosses over to its vertex
-            (``gecko_jax.solve._crossover``: one dense ``K x K`` factor a point, once), every row
+            (``gecko_jax.solve._crossover``: solved contact by contact, ``O(n)``), every row
             a margin row; points it does not certify are re-solved by the simplex.
             ``"auto"`` (default): ``"block"`` in smoothed float64 from
             :data:`gecko_jax.solve.BLOCK_CONTACTS` contacts on, else ``"nullspace"`` (float32's
