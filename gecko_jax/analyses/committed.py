@@ -115,6 +115,11 @@ class _State(typing.NamedTuple):
     it: typing.Any
 
 
+class _Backtrack(typing.NamedTuple):
+    step: typing.Any  # the step length tried
+    halvings: typing.Any
+
+
 class _Optimum(typing.NamedTuple):
     """:func:`_solve_one`'s answer: the unknowns ``C``, the scores ``t``, the rows' multipliers ``lam``,
     the last squared Newton decrement ``dec``, the objective ``value`` at ``t`` and ``has`` (the
@@ -163,9 +168,12 @@ def _solve_one(scene: Scene, p_std, C0) -> _Optimum:
             # rounding, where only feasibility is tested (the step is Newton's, quadratic).
             return feasible(xn) & jnp.isfinite(val) & ((val >= f0 + 0.25 * a * dec2) | (dec2 <= 1e-12))
 
-        a, _ = jax.lax.while_loop(
-            lambda st: ~ok(st[0]) & (st[1] < BACKTRACKS), lambda st: (st[0] * 0.5, st[1] + 1), (1.0 + 0.0 * dec2, 0)
+        back = jax.lax.while_loop(
+            lambda st: ~ok(st.step) & (st.halvings < BACKTRACKS),
+            lambda st: _Backtrack(st.step * 0.5, st.halvings + 1),
+            _Backtrack(1.0 + 0.0 * dec2, 0),
         )
+        a = back.step
         good = ok(a) & jnp.isfinite(dec2)
         return jnp.where(good, x + a * dx, x), jnp.where(good, dec2, jnp.inf)
 
