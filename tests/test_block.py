@@ -287,7 +287,7 @@ def test_exact_block_hands_what_its_crossover_does_not_certify_to_the_simplex(mo
     _check_exact_against_highs(scene, full, share=0.0)
 
 
-def _planted_vertex(counts, nb=6, seed=0, extra=0):
+def _planted_vertex(counts, nb=6, seed=0, extra=0, lift=None):
     """A block-form LP of ``len(counts)`` contacts (4 unit rows over 3 unknowns each, every row a
     margin row, 6 equilibrium rows) with a vertex ``z*`` planted on a working set of ``counts[c]``
     rows of contact ``c`` (``3 n + 1 - 6 + extra`` in all; slack 0 there, 0.5-1.5 N on the others), and a
@@ -312,6 +312,10 @@ def _planted_vertex(counts, nb=6, seed=0, extra=0):
     rows = _block.BlockRows((_block.GroupRows(*args[:3]),), args[3], lay)
     z_star = np.concatenate([f.reshape(q * n, nb), d[None]])
     z0 = z_star + 1e-6 * rng.normal(size=z_star.shape)
+    if lift is not None:
+        # Row ``lift = (row, contact)``'s slack raised by 1e-5 N: it comes last of the tight rows.
+        kk, cc = lift
+        z0[np.arange(q) * n + cc] += 1e-5 * A[kk, :, cc]
 
     @jax.jit
     def vertex(A, p, E, b, z):
@@ -351,26 +355,45 @@ def test_crossover_vertex_is_the_dense_solve_of_its_working_rows(counts):
 
 def test_crossover_vertex_grows_its_working_set_past_a_redundant_row():
     """A degenerate planted vertex: 11 rows at zero slack where 10 determine it (two contacts with
-    4 rows over 3 unknowns, each a row that fixes ``d``, consistent with each other). Whichever 10
-    are the least slacks, ``_crossover.vertex`` finds the planted point: with both rows that fix
-    ``d`` among them it keeps one and takes the 11th row instead (``WORKING_ROUNDS``). Reference:
-    the planted ``z*``; 1e-10 as above."""
-    _, z_star, _, v = _planted_vertex((4, 4, 3, 0, 0), extra=1)
+    4 rows over 3 unknowns, each a row that fixes ``d``, consistent with each other). The 10 least
+    slacks at ``z0`` are made to hold both rows that fix ``d`` (contact 2's third row is lifted
+    1e-5 N, asserted): one of them adds no equation, so ``_crossover.vertex`` leaves it out and
+    takes the 11th row instead (``WORKING_ROUNDS``). Without that round the working rows leave a
+    direction free and the answer is ``z0``'s projection (measured 2.5e-6 off). Reference: the planted ``z*``;
+    1e-10 as above."""
+    rows, z_star, z0, v = _planted_vertex((4, 4, 3, 0, 0), extra=1, lift=(2, 2))
+    B, _ = dense_kkt(rows)
+    s0 = np.einsum("mkb,kb->mb", B, z0) + np.asarray(rows.offsets())
+    n = 5
+    lifted, fixers = 2 * n + 2, [3 * n + 0, 3 * n + 1]
+    order = np.argsort(s0, axis=0)
+    assert np.all(order[10] == lifted) and np.all(np.isin(fixers, order[:10]))
     assert np.asarray(v.solved).all()
     np.testing.assert_allclose(np.asarray(v.z), z_star, rtol=0, atol=1e-10)
 
 
-def test_exact_block_mixed_model_scene_against_highs(monkeypatch):
+@pytest.mark.full
+def test_exact_block_mixed_model_scene_needs_its_degenerate_steps(monkeypatch):
     """Adhesive, capped Coulomb, microspine and tail contacts (four row counts): a degenerate
     optimum (a capped Coulomb foot's four pyramid faces meet in one point, so more rows are tight
     than the vertex needs, and its working rows' own multipliers can be negative). The crossover
-    grows its working set past the redundant rows and purifies the barrier's multipliers. Measured,
-    the crossover alone: 31 of these 32 points, and 64 of 64 with ``mixed_scene(64, seed=2)``
-    (12.5% before either step); every certified margin HiGHS's."""
+    alone (re-solve switched off) certifies at least 95% of ``mixed_scene(64, seed=2)`` (all 64
+    measured), every certified margin HiGHS's; without the working set's growth
+    (``WORKING_ROUNDS = 0``) and the purified multipliers at most half (12.5% measured): those
+    steps are what certify these points."""
     monkeypatch.setattr(_schedule, "_resolve_flagged", lambda sol, *args: sol)
-    scene = mixed_scene(32, seed=2)
-    sol = jax.jit(lambda s: _schedule.solve_scene_unchecked(s, EXACT_BLOCK, jnp.float64))(scene)
-    _check_exact_against_highs(scene, sol, share=0.95)
+    scene = mixed_scene(64, seed=2)
+
+    def solve():
+        return jax.jit(lambda s: _schedule.solve_scene_unchecked(s, EXACT_BLOCK, jnp.float64))(scene)
+
+    _check_exact_against_highs(scene, solve(), share=0.95)
+    with monkeypatch.context() as m:
+        m.setattr(_crossover, "WORKING_ROUNDS", 0)
+        m.setattr(_crossover, "purify", lambda rows, v, lam0: v)
+        bare = solve()
+    assert np.asarray(bare.converged).mean() <= 0.5
+    _check_exact_against_highs(scene, bare, share=0.0)
 
 
 def test_exact_block_refuses_a_hard_row_before_any_solve():
@@ -391,7 +414,7 @@ def test_exact_block_crossover_against_highs_at_scale(n):
 
 @pytest.mark.full
 def test_exact_block_gradient_is_the_nullspace_forms():
-    """The envelope gradient of d* (the vertex's multipliers, the nullspace form's adjoint) w.r.t.
+    """The envelope gradient of d* (the vertex's multipliers, the block form's Lagrangian) w.r.t.
     the scene's mass and gravity equals the nullspace form's exact gradient: the same optimum's
     multipliers (a nondegenerate vertex's are unique), to 1e-7 relative."""
     scene = ring_scene(16, 8, seed=10)

@@ -46,7 +46,7 @@ class ChunkResiduals(NamedTuple):
     """What the adjoint of a chunk keeps from its forward solve."""
 
     scenes: typing.Any  # the chunk's scenes (points first)
-    basis: typing.Any  # (N, pinv), shared or per point
+    basis: typing.Any  # (N, pinv), shared or per point; None in the block form
     C: typing.Any  # (points, nC) forces at the solution
     d: typing.Any  # (points,) its margin variable
     lam: typing.Any  # (points, m) row multipliers (exact mode), else None
@@ -55,7 +55,7 @@ class ChunkResiduals(NamedTuple):
 
 def _chunk_outputs(B, c, Cp, basis, z, lam, it, static: Static, optimal=None):
     """A chunk's :class:`ChunkOut` from its iterate, and the adjoint's residuals ``(C, d, lam)``;
-    ``optimal``: a vertex's flags (the simplex's, the crossover's): its certificate is the vertex's."""
+    ``optimal``: a simplex vertex's flags: its certificate is the vertex's."""
     settings = static.settings
     if optimal is not None:
         lower, upper, dec, smin, lam_c = _vertex_certificate(B, c, z, lam, optimal, _kernel(static.small))
@@ -182,7 +182,7 @@ def _block_bwd(static: Static, res: ChunkResiduals, value_bar, C_bar):
     def rows_of(sc):
         return _block.BlockRows(*_block.chunk_groups(sc, lay), lay)
 
-    # Smoothed mode only: the exact LP takes the nullspace form (BarrierSettings.form).
+    # Smoothed mode only: the exact block form's gradient is _block_envelope_bwd's.
     t = settings.t_final
     rows = _block.BlockRows(*jax.lax.stop_gradient(_block.chunk_groups(res.scenes, lay)), lay)
     s = rows.matvec(z) + rows.offsets()

@@ -13,8 +13,8 @@ while driven to the vertex itself (``mu -> 0``) the blocks lose their loose dire
 2. the ``nC + 1 - r`` rows of least slack taken as the vertex's working set;
 3. the vertex of the working rows and equilibrium, ``a_i . f_c - w_i d = p_i`` (``i`` working)
    and ``E f = b``, by blocks (:func:`vertex`): each contact's working rows are made
-   orthonormal (Gram-Schmidt), which gives its force as ``f_c = alpha_c + beta_c d + Z_c v_c``
-   (``Z_c`` the directions its rows leave free), and a working row that depends on the
+   orthonormal (Gram-Schmidt), which gives its force as ``f_c = alpha_c + beta_c d + P_c v_c``
+   (``P_c`` the projector on the directions its rows leave free), and a working row that depends on the
    contact's others (four rows of a 3-force contact) an equation in ``d`` alone; what is left
    is equilibrium's ``r`` rows and that one equation, an ``(r + 1) x (r + 1)`` system (its
    normal form, one Cholesky, then one step of iterative refinement on the vertex's own
@@ -61,9 +61,9 @@ from .settings import BarrierSettings
 __all__ = ["CROSSOVER_T_FINAL", "Vertex", "barrier_point", "vertex", "purify", "certificate", "forces"]
 
 #: The block form's barrier parameter before the crossover, 1/N: large enough that the binding
-#: rows' slacks lie far below the others' (the working set is the ``K`` least), small enough that
-#: the per-contact blocks keep their loose directions (benchmarks/crossover.py measures the share
-#: of points the crossover certifies).
+#: rows' slacks lie far below the others' (the working set is the ``nC + 1 - r`` least), small
+#: enough that the per-contact blocks keep their loose directions (benchmarks/crossover.py
+#: measures the share of points the crossover certifies).
 CROSSOVER_T_FINAL = 1.0e7
 
 #: A row whose slack at the vertex is at most this share of the force scale is tight there.
@@ -273,15 +273,17 @@ def vertex(rows: _block.BlockRows, z) -> Vertex:
 
     fs, d = solve([gr.p for gr in rows.groups], rows.b, rho, rows._split_z(z[:-1]))
     zv = jnp.concatenate([rows._flat(fs), d[None]])
-    # Rounding leaves the working rows' slacks at ~1e-13 N: one step of iterative refinement.
-    resid = rows._split_rows(rows.matvec(zv) + rows.offsets())
-    e_eq = rows.b - rows.wrench(zv)
-    rho_r = sum(
-        jnp.sum(R.dep * (-x - jnp.sum(gr.A * _forward(R, -x)[None], axis=1)), axis=(0, 1))
-        for R, gr, x in zip(Rs, rows.groups, resid, strict=True)
-    )
-    dfs, dd = solve([-x for x in resid], e_eq, rho_r)
-    zv = zv + jnp.concatenate([rows._flat(dfs), dd[None]])
+    # The normal system squares the working rows' condition: two steps of iterative refinement
+    # on the vertex's own equations.
+    for _ in range(2):
+        resid = rows._split_rows(rows.matvec(zv) + rows.offsets())
+        e_eq = rows.b - rows.wrench(zv)
+        rho_r = sum(
+            jnp.sum(R.dep * (-x - jnp.sum(gr.A * _forward(R, -x)[None], axis=1)), axis=(0, 1))
+            for R, gr, x in zip(Rs, rows.groups, resid, strict=True)
+        )
+        dfs, dd = solve([-x for x in resid], e_eq, rho_r)
+        zv = zv + jnp.concatenate([rows._flat(dfs), dd[None]])
 
     def dual(rho_f, rho_d):
         # The multipliers with A_W^T lam + E^T nu = rho_f (per group (q, n, nb)) and w . lam = rho_d:
@@ -321,7 +323,10 @@ def purify(rows: _block.BlockRows, v: Vertex, lam0) -> Vertex:
     tol = math.sqrt(float(jnp.finfo(rows.dtype).eps))
 
     def purified():
-        lam = jnp.where(ok[None], v.lam, _purified(rows, v.z, lam0, tol))
+        lam = _purified(rows, v.z, lam0, tol)
+        # Normalized as the vertex's (w . lam = 1): the envelope gradient takes them as they are.
+        total = jnp.sum(jnp.asarray(rows.lay.mask, rows.dtype)[:, None] * lam, axis=0)
+        lam = jnp.where(ok[None], v.lam, lam / jnp.where(total > 0, total, 1.0)[None])
         return jnp.where(jnp.all(jnp.isfinite(lam), axis=0)[None], lam, 0.0)
 
     return v._replace(lam=jax.lax.cond(jnp.all(ok), lambda: v.lam, purified))
@@ -351,12 +356,16 @@ def _purified(rows: _block.BlockRows, zv, lam0, tol: float):
         EQ = jnp.sum(gr.E[:, None] * R.Q[None], axis=2)
         P = P + jnp.sum(gr.E[:, None] * gr.E[None], axis=(2, 3)) - jnp.sum(EQ[:, None] * EQ[None], axis=(2, 3))
         parts.append((R, lg))
+    # In the metric of E E^T's diagonal (fixed: P's own diagonal vanishes along a null axis):
+    # x <- reg (P_s + reg I)^{-1} x, P_s = S P S, keeps the null components and shrinks the others.
     reg = 1e-10
-    F = dense.cholesky(P, reg, unroll=True)
-    diag = jnp.stack([P[i, i] for i in range(r)])
+    scale = jax.lax.rsqrt(sum(jnp.sum(gr.E * gr.E, axis=(1, 2)) for gr in rows.groups) + jnp.finfo(dtype).tiny)
+    Ps = P * scale[:, None] * scale[None, :]
+    F = dense.cholesky(Ps + reg * jnp.eye(r, dtype=dtype)[:, :, None], 0.0, unroll=True)
+    nu = nu / scale
     for _ in range(3):
-        # x <- (P + reg diag P)^{-1} (reg diag P) x: null components stay, the others shrink.
-        nu = dense.cho_solve(F, reg * diag * nu)
+        nu = reg * dense.cho_solve(F, nu)
+    nu = nu * scale
     out = []
     for gr, (R, lg) in zip(rows.groups, parts, strict=True):
         q = R.Q.shape[0]
@@ -375,8 +384,9 @@ def _purified(rows: _block.BlockRows, zv, lam0, tol: float):
 def certificate(rows: _block.BlockRows, v: Vertex):
     """``(lower, upper, min_slack)`` of a :func:`vertex` (every row a margin row): ``lower = d + min s``
     (the primal point with ``d`` lowered to its smallest slack holds every row), ``upper`` by weak
-    duality from the vertex's multipliers where they are all nonnegative (to :data:`._simplex.TOL`)
-    and the vertex holds every row (to rounding); else ``inf``: flagged."""
+    duality from the vertex's multipliers (its own, or the purified ones: :func:`purify`) where they
+    are all nonnegative (to :data:`._simplex.TOL`) and the vertex holds every row (to rounding);
+    else ``inf``: flagged."""
     c = rows.offsets()
     s = rows.matvec(v.z) + c
     smin = jnp.min(s, axis=0)

@@ -63,7 +63,7 @@ def static_of(
         hard = [i for i, flag in enumerate(structure.mask) if not flag]
         raise ValueError(
             "BarrierSettings.form 'block' in exact mode needs every row a margin row (its vertex is "
-            f"certified as the simplex's); this scene's rows {hard} are hard rows. Accepted: form "
+            f"certified as a vertex, as the simplex's); this scene's rows {hard} are hard rows. Accepted: form "
             "'auto' or 'nullspace'"
         )
     return Static(structure, settings, shared_basis, small, form, schedule)

@@ -272,9 +272,14 @@ def _resolve_flagged(sol: SceneSolution, flat: Scene, settings, dtype, batch):
     group = min(RESOLVE_POINTS, idx.shape[0])
     count = jnp.minimum(jnp.sum(flagged), idx.shape[0])
 
+    # Their bases once, outside the loop (an SVD a point: no library call inside a loop).
+    picked = sc.take(flat, idx)
+    basis, _ = scene_basis(picked, picked, dtype)
+
     def resolve(i, out):
         sub = jax.lax.dynamic_slice_in_dim(idx, i * group, group)
-        return replace_points(out, sub, solve_scene_unchecked(sc.take(flat, sub), simplex, dtype))[0]
+        bs = tuple(jax.lax.dynamic_slice_in_dim(b, i * group, group) for b in basis)
+        return replace_points(out, sub, solve_scene_unchecked(sc.take(flat, sub), simplex, dtype, bs))[0]
 
     def body(i, out):
         # A fixed trip count (reverse-mode differentiable); the groups past the flagged points skip.
