@@ -17,7 +17,7 @@ while driven to the vertex itself (``mu -> 0``) the blocks lose their loose dire
    (``P_c`` the projector on the directions its rows leave free), and a working row that depends on the
    contact's others (four rows of a 3-force contact) an equation in ``d`` alone; what is left
    is equilibrium's ``r`` rows and that one equation, an ``(r + 1) x (r + 1)`` system (its
-   normal form, one Cholesky, then one step of iterative refinement on the vertex's own
+   normal form, one Cholesky, then two steps of iterative refinement on the vertex's own
    equations). Its multipliers come from the same factor and the contacts' triangles. A
    degenerate optimum has more rows at zero slack than the vertex needs: working rows that add
    no equation (a dependent row without ``d``; every row that fixes ``d`` but one) are left
