@@ -126,6 +126,20 @@ def _orthonormal(A, work, tol: float) -> _Rows:
     return _Rows(Q, L, S, dep)
 
 
+def _free(R: _Rows, x):
+    """``P x``: the part of ``x (q, n, nb)`` in the directions the working rows leave free."""
+    return x - jnp.sum(R.Q * jnp.sum(R.Q * x[None], axis=1)[:, None], axis=0)
+
+
+def _free_gram(rows, Rs):
+    """``sum_c E_c P_c E_c^T (r, r, nb)`` over the groups' contacts (``Rs``: each group's :class:`_Rows`)."""
+    P = jnp.zeros((rows.r, rows.r, rows.nb), rows.dtype)
+    for gr, R in zip(rows.groups, Rs, strict=True):
+        EQ = jnp.sum(gr.E[:, None] * R.Q[None], axis=2)  # (r, q slots, n, nb)
+        P = P + jnp.sum(gr.E[:, None] * gr.E[None], axis=(2, 3)) - jnp.sum(EQ[:, None] * EQ[None], axis=(2, 3))
+    return P
+
+
 def _forward(R: _Rows, t):
     """The contact forces in the working rows' span with ``a_i . f = t_i`` on the independent
     working rows: ``t (k, n, nb) -> (q, n, nb)`` (forward substitution in slot order)."""
@@ -236,12 +250,10 @@ def vertex(rows: _block.BlockRows, z) -> Vertex:
     one = jnp.max(flat_gamma, axis=0) > tol
     keep = (jnp.arange(m)[:, None] == jnp.argmax(flat_gamma, axis=0)[None]) & one[None]
     Rs = [R._replace(dep=x) for R, x in zip(Rs, rows._split_rows(keep), strict=True)]
-    P = jnp.zeros((r, r, nb), dtype)
+    P = _free_gram(rows, Rs)
     u = jnp.zeros((r, nb), dtype)
     gamma = rho = jnp.zeros(nb, dtype)
     for gr, R, alpha, beta, gm in zip(rows.groups, Rs, alphas, betas, gammas, strict=True):
-        EQ = jnp.sum(gr.E[:, None] * R.Q[None], axis=2)  # (r, q slots, n, nb)
-        P = P + jnp.sum(gr.E[:, None] * gr.E[None], axis=(2, 3)) - jnp.sum(EQ[:, None] * EQ[None], axis=(2, 3))
         u = u + _block._dot_E(gr.E, beta)
         dep = R.dep.astype(dtype)
         gamma = gamma + jnp.sum(dep * gm, axis=(0, 1))
@@ -257,17 +269,14 @@ def vertex(rows: _block.BlockRows, z) -> Vertex:
         # f0: a point whose free components (P_c f0_c) the solution keeps where it can.
         alphas_t = [_forward(R, t) for R, t in zip(Rs, t_rows, strict=True)]
         if f0 is not None:
-            alphas_t = [
-                a + x - jnp.sum(R.Q * jnp.sum(R.Q * x[None], axis=1)[:, None], axis=0)
-                for a, R, x in zip(alphas_t, Rs, f0, strict=True)
-            ]
+            alphas_t = [a + _free(R, x) for a, R, x in zip(alphas_t, Rs, f0, strict=True)]
         e = e_eq - sum(_block._dot_E(gr.E, a) for gr, a in zip(rows.groups, alphas_t, strict=True))
         y = dense.cho_solve(F, jnp.concatenate([e, jnp.where(one, rho_dep, 0.0)[None]]))
         d = jnp.sum(ug * y, axis=0)
         fs = []
         for gr, R, a, b_ in zip(rows.groups, Rs, alphas_t, betas, strict=True):
             Ety = jnp.sum(gr.E * y[:r, None, None], axis=0)  # (q, n, nb)
-            free = Ety - jnp.sum(R.Q * jnp.sum(R.Q * Ety[None], axis=1)[:, None], axis=0)
+            free = _free(R, Ety)
             fs.append(a + b_ * d[None, None] + free)
         return fs, d
 
@@ -289,10 +298,7 @@ def vertex(rows: _block.BlockRows, z) -> Vertex:
         # The multipliers with A_W^T lam + E^T nu = rho_f (per group (q, n, nb)) and w . lam = rho_d:
         # (nu, mu) = (G G^T)^{-1} G (-g_d, Z^T rho_f), g_d = rho_d - sum_c beta_c . rho_c.
         g_d = rho_d - sum(jnp.sum(b_ * x, axis=(0, 1)) for b_, x in zip(betas, rho_f, strict=True))
-        free = sum(
-            _block._dot_E(gr.E, x - jnp.sum(R.Q * jnp.sum(R.Q * x[None], axis=1)[:, None], axis=0))
-            for gr, R, x in zip(rows.groups, Rs, rho_f, strict=True)
-        )
+        free = sum(_block._dot_E(gr.E, _free(R, x)) for gr, R, x in zip(rows.groups, Rs, rho_f, strict=True))
         eta = dense.cho_solve(F, jnp.concatenate([free - u * g_d, -gamma[None] * g_d]))
         nu, mu = eta[:r], jnp.where(one, eta[r], 0.0)
         lams = []
@@ -349,13 +355,11 @@ def _purified(rows: _block.BlockRows, zv, lam0, tol: float):
     lam0 = jnp.where(tight, lam0, 0.0)
     nu = -rows.multipliers(lam0)
     r = rows.r
-    P = jnp.zeros((r, r, rows.nb), dtype)
-    parts = []
-    for gr, wk, lg in zip(rows.groups, rows._split_rows(tight), rows._split_rows(lam0), strict=True):
-        R = _orthonormal(gr.A, wk, tol)
-        EQ = jnp.sum(gr.E[:, None] * R.Q[None], axis=2)
-        P = P + jnp.sum(gr.E[:, None] * gr.E[None], axis=(2, 3)) - jnp.sum(EQ[:, None] * EQ[None], axis=(2, 3))
-        parts.append((R, lg))
+    parts = [
+        (_orthonormal(gr.A, wk, tol), lg)
+        for gr, wk, lg in zip(rows.groups, rows._split_rows(tight), rows._split_rows(lam0), strict=True)
+    ]
+    P = _free_gram(rows, [R for R, _ in parts])
     # In the metric of E E^T's diagonal (fixed: P's own diagonal vanishes along a null axis):
     # x <- reg (P_s + reg I)^{-1} x, P_s = S P S, keeps the null components and shrinks the others.
     reg = 1e-10
